@@ -1,0 +1,85 @@
+"""The driver interface: every rig I/O path (sim, serial DAQ, Modbus, CAN) behind one lifecycle.
+
+open() -> activate() -> read()/write() per tick -> deactivate() -> close(), after
+ros2_control's hardware interface; safe_state() puts the pumps at 0 V from any state and never
+raises. Errors are typed (after python-can's hierarchy) so the daemon maps them to exit code 3.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import ClassVar, Sequence
+
+
+class DriverError(Exception):
+    """A driver or link fault: the daemon zeroes the pumps, logs it and exits with code 3."""
+
+    code = "driver"
+
+
+class DriverConnectionError(DriverError):
+    code = "connection"
+
+
+class DriverTimeoutError(DriverError):
+    code = "timeout"
+
+
+class DriverProtocolError(DriverError):
+    code = "protocol"
+
+
+class DriverRangeError(DriverError):
+    code = "range"
+
+
+@dataclass(slots=True)
+class Reading:
+    """One sample of the rig: calibrated levels [cm] at driver time t [s] (rig time for the sim)."""
+
+    t: float
+    levels: list[float]
+    status: str = "ok"
+    stale: list[bool] = field(default_factory=list)
+
+
+class Driver(ABC):
+    """Base class of the rig drivers. Subclasses set `kind` and implement read/write."""
+
+    kind: ClassVar[str] = ""
+
+    def open(self) -> None:
+        """Connect and configure the device; raise DriverError if it is absent or wrong."""
+
+    def activate(self) -> None:
+        """Start exchanging data (after open)."""
+
+    @abstractmethod
+    def read(self, t: float) -> Reading:
+        """The latest calibrated levels; t is the loop's rig time of this tick."""
+
+    @abstractmethod
+    def write(self, t: float, u: Sequence[float]) -> None:
+        """Command the pump voltages [V]."""
+
+    def deactivate(self) -> None:
+        """Stop exchanging data; pumps should already be at their safe state."""
+
+    def close(self) -> None:
+        """Release the device."""
+
+    @abstractmethod
+    def safe_state(self) -> None:
+        """Pumps to 0 V, best effort, from any state; never raises."""
+
+    def __enter__(self) -> "Driver":
+        self.open()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        try:
+            self.safe_state()
+            self.deactivate()
+        finally:
+            self.close()

@@ -1,0 +1,1 @@
+"""The simulated coupled-tank rig: plant physics (plant.py), its config and the sim driver."""

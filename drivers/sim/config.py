@@ -1,0 +1,69 @@
+"""Config of the simulated rig ([driver] with kind = "sim"); defaults are the paper's rig."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from rigd.signal_spec import SignalSpec
+
+
+class _M(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class SimTank(_M):
+    k_odd: float = Field(-0.1795, lt=0.0, description="outflow coefficient k1/k3 of (64)-(65)")
+    k_even: float = Field(0.1944, gt=0.0, description="pump gain k2/k4 [cm/s per V]")
+    h0: float = Field(0.0, ge=0.0, description="initial level [cm]")
+    disturbance: SignalSpec | None = Field(None, description="output disturbance added to y (79)")
+    noise_std: float = Field(0.0, ge=0.0, description="sensor noise std [cm]")
+    quant: float = Field(0.0, ge=0.0, description="sensor quantisation step [cm], 0 = none")
+    offset: float = Field(0.0, description="sensor offset [cm]")
+
+
+class SimCoupling(_M):
+    mode: Literal["paths", "orifice", "off"] = "paths"
+    open_at_s: float = Field(179.0, ge=0.0, description="coupling valve opening time")
+    path_a: tuple[float, float] = (-0.0255, -0.0202)
+    path_b: tuple[float, float] = (0.0462, 0.0499)
+    orifice_k: float = Field(0.05, ge=0.0, description="orifice flow coefficient [cm^0.5/s]")
+
+
+class SimPump(_M):
+    u_min: float = 0.0
+    u_max: float = 12.0
+    deadband: float = Field(0.0, ge=0.0, description="|u| below this gives no flow [V]")
+    lag_s: float = Field(0.0, ge=0.0, description="first-order pump lag time constant, 0 = none")
+
+
+class SimDriverConfig(_M):
+    kind: Literal["sim"] = "sim"
+    seed: int = 0
+    tanks: list[SimTank] = Field(default_factory=lambda: [SimTank(), SimTank()],
+                                 min_length=1, max_length=2)
+    coupling: SimCoupling = SimCoupling()
+    pump: SimPump = SimPump()
+    h_max: float = Field(30.0, gt=0.0, description="tank height: level spills over above it")
+    max_step_s: float = Field(0.01, gt=0.0, description="largest RK4 sub-step")
+
+    def plant_params(self, n: int):
+        """PlantParams for the first n tanks."""
+        from .plant import PlantParams
+
+        tanks = self.tanks[:n]
+        if len(tanks) < n:
+            raise ValueError(f"driver.tanks lists {len(self.tanks)} tank(s), the rig uses {n}")
+        return PlantParams(
+            k_odd=tuple(t.k_odd for t in tanks), k_even=tuple(t.k_even for t in tanks),
+            h0=tuple(t.h0 for t in tanks), h_max=self.h_max,
+            coupling=self.coupling.mode if n == 2 else "off",
+            coupling_open_s=self.coupling.open_at_s,
+            path_a=self.coupling.path_a, path_b=self.coupling.path_b,
+            orifice_k=self.coupling.orifice_k, u_min=self.pump.u_min, u_max=self.pump.u_max,
+            deadband=self.pump.deadband, lag_s=self.pump.lag_s,
+            noise_std=max(t.noise_std for t in tanks), quant=max(t.quant for t in tanks),
+            offset=tuple(t.offset for t in tanks),
+            disturbance=tuple(t.disturbance.build() if t.disturbance else None for t in tanks),
+            max_step_s=self.max_step_s, seed=self.seed)

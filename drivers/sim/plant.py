@@ -1,0 +1,167 @@
+"""Physics of the simulated 33-230 rig, shared by the sim driver and the device emulators.
+
+Tanks: Torricelli outflow (64)-(65), h_i' = k_odd_i sqrt(h_i) + k_even_i p_i (+ inter-tank flow).
+Coupling, one of:
+  - "paths": the paper's first-order paths (75)-(76) as output disturbances (73),
+    c1' = a12 c1 + b12 p2, c2' = a21 c2 + b21 p1, zero until the valve opens;
+  - "orifice": a physical orifice between the tanks, q = k_o sign(h1 - h2) sqrt(|h1 - h2|);
+  - "off".
+Pumps: command clamped to [u_min, u_max], zero inside the deadband, first-order lag tau.
+Sensors: y = h + c + d_ext(t) + offset + N(0, noise_std), quantised to `quant` cm.
+Integration: RK4 in sub-steps of at most max_step_s, pump lag and levels in the same stages.
+Deterministic for a seed (one random.Random per plant).
+"""
+
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass, field
+from math import sqrt
+from typing import Callable, Sequence
+
+Signal = Callable[[float], tuple[float, float]]
+
+
+@dataclass(frozen=True, slots=True)
+class PlantParams:
+    k_odd: tuple[float, ...] = (-0.1795, -0.1795)
+    k_even: tuple[float, ...] = (0.1944, 0.1944)
+    h0: tuple[float, ...] = (0.0, 0.0)
+    h_max: float = 30.0
+    coupling: str = "paths"  # "paths" | "orifice" | "off"
+    coupling_open_s: float = 0.0
+    path_a: tuple[float, float] = (-0.0255, -0.0202)  # (75), (76)
+    path_b: tuple[float, float] = (0.0462, 0.0499)
+    orifice_k: float = 0.05
+    u_min: float = 0.0
+    u_max: float = 12.0
+    deadband: float = 0.0
+    lag_s: float = 0.0
+    noise_std: float = 0.0
+    quant: float = 0.0
+    offset: tuple[float, ...] = (0.0, 0.0)
+    disturbance: tuple[Signal | None, ...] = (None, None)
+    max_step_s: float = 0.01
+    seed: int = 0
+
+    @property
+    def n(self) -> int:
+        return len(self.k_odd)
+
+
+@dataclass(slots=True)
+class Plant:
+    """The rig's true state. advance_to(t) integrates with the held command; measure(t) senses."""
+
+    params: PlantParams
+    t: float = 0.0
+    h: list[float] = field(default_factory=list)
+    c: list[float] = field(default_factory=list)
+    p: list[float] = field(default_factory=list)
+    cmd: list[float] = field(default_factory=list)
+    rng: random.Random = field(default_factory=random.Random)
+
+    def __post_init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        n = self.params.n
+        self.t = 0.0
+        self.h = [float(v) for v in self.params.h0[:n]]
+        self.c = [0.0] * n
+        self.p = [0.0] * n
+        self.cmd = [0.0] * n
+        self.rng = random.Random(self.params.seed)
+
+    def command(self, u: Sequence[float]) -> None:
+        """Pump command [V], after the pump's own range and deadband."""
+        pr = self.params
+        out = []
+        for v in u:
+            v = min(max(float(v), pr.u_min), pr.u_max)
+            out.append(0.0 if abs(v) < pr.deadband else v)
+        self.cmd = out
+
+    def _deriv(self, h, c, p, coupled):
+        pr = self.params
+        n = len(h)
+        lag = pr.lag_s
+        dh = [0.0] * n
+        for i in range(n):
+            hi = h[i]
+            dh[i] = pr.k_odd[i] * sqrt(hi if hi > 0.0 else 0.0) + pr.k_even[i] * p[i]  # (64)-(65)
+        dc = None
+        if coupled and n == 2:
+            if pr.coupling == "paths":
+                dc = [pr.path_a[0] * c[0] + pr.path_b[0] * p[1],  # (75)
+                      pr.path_a[1] * c[1] + pr.path_b[1] * p[0]]  # (76)
+            elif pr.coupling == "orifice":
+                dlt = h[0] - h[1]
+                q = pr.orifice_k * (sqrt(dlt) if dlt > 0.0 else -sqrt(-dlt))
+                dh[0] -= q
+                dh[1] += q
+        dp = [(u - pi) / lag for u, pi in zip(self.cmd, p)] if lag > 0.0 else None
+        return dh, dc, dp
+
+    def _rk4(self, dt: float, coupled: bool) -> None:
+        pr = self.params
+        lag = pr.lag_s > 0.0
+        h, c = self.h, self.c
+        p = self.p if lag else self.cmd
+        paths = coupled and pr.coupling == "paths" and len(h) == 2
+
+        def add(x, k, s):
+            return [a + s * b for a, b in zip(x, k)]
+
+        h1, c1, p1 = self._deriv(h, c, p, coupled)
+        hs, cs, ps = add(h, h1, dt / 2), add(c, c1, dt / 2) if paths else c, add(p, p1, dt / 2) if lag else p
+        h2, c2, p2 = self._deriv(hs, cs, ps, coupled)
+        hs, cs, ps = add(h, h2, dt / 2), add(c, c2, dt / 2) if paths else c, add(p, p2, dt / 2) if lag else p
+        h3, c3, p3 = self._deriv(hs, cs, ps, coupled)
+        hs, cs, ps = add(h, h3, dt), add(c, c3, dt) if paths else c, add(p, p3, dt) if lag else p
+        h4, c4, p4 = self._deriv(hs, cs, ps, coupled)
+        w = dt / 6.0
+        hmax = pr.h_max
+        self.h = [min(max(x + w * (a + 2 * (b + cc) + d), 0.0), hmax)  # dry at 0, spills at h_max
+                  for x, a, b, cc, d in zip(h, h1, h2, h3, h4)]
+        if paths:
+            self.c = [x + w * (a + 2 * (b + cc) + d) for x, a, b, cc, d in zip(c, c1, c2, c3, c4)]
+        if lag:
+            self.p = [x + w * (a + 2 * (b + cc) + d) for x, a, b, cc, d in zip(self.p, p1, p2, p3, p4)]
+
+    def advance_to(self, t: float) -> None:
+        """Integrate from self.t to t with the held command, in sub-steps <= max_step_s."""
+        span = t - self.t
+        if span <= 0.0:
+            return
+        pr = self.params
+        coupled = pr.coupling != "off" and self.t >= pr.coupling_open_s
+        steps = max(1, int(span / pr.max_step_s + 0.999999))
+        dt = span / steps
+        for _ in range(steps):
+            self._rk4(dt, coupled)
+        if not pr.lag_s > 0.0:
+            self.p = list(self.cmd)
+        self.t = t
+
+    def true_output(self, t: float) -> list[float]:
+        """y = x + d (73) without sensor effects: levels plus coupling and external disturbance."""
+        out = []
+        for i, (hi, ci) in enumerate(zip(self.h, self.c)):
+            d = self.params.disturbance[i] if i < len(self.params.disturbance) else None
+            out.append(hi + ci + (d(t)[0] if d is not None else 0.0))
+        return out
+
+    def measure(self, t: float) -> list[float]:
+        """What the level sensors read: true output + offset + noise, quantised."""
+        pr = self.params
+        y = self.true_output(t)
+        if pr.noise_std > 0.0:
+            g = self.rng.gauss
+            y = [v + g(0.0, pr.noise_std) for v in y]
+        if any(pr.offset):
+            y = [v + o for v, o in zip(y, pr.offset)]
+        if pr.quant > 0.0:
+            q = pr.quant
+            y = [round(v / q) * q for v in y]
+        return y

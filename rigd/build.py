@@ -1,0 +1,66 @@
+"""From a validated Config to the loop's parts. The only place that knows both config and
+implementations, so the CLI, replay and tools build runs the same way."""
+
+from __future__ import annotations
+
+from drivers import driver_class
+from drivers.base import Driver
+
+from .clock import VirtualClock, WallClock
+from .config import Config
+from .control.controllers import ABLSMC, ASMC, DOBSMC35, DOBSMC36, NDOSMC, Controller
+from .control.law import ControlLaw, Limits
+from .control.metrics import TankStats
+from .control.model import TankModel
+from .control.observer import OutputDO
+from .control.signals import Signal
+
+
+def model(cfg: Config) -> TankModel:
+    m, n = cfg.model, cfg.rig.tanks
+    return TankModel((m.k1, m.k3)[:n], (m.k2, m.k4)[:n])
+
+
+def controller(cfg: Config, g: tuple[float, ...]) -> Controller:
+    c = cfg.controller
+    if c.kind == "ablsmc":
+        return ABLSMC(g, c.C, c.w, c.rho1, c.rho2, c.beta0, c.kappa0, c.beta_max, c.kappa_max,
+                      c.dydu, c.dydu_value, c.per_tank)
+    if c.kind == "asmc":
+        return ASMC(g, c.C, c.w, c.delta, c.beta0, c.beta_max, c.per_tank)
+    if c.kind == "dobsmc35":
+        return DOBSMC35(g, c.C, c.omega)
+    if c.kind == "dobsmc36":
+        return DOBSMC36(g, c.C, c.omega1, c.omega2, c.lambda_)
+    return NDOSMC(g, c.C, c.omega)
+
+
+def law(cfg: Config) -> ControlLaw:
+    n = cfg.rig.tanks
+    tm = model(cfg)
+    return ControlLaw(tm, OutputDO(cfg.observer.alpha), controller(cfg, tm.k_even),
+                      Limits((cfg.pumps.u_min,) * n, (cfg.pumps.u_max,) * n),
+                      x0=cfg.model.x0[:n], open_loop_until_s=cfg.open_loop.until_s,
+                      open_loop_u=cfg.open_loop.u[:n])
+
+
+def references(cfg: Config) -> list[Signal]:
+    specs = (cfg.reference.tank1, cfg.reference.tank2)
+    return [s.build() for s in specs[:cfg.rig.tanks]]
+
+
+def clock(cfg: Config):
+    lp = cfg.loop
+    period = 1.0 / lp.rate_hz
+    if lp.clock == "virtual":
+        return VirtualClock(period, lp.speed)
+    return WallClock(period, lp.overrun, lp.spin_us * 1e-6)
+
+
+def driver(cfg: Config) -> Driver:
+    return driver_class(cfg.driver.kind)(cfg.driver, cfg.rig.tanks)
+
+
+def tank_stats(cfg: Config) -> list[TankStats]:
+    return [TankStats(tuple(cfg.metrics.window_s), cfg.metrics.sample_s)
+            for _ in range(cfg.rig.tanks)]

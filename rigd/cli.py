@@ -1,0 +1,106 @@
+"""rigd's command line. Heavy modules are imported inside the commands, so --help is instant."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from .errors import EXIT_ERROR, EXIT_OK, EXIT_USAGE
+
+COMMANDS = ("run", "check")
+
+
+def _config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", "-c", metavar="FILE",
+                   help="TOML config (default: the embedded default, the paper's real-time "
+                        "scenario on the simulated rig)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value, validated like the file (repeatable), "
+                        "e.g. --set controller.kind=asmc --set loop.rate_hz=1000")
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="rigd", description="Real-time controller daemon for the Feedback 33-230 "
+        "coupled-tank rig (Gandikota & Das 2019 DO + ABLSMC and baselines). "
+        "`rigd --config F` is `rigd run --config F`.")
+    from . import __version__
+    p.add_argument("--version", action="version", version=f"rigd {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    r = sub.add_parser("run", help="run the loop (the default command)")
+    _config_args(r)
+    r.add_argument("--duration", type=float, metavar="S", help="rig time to run [s]")
+    r.add_argument("--json", action="store_true",
+                   help="print the run summary as one JSON object on stdout, nothing else")
+    c = sub.add_parser("check", help="validate a config and print it resolved")
+    _config_args(c)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] not in COMMANDS and argv[0] not in ("-h", "--help", "--version"):
+        argv.insert(0, "run")
+    elif not argv:
+        argv = ["run"]
+    try:
+        args = parser().parse_args(argv)
+    except SystemExit as exc:  # argparse: usage errors exit 2, --help exits 0
+        return int(exc.code or 0)
+    try:
+        return COMMAND_FUNCS[args.command](args)
+    except KeyboardInterrupt:
+        return EXIT_OK
+
+
+def _load(args):
+    from .config import ConfigError, load
+
+    try:
+        cfg = load(args.config, args.sets)
+        if getattr(args, "duration", None) is not None:
+            if args.duration <= 0:
+                raise ConfigError(f"--duration: must be > 0 s, got {args.duration}")
+            cfg = cfg.model_copy(update={"rig": cfg.rig.model_copy(
+                update={"duration_s": args.duration})})
+        return cfg
+    except ConfigError as exc:
+        print(f"rigd: config error:\n{exc}", file=sys.stderr)
+        return None
+
+
+def cmd_check(args) -> int:
+    cfg = _load(args)
+    if cfg is None:
+        return EXIT_USAGE
+    from .config import dump
+
+    print(dump(cfg), end="")
+    print(f"# config OK: {args.config or '(default)'}", file=sys.stderr)
+    return EXIT_OK
+
+
+def cmd_run(args) -> int:
+    cfg = _load(args)
+    if cfg is None:
+        return EXIT_USAGE
+    from .run import execute
+    from .summary import render, summarise
+
+    try:
+        _, res = execute(cfg, progress=not args.json or sys.stderr.isatty())
+    except Exception as exc:  # last resort: say what happened, exit 1
+        print(f"rigd: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    s = summarise(cfg, res)
+    if args.json:
+        print(json.dumps(s))
+    else:
+        print(render(s))
+    if res.exit_code:
+        print(f"rigd: {res.stop_reason}", file=sys.stderr)
+    return res.exit_code
+
+
+COMMAND_FUNCS = {"run": cmd_run, "check": cmd_check}

@@ -1,0 +1,285 @@
+"""rigd's one config model: TOML -> pydantic, validated before any hardware is touched.
+
+The defaults *are* the embedded default job: the paper's real-time scenario (80)-(81) on the
+simulated coupled rig, both tanks, ABLSMC, virtual clock (config/sim.toml spells it out).
+Every error names the file, the field path and what was expected (ConfigError).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from drivers.sim.config import SimDriverConfig
+
+from .signal_spec import PaperSpec, SignalSpec
+
+
+class ConfigError(Exception):
+    """A config that cannot run; the message is ready for the user (no traceback)."""
+
+
+class _M(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class RigConfig(_M):
+    tanks: Literal[1, 2] = Field(2, description="active channels: tank 1, or tanks 1 and 2")
+    duration_s: float = Field(980.0, gt=0.0, description="run length in rig time")
+
+
+class LoopConfig(_M):
+    rate_hz: float = Field(100.0, gt=0.0, le=20000.0)
+    clock: Literal["wall", "virtual"] = "virtual"
+    speed: float = Field(0.0, ge=0.0, description="virtual clock: 0 = as fast as possible, "
+                         "else a multiple of real time")
+    overrun: Literal["catch_up", "skip"] = Field(
+        "catch_up", description="wall clock, deadline missed: run the missed ticks at once "
+        "(catch_up) or drop them and realign to the next deadline (skip); both are counted")
+    spin_us: float = Field(200.0, ge=0.0, description="wall clock: busy-wait this long before "
+                           "each deadline instead of sleeping")
+    progress_s: float = Field(2.0, ge=0.0, description="wall seconds between progress lines, "
+                              "0 = none")
+
+
+class ModelConfig(_M):
+    """The controllers' nominal model (74); on the real rig, from `rigd identify`."""
+
+    k1: float = -0.1795
+    k2: float = Field(0.1944, gt=0.0)
+    k3: float = -0.1795
+    k4: float = Field(0.1944, gt=0.0)
+    x0: list[float] = Field(default_factory=lambda: [0.0, 0.0], description="initial xhat [cm]")
+
+
+class ObserverConfig(_M):
+    alpha: float = Field(15.0, gt=0.0, description="DO bandwidth [1/s] (Example 1's value; "
+                         "the paper gives none for the closed loops)")
+
+
+class PumpsConfig(_M):
+    u_min: float = 0.0
+    u_max: float = 12.0
+
+    @model_validator(mode="after")
+    def _order(self) -> "PumpsConfig":
+        if self.u_min >= self.u_max:
+            raise ValueError(f"u_min ({self.u_min}) must be below u_max ({self.u_max})")
+        return self
+
+
+class AblsmcConfig(_M):
+    kind: Literal["ablsmc"]
+    C: float = Field(30.5, gt=0.0)
+    w: float = Field(0.15, gt=0.0)
+    rho1: float = Field(0.05, gt=0.0)
+    rho2: float = Field(0.12, gt=0.0)
+    beta0: float = Field(0.5, ge=0.0)
+    kappa0: float = Field(0.5, gt=0.0)
+    beta_max: float = Field(1000.0, gt=0.0, description="adaptive gain bound")
+    kappa_max: float = Field(1000.0, gt=0.0, description="adaptive gain bound")
+    dydu: Literal["G", "G_Ts", "constant"] = Field(
+        "G", description="dy/du in S = C (dy/du) (CG)^-1 of (44)-(45): G gives S = I, G_Ts gives "
+        "S = Ts I, constant gives S = dydu_value / g")
+    dydu_value: float = Field(1.0, gt=0.0)
+    per_tank: bool = Field(False, description="one set of adaptive gains per tank "
+                           "(printed form: shared)")
+
+
+class AsmcConfig(_M):
+    kind: Literal["asmc"]
+    C: float = Field(0.1, gt=0.0)
+    w: float = Field(1.1, gt=0.0)
+    delta: float = Field(10.15, gt=0.0)
+    beta0: float = Field(0.5, ge=0.0)
+    beta_max: float = Field(1000.0, gt=0.0)
+    per_tank: bool = False
+
+
+class Dobsmc35Config(_M):
+    kind: Literal["dobsmc35"]
+    C: float = Field(5.0, gt=0.0)
+    omega: float = Field(10.5, gt=0.0)
+
+
+class Dobsmc36Config(_M):
+    kind: Literal["dobsmc36"]
+    C: float = Field(10.5, gt=0.0)
+    omega1: float = Field(0.5, gt=0.0)
+    omega2: float = Field(5.5, gt=0.0)
+    lambda_: float = Field(0.9, gt=0.0, alias="lambda")
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+
+class NdosmcConfig(_M):
+    kind: Literal["ndosmc"]
+    C: float = Field(2.5, gt=0.0)
+    omega: float = Field(10.25, gt=0.0)
+
+
+ControllerConfig = Annotated[Union[AblsmcConfig, AsmcConfig, Dobsmc35Config, Dobsmc36Config,
+                                   NdosmcConfig], Field(discriminator="kind")]
+DriverConfig = Annotated[Union[SimDriverConfig], Field(discriminator="kind")]
+
+
+class ReferenceConfig(_M):
+    tank1: SignalSpec = PaperSpec(kind="paper", name="eq80")
+    tank2: SignalSpec = PaperSpec(kind="paper", name="eq81")
+
+
+class OpenLoopConfig(_M):
+    """Before until_s the pumps get the fixed voltages u (the real-time run holds ~1 cm)."""
+
+    until_s: float = Field(40.0, ge=0.0)
+    u: list[float] = Field(default_factory=lambda: [0.9234, 0.9234],
+                           description="open-loop pump voltages [V]; 0.9234 V holds 1 cm")
+
+
+class MetricsConfig(_M):
+    window_s: tuple[float, float] = Field((40.0, 900.0), description="ss_eRMS window")
+    sample_s: float = Field(0.1, gt=0.0, description="sampling of ||u||2 and TV (paper: 0.1 s)")
+
+
+class Config(_M):
+    rig: RigConfig = RigConfig()
+    loop: LoopConfig = LoopConfig()
+    model: ModelConfig = ModelConfig()
+    observer: ObserverConfig = ObserverConfig()
+    pumps: PumpsConfig = PumpsConfig()
+    controller: ControllerConfig = AblsmcConfig(kind="ablsmc")
+    reference: ReferenceConfig = ReferenceConfig()
+    open_loop: OpenLoopConfig = OpenLoopConfig()
+    metrics: MetricsConfig = MetricsConfig()
+    driver: DriverConfig = SimDriverConfig()
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "Config":
+        n = self.rig.tanks
+        if len(self.open_loop.u) < n:
+            raise ValueError(f"open_loop.u needs {n} voltage(s), has {len(self.open_loop.u)}")
+        if len(self.model.x0) < n:
+            raise ValueError(f"model.x0 needs {n} level(s), has {len(self.model.x0)}")
+        if self.driver.kind == "sim" and len(self.driver.tanks) < n:
+            raise ValueError(f"driver.tanks lists {len(self.driver.tanks)} tank(s), rig.tanks "
+                             f"is {n}")
+        a, b = self.metrics.window_s
+        if b <= a:
+            raise ValueError(f"metrics.window_s must be [start, end] with end > start, got "
+                             f"[{a}, {b}]")
+        return self
+
+
+# ---- loading ---------------------------------------------------------------------------------
+
+def _parse_value(text: str) -> Any:
+    """A --set value is a TOML value (number, bool, string, array, inline table) or a bare string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_set(raw: dict, assignment: str) -> None:
+    """Apply one `--set a.b=v` to the raw TOML dict (before validation)."""
+    key, sep, value = assignment.partition("=")
+    key = key.strip()
+    if not sep or not key or any(not p for p in key.split(".")):
+        raise ConfigError(f"--set {assignment!r}: expected KEY.PATH=VALUE, e.g. loop.rate_hz=1000")
+    node = raw
+    parts = key.split(".")
+    for p in parts[:-1]:
+        nxt = node.setdefault(p, {})
+        if not isinstance(nxt, dict):
+            raise ConfigError(f"--set {key}: {p!r} is a value, not a table")
+        node = nxt
+    node[parts[-1]] = _parse_value(value.strip())
+    if parts[:2] == ["controller", "kind"] or parts == ["driver", "kind"]:
+        # switching kind keeps only the keys the new kind can take: its defaults apply
+        section = raw[parts[0]]
+        for k in [k for k in section if k != "kind"]:
+            if k not in _kind_fields(parts[0], section["kind"]):
+                del section[k]
+
+
+def _kind_fields(section: str, kind: Any) -> set[str]:
+    """The keys (by alias) that the `kind` member of a section's union accepts."""
+    union = ControllerConfig if section == "controller" else DriverConfig
+    for m in union.__origin__.__args__:
+        if kind in m.model_fields["kind"].annotation.__args__:
+            return {f.alias or n for n, f in m.model_fields.items()}
+    return set()
+
+
+def _loc(loc: tuple, raw: dict) -> str:
+    """Field path for an error location; drops pydantic's union tags (controller.ablsmc.C)."""
+    out: list[str] = []
+    node: Any = raw
+    for part in loc:
+        if isinstance(part, int):
+            out[-1:] = [f"{out[-1]}[{part}]" if out else f"[{part}]"]
+            node = node[part] if isinstance(node, list) and part < len(node) else None
+            continue
+        if isinstance(node, dict) and part not in node and node.get("kind") == part:
+            continue  # discriminator tag, not a key
+        if isinstance(node, dict) and part not in node and part.startswith(("function-", "tagged")):
+            continue
+        out.append(part)
+        node = node.get(part) if isinstance(node, dict) else None
+    return ".".join(out) or "(top level)"
+
+
+def format_validation(err: ValidationError, source: str, raw: dict) -> str:
+    lines = []
+    for e in err.errors():
+        path = _loc(tuple(e["loc"]), raw)
+        msg = e["msg"]
+        if e["type"] == "extra_forbidden":
+            msg = "unknown key (not in rigd's config; check the spelling)"
+        elif e["type"] == "union_tag_invalid":
+            msg = f"unknown kind {e['input'].get('kind')!r}; expected {e['ctx']['expected_tags']}"
+        elif e["type"] == "union_tag_not_found":
+            msg = f"missing 'kind'; expected {e['ctx'].get('discriminator', 'kind')}"
+        elif "input" in e and not isinstance(e["input"], dict):
+            msg = f"{msg} (got {e['input']!r})"
+        lines.append(f"{source}: {path}: {msg}")
+    return "\n".join(lines)
+
+
+def load(path: str | Path | None, sets: list[str] | None = None) -> Config:
+    """Read, override and validate a config. path None means the embedded default."""
+    source = str(path) if path is not None else "(default config)"
+    raw: dict = {}
+    if path is not None:
+        p = Path(path)
+        try:
+            text = p.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ConfigError(f"{source}: no such file") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{source}: cannot read: {exc}") from None
+        try:
+            raw = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{source}: not valid TOML: {exc}") from None
+    for s in sets or []:
+        apply_set(raw, s)
+    for section, kind in (("controller", "ablsmc"), ("driver", "sim")):
+        if isinstance(raw.get(section), dict):
+            raw[section].setdefault("kind", kind)  # a partial section keeps the default kind
+    if sets:
+        source += " with --set " + " ".join(sets)
+    try:
+        return Config.model_validate(raw)
+    except ValidationError as exc:
+        raise ConfigError(format_validation(exc, source, raw)) from None
+
+
+def dump(cfg: Config) -> str:
+    """The resolved config as TOML (what `rigd check` prints and the log stores)."""
+    import tomli_w
+
+    return tomli_w.dumps(cfg.model_dump(mode="json", by_alias=True, exclude_none=True))

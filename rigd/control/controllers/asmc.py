@@ -1,0 +1,53 @@
+"""ASMC, Theorem 3, (31)-(32)."""
+
+from __future__ import annotations
+
+from math import sqrt
+
+from .base import equivalent, groups_for, sign
+
+
+class ASMC:
+    """u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + w sigma + beta ||C|| ||sigma||^(1/2) sign(sigma)]
+    (31), beta' = delta ||C|| ||sigma||^(3/2) (32). ||sigma|| is the 2-norm over the group,
+    sign elementwise (equations.md)."""
+
+    kind = "asmc"
+
+    def __init__(self, g: tuple[float, ...], C: float, w: float, delta: float, beta0: float,
+                 beta_max: float, per_tank: bool = False) -> None:
+        self.g, self.c, self.w, self.delta, self.beta_max = g, C, w, delta, beta_max
+        self.groups = groups_for(len(g), per_tank)
+        self.beta = [beta0] * len(self.groups)
+        self.sigma = [0.0] * len(g)
+        self._norm = [0.0] * len(self.groups)
+
+    def start(self, e: list[float], dhat_dot: list[float]) -> None:
+        return None
+
+    def update(self, e, F, dhat_dot, yr_dot, t_c):
+        c, g = self.c, self.g
+        sigma = self.sigma = [c * ei for ei in e]  # (27)
+        u = equivalent(g, F, dhat_dot, yr_dot)
+        for j, grp in enumerate(self.groups):
+            norm = sqrt(sum(sigma[i] * sigma[i] for i in grp))
+            self._norm[j] = norm
+            r = self.beta[j] * abs(c) * sqrt(norm)  # ||C|| = max|c_i| = |c|
+            for i in grp:
+                u[i] -= (self.w * sigma[i] + r * sign(sigma[i])) / (c * g[i])  # (31)
+        return u
+
+    def adapt(self, dt: float, saturated: list[bool]) -> bool:
+        held = False
+        for j, grp in enumerate(self.groups):
+            if any(saturated[i] for i in grp):  # anti-windup: frozen while a pump saturates
+                held = True
+                continue
+            b = self.beta[j] + dt * self.delta * abs(self.c) * self._norm[j] ** 1.5  # (32)
+            if b > self.beta_max:
+                b, held = self.beta_max, True
+            self.beta[j] = b
+        return held
+
+    def gains(self) -> tuple[float, float]:
+        return self.beta[0], float("nan")

@@ -1,0 +1,66 @@
+"""The paper's fixed-gain comparison laws: DOB-SMC [35] (A1)-(A5), DOB-SMC [36] (B1)-(B6),
+NDO-SMC [27] (C1)-(C5)."""
+
+from __future__ import annotations
+
+from math import exp
+
+from .base import NoAdaptation, equivalent, sign
+
+
+class DOBSMC35(NoAdaptation):
+    """s = C e + C dhat_dot (A1); u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + omega sign(s)] (A5)."""
+
+    kind = "dobsmc35"
+
+    def __init__(self, g: tuple[float, ...], C: float, omega: float) -> None:
+        self.g, self.c, self.omega = g, C, omega
+        self.sigma = [0.0] * len(g)
+
+    def update(self, e, F, dhat_dot, yr_dot, t_c):
+        c, g = self.c, self.g
+        s = self.sigma = [c * ei + c * dd for ei, dd in zip(e, dhat_dot)]  # (A1)
+        u = equivalent(g, F, dhat_dot, yr_dot)
+        return [ui - self.omega * sign(si) / (c * gi) for ui, si, gi in zip(u, s, g)]  # (A5)
+
+
+class DOBSMC36(NoAdaptation):
+    """s = C e + C dhat_dot, s' = s - s(0) exp(-lambda t) (B1) with s(0) at the control start;
+    u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + lambda s(0) exp(-lambda t) + omega1 s'
+    + omega2 sign(s')] (B6). sigma logged is s'."""
+
+    kind = "dobsmc36"
+
+    def __init__(self, g: tuple[float, ...], C: float, omega1: float, omega2: float,
+                 lam: float) -> None:
+        self.g, self.c, self.omega1, self.omega2, self.lam = g, C, omega1, omega2, lam
+        self.s0 = [0.0] * len(g)
+        self.sigma = [0.0] * len(g)
+
+    def start(self, e: list[float], dhat_dot: list[float]) -> None:
+        self.s0 = [self.c * ei + self.c * dd for ei, dd in zip(e, dhat_dot)]  # s(0) of s = C e + C dhat_dot, (B1)
+
+    def update(self, e, F, dhat_dot, yr_dot, t_c):
+        c, g, lam = self.c, self.g, self.lam
+        decay = exp(-lam * t_c)
+        u = equivalent(g, F, dhat_dot, yr_dot)
+        sp = self.sigma = [c * ei + c * dd - s0 * decay
+                           for ei, dd, s0 in zip(e, dhat_dot, self.s0)]  # (B1)
+        return [ui - (lam * s0 * decay + self.omega1 * si + self.omega2 * sign(si)) / (c * gi)
+                for ui, si, s0, gi in zip(u, sp, self.s0, g)]  # (B6)
+
+
+class NDOSMC(NoAdaptation):
+    """s = C e (C1); u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + omega sign(s)] (C5)."""
+
+    kind = "ndosmc"
+
+    def __init__(self, g: tuple[float, ...], C: float, omega: float) -> None:
+        self.g, self.c, self.omega = g, C, omega
+        self.sigma = [0.0] * len(g)
+
+    def update(self, e, F, dhat_dot, yr_dot, t_c):
+        c, g = self.c, self.g
+        s = self.sigma = [c * ei for ei in e]  # (C1)
+        u = equivalent(g, F, dhat_dot, yr_dot)
+        return [ui - self.omega * sign(si) / (c * gi) for ui, si, gi in zip(u, s, g)]  # (C5)

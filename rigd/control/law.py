@@ -1,0 +1,74 @@
+"""One control step: nominal model (74), output DO, a sliding-mode law, pump saturation and
+anti-windup, composed so the daemon, replay and offline simulation call the same thing.
+
+Order within a tick k (measured dt = t_k - t_{k-1}):
+  1. advance xhat (74) with the previously applied u, dhat (DO) with the previous y, and the
+     adaptive gains with the previous sigma, all over the measured dt;
+  2. dhat_dot = alpha (y - xhat - dhat); sigma and u_raw from the law;
+  3. saturate u_raw to the pump range; flag channels at a limit (freezes adaptation next tick).
+**Decision** (equations.md, "What x is on the rig"): x in the laws and the DO is xhat.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .controllers.base import Controller
+from .model import TankModel
+from .observer import OutputDO
+
+
+@dataclass(frozen=True, slots=True)
+class Limits:
+    """Pump range per channel [V]; the law's output is clamped to it."""
+
+    u_min: tuple[float, ...]
+    u_max: tuple[float, ...]
+
+
+class ControlLaw:
+    """Stateful but pure: everything it knows comes in through step(); results are attributes
+    (u, u_raw, xhat, dhat, dhat_dot, sigma, saturated, held) read by the recorder."""
+
+    def __init__(self, model: TankModel, observer: OutputDO, controller: Controller,
+                 limits: Limits, x0: list[float] | None = None,
+                 open_loop_until_s: float = 0.0, open_loop_u: list[float] | None = None) -> None:
+        n = model.n
+        self.model, self.observer, self.controller, self.limits = model, observer, controller, limits
+        self.open_loop_until_s = open_loop_until_s
+        self.open_loop_u = list(open_loop_u) if open_loop_u is not None else [0.0] * n
+        self.xhat = list(x0) if x0 is not None else [0.0] * n
+        self.dhat = [0.0] * n
+        self.dhat_dot = [0.0] * n
+        self.u_raw = [0.0] * n
+        self.u = [0.0] * n
+        self.saturated = [False] * n
+        self.closed_loop = False
+        self.held = False
+        self._y = None  # previous measurement, for the DO's ZOH step
+        self._t0 = 0.0
+
+    def step(self, t: float, dt: float, y: list[float], yr: list[float],
+             yr_dot: list[float]) -> list[float]:
+        """Advance the estimators over dt, then compute and return the pump voltages for y."""
+        if self._y is not None and dt > 0.0:
+            self.dhat = self.observer.step(self._y, self.xhat, self.dhat, dt)  # DO, ZOH
+            self.xhat = self.model.step(self.xhat, self.u, dt)  # (74) with the applied u
+            if self.closed_loop:
+                self.held = self.controller.adapt(dt, self.saturated)
+        self._y = y
+        xhat = self.xhat
+        dd = self.dhat_dot = self.observer.rate(y, xhat, self.dhat)
+        if t < self.open_loop_until_s:
+            u_raw = list(self.open_loop_u)
+        else:
+            e = [yi - ri for yi, ri in zip(y, yr)]  # (25)
+            if not self.closed_loop:
+                self.closed_loop, self._t0 = True, t
+                self.controller.start(e, dd)
+            u_raw = self.controller.update(e, self.model.F(xhat), dd, yr_dot, t - self._t0)
+        self.u_raw = u_raw
+        lo, hi = self.limits.u_min, self.limits.u_max
+        u = self.u = [min(max(v, a), b) for v, a, b in zip(u_raw, lo, hi)]
+        self.saturated = [ui != vi for ui, vi in zip(u, u_raw)]
+        return u

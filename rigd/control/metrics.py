@@ -1,0 +1,70 @@
+"""Run metrics of the paper, accumulated online (O(1) memory, so a day-long run costs nothing).
+
+- ss_eRMS = RMS(yr - y) over a configured window (Table 3: 10-150 s, Table 4: 40-900 s);
+- ||u||_2 = 2-norm of u sampled every `sample_s` (0.1 s: the paper's figures fit that sampling;
+  equations.md, Metrics), with the rate-independent companion sqrt(integral u^2 dt);
+- max|u|; total variation sum |u[k+1] - u[k]| at the 0.1 s sampling and at the loop rate;
+- ERMS = sqrt(mean((d - dhat)^2)) (23) for the observer examples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from math import inf, sqrt
+
+
+@dataclass(slots=True)
+class TankStats:
+    window: tuple[float, float] = (0.0, inf)
+    sample_s: float = 0.1
+    _se: float = 0.0
+    _ne: int = 0
+    _su2: float = 0.0
+    _ns: int = 0
+    _next: float = 0.0
+    _last_s: float | None = None
+    _tv_s: float = 0.0
+    _last: float | None = None
+    _tv: float = 0.0
+    _umax: float = 0.0
+    _energy: float = 0.0
+    _t_last: float | None = None
+    _sample_idx: int = field(default=0)
+
+    def add(self, t: float, y: float, yr: float, u: float) -> None:
+        if self.window[0] <= t <= self.window[1]:
+            e = yr - y
+            self._se += e * e
+            self._ne += 1
+        if t >= self._next - 1e-9:  # sample at 0, sample_s, 2 sample_s, ... (index, no drift)
+            self._su2 += u * u
+            self._ns += 1
+            if self._last_s is not None:
+                self._tv_s += abs(u - self._last_s)
+            self._last_s = u
+            self._sample_idx += 1
+            self._next = self._sample_idx * self.sample_s
+        if self._last is not None:
+            self._tv += abs(u - self._last)
+            self._energy += self._last * self._last * (t - self._t_last)  # u held over the tick
+        self._last, self._t_last = u, t
+        a = abs(u)
+        if a > self._umax:
+            self._umax = a
+
+    def result(self) -> dict[str, float]:
+        return {
+            "ss_erms": sqrt(self._se / self._ne) if self._ne else float("nan"),
+            "u_norm2": sqrt(self._su2),
+            "u_max": self._umax,
+            "u_tv": self._tv_s,
+            "u_tv_rate": self._tv,
+            "u_energy": sqrt(self._energy),
+            "samples": self._ns,
+        }
+
+
+def erms(d, dhat) -> float:
+    """ERMS (23): RMS of the estimation error over the given samples."""
+    n = len(d)
+    return sqrt(sum((a - b) ** 2 for a, b in zip(d, dhat)) / n) if n else float("nan")

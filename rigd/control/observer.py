@@ -1,0 +1,58 @@
+"""Disturbance observers of Section 4.
+
+Output DO (3)-(4): **Decision** (equations.md): implemented as the observer the proof (5)-(11)
+describes, dhat' = alpha (d - dhat) with d = y - x, discretised exactly (ZOH). Taken literally,
+(3)-(4) would estimate d' instead, contradicting (11), (A8), (C9) and Table 1.
+
+State DO (13)-(14): p' = -alpha p - alpha^2 x - alpha (F(x) + G(x) u), dhat_x = p + alpha x,
+implemented as printed (it gives dhat_x' = alpha (d_x - dhat_x) exactly).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from math import exp
+
+
+@dataclass(slots=True)
+class OutputDO:
+    """First-order filter of y - x with bandwidth alpha [1/s] (decision on (3)-(4), proof (11))."""
+
+    alpha: float
+    _dt: float = field(default=-1.0, init=False, repr=False)
+    _gain: float = field(default=0.0, init=False, repr=False)
+
+    def rate(self, y: list[float], x: list[float], dhat: list[float]) -> list[float]:
+        """dhat_dot = alpha (y - x - dhat), the derivative the controllers use."""
+        a = self.alpha
+        return [a * (yi - xi - di) for yi, xi, di in zip(y, x, dhat)]
+
+    def step(self, y: list[float], x: list[float], dhat: list[float], dt: float) -> list[float]:
+        """Exact ZOH update: dhat += (1 - exp(-alpha dt)) (y - x - dhat)."""
+        if dt != self._dt:
+            self._dt, self._gain = dt, 1.0 - exp(-self.alpha * dt)
+        g = self._gain
+        return [di + g * (yi - xi - di) for yi, xi, di in zip(y, x, dhat)]
+
+
+@dataclass(slots=True)
+class StateDO:
+    """State-disturbance observer (13)-(14) for x' = F(x) + G u + d_x; one channel per entry."""
+
+    alpha: float
+
+    def estimate(self, p: list[float], x: list[float]) -> list[float]:
+        """dhat_x = p + alpha x  (14)."""
+        return [pi + self.alpha * xi for pi, xi in zip(p, x)]
+
+    def p_rate(self, p: list[float], x: list[float], f_plus_gu: list[float]) -> list[float]:
+        """p' = -alpha p - alpha^2 x - alpha (F(x) + G(x) u)  (13)."""
+        a = self.alpha
+        return [-a * pi - a * a * xi - a * fi for pi, xi, fi in zip(p, x, f_plus_gu)]
+
+    def step(self, p: list[float], x: list[float], f_plus_gu: list[float], dt: float) -> list[float]:
+        """Exact ZOH step of the linear p-dynamics (13) with x and F + G u held over dt."""
+        a = self.alpha
+        g = 1.0 - exp(-a * dt)
+        # fixed point of (13) for frozen inputs: p* = -alpha x - (F + G u)
+        return [pi + g * (-a * xi - fi - pi) for pi, xi, fi in zip(p, x, f_plus_gu)]

@@ -1,0 +1,20 @@
+"""The per-tick record: one flat tuple per tick, in the field order `fields(n)` gives.
+
+Built on the control thread only when a sink is attached; sinks (MCAP, Rerun) decode by name.
+"""
+
+from __future__ import annotations
+
+PER_TANK = ("y", "yr", "yr_dot", "u_raw", "u", "xhat", "dhat", "dhat_dot", "sigma")
+SCALARS = ("seq", "t", "wall_ns", "lateness_us", "compute_us")
+TRAILER = ("beta", "kappa", "saturated", "held", "closed_loop")
+
+
+def fields(n: int) -> tuple[str, ...]:
+    """Field names of a record for n tanks: per-tank fields are suffixed 1, 2."""
+    return SCALARS + tuple(f"{f}{i + 1}" for f in PER_TANK for i in range(n)) + TRAILER
+
+
+def saturation_mask(saturated: list[bool]) -> int:
+    """Bit i set when pump i+1 was clamped this tick."""
+    return sum(1 << i for i, s in enumerate(saturated) if s)
