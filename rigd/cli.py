@@ -8,7 +8,12 @@ import sys
 
 from .errors import EXIT_ERROR, EXIT_OK, EXIT_USAGE
 
-COMMANDS = ("run", "check")
+# Subcommands: name -> module with register(subparsers). Each module keeps its heavy imports
+# inside its command function, so building the parser (and --help) stays instant.
+COMMAND_MODULES = {
+    "run": "rigd.cli",
+    "check": "rigd.cli",
+}
 
 
 def _config_args(p: argparse.ArgumentParser) -> None:
@@ -28,19 +33,28 @@ def parser() -> argparse.ArgumentParser:
     from . import __version__
     p.add_argument("--version", action="version", version=f"rigd {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    import importlib
+
+    for module in dict.fromkeys(COMMAND_MODULES.values()):
+        importlib.import_module(module).register(sub)
+    return p
+
+
+def register(sub) -> None:
     r = sub.add_parser("run", help="run the loop (the default command)")
     _config_args(r)
     r.add_argument("--duration", type=float, metavar="S", help="rig time to run [s]")
     r.add_argument("--json", action="store_true",
                    help="print the run summary as one JSON object on stdout, nothing else")
+    r.set_defaults(func=cmd_run)
     c = sub.add_parser("check", help="validate a config and print it resolved")
     _config_args(c)
-    return p
+    c.set_defaults(func=cmd_check)
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] not in COMMANDS and argv[0] not in ("-h", "--help", "--version"):
+    if argv and argv[0] not in COMMAND_MODULES and argv[0] not in ("-h", "--help", "--version"):
         argv.insert(0, "run")
     elif not argv:
         argv = ["run"]
@@ -49,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # argparse: usage errors exit 2, --help exits 0
         return int(exc.code or 0)
     try:
-        return COMMAND_FUNCS[args.command](args)
+        return args.func(args)
     except KeyboardInterrupt:
         return EXIT_OK
 
@@ -102,5 +116,3 @@ def cmd_run(args) -> int:
         print(f"rigd: {res.stop_reason}", file=sys.stderr)
     return res.exit_code
 
-
-COMMAND_FUNCS = {"run": cmd_run, "check": cmd_check}
