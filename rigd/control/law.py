@@ -68,7 +68,11 @@ class ControlLaw:
                 self.controller.start(e, dd)
             u_raw = self.controller.update(e, self.model.F(xhat), dd, yr_dot, t - self._t0)
         self.u_raw = u_raw
-        lo, hi = self.limits.u_min, self.limits.u_max
-        u = self.u = [min(max(v, a), b) for v, a, b in zip(u_raw, lo, hi)]
-        self.saturated = [ui != vi for ui, vi in zip(u, u_raw)]
+        u, sat = [], []
+        for v, a, b in zip(u_raw, self.limits.u_min, self.limits.u_max):
+            m = a if a > v else v  # = min(max(v, a), b), NaN passing through alike
+            m = b if b < m else m
+            u.append(m)
+            sat.append(m != v)
+        self.u, self.saturated = u, sat
         return u

@@ -2,11 +2,23 @@
 
 from __future__ import annotations
 
-from math import tanh
+from math import exp, tanh
 
-from .base import equivalent, groups_for
+from .base import groups_for
 
 DYDU_CHOICES = ("G", "G_Ts", "constant")
+
+
+def phi(kappa: float, sigma: float) -> float:
+    """(47): (1 - e^{-k s}) / (1 + e^{-k s}) = tanh(k s / 2); the tanh form never overflows."""
+    return tanh(0.5 * kappa * sigma)
+
+
+def psi(kappa: float, sigma: float) -> float:
+    """(48): s e^{-k s} / (1 + e^{-k s})^2 = s / (4 cosh^2(k s / 2)), evaluated with e^{-|k s|}
+    (the expression is even in k s), so it neither overflows nor cancels."""
+    q = exp(-abs(kappa * sigma))
+    return sigma * q / ((1.0 + q) * (1.0 + q))
 
 
 class ABLSMC:
@@ -42,40 +54,41 @@ class ABLSMC:
         return None
 
     def update(self, e, F, dhat_dot, yr_dot, t_c):
-        c, g = self.c, self.g
+        c, g, w, beta, kappa, gid = self.c, self.g, self.w, self.beta, self.kappa, self._gid
+        cabs = abs(c)
         sigma = self.sigma = [c * ei for ei in e]  # (27)
-        u = equivalent(g, F, dhat_dot, yr_dot)
         phi = self.phi
+        u = []
         for i, s in enumerate(sigma):
-            j = self._gid[i]
-            phi[i] = p = tanh(0.5 * self.kappa[j] * s)  # (47), tanh form avoids exp overflow
-            u[i] -= (self.w * s + self.beta[j] * abs(c) * p) / (c * g[i])  # (43)
+            j = gid[i]
+            phi[i] = p = tanh(0.5 * kappa[j] * s)  # (47), tanh form avoids exp overflow
+            ui = -(F[i] + dhat_dot[i] - yr_dot[i]) / g[i]  # equivalent part, base.equivalent
+            u.append(ui - (w * s + beta[j] * cabs * p) / (c * g[i]))  # (43)
         return u
-
-    def _s(self, i: int, dt: float) -> float:
-        """Diagonal entry of S = C (dy/du) (CG)^-1 for the configured dy/du."""
-        if self.dydu == "G":
-            return 1.0
-        if self.dydu == "G_Ts":
-            return dt
-        return self.dydu_value / self.g[i]
 
     def adapt(self, dt: float, saturated: list[bool]) -> bool:
         held = False
-        sigma, phi = self.sigma, self.phi
+        sigma, phi, g, rho1, rho2 = self.sigma, self.phi, self.g, self.rho1, self.rho2
+        s_all = 1.0 if self.dydu == "G" else dt if self.dydu == "G_Ts" else None
         for j, grp in enumerate(self.groups):
-            if any(saturated[i] for i in grp):  # anti-windup: frozen while a pump saturates
+            frozen = False
+            for i in grp:
+                if saturated[i]:  # anti-windup: frozen while a pump saturates
+                    frozen = True
+                    break
+            if frozen:
                 held = True
                 continue
             beta = self.beta[j]
             db = dk = 0.0
             for i in grp:
-                s, p, S = sigma[i], phi[i], self._s(i, dt)
+                s, p = sigma[i], phi[i]
+                S = s_all if s_all is not None else self.dydu_value / g[i]  # S = C dy/du (CG)^-1
                 psi = 0.25 * s * (1.0 - p * p)  # (48): 1/cosh^2(a) = 1 - tanh^2(a)
                 db += s * S * p
                 dk += s * S * psi
-            b = beta + dt * self.rho1 * db  # (44)
-            k = self.kappa[j] + dt * self.rho2 * beta * dk  # (45)
+            b = beta + dt * rho1 * db  # (44)
+            k = self.kappa[j] + dt * rho2 * beta * dk  # (45)
             if b > self.beta_max:
                 b, held = self.beta_max, True
             if k > self.kappa_max:

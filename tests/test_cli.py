@@ -1,0 +1,63 @@
+"""The command line as a user drives it: real subprocesses, real signals."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+RIGD = [sys.executable, "-m", "rigd"]
+
+
+def run(*args, timeout=120):
+    return subprocess.run([*RIGD, *args], capture_output=True, text=True, timeout=timeout,
+                          cwd=ROOT)
+
+
+@pytest.mark.parametrize("kind", ["ablsmc", "asmc", "dobsmc35", "dobsmc36", "ndosmc"])
+def test_json_summary_for_every_controller(kind):
+    r = run("--config", "config/paper-table3.toml", "--set", f"controller.kind={kind}",
+            "--duration", "20", "--json")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)  # stdout is exactly one JSON object
+    assert s["controller"] == kind and s["ticks"] == 20_001
+    assert set(s["lateness_us"]) >= {"p50", "p99", "max"}
+    assert s["late_ticks"] == 0
+    assert len(s["tanks"]) == 1
+    assert set(s["tanks"][0]) >= {"ss_erms", "u_norm2", "u_max", "u_tv"}
+
+
+def test_table_summary_and_run_alias():
+    r = run("run", "--duration", "50")
+    assert r.returncode == 0
+    assert "| tank | ss_eRMS" in r.stdout and "ablsmc" in r.stdout
+    assert r.stdout.count("\n| 1 |") == 1 and r.stdout.count("\n| 2 |") == 1
+
+
+def test_check_prints_the_resolved_config():
+    r = run("check", "--config", "config/paper-table3.toml", "--set", "controller.kind=ndosmc")
+    assert r.returncode == 0
+    assert 'kind = "ndosmc"' in r.stdout and "omega = 10.25" in r.stdout
+
+
+def test_usage_errors_exit_2():
+    assert run("--no-such-flag").returncode == 2
+    assert run("--duration", "-5").returncode == 2
+    assert run("--set", "nonsense").returncode == 2
+
+
+def test_sigint_stops_cleanly_with_pumps_zeroed_and_a_summary():
+    p = subprocess.Popen([*RIGD, "--set", "loop.clock=wall", "--set", "loop.rate_hz=100",
+                          "--duration", "60", "--json"], cwd=ROOT, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    time.sleep(1.5)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 0, err
+    s = json.loads(out)
+    assert s["stop_reason"] == "stopped by SIGINT" and 0 < s["ticks"] < 6001
+    assert any(e["code"] == "stopped" for e in s["events"])

@@ -1,0 +1,87 @@
+"""The clocks' accounting, driven by a fake time source (never by wall time)."""
+
+from rigd.clock import VirtualClock, WallClock
+
+
+class FakeTime:
+    """A monotonic clock in ns that only moves when sleep() is called or a test advances it."""
+
+    def __init__(self, start: int = 1_000_000_000):
+        self.now = start
+        self.sleeps: list[float] = []
+
+    def time_ns(self) -> int:
+        return self.now
+
+    def sleep(self, s: float) -> None:
+        self.sleeps.append(s)
+        self.now += int(s * 1e9)
+
+
+def test_wall_clock_hits_absolute_deadlines_without_drift():
+    ft = FakeTime()
+    c = WallClock(0.01, spin_s=0.0, time_ns=ft.time_ns, sleep=ft.sleep)
+    c.start()
+    t0 = ft.now
+    for k in range(100):
+        tk = c.next()
+        assert tk.k == k and tk.lateness_ns == 0
+        assert ft.now == t0 + k * 10_000_000  # deadline t0 + k period, no accumulated drift
+        ft.now += 3_000_000  # 3 ms of work per tick
+    assert all(abs(s - 0.007) < 1e-9 for s in ft.sleeps[1:])
+
+
+def test_catch_up_runs_missed_ticks_late_and_counts_them():
+    ft = FakeTime()
+    c = WallClock(0.01, overrun="catch_up", spin_s=0.0, time_ns=ft.time_ns, sleep=ft.sleep)
+    c.start()
+    c.next()
+    ft.now += 35_000_000  # a 35 ms stall
+    late = [(t.k, t.lateness_ns, t.dt) for t in (c.next() for _ in range(3))]  # Tick is reused
+    assert [k for k, _, _ in late] == [1, 2, 3]  # nothing dropped
+    assert [lat for _, lat, _ in late] == [25_000_000, 15_000_000, 5_000_000]
+    assert late[0][2] == 0.035 and late[1][2] == 0.0  # measured dt handed to the controller
+    nxt = c.next()
+    assert nxt.k == 4 and nxt.lateness_ns == 0 and nxt.dt == 0.005
+
+
+def test_skip_drops_missed_deadlines_and_reports_how_many():
+    ft = FakeTime()
+    c = WallClock(0.01, overrun="skip", spin_s=0.0, time_ns=ft.time_ns, sleep=ft.sleep)
+    c.start()
+    c.next()
+    ft.now += 35_000_000
+    tk = c.next()
+    assert tk.k == 3 and tk.skipped == 2 and tk.lateness_ns == 5_000_000
+    assert c.next().k == 4
+
+
+def test_spin_window_sleeps_short_then_busy_waits():
+    ft = FakeTime()
+    polls = {"n": 0}
+
+    def time_ns():
+        polls["n"] += 1
+        ft.now += 50_000  # each poll costs 50 us of fake time
+        return ft.now
+
+    c = WallClock(0.01, spin_s=0.002, time_ns=time_ns, sleep=ft.sleep)
+    c.start()
+    c.next()
+    c.next()
+    assert ft.sleeps and ft.sleeps[-1] < 0.0081  # slept until ~2 ms before the deadline
+    assert polls["n"] > 10  # then spun
+
+
+def test_virtual_clock_is_exact_and_paces_only_when_asked():
+    ft = FakeTime()
+    c = VirtualClock(0.001, time_ns=ft.time_ns, sleep=ft.sleep)
+    c.start()
+    ticks = [(tk.k, tk.t, tk.dt) for tk in (c.next() for _ in range(3))]
+    assert ticks == [(0, 0.0, 0.0), (1, 0.001, 0.001), (2, 0.002, 0.001)]
+    assert ft.sleeps == []
+    paced = VirtualClock(0.1, speed=2.0, time_ns=ft.time_ns, sleep=ft.sleep)
+    paced.start()
+    paced.next()
+    paced.next()
+    assert ft.sleeps == [0.05]  # 0.1 s of rig time at 2x real time

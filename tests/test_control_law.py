@@ -1,0 +1,74 @@
+"""The composed step: observer convergence, saturation, anti-windup, open loop, dt handling."""
+
+import math
+
+import pytest
+
+from rigd.control.controllers import ABLSMC, NDOSMC
+from rigd.control.law import ControlLaw, Limits
+from rigd.control.model import TankModel
+from rigd.control.observer import OutputDO
+
+M1 = TankModel((-0.1795,), (0.1944,))
+
+
+def _law(ctrl=None, lo=-1e3, hi=1e3, **kw):
+    ctrl = ctrl or NDOSMC((0.1944,), 2.5, 10.25)
+    return ControlLaw(M1, OutputDO(15.0), ctrl, Limits((lo,), (hi,)), **kw)
+
+
+def test_observer_tracks_a_constant_output_disturbance_at_rate_alpha():
+    """With y = x + d, d constant, dhat - d decays as exp(-alpha t) (decision on (3)-(4), (11))."""
+    do, d, alpha, dt = OutputDO(15.0), 0.8, 15.0, 1e-3
+    dhat = [0.0]
+    for k in range(1, 201):
+        dhat = do.step([4.0 + d], [4.0], dhat, dt)
+        assert d - dhat[0] == pytest.approx(d * math.exp(-alpha * k * dt), rel=1e-9)
+
+
+def test_observer_follows_slow_disturbance_with_lag_one_over_alpha():
+    # d = A sin(w t), w << alpha: steady-state error ~ A w / alpha (first-order filter)
+    do, dt, A, w = OutputDO(15.0), 1e-3, 1.5, 0.014
+    dhat, worst = [0.0], 0.0
+    for k in range(1, 200001):
+        t = k * dt
+        dhat = do.step([A * math.sin(w * (t - dt))], [0.0], dhat, dt)
+        if t > 5.0:
+            worst = max(worst, abs(A * math.sin(w * t) - dhat[0]))
+    assert worst < 1.2 * A * w / 15.0
+
+
+def test_saturation_clamps_and_flags_and_freezes_adaptation():
+    ctrl = ABLSMC((0.1944,), 30.5, 0.15, 0.05, 0.12, 0.5, 0.5, 1e3, 1e3)
+    law = _law(ctrl, lo=0.0, hi=5.0)
+    u = law.step(0.0, 0.0, [0.0], [10.0], [0.0])  # large error: u_raw >> 5 V
+    assert u == [5.0] and law.u_raw[0] > 5.0 and law.saturated == [True]
+    beta0 = ctrl.beta[0]
+    law.step(0.01, 0.01, [0.0], [10.0], [0.0])
+    assert ctrl.beta[0] == beta0 and law.held  # anti-windup: frozen while saturated
+    law2 = _law(ABLSMC((0.1944,), 30.5, 0.15, 0.05, 0.12, 0.5, 0.5, 1e3, 1e3))
+    law2.step(0.0, 0.0, [0.0], [10.0], [0.0])
+    law2.step(0.01, 0.01, [0.0], [10.0], [0.0])
+    assert law2.controller.beta[0] > beta0 and not law2.held  # unsaturated: it adapts
+
+
+def test_gain_bound_clamps_and_is_flagged():
+    ctrl = ABLSMC((0.1944,), 30.5, 0.15, 0.05, 0.12, 0.5, 0.5, beta_max=0.6, kappa_max=1e3)
+    law = _law(ctrl)
+    for k in range(200):
+        law.step(k * 0.01, 0.01 if k else 0.0, [0.0], [10.0], [0.0])
+    assert ctrl.beta[0] == 0.6 and law.held
+
+
+def test_open_loop_phase_applies_fixed_voltage_then_starts_the_law():
+    law = _law(open_loop_until_s=1.0, open_loop_u=[0.9])
+    assert law.step(0.0, 0.0, [0.0], [10.0], [0.0]) == [0.9] and not law.closed_loop
+    u = law.step(1.0, 1.0, [0.0], [10.0], [0.0])
+    assert law.closed_loop and u[0] > 0.9
+
+
+def test_xhat_integrates_the_applied_voltage_with_measured_dt():
+    law = _law(lo=0.0, hi=2.0)
+    law.step(0.0, 0.0, [0.0], [10.0], [0.0])  # u saturates at 2 V
+    law.step(0.5, 0.5, [0.0], [10.0], [0.0])  # xhat advanced over the measured 0.5 s with 2 V
+    assert law.xhat[0] == pytest.approx(M1.step([0.0], [2.0], 0.5)[0])

@@ -1,0 +1,73 @@
+"""The loop's contract: a stop request or a driver fault leaves the pumps at 0 V."""
+
+from rigd import build
+from rigd.config import load
+from rigd.errors import EXIT_DRIVER
+from rigd.loop import Loop
+from rigd.record import fields
+
+from drivers.base import DriverTimeoutError
+
+
+def _loop(cfg, driver, sinks=()):
+    return Loop(driver, build.law(cfg), build.references(cfg), build.clock(cfg),
+                cfg.rig.duration_s, 1.0 / cfg.loop.rate_hz, build.tank_stats(cfg), sinks)
+
+
+class StopAfter:
+    """A sink that asks the loop to stop after n records, as a signal handler would."""
+
+    def __init__(self, n):
+        self.n, self.loop, self.records = n, None, []
+
+    def submit(self, rec):
+        self.records.append(rec)
+        if len(self.records) == self.n:
+            self.loop.stop_requested = "SIGTERM"
+
+    def event(self, *a):
+        pass
+
+
+def test_stop_request_zeroes_pumps_and_records_an_event():
+    cfg = load(None, ["open_loop.until_s=0"])
+    drv = build.driver(cfg)
+    drv.open()
+    sink = StopAfter(500)
+    loop = _loop(cfg, drv, [sink])
+    sink.loop = loop
+    res = loop.run()
+    assert res.ticks == 500 and res.exit_code == 0
+    i = fields(2).index("u1")
+    assert sink.records[-1][i] > 0.0  # pump 1 was running when the stop came
+    assert drv.plant.cmd == [0.0, 0.0]
+    assert res.events[-1].code == "stopped" and "SIGTERM" in res.stop_reason
+
+
+class FailingSim:
+    """The sim driver whose link times out at tick n (a driver fault mid-run)."""
+
+    def __init__(self, inner, n):
+        self.inner, self.n, self.k = inner, n, 0
+
+    def read(self, t):
+        self.k += 1
+        if self.k == self.n:
+            raise DriverTimeoutError("no answer from the DAQ within 50 ms")
+        return self.inner.read(t)
+
+    def write(self, t, u):
+        self.inner.write(t, u)
+
+    def safe_state(self):
+        self.inner.safe_state()
+
+
+def test_driver_fault_mid_run_exits_3_with_pumps_zeroed():
+    cfg = load(None, ["open_loop.until_s=0"])
+    drv = build.driver(cfg)
+    drv.open()
+    res = _loop(cfg, FailingSim(drv, 300)).run()
+    assert res.exit_code == EXIT_DRIVER and res.ticks == 299
+    assert drv.plant.cmd == [0.0, 0.0]
+    assert res.events[-1].code == "driver_timeout" and "50 ms" in res.events[-1].message
