@@ -14,9 +14,8 @@ def summarise(cfg: Config, res: RunResult) -> dict[str, Any]:
         "ticks": res.ticks,
         "late_ticks": res.late_ticks,
         "skipped_ticks": res.skipped_ticks,
-        "lateness_us": res.lateness.stats(),
-        "compute_us": res.compute.stats(),
-        "phases_us": {name: h.stats() for name, h in res.phases.items()},
+        "lateness_us": res.lateness.summary(),
+        "compute_us": res.compute.summary(),
         "tanks": [{"tank": i + 1, **s.result()} for i, s in enumerate(res.tanks)],
         "rate_hz": cfg.loop.rate_hz,
         "clock": cfg.loop.clock,
@@ -54,21 +53,9 @@ def render(s: dict[str, Any]) -> str:
         f"lateness p50/p99/p99.9/max {lat['p50']:.1f}/{lat['p99']:.1f}/{lat['p999']:.1f}/"
         f"{lat['max']:.1f} us; tick compute p50/p99/max {comp['p50']:.1f}/{comp['p99']:.1f}/"
         f"{comp['max']:.1f} us",
-        "phases p50/p99/p99.9/max [us]: " + "; ".join(
-            f"{name} {p['p50']:.1f}/{p['p99']:.1f}/{p['p999']:.1f}/{p['max']:.1f}"
-            for name, p in s.get("phases_us", {}).items()),
-        "lateness histogram [us]: " + _bins(lat["histogram"]),
     ]
     warn = [e for e in s["events"] if e["severity"] != "info"]
     if warn:
         lines.append(f"events: {len(s['events'])} ({len(warn)} warnings/errors), last: "
                      f"[{warn[-1]['severity']}] {warn[-1]['code']}: {warn[-1]['message']}")
     return "\n".join(lines)
-
-
-def _bins(h: dict) -> str:
-    """Non-empty bins of a coarse histogram as `<=edge: count`, the open last bin as `>edge`."""
-    edges, counts = h["edges_us"], h["counts"]
-    out = [f"<={edges[i]:g}: {c}" if i < len(edges) else f">{edges[-1]:g}: {c}"
-           for i, c in enumerate(counts) if c]
-    return ", ".join(out) or "(empty)"
