@@ -4,4 +4,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/setup.sh
+[ $# -gt 0 ] || set -- --config config/sim.toml
 exec .venv/bin/rigd "$@"
