@@ -3,15 +3,9 @@
 from rigd import build
 from rigd.config import load
 from rigd.errors import EXIT_DRIVER
-from rigd.loop import Loop
 from rigd.record import fields
 
 from drivers.base import DriverTimeoutError
-
-
-def _loop(cfg, driver, sinks=()):
-    return Loop(driver, build.law(cfg), build.references(cfg), build.clock(cfg),
-                cfg.rig.duration_s, 1.0 / cfg.loop.rate_hz, build.tank_stats(cfg), sinks)
 
 
 class StopAfter:
@@ -29,12 +23,10 @@ class StopAfter:
         pass
 
 
-def test_stop_request_zeroes_pumps_and_records_an_event():
-    cfg = load(None, ["open_loop.until_s=0"])
-    drv = build.driver(cfg)
-    drv.open()
+def test_stop_request_zeroes_pumps_and_records_an_event(make_loop):
     sink = StopAfter(500)
-    loop = _loop(cfg, drv, [sink])
+    loop = make_loop(load(None, ["open_loop.until_s=0"]), sinks=[sink])
+    drv = loop.driver
     sink.loop = loop
     res = loop.run()
     assert res.ticks == 500 and res.exit_code == 0
@@ -63,11 +55,11 @@ class FailingSim:
         self.inner.safe_state()
 
 
-def test_driver_fault_mid_run_exits_3_with_pumps_zeroed():
+def test_driver_fault_mid_run_exits_3_with_pumps_zeroed(make_loop):
     cfg = load(None, ["open_loop.until_s=0"])
     drv = build.driver(cfg)
     drv.open()
-    res = _loop(cfg, FailingSim(drv, 300)).run()
+    res = make_loop(cfg, FailingSim(drv, 300)).run()
     assert res.exit_code == EXIT_DRIVER and res.ticks == 299
     assert drv.plant.cmd == [0.0, 0.0]
     assert res.events[-1].code == "driver_timeout" and "50 ms" in res.events[-1].message
