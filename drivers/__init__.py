@@ -11,6 +11,9 @@ from .base import Driver, DriverError
 
 BUILTIN = {
     "sim": "drivers.sim.driver:SimDriver",
+    "serial": "drivers.serial.driver:SerialDriver",
+    "modbus": "drivers.modbus.driver:ModbusDriver",
+    "can": "drivers.can.driver:CanDriver",
 }
 
 

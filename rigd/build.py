@@ -6,7 +6,7 @@ from __future__ import annotations
 from drivers import driver_class
 from drivers.base import Driver
 
-from .clock import VirtualClock, WallClock
+from .clock import DeviceClock, VirtualClock, WallClock
 from .config import Config
 from .control.controllers import ABLSMC, ASMC, DOBSMC35, DOBSMC36, NDOSMC, Controller
 from .control.law import ControlLaw, Limits
@@ -49,11 +49,13 @@ def references(cfg: Config) -> list[Signal]:
     return [s.build() for s in specs[:cfg.rig.tanks]]
 
 
-def clock(cfg: Config):
+def clock(cfg: Config, driver: Driver | None = None):
     lp = cfg.loop
     period = 1.0 / lp.rate_hz
     if lp.clock == "virtual":
         return VirtualClock(period, lp.speed)
+    if lp.clock == "device":  # paced by the driver's sample clock (DeviceClock.start)
+        return DeviceClock(period, driver, lp.device_timeout_s)
     return WallClock(period, lp.overrun, lp.spin_us * 1e-6)
 
 
@@ -64,3 +66,10 @@ def driver(cfg: Config) -> Driver:
 def tank_stats(cfg: Config) -> list[TankStats]:
     return [TankStats(tuple(cfg.metrics.window_s), cfg.metrics.sample_s)
             for _ in range(cfg.rig.tanks)]
+
+
+def supervisor(cfg: Config, law: ControlLaw):
+    """The safety supervisor for `law` ([safety]), or None when it is disabled."""
+    from .safety import supervisor as make
+
+    return make(cfg.safety, cfg.rig.tanks, law, 1.0 / cfg.loop.rate_hz)

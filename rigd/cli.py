@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from .errors import EXIT_ERROR, EXIT_OK, EXIT_USAGE
@@ -13,6 +12,10 @@ from .errors import EXIT_ERROR, EXIT_OK, EXIT_USAGE
 COMMAND_MODULES = {
     "run": "rigd.cli",
     "check": "rigd.cli",
+    "replay": "rigd.cli_log",
+    "recover": "rigd.cli_log",
+    "identify": "rigd.cli_log",
+    "emulate": "rigd.cli_emulate",
 }
 
 
@@ -46,6 +49,9 @@ def register(sub) -> None:
     r.add_argument("--duration", type=float, metavar="S", help="rig time to run [s]")
     r.add_argument("--json", action="store_true",
                    help="print the run summary as one JSON object on stdout, nothing else")
+    from .cli_log import add_run_args
+
+    add_run_args(r)  # --log PATH, --no-log, --rerun MODE
     r.set_defaults(func=cmd_run)
     c = sub.add_parser("check", help="validate a config and print it resolved")
     _config_args(c)
@@ -74,11 +80,14 @@ def _load(args):
     try:
         cfg = load(args.config, args.sets)
         if getattr(args, "duration", None) is not None:
-            if args.duration <= 0:
-                raise ConfigError(f"--duration: must be > 0 s, got {args.duration}")
+            if not 0 < args.duration < float("inf"):  # also refuses nan
+                raise ConfigError(f"--duration: must be a finite number > 0 s, got "
+                                  f"{args.duration}")
             cfg = cfg.model_copy(update={"rig": cfg.rig.model_copy(
                 update={"duration_s": args.duration})})
-        return cfg
+        from .cli_log import apply_run_args
+
+        return apply_run_args(cfg, args)
     except ConfigError as exc:
         print(f"rigd: config error:\n{exc}", file=sys.stderr)
         return None
@@ -100,7 +109,7 @@ def cmd_run(args) -> int:
     if cfg is None:
         return EXIT_USAGE
     from .run import execute
-    from .summary import render, summarise
+    from .summary import render, summarise, to_json
 
     try:
         _, res = execute(cfg, progress=not args.json or sys.stderr.isatty())
@@ -109,7 +118,7 @@ def cmd_run(args) -> int:
         return EXIT_ERROR
     s = summarise(cfg, res)
     if args.json:
-        print(json.dumps(s))
+        print(to_json(s))
     else:
         print(render(s))
     if res.exit_code:

@@ -13,8 +13,13 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from drivers.can.config import CanDriverConfig
+from drivers.modbus.config import ModbusDriverConfig
+from drivers.serial.config import SerialDriverConfig
 from drivers.sim.config import SimDriverConfig
 
+from .safety_config import SafetyConfig
+from .sinks.log_config import LogConfig, RerunConfig
 from .signal_spec import PaperSpec, SignalSpec
 
 
@@ -23,7 +28,7 @@ class ConfigError(Exception):
 
 
 class _M(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)  # nan/inf: a config error
 
 
 class RigConfig(_M):
@@ -33,7 +38,9 @@ class RigConfig(_M):
 
 class LoopConfig(_M):
     rate_hz: float = Field(100.0, gt=0.0, le=20000.0)
-    clock: Literal["wall", "virtual"] = "virtual"
+    clock: Literal["wall", "virtual", "device"] = Field(
+        "virtual", description="wall: absolute deadlines on time.monotonic_ns; virtual: as fast "
+        "as possible; device: the driver's sample clock paces the loop (blocking read)")
     speed: float = Field(0.0, ge=0.0, description="virtual clock: 0 = as fast as possible, "
                          "else a multiple of real time")
     overrun: Literal["catch_up", "skip"] = Field(
@@ -41,6 +48,25 @@ class LoopConfig(_M):
         "(catch_up) or drop them and realign to the next deadline (skip); both are counted")
     spin_us: float = Field(200.0, ge=0.0, description="wall clock: busy-wait this long before "
                            "each deadline instead of sleeping")
+    # real-time settings (rigd/rt.py); the process-wide ones apply to wall and device clocks
+    timer_slack_ns: int = Field(1, ge=0, description="prctl timer slack for sleeps, 0 = the "
+                                "kernel's default (50 us)")
+    priority: int = Field(0, ge=0, le=99, description="SCHED_FIFO priority, 0 = normal "
+                          "scheduling (a warning if not permitted)")
+    cpus: list[int] = Field(default_factory=list, description="CPU affinity, [] = any")
+    mlock: bool = Field(False, description="mlockall: no page faults on the tick")
+    gc: Literal["freeze", "normal"] = Field(
+        "freeze", description="freeze: gc.freeze() after start-up, no automatic collections; "
+        "young generations collected in a tick's slack")
+    gc_every_s: float = Field(1.0, gt=0.0, description="gc freeze: at most one collection per "
+                              "this many seconds")
+    gc_budget_us: float = Field(300.0, ge=0.0, description="gc freeze: collect only in a slack "
+                                "at least this long")
+    switch_interval_us: float = Field(500.0, ge=0.0, description="sys.setswitchinterval: "
+                                      "longest wait of the tick for the GIL held by a sink "
+                                      "thread, 0 = Python's default (5 ms)")
+    device_timeout_s: float = Field(0.5, gt=0.0, description="device clock: no sample for this "
+                                    "long is a link fault (exit 3)")
     progress_s: float = Field(2.0, ge=0.0, description="wall seconds between progress lines, "
                               "0 = none")
 
@@ -112,7 +138,7 @@ class Dobsmc36Config(_M):
     omega2: float = Field(5.5, gt=0.0)
     lambda_: float = Field(0.9, gt=0.0, alias="lambda")
 
-    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+    model_config = ConfigDict(extra="forbid", populate_by_name=True, allow_inf_nan=False)
 
 
 class NdosmcConfig(_M):
@@ -123,7 +149,8 @@ class NdosmcConfig(_M):
 
 ControllerConfig = Annotated[Union[AblsmcConfig, AsmcConfig, Dobsmc35Config, Dobsmc36Config,
                                    NdosmcConfig], Field(discriminator="kind")]
-DriverConfig = Annotated[Union[SimDriverConfig], Field(discriminator="kind")]
+DriverConfig = Annotated[Union[SimDriverConfig, SerialDriverConfig, ModbusDriverConfig,
+                               CanDriverConfig], Field(discriminator="kind")]
 
 
 class ReferenceConfig(_M):
@@ -154,6 +181,9 @@ class Config(_M):
     reference: ReferenceConfig = ReferenceConfig()
     open_loop: OpenLoopConfig = OpenLoopConfig()
     metrics: MetricsConfig = MetricsConfig()
+    safety: SafetyConfig = SafetyConfig()
+    log: LogConfig = LogConfig()
+    rerun: RerunConfig = RerunConfig()
     driver: DriverConfig = SimDriverConfig()
 
     @model_validator(mode="after")
@@ -166,10 +196,17 @@ class Config(_M):
         if self.driver.kind == "sim" and len(self.driver.tanks) < n:
             raise ValueError(f"driver.tanks lists {len(self.driver.tanks)} tank(s), rig.tanks "
                              f"is {n}")
+        if hasattr(self.driver, "check_tanks"):  # hardware drivers: enough channels mapped
+            self.driver.check_tanks(n)
         a, b = self.metrics.window_s
         if b <= a:
             raise ValueError(f"metrics.window_s must be [start, end] with end > start, got "
                              f"[{a}, {b}]")
+        lo = self.safety.u_min if self.safety.u_min is not None else self.pumps.u_min
+        hi = self.safety.u_max if self.safety.u_max is not None else self.pumps.u_max
+        if lo >= hi:
+            raise ValueError(f"safety pump range [{lo}, {hi}] is empty (safety.u_min/u_max "
+                             f"default to pumps.u_min/u_max)")
         return self
 
 

@@ -17,7 +17,8 @@ from .control.metrics import TankStats
 from .control.signals import Signal
 from .errors import EXIT_DRIVER, EXIT_OK, EXIT_SAFETY, SafetyTrip
 from .record import saturation_mask
-from .timing import Histogram
+from .safety import Supervisor
+from .timing import PHASES, Histogram, TickTimes
 
 
 class Sink(Protocol):
@@ -40,12 +41,16 @@ class RunResult:
     skipped_ticks: int = 0
     lateness: Histogram = field(default_factory=Histogram)
     compute: Histogram = field(default_factory=Histogram)
+    phases: dict[str, Histogram] = field(  # read / update / write / sink durations [us]
+        default_factory=lambda: {p: Histogram() for p in PHASES})
     tanks: list[TankStats] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
     exit_code: int = EXIT_OK
     stop_reason: str = "completed"
     rig_time_s: float = 0.0
     wall_time_s: float = 0.0
+    rt: dict = field(default_factory=dict)  # real-time settings applied (rigd.rt.report)
+    cpu_s: float = 0.0  # process CPU time over the run
 
 
 class Loop:
@@ -55,7 +60,7 @@ class Loop:
                  duration_s: float, period_s: float, tank_stats: list[TankStats],
                  sinks: Sequence[Sink] = (), late_threshold_s: float | None = None,
                  progress: Callable[[float, float, RunResult], None] | None = None,
-                 progress_s: float = 2.0) -> None:
+                 progress_s: float = 2.0, supervisor: Supervisor | None = None) -> None:
         self.driver, self.law, self.refs, self.clock = driver, law, list(references), clock
         self.duration_s, self.period_s = duration_s, period_s
         self.sinks = list(sinks)
@@ -64,6 +69,9 @@ class Loop:
         self.progress, self.progress_s = progress, progress_s
         self.result = RunResult(tanks=tank_stats)
         self.stop_requested: str | None = None  # set by a signal handler: the reason
+        self.supervisor = supervisor  # rigd.safety: checks each reading, filters each u
+        if supervisor is not None:
+            supervisor.bind(self.event)
 
     def event(self, t: float, severity: str, code: str, message: str) -> None:
         self.result.events.append(Event(t, severity, code, message))
@@ -77,13 +85,18 @@ class Loop:
         last_k = int(round(self.duration_s / self.period_s))
         sinks = self.sinks
         late_ns = self.late_ns
-        lat_add, comp_add = res.lateness.add, res.compute.add
-        perf = time.perf_counter_ns
-        wall0 = time.monotonic()
+        times = TickTimes({"lateness": res.lateness, "compute": res.compute, **res.phases})
+        buf, buf_end, j = times.buf, times.size, 0  # raw ns per tick, folded a block at a time
+        sink_us = 0.0  # the previous tick's sink time: a record cannot hold its own
+        perf, wall_ns, ctrl = time.perf_counter_ns, time.time_ns, law.controller
+        wall0, cpu0 = time.monotonic(), time.process_time()
         next_progress = wall0 + self.progress_s if self.progress and self.progress_s else None
         t = 0.0
-        clock.start()
+        sup = self.supervisor
+        if sup is not None:
+            sup.begin(driver, wall=not getattr(clock, "virtual", False))
         try:
+            clock.start()  # a device clock's driver may have no sample clock: a driver fault
             while self.stop_requested is None:
                 tick = clock.next()
                 if tick.k > last_k:
@@ -91,15 +104,22 @@ class Loop:
                 c0 = perf()
                 t, dt = tick.t, tick.dt
                 reading = driver.read(t)
+                c1 = perf()
                 y = reading.levels
                 yr = [0.0] * n
                 yrd = [0.0] * n
                 for i in range(n):
                     yr[i], yrd[i] = refs[i](t)
-                u = law.step(t, dt, y, yr, yrd)
+                if sup is None:
+                    u = law.step(t, dt, y, yr, yrd)
+                else:  # a sample that fails the checks never reaches the law
+                    u = sup.command(t, dt, law.step(t, dt, y, yr, yrd)
+                                    if sup.check(t, tick.lateness_ns, reading) else law.u)
+                c2 = perf()
                 driver.write(t, u)
-                comp_us = (perf() - c0) * 1e-3
-                lat_us = tick.lateness_ns * 1e-3
+                c3 = perf()
+                lat_ns = tick.lateness_ns
+                lat_us, comp_us = lat_ns * 1e-3, (c3 - c0) * 1e-3
                 res.ticks += 1
                 if tick.lateness_ns > late_ns:
                     res.late_ticks += 1
@@ -108,23 +128,37 @@ class Loop:
                     self.event(t, "warning", "overrun_skip",
                                f"{tick.skipped} tick(s) skipped: deadline missed by "
                                f"{tick.skipped * self.period_s * 1e3:.1f} ms or more")
-                lat_add(lat_us if lat_us > 0.0 else 0.0)
-                comp_add(comp_us)
                 for i in range(n):
                     stats[i].add(t, y[i], yr[i], u[i])
+                buf[j], buf[j + 1], buf[j + 2] = lat_ns, c3 - c0, c1 - c0
+                buf[j + 3], buf[j + 4] = c2 - c1, c3 - c2
                 if sinks:
-                    beta, kappa = law.controller.gains()
-                    rec = (res.ticks - 1, t, time.time_ns(), lat_us, comp_us, *y, *yr, *yrd,
-                           *law.u_raw, *u, *law.xhat, *law.dhat, *law.dhat_dot,
-                           *law.controller.sigma, beta, kappa, saturation_mask(law.saturated),
+                    c4 = perf()
+                    beta, kappa = ctrl.gains()
+                    rec = (res.ticks - 1, tick.k, t, wall_ns(), lat_us, comp_us,
+                           (c1 - c0) * 1e-3, (c2 - c1) * 1e-3, (c3 - c2) * 1e-3, sink_us,
+                           *y, *yr, *yrd, *law.u_raw, *u, *law.xhat, *law.dhat, *law.dhat_dot,
+                           *ctrl.sigma, beta, kappa, saturation_mask(law.saturated),
                            law.held, law.closed_loop)
                     for s in sinks:
                         s.submit(rec)
+                    buf[j + 5] = sink_ns = perf() - c4
+                    sink_us = sink_ns * 1e-3
+                else:
+                    buf[j + 5] = 0
+                j += 6
+                if j == buf_end:
+                    times.fold(j)
+                    j = 0
+                if sup is not None and sup.trip is not None:
+                    raise sup.trip  # pumps got 0 V this tick and the tick is recorded
                 if next_progress is not None and not (res.ticks & 255):
                     now = time.monotonic()
                     if now >= next_progress:
                         next_progress = now + self.progress_s
                         self.progress(t, self.duration_s, res)
+            if sup is not None:  # ramp down on a signal; a run ending tripped is a trip
+                t = sup.finish(driver, clock, t, self.stop_requested)
         except DriverError as exc:
             res.exit_code, res.stop_reason = EXIT_DRIVER, f"driver fault ({exc.code}): {exc}"
             self.event(t, "error", f"driver_{exc.code}", str(exc))
@@ -133,9 +167,13 @@ class Loop:
             self.event(t, "error", f"safety_{exc.code}", str(exc))
         finally:
             driver.safe_state()
+            times.fold(j)
         if self.stop_requested is not None and res.exit_code == EXIT_OK:
             res.stop_reason = f"stopped by {self.stop_requested}"
             self.event(t, "info", "stopped", res.stop_reason)
+        if sup is not None:
+            sup.end(t, res.stop_reason)
         res.rig_time_s = t
         res.wall_time_s = time.monotonic() - wall0
+        res.cpu_s = time.process_time() - cpu0  # every thread of this process (not the writer)
         return res

@@ -6,7 +6,9 @@ Built on the control thread only when a sink is attached; sinks (MCAP, Rerun) de
 from __future__ import annotations
 
 PER_TANK = ("y", "yr", "yr_dot", "u_raw", "u", "xhat", "dhat", "dhat_dot", "sigma")
-SCALARS = ("seq", "t", "wall_ns", "lateness_us", "compute_us")
+SCALARS = ("seq", "k", "t", "wall_ns", "lateness_us", "compute_us",  # k: deadline index
+           # phases of compute_us; sink_us is the previous tick's (known only after its submit)
+           "read_us", "update_us", "write_us", "sink_us")
 TRAILER = ("beta", "kappa", "saturated", "held", "closed_loop")
 
 
@@ -17,4 +19,8 @@ def fields(n: int) -> tuple[str, ...]:
 
 def saturation_mask(saturated: list[bool]) -> int:
     """Bit i set when pump i+1 was clamped this tick."""
-    return sum(1 << i for i, s in enumerate(saturated) if s)
+    m = 0
+    for i, s in enumerate(saturated):  # a loop: a generator costs ~3x on the tick
+        if s:
+            m |= 1 << i
+    return m

@@ -8,10 +8,11 @@ from typing import Any, Sequence
 
 from drivers.base import DriverError
 
-from . import build
+from . import build, sinks as sinks_mod
 from .config import Config
-from .errors import EXIT_DRIVER
-from .loop import Loop, RunResult, Sink
+from .errors import EXIT_DRIVER, EXIT_USAGE
+from .loop import Event, Loop, RunResult, Sink
+from .rt import Realtime, RtSettings
 
 
 def _progress(t: float, total: float, res: RunResult) -> None:
@@ -22,6 +23,11 @@ def _progress(t: float, total: float, res: RunResult) -> None:
 def execute(cfg: Config, sinks: Sequence[Sink] = (), progress: bool = True,
             handle_signals: bool = True) -> tuple[Loop | None, RunResult]:
     """Run cfg. A driver that cannot open ends the run with exit code 3 before any tick."""
+    try:
+        own = sinks_mod.from_config(cfg)  # [log], [rerun]: a bad log path fails before the rig
+    except sinks_mod.SinkError as exc:
+        return None, RunResult(tanks=build.tank_stats(cfg), exit_code=EXIT_USAGE,
+                               stop_reason=str(exc))
     driver = build.driver(cfg)
     try:
         driver.open()
@@ -31,19 +37,34 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (), progress: bool = True,
         driver.close()
         res = RunResult(tanks=build.tank_stats(cfg), exit_code=EXIT_DRIVER,
                         stop_reason=f"driver fault ({exc.code}) at start: {exc}")
+        res.events.append(Event(0.0, "error", f"driver_{exc.code}", res.stop_reason))
+        sinks_mod.log_only(own, "error", f"driver_{exc.code}", res.stop_reason)
         return None, res
-    loop = Loop(driver, build.law(cfg), build.references(cfg), build.clock(cfg),
-                cfg.rig.duration_s, 1.0 / cfg.loop.rate_hz, build.tank_stats(cfg), sinks,
-                progress=_progress if progress else None, progress_s=cfg.loop.progress_s)
+    law = build.law(cfg)
+    loop = Loop(driver, law, build.references(cfg), build.clock(cfg, driver),
+                cfg.rig.duration_s, 1.0 / cfg.loop.rate_hz, build.tank_stats(cfg), [*sinks, *own],
+                progress=_progress if progress else None, progress_s=cfg.loop.progress_s,
+                supervisor=build.supervisor(cfg, law))
     old: dict[int, Any] = {}
     if handle_signals:
         def stop(signum, frame):
             loop.stop_requested = signal.Signals(signum).name
         for sig in (signal.SIGINT, signal.SIGTERM):
             old[sig] = signal.signal(sig, stop)
+    for s in own:
+        s.start(loop.event)
+    if loop.supervisor is not None:
+        loop.supervisor.watch(own)  # [safety] on_log_failure: a dead MCAP log stops or not
+    rt = Realtime(RtSettings.from_loop(cfg.loop), wall=cfg.loop.clock != "virtual")
+    for code, message in rt.apply():  # after start-up, so gc.freeze covers it all
+        loop.event(0.0, "warning", code, message)
+    loop.clock.idle = rt.gc_policy.idle if rt.gc_policy is not None else None
     try:
         res = loop.run()
     finally:
+        rt.restore()
+        loop.result.rt = rt.report()
+        sinks_mod.close_all(own)
         for sig, h in old.items():
             signal.signal(sig, h)
         try:

@@ -14,14 +14,18 @@ def summarise(cfg: Config, res: RunResult) -> dict[str, Any]:
         "ticks": res.ticks,
         "late_ticks": res.late_ticks,
         "skipped_ticks": res.skipped_ticks,
-        "lateness_us": res.lateness.summary(),
-        "compute_us": res.compute.summary(),
+        "lateness_us": res.lateness.stats(),
+        "compute_us": res.compute.stats(),
+        "phases_us": {name: h.stats() for name, h in res.phases.items()},
+        "rt": res.rt,
         "tanks": [{"tank": i + 1, **s.result()} for i, s in enumerate(res.tanks)],
         "rate_hz": cfg.loop.rate_hz,
         "clock": cfg.loop.clock,
         "rig_time_s": res.rig_time_s,
         "wall_time_s": res.wall_time_s,
         "ticks_per_s": res.ticks / res.wall_time_s if res.wall_time_s > 0 else 0.0,
+        "cpu_s": res.cpu_s,
+        "cpu_pct": 100.0 * res.cpu_s / res.wall_time_s if res.wall_time_s > 0 else 0.0,
         "ss_window_s": list(cfg.metrics.window_s),
         "norm_sample_s": cfg.metrics.sample_s,
         "stop_reason": res.stop_reason,
@@ -52,10 +56,49 @@ def render(s: dict[str, Any]) -> str:
         f"loop: {s['ticks']} ticks, {s['late_ticks']} late, {s['skipped_ticks']} skipped; "
         f"lateness p50/p99/p99.9/max {lat['p50']:.1f}/{lat['p99']:.1f}/{lat['p999']:.1f}/"
         f"{lat['max']:.1f} us; tick compute p50/p99/max {comp['p50']:.1f}/{comp['p99']:.1f}/"
-        f"{comp['max']:.1f} us",
+        f"{comp['max']:.1f} us; CPU {s.get('cpu_pct', 0.0):.1f} % of a core",
+        "phases p50/p99/p99.9/max [us]: " + "; ".join(
+            f"{name} {p['p50']:.1f}/{p['p99']:.1f}/{p['p999']:.1f}/{p['max']:.1f}"
+            for name, p in s.get("phases_us", {}).items()),
+        "lateness histogram [us]: " + _bins(lat["histogram"]),
+        "real-time settings: " + _rt(s.get("rt", {})),
     ]
     warn = [e for e in s["events"] if e["severity"] != "info"]
     if warn:
         lines.append(f"events: {len(s['events'])} ({len(warn)} warnings/errors), last: "
                      f"[{warn[-1]['severity']}] {warn[-1]['code']}: {warn[-1]['message']}")
     return "\n".join(lines)
+
+
+def _bins(h: dict) -> str:
+    """Non-empty bins of a coarse histogram as `<edge: count`, the open last bin as `>=edge`."""
+    edges, counts = h["edges_us"], h["counts"]
+    out = [f"<{edges[i]:g}: {c}" if i < len(edges) else f">={edges[-1]:g}: {c}"
+           for i, c in enumerate(counts) if c]
+    return ", ".join(out) or "(empty)"
+
+
+def to_json(obj: Any) -> str:
+    """Strict JSON: NaN/inf (e.g. ss_eRMS of a run shorter than its window) become null."""
+    import json
+    import math
+
+    def clean(v):
+        if isinstance(v, float):
+            return v if math.isfinite(v) else None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        return v
+
+    return json.dumps(clean(obj), allow_nan=False)
+
+
+def _rt(rt: dict) -> str:
+    """What rigd.rt applied, and what the chosen-moment collections cost."""
+    out = ", ".join(f"{k} {v}" for k, v in rt.get("applied", {}).items()) or "none"
+    gc = rt.get("gc")
+    if gc:
+        out += f"; {gc['collections']} gc collections in slack, max {gc['max_us']:.0f} us"
+    return out

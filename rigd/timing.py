@@ -1,8 +1,11 @@
-"""Lateness statistics in O(1) memory: a log-bucket histogram (about 2 % resolution) over
-0.1 us .. 100 s, so a day-long run's percentiles cost a few kilobytes."""
+"""Timing statistics in O(1) memory: a log-bucket histogram (about 2 % resolution) over
+0.1 us .. 100 s, so a day-long run's percentiles cost a few kilobytes; and TickTimes, which
+buffers each tick's lateness and phase durations raw and folds them into histograms a block at
+a time, so the tick pays a few stores instead of a log() per figure."""
 
 from __future__ import annotations
 
+from array import array
 from math import log
 
 _LO_US = 0.1
@@ -10,6 +13,13 @@ _PER_DECADE = 120
 _DECADES = 9
 _NB = _PER_DECADE * _DECADES + 2
 _SCALE = _PER_DECADE / log(10.0)
+
+
+# Coarse bins of the summary's histograms [us]: 1-2-5 steps from 1 us to 1 s.
+HIST_EDGES_US = (1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1e3, 2e3, 5e3, 1e4, 2e4,
+                 5e4, 1e5, 2e5, 5e5, 1e6)
+
+PHASES = ("read", "update", "write", "sink")
 
 
 class Histogram:
@@ -36,7 +46,7 @@ class Histogram:
 
     @staticmethod
     def _upper(b: int) -> float:
-        return 0.0 if b == 0 else _LO_US * 10.0 ** (b / _PER_DECADE)
+        return 0.0 if b == 0 else _LO_US * 10.0 ** (b / _PER_DECADE)  # bucket 1's lower: 0.1
 
     def percentile(self, q: float) -> float:
         """Upper edge of the bucket holding the q-th percentile, capped at the exact max."""
@@ -54,8 +64,71 @@ class Histogram:
         return {"p50": self.percentile(50), "p99": self.percentile(99),
                 "p999": self.percentile(99.9), "max": self.max_us}
 
+    def add_ns(self, ns) -> None:
+        """Add an integer numpy array of durations [ns] at once (negative values count as 0)."""
+        import numpy as np
+
+        if len(ns) == 0:
+            return
+        us = np.maximum(ns, 0) * 1e-3
+        self.n += len(us)
+        self.total_us += float(us.sum())
+        top = float(us.max())
+        if top > self.max_us:
+            self.max_us = top
+        b = (np.log(np.maximum(us, _LO_US) / _LO_US) * _SCALE).astype(np.int64) + 1  # as add()
+        b[us < _LO_US] = 0
+        bc = np.bincount(np.minimum(b, _NB - 1), minlength=_NB)
+        counts = self.counts
+        for i in np.flatnonzero(bc).tolist():
+            counts[i] += int(bc[i])
+
+    def histogram(self, edges_us: tuple[float, ...] = ()) -> dict[str, list]:
+        """Counts in coarse bins [previous edge, edge) [us], the last bin open-ended; each fine
+        bucket goes to the bin holding its lower edge (so within 2 % of the true value)."""
+        edges = list(edges_us or HIST_EDGES_US)
+        out = [0] * (len(edges) + 1)
+        for b, c in enumerate(self.counts):
+            if c:
+                low = 0.0 if b == 0 else self._upper(b - 1)
+                j = 0
+                while j < len(edges) and low >= edges[j]:
+                    j += 1
+                out[j] += c
+        return {"edges_us": edges, "counts": out}
+
+    def stats(self) -> dict:
+        """summary() plus the count, the mean and the coarse histogram: the JSON's figures."""
+        return {**self.summary(), "n": self.n,
+                "mean": self.total_us / self.n if self.n else 0.0,
+                "histogram": self.histogram()}
+
     def merge(self, other: "Histogram") -> None:
         self.counts = [a + b for a, b in zip(self.counts, other.counts)]
         self.n += other.n
         self.total_us += other.total_us
         self.max_us = max(self.max_us, other.max_us)
+
+
+class TickTimes:
+    """Per-tick lateness, compute and phase durations [ns] in one flat int64 buffer, folded into
+    Histograms every `block` ticks (numpy, ~100 us per 1024 ticks, between ticks). The loop
+    writes buf[j:j+COLS] itself and calls fold(j) when j reaches `size`, and once at the end."""
+
+    NAMES = ("lateness", "compute") + PHASES
+    COLS = len(NAMES)
+
+    def __init__(self, hist: dict[str, Histogram] | None = None, block: int = 1024) -> None:
+        self.size = block * self.COLS
+        self.buf = array("q", bytes(8 * self.size))
+        self.hist = hist if hist is not None else {name: Histogram() for name in self.NAMES}
+
+    def fold(self, j: int) -> None:
+        """Fold the first j // COLS rows of the buffer into the histograms."""
+        if j <= 0:
+            return
+        import numpy as np
+
+        rows = np.frombuffer(self.buf, dtype=np.int64, count=j).reshape(-1, self.COLS)
+        for c, name in enumerate(self.NAMES):
+            self.hist[name].add_ns(rows[:, c])

@@ -8,9 +8,11 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from rigd.signal_spec import SignalSpec
 
+from .fault_config import FaultSpec
+
 
 class _M(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class SimTank(_M):
@@ -47,6 +49,14 @@ class SimDriverConfig(_M):
     pump: SimPump = SimPump()
     h_max: float = Field(30.0, gt=0.0, description="tank height: level spills over above it")
     max_step_s: float = Field(0.01, gt=0.0, description="largest RK4 sub-step")
+    faults: list[FaultSpec] = Field(default_factory=list, description="injected faults "
+                                    "([[driver.faults]], faults.py)")
+
+    def check_tanks(self, n: int) -> None:
+        """Config validation (rigd.config): every fault names a channel the rig has."""
+        for i, f in enumerate(self.faults):
+            if f.target[-1].isdigit() and int(f.target[-1]) > n:
+                raise ValueError(f"driver.faults[{i}] targets {f.target}, but rig.tanks is {n}")
 
     def plant_params(self, n: int):
         """PlantParams for the first n tanks."""

@@ -1,6 +1,8 @@
 """The simulated rig as a first-class driver: real dynamics, not a command mirror.
 
 read(t) integrates the plant up to rig time t with the last command held, then senses.
+Faults scheduled in config ([[driver.faults]]) or added by tests (`driver.faults.add(spec)`)
+sit between the plant and the loop (faults.py).
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ from typing import Sequence
 
 from ..base import Driver, Reading
 from .config import SimDriverConfig
+from .faults import FaultInjector
 from .plant import Plant
 
 
@@ -19,17 +22,33 @@ class SimDriver(Driver):
         self.config = config
         self.plant = Plant(config.plant_params(n_tanks))
         self._zero = [0.0] * n_tanks
+        self.faults = FaultInjector(config.faults, n_tanks, config.seed,
+                                    (config.pump.u_min, config.pump.u_max))
+        self.commanded: Sequence[float] = self._zero  # what the loop last asked of the pumps
 
     def open(self) -> None:
         self.plant.reset()
 
     def read(self, t: float) -> Reading:
-        plant = self.plant
+        plant, faults = self.plant, self.faults
+        if faults.armed:
+            faults.before_read(t, plant)
         plant.advance_to(t)
+        if faults.sensing:
+            return faults.sense(t, plant.measure(t))
         return Reading(t, plant.measure(t))
 
     def write(self, t: float, u: Sequence[float]) -> None:
-        self.plant.command(u)
+        self.commanded = u
+        self.plant.command(self.faults.actuate(t, u) if self.faults.armed else u)
 
     def safe_state(self) -> None:
+        self.commanded = self._zero
         self.plant.command(self._zero)
+
+    def sample_clock(self, period_s: float):
+        """loop.clock = "device": the emulated DAQ's sample clock paces the loop (its wait
+        never times out: the simulated oscillator does not stop)."""
+        from .sample_clock import SampleClock
+
+        return SampleClock(period_s).wait

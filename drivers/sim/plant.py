@@ -76,10 +76,13 @@ class Plant:
     def command(self, u: Sequence[float]) -> None:
         """Pump command [V], after the pump's own range and deadband."""
         pr = self.params
+        lo, hi, db = pr.u_min, pr.u_max, pr.deadband
         out = []
         for v in u:
-            v = min(max(float(v), pr.u_min), pr.u_max)
-            out.append(0.0 if abs(v) < pr.deadband else v)
+            v = float(v)
+            v = lo if lo > v else v  # min(max(v, lo), hi), NaN passing through alike
+            v = hi if hi < v else v
+            out.append(0.0 if abs(v) < db else v)
         self.cmd = out
 
     def _deriv(self, h, c, p, coupled):
@@ -135,20 +138,46 @@ class Plant:
         if span <= 0.0:
             return
         pr = self.params
-        coupled = pr.coupling != "off" and self.t >= pr.coupling_open_s
-        steps = max(1, int(span / pr.max_step_s + 0.999999))
+        steps = int(span / pr.max_step_s + 0.999999)
+        if steps < 1:
+            steps = 1
         dt = span / steps
-        for _ in range(steps):
-            self._rk4(dt, coupled)
-        if not pr.lag_s > 0.0:
-            self.p = list(self.cmd)
+        coupled = pr.coupling != "off" and self.t >= pr.coupling_open_s
+        if pr.lag_s > 0.0 or (coupled and len(self.h) == 2):
+            for _ in range(steps):
+                self._rk4(dt, coupled)
+            if not pr.lag_s > 0.0:
+                self.p = list(self.cmd)
+            self.t = t
+            return
+        # Uncoupled tanks without pump lag: _rk4 per tank in scalars, the same arithmetic in
+        # the same order (so the same bits), without the per-stage lists of the general path.
+        half, w, hmax = dt / 2, dt / 6.0, pr.h_max
+        out = []
+        for x, ko, ke, pi in zip(self.h, pr.k_odd, pr.k_even, self.cmd):
+            for _ in range(steps):
+                a = ko * sqrt(x if x > 0.0 else 0.0) + ke * pi  # (64)-(65)
+                s = x + half * a
+                b = ko * sqrt(s if s > 0.0 else 0.0) + ke * pi
+                s = x + half * b
+                c = ko * sqrt(s if s > 0.0 else 0.0) + ke * pi
+                s = x + dt * c
+                d = ko * sqrt(s if s > 0.0 else 0.0) + ke * pi
+                x = x + w * (a + 2 * (b + c) + d)
+                x = 0.0 if 0.0 > x else x  # min(max(x, 0), h_max): dry at 0, spills at h_max
+                x = hmax if hmax < x else x
+            out.append(x)
+        self.h = out
+        self.p = list(self.cmd)
         self.t = t
 
     def true_output(self, t: float) -> list[float]:
         """y = x + d (73) without sensor effects: levels plus coupling and external disturbance."""
+        dist = self.params.disturbance
+        nd = len(dist)
         out = []
         for i, (hi, ci) in enumerate(zip(self.h, self.c)):
-            d = self.params.disturbance[i] if i < len(self.params.disturbance) else None
+            d = dist[i] if i < nd else None
             out.append(hi + ci + (d(t)[0] if d is not None else 0.0))
         return out
 

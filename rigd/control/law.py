@@ -12,6 +12,7 @@ Order within a tick k (measured dt = t_k - t_{k-1}):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from math import sqrt
 
 from .controllers.base import Controller
 from .model import TankModel
@@ -50,23 +51,36 @@ class ControlLaw:
 
     def step(self, t: float, dt: float, y: list[float], yr: list[float],
              yr_dot: list[float]) -> list[float]:
-        """Advance the estimators over dt, then compute and return the pump voltages for y."""
-        if self._y is not None and dt > 0.0:
-            self.dhat = self.observer.step(self._y, self.xhat, self.dhat, dt)  # DO, ZOH
-            self.xhat = self.model.step(self.xhat, self.u, dt)  # (74) with the applied u
+        """Advance the estimators over dt, then compute and return the pump voltages for y.
+
+        The DO update, the DO rate, e (25) and F (74) are written out per channel here rather
+        than called from observer.py / model.py (the same arithmetic, so the same bits: a test
+        holds the two equal); the tick is the hot path, and calls and lists cost more than the
+        arithmetic."""
+        xhat, dhat, yp = self.xhat, self.dhat, self._y
+        obs = self.observer
+        if yp is not None and dt > 0.0:
+            g = obs.gain(dt)
+            dhat = self.dhat = [di + g * (yi - xi - di)  # DO, exact ZOH (observer.step)
+                                for yi, xi, di in zip(yp, xhat, dhat)]
+            xhat = self.xhat = self.model.step(xhat, self.u, dt)  # (74) with the applied u
             if self.closed_loop:
                 self.held = self.controller.adapt(dt, self.saturated)
         self._y = y
-        xhat = self.xhat
-        dd = self.dhat_dot = self.observer.rate(y, xhat, self.dhat)
+        a = obs.alpha
+        dd, e, F = [], [], []
+        for yi, xi, di, ri, k in zip(y, xhat, dhat, yr, self.model.k_odd):
+            dd.append(a * (yi - xi - di))  # dhat_dot (observer.rate)
+            e.append(yi - ri)  # (25)
+            F.append(k * sqrt(xi if xi > 0.0 else 0.0))  # drift F(xhat) of (74) (model.F)
+        self.dhat_dot = dd
         if t < self.open_loop_until_s:
             u_raw = list(self.open_loop_u)
         else:
-            e = [yi - ri for yi, ri in zip(y, yr)]  # (25)
             if not self.closed_loop:
                 self.closed_loop, self._t0 = True, t
                 self.controller.start(e, dd)
-            u_raw = self.controller.update(e, self.model.F(xhat), dd, yr_dot, t - self._t0)
+            u_raw = self.controller.update(e, F, dd, yr_dot, t - self._t0)
         self.u_raw = u_raw
         u, sat = [], []
         for v, a, b in zip(u_raw, self.limits.u_min, self.limits.u_max):

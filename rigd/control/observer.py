@@ -27,11 +27,15 @@ class OutputDO:
         a = self.alpha
         return [a * (yi - xi - di) for yi, xi, di in zip(y, x, dhat)]
 
-    def step(self, y: list[float], x: list[float], dhat: list[float], dt: float) -> list[float]:
-        """Exact ZOH update: dhat += (1 - exp(-alpha dt)) (y - x - dhat)."""
+    def gain(self, dt: float) -> float:
+        """1 - exp(-alpha dt), the ZOH gain over dt (cached: dt rarely changes)."""
         if dt != self._dt:
             self._dt, self._gain = dt, 1.0 - exp(-self.alpha * dt)
-        g = self._gain
+        return self._gain
+
+    def step(self, y: list[float], x: list[float], dhat: list[float], dt: float) -> list[float]:
+        """Exact ZOH update: dhat += (1 - exp(-alpha dt)) (y - x - dhat)."""
+        g = self.gain(dt)
         return [di + g * (yi - xi - di) for yi, xi, di in zip(y, x, dhat)]
 
 

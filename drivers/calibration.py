@@ -1,0 +1,83 @@
+"""Per-channel calibration shared by every hardware driver: raw device units <-> cm and V.
+
+eng = gain * raw + offset for both directions. Level channels check their limits (a reading
+outside [lo, hi] is a sensor or wiring fault, not a level); pump channels clamp the command to
+[lo, hi] before converting, so no driver can put more than the configured voltage on a pump.
+Drivers embed `Channel` in their own per-channel config (a Modbus point, a CAN signal), so the
+calibration keys read the same in every `[driver]` section.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from .base import DriverRangeError
+
+
+class Channel(BaseModel):
+    """One analog channel: eng = gain * raw + offset, valid in [lo, hi] engineering units."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    gain: float = Field(1.0, description="engineering units (cm or V) per raw unit")
+    offset: float = Field(0.0, description="engineering value at raw = 0")
+    lo: float = Field(-math.inf, description="lowest valid value [cm] / lowest command [V]")
+    hi: float = Field(math.inf, description="highest valid value [cm] / highest command [V]")
+
+    @model_validator(mode="after")
+    def _valid(self) -> "Channel":
+        if self.gain == 0.0 or not math.isfinite(self.gain):
+            raise ValueError(f"gain must be finite and non-zero, got {self.gain}")
+        if self.lo >= self.hi:
+            raise ValueError(f"lo ({self.lo}) must be below hi ({self.hi})")
+        return self
+
+
+class Calibration:
+    """Compiled calibration of a driver's level inputs and pump outputs (plain floats, fast)."""
+
+    __slots__ = ("_in", "_out", "names")
+
+    def __init__(self, levels: Sequence[Channel], pumps: Sequence[Channel],
+                 names: tuple[str, str] = ("levels", "pumps")) -> None:
+        self._in = [(c.gain, c.offset, c.lo, c.hi) for c in levels]
+        self._out = [(c.gain, c.offset, c.lo, c.hi) for c in pumps]
+        self.names = names
+
+    def levels(self, raw: Sequence[float]) -> list[float]:
+        """Raw inputs -> levels [cm]; raises DriverRangeError for a value outside its limits."""
+        out = []
+        for i, (r, (g, o, lo, hi)) in enumerate(zip(raw, self._in)):
+            v = g * r + o
+            if not lo <= v <= hi:  # also catches NaN
+                raise DriverRangeError(f"{self.names[0]}[{i}]: {v:.4g} cm (raw {r}) is outside "
+                                       f"[{lo:g}, {hi:g}]: sensor or wiring fault")
+            out.append(v)
+        return out
+
+    def pump_raw(self, u: Sequence[float]) -> list[float]:
+        """Pump commands [V] -> raw outputs, each clamped to its channel's [lo, hi] first."""
+        out = []
+        for v, (g, o, lo, hi) in zip(u, self._out):
+            v = lo if v < lo else hi if v > hi else v
+            out.append((v - o) / g)
+        return out
+
+    # the inverse directions, for device emulators that play the hardware behind a driver
+    def level_raw(self, y: Sequence[float]) -> list[float]:
+        """Levels [cm] -> raw inputs (what the device's ADC would report)."""
+        return [(v - o) / g for v, (g, o, _, _) in zip(y, self._in)]
+
+    def pumps_from_raw(self, raw: Sequence[float]) -> list[float]:
+        """Raw outputs -> pump voltages [V] (what the device's DAC would put out)."""
+        return [g * r + o for r, (g, o, _, _) in zip(raw, self._out)]
+
+
+def check_channels(levels: Sequence[Channel], pumps: Sequence[Channel], n: int) -> None:
+    """Raise ValueError unless at least n level and n pump channels are mapped."""
+    if len(levels) < n or len(pumps) < n:
+        raise ValueError(f"driver maps {len(levels)} level and {len(pumps)} pump channel(s), "
+                         f"rig.tanks is {n}")

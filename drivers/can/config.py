@@ -1,0 +1,68 @@
+"""[driver] with kind = "can": sensor and command frames of a CAN I/O node. Light: no python-can
+here. Each signal is one analog value at a byte offset of a frame, plus its calibration."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from drivers.calibration import Channel, check_channels
+from drivers.emulators.config import EmulatorConfig
+
+
+class CanSignal(Channel):
+    id: int = Field(ge=0, le=0x1FFFFFFF, description="arbitration id of the frame")
+    extended: bool = Field(False, description="29-bit id")
+    start: int = Field(0, ge=0, le=7, description="first byte of the value in the frame")
+    size: Literal[1, 2, 4] = Field(2, description="bytes")
+    signed: bool = False
+    byte_order: Literal["little", "big"] = "little"
+
+    @model_validator(mode="after")
+    def _fits(self) -> "CanSignal":
+        if self.start + self.size > 8:
+            raise ValueError(f"bytes {self.start}..{self.start + self.size - 1} do not fit in "
+                             "a classic CAN frame (8 bytes)")
+        if not self.extended and self.id > 0x7FF:
+            raise ValueError(f"id 0x{self.id:X} needs extended = true (11-bit ids end at 0x7FF)")
+        return self
+
+
+def _levels() -> list[CanSignal]:  # 0.01 cm per count
+    return [CanSignal(id=0x101, start=2 * i, gain=0.01, lo=-1.0, hi=31.0) for i in range(2)]
+
+
+def _pumps() -> list[CanSignal]:  # 1 mV per count
+    return [CanSignal(id=0x201, start=2 * i, gain=0.001, lo=0.0, hi=12.0) for i in range(2)]
+
+
+class CanDriverConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    kind: Literal["can"] = "can"
+    interface: str = Field("socketcan", description="any python-can interface name: "
+                           "socketcan, pcan, kvaser, slcan, virtual, ...")
+    channel: str = Field("can0", description="the interface's channel")
+    bitrate: int | None = Field(None, gt=0, description="None: leave the interface's")
+    options: dict[str, str | int | float | bool] = Field(
+        default_factory=dict, description="further keyword arguments for can.Bus")
+    levels: list[CanSignal] = Field(default_factory=_levels)
+    pumps: list[CanSignal] = Field(default_factory=_pumps)
+    stale_s: float = Field(0.03, gt=0.0, description="a sensor value older than this is "
+                           "flagged stale (the safety supervisor trips on staleness that "
+                           "lasts safety.stale_s)")
+    timeout_s: float = Field(0.1, gt=0.0, description="no sensor frame for this long is a "
+                             "link timeout, exit 3 (keep it below safety.stale_s); at start: "
+                             "the node is absent")
+    emulator: EmulatorConfig = EmulatorConfig()
+
+    def check_tanks(self, n: int) -> None:
+        check_channels(self.levels, self.pumps, n)
+        self.emulator.check_tanks(n)
+        if self.timeout_s < self.stale_s:
+            raise ValueError(f"driver.timeout_s ({self.timeout_s}) must be >= driver.stale_s "
+                             f"({self.stale_s})")
+
+    def where(self) -> str:
+        return f"can {self.interface}:{self.channel}"

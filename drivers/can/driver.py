@@ -1,0 +1,148 @@
+"""CAN driver: sensor frames arrive on python-can's Notifier thread and the freshest of each id
+is kept; read() uses it and flags it stale past `stale_s`; write() sends the command frames.
+
+With `driver.emulator.in_process = true` the driver starts the emulated node on the same bus
+inside this process first: python-can's `virtual` bus does not cross processes.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Sequence
+
+from ..base import (Driver, DriverConnectionError, DriverError, DriverProtocolError,
+                    DriverTimeoutError, Reading)
+from ..calibration import Calibration
+from . import frames
+from .config import CanDriverConfig
+
+
+def _stderr_log(msg: str) -> None:
+    print(f"rigd emulate (in-process): {msg}", file=sys.stderr, flush=True)
+
+
+class _Latest:
+    """The Notifier-side listener: freshest payload per sensor id, and the first bad frame."""
+
+    def __init__(self, lengths: dict[int, int]) -> None:
+        self.lengths = lengths
+        self.data: dict[int, tuple[bytes, float]] = {}
+        self.fault: DriverError | None = None
+        self.now = time.monotonic
+
+    def __call__(self, msg) -> None:  # can.Listener protocol: Notifier calls listeners
+        need = self.lengths.get(msg.arbitration_id)
+        if need is None:
+            return
+        if msg.is_error_frame or msg.is_remote_frame or len(msg.data) < need:
+            if self.fault is None:
+                self.fault = DriverProtocolError(
+                    f"malformed sensor frame 0x{msg.arbitration_id:X}: {len(msg.data)} data "
+                    f"byte(s), expected {need}" + (" (error frame)" if msg.is_error_frame else ""))
+            return
+        self.data[msg.arbitration_id] = (bytes(msg.data), self.now())
+
+    def on_error(self, exc: Exception) -> None:
+        if self.fault is None:
+            self.fault = DriverConnectionError(f"CAN bus error: {exc}")
+
+    def stop(self) -> None:
+        pass
+
+
+class CanDriver(Driver):
+    kind = "can"
+
+    def __init__(self, config: CanDriverConfig, n_tanks: int) -> None:
+        self.config, self.n = config, n_tanks
+        self.levels, self.pumps = config.levels[:n_tanks], config.pumps[:n_tanks]
+        self.cal = Calibration(self.levels, self.pumps, ("driver.levels", "driver.pumps"))
+        self.listener = _Latest(frames.frame_lengths(self.levels))
+        self._ext = {s.id: s.extended for s in self.pumps}
+        self.bus = None
+        self._notifier = None
+        self.emulator = None
+        self._message = None
+        self._can_error: type[BaseException] = OSError
+
+    def open(self) -> None:
+        import can  # python-can, only when this driver is chosen
+
+        c = self.config
+        self._message, self._can_error = can.Message, can.CanError
+        if c.emulator.in_process:
+            from ..emulators.can_node import CanNodeEmulator
+
+            self.emulator = CanNodeEmulator(c, self.n, log=_stderr_log)  # stdout: the summary
+            try:
+                self.emulator.start()
+            except (can.CanError, OSError, ValueError) as exc:
+                raise DriverConnectionError(f"{c.where()}: in-process node: {exc}") from None
+        kw = dict(c.options)
+        if c.bitrate is not None:
+            kw["bitrate"] = c.bitrate
+        try:
+            self.bus = can.Bus(interface=c.interface, channel=c.channel, **kw)
+        except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
+            raise DriverConnectionError(f"{c.where()}: cannot open: {exc}") from None
+        self.bus.set_filters([{"can_id": i, "can_mask": 0x1FFFFFFF} for i in self.listener.lengths])
+        self._notifier = can.Notifier(self.bus, [self.listener], timeout=0.05)
+
+    def activate(self) -> None:
+        """Wait for one frame of every sensor id: no node, no run."""
+        c, L = self.config, self.listener
+        deadline = time.monotonic() + c.timeout_s
+        while len(L.data) < len(L.lengths) and L.fault is None:
+            if time.monotonic() > deadline:
+                missing = [f"0x{i:X}" for i in L.lengths if i not in L.data]
+                raise DriverConnectionError(f"{c.where()}: no sensor frame {', '.join(missing)} "
+                                            f"within {c.timeout_s:g} s: is the node on the bus?")
+            time.sleep(0.002)
+        if L.fault is not None:
+            raise L.fault
+
+    def read(self, t: float) -> Reading:
+        L, c = self.listener, self.config
+        if L.fault is not None:
+            raise L.fault
+        now = time.monotonic()
+        raw, stale = [], []
+        for s in self.levels:
+            data, at = L.data[s.id]
+            age = now - at
+            if age > c.timeout_s:
+                raise DriverTimeoutError(f"{c.where()}: no sensor frame 0x{s.id:X} for "
+                                         f"{age * 1e3:.0f} ms (limit {c.timeout_s * 1e3:g} ms)")
+            stale.append(age > c.stale_s)
+            raw.append(frames.unpack(data, s))
+        return Reading(t, self.cal.levels(raw), "stale" if any(stale) else "ok", stale)
+
+    def write(self, t: float, u: Sequence[float]) -> None:
+        payloads = frames.pack(self.pumps, self.cal.pump_raw(u))
+        try:
+            for fid, data in payloads.items():
+                self.bus.send(self._message(arbitration_id=fid, data=data,
+                                            is_extended_id=self._ext[fid]),
+                              timeout=self.config.timeout_s)  # longer: a link fault
+        except self._can_error as exc:
+            raise DriverConnectionError(f"{self.config.where()}: send failed: {exc}") from None
+
+    def safe_state(self) -> None:
+        if self.bus is None:
+            return
+        try:
+            self.write(0.0, [0.0] * self.n)
+        except Exception:
+            pass  # best effort, never raises; the node's watchdog zeroes its pumps
+
+    def close(self) -> None:
+        if self._notifier is not None:
+            self._notifier.stop()
+            self._notifier = None
+        if self.bus is not None:
+            self.bus.shutdown()
+            self.bus = None
+        if self.emulator is not None:
+            self.emulator.stop()
+            self.emulator = None

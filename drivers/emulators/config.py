@@ -1,0 +1,53 @@
+"""The `[driver.emulator]` table: what `rigd emulate` plays behind a hardware driver.
+
+Ignored by the drivers themselves; it lives in the driver's section so one file F configures
+both ends of a HIL run (`rigd emulate --config F &` then `rigd --config F`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from drivers.sim.config import SimCoupling, SimDriverConfig
+
+
+class _M(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+FaultMode = Literal["none", "silent", "lost", "garbage", "bad_checksum", "error", "burst",
+                    "exception", "malformed"]
+
+
+class FaultSpec(_M):
+    """A link fault the emulated device injects, timed from the first pump command it gets."""
+
+    mode: FaultMode = Field("none", description="silent: stop answering; lost: drop the link; "
+                            "garbage: answer junk; bad_checksum / error (serial); burst: one "
+                            "burst of junk, then normal (serial); exception: Modbus exception "
+                            "responses; malformed: short CAN sensor frames")
+    after_s: float = Field(1.0, ge=0.0, description="seconds after the first command")
+    duration_s: float = Field(math.inf, gt=0.0, description="how long the fault lasts")
+
+
+class EmulatorConfig(_M):
+    watchdog_s: float = Field(0.5, gt=0.0, description="no pump command for this long: the "
+                              "device zeroes its pumps by itself, as DAQ firmware should")
+    plant: SimDriverConfig = Field(
+        default_factory=lambda: SimDriverConfig(coupling=SimCoupling(mode="off")),
+        description="the simulated rig behind the device (the [driver] table of kind sim)")
+    link: str | None = Field(None, description="serial / RTU: path where the emulator "
+                             "publishes its pty (default: the driver's port)")
+    fault: FaultSpec = FaultSpec()
+    frame_period_s: float = Field(0.01, gt=0.0, description="CAN: the node sends its sensor "
+                                  "frames this often")
+    in_process: bool = Field(False, description="CAN only: the driver starts this emulator "
+                             "inside the daemon (python-can's virtual bus is per process)")
+
+    def check_tanks(self, n: int) -> None:
+        if len(self.plant.tanks) < n:
+            raise ValueError(f"driver.emulator.plant.tanks lists {len(self.plant.tanks)} "
+                             f"tank(s), rig.tanks is {n}")

@@ -1,0 +1,125 @@
+"""The serial DAQ firmware (PROTOCOL.md) emulated on a pty pair; the slave's path is published
+as a symlink at the configured link, so the driver opens it like a USB serial port."""
+
+from __future__ import annotations
+
+import os
+import random
+import select
+import threading
+from pathlib import Path
+
+from drivers.calibration import Calibration
+from drivers.serial import protocol
+from drivers.serial.config import SerialDriverConfig
+
+from .pty_link import close_pty, open_pty
+from .rig import EmulatedRig, Log, stdout_log
+
+VERSION = "1"
+RAW_MAX = 65535
+
+
+class SerialDaqEmulator:
+    """Answers I/R/W requests from its plant; zeroes its pumps when commands stop."""
+
+    def __init__(self, cfg: SerialDriverConfig, n: int, log: Log = stdout_log) -> None:
+        self.cfg, self.n, self.log = cfg, n, log
+        self.rig = EmulatedRig(cfg.emulator, n, log)
+        self.cal = Calibration(cfg.levels[:n], cfg.pumps[:n])
+        self.link = Path(cfg.emulator.link or cfg.port)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._master = self._slave = -1
+        self._rng = random.Random(1)
+        self._burst_done = False
+
+    def start(self) -> str:
+        """Create the pty, publish it, serve in a thread; returns the published path."""
+        self._master, self._slave, name = open_pty(self.link)
+        self._thread = threading.Thread(target=self._serve, name="emu-serial", daemon=True)
+        self._thread.start()
+        self.log(f"serial DAQ on {name}, published at {self.link}; watchdog "
+                 f"{self.cfg.emulator.watchdog_s:g} s; ready")
+        return str(self.link)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+        self._drop_link()
+        self.log(self.rig.summary())
+
+    def _drop_link(self) -> None:
+        close_pty((self._master, self._slave), self.link)
+        self._master = self._slave = -1
+
+    def _serve(self) -> None:
+        buf = b""
+        rig = self.rig
+        while not self._stop.is_set():
+            r = select.select([self._master], [], [], 0.02)[0] if self._master >= 0 else \
+                self._stop.wait(0.02)
+            rig.poll_watchdog()
+            if self._master < 0:
+                continue  # link lost: the firmware's watchdog still runs
+            if rig.fault() == "lost":
+                self.log(f"t={rig.now():.3f} fault: link lost (pty closed)")
+                self._drop_link()
+                continue
+            if not r:
+                continue
+            try:
+                buf += os.read(self._master, 4096)
+            except OSError:
+                continue  # no slave open right now (the daemon has not opened it yet)
+            while b"\n" in buf:
+                line, _, buf = buf.partition(b"\n")
+                reply = self._answer(line)
+                if reply:
+                    os.write(self._master, reply)
+            if len(buf) > protocol.MAX_LINE:
+                buf = buf[-protocol.MAX_LINE:]
+
+    def _answer(self, line: bytes) -> bytes:
+        rig = self.rig
+        fault = rig.fault()
+        try:
+            f = protocol.decode(line)
+        except protocol.FrameError as exc:
+            return protocol.encode("E", "-", "CHK" if exc.kind == "checksum" else "FRM")
+        seq = f[1] if len(f) > 1 else "-"
+        if fault == "silent":
+            return b""
+        if fault == "garbage":
+            return bytes(self._rng.randrange(32, 127) for _ in range(40)).replace(b"$", b"#") + b"\n"
+        if fault == "error":
+            return protocol.encode("E", seq, "ADC")
+        reply = self._dispatch(f, seq)
+        if fault == "bad_checksum":
+            return reply[:-3] + (b"00" if reply[-3:-1] != b"00" else b"FF") + b"\n"
+        if fault == "burst" and not self._burst_done:
+            self._burst_done = True
+            self.log(f"t={rig.now():.3f} fault: one burst of garbage")
+            return bytes(self._rng.randrange(0, 256) for _ in range(64)) + b"\n" + reply
+        return reply
+
+    def _dispatch(self, f: list[str], seq: str) -> bytes:
+        rig, n = self.rig, self.n
+        flags = f"{int(rig.tripped):X}"
+        cmd = f[0]
+        if cmd == "I":
+            return protocol.encode("I", seq, "RIGDAQ", VERSION, n, n)
+        if cmd == "R":
+            raw = [min(max(int(round(v)), 0), RAW_MAX) for v in self.cal.level_raw(rig.sample())]
+            return protocol.encode("D", seq, flags, *raw)
+        if cmd == "W":
+            try:
+                raw = [int(v) for v in f[2:2 + n]]
+            except ValueError:
+                return protocol.encode("E", seq, "ARG")
+            if len(raw) != n or any(not 0 <= r <= RAW_MAX for r in raw):
+                return protocol.encode("E", seq, "ARG")
+            rig.command(self.cal.pumps_from_raw(raw))
+            return protocol.encode("A", seq, flags)
+        return protocol.encode("E", seq, "CMD")

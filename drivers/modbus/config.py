@@ -1,0 +1,73 @@
+"""[driver] with kind = "modbus": a Modbus I/O module over TCP or RTU. Light: no pymodbus here.
+
+Each point is one analog value: where it is (function code, address, type, word order) and its
+calibration (gain = scale, offset, limits: drivers.calibration.Channel).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from drivers.calibration import Channel, check_channels
+from drivers.emulators.config import EmulatorConfig
+
+RegType = Literal["int16", "uint16", "int32", "uint32", "float32"]
+
+
+class _Point(Channel):
+    address: int = Field(ge=0, le=65535, description="register address, 0-based on the wire")
+    type: RegType = "uint16"
+    word_order: Literal["big", "little"] = Field("big", description="32-bit types: which "
+                                                 "register holds the high word first")
+
+
+class InputPoint(_Point):
+    fc: Literal[3, 4] = Field(4, description="3 = holding, 4 = input registers")
+
+
+class OutputPoint(_Point):
+    fc: Literal[6, 16] = Field(16, description="6 = write single register, 16 = multiple")
+
+    @model_validator(mode="after")
+    def _fc6_16bit(self) -> "OutputPoint":
+        if self.fc == 6 and self.type not in ("int16", "uint16"):
+            raise ValueError(f"fc 6 writes one register; type {self.type} needs fc 16")
+        return self
+
+
+def _levels() -> list[InputPoint]:
+    return [InputPoint(address=i, gain=0.01, lo=-1.0, hi=31.0) for i in range(2)]
+
+
+def _pumps() -> list[OutputPoint]:
+    return [OutputPoint(address=10 + i, gain=0.001, lo=0.0, hi=12.0) for i in range(2)]
+
+
+class ModbusDriverConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    kind: Literal["modbus"] = "modbus"
+    transport: Literal["tcp", "rtu"] = "tcp"
+    host: str = Field("127.0.0.1", description="tcp: the module's address")
+    port: int = Field(502, ge=1, le=65535, description="tcp port")
+    serial_port: str = Field("/dev/ttyUSB0", description="rtu: serial device path")
+    baudrate: int = Field(115200, gt=0, description="rtu")
+    parity: Literal["N", "E", "O"] = "N"
+    stopbits: Literal[1, 2] = 1
+    bytesize: Literal[7, 8] = 8
+    device_id: int = Field(1, ge=0, le=255, description="unit / slave id")
+    timeout_s: float = Field(0.1, gt=0.0, description="per request")
+    retries: int = Field(0, ge=0, description="pymodbus re-sends after a timeout")
+    levels: list[InputPoint] = Field(default_factory=_levels)
+    pumps: list[OutputPoint] = Field(default_factory=_pumps)
+    emulator: EmulatorConfig = EmulatorConfig()
+
+    def check_tanks(self, n: int) -> None:
+        check_channels(self.levels, self.pumps, n)
+        self.emulator.check_tanks(n)
+
+    def where(self) -> str:
+        return (f"modbus tcp {self.host}:{self.port}" if self.transport == "tcp" else
+                f"modbus rtu {self.serial_port}@{self.baudrate}") + f" id {self.device_id}"

@@ -1,0 +1,37 @@
+"""[driver] with kind = "serial": the serial DAQ board (PROTOCOL.md). Light: no pyserial here."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from drivers.calibration import Channel, check_channels
+from drivers.emulators.config import EmulatorConfig
+
+
+def _levels() -> list[Channel]:  # 10-bit ADC, 0-1023 counts = 0-30 cm (firmware default)
+    return [Channel(gain=30.0 / 1023, lo=-1.0, hi=31.0) for _ in range(2)]
+
+
+def _pumps() -> list[Channel]:  # 12-bit DAC, 0-4095 counts = 0-12 V
+    return [Channel(gain=12.0 / 4095, lo=0.0, hi=12.0) for _ in range(2)]
+
+
+class SerialDriverConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    kind: Literal["serial"] = "serial"
+    port: str = Field("/dev/ttyACM0", description="serial device path (or a pyserial URL)")
+    baudrate: int = Field(115200, gt=0)
+    timeout_s: float = Field(0.05, gt=0.0, description="per request: no valid answer within "
+                             "this long is a timeout")
+    retries: int = Field(1, ge=0, description="re-sends of a request after a timeout or a bad "
+                         "frame before the link counts as faulty")
+    levels: list[Channel] = Field(default_factory=_levels, description="AI counts -> cm")
+    pumps: list[Channel] = Field(default_factory=_pumps, description="V -> AO counts")
+    emulator: EmulatorConfig = EmulatorConfig()
+
+    def check_tanks(self, n: int) -> None:
+        check_channels(self.levels, self.pumps, n)
+        self.emulator.check_tanks(n)

@@ -1,0 +1,135 @@
+"""Serial DAQ driver: one request/response transaction per read and per write (PROTOCOL.md).
+
+Resynchronises by itself: bytes before a frame start are dropped, answers to older requests
+(wrong sequence number) are skipped, and a request is re-sent up to `retries` times. Only a
+link that stays silent or garbled through every retry is a fault (timeout / protocol).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Sequence
+
+from ..base import (Driver, DriverConnectionError, DriverError, DriverProtocolError,
+                    DriverTimeoutError, Reading)
+from ..calibration import Calibration
+from . import protocol
+from .config import SerialDriverConfig
+
+FIRMWARE = "RIGDAQ"
+RAW_MAX = 65535
+ANSWER = {"I": "I", "R": "D", "W": "A"}  # request -> the answer's command letter
+
+
+class SerialDriver(Driver):
+    kind = "serial"
+
+    def __init__(self, config: SerialDriverConfig, n_tanks: int) -> None:
+        self.config, self.n = config, n_tanks
+        self.cal = Calibration(config.levels[:n_tanks], config.pumps[:n_tanks],
+                               ("driver.levels", "driver.pumps"))
+        self._ser = None
+        self._seq = 0
+        self.flags = 0  # device status bits of the last answer (PROTOCOL.md)
+        self.resyncs = 0  # frames dropped and recovered from, for diagnostics
+        self._link_errors: tuple[type[BaseException], ...] = (OSError,)
+
+    def open(self) -> None:
+        import serial  # pyserial, only when this driver is chosen
+
+        c = self.config
+        try:
+            self._ser = serial.serial_for_url(c.port, baudrate=c.baudrate, timeout=c.timeout_s,
+                                              write_timeout=c.timeout_s)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise DriverConnectionError(f"serial port {c.port}: cannot open: {exc}") from None
+        self._link_errors = (serial.SerialException, OSError)
+        self._ser.reset_input_buffer()
+        try:
+            f = self._transact("I")
+        except DriverTimeoutError as exc:
+            raise DriverConnectionError(f"serial port {c.port}: no DAQ answers ({exc}); is the "
+                                        "firmware running at this baud rate?") from None
+        if len(f) < 6 or f[2] != FIRMWARE:
+            raise DriverProtocolError(f"serial port {c.port}: not a {FIRMWARE} device: {f}")
+        n_ai, n_ao = int(f[4]), int(f[5])
+        if n_ai < self.n or n_ao < self.n:
+            raise DriverProtocolError(f"serial port {c.port}: device has {n_ai} AI / {n_ao} AO, "
+                                      f"the rig needs {self.n} of each")
+
+    def read(self, t: float) -> Reading:
+        f = self._transact("R")
+        try:
+            raw = [int(v) for v in f[3:3 + self.n]]
+        except ValueError:
+            raise DriverProtocolError(f"serial: bad AI values in {f}") from None
+        if len(raw) < self.n:
+            raise DriverProtocolError(f"serial: {len(raw)} AI values, expected {self.n}: {f}")
+        return Reading(t, self.cal.levels(raw), "ok" if not self.flags else f"flags={self.flags:x}")
+
+    def write(self, t: float, u: Sequence[float]) -> None:
+        raw = [min(max(int(round(r)), 0), RAW_MAX) for r in self.cal.pump_raw(u)]
+        self._transact("W", raw)
+
+    def safe_state(self) -> None:
+        if self._ser is None:
+            return
+        try:
+            self._transact("W", [min(max(int(round(r)), 0), RAW_MAX)
+                                 for r in self.cal.pump_raw([0.0] * self.n)], retries=0)
+        except DriverError:
+            pass  # best effort: the device's watchdog zeroes the pumps when the link is gone
+
+    def close(self) -> None:
+        if self._ser is not None:
+            try:
+                self._ser.close()
+            except Exception:
+                pass
+            self._ser = None
+
+    # ---- one transaction ----------------------------------------------------------------------
+    def _transact(self, cmd: str, args: Sequence[int] = (), retries: int | None = None) -> list[str]:
+        """Send cmd, return the fields of its answer; re-sends after a timeout or a bad frame."""
+        ser, c = self._ser, self.config
+        answer = ANSWER[cmd]
+        problems: list[str] = []
+        tries = (c.retries if retries is None else retries) + 1
+        for _ in range(tries):
+            self._seq = (self._seq + 1) & 0xFF
+            seq = str(self._seq)
+            try:
+                if problems:
+                    ser.reset_input_buffer()
+                ser.write(protocol.encode(cmd, seq, *args))
+                deadline = time.monotonic() + c.timeout_s
+                while True:
+                    line = ser.read_until(b"\n", protocol.MAX_LINE)
+                    if line:
+                        try:
+                            f = protocol.decode(line)
+                        except protocol.FrameError as exc:
+                            problems.append(f"{exc.kind}: {exc}")
+                            self.resyncs += 1
+                            f = None
+                        if f is not None and len(f) >= 2 and f[1] == seq:
+                            if f[0] == answer:
+                                if cmd != "I":
+                                    self.flags = int(f[2], 16) if len(f) > 2 and f[2] else 0
+                                return f
+                            if f[0] == "E":
+                                problems.append(f"error response {','.join(f[2:])}")
+                                break
+                            problems.append(f"unexpected answer {f}")
+                        # else: an answer to an older request: skip it
+                    if time.monotonic() >= deadline or not line:
+                        break
+            except self._link_errors as exc:
+                raise DriverConnectionError(f"serial port {c.port}: link lost: {exc}") from None
+            except ValueError as exc:  # pyserial: operation on a closed port
+                raise DriverConnectionError(f"serial port {c.port}: {exc}") from None
+        if problems:
+            raise DriverProtocolError(f"serial {cmd} request: no valid answer in {tries} "
+                                      f"attempt(s); last: {problems[-1]}")
+        raise DriverTimeoutError(f"serial {cmd} request: no answer within {c.timeout_s * 1e3:g} "
+                                 f"ms, {tries} attempt(s)")

@@ -1,0 +1,63 @@
+"""Config of the sim's fault injection ([[driver.faults]]): what fails, how, when, how long.
+
+Vocabulary after PX4's failure injection: a sensor or a pump can be off, stuck, garbage, wrong
+(bias/scale), slow, delayed or intermittent; a pump can also fail for good; the link can drop;
+a tank can leak.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+PX4_KINDS = ("off", "stuck", "garbage", "wrong", "slow", "delayed", "intermittent")
+KINDS_BY_TARGET = {
+    "sensor1": PX4_KINDS, "sensor2": PX4_KINDS,
+    "pump1": PX4_KINDS + ("failure",), "pump2": PX4_KINDS + ("failure",),
+    "link": ("drop",), "tank1": ("leak",), "tank2": ("leak",),
+}
+
+
+class FaultSpec(BaseModel):
+    """One scheduled fault; parameters not used by its kind keep their defaults."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    target: Literal["sensor1", "sensor2", "pump1", "pump2", "link", "tank1", "tank2"]
+    kind: Literal["off", "stuck", "garbage", "wrong", "slow", "delayed", "intermittent",
+                  "failure", "drop", "leak"]
+    at_s: float = Field(ge=0.0, description="rig time the fault starts [s]")
+    for_s: float | None = Field(None, gt=0.0, description="how long [s]; omitted = to the end")
+    value: float | None = Field(None, description="stuck: the value held (default: the value "
+                                "at onset)")
+    bias: float = Field(0.0, description="wrong: added after scaling")
+    scale: float = Field(1.0, description="wrong: gain applied to the true value")
+    low: float | None = Field(None, description="garbage: lowest value (sensor -50 cm, pump "
+                              "its u_min)")
+    high: float | None = Field(None, description="garbage: highest value (sensor 100 cm, pump "
+                               "its u_max)")
+    rate_hz: float = Field(2.0, gt=0.0, description="slow: update rate of the sensor or pump")
+    delay_s: float = Field(0.5, gt=0.0, description="delayed: age of what gets through [s]")
+    period_s: float = Field(1.0, gt=0.0, description="intermittent: one up + down cycle [s]")
+    duty: float = Field(0.5, ge=0.0, lt=1.0, description="intermittent: fraction of the cycle "
+                        "that works")
+    leak_k: float = Field(0.2, gt=0.0, description="leak: extra Torricelli outflow "
+                          "coefficient [cm^0.5/s] (k_odd is -0.1795)")
+
+    @model_validator(mode="after")
+    def _fits(self) -> "FaultSpec":
+        allowed = KINDS_BY_TARGET[self.target]
+        if self.kind not in allowed:
+            raise ValueError(f"{self.target} cannot have kind {self.kind!r}; expected one of "
+                             f"{', '.join(allowed)}")
+        if self.kind == "failure" and self.for_s is not None:
+            raise ValueError("a pump failure is permanent: omit for_s (use kind = \"off\" for "
+                             "a pump that comes back)")
+        if self.low is not None and self.high is not None and self.low >= self.high:
+            raise ValueError(f"garbage range low ({self.low}) must be below high ({self.high})")
+        return self
+
+    @property
+    def end_s(self) -> float:
+        return self.at_s + self.for_s if self.for_s is not None else float("inf")

@@ -1,0 +1,178 @@
+"""Fault injection in the simulated rig, scheduled from config or added by tests.
+
+The injector sits between the plant and the loop: sense() alters what the level sensors
+report (value, sample time, stale flag), actuate() what the pumps receive, before_read() drops
+the link and opens leaks. Faults are windows [at_s, at_s + for_s); outside every window the
+driver pays one float comparison per call. Sample times stay honest: a delayed, slow or
+intermittent sensor reports the time its value was taken, so the supervisor can see its age.
+"""
+
+from __future__ import annotations
+
+import random
+from collections import deque
+from dataclasses import replace
+from math import nan
+from typing import Sequence
+
+from ..base import DriverConnectionError, Reading
+from .fault_config import FaultSpec
+
+INF = float("inf")
+
+
+class _Active:
+    """One fault and the little state its kind needs (held value, history, last update)."""
+
+    __slots__ = ("spec", "ch", "held", "held_t", "hist", "started")
+
+    def __init__(self, spec: FaultSpec) -> None:
+        self.spec = spec
+        self.ch = int(spec.target[-1]) - 1 if spec.target[-1].isdigit() else -1
+        self.held: float | None = spec.value if spec.kind == "stuck" else None
+        self.held_t = -INF
+        self.hist: deque[tuple[float, float]] = deque()
+        self.started = False
+
+    def start_s(self) -> float:
+        """When the window opens; a delayed fault starts recording delay_s earlier."""
+        s = self.spec
+        return max(0.0, s.at_s - s.delay_s) if s.kind == "delayed" else s.at_s
+
+    def _delayed(self, t: float, v: float) -> tuple[float, float]:
+        """(value, its time) as of delay_s ago, from the recorded history."""
+        h = self.hist
+        h.append((t, v))
+        cut = t - self.spec.delay_s
+        while len(h) > 1 and h[1][0] <= cut:
+            h.popleft()
+        return h[0][1], h[0][0]
+
+    def _up(self, t: float) -> bool:
+        """Intermittent: the first duty fraction of each cycle works."""
+        s = self.spec
+        return ((t - s.at_s) % s.period_s) < s.duty * s.period_s
+
+    def apply(self, t: float, v: float, ts: float, rng: random.Random, lo: float, hi: float,
+              off: float) -> tuple[float, float, bool]:
+        """(value, sample time, stale) of one channel under this fault at time t; `off` is
+        what a dead channel gives (NaN for a sensor, 0 V for a pump)."""
+        s, k = self.spec, self.spec.kind
+        if k == "delayed":
+            dv, dts = self._delayed(t, v)
+            return (dv, dts, False) if t >= s.at_s else (v, ts, False)
+        if not self.started:
+            self.started, self.held_t = True, t
+            if self.held is None:
+                self.held = v
+        if k == "off" or k == "failure":
+            return off, self.held_t, True
+        if k == "stuck":
+            return self.held, ts, False
+        if k == "garbage":
+            return rng.uniform(s.low if s.low is not None else lo,
+                               s.high if s.high is not None else hi), ts, False
+        if k == "wrong":
+            return v * s.scale + s.bias, ts, False
+        if k == "slow":
+            if t - self.held_t >= 1.0 / s.rate_hz:
+                self.held, self.held_t = v, t
+                return v, ts, False
+            return self.held, self.held_t, True
+        # intermittent: works in the up phase, drops out (old value, old time) in the down phase
+        if self._up(t):
+            self.held, self.held_t = v, t
+            return v, ts, False
+        return self.held, self.held_t, True
+
+
+class FaultInjector:
+    """All faults of one sim driver, for n tanks; pump values are clamped to the plant range."""
+
+    SENSOR_RANGE = (-50.0, 100.0)
+
+    def __init__(self, specs: Sequence[FaultSpec], n: int, seed: int,
+                 pump_range: tuple[float, float]) -> None:
+        self.n, self.pump_range = n, pump_range
+        self.rng = random.Random(seed + 0x5AFE)
+        self.pending: list[_Active] = []
+        self.active: list[_Active] = []
+        self.next_s = INF  # next time the active set changes
+        self.sensing = self.actuating = False
+        self.leaks = [0.0] * n
+        self._base_k: tuple[float, ...] | None = None
+        for s in specs:
+            self.add(s)
+
+    @property
+    def armed(self) -> bool:
+        """Any fault scheduled or active."""
+        return bool(self.pending or self.active)
+
+    def add(self, spec: FaultSpec) -> None:
+        """Schedule one more fault (tests call this between runs or mid-run)."""
+        ch = int(spec.target[-1]) if spec.target[-1].isdigit() else 0
+        if ch > self.n:
+            raise ValueError(f"fault on {spec.target}, but the rig has {self.n} tank(s)")
+        a = _Active(spec)
+        self.pending.append(a)
+        self.pending.sort(key=_Active.start_s)
+        self.next_s = min(self.next_s, a.start_s())
+
+    def _update(self, t: float) -> None:
+        """Open the windows that start by t, close those that have ended."""
+        while self.pending and self.pending[0].start_s() <= t:
+            self.active.append(self.pending.pop(0))
+        self.active = [a for a in self.active if a.spec.end_s > t]
+        nxt = [a.spec.end_s for a in self.active]
+        if self.pending:
+            nxt.append(self.pending[0].start_s())
+        self.next_s = min(nxt, default=INF)
+        targets = [a.spec.target for a in self.active]
+        self.sensing = any(x.startswith("sensor") for x in targets)
+        self.actuating = any(x.startswith("pump") for x in targets)
+        leaks = [0.0] * self.n
+        for a in self.active:
+            if a.spec.kind == "leak":
+                leaks[a.ch] += a.spec.leak_k
+        self.leaks = leaks
+
+    def before_read(self, t: float, plant) -> None:
+        """Advance the schedule; raise on a dropped link; set leaks in the plant physics."""
+        if t >= self.next_s:
+            self._update(t)
+            base = self._base_k = self._base_k or plant.params.k_odd
+            k = tuple(b - lk for b, lk in zip(base, self.leaks))  # leak: extra outflow (64)-(65)
+            if k != plant.params.k_odd:
+                plant.params = replace(plant.params, k_odd=k)
+        self.link(t)
+
+    def link(self, t: float) -> None:
+        for a in self.active:
+            if a.spec.kind == "drop":
+                raise DriverConnectionError(f"link dropped (injected fault at "
+                                            f"{a.spec.at_s:g} s)")
+
+    def sense(self, t: float, y: list[float]) -> Reading:
+        """The Reading the faulty sensors give for the true measurement y at t."""
+        stale = [False] * len(y)
+        ts = [t] * len(y)
+        lo, hi = self.SENSOR_RANGE
+        for a in self.active:
+            if a.spec.target.startswith("sensor"):
+                i = a.ch
+                y[i], ts[i], stale[i] = a.apply(t, y[i], ts[i], self.rng, lo, hi, nan)
+        return Reading(min(ts), y, stale=stale)
+
+    def actuate(self, t: float, u: Sequence[float]) -> list[float]:
+        """What the faulty pumps actually apply for the command u at t."""
+        self.link(t)
+        out = list(u)
+        if not self.actuating:
+            return out
+        lo, hi = self.pump_range
+        for a in self.active:
+            if a.spec.target.startswith("pump"):
+                i = a.ch
+                out[i] = a.apply(t, out[i], t, self.rng, lo, hi, 0.0)[0]
+        return out

@@ -1,0 +1,54 @@
+"""`rigd emulate --config F`: serve the simulated rig as the device F's [driver] talks to, so
+`rigd emulate --config F &` then `rigd --config F` is a hardware-in-the-loop run."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+
+from .errors import EXIT_DRIVER, EXIT_OK, EXIT_USAGE
+
+
+def register(sub) -> None:
+    from .cli import _config_args
+
+    p = sub.add_parser("emulate", help="serve the simulated rig over F's driver protocol "
+                       "(serial DAQ on a pty, Modbus TCP/RTU, CAN node) for HIL runs")
+    _config_args(p)
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="stop after S seconds (default: until SIGINT/SIGTERM)")
+    p.set_defaults(func=cmd_emulate)
+
+
+def cmd_emulate(args) -> int:
+    from .cli import _load
+
+    cfg = _load(args)
+    if cfg is None:
+        return EXIT_USAGE
+    from drivers.emulators import make
+
+    if cfg.driver.kind == "can" and cfg.driver.interface == "virtual":
+        print("rigd emulate: python-can's virtual bus lives in one process, so no separate "
+              "emulator can share it: with driver.emulator.in_process = true, `rigd --config F` "
+              "starts the CAN node inside the daemon", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        emu = make(cfg.driver, cfg.rig.tanks)
+    except ValueError as exc:
+        print(f"rigd emulate: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    done = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: done.set())
+    try:
+        emu.start()
+    except OSError as exc:
+        print(f"rigd emulate: cannot start: {exc}", file=sys.stderr)
+        return EXIT_DRIVER
+    try:
+        done.wait(args.duration)
+    finally:
+        emu.stop()
+    return EXIT_OK

@@ -1,0 +1,76 @@
+"""CLI of logging and viewing: run's --log/--no-log/--rerun, and `replay`, `recover`,
+`identify`. Command bodies import their modules lazily, so `rigd --help` stays instant."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from .sinks.rerun_mode import MODES
+
+RERUN_HELP = f"Rerun viewer stream: {MODES} (serve binds 127.0.0.1; see [rerun])"
+
+
+def add_run_args(p: argparse.ArgumentParser) -> None:
+    """--log PATH / --no-log / --rerun MODE on `rigd run` (override [log] and [rerun])."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--log", metavar="PATH", help="MCAP log file (default: [log] path, else "
+                   "runs/<UTC timestamp>-<controller>.mcap)")
+    g.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
+    p.add_argument("--rerun", metavar="MODE", help=RERUN_HELP)
+
+
+def apply_run_args(cfg: Any, args: argparse.Namespace) -> Any:
+    """cfg with the run's logging flags applied, validated like the file (ConfigError)."""
+    from .config import ConfigError
+    from .sinks.rerun_mode import parse
+
+    log, rr = {}, {}
+    if getattr(args, "log", None):
+        log = {"enabled": True, "path": args.log}
+    if getattr(args, "no_log", False):
+        log = {"enabled": False}
+    if getattr(args, "rerun", None):
+        try:
+            parse(args.rerun)
+        except ValueError as exc:
+            raise ConfigError(f"--rerun: {exc}") from None
+        rr = {"mode": args.rerun}
+    if log:
+        cfg = cfg.model_copy(update={"log": cfg.log.model_copy(update=log)})
+    if rr:
+        cfg = cfg.model_copy(update={"rerun": cfg.rerun.model_copy(update=rr)})
+    return cfg
+
+
+def register(sub) -> None:
+    r = sub.add_parser("replay", help="recompute the summary of MCAP logs; export, plot, view")
+    r.add_argument("logs", nargs="+", metavar="LOG.mcap")
+    r.add_argument("--json", action="store_true", help="the summary as JSON on stdout (the "
+                   "run's keys; a list for several logs)")
+    r.add_argument("--csv", metavar="OUT.csv", help="every sample of one log as CSV")
+    r.add_argument("--plot", metavar="OUT.png", help="levels vs references, pumps, dhat "
+                   "(the paper's figure layout; several logs are overlaid)")
+    r.add_argument("--rerun", metavar="MODE", help=RERUN_HELP)
+    r.set_defaults(func=_cmd("replay"))
+    c = sub.add_parser("recover", help="write a valid, indexed copy of a truncated MCAP log")
+    c.add_argument("log", metavar="BAD.mcap")
+    c.add_argument("-o", "--output", required=True, metavar="GOOD.mcap")
+    c.set_defaults(func=_cmd("recover"))
+    i = sub.add_parser("identify", help="estimate k1..k4 from a log: the Section 6.1 "
+                       "estimator (68)-(70), cross-checked by least squares")
+    i.add_argument("log", metavar="LOG.mcap")
+    i.add_argument("--a", type=float, default=None, help="estimator pole a < 0 of (70) "
+                   "(default -2)")
+    i.add_argument("--p", type=float, default=None, help="estimator adaptation gain p > 0 of "
+                   "(70) (default 0.5)")
+    i.add_argument("--json", action="store_true", help="results as JSON on stdout")
+    i.set_defaults(func=_cmd("identify"))
+
+
+def _cmd(name: str):
+    def run(args: argparse.Namespace) -> int:
+        import importlib
+
+        return importlib.import_module(f"rigd.{name}").main(args)
+    return run

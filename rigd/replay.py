@@ -1,0 +1,243 @@
+"""`rigd replay`: the run summary recomputed from MCAP logs with the run's own code (TankStats,
+Histogram, summarise), so a log and its live run agree; CSV, the paper's figure layout, and
+the Rerun viewer (columnar) from the same decoded arrays.
+
+Recomputed exactly: every metric, tick counts, lateness/compute/phase figures, events, stop
+reason and exit code; phases_us.sink lacks the last tick (a record carries the previous tick's
+sink time). What describes the live process is not in the samples: wall_time_s and ticks_per_s
+come from the span of the logged wall times; CPU use and real-time settings stay empty.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+from .errors import EXIT_DRIVER, EXIT_ERROR, EXIT_OK, EXIT_SAFETY, EXIT_USAGE
+from .sinks.read import Log, LogError, read_log
+
+_BLOCK = 1024  # the loop folds its timing buffer every 1024 ticks (timing.TickTimes)
+
+
+def config_of(log: Log):
+    """The run's resolved config, validated by today's model."""
+    from .config import Config
+
+    return Config.model_validate(log.meta["config"])
+
+
+def _ending(events: list[tuple[float, str, str, str]]) -> tuple[str, int]:
+    """stop_reason and exit_code as the loop set them, from its events."""
+    for _, sev, code, msg in events:
+        if sev == "error" and code.startswith("driver_"):
+            return f"driver fault ({code[7:]}): {msg}", EXIT_DRIVER
+        if sev == "error" and code.startswith("safety_"):
+            return f"safety trip ({code[7:]}): {msg}", EXIT_SAFETY
+    for _, _, code, msg in events:
+        if code == "stopped":
+            return msg, EXIT_OK
+    return "completed", EXIT_OK
+
+
+def _ns(us):
+    """Durations [us] back to the loop's integer ns (exact for what the loop logged; a corrupt,
+    non-finite value becomes 0 instead of a numpy warning)."""
+    import numpy as np
+
+    with np.errstate(invalid="ignore", over="ignore"):
+        ns = np.rint(np.nan_to_num(us * 1e3, nan=0.0, posinf=0.0, neginf=0.0))
+    return np.clip(ns, -2.0**62, 2.0**62).astype(np.int64)
+
+
+def result_of(log: Log, cfg) -> Any:
+    """A RunResult rebuilt from the samples, as the loop would have accumulated it."""
+    import numpy as np
+
+    from . import build
+    from .loop import Event, RunResult
+
+    s = log.samples
+    res = RunResult(tanks=build.tank_stats(cfg))
+    n = res.ticks = len(s)
+    names = log.layout.names
+    if n:
+        late_ns = int(0.5 / cfg.loop.rate_hz * 1e9)  # the loop's default threshold
+        lat_ns = _ns(s["lateness_us"])
+        res.late_ticks = int(np.count_nonzero(lat_ns > late_ns))
+        res.skipped_ticks = int((s["k"][-1] - s["k"][0]) - (s["seq"][-1] - s["seq"][0]))
+        cols = {"lateness": lat_ns, "compute": s["compute_us"]}
+        hists = {"lateness": res.lateness, "compute": res.compute, **res.phases}
+        for p in res.phases:
+            if f"{p}_us" in names:
+                cols[p] = s[f"{p}_us"][1:] if p == "sink" else s[f"{p}_us"]
+        for name, col in cols.items():
+            ns = col if col.dtype == np.int64 else _ns(col)
+            for a in range(0, len(ns), _BLOCK):  # the loop's fold blocks: identical sums
+                hists[name].add_ns(ns[a:a + _BLOCK])
+        t = s["t"].tolist()
+        for i, st in enumerate(res.tanks, 1):
+            add = st.add
+            for ti, yi, ri, ui in zip(t, s[f"y{i}"].tolist(), s[f"yr{i}"].tolist(),
+                                      s[f"u{i}"].tolist()):
+                add(ti, yi, ri, ui)
+        res.rig_time_s = t[-1]
+        res.wall_time_s = float(s["wall_ns"][-1] - s["wall_ns"][0]) * 1e-9
+    res.events = [Event(*e) for e in log.events]
+    res.stop_reason, res.exit_code = _ending(log.events)
+    if log.end is None or log.end.get("closed") == "false":
+        res.stop_reason = f"log cut short at t = {res.rig_time_s:.3f} s (daemon killed?)"
+        res.exit_code = EXIT_ERROR
+    return res
+
+
+def summary_of(log: Log) -> dict[str, Any]:
+    from .summary import summarise
+
+    cfg = config_of(log)
+    return summarise(cfg, result_of(log, cfg))
+
+
+def comparison(logs: list[Log], sums: list[dict[str, Any]]) -> str:
+    """Several logs side by side, per tank ||u||2 / max|u| / ss_eRMS (Tables 3 and 4)."""
+    n = max(len(s["tanks"]) for s in sums)
+    head = "| log | controller | " + " | ".join(
+        f"\\|\\|u{i}\\|\\|2 | max\\|u{i}\\| | ss_eRMS{i}" for i in range(1, n + 1)) + " |"
+    lines = [head, "|" + "---|" * (2 + 3 * n)]
+    for log, s in zip(logs, sums):
+        cells = []
+        for tk in s["tanks"]:
+            cells += [f"{tk['u_norm2']:.4f}", f"{tk['u_max']:.4f}", f"{tk['ss_erms']:.4f}"]
+        cells += [""] * (3 * n - len(cells))
+        lines.append(f"| {log.path} | {s['controller']} | " + " | ".join(cells) + " |")
+    w0, w1 = sums[0]["ss_window_s"]
+    lines.append(f"\n||u||2 sampled every {sums[0]['norm_sample_s']:g} s; ss_eRMS over "
+                 f"{w0:g}-{w1:g} s (each log's own config)")
+    return "\n".join(lines)
+
+
+def write_csv(log: Log, path: str) -> None:
+    """Every sample, one row per tick, the log's field names as the header."""
+    import csv
+
+    import numpy as np
+
+    s = log.samples
+    names = log.layout.names
+    cols = [(s[n].astype(np.uint8) if s[n].dtype == np.bool_ else s[n]).tolist() for n in names]
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(names)
+        w.writerows(zip(*cols))
+
+
+def plot(logs: list[Log], path: str) -> None:
+    """Levels vs references, pump voltages, dhat: one column per tank (the paper's figures)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = max(config_of(lg).rig.tanks for lg in logs)
+    fig, ax = plt.subplots(3, n, figsize=(6.5 * n, 8), sharex=True, squeeze=False)
+    for lg in logs:
+        s, label = lg.samples, f"{config_of(lg).controller.kind} ({lg.path.rsplit('/', 1)[-1]})"
+        for i in range(1, config_of(lg).rig.tanks + 1):
+            ax[0][i - 1].plot(s["t"], s[f"y{i}"], lw=0.8, label=f"y{i} {label}")
+            ax[1][i - 1].plot(s["t"], s[f"u{i}"], lw=0.6, label=label)
+            ax[2][i - 1].plot(s["t"], s[f"dhat{i}"], lw=0.8, label=label)
+    first = logs[0].samples
+    for i in range(1, n + 1):
+        ax[0][i - 1].plot(first["t"], first[f"yr{i}"], "k--", lw=0.8, label=f"yr{i}")
+        ax[0][i - 1].set_title(f"Tank {i}")
+        for row, lab in zip(ax, ("level [cm]", f"pump {i} u [V]", f"dhat{i} [cm]")):
+            row[i - 1].set_ylabel(lab)
+            row[i - 1].grid(alpha=0.3)
+            row[i - 1].legend(fontsize=7)
+        ax[2][i - 1].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def to_rerun(log: Log, mode_text: str) -> None:
+    """Send a log to the viewer as columns, decimated to the log's [rerun] rate."""
+    from .sinks import rerun as rrs
+    from .sinks.rerun_mode import parse
+
+    cfg = config_of(log)
+    mode = parse(mode_text)
+    every = max(1, int(round(cfg.loop.rate_hz / cfg.rerun.rate_hz)))
+    s = log.samples[::every]
+    server = None
+    rec, bp = rrs.new_stream(cfg.rig.tanks, app="rigd-replay")
+    if mode.kind == "save":
+        rec.save(mode.arg, default_blueprint=bp)
+    else:
+        if mode.kind == "serve":
+            server, url = rrs.start_server(cfg.rerun.bind, int(mode.arg))
+        elif mode.kind == "spawn":
+            url = rrs.spawn_viewer()
+        else:
+            url = mode.arg
+        if not rrs.probe(url):
+            raise LogError(f"--rerun {mode_text}: no Rerun viewer answers at {url}")
+        rec.connect_grpc(url, default_blueprint=bp)
+    rrs.send_columns(rec, log.layout.names, {n: s[n] for n in log.layout.names}, cfg.rig.tanks)
+    rec.flush(timeout_sec=30.0)
+    if server is not None:
+        print(f"rigd replay: serving {log.path} at {url}; Ctrl-C to stop", file=sys.stderr)
+        try:
+            server.wait()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            server.terminate()
+            server.wait()
+    rec.disconnect()
+
+
+def main(args) -> int:
+    from .summary import render, to_json
+
+    try:
+        logs = [read_log(p) for p in args.logs]
+    except LogError as exc:
+        print(f"rigd replay: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if args.csv and len(logs) != 1:
+        print("rigd replay: --csv takes exactly one log", file=sys.stderr)
+        return EXIT_USAGE
+    if args.rerun and args.rerun.startswith("save:") and len(logs) != 1:
+        print("rigd replay: --rerun save:PATH takes exactly one log", file=sys.stderr)
+        return EXIT_USAGE
+    for lg in logs:
+        for loss in lg.losses():
+            print(f"rigd replay: {lg.path}: {loss}", file=sys.stderr)
+    try:
+        sums = [summary_of(lg) for lg in logs]
+    except (ValueError, ArithmeticError) as exc:  # corrupt values (e.g. t running backwards)
+        print(f"rigd replay: {' '.join(args.logs)}: samples are corrupt ({exc}); "
+              f"try `rigd recover`", file=sys.stderr)
+        return EXIT_USAGE
+    if args.json:
+        print(to_json(sums[0] if len(sums) == 1 else sums))
+    elif len(sums) == 1:
+        print(render(sums[0]))
+    else:
+        print(comparison(logs, sums))
+    try:
+        if args.csv:
+            write_csv(logs[0], args.csv)
+        if args.plot:
+            plot(logs, args.plot)
+        if args.rerun:
+            for lg in logs:
+                to_rerun(lg, args.rerun)
+    except ImportError as exc:
+        print(f"rigd replay: {exc.name} is not installed (--plot needs the tools extra: "
+              f"pip install 'rigd[tools]')", file=sys.stderr)
+        return EXIT_ERROR
+    except (OSError, ValueError, RuntimeError, LogError) as exc:
+        print(f"rigd replay: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    return EXIT_OK

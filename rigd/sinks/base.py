@@ -1,0 +1,194 @@
+"""The queue machinery every sink shares, and the one place that builds sinks from config.
+
+Control thread: `submit(record)` appends the tuple to a list; every `batch` records, or once
+`batch_s` of wall time has passed since the last hand-over, the list goes onto a bounded queue
+as one item (a queue operation per tick would cost more than the record itself). A worker
+thread drains the queue. Policy when the queue is full:
+- wall clock: the batch is dropped, counted, and the first drop is logged as an event; the
+  tick never waits;
+- virtual clock: there is no deadline and dropping would corrupt an offline result, so the
+  control thread waits for the worker (back-pressure).
+Events go through the same queue. A worker that fails reports one error event and keeps
+draining, so a dead sink never stops control.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from typing import Any, Callable
+
+from ..record import fields
+
+Report = Callable[[float, str, str, str], None]  # (t, severity, code, message): Loop.event
+_STOP = object()
+
+
+class SinkError(Exception):
+    """A sink that cannot start (e.g. an unwritable log path); the message is for the user."""
+
+
+class QueueSink:
+    """Base of the MCAP and Rerun sinks: batches records off the control tick."""
+
+    name = "sink"
+
+    def __init__(self, n_tanks: int, virtual: bool, batch: int, batch_s: float,
+                 queue_batches: int) -> None:
+        self.fields = fields(n_tanks)
+        self._wall = self.fields.index("wall_ns")
+        self._t = self.fields.index("t")
+        self.virtual = virtual
+        self._batch, self._batch_ns = batch, int(batch_s * 1e9)
+        self._buf: list[tuple] = []
+        self._due = 0
+        self._q: queue.Queue = queue.Queue(maxsize=queue_batches)
+        self._report: Report | None = None
+        self._thread: threading.Thread | None = None
+        self.records = 0  # handed to the worker
+        self.dropped = 0  # records lost to a full queue (wall clock only)
+        self.dropped_events = 0
+        self.failed: str | None = None
+        self.last_t = 0.0
+        self._closing = False
+
+    # ---- control thread ------------------------------------------------------------------
+    def submit(self, record: tuple) -> None:
+        buf = self._buf
+        buf.append(record)
+        if len(buf) >= self._batch or record[self._wall] >= self._due:
+            self._push(record)
+
+    def _push(self, last: tuple | None = None, wait: bool = False) -> None:
+        """Queue the buffered batch; `last` is its newest record (None when closing)."""
+        batch, self._buf = self._buf, []
+        if not batch:
+            return
+        if last is not None:
+            self._due = last[self._wall] + self._batch_ns
+            self.last_t = last[self._t]
+        if self.virtual or wait:
+            self._q.put(("s", batch))
+            self.records += len(batch)
+            return
+        try:
+            self._q.put_nowait(("s", batch))
+            self.records += len(batch)
+        except queue.Full:
+            first = self.dropped == 0
+            self.dropped += len(batch)
+            if first:
+                self.say("warning", f"{self.name}_queue_full",
+                         f"{self.name} sink queue full: {len(batch)} samples dropped "
+                         f"(counted; the total is logged at the end of the run)")
+
+    def event(self, t: float, severity: str, code: str, message: str) -> None:
+        """Thread-safe: the loop and the workers both report events."""
+        item = ("e", (t, severity, code, message))
+        if self.virtual or self._closing:
+            self._q.put(item)
+            return
+        try:
+            self._q.put_nowait(item)
+        except queue.Full:
+            self.dropped_events += 1
+
+    # ---- lifecycle -----------------------------------------------------------------------
+    def start(self, report: Report | None) -> None:
+        """Start the worker; `report` routes the sink's own events into the run's events."""
+        self._report = report
+        self._thread = threading.Thread(target=self._work, name=f"rigd-{self.name}",
+                                        daemon=True)
+        self._thread.start()
+
+    def close(self, timeout_s: float = 30.0) -> None:
+        """Hand over what is buffered, report losses, stop the worker and wait for it."""
+        self._closing = True  # the run is over: no deadline left to protect, so wait
+        self._push(wait=True)
+        if self.dropped:
+            self.say("warning", f"{self.name}_dropped", f"{self.name} sink dropped "
+                     f"{self.dropped} samples and {self.dropped_events} events to a full queue")
+        if self._thread is None:
+            return
+        try:
+            self._q.put(("x", _STOP), timeout=timeout_s)
+        except queue.Full:
+            pass
+        self._thread.join(timeout_s)
+
+    def _work(self) -> None:
+        try:
+            self.open_worker()
+        except Exception as exc:  # noqa: BLE001 - reported, and the run goes on
+            self._fail(exc)
+        while True:
+            kind, item = self._q.get()
+            if kind == "x":
+                break
+            if self.failed is not None:
+                continue  # keep draining so the control thread never blocks on a dead sink
+            try:
+                if kind == "s":
+                    self.write_samples(item)
+                else:
+                    self.write_event(*item)
+            except Exception as exc:  # noqa: BLE001
+                self._fail(exc)
+        try:
+            self.close_worker()
+        except Exception as exc:  # noqa: BLE001
+            self._fail(exc)
+
+    def say(self, severity: str, code: str, message: str) -> None:
+        """Report one of the sink's own events into the run (from any thread)."""
+        if self._report is not None:
+            self._report(self.last_t, severity, code, message)
+
+    def _fail(self, exc: BaseException) -> None:
+        if self.failed is not None:
+            return
+        self.failed = f"{type(exc).__name__}: {exc}"
+        self.say("error", f"{self.name}_failed",
+                 f"{self.name} sink stopped: {self.failed}; control goes on")
+
+    # ---- worker thread (subclasses) ------------------------------------------------------
+    def open_worker(self) -> None:
+        """Connect / open, on the worker thread (may block: never on the control tick)."""
+
+    def write_samples(self, batch: list[tuple]) -> None:
+        raise NotImplementedError
+
+    def write_event(self, t: float, severity: str, code: str, message: str) -> None:
+        """Events are optional for a sink."""
+
+    def close_worker(self) -> None:
+        """Flush and release, on the worker thread."""
+
+
+def from_config(cfg: Any) -> list[QueueSink]:
+    """The sinks cfg asks for, not started: the MCAP log first (it is closed last)."""
+    out: list[QueueSink] = []
+    virtual = cfg.loop.clock == "virtual"
+    if cfg.log.enabled:
+        from .mcap import McapSink
+
+        out.append(McapSink.for_config(cfg, virtual))
+    if cfg.rerun.mode != "off":
+        from .rerun import RerunSink
+
+        out.append(RerunSink.for_config(cfg, virtual))
+    return out
+
+
+def close_all(sinks: list[QueueSink]) -> None:
+    """Close in reverse order, so the MCAP log (first) still records the others' last events."""
+    for s in reversed(sinks):
+        s.close()
+
+
+def log_only(sinks: list[QueueSink], severity: str, code: str, message: str) -> None:
+    """A run that ends before its first tick (e.g. the driver cannot open): log why, close."""
+    for s in sinks:
+        s.start(None)
+        s.event(0.0, severity, code, message)
+    close_all(sinks)

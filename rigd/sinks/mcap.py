@@ -1,0 +1,128 @@
+"""The MCAP log sink: every tick on /rig/sample, the config on /rig/config, events on
+/rig/event (README, "Logging and viewing", documents channels, fields and units).
+
+This side runs in the daemon: the control thread packs each record (encoding.Layout) and
+batches the bytes (base.QueueSink); the feeder thread joins each batch into one frame and
+writes it down a pipe to the writer process (mcap_writer.py), which owns the file. The pipe
+write releases the GIL, so the loop pays a struct pack and a list append per tick.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from .base import QueueSink, SinkError
+from .mcap_writer import EV_HEAD, frame
+
+
+def default_path(controller: str, directory: str = "runs") -> Path:
+    """runs/<UTC timestamp>-<controller>.mcap, with -2, -3 ... if that name is taken."""
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    base = Path(directory) / f"{stamp}-{controller}"
+    p, i = base.with_suffix(".mcap"), 1
+    while p.exists():
+        i += 1
+        p = Path(f"{base}-{i}.mcap")
+    return p
+
+
+class McapSink(QueueSink):
+    name = "mcap"
+
+    def __init__(self, path: str | Path, n_tanks: int, virtual: bool, meta: dict[str, Any],
+                 flush_s: float = 0.5, compression: str = "zstd",
+                 chunk_size: int = 1 << 20, queue_batches: int = 64) -> None:
+        # wall clock: hand a batch over every 0.1 s; virtual: every 1024 ticks
+        super().__init__(n_tanks, virtual, batch=1024 if virtual else 4096,
+                         batch_s=0.1, queue_batches=queue_batches)
+        from . import encoding
+
+        self.path = Path(path)
+        self._pack = encoding.layout(self.fields).struct.pack
+        self._meta = {**meta, "fields": list(self.fields)}
+        self._args = (compression, str(flush_s), str(chunk_size))
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except OSError as exc:
+            raise SinkError(f"log: cannot create {self.path}: {exc.strerror or exc}") from None
+        self._proc: subprocess.Popen | None = None
+
+    @classmethod
+    def for_config(cls, cfg: Any, virtual: bool) -> "McapSink":
+        from .. import __version__
+        from ..config import dump
+
+        lg = cfg.log
+        path = lg.path or default_path(cfg.controller.kind, lg.dir)
+        meta = {"rigd_version": __version__, "created_utc": datetime.now(timezone.utc)
+                .isoformat(), "config": cfg.model_dump(mode="json", by_alias=True),
+                "toml": dump(cfg)}
+        return cls(path, cfg.rig.tanks, virtual, meta, lg.flush_s, lg.compression,
+                   queue_batches=lg.queue_batches)
+
+    @property
+    def pid(self) -> int | None:
+        """The writer process (tests SIGKILL it to simulate a crash of the whole daemon)."""
+        return self._proc.pid if self._proc else None
+
+    def start(self, report) -> None:
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "rigd.sinks.mcap_writer", str(self._fd), *self._args],
+                stdin=subprocess.PIPE, pass_fds=(self._fd,), close_fds=True)
+        finally:
+            os.close(self._fd)  # the writer holds its own copy
+        self._q.put(("c", None))  # the config frame goes first
+        super().start(report)
+
+    def submit(self, record: tuple) -> None:
+        """Pack here, a record at a time (~0.6 us): packing a whole batch on the feeder thread
+        would hold the GIL for ~100 us at a stretch, which a tick waiting to run can feel."""
+        buf = self._buf
+        buf.append(self._pack(*record))
+        if len(buf) >= self._batch or record[self._wall] >= self._due:
+            self._push(record)
+
+    # ---- worker thread -------------------------------------------------------------------
+    def _send(self, data: bytes) -> None:
+        self._proc.stdin.write(data)
+
+    def write_samples(self, batch: list[bytes]) -> None:
+        self._send(frame(b"S", b"".join(batch)))
+        self._proc.stdin.flush()
+
+    def write_event(self, t: float, severity: str, code: str, message: str) -> None:
+        from .encoding import encode_event
+
+        body = EV_HEAD.pack(max(0, int(round(t * 1e9))), time.time_ns())
+        self._send(frame(b"E", body + encode_event(t, severity, code, message)))
+        self._proc.stdin.flush()
+
+    def _work(self) -> None:
+        self._q.get()  # ("c", None), queued by start()
+        try:
+            self._send(frame(b"C", json.dumps(self._meta).encode()))
+        except Exception as exc:  # noqa: BLE001
+            self._fail(exc)
+        super()._work()
+
+    def close_worker(self) -> None:
+        proc = self._proc
+        try:
+            end = {"closed": "true", "samples": self.records, "dropped": self.dropped,
+                   "dropped_events": self.dropped_events}
+            self._send(frame(b"Z", json.dumps(end).encode()))
+            proc.stdin.close()
+        finally:
+            rc = proc.wait(timeout=60)
+        if rc != 0:
+            raise SinkError(f"log writer process exited with code {rc}; {self.path} may be "
+                            f"incomplete (`rigd recover` repairs it)")

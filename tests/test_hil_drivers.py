@@ -1,0 +1,91 @@
+"""HIL: the whole daemon (`rigd --config config/hil-*.toml`, wall clock) against each device
+emulator over its real protocol stack, then the same scenario on the in-process sim driver.
+CAN twice: on the virtual bus with the node inside the daemon (hil-can.toml as shipped), and
+across processes through python-can's slcan interface and an emulated SLCAN adapter (pty).
+
+Scenario (the shipped configs): steps 0 -> 3 cm (tank 1) and 0 -> 2 cm (tank 2) at 1 s, 6 s.
+Bounds: after settling (3-6 s) RMS tracking error < 0.05 cm per tank; against the sim driver,
+the pump effort sqrt(int u^2 dt) within 5 % and the settled RMS error within 0.03 cm.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from drivers.emulators.process import EmulatorProcess, hil_config, private_sets
+from rigd.config import load
+from rigd.run import execute
+from rigd.summary import summarise
+
+ROOT = Path(__file__).resolve().parents[1]
+NAMES = ["serial", "modbus-tcp", "modbus-rtu", "can", "can-slcan"]
+TRACK_CM = 0.05
+EFFORT_REL = 0.05
+SIM_CM = 0.03
+
+
+def run_daemon(cfg: str, sets: list[str], timeout: float = 60.0) -> subprocess.CompletedProcess:
+    args = [sys.executable, "-m", "rigd", "--config", cfg, "--json",
+            *(a for s in sets for a in ("--set", s))]
+    return subprocess.run(args, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+
+
+def sim_twin(cfg_path: str, sets: list[str]) -> dict:
+    """The same scenario on the in-process sim driver (the emulator's plant), virtual clock."""
+    cfg = load(cfg_path, sets)
+    cfg = cfg.model_copy(update={"driver": cfg.driver.emulator.plant,
+                                 "loop": cfg.loop.model_copy(update={"clock": "virtual"})})
+    _, res = execute(cfg, progress=False, handle_signals=False)
+    return summarise(cfg, res)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_hil_run_tracks_and_matches_sim(name: str, tmp_path: Path) -> None:
+    cfg = hil_config(name)
+    sets = private_sets(name, str(tmp_path)) + ["log.enabled=false"]
+    if name == "can":  # the virtual bus is per process: the daemon starts the node itself
+        out = run_daemon(cfg, sets)
+        emu_log = out.stderr
+    else:
+        with EmulatorProcess(cfg, sets) as emu:
+            out = run_daemon(cfg, sets)
+        emu_log = emu.output
+    assert out.returncode == 0, out.stderr
+    s = json.loads(out.stdout)
+    assert s["stop_reason"] == "completed"
+    assert s["ticks"] + s["skipped_ticks"] >= 0.95 * s["rate_hz"] * 6.0, s  # ran to the end
+    assert "first command" in emu_log and "stopped" in emu_log, emu_log
+    twin = sim_twin(cfg, sets)
+    for hil, ref in zip(s["tanks"], twin["tanks"]):
+        assert hil["ss_erms"] < TRACK_CM, (name, hil)
+        assert abs(hil["ss_erms"] - ref["ss_erms"]) < SIM_CM, (name, hil, ref)
+        assert abs(hil["u_energy"] - ref["u_energy"]) <= EFFORT_REL * ref["u_energy"], \
+            (name, hil["u_energy"], ref["u_energy"])
+    # after the run the daemon left the device's pumps at 0 V itself (not its watchdog)
+    assert "pumps [0.000, 0.000] V (zeroed by host)" in emu_log, emu_log
+
+
+def test_lab_register_map_runs_against_the_emulated_module():
+    """config/lab.toml's ADAM-6024 map (fc 3 at 0-1, fc 16 at 10-11), served on 127.0.0.1."""
+    from drivers.emulators import make
+    from drivers.emulators.process import free_port
+
+    cfg = load(ROOT / "config" / "lab.toml",
+               ['driver.host="127.0.0.1"', f"driver.port={free_port()}", "log.enabled=false",
+                "rig.duration_s=1.5", "loop.progress_s=0"])
+    lines: list[str] = []
+    emu = make(cfg.driver, 2, log=lines.append)
+    emu.start()
+    try:
+        _, res = execute(cfg, progress=False, handle_signals=False)
+    finally:
+        emu.stop()
+    assert res.exit_code == 0, res.stop_reason
+    assert emu.rig.commands >= res.ticks >= 140, lines  # every tick wrote the AO registers
+    # open loop until 40 s: 0.9234 V on both pumps reached the module through the map
+    assert any("first command [0.923, 0.923] V" in line for line in lines), lines

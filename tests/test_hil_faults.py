@@ -1,0 +1,168 @@
+"""Link faults end to end, per driver: the daemon's run path (rigd.run.execute, as the CLI
+calls it) against the device emulator over the real protocol stack, the fault injected by the
+emulator. Each must end with an error event, exit code 3 and the pumps at 0 V (commanded by
+the daemon where the link still carries it, else by the device's own watchdog). Device absent
+at start and SIGKILL of the daemon go through the real CLI processes."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from drivers.emulators import make
+from drivers.emulators.process import EmulatorProcess, hil_config, private_sets
+from rigd.config import load
+from rigd.errors import EXIT_DRIVER, EXIT_OK
+from rigd.run import execute
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cfg_for(name: str, tmp: Path, *extra: str):
+    sets = private_sets(name, str(tmp)) + ["log.enabled=false", "rig.duration_s=4.0", *extra]
+    if name == "can":  # the test plays the node itself, on the same virtual bus
+        sets.append("driver.emulator.in_process=false")
+    return load(ROOT / "config" / f"hil-{name}.toml", sets)
+
+
+def run_with_fault(name: str, tmp: Path, mode: str, after_s: float = 1.2, *extra: str):
+    """The HIL scenario with a fault from after_s (past the step at 1 s: pumps running)."""
+    cfg = cfg_for(name, tmp, f'driver.emulator.fault.mode="{mode}"',
+                  f"driver.emulator.fault.after_s={after_s}", "driver.emulator.watchdog_s=0.3",
+                  *extra)
+    lines: list[str] = []
+    emu = make(cfg.driver, cfg.rig.tanks, log=lines.append)
+    emu.start()
+    try:
+        _, res = execute(cfg, progress=False, handle_signals=False)
+        deadline = time.monotonic() + cfg.driver.emulator.watchdog_s + 1.0
+        while any(emu.rig.pumps) and time.monotonic() < deadline:
+            time.sleep(0.02)  # the watchdog is the last line of defence
+    finally:
+        emu.stop()
+    return res, emu.rig, lines
+
+
+# (driver, fault, error code, who zeroes the pumps: the daemon over the link, or the watchdog)
+CASES = [
+    ("serial", "silent", "timeout", "watchdog"),
+    ("serial", "garbage", "protocol", "watchdog"),
+    ("serial", "bad_checksum", "protocol", "host"),
+    ("serial", "error", "protocol", "watchdog"),
+    ("serial", "lost", "connection", "watchdog"),
+    ("modbus-tcp", "silent", "timeout", "watchdog"),
+    ("modbus-tcp", "exception", "protocol", "watchdog"),
+    ("modbus-tcp", "lost", "connection", "watchdog"),
+    ("modbus-rtu", "silent", "timeout", "watchdog"),
+    ("modbus-rtu", "exception", "protocol", "watchdog"),
+    ("modbus-rtu", "lost", "connection", "watchdog"),
+    ("can", "silent", "timeout", "host"),
+    ("can", "malformed", "protocol", "host"),
+    ("can", "lost", "timeout", "watchdog"),
+]
+
+
+@pytest.mark.parametrize("name,mode,code,zeroed_by", CASES,
+                         ids=[f"{c[0]}-{c[1]}" for c in CASES])
+def test_fault_mid_run_ends_in_exit_3_and_pumps_off(name, mode, code, zeroed_by, tmp_path):
+    res, rig, lines = run_with_fault(name, tmp_path, mode)
+    assert res.exit_code == EXIT_DRIVER, res.stop_reason
+    errors = [e for e in res.events if e.severity == "error"]
+    assert errors and errors[-1].code == f"driver_{code}", res.events
+    assert 1.1 < res.rig_time_s < 3.0, res.rig_time_s  # it ended at the fault, not at the end
+    assert rig.pumps == [0.0, 0.0]
+    log = "\n".join(lines)
+    assert rig.commands > 50 and "-> [0.000, 0.000]" not in log.split("first command")[0], log
+    assert rig.zeroed_by == zeroed_by, log  # host: the daemon's safe_state() got through
+    if zeroed_by == "watchdog":
+        assert rig.trips >= 1 and "watchdog: no command" in log, log
+
+
+def test_serial_resynchronises_after_a_burst_of_garbage(tmp_path):
+    res, rig, lines = run_with_fault("serial", tmp_path, "burst", 0.3, "rig.duration_s=1.5")
+    assert res.exit_code == EXIT_OK, res.stop_reason
+    assert any("burst" in line for line in lines)
+    assert rig.zeroed_by == "host" and rig.pumps == [0.0, 0.0]
+
+
+@pytest.mark.parametrize("name", ["serial", "modbus-tcp", "modbus-rtu", "can", "can-slcan"])
+def test_device_absent_at_start(name, tmp_path):
+    """No device: a clear error naming the link, exit 3, no tick recorded."""
+    sets = private_sets(name, str(tmp_path)) + [f'log.dir="{tmp_path}/logs"']
+    if name == "can":
+        sets.append("driver.emulator.in_process=false")
+    args = [sys.executable, "-m", "rigd", "--config", hil_config(name), "--json",
+            *(a for s in sets for a in ("--set", s))]
+    out = subprocess.run(args, capture_output=True, text=True, timeout=30, cwd=ROOT)
+    assert out.returncode == EXIT_DRIVER, out.stderr
+    s = json.loads(out.stdout)
+    assert s["ticks"] == 0 and s["events"][-1]["code"] == "driver_connection"
+    where = {"serial": "daq", "modbus-tcp": "127.0.0.1", "modbus-rtu": "rtu", "can": "0x101",
+             "can-slcan": "slcan"}
+    assert where[name] in out.stderr and "at start" in out.stderr, out.stderr
+    from mcap.reader import make_reader
+
+    for log in (tmp_path / "logs").glob("*.mcap"):  # the log may hold the event, no samples
+        with open(log, "rb") as f:
+            topics = [ch.topic for _, ch, _ in make_reader(f).iter_messages()]
+        assert "/rig/sample" not in topics, topics
+
+
+@pytest.mark.parametrize("name", ["serial", "modbus-tcp", "modbus-rtu", "can-slcan"])
+def test_emulator_watchdog_zeroes_pumps_when_daemon_is_killed(name, tmp_path):
+    cfg = hil_config(name)
+    sets = private_sets(name, str(tmp_path)) + ["log.enabled=false", "rig.duration_s=60"]
+    with EmulatorProcess(cfg, sets) as emu:
+        args = [sys.executable, "-m", "rigd", "--config", cfg,
+                *(a for s in sets for a in ("--set", s))]
+        daemon = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                  cwd=ROOT)
+        try:
+            assert emu.wait_for("pumps on", 20.0), emu.output  # past the step at 1 s
+            time.sleep(0.3)
+            os.kill(daemon.pid, signal.SIGKILL)
+            daemon.wait(10)
+            line = emu.wait_for("watchdog:", 3.0)
+        finally:
+            if daemon.poll() is None:
+                os.kill(daemon.pid, signal.SIGKILL)
+                daemon.wait(10)
+    assert line is not None, emu.output
+    before = line.split("pumps [")[1].split("]")[0]
+    assert any(float(v) > 0.0 for v in before.split(",")), line  # they were running
+    assert line.endswith("-> [0.000, 0.000] V"), line
+
+
+def test_can_node_watchdog_zeroes_pumps_when_commands_stop(tmp_path):
+    """The CAN node's watchdog (in-process: a virtual bus cannot outlive the daemon's process,
+    so the daemon's death is played by a driver that stops sending)."""
+    from drivers.can.driver import CanDriver
+
+    cfg = cfg_for("can", tmp_path)
+    lines: list[str] = []
+    node = make(cfg.driver, 2, log=lines.append)
+    node.start()
+    drv = CanDriver(cfg.driver, 2)
+    try:
+        drv.open()
+        drv.activate()
+        for _ in range(5):
+            drv.write(0.0, [6.0, 3.0])
+            time.sleep(0.01)
+        assert node.rig.pumps == pytest.approx([6.0, 3.0], abs=1e-3)
+        deadline = time.monotonic() + 2.0
+        while node.rig.trips == 0 and time.monotonic() < deadline:
+            time.sleep(0.02)
+    finally:
+        drv.close()
+        node.stop()
+    assert node.rig.trips == 1 and node.rig.zeroed_by == "watchdog", lines
+    assert node.rig.pumps == [0.0, 0.0]
+    assert any("[6.000, 3.000] V -> [0.000, 0.000] V" in line for line in lines), lines

@@ -1,0 +1,143 @@
+"""Timing as data: the block-folded histograms, the per-phase figures in the record and the
+summary, and late ticks counted (never dropped) under a fake-time stall."""
+
+import random
+
+import numpy as np
+import pytest
+
+from rigd import build
+from rigd.clock import WallClock
+from rigd.config import load
+from rigd.loop import Loop
+from rigd.record import fields
+from rigd.summary import render, summarise
+from rigd.timing import HIST_EDGES_US, PHASES, Histogram, TickTimes
+
+
+def test_vector_fold_puts_every_value_in_the_same_bucket_as_add():
+    rng = random.Random(1)
+    ns = [0, 1, 99, 100, 101, 5_000, 10**11] + [int(10 ** rng.uniform(0, 9)) for _ in range(5000)]
+    one, many = Histogram(), Histogram()
+    for v in ns:
+        one.add(v * 1e-3)
+    many.add_ns(np.array(ns, dtype=np.int64))
+    assert many.counts == one.counts and many.n == one.n
+    assert many.max_us == one.max_us and many.total_us == pytest.approx(one.total_us)
+
+
+def test_negative_lateness_counts_as_zero():
+    h = Histogram()
+    h.add_ns(np.array([-5_000, 0, 2_000], dtype=np.int64))
+    assert h.n == 3 and h.counts[0] == 2 and h.max_us == 2.0
+
+
+def test_tick_times_fold_partial_blocks_and_keep_columns_apart():
+    tt = TickTimes(block=4)
+    j = 0
+    for k in range(10):  # 2 full blocks and a partial one
+        tt.buf[j:j + tt.COLS] = tt.buf.__class__("q", [k * 1000 + c for c in range(tt.COLS)])
+        j += tt.COLS
+        if j == tt.size:
+            tt.fold(j)
+            j = 0
+    tt.fold(j)
+    assert all(h.n == 10 for h in tt.hist.values())
+    assert tt.hist["lateness"].max_us == 9.0 and tt.hist["sink"].max_us == 9.005
+
+
+def test_coarse_histogram_bins_sum_to_the_count():
+    h = Histogram()
+    for us in (0.0, 0.5, 1.0, 3.0, 80.0, 150.0, 4e4, 3e6):
+        h.add(us)
+    hist = h.histogram()
+    assert hist["edges_us"] == list(HIST_EDGES_US)
+    assert sum(hist["counts"]) == h.n == 8
+    assert hist["counts"][:3] == [2, 1, 1]  # 0 and 0.5 are < 1 us; 1 in [1, 2), 3 in [2, 5)
+    assert hist["counts"][-1] == 1  # 3 s is past the last edge
+
+
+class Keep:
+    def __init__(self):
+        self.records = []
+
+    def submit(self, rec):
+        self.records.append(rec)
+
+    def event(self, *a):
+        pass
+
+
+def test_phases_are_in_every_record_and_the_summary():
+    cfg = load("config/paper-table3.toml", ["rig.duration_s=3", "log.enabled=false"])
+    drv = build.driver(cfg)
+    drv.open()
+    sink = Keep()
+    loop = Loop(drv, build.law(cfg), build.references(cfg), build.clock(cfg), 3.0, 1e-3,
+                build.tank_stats(cfg), [sink])
+    res = loop.run()
+    names = fields(1)
+    col = {n: [r[names.index(n)] for r in sink.records] for n in
+           ("compute_us", "read_us", "update_us", "write_us", "sink_us")}
+    assert len(sink.records) == res.ticks == 3001
+    assert col["sink_us"][0] == 0.0 and min(col["sink_us"][1:]) > 0.0  # the previous tick's
+    for k in (0, 1000, 3000):  # the phases add up to the tick's compute time
+        parts = col["read_us"][k] + col["update_us"][k] + col["write_us"][k]
+        assert parts == pytest.approx(col["compute_us"][k], abs=0.01)
+    s = summarise(cfg, res)
+    assert set(s["phases_us"]) == set(PHASES)
+    for fig in (s["lateness_us"], s["compute_us"], *s["phases_us"].values()):
+        assert {"p50", "p99", "p999", "max"} <= set(fig)
+        assert fig["n"] == 3001 and sum(fig["histogram"]["counts"]) == 3001
+        assert fig["p50"] <= fig["p99"] <= fig["p999"] <= fig["max"]
+    assert s["phases_us"]["update"]["max"] == pytest.approx(max(col["update_us"]), rel=1e-9)
+    assert "phases p50/p99/p99.9/max" in render(s) and "lateness histogram" in render(s)
+
+
+class FakeTime:
+    def __init__(self):
+        self.now = 10**12
+
+    def time_ns(self):
+        return self.now
+
+    def sleep(self, s):
+        self.now += int(round(s * 1e9))
+
+
+class StallingSim:
+    """The sim driver whose read at tick n stalls the (fake) clock for `stall_ms`."""
+
+    def __init__(self, inner, ft, n, stall_ms):
+        self.inner, self.ft, self.n, self.stall, self.k = inner, ft, n, stall_ms, 0
+
+    def read(self, t):
+        self.k += 1
+        if self.k == self.n:
+            self.ft.now += self.stall * 1_000_000
+        return self.inner.read(t)
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
+@pytest.mark.parametrize("overrun", ["catch_up", "skip"])
+def test_a_stall_is_counted_tick_by_tick_and_nothing_vanishes(overrun):
+    cfg = load("config/paper-table3.toml", ["rig.duration_s=1", "log.enabled=false"])
+    ft = FakeTime()
+    drv = build.driver(cfg)
+    drv.open()
+    clock = WallClock(1e-3, overrun=overrun, spin_s=0.0, time_ns=ft.time_ns, sleep=ft.sleep)
+    loop = Loop(StallingSim(drv, ft, 100, 40), build.law(cfg), build.references(cfg), clock,
+                1.0, 1e-3, build.tank_stats(cfg))
+    res = loop.run()
+    lat = res.lateness
+    # tick 99 ends 40 ms late, at deadline 139: deadlines 100 .. 138 have passed by then
+    if overrun == "catch_up":  # every deadline ran: 39 late ticks, 39 ms .. 1 ms late
+        assert res.ticks == 1001 and res.skipped_ticks == 0
+        assert res.late_ticks == 39 and lat.max_us == pytest.approx(39_000, rel=1e-3)
+    else:  # the 39 missed deadlines are dropped, counted and reported
+        assert res.ticks + res.skipped_ticks == 1001 and res.skipped_ticks == 39
+        assert res.late_ticks == 0
+        assert any(e.code == "overrun_skip" for e in res.events)
+    assert lat.n == res.ticks

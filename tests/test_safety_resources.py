@@ -1,0 +1,94 @@
+"""Resources: a full disk, an unwritable log path or a dead log writer during a run. The rig
+stays safe and [safety] on_log_failure decides: stop safely (exit 4) or go on without a log."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from rigd import build, cli
+from rigd.config import load
+from rigd.run import execute
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A real 128 KiB file system (tmpfs), so the writer meets ENOSPC for real."""
+    d = tmp_path / "tiny"
+    d.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=128k", "tmpfs", str(d)],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
+    yield d
+    subprocess.run(["umount", "-l", str(d)], check=False)
+
+
+@pytest.mark.parametrize("policy", ["stop", "continue"])
+def test_disk_full_mid_run(policy, tiny_disk):
+    cfg = load(None, ["rig.duration_s=300", f'log.path="{tiny_disk / "run.mcap"}"',
+                      f"safety.on_log_failure={policy}"])
+    loop, res = execute(cfg, progress=False, handle_signals=False)
+    codes = [e.code for e in res.events]
+    assert "mcap_failed" in codes  # the sink says it died
+    assert loop.driver.commanded == [0.0, 0.0]
+    if policy == "stop":
+        assert res.exit_code == 4 and "safety_log_failed" in codes
+        assert res.ticks < 30001
+    else:
+        assert res.exit_code == 0 and "log_lost" in codes
+        assert res.ticks == 30001  # control went on to the end without its log
+
+
+def test_unwritable_log_path_fails_before_the_rig(tmp_path, monkeypatch, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+
+    def refuse(cfg):
+        raise AssertionError("the driver was built although the log cannot be written")
+    monkeypatch.setattr(build, "driver", refuse)
+    assert cli.main(["run", "--log", str(blocker / "run.mcap"), "--duration", "5"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot create" in err and "Traceback" not in err
+
+
+def _writer_pid(pid: int, timeout_s: float = 20.0) -> int:
+    """The MCAP writer child of the daemon."""
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        for task in Path(f"/proc/{pid}/task").glob("*"):
+            for kid in (task / "children").read_text().split():
+                if "mcap_writer" in Path(f"/proc/{kid}/cmdline").read_text():
+                    return int(kid)
+        time.sleep(0.05)
+    raise AssertionError("no MCAP writer process")
+
+
+@pytest.mark.parametrize("policy, code", [("stop", 4), ("continue", 0)])
+def test_killed_log_writer(policy, code, tmp_path):
+    """The log writer process dies (SIGKILL) on the wall clock: the policy decides."""
+    p = subprocess.Popen(
+        [sys.executable, "-m", "rigd", "run", "--set", "loop.clock=wall", "--duration", "4",
+         "--set", f"safety.on_log_failure={policy}", "--log", str(tmp_path / "r.mcap"),
+         "--json"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        w = _writer_pid(p.pid)
+        time.sleep(1.0)
+        os.kill(w, signal.SIGKILL)
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == code, err
+    s = json.loads(out)
+    codes = [e["code"] for e in s["events"]]
+    assert "mcap_failed" in codes
+    assert ("safety_log_failed" if policy == "stop" else "log_lost") in codes
+    assert "Traceback" not in err
