@@ -1,6 +1,8 @@
 """Shared test helpers."""
 
 import os
+import shutil
+import tempfile
 
 import pytest
 
@@ -8,17 +10,14 @@ from rigd import build
 from rigd.loop import Loop
 
 
-@pytest.fixture(scope="session", autouse=True)
-def _logs_to_tmp(tmp_path_factory):
-    """Default run logs (runs/<stamp>-<controller>.mcap) go to a temp dir, not the checkout;
-    subprocesses inherit it through the environment."""
-    old = os.environ.get("RIGD_LOG_DIR")
-    os.environ["RIGD_LOG_DIR"] = str(tmp_path_factory.mktemp("runs"))
-    yield
-    if old is None:
-        os.environ.pop("RIGD_LOG_DIR", None)
-    else:
-        os.environ["RIGD_LOG_DIR"] = old
+# Default run logs (runs/<stamp>-<controller>.mcap) go to a temp dir, not the checkout. Set at
+# import, before test modules copy os.environ for their subprocesses.
+_RUNS = tempfile.mkdtemp(prefix="rigd-test-runs-")
+os.environ["RIGD_LOG_DIR"] = _RUNS
+
+
+def pytest_sessionfinish(session, exitstatus):
+    shutil.rmtree(_RUNS, ignore_errors=True)
 
 
 @pytest.fixture
