@@ -21,6 +21,9 @@ from .safety import Supervisor
 from .timing import PHASES, Histogram, TickTimes
 
 
+SKIP_EVENT_S = 1.0  # at most one overrun_skip event per second of rig time
+
+
 class Sink(Protocol):
     def submit(self, record: tuple) -> None: ...
     def event(self, t: float, severity: str, code: str, message: str) -> None: ...
@@ -69,9 +72,20 @@ class Loop:
         self.progress, self.progress_s = progress, progress_s
         self.result = RunResult(tanks=tank_stats)
         self.stop_requested: str | None = None  # set by a signal handler: the reason
+        self._skip_pending, self._skip_next_t = 0, 0.0
         self.supervisor = supervisor  # rigd.safety: checks each reading, filters each u
         if supervisor is not None:
             supervisor.bind(self.event)
+
+    def _skips(self, t: float, n: int, final: bool = False) -> None:
+        """Skipped ticks become an event at most once per SKIP_EVENT_S of rig time (the first at
+        once), each naming how many were skipped since the last: counted, never a flood."""
+        self._skip_pending += n
+        if self._skip_pending and (final or t >= self._skip_next_t):
+            self.event(t, "warning", "overrun_skip",
+                       f"{self._skip_pending} tick(s) skipped since the last report "
+                       f"({self.result.skipped_ticks} in all): deadlines missed")
+            self._skip_pending, self._skip_next_t = 0, t + SKIP_EVENT_S
 
     def event(self, t: float, severity: str, code: str, message: str) -> None:
         self.result.events.append(Event(t, severity, code, message))
@@ -125,9 +139,7 @@ class Loop:
                     res.late_ticks += 1
                 if tick.skipped:
                     res.skipped_ticks += tick.skipped
-                    self.event(t, "warning", "overrun_skip",
-                               f"{tick.skipped} tick(s) skipped: deadline missed by "
-                               f"{tick.skipped * self.period_s * 1e3:.1f} ms or more")
+                    self._skips(t, tick.skipped)
                 for i in range(n):
                     stats[i].add(t, y[i], yr[i], u[i])
                 buf[j], buf[j + 1], buf[j + 2] = lat_ns, c3 - c0, c1 - c0
@@ -168,6 +180,7 @@ class Loop:
         finally:
             driver.safe_state()
             times.fold(j)
+        self._skips(t, 0, final=True)
         if self.stop_requested is not None and res.exit_code == EXIT_OK:
             res.stop_reason = f"stopped by {self.stop_requested}"
             self.event(t, "info", "stopped", res.stop_reason)

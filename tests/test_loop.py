@@ -63,3 +63,52 @@ def test_driver_fault_mid_run_exits_3_with_pumps_zeroed(make_loop):
     assert res.exit_code == EXIT_DRIVER and res.ticks == 299
     assert drv.plant.cmd == [0.0, 0.0]
     assert res.events[-1].code == "driver_timeout" and "50 ms" in res.events[-1].message
+
+
+class StallingTime:
+    """Fake monotonic ns time: sleeping advances it; every 50th tick stalls 35 ms (3 periods)."""
+
+    def __init__(self):
+        self.now, self.reads = 10**9, 0
+
+    def time_ns(self):
+        return self.now
+
+    def sleep(self, s):
+        self.now += int(s * 1e9)
+
+
+class Staller:
+    def __init__(self, ft, inner):
+        self.ft, self.inner, self.k = ft, inner, 0
+
+    def read(self, t):
+        self.k += 1
+        if self.k % 50 == 0:
+            self.ft.now += 35_000_000
+        return self.inner.read(t)
+
+    def write(self, t, u):
+        self.inner.write(t, u)
+
+    def safe_state(self):
+        self.inner.safe_state()
+
+
+def test_skipped_ticks_are_counted_and_reported_without_a_flood(make_loop):
+    """A 35 ms stall every 50 ticks at 100 Hz, skip policy: every skipped tick is counted, and
+    overrun_skip events come at most once per second of rig time, carrying the counts."""
+    from rigd.clock import WallClock
+
+    cfg = load(None, ["rig.duration_s=20", "loop.overrun=skip"])
+    ft = StallingTime()
+    drv = build.driver(cfg)
+    drv.open()
+    loop = make_loop(cfg, Staller(ft, drv))
+    loop.clock = WallClock(0.01, "skip", 0.0, time_ns=ft.time_ns, sleep=ft.sleep)
+    res = loop.run()
+    skips = [e for e in res.events if e.code == "overrun_skip"]
+    assert res.skipped_ticks > 0 and res.ticks + res.skipped_ticks == 2001
+    assert len(skips) <= 21 and len(skips) < res.skipped_ticks
+    assert sum(int(e.message.split()[0]) for e in skips) == res.skipped_ticks
+    assert all(b.t - a.t >= 1.0 for a, b in zip(skips, skips[1:-1]))
