@@ -48,6 +48,8 @@ class Driver(ABC):
     """Base class of the rig drivers. Subclasses set `kind` and implement read/write."""
 
     kind: ClassVar[str] = ""
+    # third-party drivers: a pydantic model validating their [driver] keys (None: kept as given)
+    config_model: ClassVar[type | None] = None
 
     def open(self) -> None:
         """Connect and configure the device; raise DriverError if it is absent or wrong."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from drivers import driver_class
 from drivers.base import Driver
+from drivers.plugin_config import PluginDriverConfig
 
 from .clock import DeviceClock, VirtualClock, WallClock
 from .config import Config
@@ -60,7 +61,9 @@ def clock(cfg: Config, driver: Driver | None = None):
 
 
 def driver(cfg: Config) -> Driver:
-    return driver_class(cfg.driver.kind)(cfg.driver, cfg.rig.tanks)
+    d = cfg.driver
+    settings = d.settings() if isinstance(d, PluginDriverConfig) else d  # third-party: its model
+    return driver_class(d.kind)(settings, cfg.rig.tanks)
 
 
 def tank_stats(cfg: Config) -> list[TankStats]:

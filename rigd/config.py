@@ -11,9 +11,11 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError,
+                      model_validator)
 
 from drivers.can.config import CanDriverConfig
+from drivers.plugin_config import PluginDriverConfig
 from drivers.modbus.config import ModbusDriverConfig
 from drivers.serial.config import SerialDriverConfig
 from drivers.sim.config import SimDriverConfig
@@ -151,6 +153,19 @@ ControllerConfig = Annotated[Union[AblsmcConfig, AsmcConfig, Dobsmc35Config, Dob
                                    NdosmcConfig], Field(discriminator="kind")]
 DriverConfig = Annotated[Union[SimDriverConfig, SerialDriverConfig, ModbusDriverConfig,
                                CanDriverConfig], Field(discriminator="kind")]
+_BUILTIN_DRIVERS = {k for m in DriverConfig.__origin__.__args__
+                    for k in m.model_fields["kind"].annotation.__args__}
+
+
+def _driver_tag(v: Any) -> str:
+    kind = v.get("kind") if isinstance(v, dict) else getattr(v, "kind", None)
+    return "plugin" if isinstance(kind, str) and kind not in _BUILTIN_DRIVERS else "builtin"
+
+
+# built-in drivers by their discriminated union; any other kind through its entry point
+AnyDriverConfig = Annotated[Union[Annotated[DriverConfig, Tag("builtin")],
+                                  Annotated[PluginDriverConfig, Tag("plugin")]],
+                            Discriminator(_driver_tag)]
 
 
 class ReferenceConfig(_M):
@@ -184,7 +199,7 @@ class Config(_M):
     safety: SafetyConfig = SafetyConfig()
     log: LogConfig = LogConfig()
     rerun: RerunConfig = RerunConfig()
-    driver: DriverConfig = SimDriverConfig()
+    driver: AnyDriverConfig = SimDriverConfig()
 
     @model_validator(mode="after")
     def _consistent(self) -> "Config":
@@ -262,8 +277,9 @@ def _loc(loc: tuple, raw: dict) -> str:
             continue
         if isinstance(node, dict) and part not in node and node.get("kind") == part:
             continue  # discriminator tag, not a key
-        if isinstance(node, dict) and part not in node and part.startswith(("function-", "tagged")):
-            continue
+        if isinstance(node, dict) and part not in node and (
+                part in ("builtin", "plugin") or part.startswith(("function-", "tagged"))):
+            continue  # the driver section's builtin/plugin tag, or a validator wrapper
         out.append(part)
         node = node.get(part) if isinstance(node, dict) else None
     return ".".join(out) or "(top level)"

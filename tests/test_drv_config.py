@@ -3,6 +3,8 @@ third-party drivers by entry point, `rigd emulate` refusals."""
 
 from __future__ import annotations
 
+import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -97,3 +99,40 @@ def test_emulate_refuses_what_it_cannot_serve(capsys):
     assert "in_process" in capsys.readouterr().err
     assert main(["emulate", "--config", "config/sim.toml"]) == 2
     assert "no device emulator" in capsys.readouterr().err
+
+
+def test_third_party_driver_config_is_validated_by_its_own_model(tmp_path):
+    """A plugin kind in [driver] resolves through its entry point; its keys are checked by the
+    plugin's config_model before anything runs, and the daemon runs against it."""
+    (tmp_path / "rigd_echo_daq.py").write_text(textwrap.dedent("""
+        from typing import Literal
+        from pydantic import BaseModel, ConfigDict
+        from drivers.base import Driver, Reading
+        class EchoConfig(BaseModel):
+            model_config = ConfigDict(extra="forbid")
+            kind: Literal["echo_daq"]
+            level_cm: float
+        class EchoDaq(Driver):
+            kind = "echo_daq"
+            config_model = EchoConfig
+            def __init__(self, config, n_tanks): self.level, self.n = config.level_cm, n_tanks
+            def read(self, t): return Reading(t, [self.level] * self.n)
+            def write(self, t, u): pass
+            def safe_state(self): pass
+    """))
+    dist = tmp_path / "rigd_echo_daq-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: rigd-echo-daq\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[rigd.drivers]\necho_daq = rigd_echo_daq:EchoDaq\n")
+    good = tmp_path / "good.toml"
+    good.write_text('[rig]\ntanks = 1\n[open_loop]\nuntil_s = 0\nu = [0]\n'
+                    '[driver]\nkind = "echo_daq"\nlevel_cm = 4.0\n')
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[driver]\nkind = "echo_daq"\nlevel_cm = "high"\n')
+    env = {**os.environ, "PYTHONPATH": f"{tmp_path}:{ROOT}"}
+    run = [sys.executable, "-m", "rigd", "--duration", "1", "--json", "--no-log", "--config"]
+    ok = subprocess.run(run + [str(good)], capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert ok.returncode == 0, ok.stderr
+    assert json.loads(ok.stdout)["ticks"] == 101
+    ko = subprocess.run(run + [str(bad)], capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert ko.returncode == 2 and "driver.level_cm" in ko.stderr and "Traceback" not in ko.stderr
