@@ -4,7 +4,8 @@ the per-tick cost of DO + ABLSMC. Prints figures, targets and ratios; asserts no
     .venv/bin/python tools/bench_core.py
 
 Baseline, in the same run: the bare plant + control-law calls with no loop around them
-(what the loop machinery costs on top of the numerics).
+(what the loop machinery -- clock, safety supervisor, metrics, timing -- costs on top of the
+numerics).
 """
 
 from __future__ import annotations
@@ -24,11 +25,21 @@ from rigd.run import execute  # noqa: E402
 TABLE3 = ROOT / "config" / "paper-table3.toml"
 
 
-def full_loop(kind: str) -> float:
-    cfg = load(TABLE3, [f"controller.kind={kind}"])
+def full_loop(kind: str, log: bool) -> float:
+    """The daemon's loop as `rigd --config config/paper-table3.toml` runs it (safety on),
+    with or without the MCAP log (written to a temp dir)."""
+    import tempfile
+
+    tmp = tempfile.mkdtemp()
+    cfg = load(TABLE3, [f"controller.kind={kind}", f"log.enabled={str(log).lower()}",
+                        f'log.dir="{tmp}"'])
     t0 = time.perf_counter()
     _, res = execute(cfg, progress=False, handle_signals=False)
-    return res.ticks / (time.perf_counter() - t0)
+    rate = res.ticks / (time.perf_counter() - t0)
+    import shutil
+
+    shutil.rmtree(tmp, ignore_errors=True)
+    return rate
 
 
 def bare_calls(kind: str) -> float:
@@ -63,14 +74,15 @@ def law_step_us(kind: str, n: int = 100_000) -> float:
 
 def main() -> int:
     print("rigd core benchmark: Table 3 scenario (1 tank, 1 kHz, 150 s = 150,001 ticks), "
-          "virtual clock, no logging\n")
-    print("| controller | full loop ticks/s | bare calls ticks/s | loop/bare | target 50k | "
-          "law.step median us | target 15 us |")
-    print("|---|---|---|---|---|---|---|")
+          "virtual clock\n")
+    print("| controller | full loop, no log, ticks/s | full loop + MCAP, ticks/s | bare calls "
+          "ticks/s | loop/bare | no log vs 50k target | law.step median us | vs 15 us target |")
+    print("|---|---|---|---|---|---|---|---|")
     for kind in ("ablsmc", "asmc", "dobsmc35", "dobsmc36", "ndosmc"):
-        full, bare, step = full_loop(kind), bare_calls(kind), law_step_us(kind)
-        print(f"| {kind} | {full:,.0f} | {bare:,.0f} | {full / bare:.2f} | {full / 50e3:.2f}x | "
-              f"{step:.2f} | {15.0 / step:.1f}x under |")
+        full, logged = full_loop(kind, False), full_loop(kind, True)
+        bare, step = bare_calls(kind), law_step_us(kind)
+        print(f"| {kind} | {full:,.0f} | {logged:,.0f} | {bare:,.0f} | {full / bare:.2f} | "
+              f"{full / 50e3:.2f}x | {step:.2f} | {15.0 / step:.1f}x under |")
     return 0
 
 

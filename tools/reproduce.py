@@ -73,7 +73,7 @@ class Recorder:
 
 
 def _run(path, sets, every):
-    cfg = load(path, sets)
+    cfg = load(path, [*sets, "log.enabled=false"])  # the Recorder keeps what the report needs
     rec = Recorder(cfg.rig.tanks, every)
     t0 = time.perf_counter()
     _, res = execute(cfg, sinks=[rec], progress=False, handle_signals=False)
