@@ -2,20 +2,7 @@
 
 from rigd.clock import VirtualClock, WallClock
 
-
-class FakeTime:
-    """A monotonic clock in ns that only moves when sleep() is called or a test advances it."""
-
-    def __init__(self, start: int = 1_000_000_000):
-        self.now = start
-        self.sleeps: list[float] = []
-
-    def time_ns(self) -> int:
-        return self.now
-
-    def sleep(self, s: float) -> None:
-        self.sleeps.append(s)
-        self.now += int(s * 1e9)
+from fakes import FakeTime
 
 
 def test_wall_clock_hits_absolute_deadlines_without_drift():

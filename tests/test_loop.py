@@ -7,6 +7,8 @@ from rigd.record import fields
 
 from drivers.base import DriverTimeoutError
 
+from fakes import FakeTime
+
 
 class StopAfter:
     """A sink that asks the loop to stop after n records, as a signal handler would."""
@@ -65,20 +67,9 @@ def test_driver_fault_mid_run_exits_3_with_pumps_zeroed(make_loop):
     assert res.events[-1].code == "driver_timeout" and "50 ms" in res.events[-1].message
 
 
-class StallingTime:
-    """Fake monotonic ns time: sleeping advances it; every 50th tick stalls 35 ms (3 periods)."""
-
-    def __init__(self):
-        self.now, self.reads = 10**9, 0
-
-    def time_ns(self):
-        return self.now
-
-    def sleep(self, s):
-        self.now += int(s * 1e9)
-
-
 class Staller:
+    """The sim driver, with a 35 ms stall (3.5 periods at 100 Hz) every 50th read."""
+
     def __init__(self, ft, inner):
         self.ft, self.inner, self.k = ft, inner, 0
 
@@ -101,7 +92,7 @@ def test_skipped_ticks_are_counted_and_reported_without_a_flood(make_loop):
     from rigd.clock import WallClock
 
     cfg = load(None, ["rig.duration_s=20", "loop.overrun=skip"])
-    ft = StallingTime()
+    ft = FakeTime()
     drv = build.driver(cfg)
     drv.open()
     loop = make_loop(cfg, Staller(ft, drv))

@@ -11,26 +11,13 @@ from rigd.config import load
 from rigd.errors import EXIT_DRIVER
 from rigd.loop import Loop
 
+from fakes import FakeTime
+
 MS = 1_000_000
 
 
-class FakeTime:
-    """Monotonic ns that moves only when sleep() is called or a test advances it."""
-
-    def __init__(self, start: int = 5_000 * MS):
-        self.now = start
-        self.sleeps: list[float] = []
-
-    def time_ns(self) -> int:
-        return self.now
-
-    def sleep(self, s: float) -> None:
-        self.sleeps.append(s)
-        self.now += int(round(s * 1e9))
-
-
 def test_wall_clock_gives_its_slack_to_idle_before_sleeping():
-    ft = FakeTime()
+    ft = FakeTime(5_000 * MS)
     c = WallClock(0.01, spin_s=0.0, time_ns=ft.time_ns, sleep=ft.sleep)
     calls = []
 
@@ -50,7 +37,7 @@ def test_wall_clock_gives_its_slack_to_idle_before_sleeping():
 
 
 def test_wall_clock_never_calls_idle_without_slack():
-    ft = FakeTime()
+    ft = FakeTime(5_000 * MS)
     c = WallClock(0.01, spin_s=0.0, time_ns=ft.time_ns, sleep=ft.sleep)
     calls = []
     c.idle = lambda now, budget: calls.append(budget)
@@ -91,7 +78,7 @@ class FakeDevice:
 
 
 def test_device_clock_stamps_ticks_with_the_sample_time_and_counts_missed_samples():
-    ft = FakeTime()
+    ft = FakeTime(5_000 * MS)
     t0 = ft.now
     dev = FakeDevice([t0, t0 + 10 * MS, t0 + 40 * MS, t0 + 50 * MS])
     c = DeviceClock(0.01, dev, time_ns=ft.time_ns)
@@ -113,7 +100,7 @@ def test_device_clock_stamps_ticks_with_the_sample_time_and_counts_missed_sample
 
 
 def test_device_clock_idles_only_before_waiting():
-    ft = FakeTime()
+    ft = FakeTime(5_000 * MS)
     t0 = ft.now
     dev = FakeDevice([t0, t0 + 10 * MS])
     c = DeviceClock(0.01, dev, time_ns=ft.time_ns)
@@ -134,7 +121,7 @@ def test_device_clock_on_a_driver_without_sample_clock_is_a_driver_error():
 
 
 def test_sim_sample_clock_latches_on_a_fixed_grid():
-    ft = FakeTime()
+    ft = FakeTime(5_000 * MS)
     sc = SampleClock(0.001, spin_s=0.0, time_ns=ft.time_ns, sleep=ft.sleep)
     t0 = sc.wait(1.0)
     assert t0 == ft.now  # the first sample is at once
@@ -147,7 +134,7 @@ def test_sim_sample_clock_latches_on_a_fixed_grid():
 
 
 def test_sim_sample_clock_spins_the_last_stretch():
-    ft = FakeTime()
+    ft = FakeTime(5_000 * MS)
     polls = {"n": 0}
 
     def time_ns():
@@ -197,7 +184,7 @@ def _device_loop(ft, stop_after=None):
 
 
 def test_loop_paced_by_the_device_runs_every_sample_on_its_grid():
-    ft = FakeTime()
+    ft = FakeTime(5_000 * MS)
     _, loop = _device_loop(ft)
     res = loop.run()
     assert res.exit_code == 0 and res.ticks == 201 and res.skipped_ticks == 0
@@ -207,7 +194,7 @@ def test_loop_paced_by_the_device_runs_every_sample_on_its_grid():
 
 
 def test_a_device_that_stops_sampling_is_a_link_fault_with_pumps_at_zero():
-    ft = FakeTime()
+    ft = FakeTime(5_000 * MS)
     drv, loop = _device_loop(ft, stop_after=50)
     res = loop.run()
     assert res.exit_code == EXIT_DRIVER and res.ticks == 50
