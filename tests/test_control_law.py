@@ -72,3 +72,13 @@ def test_xhat_integrates_the_applied_voltage_with_measured_dt():
     law.step(0.0, 0.0, [0.0], [10.0], [0.0])  # u saturates at 2 V
     law.step(0.5, 0.5, [0.0], [10.0], [0.0])  # xhat advanced over the measured 0.5 s with 2 V
     assert law.xhat[0] == pytest.approx(M1.step([0.0], [2.0], 0.5)[0])
+
+
+def test_metrics_keep_ss_erms_finite_across_a_sensor_fault():
+    from rigd.control.metrics import TankStats
+
+    s = TankStats(window=(0.0, 10.0))
+    for k, y in enumerate([9.0, float("nan"), 11.0, float("inf")]):
+        s.add(k * 0.1, y, 10.0, 1.0)
+    r = s.result()
+    assert r["ss_erms"] == 1.0 and r["ss_bad_samples"] == 2

@@ -30,12 +30,16 @@ class TankStats:
     _energy: float = 0.0
     _t_last: float | None = None
     _sample_idx: int = field(default=0)
+    _bad: int = 0
 
     def add(self, t: float, y: float, yr: float, u: float) -> None:
         if self.window[0] <= t <= self.window[1]:
             e = yr - y
-            self._se += e * e
-            self._ne += 1
+            if e - e == 0.0:  # finite: a NaN/inf level (a sensor fault held safe) is counted apart
+                self._se += e * e
+                self._ne += 1
+            else:
+                self._bad += 1
         if t >= self._next - 1e-9:  # sample at 0, sample_s, 2 sample_s, ... (index, no drift)
             self._su2 += u * u
             self._ns += 1
@@ -61,6 +65,7 @@ class TankStats:
             "u_tv_rate": self._tv,
             "u_energy": sqrt(self._energy),
             "samples": self._ns,
+            "ss_bad_samples": self._bad,
         }
 
 
