@@ -37,7 +37,9 @@ def test_disk_full_mid_run(policy, tiny_disk):
                       f"safety.on_log_failure={policy}"])
     loop, res = execute(cfg, progress=False, handle_signals=False)
     codes = [e.code for e in res.events]
-    assert "mcap_failed" in codes  # the sink says it died
+    assert "mcap_failed" in codes  # the sink says it died, and why
+    why = next(e.message for e in res.events if e.code == "mcap_failed")
+    assert "No space left on device" in why, why
     assert loop.driver.commanded == [0.0, 0.0]
     if policy == "stop":
         assert res.exit_code == 4 and "safety_log_failed" in codes

@@ -91,6 +91,19 @@ class McapSink(QueueSink):
         if len(buf) >= self._batch or record[self._wall] >= self._due:
             self._push(record)
 
+    def _fail(self, exc: BaseException) -> None:
+        """A broken pipe means the writer died: say why it did (e.g. the disk is full)."""
+        proc = self._proc
+        if isinstance(exc, OSError) and proc is not None:
+            try:
+                rc = proc.wait(timeout=1.0)
+            except subprocess.TimeoutExpired:
+                rc = None
+            if rc and rc > 0:
+                exc = OSError(rc, f"the log writer stopped writing {self.path}: "
+                                  f"{os.strerror(rc)}")
+        super()._fail(exc)
+
     # ---- worker thread -------------------------------------------------------------------
     def _send(self, data: bytes) -> None:
         self._proc.stdin.write(data)

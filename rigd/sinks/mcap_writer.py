@@ -121,6 +121,16 @@ class LogWriter:
 
 
 def main(argv: list[str]) -> int:
+    """Exit code 0, or the errno of the OSError that stopped the writer (28: disk full), with one
+    line on stderr instead of a traceback; the daemon turns the code into its event."""
+    try:
+        return _serve(argv)
+    except OSError as exc:
+        print(f"rigd log writer: {exc.strerror or exc}", file=sys.stderr)
+        return exc.errno if exc.errno and 0 < exc.errno < 126 else 1
+
+
+def _serve(argv: list[str]) -> int:
     fd, compression, flush_s, chunk_size = int(argv[0]), argv[1], float(argv[2]), int(argv[3])
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
