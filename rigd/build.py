@@ -3,6 +3,8 @@ implementations, so the CLI, replay and tools build runs the same way."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from drivers import driver_class
 from drivers.base import Driver
 from drivers.plugin_config import PluginDriverConfig
@@ -15,6 +17,9 @@ from .control.metrics import TankStats
 from .control.model import TankModel
 from .control.observer import OutputDO
 from .control.signals import Signal
+
+if TYPE_CHECKING:
+    from .safety import Supervisor
 
 
 def model(cfg: Config) -> TankModel:
@@ -50,7 +55,7 @@ def references(cfg: Config) -> list[Signal]:
     return [s.build() for s in specs[:cfg.rig.tanks]]
 
 
-def clock(cfg: Config, driver: Driver | None = None):
+def clock(cfg: Config, driver: Driver | None = None) -> VirtualClock | WallClock | DeviceClock:
     lp = cfg.loop
     period = 1.0 / lp.rate_hz
     if lp.clock == "virtual":
@@ -71,7 +76,7 @@ def tank_stats(cfg: Config) -> list[TankStats]:
             for _ in range(cfg.rig.tanks)]
 
 
-def supervisor(cfg: Config, law: ControlLaw):
+def supervisor(cfg: Config, law: ControlLaw) -> Supervisor | None:
     """The safety supervisor for `law` ([safety]), or None when it is disabled."""
     from .safety import supervisor as make
 

@@ -11,15 +11,18 @@ come from the span of the logged wall times; CPU use and real-time settings stay
 from __future__ import annotations
 
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .errors import EXIT_DRIVER, EXIT_ERROR, EXIT_OK, EXIT_SAFETY, EXIT_USAGE
 from .sinks.read import Log, LogError, read_log
 
+if TYPE_CHECKING:
+    from .config import Config
+
 _BLOCK = 1024  # the loop folds its timing buffer every 1024 ticks (timing.TickTimes)
 
 
-def config_of(log: Log):
+def config_of(log: Log) -> Config:
     """The run's resolved config, validated by today's model."""
     from .config import Config
 

@@ -53,7 +53,8 @@ class ABLSMC:
     def start(self, e: list[float], dhat_dot: list[float]) -> None:
         return None
 
-    def update(self, e, F, dhat_dot, yr_dot, t_c):
+    def update(self, e: list[float], F: list[float], dhat_dot: list[float],
+               yr_dot: list[float], t_c: float) -> list[float]:
         c, g, w, beta, kappa, gid = self.c, self.g, self.w, self.beta, self.kappa, self._gid
         cabs = abs(c)
         sigma = self.sigma = [c * ei for ei in e]  # (27)

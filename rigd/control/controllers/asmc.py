@@ -25,7 +25,8 @@ class ASMC:
     def start(self, e: list[float], dhat_dot: list[float]) -> None:
         return None
 
-    def update(self, e, F, dhat_dot, yr_dot, t_c):
+    def update(self, e: list[float], F: list[float], dhat_dot: list[float],
+               yr_dot: list[float], t_c: float) -> list[float]:
         c, g = self.c, self.g
         sigma = self.sigma = [c * ei for ei in e]  # (27)
         u = equivalent(g, F, dhat_dot, yr_dot)

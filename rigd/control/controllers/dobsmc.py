@@ -17,7 +17,8 @@ class DOBSMC35(NoAdaptation):
         self.g, self.c, self.omega = g, C, omega
         self.sigma = [0.0] * len(g)
 
-    def update(self, e, F, dhat_dot, yr_dot, t_c):
+    def update(self, e: list[float], F: list[float], dhat_dot: list[float],
+               yr_dot: list[float], t_c: float) -> list[float]:
         c, g = self.c, self.g
         s = self.sigma = [c * ei + c * dd for ei, dd in zip(e, dhat_dot)]  # (A1)
         u = equivalent(g, F, dhat_dot, yr_dot)
@@ -40,7 +41,8 @@ class DOBSMC36(NoAdaptation):
     def start(self, e: list[float], dhat_dot: list[float]) -> None:
         self.s0 = [self.c * ei + self.c * dd for ei, dd in zip(e, dhat_dot)]  # s(0) of s = C e + C dhat_dot, (B1)
 
-    def update(self, e, F, dhat_dot, yr_dot, t_c):
+    def update(self, e: list[float], F: list[float], dhat_dot: list[float],
+               yr_dot: list[float], t_c: float) -> list[float]:
         c, g, lam = self.c, self.g, self.lam
         decay = exp(-lam * t_c)
         u = equivalent(g, F, dhat_dot, yr_dot)
@@ -59,7 +61,8 @@ class NDOSMC(NoAdaptation):
         self.g, self.c, self.omega = g, C, omega
         self.sigma = [0.0] * len(g)
 
-    def update(self, e, F, dhat_dot, yr_dot, t_c):
+    def update(self, e: list[float], F: list[float], dhat_dot: list[float],
+               yr_dot: list[float], t_c: float) -> list[float]:
         c, g = self.c, self.g
         s = self.sigma = [c * ei for ei in e]  # (C1)
         u = equivalent(g, F, dhat_dot, yr_dot)
