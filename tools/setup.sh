@@ -7,7 +7,7 @@ PY=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 stamp=.venv/.rigd-installed
 want=$(sha256sum pyproject.toml | cut -d' ' -f1)
-if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ] || ! .venv/bin/python -c "import rigd, drivers" 2>/dev/null; then
+if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ] || ! .venv/bin/rigd --version >/dev/null 2>&1; then
   .venv/bin/python -m pip install -q --disable-pip-version-check --upgrade pip > .venv/pip.log 2>&1 || true
   if ! .venv/bin/python -m pip install -q --disable-pip-version-check -e ".[all]" >> .venv/pip.log 2>&1; then
     cat .venv/pip.log >&2
@@ -16,4 +16,4 @@ if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ] || ! .venv/bin/python -c "import
   fi
   echo "$want" > "$stamp"
 fi
-.venv/bin/python -c "import rigd, drivers" || { echo "setup failed: rigd not importable" >&2; exit 1; }
+.venv/bin/rigd --version >/dev/null || { echo "setup failed: the rigd command does not run" >&2; exit 1; }
