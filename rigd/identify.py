@@ -18,10 +18,16 @@ from .summary import to_json
 
 A_DEFAULT, P_DEFAULT = -2.0, 0.5
 MAX_PASSES, TOL = 40, 1e-5
+MAX_RETRIES, DIVERGED_CM = 6, 1e3
 
 
 def estimate(x, u, dt: float, a: float = A_DEFAULT, p: float = P_DEFAULT) -> dict[str, Any]:
-    """Run (68)-(70) over (x, u) until khat settles; returns k, passes, xhat error RMS."""
+    """Run (68)-(70) over (x, u) until khat settles; returns k, passes, xhat error RMS.
+
+    Forward Euler of (70) is unstable for p |phi|^2 dt beyond |a|-ish, and a regressor that
+    switches every sample (a chattering pump) can excite it even below that bound: a pass that
+    runs away (xhat off the data by more than DIVERGED_CM) restarts with p / 4, at most
+    MAX_RETRIES times; the gain used is reported."""
     import numpy as np
 
     from .control.estimator import ParamEstimator
@@ -29,22 +35,35 @@ def estimate(x, u, dt: float, a: float = A_DEFAULT, p: float = P_DEFAULT) -> dic
     top = float(np.max(np.abs(x)) + np.max(u * u))  # max |phi|^2 = max x + max u^2 (69)
     if p * top * dt > 1.0:  # forward Euler of (70) is unstable beyond this
         p = 1.0 / (top * dt)
-    est = ParamEstimator(a=a, p=p)
-    prev, passes, converged = list(est.k), 0, False
     xs, us = x.tolist(), u.tolist()
+    for _ in range(MAX_RETRIES + 1):
+        try:
+            return _passes(ParamEstimator(a=a, p=p), xs, us, dt) | {"a": a, "p": p}
+        except ArithmeticError:
+            p /= 4.0
+    raise ValueError(f"the estimator (70) diverged on this log even with p = {p * 4:g}; "
+                     f"choose a smaller gain with --p")
+
+
+def _passes(est, xs: list[float], us: list[float], dt: float) -> dict[str, Any]:
+    """Repeated passes of (70) over the data; ArithmeticError when a pass runs away."""
+    prev, passes, converged, sq = list(est.k), 0, False, 0.0
     for passes in range(1, MAX_PASSES + 1):
         est.xhat = None  # each pass starts on the data; khat carries over
         sq = 0.0
         for xi, ui in zip(xs, us):
             est.step(xi, ui, dt)
-            sq += (est.xhat - xi) ** 2
+            err = est.xhat - xi
+            if not -DIVERGED_CM < err < DIVERGED_CM:  # also catches NaN
+                raise ArithmeticError("estimator ran away")
+            sq += err * err
         k = est.k
         change = max(abs(k[j] - prev[j]) / max(abs(k[j]), 1e-12) for j in range(2))
         prev = list(k)
         if change < TOL:
             converged = True
             break
-    return {"k": list(est.k), "passes": passes, "converged": converged, "a": a, "p": p,
+    return {"k": list(est.k), "passes": passes, "converged": converged,
             "xhat_rms": (sq / len(xs)) ** 0.5}
 
 
@@ -88,8 +107,10 @@ def render(r: dict[str, Any]) -> str:
              "| R^2 LS | disagreement |", "|---|---|---|---|---|---|---|---|---|"]
     for t in r["tanks"]:
         e, ls = t["estimator"], t["least_squares"]
+        gain = "" if e["p"] == P_DEFAULT else f", p = {e['p']:.3g}"  # lowered for stability
         lines.append(f"| {t['tank']} | {e['k'][0]:.5f} | {e['k'][1]:.5f} | {e['passes']}"
-                     f"{'' if e['converged'] else ' (not converged)'} | {e['xhat_rms']:.4f} | "
+                     f"{'' if e['converged'] else ' (not converged)'}{gain} | "
+                     f"{e['xhat_rms']:.4f} | "
                      f"{ls['k'][0]:.5f} | {ls['k'][1]:.5f} | {ls['r2']:.6f} | "
                      f"{100 * t['disagreement']:.2f} % |")
     bad = [t["tank"] for t in r["tanks"] if t["disagreement"] > 0.05]

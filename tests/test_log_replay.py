@@ -118,3 +118,26 @@ def test_identify_recovers_the_sim_parameters(tmp_path, capsys):
 
     model = tomllib.loads(snippet)["model"]
     assert model == pytest.approx(truth, rel=0.05)
+
+
+def test_identify_survives_a_pump_chattering_every_sample():
+    """A pump switching 0/12 V every sample (a sign law at saturation) drove Euler (70) to
+    overflow: the estimator now restarts with a smaller gain, returns finite figures, and the
+    report flags its disagreement with least squares instead of a traceback."""
+    import numpy as np
+
+    from rigd.control.estimator import least_squares
+    from rigd.control.model import TankModel
+    from rigd.identify import P_DEFAULT, estimate
+
+    m, dt = TankModel((-0.1795,), (0.1944,)), 0.01
+    x, xs, us = [10.0], [], []
+    for k in range(30000):
+        u = 12.0 if k % 2 == 0 else 0.0
+        xs.append(x[0])
+        us.append(u)
+        x = m.step(x, [u], dt)
+    r = estimate(np.array(xs), np.array(us), dt)
+    assert all(np.isfinite(r["k"])) and r["p"] < P_DEFAULT  # the gain was lowered
+    k_ls, r2 = least_squares(np.array(xs), np.array(us), dt)
+    assert k_ls[1] == pytest.approx(0.1944, rel=1e-3) and r2 > 0.99  # the cross-check holds
