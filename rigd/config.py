@@ -153,13 +153,20 @@ ControllerConfig = Annotated[Union[AblsmcConfig, AsmcConfig, Dobsmc35Config, Dob
                                    NdosmcConfig], Field(discriminator="kind")]
 DriverConfig = Annotated[Union[SimDriverConfig, SerialDriverConfig, ModbusDriverConfig,
                                CanDriverConfig], Field(discriminator="kind")]
-_BUILTIN_DRIVERS = {k for m in DriverConfig.__origin__.__args__
-                    for k in m.model_fields["kind"].annotation.__args__}
+
+
+def _by_kind(union: Any) -> dict[str, type[BaseModel]]:
+    """kind -> model of a discriminated union of config models."""
+    return {k: m for m in union.__origin__.__args__
+            for k in m.model_fields["kind"].annotation.__args__}
+
+
+_KINDS = {"controller": _by_kind(ControllerConfig), "driver": _by_kind(DriverConfig)}
 
 
 def _driver_tag(v: Any) -> str:
     kind = v.get("kind") if isinstance(v, dict) else getattr(v, "kind", None)
-    return "plugin" if isinstance(kind, str) and kind not in _BUILTIN_DRIVERS else "builtin"
+    return "plugin" if isinstance(kind, str) and kind not in _KINDS["driver"] else "builtin"
 
 
 # built-in drivers by their discriminated union; any other kind through its entry point
@@ -249,7 +256,7 @@ def apply_set(raw: dict, assignment: str) -> None:
             raise ConfigError(f"--set {key}: {p!r} is a value, not a table")
         node = nxt
     node[parts[-1]] = _parse_value(value.strip())
-    if parts[:2] == ["controller", "kind"] or parts == ["driver", "kind"]:
+    if len(parts) == 2 and parts[1] == "kind" and parts[0] in _KINDS:
         # switching kind keeps only the keys the new kind can take: its defaults apply
         section = raw[parts[0]]
         for k in [k for k in section if k != "kind"]:
@@ -259,11 +266,8 @@ def apply_set(raw: dict, assignment: str) -> None:
 
 def _kind_fields(section: str, kind: Any) -> set[str]:
     """The keys (by alias) that the `kind` member of a section's union accepts."""
-    union = ControllerConfig if section == "controller" else DriverConfig
-    for m in union.__origin__.__args__:
-        if kind in m.model_fields["kind"].annotation.__args__:
-            return {f.alias or n for n, f in m.model_fields.items()}
-    return set()
+    m = _KINDS[section].get(kind)
+    return {f.alias or n for n, f in m.model_fields.items()} if m is not None else set()
 
 
 def _loc(loc: tuple, raw: dict) -> str:
