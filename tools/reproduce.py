@@ -25,6 +25,7 @@ from drivers.sim.plant import Plant, PlantParams  # noqa: E402
 from rigd.config import load  # noqa: E402
 from rigd.control import signals  # noqa: E402
 from rigd.control.metrics import erms  # noqa: E402
+from rigd.control.model import TankModel  # noqa: E402
 from rigd.control.observer import OutputDO, StateDO  # noqa: E402
 from rigd.record import fields  # noqa: E402
 from rigd.run import execute  # noqa: E402
@@ -93,48 +94,42 @@ T1_DIST = {  # chosen here: the paper only draws them (Figures 1 and 3)
 def table1(dt: float = 1e-3):
     """Examples 1-2: x' = -0.1795 sqrt(x) + 0.1944 u (+ d_x), u = 3.5, alpha = 15, p(0) = 0.1,
     x(0) = y(0) = 0, 100 s; ERMS (23) over M = 1000 samples at 0.1 s."""
+    k1, k2, u0 = -0.1795, 0.1944, 3.5
+    model = TankModel((k1,), (k2,))
+
+    def plant(d=None) -> Plant:
+        return Plant(PlantParams(k_odd=(k1,), k_even=(k2,), h0=(0.0,), coupling="off",
+                                 u_min=-1e3, u_max=1e3, h_max=1e9, disturbance=(d,),
+                                 max_step_s=dt))
+
+    steps, every = int(round(100.0 / dt)), int(round(0.1 / dt))
     out = {}
     for name, d in T1_DIST.items():
         # Example 1, (21)-(22): output disturbance, y = x + d; the output DO (decision on (3)-(4))
-        plant = Plant(PlantParams(k_odd=(-0.1795,), k_even=(0.1944,), h0=(0.0,), coupling="off",
-                                  u_min=-1e3, u_max=1e3, h_max=1e9, disturbance=(d,),
-                                  max_step_s=dt))
-        do = OutputDO(15.0)
-        dhat, ds, dh, series = [0.1], [], [], []  # dhat(0) = p(0) + ... ~ p(0) = 0.1
-        plant.command([3.5])
-        steps = int(round(100.0 / dt))
-        y_prev, x_prev = plant.true_output(0.0), list(plant.h)
+        rig, do, dhat, series = plant(d), OutputDO(15.0), [0.1], []  # dhat(0) ~ p(0) = 0.1
+        rig.command([u0])
+        y_prev, x_prev = rig.true_output(0.0), list(rig.h)
         for k in range(1, steps + 1):
             t = k * dt
             dhat = do.step(y_prev, x_prev, dhat, dt)
-            plant.advance_to(t)
-            y_prev, x_prev = plant.true_output(t), list(plant.h)
-            if k % 100 == 0:
-                ds.append(d(t)[0])
-                dh.append(dhat[0])
+            rig.advance_to(t)
+            y_prev, x_prev = rig.true_output(t), list(rig.h)
+            if k % every == 0:
                 series.append((t, d(t)[0], dhat[0]))
-        out[("d", name)] = (erms(ds, dh), series)
+        out[("d", name)] = series
         # Example 2, (24): state disturbance d_x; the state DO (13)-(14) measures x.
         # d_x enters the plant as an equivalent input u + d_x / k2 (k2 (u + d_x/k2) = k2 u + d_x).
-        plant = Plant(PlantParams(k_odd=(-0.1795,), k_even=(0.1944,), h0=(0.0,), coupling="off",
-                                  u_min=-1e3, u_max=1e3, h_max=1e9, max_step_s=dt))
-        sdo = StateDO(15.0)
-        p = [0.1]
-        ds, dh, series = [], [], []
+        rig, sdo, p, series = plant(), StateDO(15.0), [0.1], []
         for k in range(1, steps + 1):
-            t0 = (k - 1) * dt
-            x = list(plant.h)
-            fgu = [-0.1795 * math.sqrt(max(x[0], 0.0)) + 0.1944 * 3.5]
-            p = sdo.step(p, x, fgu, dt)  # (13)
-            plant.command([3.5 + d(t0)[0] / 0.1944])
-            plant.advance_to(k * dt)
-            if k % 100 == 0:
-                est = sdo.estimate(p, list(plant.h))[0]  # (14)
-                ds.append(d(k * dt)[0])
-                dh.append(est)
-                series.append((k * dt, d(k * dt)[0], est))
-        out[("dx", name)] = (erms(ds, dh), series)
-    return out
+            x = list(rig.h)
+            p = sdo.step(p, x, [model.F(x)[0] + k2 * u0], dt)  # (13)
+            rig.command([u0 + d((k - 1) * dt)[0] / k2])
+            rig.advance_to(k * dt)
+            if k % every == 0:
+                series.append((k * dt, d(k * dt)[0], sdo.estimate(p, list(rig.h))[0]))  # (14)
+        out[("dx", name)] = series
+    return {key: (erms([r[1] for r in ser], [r[2] for r in ser]), ser)
+            for key, ser in out.items()}
 
 
 # ---- plots -------------------------------------------------------------------------------------
