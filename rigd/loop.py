@@ -107,6 +107,7 @@ class Loop:
         next_progress = wall0 + self.progress_s if self.progress and self.progress_s else None
         t = 0.0
         sup = self.supervisor
+        yr, yrd = [0.0] * n, [0.0] * n  # refilled each tick; the law and records copy them
         if sup is not None:
             sup.begin(driver, wall=not getattr(clock, "virtual", False))
         try:
@@ -120,8 +121,6 @@ class Loop:
                 reading = driver.read(t)
                 c1 = perf()
                 y = reading.levels
-                yr = [0.0] * n
-                yrd = [0.0] * n
                 for i in range(n):
                     yr[i], yrd[i] = refs[i](t)
                 if sup is None:
