@@ -21,7 +21,6 @@ from typing import Any, Callable
 from ..record import fields
 
 Report = Callable[[float, str, str, str], None]  # (t, severity, code, message): Loop.event
-_STOP = object()
 
 
 class SinkError(Exception):
@@ -59,7 +58,7 @@ class QueueSink:
         if len(buf) >= self._batch or record[self._wall] >= self._due:
             self._push(record)
 
-    def _push(self, last: tuple | None = None, wait: bool = False) -> None:
+    def _push(self, last: tuple | None = None) -> None:
         """Queue the buffered batch; `last` is its newest record (None when closing)."""
         batch, self._buf = self._buf, []
         if not batch:
@@ -67,12 +66,11 @@ class QueueSink:
         if last is not None:
             self._due = last[self._wall] + self._batch_ns
             self.last_t = last[self._t]
-        if self.virtual or wait:
-            self._q.put(("s", batch))
-            self.records += len(batch)
-            return
         try:
-            self._q.put_nowait(("s", batch))
+            if self.virtual or self._closing:  # no deadline to protect: wait, lose nothing
+                self._q.put(("s", batch))
+            else:
+                self._q.put_nowait(("s", batch))
             self.records += len(batch)
         except queue.Full:
             first = self.dropped == 0
@@ -104,14 +102,14 @@ class QueueSink:
     def close(self, timeout_s: float = 30.0) -> None:
         """Hand over what is buffered, report losses, stop the worker and wait for it."""
         self._closing = True  # the run is over: no deadline left to protect, so wait
-        self._push(wait=True)
+        self._push()
         if self.dropped:
             self.say("warning", f"{self.name}_dropped", f"{self.name} sink dropped "
                      f"{self.dropped} samples and {self.dropped_events} events to a full queue")
         if self._thread is None:
             return
         try:
-            self._q.put(("x", _STOP), timeout=timeout_s)
+            self._q.put(("x", None), timeout=timeout_s)
         except queue.Full:
             pass
         self._thread.join(timeout_s)

@@ -107,3 +107,8 @@ def decode_event(data: bytes) -> tuple[float, str, str, str]:
         out.append(data[off + 4:off + 4 + n - 1].decode("utf-8", "replace"))
         off += 4 + n
     return t, out[0], out[1], out[2]
+
+
+def log_time_ns(t: float) -> int:
+    """MCAP log_time of an event at rig time t [s] (never negative)."""
+    return max(0, int(round(t * 1e9)))

@@ -18,6 +18,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from . import encoding
 from .base import QueueSink, SinkError
 from .mcap_writer import EV_HEAD, frame
 
@@ -42,8 +43,6 @@ class McapSink(QueueSink):
         # wall clock: hand a batch over every 0.1 s; virtual: every 1024 ticks
         super().__init__(n_tanks, virtual, batch=1024 if virtual else 4096,
                          batch_s=0.1, queue_batches=queue_batches)
-        from . import encoding
-
         self.path = Path(path)
         self._pack = encoding.layout(self.fields).struct.pack
         self._meta = {**meta, "fields": list(self.fields)}
@@ -68,11 +67,6 @@ class McapSink(QueueSink):
         return cls(path, cfg.rig.tanks, virtual, meta, lg.flush_s, lg.compression,
                    queue_batches=lg.queue_batches)
 
-    @property
-    def pid(self) -> int | None:
-        """The writer process (tests SIGKILL it to simulate a crash of the whole daemon)."""
-        return self._proc.pid if self._proc else None
-
     def start(self, report) -> None:
         try:
             self._proc = subprocess.Popen(
@@ -80,7 +74,6 @@ class McapSink(QueueSink):
                 stdin=subprocess.PIPE, pass_fds=(self._fd,), close_fds=True)
         finally:
             os.close(self._fd)  # the writer holds its own copy
-        self._q.put(("c", None))  # the config frame goes first
         super().start(report)
 
     def submit(self, record: tuple) -> None:
@@ -113,19 +106,12 @@ class McapSink(QueueSink):
         self._proc.stdin.flush()
 
     def write_event(self, t: float, severity: str, code: str, message: str) -> None:
-        from .encoding import encode_event
-
-        body = EV_HEAD.pack(max(0, int(round(t * 1e9))), time.time_ns())
-        self._send(frame(b"E", body + encode_event(t, severity, code, message)))
+        body = EV_HEAD.pack(encoding.log_time_ns(t), time.time_ns())
+        self._send(frame(b"E", body + encoding.encode_event(t, severity, code, message)))
         self._proc.stdin.flush()
 
-    def _work(self) -> None:
-        self._q.get()  # ("c", None), queued by start()
-        try:
-            self._send(frame(b"C", json.dumps(self._meta).encode()))
-        except Exception as exc:  # noqa: BLE001
-            self._fail(exc)
-        super()._work()
+    def open_worker(self) -> None:
+        self._send(frame(b"C", json.dumps(self._meta).encode()))  # the config frame goes first
 
     def close_worker(self) -> None:
         proc = self._proc

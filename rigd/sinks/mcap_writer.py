@@ -28,6 +28,9 @@ import struct
 import sys
 import time
 
+from . import encoding
+from .encoding import CDR_LE, encode_event
+
 FRAME = struct.Struct("<cI")
 EV_HEAD = struct.Struct("<qq")
 F64, I64, U64 = struct.Struct("<d"), struct.Struct("<q"), struct.Struct("<Q")
@@ -55,11 +58,9 @@ class LogWriter:
         self.last_t = 0.0
 
     def config(self, meta: dict) -> None:
-        from . import encoding
-
         w = self.w
         lay = encoding.layout(meta["fields"])
-        self.size, self.layout = lay.size, lay
+        self.size = lay.size
         self.o_t = lay.offsets[lay.names.index("t")]
         self.o_wall = lay.offsets[lay.names.index("wall_ns")]
         self.o_seq = lay.offsets[lay.names.index("seq")]
@@ -75,7 +76,6 @@ class LogWriter:
         w.flush()
 
     def samples_frame(self, data: bytes) -> None:
-        from .encoding import CDR_LE
 
         add, ch, size = self.w.add_message, self.sample_ch, self.size
         o_t, o_wall, o_seq = self.o_t, self.o_wall, self.o_seq
@@ -94,9 +94,7 @@ class LogWriter:
         self.dirty = True
 
     def event(self, t: float, severity: str, code: str, message: str) -> None:
-        from .encoding import encode_event
-
-        self.w.add_message(self.event_ch, max(0, int(round(t * 1e9))),
+        self.w.add_message(self.event_ch, encoding.log_time_ns(t),
                            encode_event(t, severity, code, message), time.time_ns(), 0)
 
     def maybe_flush(self) -> float:
