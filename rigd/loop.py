@@ -24,6 +24,11 @@ from .timing import PHASES, Histogram, TickTimes
 SKIP_EVENT_S = 1.0  # at most one overrun_skip event per second of rig time
 
 
+def default_late_ns(period_s: float) -> int:
+    """A tick is late when it starts more than half a period after its deadline."""
+    return int(0.5 * period_s * 1e9)
+
+
 class Sink(Protocol):
     def submit(self, record: tuple) -> None: ...
     def event(self, t: float, severity: str, code: str, message: str) -> None: ...
@@ -67,8 +72,8 @@ class Loop:
         self.driver, self.law, self.refs, self.clock = driver, law, list(references), clock
         self.duration_s, self.period_s = duration_s, period_s
         self.sinks = list(sinks)
-        self.late_ns = int((late_threshold_s if late_threshold_s is not None
-                            else 0.5 * period_s) * 1e9)
+        self.late_ns = (int(late_threshold_s * 1e9) if late_threshold_s is not None
+                        else default_late_ns(period_s))
         self.progress, self.progress_s = progress, progress_s
         self.result = RunResult(tanks=tank_stats)
         self.stop_requested: str | None = None  # set by a signal handler: the reason
@@ -117,7 +122,7 @@ class Loop:
                 if tick.k > last_k:
                     break
                 c0 = perf()
-                t, dt = tick.t, tick.dt
+                t, dt, lat_ns = tick.t, tick.dt, tick.lateness_ns
                 reading = driver.read(t)
                 c1 = perf()
                 y = reading.levels
@@ -127,14 +132,12 @@ class Loop:
                     u = law.step(t, dt, y, yr, yrd)
                 else:  # a sample that fails the checks never reaches the law
                     u = sup.command(t, dt, law.step(t, dt, y, yr, yrd)
-                                    if sup.check(t, tick.lateness_ns, reading) else law.u)
+                                    if sup.check(t, lat_ns, reading) else law.u)
                 c2 = perf()
                 driver.write(t, u)
                 c3 = perf()
-                lat_ns = tick.lateness_ns
-                lat_us, comp_us = lat_ns * 1e-3, (c3 - c0) * 1e-3
                 res.ticks += 1
-                if tick.lateness_ns > late_ns:
+                if lat_ns > late_ns:
                     res.late_ticks += 1
                 if tick.skipped:
                     res.skipped_ticks += tick.skipped
@@ -146,7 +149,7 @@ class Loop:
                 if sinks:
                     c4 = perf()
                     beta, kappa = ctrl.gains()
-                    rec = (res.ticks - 1, tick.k, t, wall_ns(), lat_us, comp_us,
+                    rec = (res.ticks - 1, tick.k, t, wall_ns(), lat_ns * 1e-3, (c3 - c0) * 1e-3,
                            (c1 - c0) * 1e-3, (c2 - c1) * 1e-3, (c3 - c2) * 1e-3, sink_us,
                            *y, *yr, *yrd, *law.u_raw, *u, *law.xhat, *law.dhat, *law.dhat_dot,
                            *ctrl.sigma, beta, kappa, saturation_mask(law.saturated),

@@ -19,7 +19,6 @@ from .sinks.read import Log, LogError, read_log
 if TYPE_CHECKING:
     from .config import Config
 
-_BLOCK = 1024  # the loop folds its timing buffer every 1024 ticks (timing.TickTimes)
 
 
 def config_of(log: Log) -> Config:
@@ -57,14 +56,15 @@ def result_of(log: Log, cfg) -> Any:
     import numpy as np
 
     from . import build
-    from .loop import Event, RunResult
+    from .loop import Event, RunResult, default_late_ns
+    from .timing import BLOCK
 
     s = log.samples
     res = RunResult(tanks=build.tank_stats(cfg))
     n = res.ticks = len(s)
     names = log.layout.names
     if n:
-        late_ns = int(0.5 / cfg.loop.rate_hz * 1e9)  # the loop's default threshold
+        late_ns = default_late_ns(1.0 / cfg.loop.rate_hz)
         lat_ns = _ns(s["lateness_us"])
         res.late_ticks = int(np.count_nonzero(lat_ns > late_ns))
         res.skipped_ticks = int((s["k"][-1] - s["k"][0]) - (s["seq"][-1] - s["seq"][0]))
@@ -75,8 +75,8 @@ def result_of(log: Log, cfg) -> Any:
                 cols[p] = s[f"{p}_us"][1:] if p == "sink" else s[f"{p}_us"]
         for name, col in cols.items():
             ns = col if col.dtype == np.int64 else _ns(col)
-            for a in range(0, len(ns), _BLOCK):  # the loop's fold blocks: identical sums
-                hists[name].add_ns(ns[a:a + _BLOCK])
+            for a in range(0, len(ns), BLOCK):  # the loop's fold blocks: identical sums
+                hists[name].add_ns(ns[a:a + BLOCK])
         t = s["t"].tolist()
         for i, st in enumerate(res.tanks, 1):
             add = st.add
@@ -140,11 +140,12 @@ def plot(logs: list[Log], path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    n = max(config_of(lg).rig.tanks for lg in logs)
+    cfgs = [config_of(lg) for lg in logs]
+    n = max(c.rig.tanks for c in cfgs)
     fig, ax = plt.subplots(3, n, figsize=(6.5 * n, 8), sharex=True, squeeze=False)
-    for lg in logs:
-        s, label = lg.samples, f"{config_of(lg).controller.kind} ({lg.path.rsplit('/', 1)[-1]})"
-        for i in range(1, config_of(lg).rig.tanks + 1):
+    for lg, cfg in zip(logs, cfgs):
+        s, label = lg.samples, f"{cfg.controller.kind} ({lg.path.rsplit('/', 1)[-1]})"
+        for i in range(1, cfg.rig.tanks + 1):
             ax[0][i - 1].plot(s["t"], s[f"y{i}"], lw=0.8, label=f"y{i} {label}")
             ax[1][i - 1].plot(s["t"], s[f"u{i}"], lw=0.6, label=label)
             ax[2][i - 1].plot(s["t"], s[f"dhat{i}"], lw=0.8, label=label)
@@ -169,8 +170,7 @@ def to_rerun(log: Log, mode_text: str) -> None:
 
     cfg = config_of(log)
     mode = parse(mode_text)
-    every = max(1, int(round(cfg.loop.rate_hz / cfg.rerun.rate_hz)))
-    s = log.samples[::every]
+    s = log.samples[::rrs.decimation(cfg)]
     server = None
     rec, bp = rrs.new_stream(cfg.rig.tanks, app="rigd-replay")
     if mode.kind == "save":

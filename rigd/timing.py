@@ -20,6 +20,7 @@ HIST_EDGES_US = (1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1e3, 2e3,
                  5e4, 1e5, 2e5, 5e5, 1e6)
 
 PHASES = ("read", "update", "write", "sink")
+BLOCK = 1024  # ticks per fold of the raw timing buffer (replay folds alike: identical sums)
 
 
 class Histogram:
@@ -103,12 +104,6 @@ class Histogram:
                 "mean": self.total_us / self.n if self.n else 0.0,
                 "histogram": self.histogram()}
 
-    def merge(self, other: "Histogram") -> None:
-        self.counts = [a + b for a, b in zip(self.counts, other.counts)]
-        self.n += other.n
-        self.total_us += other.total_us
-        self.max_us = max(self.max_us, other.max_us)
-
 
 class TickTimes:
     """Per-tick lateness, compute and phase durations [ns] in one flat int64 buffer, folded into
@@ -118,7 +113,7 @@ class TickTimes:
     NAMES = ("lateness", "compute") + PHASES
     COLS = len(NAMES)
 
-    def __init__(self, hist: dict[str, Histogram] | None = None, block: int = 1024) -> None:
+    def __init__(self, hist: dict[str, Histogram] | None = None, block: int = BLOCK) -> None:
         self.size = block * self.COLS
         self.buf = array("q", bytes(8 * self.size))
         self.hist = hist if hist is not None else {name: Histogram() for name in self.NAMES}

@@ -36,9 +36,6 @@ class Log:
     end: dict[str, str] | None = None  # rigd_log_end metadata; None: the log was cut short
     truncated: str | None = None  # where and why reading stopped early, if it did
 
-    def column(self, name: str):
-        return self.samples[name]
-
     def losses(self) -> list[str]:
         """Human-readable account of what this log is missing, empty if nothing."""
         out = []
@@ -80,7 +77,6 @@ def _decompress(chunk) -> bytes:
 class _State:
     def __init__(self) -> None:
         self.schemas: dict[int, Any] = {}
-        self.channels: dict[int, str] = {}
         self.sample_ch = self.event_ch = self.config_ch = -1
         self.layout: encoding.Layout | None = None
         self.meta: dict | None = None
@@ -92,7 +88,6 @@ class _State:
         self.schemas[rec.id] = rec
 
     def channel(self, rec) -> None:
-        self.channels[rec.id] = rec.topic
         if rec.topic == "/rig/sample":
             self.sample_ch = rec.id
             self.layout = encoding.parse_schema(self.schemas[rec.schema_id].data.decode())

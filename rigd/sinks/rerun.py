@@ -150,6 +150,11 @@ def spawn_viewer(port: int = DEFAULT_PORT, wait_s: float = 10.0) -> str:
     return url
 
 
+def decimation(cfg: Any) -> int:
+    """Every how many ticks the viewer gets one: loop rate / [rerun] rate_hz, at least 1."""
+    return max(1, int(round(cfg.loop.rate_hz / cfg.rerun.rate_hz)))
+
+
 class RerunSink(QueueSink):
     name = "rerun"
 
@@ -157,7 +162,7 @@ class RerunSink(QueueSink):
                  bind: str = "127.0.0.1") -> None:
         super().__init__(n_tanks, virtual, batch=1024 if virtual else 4096, batch_s=0.1,
                          queue_batches=64)
-        self.mode, self.n, self.every, self.bind = mode, n_tanks, max(1, every), bind
+        self.mode, self.n, self.every, self.bind = mode, n_tanks, every, bind
         self.rec = None
         self._bp = None
         self._url: str | None = None
@@ -169,8 +174,7 @@ class RerunSink(QueueSink):
     @classmethod
     def for_config(cls, cfg: Any, virtual: bool) -> "RerunSink":
         r = cfg.rerun
-        every = int(round(cfg.loop.rate_hz / r.rate_hz)) if r.rate_hz < cfg.loop.rate_hz else 1
-        return cls(parse(r.mode), cfg.rig.tanks, virtual, every, r.bind)
+        return cls(parse(r.mode), cfg.rig.tanks, virtual, decimation(cfg), r.bind)
 
     def start(self, report) -> None:
         """Before the first tick: imports (on the worker they would hold the GIL for ~0.3 s)
