@@ -99,6 +99,7 @@ class FaultInjector:
         self.active: list[_Active] = []
         self.next_s = INF  # next time the active set changes
         self.sensing = self.actuating = False
+        self._drop: _Active | None = None  # an active link drop
         self.leaks = [0.0] * n
         self._base_k: tuple[float, ...] | None = None
         for s in specs:
@@ -111,10 +112,9 @@ class FaultInjector:
 
     def add(self, spec: FaultSpec) -> None:
         """Schedule one more fault (tests call this between runs or mid-run)."""
-        ch = int(spec.target[-1]) if spec.target[-1].isdigit() else 0
-        if ch > self.n:
-            raise ValueError(f"fault on {spec.target}, but the rig has {self.n} tank(s)")
         a = _Active(spec)
+        if a.ch >= self.n:
+            raise ValueError(f"fault on {spec.target}, but the rig has {self.n} tank(s)")
         self.pending.append(a)
         self.pending.sort(key=_Active.start_s)
         self.next_s = min(self.next_s, a.start_s())
@@ -131,6 +131,7 @@ class FaultInjector:
         targets = [a.spec.target for a in self.active]
         self.sensing = any(x.startswith("sensor") for x in targets)
         self.actuating = any(x.startswith("pump") for x in targets)
+        self._drop = next((a for a in self.active if a.spec.kind == "drop"), None)
         leaks = [0.0] * self.n
         for a in self.active:
             if a.spec.kind == "leak":
@@ -148,10 +149,9 @@ class FaultInjector:
         self.link(t)
 
     def link(self, t: float) -> None:
-        for a in self.active:
-            if a.spec.kind == "drop":
-                raise DriverConnectionError(f"link dropped (injected fault at "
-                                            f"{a.spec.at_s:g} s)")
+        if self._drop is not None:
+            raise DriverConnectionError(f"link dropped (injected fault at "
+                                        f"{self._drop.spec.at_s:g} s)")
 
     def sense(self, t: float, y: list[float]) -> Reading:
         """The Reading the faulty sensors give for the true measurement y at t."""
@@ -164,12 +164,12 @@ class FaultInjector:
                 y[i], ts[i], stale[i] = a.apply(t, y[i], ts[i], self.rng, lo, hi, nan)
         return Reading(min(ts), y, stale=stale)
 
-    def actuate(self, t: float, u: Sequence[float]) -> list[float]:
+    def actuate(self, t: float, u: Sequence[float]) -> Sequence[float]:
         """What the faulty pumps actually apply for the command u at t."""
         self.link(t)
-        out = list(u)
         if not self.actuating:
-            return out
+            return u  # Plant.command copies it
+        out = list(u)
         lo, hi = self.pump_range
         for a in self.active:
             if a.spec.target.startswith("pump"):

@@ -22,6 +22,11 @@ from typing import Callable, Sequence
 Signal = Callable[[float], tuple[float, float]]
 
 
+
+def _axpy(x: list[float], k: list[float], s: float) -> list[float]:
+    """x + s k, elementwise: an RK4 stage state."""
+    return [a + s * b for a, b in zip(x, k)]
+
 @dataclass(frozen=True, slots=True)
 class PlantParams:
     k_odd: tuple[float, ...] = (-0.1795, -0.1795)
@@ -113,15 +118,15 @@ class Plant:
         p = self.p if lag else self.cmd
         paths = coupled and pr.coupling == "paths" and len(h) == 2
 
-        def add(x, k, s):
-            return [a + s * b for a, b in zip(x, k)]
-
         h1, c1, p1 = self._deriv(h, c, p, coupled)
-        hs, cs, ps = add(h, h1, dt / 2), add(c, c1, dt / 2) if paths else c, add(p, p1, dt / 2) if lag else p
+        hs, cs, ps = (_axpy(h, h1, dt / 2), _axpy(c, c1, dt / 2) if paths else c,
+                      _axpy(p, p1, dt / 2) if lag else p)
         h2, c2, p2 = self._deriv(hs, cs, ps, coupled)
-        hs, cs, ps = add(h, h2, dt / 2), add(c, c2, dt / 2) if paths else c, add(p, p2, dt / 2) if lag else p
+        hs, cs, ps = (_axpy(h, h2, dt / 2), _axpy(c, c2, dt / 2) if paths else c,
+                      _axpy(p, p2, dt / 2) if lag else p)
         h3, c3, p3 = self._deriv(hs, cs, ps, coupled)
-        hs, cs, ps = add(h, h3, dt), add(c, c3, dt) if paths else c, add(p, p3, dt) if lag else p
+        hs, cs, ps = (_axpy(h, h3, dt), _axpy(c, c3, dt) if paths else c,
+                      _axpy(p, p3, dt) if lag else p)
         h4, c4, p4 = self._deriv(hs, cs, ps, coupled)
         w = dt / 6.0
         hmax = pr.h_max
@@ -147,7 +152,7 @@ class Plant:
             for _ in range(steps):
                 self._rk4(dt, coupled)
             if not pr.lag_s > 0.0:
-                self.p = list(self.cmd)
+                self.p = self.cmd  # no lag: the pumps deliver the command (never mutated)
             self.t = t
             return
         # Uncoupled tanks without pump lag: _rk4 per tank in scalars, the same arithmetic in
@@ -168,7 +173,7 @@ class Plant:
                 x = hmax if hmax < x else x
             out.append(x)
         self.h = out
-        self.p = list(self.cmd)
+        self.p = self.cmd
         self.t = t
 
     def true_output(self, t: float) -> list[float]:
