@@ -22,8 +22,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from drivers import driver_class  # noqa: E402
-from drivers.emulators.process import EmulatorProcess, private_sets  # noqa: E402
+from drivers.emulators.process import EmulatorProcess, hil_config, private_sets  # noqa: E402
+from rigd import build  # noqa: E402
 from rigd.config import load  # noqa: E402
 from rigd.run import execute  # noqa: E402
 
@@ -35,7 +35,7 @@ def config(name: str, link: list[str], *extra: str):
     """The HIL scenario of config/hil-NAME.toml on a private link (sim: hil-serial's plant on
     the sim driver)."""
     base = "serial" if name == "sim" else name
-    cfg = load(ROOT / "config" / f"hil-{base}.toml",
+    cfg = load(hil_config(base),
                [*link, "log.enabled=false", "loop.progress_s=0", *extra])
     if name == "sim":
         cfg = cfg.model_copy(update={"driver": cfg.driver.emulator.plant})
@@ -48,22 +48,16 @@ def pct(xs: list[float], q: float) -> float:
 
 
 def round_trip_us(cfg, n: int) -> tuple[float, float]:
-    drv = driver_class(cfg.driver.kind)(cfg.driver, cfg.rig.tanks)
-    drv.open()
-    drv.activate()
     perf = time.perf_counter_ns
     out = []
-    try:
+    with build.driver(cfg) as drv:  # open; on exit safe_state, deactivate, close
+        drv.activate()
         for k in range(n):
             t = k * 1e-3
             t0 = perf()
             drv.read(t)
             drv.write(t, [1.0, 1.0])
             out.append((perf() - t0) * 1e-3)
-    finally:
-        drv.safe_state()
-        drv.deactivate()
-        drv.close()
     return pct(out, 0.5), pct(out, 0.99)
 
 
@@ -95,7 +89,7 @@ def emulator(name: str, link: list[str]):
     if name in ("sim", "can"):  # sim: no device; can: the driver starts the node in-process
         yield
         return
-    with EmulatorProcess(str(ROOT / "config" / f"hil-{name}.toml"), link):
+    with EmulatorProcess(hil_config(name), link):
         yield
 
 

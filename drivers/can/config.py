@@ -57,6 +57,13 @@ class CanDriverConfig(BaseModel):
                              "the node is absent")
     emulator: EmulatorConfig = EmulatorConfig()
 
+    def bus_kwargs(self) -> dict:
+        """Keyword arguments for can.Bus (the driver's and the emulator's bus alike)."""
+        kw = {"interface": self.interface, "channel": self.channel, **self.options}
+        if self.bitrate is not None:
+            kw["bitrate"] = self.bitrate
+        return kw
+
     def check_tanks(self, n: int) -> None:
         check_channels(self.levels, self.pumps, n)
         self.emulator.check_tanks(n)

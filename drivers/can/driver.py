@@ -79,11 +79,8 @@ class CanDriver(Driver):
                 self.emulator.start()
             except (can.CanError, OSError, ValueError) as exc:
                 raise DriverConnectionError(f"{c.where()}: in-process node: {exc}") from None
-        kw = dict(c.options)
-        if c.bitrate is not None:
-            kw["bitrate"] = c.bitrate
         try:
-            self.bus = can.Bus(interface=c.interface, channel=c.channel, **kw)
+            self.bus = can.Bus(**c.bus_kwargs())
         except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
             raise DriverConnectionError(f"{c.where()}: cannot open: {exc}") from None
         self.bus.set_filters([{"can_id": i, "can_mask": 0x1FFFFFFF} for i in self.listener.lengths])

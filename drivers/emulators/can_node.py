@@ -40,10 +40,7 @@ class CanNodeEmulator:
 
             self.bus = SlcanAdapter(Path(c.emulator.link or c.channel))
         else:
-            kw = dict(c.options)
-            if c.bitrate is not None:
-                kw["bitrate"] = c.bitrate
-            self.bus = can.Bus(interface=c.interface, channel=c.channel, **kw)
+            self.bus = can.Bus(**c.bus_kwargs())
         self._msg = can.Message
         self._thread = threading.Thread(target=self._serve, name="emu-can", daemon=True)
         self._thread.start()

@@ -17,7 +17,6 @@ from .pty_link import close_pty, open_pty
 from .rig import EmulatedRig, Log, stdout_log
 
 VERSION = "1"
-RAW_MAX = 65535
 
 
 class SerialDaqEmulator:
@@ -109,16 +108,16 @@ class SerialDaqEmulator:
         flags = f"{int(rig.tripped):X}"
         cmd = f[0]
         if cmd == "I":
-            return protocol.encode("I", seq, "RIGDAQ", VERSION, n, n)
+            return protocol.encode("I", seq, protocol.FIRMWARE, VERSION, n, n)
         if cmd == "R":
-            raw = [min(max(int(round(v)), 0), RAW_MAX) for v in self.cal.level_raw(rig.sample())]
+            raw = protocol.counts(self.cal.level_raw(rig.sample()))
             return protocol.encode("D", seq, flags, *raw)
         if cmd == "W":
             try:
                 raw = [int(v) for v in f[2:2 + n]]
             except ValueError:
                 return protocol.encode("E", seq, "ARG")
-            if len(raw) != n or any(not 0 <= r <= RAW_MAX for r in raw):
+            if len(raw) != n or any(not 0 <= r <= protocol.RAW_MAX for r in raw):
                 return protocol.encode("E", seq, "ARG")
             rig.command(self.cal.pumps_from_raw(raw))
             return protocol.encode("A", seq, flags)

@@ -16,8 +16,6 @@ from ..calibration import Calibration
 from . import protocol
 from .config import SerialDriverConfig
 
-FIRMWARE = "RIGDAQ"
-RAW_MAX = 65535
 ANSWER = {"I": "I", "R": "D", "W": "A"}  # request -> the answer's command letter
 
 
@@ -50,8 +48,9 @@ class SerialDriver(Driver):
         except DriverTimeoutError as exc:
             raise DriverConnectionError(f"serial port {c.port}: no DAQ answers ({exc}); is the "
                                         "firmware running at this baud rate?") from None
-        if len(f) < 6 or f[2] != FIRMWARE:
-            raise DriverProtocolError(f"serial port {c.port}: not a {FIRMWARE} device: {f}")
+        if len(f) < 6 or f[2] != protocol.FIRMWARE:
+            raise DriverProtocolError(f"serial port {c.port}: not a {protocol.FIRMWARE} device: "
+                                      f"{f}")
         n_ai, n_ao = int(f[4]), int(f[5])
         if n_ai < self.n or n_ao < self.n:
             raise DriverProtocolError(f"serial port {c.port}: device has {n_ai} AI / {n_ao} AO, "
@@ -68,15 +67,13 @@ class SerialDriver(Driver):
         return Reading(t, self.cal.levels(raw), "ok" if not self.flags else f"flags={self.flags:x}")
 
     def write(self, t: float, u: Sequence[float]) -> None:
-        raw = [min(max(int(round(r)), 0), RAW_MAX) for r in self.cal.pump_raw(u)]
-        self._transact("W", raw)
+        self._transact("W", protocol.counts(self.cal.pump_raw(u)))
 
     def safe_state(self) -> None:
         if self._ser is None:
             return
         try:
-            self._transact("W", [min(max(int(round(r)), 0), RAW_MAX)
-                                 for r in self.cal.pump_raw([0.0] * self.n)], retries=0)
+            self._transact("W", protocol.counts(self.cal.pump_raw([0.0] * self.n)), retries=0)
         except DriverError:
             pass  # best effort: the device's watchdog zeroes the pumps when the link is gone
 

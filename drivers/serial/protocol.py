@@ -7,6 +7,8 @@ Pure functions on bytes: no I/O, so the firmware contract is tested without a po
 from __future__ import annotations
 
 MAX_LINE = 128  # longest valid frame, bytes, "\n" included
+FIRMWARE = "RIGDAQ"  # what the I (identify) answer names
+RAW_MAX = 65535  # channel values are 16-bit counts
 
 
 class FrameError(ValueError):
@@ -51,3 +53,8 @@ def decode(line: bytes) -> list[str]:
         return body.decode("ascii").split(",")
     except UnicodeDecodeError:
         raise FrameError("garbage", f"non-ASCII body in {line[:32]!r}") from None
+
+
+def counts(values) -> list[int]:
+    """Raw channel values as the protocol carries them: rounded, clamped to 0..RAW_MAX."""
+    return [min(max(int(round(v)), 0), RAW_MAX) for v in values]
