@@ -56,7 +56,8 @@ class Supervisor:
         self._rate = cfg.rate_cm_s if cfg.rate_cm_s else float("inf")
         self._jump, self._bad_max, self._stale_s = cfg.jump_cm, cfg.bad_samples, cfg.stale_s
         self._stuck_s, self._slew, self._dry_s = cfg.stuck_s, cfg.slew_v_s, cfg.dry_s
-        self._gmax = cfg.gain_max
+        self._stuck_du, self._dry_u, self._dry_rise = cfg.stuck_du, cfg.dry_u, cfg.dry_rise_cm
+        self._gmax, self._gains = cfg.gain_max, law.controller.gains
         self._wd: _Watchdog | None = None
         self.zero = [0.0] * n
         self.u_last = [0.0] * n
@@ -133,6 +134,8 @@ class Supervisor:
         ok = True
         ymin, ymax, rate, jump = self._ymin, self._ymax, self._rate, self._jump
         yg, tg, stale, stale_s = self.y_good, self._t_good, reading.stale, self._stale_s
+        bad, fresh, high, stuck_s = self._bad, self._fresh_t, self._high, self._stuck_s
+        age_r = t - reading.t  # the sample's own age
         for i in range(n):
             v = y[i]
             tp = tg[i]
@@ -140,22 +143,20 @@ class Supervisor:
             if not (v - v == 0.0 and ymin <= v <= ymax
                     and (tp is None or abs(v - yg[i]) <= rate * (t - tp) + jump)):
                 ok = False
-                self._bad[i] += 1
-                if self._bad[i] >= self._bad_max and fault is None:
+                bad[i] += 1
+                if bad[i] >= self._bad_max and fault is None:
                     fault = self._implausible(t, i, v)
                 continue
-            self._bad[i] = 0
+            bad[i] = 0
             yg[i], tg[i] = v, t
-            if v > self._high and fault is None:
-                fault = ("level_high", f"tank {i + 1} level {v:.2f} cm above "
-                         f"{self._high:g} cm")
+            if v > high and fault is None:
+                fault = ("level_high", f"tank {i + 1} level {v:.2f} cm above {high:g} cm")
             if not (stale and stale[i]):
-                self._fresh_t[i] = t
-                if self._stuck_s:
+                fresh[i] = t
+                if stuck_s:
                     self._stuck(t, i, v)
-            if stale_s and fault is None and (t - reading.t > stale_s
-                                              or t - self._fresh_t[i] > stale_s):
-                age = max(t - reading.t, t - self._fresh_t[i])
+            if stale_s and fault is None and (age_r > stale_s or t - fresh[i] > stale_s):
+                age = max(age_r, t - fresh[i])
                 fault = ("stale", f"tank {i + 1} sample {age:.3f} s old "
                          f"(limit {stale_s:g} s)")
         if self._pending is not None and fault is None:
@@ -194,7 +195,7 @@ class Supervisor:
                 self._stuck_lo[i] = u
             elif u > self._stuck_hi[i]:
                 self._stuck_hi[i] = u
-            if self._stuck_hi[i] - self._stuck_lo[i] >= self.cfg.stuck_du:
+            if self._stuck_hi[i] - self._stuck_lo[i] >= self._stuck_du:
                 self._moved_t[i] = t
         elif t - t0 >= self._stuck_s:
             self._pending = ("stuck", f"tank {i + 1} level stuck at {v:.4g} cm for "
@@ -228,7 +229,7 @@ class Supervisor:
     def command(self, t: float, dt: float, u: list[float]) -> list[float]:
         """Filter the law's u into what the driver gets; the law is told what was applied."""
         if self.state != TRIPPED:
-            beta, kappa = self.law.controller.gains()
+            beta, kappa = self._gains()
             if beta > self._gmax or kappa > self._gmax:  # NaN (no adaptive law) passes
                 self._trip(t, "gain_bound", f"adaptive gains beta={beta:.4g}, kappa={kappa:.4g} "
                            f"exceed {self._gmax:g}")
@@ -268,20 +269,20 @@ class Supervisor:
 
     def _dry_run(self, t: float, out: list[float]) -> None:
         """A pump near full for dry_s that does not raise its level: dry pump, leak or failure."""
-        cfg = self.cfg
+        dry_u, dry_rise = self._dry_u, self._dry_rise
         for i in range(self.n):
-            if out[i] < cfg.dry_u:
+            if out[i] < dry_u:
                 self._dry_t[i] = None
                 continue
             t0 = self._dry_t[i]
             if t0 is None:
                 self._dry_t[i], self._dry_y[i] = t, self.y_good[i]
-            elif t - t0 >= cfg.dry_s:
+            elif t - t0 >= self._dry_s:
                 rise = self.y_good[i] - self._dry_y[i]
-                if rise < cfg.dry_rise_cm:
-                    self._trip(t, "dry_run", f"pump {i + 1} at >= {cfg.dry_u:g} V for "
+                if rise < dry_rise:
+                    self._trip(t, "dry_run", f"pump {i + 1} at >= {dry_u:g} V for "
                                f"{t - t0:.1f} s raised tank {i + 1} by {rise:+.2f} cm "
-                               f"(< {cfg.dry_rise_cm:g})")
+                               f"(< {dry_rise:g})")
                     return
                 self._dry_t[i], self._dry_y[i] = t, self.y_good[i]
 
