@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import signal
 import sys
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from drivers.base import DriverError
 
@@ -20,9 +20,11 @@ def _progress(t: float, total: float, res: RunResult) -> None:
           f"{res.late_ticks} late", file=sys.stderr, flush=True)
 
 
-def execute(cfg: Config, sinks: Sequence[Sink] = (), progress: bool = True,
+def execute(cfg: Config, sinks: Sequence[Sink] = (),
+            progress: bool | Callable[[float, float, RunResult], None] = True,
             handle_signals: bool = True) -> tuple[Loop | None, RunResult]:
-    """Run cfg. A driver that cannot open ends the run with exit code 3 before any tick."""
+    """Run cfg. A driver that cannot open ends the run with exit code 3 before any tick.
+    `progress`: True for the stderr progress line, or a callable(t, total, result)."""
     try:
         own = sinks_mod.from_config(cfg)  # [log], [rerun]: a bad log path fails before the rig
     except sinks_mod.SinkError as exc:
@@ -43,7 +45,8 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (), progress: bool = True,
     law = build.law(cfg)
     loop = Loop(driver, law, build.references(cfg), build.clock(cfg, driver),
                 cfg.rig.duration_s, 1.0 / cfg.loop.rate_hz, build.tank_stats(cfg), [*sinks, *own],
-                progress=_progress if progress else None, progress_s=cfg.loop.progress_s,
+                progress=progress if callable(progress) else (_progress if progress else None),
+                progress_s=cfg.loop.progress_s,
                 supervisor=build.supervisor(cfg, law))
     old: dict[int, Any] = {}
     if handle_signals:

@@ -44,6 +44,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
+from fault_matrix import mcap_view  # noqa: E402  (the indexed reader's counts)
+
 TABLE3 = str(ROOT / "config" / "paper-table3.toml")
 KINDS = ("ablsmc", "asmc", "dobsmc35", "dobsmc36", "ndosmc")
 ROWS: list[dict] = []
@@ -206,16 +208,6 @@ def sec_compute(a) -> None:
             f"p99 {up['p99']:.1f}; whole tick (read+update+write) p50 {comp['p50']:.1f}")
 
 
-def _mcap_count(path: str) -> int:
-    from mcap.reader import make_reader
-
-    with open(path, "rb") as f:
-        st = make_reader(f).get_summary().statistics
-    chans = {c.id: c.topic for c in make_reader(open(path, "rb")).get_summary().channels.values()}
-    return sum(n for cid, n in st.channel_message_counts.items()
-               if chans.get(cid) == "/rig/sample")
-
-
 def _offline(sets: list[str], reps: int, log: bool, extra: tuple = ()) -> tuple[float, dict]:
     """Best ticks/s of `reps` full Table 3 runs on the virtual clock."""
     best, last = 0.0, {}
@@ -224,7 +216,7 @@ def _offline(sets: list[str], reps: int, log: bool, extra: tuple = ()) -> tuple[
             path = f"{tmp}/off-{i}.mcap" if log else None
             s = rigd_json(["loop.clock=virtual", *sets], 150.0, path, extra)
             if log:
-                s["mcap_samples"] = _mcap_count(path)
+                s["mcap_samples"] = mcap_view(path)["mcap_samples"]
             if s["ticks_per_s"] > best:
                 best, last = s["ticks_per_s"], s
     return best, last

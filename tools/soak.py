@@ -67,7 +67,7 @@ def config(hours: float, log: Path, faults: bool):
 
 
 def run(hours: float, log: Path, faults: bool, samples: list) -> tuple:
-    import rigd.run as run_mod
+    from rigd.run import execute
 
     cfg, n_faults = config(hours, log, faults)
 
@@ -78,22 +78,18 @@ def run(hours: float, log: Path, faults: bool, samples: list) -> tuple:
             print(f"soak: t = {t / 3600:6.2f} h of {total / 3600:g} h, {res.ticks:>9,d} ticks, "
                   f"RSS {cur:.1f} MiB (peak {peak:.1f})", file=sys.stderr, flush=True)
 
-    run_mod._progress = progress
     w0 = time.monotonic()
-    loop, res = run_mod.execute(cfg, progress=True, handle_signals=False)
+    loop, res = execute(cfg, progress=progress, handle_signals=False)
     return cfg, n_faults, res, time.monotonic() - w0
 
 
 def completeness(log: Path) -> tuple[int, bool, dict]:
     """(samples, seq contiguous, channel counts) read back from the MCAP file."""
-    from mcap.reader import make_reader
-
+    from fault_matrix import mcap_view  # tools/ is sys.path[0] when run as a script
     from rigd.sinks.read import read_log
 
-    with open(log, "rb") as f:
-        stats = make_reader(f).get_summary().statistics
-        chans = make_reader(open(log, "rb")).get_summary().channels
-    counts = {chans[c].topic: n for c, n in stats.channel_message_counts.items()}
+    v = mcap_view(log)
+    counts = {"/rig/sample": v["mcap_samples"], "/rig/event": len(v["mcap_events"])}
     lg = read_log(log)
     seq = lg.samples["seq"]
     ok = bool(len(seq) and seq[0] == 0 and (seq[1:] - seq[:-1] == 1).all())
