@@ -32,3 +32,11 @@ def make_loop():
                     cfg.rig.duration_s, 1.0 / cfg.loop.rate_hz, build.tank_stats(cfg), sinks)
 
     return make
+
+
+@pytest.fixture
+def no_driver(monkeypatch):
+    """Fail the test if anything builds a driver (bad input must touch no hardware)."""
+    def refuse(cfg):
+        raise AssertionError("a driver was built for input that should have been refused")
+    monkeypatch.setattr(build, "driver", refuse)

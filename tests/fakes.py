@@ -14,3 +14,29 @@ class FakeTime:
     def sleep(self, s: float) -> None:
         self.sleeps.append(s)
         self.now += int(round(s * 1e9))
+
+
+class Keep:
+    """A sink that keeps every record it is given."""
+
+    def __init__(self):
+        self.records = []
+
+    def submit(self, rec):
+        self.records.append(rec)
+
+    def event(self, *a):
+        pass
+
+
+class StopAfter(Keep):
+    """A sink that asks the loop to stop after n records, as a signal handler would."""
+
+    def __init__(self, n):
+        super().__init__()
+        self.n, self.loop = n, None
+
+    def submit(self, rec):
+        super().submit(rec)
+        if len(self.records) == self.n:
+            self.loop.stop_requested = "SIGTERM"

@@ -7,22 +7,7 @@ from rigd.record import fields
 
 from drivers.base import DriverTimeoutError
 
-from fakes import FakeTime
-
-
-class StopAfter:
-    """A sink that asks the loop to stop after n records, as a signal handler would."""
-
-    def __init__(self, n):
-        self.n, self.loop, self.records = n, None, []
-
-    def submit(self, rec):
-        self.records.append(rec)
-        if len(self.records) == self.n:
-            self.loop.stop_requested = "SIGTERM"
-
-    def event(self, *a):
-        pass
+from fakes import FakeTime, StopAfter
 
 
 def test_stop_request_zeroes_pumps_and_records_an_event(make_loop):

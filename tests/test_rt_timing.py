@@ -14,6 +14,8 @@ from rigd.record import fields
 from rigd.summary import render, summarise
 from rigd.timing import HIST_EDGES_US, PHASES, Histogram, TickTimes
 
+from fakes import FakeTime, Keep
+
 
 def test_vector_fold_puts_every_value_in_the_same_bucket_as_add():
     rng = random.Random(1)
@@ -57,17 +59,6 @@ def test_coarse_histogram_bins_sum_to_the_count():
     assert hist["counts"][-1] == 1  # 3 s is past the last edge
 
 
-class Keep:
-    def __init__(self):
-        self.records = []
-
-    def submit(self, rec):
-        self.records.append(rec)
-
-    def event(self, *a):
-        pass
-
-
 def test_phases_are_in_every_record_and_the_summary():
     cfg = load("config/paper-table3.toml", ["rig.duration_s=3", "log.enabled=false"])
     drv = build.driver(cfg)
@@ -94,17 +85,6 @@ def test_phases_are_in_every_record_and_the_summary():
     assert "phases p50/p99/p99.9/max" in render(s) and "lateness histogram" in render(s)
 
 
-class FakeTime:
-    def __init__(self):
-        self.now = 10**12
-
-    def time_ns(self):
-        return self.now
-
-    def sleep(self, s):
-        self.now += int(round(s * 1e9))
-
-
 class StallingSim:
     """The sim driver whose read at tick n stalls the (fake) clock for `stall_ms`."""
 
@@ -124,7 +104,7 @@ class StallingSim:
 @pytest.mark.parametrize("overrun", ["catch_up", "skip"])
 def test_a_stall_is_counted_tick_by_tick_and_nothing_vanishes(overrun):
     cfg = load("config/paper-table3.toml", ["rig.duration_s=1", "log.enabled=false"])
-    ft = FakeTime()
+    ft = FakeTime(10**12)
     drv = build.driver(cfg)
     drv.open()
     clock = WallClock(1e-3, overrun=overrun, spin_s=0.0, time_ns=ft.time_ns, sleep=ft.sleep)

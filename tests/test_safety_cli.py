@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from rigd import build, cli
+from rigd import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -19,13 +19,6 @@ MISUSE = [
     ["run", "--rerun", "bogus"], ["run", "--log"], ["replay"], ["recover", "x.mcap"],
     ["identify"], ["replay", "/nonexistent/log.mcap"], ["emulate", "--set", "loop.rate_hz=0"],
 ]
-
-
-@pytest.fixture
-def no_driver(monkeypatch):
-    def refuse(cfg):
-        raise AssertionError("a driver was built on a usage error")
-    monkeypatch.setattr(build, "driver", refuse)
 
 
 @pytest.mark.parametrize("argv", MISUSE, ids=[" ".join(a) or "-" for a in MISUSE])

@@ -7,7 +7,7 @@ import tomli_w
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rigd import build, cli
+from rigd import cli
 from rigd.config import Config, ConfigError, dump, load
 
 DEFAULT = tomllib.loads(dump(Config()))
@@ -64,17 +64,6 @@ def mutated_configs(draw):
         except (KeyError, IndexError, TypeError):
             pass  # the path went away with an earlier mutation
     return raw
-
-
-class DriverTouched(AssertionError):
-    pass
-
-
-@pytest.fixture
-def no_driver(monkeypatch):
-    def refuse(cfg):
-        raise DriverTouched("a driver was built for a config that does not validate")
-    monkeypatch.setattr(build, "driver", refuse)
 
 
 def _write(tmp_path, raw):

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from rigd import build, cli
+from rigd import cli
 from rigd.config import load
 from rigd.run import execute
 
@@ -49,13 +49,9 @@ def test_disk_full_mid_run(policy, tiny_disk):
         assert res.ticks == 30001  # control went on to the end without its log
 
 
-def test_unwritable_log_path_fails_before_the_rig(tmp_path, monkeypatch, capsys):
+def test_unwritable_log_path_fails_before_the_rig(tmp_path, no_driver, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
-
-    def refuse(cfg):
-        raise AssertionError("the driver was built although the log cannot be written")
-    monkeypatch.setattr(build, "driver", refuse)
     assert cli.main(["run", "--log", str(blocker / "run.mcap"), "--duration", "5"]) == 2
     err = capsys.readouterr().err
     assert "cannot create" in err and "Traceback" not in err

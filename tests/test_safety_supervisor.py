@@ -12,6 +12,8 @@ from rigd.errors import SafetyTrip
 from rigd.safety import RUNNING, STOPPED, TRIPPED, Supervisor
 from rigd.safety_config import SafetyConfig
 
+from fakes import StopAfter
+
 DT = 0.01
 
 
@@ -216,19 +218,6 @@ class RecordingSim:
     def safe_state(self):
         self.writes.append((None, [0.0, 0.0]))
         self.inner.safe_state()
-
-
-class StopAfter:
-    def __init__(self, n):
-        self.n, self.k, self.loop = n, 0, None
-
-    def submit(self, rec):
-        self.k += 1
-        if self.k == self.n:
-            self.loop.stop_requested = "SIGTERM"
-
-    def event(self, *a):
-        pass
 
 
 def test_signal_stop_ramps_the_pumps_down_then_zeroes_them():
