@@ -39,13 +39,11 @@ class Channel(BaseModel):
 class Calibration:
     """Compiled calibration of a driver's level inputs and pump outputs (plain floats, fast)."""
 
-    __slots__ = ("_in", "_out", "names")
+    __slots__ = ("_in", "_out")
 
-    def __init__(self, levels: Sequence[Channel], pumps: Sequence[Channel],
-                 names: tuple[str, str] = ("levels", "pumps")) -> None:
+    def __init__(self, levels: Sequence[Channel], pumps: Sequence[Channel]) -> None:
         self._in = [(c.gain, c.offset, c.lo, c.hi) for c in levels]
         self._out = [(c.gain, c.offset, c.lo, c.hi) for c in pumps]
-        self.names = names
 
     def levels(self, raw: Sequence[float]) -> list[float]:
         """Raw inputs -> levels [cm]; raises DriverRangeError for a value outside its limits."""
@@ -53,7 +51,7 @@ class Calibration:
         for i, (r, (g, o, lo, hi)) in enumerate(zip(raw, self._in)):
             v = g * r + o
             if not lo <= v <= hi:  # also catches NaN
-                raise DriverRangeError(f"{self.names[0]}[{i}]: {v:.4g} cm (raw {r}) is outside "
+                raise DriverRangeError(f"driver.levels[{i}]: {v:.4g} cm (raw {r}) is outside "
                                        f"[{lo:g}, {hi:g}]: sensor or wiring fault")
             out.append(v)
         return out

@@ -57,7 +57,7 @@ class CanDriver(Driver):
     def __init__(self, config: CanDriverConfig, n_tanks: int) -> None:
         self.config, self.n = config, n_tanks
         self.levels, self.pumps = config.levels[:n_tanks], config.pumps[:n_tanks]
-        self.cal = Calibration(self.levels, self.pumps, ("driver.levels", "driver.pumps"))
+        self.cal = Calibration(self.levels, self.pumps)
         self.listener = _Latest(frames.frame_lengths(self.levels))
         self._ext = {s.id: s.extended for s in self.pumps}
         self.bus = None

@@ -28,7 +28,7 @@ class ModbusDriver(Driver):
         self.config, self.n = config, n_tanks
         self.levels = config.levels[:n_tanks]
         self.pumps = config.pumps[:n_tanks]
-        self.cal = Calibration(self.levels, self.pumps, ("driver.levels", "driver.pumps"))
+        self.cal = Calibration(self.levels, self.pumps)
         self.read_blocks, self.read_where = registers.plan(self.levels)
         self.write_blocks, self.write_where = registers.plan(self.pumps, max_gap=1)  # no gaps written
         self._read_what = [f"read fc{b.fc} {b.start}+{b.count}" for b in self.read_blocks]

@@ -24,8 +24,7 @@ class SerialDriver(Driver):
 
     def __init__(self, config: SerialDriverConfig, n_tanks: int) -> None:
         self.config, self.n = config, n_tanks
-        self.cal = Calibration(config.levels[:n_tanks], config.pumps[:n_tanks],
-                               ("driver.levels", "driver.pumps"))
+        self.cal = Calibration(config.levels[:n_tanks], config.pumps[:n_tanks])
         self._ser = None
         self._seq = 0
         self.flags = 0  # device status bits of the last answer (PROTOCOL.md)
