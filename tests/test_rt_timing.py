@@ -59,14 +59,10 @@ def test_coarse_histogram_bins_sum_to_the_count():
     assert hist["counts"][-1] == 1  # 3 s is past the last edge
 
 
-def test_phases_are_in_every_record_and_the_summary():
+def test_phases_are_in_every_record_and_the_summary(make_loop):
     cfg = load("config/paper-table3.toml", ["rig.duration_s=3", "log.enabled=false"])
-    drv = build.driver(cfg)
-    drv.open()
     sink = Keep()
-    loop = Loop(drv, build.law(cfg), build.references(cfg), build.clock(cfg), 3.0, 1e-3,
-                build.tank_stats(cfg), [sink])
-    res = loop.run()
+    res = make_loop(cfg, sinks=[sink]).run()
     names = fields(1)
     col = {n: [r[names.index(n)] for r in sink.records] for n in
            ("compute_us", "read_us", "update_us", "write_us", "sink_us")}
