@@ -57,7 +57,7 @@ class Supervisor:
         self._jump, self._bad_max, self._stale_s = cfg.jump_cm, cfg.bad_samples, cfg.stale_s
         self._stuck_s, self._slew, self._dry_s = cfg.stuck_s, cfg.slew_v_s, cfg.dry_s
         self._stuck_du, self._dry_u, self._dry_rise = cfg.stuck_du, cfg.dry_u, cfg.dry_rise_cm
-        self._gmax, self._gains = cfg.gain_max, law.controller.gains
+        self._gmax, self._gains = cfg.gain_max, law.controller.peak_gains  # every tank's group
         self._wd: _Watchdog | None = None
         self.zero = [0.0] * n
         self.u_last = [0.0] * n

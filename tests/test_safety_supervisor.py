@@ -150,6 +150,20 @@ def test_nonfinite_command_and_gain_bound_stop_under_any_policy():
     assert sup.cause == "gain_bound" and sup.trip is not None
 
 
+def test_gain_bound_watches_every_tank_with_per_tank_gains():
+    """per_tank: tank 2's group growing past the bound trips, though tank 1's (the logged
+    gains) stays small."""
+    cfg = load(None, ["controller.per_tank=true", "safety.gain_max=10.0"])
+    law = build.law(cfg)
+    sup = Supervisor(cfg.safety, 2, law, DT)
+    sup.bind(Events())
+    law.controller.beta[1] = 50.0
+    assert law.controller.gains()[0] < 10.0
+    sup.check(0.0, 0, Reading(0.0, [5.0, 5.0]))
+    assert sup.command(0.0, DT, [1.0, 1.0]) == [0.0, 0.0]
+    assert sup.cause == "gain_bound" and sup.trip is not None
+
+
 def test_late_tick_trips_the_watchdog():
     sup, _, _ = make(watchdog_s=0.5)
     sup.check(0.0, 0, Reading(0.0, [5.0, 5.0]))

@@ -99,3 +99,6 @@ class ABLSMC:
 
     def gains(self) -> tuple[float, float]:
         return self.beta[0], self.kappa[0]
+
+    def peak_gains(self) -> tuple[float, float]:
+        return max(self.beta), max(self.kappa)

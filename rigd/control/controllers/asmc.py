@@ -52,3 +52,6 @@ class ASMC:
 
     def gains(self) -> tuple[float, float]:
         return self.beta[0], float("nan")
+
+    def peak_gains(self) -> tuple[float, float]:
+        return max(self.beta), float("nan")

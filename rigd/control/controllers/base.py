@@ -40,6 +40,11 @@ class Controller(Protocol):
         """(beta, kappa) of tank 1's group for the log; NaN where the law has none."""
         ...
 
+    def peak_gains(self) -> tuple[float, float]:
+        """The largest beta and kappa over all gain groups (per_tank: every tank's), for the
+        safety supervisor's gain bound; NaN where the law has none."""
+        ...
+
 
 @dataclass(frozen=True, slots=True)
 class Plant:
@@ -64,6 +69,9 @@ class NoAdaptation:
         return False
 
     def gains(self) -> tuple[float, float]:
+        return NAN, NAN
+
+    def peak_gains(self) -> tuple[float, float]:
         return NAN, NAN
 
 
