@@ -123,14 +123,14 @@ class Supervisor:
         self.beats += 1
         n = self.n
         y = reading.levels
+        if len(y) < n:  # before the watchdog's message is taken, so that one is not lost
+            return self._fault(t, ("range", f"driver gave {len(y)} level(s), expected {n}"), False)
         fault = None
         if self.watchdog_msg is not None:
             fault, self.watchdog_msg = ("watchdog", self.watchdog_msg), None
         elif self._wd_ns and lateness_ns > self._wd_ns:
             fault = ("watchdog", f"tick {lateness_ns * 1e-6:.0f} ms late "
                      f"(watchdog {self.cfg.watchdog_s:g} s)")
-        if len(y) < n:
-            return self._fault(t, ("range", f"driver gave {len(y)} level(s), expected {n}"), False)
         ok = True
         ymin, ymax, rate, jump = self._ymin, self._ymax, self._rate, self._jump
         yg, tg, stale, stale_s = self.y_good, self._t_good, reading.stale, self._stale_s
