@@ -8,7 +8,7 @@ raises. Errors are typed (after python-can's hierarchy) so the daemon maps them 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import ClassVar, Sequence
 
 
@@ -41,7 +41,7 @@ class Reading:
     t: float
     levels: list[float]
     status: str = "ok"
-    stale: list[bool] = field(default_factory=list)
+    stale: Sequence[bool] = ()  # per channel, True: no new sample since the last read
 
 
 class Driver(ABC):

@@ -134,7 +134,9 @@ class Supervisor:
         ok = True
         ymin, ymax, rate, jump = self._ymin, self._ymax, self._rate, self._jump
         yg, tg, stale, stale_s = self.y_good, self._t_good, reading.stale, self._stale_s
-        bad, fresh, high, stuck_s = self._bad, self._fresh_t, self._high, self._stuck_s
+        bad, fresh, high = self._bad, self._fresh_t, self._high
+        stuck = self._stuck_s and self._commanded  # the window opens with the first command
+        sy = self._stuck_y
         age_r = t - reading.t  # the sample's own age
         for i in range(n):
             v = y[i]
@@ -153,8 +155,12 @@ class Supervisor:
                 fault = ("level_high", f"tank {i + 1} level {v:.2f} cm above {high:g} cm")
             if not (stale and stale[i]):
                 fresh[i] = t
-                if stuck_s:
-                    self._stuck(t, i, v)
+                if stuck:
+                    if v != sy[i]:  # a level that moves is not stuck: restart its window
+                        sy[i], self._moved_t[i] = v, None
+                        self._stuck_lo[i] = self._stuck_hi[i] = self.u_last[i]
+                    else:
+                        self._stuck(t, i, v)
             if stale_s and fault is None and (age_r > stale_s or t - fresh[i] > stale_s):
                 age = max(age_r, t - fresh[i])
                 fault = ("stale", f"tank {i + 1} sample {age:.3f} s old "
@@ -180,17 +186,12 @@ class Supervisor:
                         f"good sample (allowed {allow:.3g}){k}")
 
     def _stuck(self, t: float, i: int, v: float) -> None:
-        """A level that stays bit-for-bit unchanged for stuck_s after its pump has moved by
-        stuck_du is a stuck sensor (a noiseless level at rest with its pump at rest is not)."""
-        if not self._commanded:  # the window opens with the first applied command
-            return
-        u = self.u_last[i]
-        if v != self._stuck_y[i]:
-            self._stuck_y[i], self._moved_t[i] = v, None
-            self._stuck_lo[i] = self._stuck_hi[i] = u
-            return
+        """Level v of tank i is bit-for-bit the last one (check() restarts the window when it
+        moves): after its pump has moved by stuck_du, stuck_s of that is a stuck sensor (a
+        noiseless level at rest with its pump at rest is not)."""
         t0 = self._moved_t[i]
         if t0 is None:
+            u = self.u_last[i]
             if u < self._stuck_lo[i]:
                 self._stuck_lo[i] = u
             elif u > self._stuck_hi[i]:
@@ -235,28 +236,43 @@ class Supervisor:
                            f"exceed {self._gmax:g}")
         if self.state == TRIPPED:
             return self._apply(u, self.zero)
-        lo, hi, out, changed = self._umin, self._umax, [], False
+        out, lo, hi = u, self._umin, self._umax
         for v in u:
-            if not v - v == 0.0:
-                self._trip(t, "u_nonfinite", f"control law output {list(u)}")
-                return self._apply(u, self.zero)
-            w = lo if v < lo else hi if v > hi else v
-            changed |= w != v
-            out.append(w)
+            if not lo <= v <= hi:  # out of range, or NaN: the slow path sorts out which
+                out = self._limit(t, u)
+                if out is None:
+                    return self._apply(u, self.zero)
+                break
         if self._slew and dt > 0.0:
-            d = self._slew * dt
-            for i, (w, p) in enumerate(zip(out, self.u_last)):
-                if w < p - d or w > p + d:
-                    out[i], changed = (p - d if w < p - d else p + d), True
+            out = self._slew_limit(dt, out)
         if self._dry_s:
-            self._dry_run(t, out)
-            if self.state == TRIPPED:
-                return self._apply(u, self.zero)
+            dry_u, dry_t = self._dry_u, self._dry_t
+            for i in range(self.n):
+                if out[i] >= dry_u or dry_t[i] is not None:  # a window is open or opens
+                    self._dry_run(t, out)
+                    if self.state == TRIPPED:
+                        return self._apply(u, self.zero)
+                    break
         self._commanded = True
-        if changed:
+        if out is not u:
             return self._apply(u, out)
         self.u_last = u
         return u
+
+    def _limit(self, t: float, u: list[float]) -> list[float] | None:
+        """u clamped to the safety pump range; None (and a trip) when a value is not finite."""
+        lo, hi = self._umin, self._umax
+        if not all(v - v == 0.0 for v in u):
+            self._trip(t, "u_nonfinite", f"control law output {list(u)}")
+            return None
+        return [lo if v < lo else hi if v > hi else v for v in u]
+
+    def _slew_limit(self, dt: float, out: list[float]) -> list[float]:
+        """out with each channel's change since the last command held to slew_v_s dt."""
+        d = self._slew * dt
+        lim = [p - d if w < p - d else p + d if w > p + d else w
+               for w, p in zip(out, self.u_last)]
+        return out if lim == out else lim
 
     def _apply(self, u: list[float], out: list[float]) -> list[float]:
         """The model (74) must see the voltage actually applied; a changed channel freezes

@@ -34,7 +34,7 @@ def run(d, ticks, u=(2.92, 2.06), k0=0):
 
 def test_no_fault_reading_is_fresh_and_unflagged():
     (_, r, _), = run(sim(), 1)
-    assert r.t == 0.0 and r.stale == [] and r.levels == [10.0, 5.0]
+    assert r.t == 0.0 and not r.stale and r.levels == [10.0, 5.0]
 
 
 @pytest.mark.parametrize("fault, check", [

@@ -99,16 +99,12 @@ class FaultInjector:
         self.active: list[_Active] = []
         self.next_s = INF  # next time the active set changes
         self.sensing = self.actuating = False
+        self.armed = False  # any fault scheduled or active (read by the driver every tick)
         self._drop: _Active | None = None  # an active link drop
         self.leaks = [0.0] * n
         self._base_k: tuple[float, ...] | None = None
         for s in specs:
             self.add(s)
-
-    @property
-    def armed(self) -> bool:
-        """Any fault scheduled or active."""
-        return bool(self.pending or self.active)
 
     def add(self, spec: FaultSpec) -> None:
         """Schedule one more fault (tests call this between runs or mid-run)."""
@@ -117,6 +113,7 @@ class FaultInjector:
             raise ValueError(f"fault on {spec.target}, but the rig has {self.n} tank(s)")
         self.pending.append(a)
         self.pending.sort(key=_Active.start_s)
+        self.armed = True
         self.next_s = min(self.next_s, a.start_s())
 
     def _update(self, t: float) -> None:
@@ -128,6 +125,7 @@ class FaultInjector:
         if self.pending:
             nxt.append(self.pending[0].start_s())
         self.next_s = min(nxt, default=INF)
+        self.armed = bool(self.pending or self.active)
         targets = [a.spec.target for a in self.active]
         self.sensing = any(x.startswith("sensor") for x in targets)
         self.actuating = any(x.startswith("pump") for x in targets)

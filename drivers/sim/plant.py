@@ -48,6 +48,11 @@ class PlantParams:
     disturbance: tuple[Signal | None, ...] = (None, None)
     max_step_s: float = 0.01
     seed: int = 0
+    ideal_sensor: bool = field(init=False, repr=False, compare=False)  # no noise/offset/quant
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "ideal_sensor", not (self.noise_std > 0.0 or any(self.offset)
+                                                      or self.quant > 0.0))
 
     @property
     def n(self) -> int:
@@ -178,18 +183,20 @@ class Plant:
 
     def true_output(self, t: float) -> list[float]:
         """y = x + d (73) without sensor effects: levels plus coupling and external disturbance."""
-        dist = self.params.disturbance
+        dist, c = self.params.disturbance, self.c
         nd = len(dist)
         out = []
-        for i, (hi, ci) in enumerate(zip(self.h, self.c)):
+        for i, hi in enumerate(self.h):
             d = dist[i] if i < nd else None
-            out.append(hi + ci + (d(t)[0] if d is not None else 0.0))
+            out.append(hi + c[i] + (d(t)[0] if d is not None else 0.0))
         return out
 
     def measure(self, t: float) -> list[float]:
         """What the level sensors read: true output + offset + noise, quantised."""
         pr = self.params
         y = self.true_output(t)
+        if pr.ideal_sensor:
+            return y
         if pr.noise_std > 0.0:
             g = self.rng.gauss
             y = [v + g(0.0, pr.noise_std) for v in y]
