@@ -7,6 +7,8 @@ from __future__ import annotations
 import importlib
 from importlib.metadata import entry_points
 
+import rigd  # noqa: F401 - installs the finder for the compiled sim modules (rigd/accel.py)
+
 from .base import Driver, DriverError
 
 BUILTIN = {

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from . import accel
 from .config import Config
 from .loop import RunResult
 
@@ -18,6 +19,7 @@ def summarise(cfg: Config, res: RunResult) -> dict[str, Any]:
         "compute_us": res.compute.stats(),
         "phases_us": {name: h.stats() for name, h in res.phases.items()},
         "rt": res.rt,
+        "tick_modules": accel.status(),  # compiled or source (rigd/accel.py)
         "tanks": [{"tank": i + 1, **s.result()} for i, s in enumerate(res.tanks)],
         "rate_hz": cfg.loop.rate_hz,
         "clock": cfg.loop.clock,
@@ -62,6 +64,7 @@ def render(s: dict[str, Any]) -> str:
             for name, p in s.get("phases_us", {}).items()),
         "lateness histogram [us]: " + _bins(lat["histogram"]),
         "real-time settings: " + _rt(s.get("rt", {})),
+        _build(s.get("tick_modules")),
     ]
     warn = [e for e in s["events"] if e["severity"] != "info"]
     if warn:
@@ -93,6 +96,13 @@ def to_json(obj: Any) -> str:
         return v
 
     return json.dumps(clean(obj), allow_nan=False)
+
+
+def _build(st: dict | None) -> str:
+    if not st:
+        return "tick modules: unknown"
+    why = " (RIGD_PURE)" if st["pure_forced"] else ""
+    return f"tick modules: {st['compiled']} compiled, {st['source']} from source{why}"
 
 
 def _rt(rt: dict) -> str:

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Create .venv (once) and install rigd with its test and tool extras. Idempotent: re-installs
-# only when pyproject.toml changed. Quiet on success; prints pip's log if it fails.
+# only when pyproject.toml changed, then compiles the tick's modules that changed (tools/
+# compile.py). Quiet on success; prints pip's or the compiler's log if it fails.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
@@ -15,5 +16,12 @@ if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ] || ! .venv/bin/rigd --version >/
     exit 1
   fi
   echo "$want" > "$stamp"
+fi
+# the tick's modules compiled in place (optional: without a C compiler rigd runs as plain Python)
+if ! .venv/bin/python tools/compile.py > .venv/compile.log 2>&1; then
+  tail -n 30 .venv/compile.log >&2
+  echo "setup: compiling the tick's modules failed (log above, also in .venv/compile.log);" \
+       "rigd runs as plain Python" >&2
+  .venv/bin/python tools/compile.py --clean > /dev/null
 fi
 .venv/bin/rigd --version >/dev/null || { echo "setup failed: the rigd command does not run" >&2; exit 1; }

@@ -1,0 +1,84 @@
+"""The modules of the control tick, optionally compiled by Cython from their own source.
+
+`tools/compile.py` (run by `tools/setup.sh`) builds each module below into an extension beside
+its .py: the same source, so the same arithmetic and the same bits (a test holds a compiled
+run equal to a pure one), at about 1.5x the speed. Python imports an extension before a .py of
+the same name; the finder installed here decides instead:
+- RIGD_PURE=1 in the environment: always the .py (to compare, or to debug with pdb);
+- an extension older than its .py (the source was edited or pulled since the build): the .py,
+  with one warning, so a stale build never runs code that is not in the source;
+- otherwise the extension.
+"""
+
+from __future__ import annotations
+
+import importlib.machinery
+import importlib.util
+import os
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+MODULES = (  # everything a simulated tick runs, from the clock to the sink hand-off
+    "rigd.loop", "rigd.safety", "rigd.clock", "rigd.timing", "rigd.record",
+    "rigd.control.law", "rigd.control.model", "rigd.control.observer", "rigd.control.signals",
+    "rigd.control.metrics", "rigd.control.controllers.base", "rigd.control.controllers.ablsmc",
+    "rigd.control.controllers.asmc", "rigd.control.controllers.dobsmc", "rigd.sinks.base", "rigd.sinks.mcap",
+    "rigd.sinks.encoding", "drivers.sim.plant", "drivers.sim.driver", "drivers.sim.faults",
+)
+
+
+def source(name: str) -> Path:
+    return ROOT.joinpath(*name.split(".")).with_suffix(".py")
+
+
+def extension(name: str) -> Path | None:
+    """The built extension of module `name`, if there is one."""
+    base = source(name).with_suffix("")
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        p = base.with_name(base.name + suffix)
+        if p.exists():
+            return p
+    return None
+
+
+def pure() -> bool:
+    return os.environ.get("RIGD_PURE", "") not in ("", "0")
+
+
+class _Finder:
+    """Meta-path finder: the .py of a listed module when pure() or its extension is stale."""
+
+    warned: set[str] = set()
+
+    def find_spec(self, name: str, path=None, target=None):
+        if name not in MODULES:
+            return None
+        ext = extension(name)
+        if ext is None:
+            return None  # nothing built: the normal finders take the .py
+        src = source(name)
+        if not pure():
+            if ext.stat().st_mtime >= src.stat().st_mtime:
+                return None  # up to date: the normal finders take the extension
+            if name not in self.warned:
+                self.warned.add(name)
+                print(f"rigd: the compiled {name} is older than {src.relative_to(ROOT)}; "
+                      f"running the source (bash tools/setup.sh rebuilds)", file=sys.stderr)
+        loader = importlib.machinery.SourceFileLoader(name, str(src))
+        return importlib.util.spec_from_file_location(name, src, loader=loader)
+
+
+def install() -> None:
+    """Put the finder first on sys.meta_path (once); rigd and drivers call this on import."""
+    if not any(isinstance(f, _Finder) for f in sys.meta_path):
+        sys.meta_path.insert(0, _Finder())
+
+
+def status() -> dict[str, object]:
+    """How the tick modules imported so far run (compiled or source): for the summary and the
+    benchmark's header."""
+    loaded = [sys.modules[n] for n in MODULES if n in sys.modules]
+    compiled = sum(type(getattr(m, "__loader__", None)) is importlib.machinery.ExtensionFileLoader
+                   for m in loaded)
+    return {"compiled": compiled, "source": len(loaded) - compiled, "pure_forced": pure()}

@@ -1,0 +1,82 @@
+"""The compiled tick (tools/compile.py, rigd/accel.py) runs the same arithmetic as the source:
+every controller's Table 3 summary is bit-for-bit the same, and a stale build is never run."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+from rigd import accel
+
+ROOT = accel.ROOT
+
+# every law on the Table 3 scenario (30 s: past the 87.33 s step is not needed for equality),
+# and the default two-tank job with noise, quantisation, pump lag, a sensor fault and a leak
+SCRIPT = r"""
+import json, sys
+from rigd import accel
+from rigd.config import load
+from rigd.run import execute
+runs = [("config/paper-table3.toml", ["rig.duration_s=30", f"controller.kind={k}"])
+        for k in ("ablsmc", "asmc", "dobsmc35", "dobsmc36", "ndosmc")]
+runs.append(("config/sim.toml", ["rig.duration_s=200", "controller.per_tank=true",
+             "driver.pump.lag_s=0.05", "driver.tanks=[{noise_std=0.01,quant=0.01},{offset=0.1}]",
+             "driver.faults=[{target='sensor1',kind='garbage',at_s=100.0,for_s=0.5},"
+             "{target='tank2',kind='leak',at_s=150.0,for_s=20.0}]",
+             "safety.policy='hold'"]))
+out = []
+for path, sets in runs:
+    _, res = execute(load(path, sets + ["log.enabled=false"]), progress=False,
+                     handle_signals=False)
+    out.append([res.ticks, res.exit_code, [t.result() for t in res.tanks],
+                [(e.t, e.code) for e in res.events]])
+print(json.dumps({"status": accel.status(), "runs": out}))
+"""
+
+
+def _run(pure: bool) -> dict:
+    env = {**os.environ, "RIGD_PURE": "1" if pure else "0"}
+    p = subprocess.run([sys.executable, "-c", SCRIPT], cwd=ROOT, env=env, capture_output=True,
+                       text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "older than" not in p.stderr, p.stderr  # a stale build would run the source
+    return json.loads(p.stdout)
+
+
+def test_compiled_tick_is_bit_identical_to_the_source():
+    built = [n for n in accel.MODULES if accel.extension(n) is not None]
+    assert built == list(accel.MODULES), (
+        f"compiled: {len(built)} of {len(accel.MODULES)} tick modules; tools/setup.sh builds "
+        f"them (tools/compile.py)")
+    fast, pure = _run(pure=False), _run(pure=True)
+    assert fast["status"]["source"] == 0 and fast["status"]["compiled"] >= 15
+    assert pure["status"] == {"compiled": 0, "source": fast["status"]["compiled"],
+                              "pure_forced": True}
+    assert fast["runs"] == pure["runs"]  # json floats: repr round-trips, so this is bitwise
+    assert any(code.startswith("state_tripped") for _, code in fast["runs"][-1][3])
+
+
+def test_a_stale_extension_gives_way_to_its_source(tmp_path, monkeypatch, capsys):
+    src, ext = tmp_path / "m.py", tmp_path / "m.so"
+    ext.write_bytes(b"")
+    src.write_text("")
+    os.utime(ext, (time.time() - 60,) * 2)  # built a minute before the source was edited
+    monkeypatch.setattr(accel, "MODULES", ("rigd.m",))
+    monkeypatch.setattr(accel, "source", lambda name: src)
+    monkeypatch.setattr(accel, "extension", lambda name: ext)
+    monkeypatch.setattr(accel, "ROOT", tmp_path)
+    monkeypatch.setattr(accel._Finder, "warned", set())
+    monkeypatch.delenv("RIGD_PURE", raising=False)
+    f = accel._Finder()
+    spec = f.find_spec("rigd.m")
+    assert spec is not None and spec.origin == str(src)
+    assert "older than m.py" in capsys.readouterr().err
+    os.utime(ext, None)  # rebuilt: now newer than the source
+    os.utime(src, (time.time() - 60,) * 2)
+    assert f.find_spec("rigd.m") is None  # the normal finders take the extension
+    monkeypatch.setenv("RIGD_PURE", "1")
+    assert f.find_spec("rigd.m").origin == str(src)
+    assert f.find_spec("rigd.other") is None  # modules off the list are not touched
