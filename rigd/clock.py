@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+
+import cython
 from typing import Callable
 
 Idle = Callable[[int, int], None]  # (now_ns, budget_ns): slack the clock can give away
@@ -37,8 +39,16 @@ class Tick:
     skipped: int = 0  # deadlines dropped just before this tick (skip policy)
 
 
+@cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
 class VirtualClock:
     virtual = True
+    period_s = cython.declare(object, visibility="public")
+    speed = cython.declare(object, visibility="public")
+    _time_ns = cython.declare(object, visibility="public")
+    _sleep = cython.declare(object, visibility="public")
+    tick = cython.declare(object, visibility="public")
+    _w0 = cython.declare(object, visibility="public")
+    idle = cython.declare(object, visibility="public")
 
     def __init__(self, period_s: float, speed: float = 0.0,
                  time_ns: Callable[[], int] = time.monotonic_ns,

@@ -17,6 +17,8 @@ import time
 from math import isfinite
 from typing import Callable, Sequence
 
+import cython
+
 from drivers.base import Driver, Reading
 
 from .control.law import ControlLaw
@@ -36,8 +38,57 @@ def _no_emit(t: float, severity: str, code: str, message: str) -> None:
     return None
 
 
+@cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
 class Supervisor:
     """Checks samples and filters commands for n pump/tank channels; see the module doc."""
+
+    # the compiled class's fields (rigd/accel.py); public: tests and the watchdog see them
+    cfg = cython.declare(object, visibility="public")
+    n = cython.declare(object, visibility="public")
+    law = cython.declare(object, visibility="public")
+    period_s = cython.declare(object, visibility="public")
+    emit = cython.declare(object, visibility="public")
+    state = cython.declare(object, visibility="public")
+    trip = cython.declare(object, visibility="public")
+    cause = cython.declare(object, visibility="public")
+    trips = cython.declare(object, visibility="public")
+    beats = cython.declare(object, visibility="public")
+    watchdog_msg = cython.declare(object, visibility="public")
+    _wd_ns = cython.declare(object, visibility="public")
+    _umin = cython.declare(object, visibility="public")
+    _umax = cython.declare(object, visibility="public")
+    _ymin = cython.declare(object, visibility="public")
+    _ymax = cython.declare(object, visibility="public")
+    _high = cython.declare(object, visibility="public")
+    _rate = cython.declare(object, visibility="public")
+    _jump = cython.declare(object, visibility="public")
+    _bad_max = cython.declare(object, visibility="public")
+    _stale_s = cython.declare(object, visibility="public")
+    _stuck_s = cython.declare(object, visibility="public")
+    _slew = cython.declare(object, visibility="public")
+    _dry_s = cython.declare(object, visibility="public")
+    _stuck_du = cython.declare(object, visibility="public")
+    _dry_u = cython.declare(object, visibility="public")
+    _dry_rise = cython.declare(object, visibility="public")
+    _gmax = cython.declare(object, visibility="public")
+    _gains = cython.declare(object, visibility="public")
+    _wd = cython.declare(object, visibility="public")
+    zero = cython.declare(object, visibility="public")
+    u_last = cython.declare(object, visibility="public")
+    y_good = cython.declare(object, visibility="public")
+    _t_good = cython.declare(object, visibility="public")
+    _bad = cython.declare(object, visibility="public")
+    _fresh_t = cython.declare(object, visibility="public")
+    _stuck_y = cython.declare(object, visibility="public")
+    _moved_t = cython.declare(object, visibility="public")
+    _stuck_lo = cython.declare(object, visibility="public")
+    _stuck_hi = cython.declare(object, visibility="public")
+    _dry_t = cython.declare(object, visibility="public")
+    _dry_y = cython.declare(object, visibility="public")
+    _healthy_since = cython.declare(object, visibility="public")
+    _pending = cython.declare(object, visibility="public")
+    _commanded = cython.declare(object, visibility="public")
+    _logs = cython.declare(object, visibility="public")
 
     def __init__(self, cfg: SafetyConfig, n: int, law: ControlLaw, period_s: float) -> None:
         self.cfg, self.n, self.law, self.period_s = cfg, n, law, period_s
@@ -131,6 +182,8 @@ class Supervisor:
         elif self._wd_ns and lateness_ns > self._wd_ns:
             fault = ("watchdog", f"tick {lateness_ns * 1e-6:.0f} ms late "
                      f"(watchdog {self.cfg.watchdog_s:g} s)")
+        v: float; ymin: float; ymax: float; rate: float; jump: float; high: float
+        age_r: float  # C doubles when compiled (rigd/accel.py)
         ok = True
         ymin, ymax, rate, jump = self._ymin, self._ymax, self._rate, self._jump
         yg, tg, stale, stale_s = self.y_good, self._t_good, reading.stale, self._stale_s
@@ -236,6 +289,7 @@ class Supervisor:
                            f"exceed {self._gmax:g}")
         if self.state == TRIPPED:
             return self._apply(u, self.zero)
+        v: float; lo: float; hi: float  # C doubles when compiled (rigd/accel.py)
         out, lo, hi = u, self._umin, self._umax
         for v in u:
             if not lo <= v <= hi:  # out of range, or NaN: the slow path sorts out which

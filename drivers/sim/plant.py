@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 from math import sqrt
 from typing import Callable, Sequence
 
+from cython.cimports.libc.math import sqrt as csqrt  # C's when compiled (rigd/accel.py)
+
 Signal = Callable[[float], tuple[float, float]]
 
 
@@ -144,6 +146,7 @@ class Plant:
 
     def advance_to(self, t: float) -> None:
         """Integrate from self.t to t with the held command, in sub-steps <= max_step_s."""
+        dt: float
         span = t - self.t
         if span <= 0.0:
             return
@@ -162,17 +165,19 @@ class Plant:
             return
         # Uncoupled tanks without pump lag: _rk4 per tank in scalars, the same arithmetic in
         # the same order (so the same bits), without the per-stage lists of the general path.
+        x: float; ko: float; ke: float; pi: float; half: float; w: float; hmax: float
+        a: float; b: float; c: float; d: float; s: float  # all C doubles when compiled
         half, w, hmax = dt / 2, dt / 6.0, pr.h_max
         out = []
         for x, ko, ke, pi in zip(self.h, pr.k_odd, pr.k_even, self.cmd):
             for _ in range(steps):
-                a = ko * sqrt(x if x > 0.0 else 0.0) + ke * pi  # (64)-(65)
+                a = ko * csqrt(x if x > 0.0 else 0.0) + ke * pi  # (64)-(65)
                 s = x + half * a
-                b = ko * sqrt(s if s > 0.0 else 0.0) + ke * pi
+                b = ko * csqrt(s if s > 0.0 else 0.0) + ke * pi
                 s = x + half * b
-                c = ko * sqrt(s if s > 0.0 else 0.0) + ke * pi
+                c = ko * csqrt(s if s > 0.0 else 0.0) + ke * pi
                 s = x + dt * c
-                d = ko * sqrt(s if s > 0.0 else 0.0) + ke * pi
+                d = ko * csqrt(s if s > 0.0 else 0.0) + ke * pi
                 x = x + w * (a + 2 * (b + c) + d)
                 x = 0.0 if 0.0 > x else x  # min(max(x, 0), h_max): dry at 0, spills at h_max
                 x = hmax if hmax < x else x

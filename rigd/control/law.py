@@ -12,7 +12,9 @@ Order within a tick k (measured dt = t_k - t_{k-1}):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from math import sqrt
+
+import cython
+from cython.cimports.libc.math import sqrt as csqrt  # C's when compiled (rigd/accel.py)
 
 from .controllers.base import Controller
 from .model import TankModel
@@ -27,9 +29,28 @@ class Limits:
     u_max: tuple[float, ...]
 
 
+@cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
 class ControlLaw:
     """Stateful but pure: everything it knows comes in through step(); results are attributes
     (u, u_raw, xhat, dhat, dhat_dot, sigma, saturated, held) read by the recorder."""
+
+    # the compiled class's fields (public: the recorder and the supervisor read them)
+    model = cython.declare(object, visibility="public")
+    observer = cython.declare(object, visibility="public")
+    controller = cython.declare(object, visibility="public")
+    limits = cython.declare(object, visibility="public")
+    open_loop_until_s = cython.declare(cython.double, visibility="public")
+    open_loop_u = cython.declare(object, visibility="public")
+    xhat = cython.declare(object, visibility="public")
+    dhat = cython.declare(object, visibility="public")
+    dhat_dot = cython.declare(object, visibility="public")
+    u_raw = cython.declare(object, visibility="public")
+    u = cython.declare(object, visibility="public")
+    saturated = cython.declare(object, visibility="public")
+    closed_loop = cython.declare(object, visibility="public")
+    held = cython.declare(object, visibility="public")
+    _y = cython.declare(object, visibility="public")
+    _t0 = cython.declare(cython.double, visibility="public")
 
     def __init__(self, model: TankModel, observer: OutputDO, controller: Controller,
                  limits: Limits, x0: list[float] | None = None,
@@ -57,6 +78,8 @@ class ControlLaw:
         than called from observer.py / model.py (the same arithmetic, so the same bits: a test
         holds the two equal); the tick is the hot path, and calls and lists cost more than the
         arithmetic."""
+        g: float; a: float; yi: float; xi: float; di: float; ri: float; k: float  # C doubles
+        v: float; m: float; lo: float; hi: float  # when compiled (rigd/accel.py)
         xhat, dhat, yp = self.xhat, self.dhat, self._y
         obs = self.observer
         if yp is not None and dt > 0.0:
@@ -72,7 +95,7 @@ class ControlLaw:
         for yi, xi, di, ri, k in zip(y, xhat, dhat, yr, self.model.k_odd):
             dd.append(a * (yi - xi - di))  # dhat_dot (observer.rate)
             e.append(yi - ri)  # (25)
-            F.append(k * sqrt(xi if xi > 0.0 else 0.0))  # drift F(xhat) of (74) (model.F)
+            F.append(k * csqrt(xi if xi > 0.0 else 0.0))  # drift F(xhat) of (74) (model.F)
         self.dhat_dot = dd
         if t < self.open_loop_until_s:
             u_raw = list(self.open_loop_u)
@@ -83,9 +106,9 @@ class ControlLaw:
             u_raw = self.controller.update(e, F, dd, yr_dot, t - self._t0)
         self.u_raw = u_raw
         u, sat = [], []
-        for v, a, b in zip(u_raw, self.limits.u_min, self.limits.u_max):
-            m = a if a > v else v  # = min(max(v, a), b), NaN passing through alike
-            m = b if b < m else m
+        for v, lo, hi in zip(u_raw, self.limits.u_min, self.limits.u_max):
+            m = lo if lo > v else v  # = min(max(v, lo), hi), NaN passing through alike
+            m = hi if hi < m else m
             u.append(m)
             sat.append(m != v)
         self.u, self.saturated = u, sat

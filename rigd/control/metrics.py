@@ -33,6 +33,7 @@ class TankStats:
     _bad: int = 0
 
     def add(self, t: float, y: float, yr: float, u: float) -> None:
+        e: float; a: float  # C doubles when compiled (rigd/accel.py)
         if self.window[0] <= t <= self.window[1]:
             e = yr - y
             if e - e == 0.0:  # finite: a NaN/inf level (a sensor fault held safe) is counted apart

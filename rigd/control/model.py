@@ -7,7 +7,8 @@ Levels are clamped at 0 under the root: an empty tank cannot go negative (equati
 from __future__ import annotations
 
 from dataclasses import dataclass
-from math import sqrt
+
+from cython.cimports.libc.math import sqrt  # math's in Python, C's when compiled (accel.py)
 
 
 @dataclass(frozen=True, slots=True)
@@ -28,6 +29,8 @@ class TankModel:
     def step(self, x: list[float], u: list[float], dt: float) -> list[float]:
         """One RK4 step of (74) with u held over dt (the applied, saturated voltage)."""
         out = []
+        ko: float; ke: float; xi: float; ui: float; b: float; xn: float  # C doubles when compiled
+        k1: float; k2: float; k3: float; k4: float; x2: float; x3: float; x4: float
         for ko, ke, xi, ui in zip(self.k_odd, self.k_even, x, u):
             b = ke * ui
             k1 = ko * sqrt(xi if xi > 0.0 else 0.0) + b

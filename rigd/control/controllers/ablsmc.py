@@ -4,6 +4,10 @@ from __future__ import annotations
 
 from math import exp, tanh
 
+import cython
+
+from cython.cimports.libc.math import tanh as ctanh  # C's when compiled (rigd/accel.py)
+
 from .base import groups_for
 
 DYDU_CHOICES = ("G", "G_Ts", "constant")
@@ -21,6 +25,7 @@ def psi(kappa: float, sigma: float) -> float:
     return sigma * q / ((1.0 + q) * (1.0 + q))
 
 
+@cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
 class ABLSMC:
     """u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + w sigma + beta ||C|| phi(kappa, sigma)] (43),
     phi_j = tanh(kappa sigma_j / 2) (47), psi_i = sigma_i / (4 cosh^2(kappa sigma_i / 2)) (48),
@@ -29,6 +34,23 @@ class ABLSMC:
     dy/du is not defined in the paper (equations.md **Decision**: a named choice):
     "G" gives S = I, "G_Ts" gives S = Ts I, "constant" gives S_i = dydu_value / g_i.
     """
+
+    # the compiled class's fields (rigd/accel.py)
+    g = cython.declare(object, visibility="public")
+    c = cython.declare(object, visibility="public")
+    w = cython.declare(object, visibility="public")
+    rho1 = cython.declare(object, visibility="public")
+    rho2 = cython.declare(object, visibility="public")
+    beta_max = cython.declare(object, visibility="public")
+    kappa_max = cython.declare(object, visibility="public")
+    dydu = cython.declare(object, visibility="public")
+    dydu_value = cython.declare(object, visibility="public")
+    groups = cython.declare(object, visibility="public")
+    beta = cython.declare(object, visibility="public")
+    kappa = cython.declare(object, visibility="public")
+    sigma = cython.declare(object, visibility="public")
+    phi = cython.declare(object, visibility="public")
+    _gid = cython.declare(object, visibility="public")
 
     kind = "ablsmc"
 
@@ -55,6 +77,8 @@ class ABLSMC:
 
     def update(self, e: list[float], F: list[float], dhat_dot: list[float],
                yr_dot: list[float], t_c: float) -> list[float]:
+        c: float; w: float; cabs: float; s: float; p: float; ui: float; gi: float; bj: float
+        kj: float  # C doubles when compiled (rigd/accel.py)
         c, g, w, beta, kappa, gid = self.c, self.g, self.w, self.beta, self.kappa, self._gid
         cabs = abs(c)
         sigma = self.sigma = [c * ei for ei in e]  # (27)
@@ -62,12 +86,15 @@ class ABLSMC:
         u = []
         for i, s in enumerate(sigma):
             j = gid[i]
-            phi[i] = p = tanh(0.5 * kappa[j] * s)  # (47), tanh form avoids exp overflow
-            ui = -(F[i] + dhat_dot[i] - yr_dot[i]) / g[i]  # equivalent part, base.equivalent
-            u.append(ui - (w * s + beta[j] * cabs * p) / (c * g[i]))  # (43)
+            kj, bj, gi = kappa[j], beta[j], g[i]
+            phi[i] = p = ctanh(0.5 * kj * s)  # (47), tanh form avoids exp overflow
+            ui = -(F[i] + dhat_dot[i] - yr_dot[i]) / gi  # equivalent part, base.equivalent
+            u.append(ui - (w * s + bj * cabs * p) / (c * gi))  # (43)
         return u
 
     def adapt(self, dt: float, saturated: list[bool]) -> bool:
+        s: float; p: float; S: float; psi: float; db: float; dk: float; b: float; k: float
+        beta: float; rho1: float; rho2: float  # C doubles when compiled (rigd/accel.py)
         held = False
         sigma, phi, g, rho1, rho2 = self.sigma, self.phi, self.g, self.rho1, self.rho2
         s_all = 1.0 if self.dydu == "G" else dt if self.dydu == "G_Ts" else None
