@@ -34,14 +34,19 @@ class DriverRangeError(DriverError):
     code = "range"
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, init=False)
 class Reading:
     """One sample of the rig: calibrated levels [cm] at driver time t [s] (rig time for the sim)."""
 
     t: float
     levels: list[float]
-    status: str = "ok"
-    stale: Sequence[bool] = ()  # per channel, True: no new sample since the last read
+    status: str
+    stale: Sequence[bool]  # per channel, True: no new sample since the last read
+
+    def __init__(self, t: float, levels: list[float], status: str = "ok",
+                 stale: Sequence[bool] = ()) -> None:
+        # written out, not generated: a compiled module's __init__ (rigd/accel.py) is compiled
+        self.t, self.levels, self.status, self.stale = t, levels, status, stale
 
 
 class Driver(ABC):

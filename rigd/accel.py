@@ -23,8 +23,9 @@ MODULES = (  # everything a simulated tick runs, from the clock to the sink hand
     "rigd.loop", "rigd.safety", "rigd.clock", "rigd.timing", "rigd.record",
     "rigd.control.law", "rigd.control.model", "rigd.control.observer", "rigd.control.signals",
     "rigd.control.metrics", "rigd.control.controllers.base", "rigd.control.controllers.ablsmc",
-    "rigd.control.controllers.asmc", "rigd.control.controllers.dobsmc", "rigd.sinks.base", "rigd.sinks.mcap",
-    "rigd.sinks.encoding", "drivers.sim.plant", "drivers.sim.driver", "drivers.sim.faults",
+    "rigd.control.controllers.asmc", "rigd.control.controllers.dobsmc",
+    "rigd.sinks.base", "rigd.sinks.mcap", "rigd.sinks.encoding",
+    "drivers.base", "drivers.sim.plant", "drivers.sim.driver", "drivers.sim.faults",
 )
 
 

@@ -183,7 +183,7 @@ class Supervisor:
             fault = ("watchdog", f"tick {lateness_ns * 1e-6:.0f} ms late "
                      f"(watchdog {self.cfg.watchdog_s:g} s)")
         v: float; ymin: float; ymax: float; rate: float; jump: float; high: float
-        age_r: float  # C doubles when compiled (rigd/accel.py)
+        age_r: float; i: cython.Py_ssize_t  # C doubles and a C index when compiled (accel.py)
         ok = True
         ymin, ymax, rate, jump = self._ymin, self._ymax, self._rate, self._jump
         yg, tg, stale, stale_s = self.y_good, self._t_good, reading.stale, self._stale_s

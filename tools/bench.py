@@ -68,15 +68,18 @@ def load_note() -> str:
     return f"load {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}"
 
 
-def rigd_json(sets: list[str], duration_s: float, log: str | None, extra: tuple = ()) -> dict:
+def rigd_json(sets: list[str], duration_s: float, log: str | None, extra: tuple = (),
+              pure: bool = False) -> dict:
     """Run the daemon (`python -m rigd`) on Table 3 with --set overrides; its --json summary,
-    plus the CPU time of it and its children (the MCAP writer) from rusage."""
+    plus the CPU time of it and its children (the MCAP writer) from rusage. pure: RIGD_PURE=1,
+    the tick's modules from source even where compiled (rigd/accel.py)."""
     cmd = [sys.executable, "-m", "rigd", "--config", TABLE3, "--duration", str(duration_s),
            "--json", *(("--log", log) if log else ("--no-log",)), *extra]
     for s in sets:
         cmd += ["--set", s]
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True,
+                       env={**os.environ, "RIGD_PURE": "1" if pure else "0"})
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if not p.stdout.strip():  # no summary at all (a usage error, a crash)
         raise RuntimeError(f"{' '.join(cmd)} exited {p.returncode}: {p.stderr.strip()[-800:]}")
@@ -207,13 +210,14 @@ def sec_compute(a) -> None:
             f"p99 {up['p99']:.1f}; whole tick (read+update+write) p50 {comp['p50']:.1f}")
 
 
-def _offline(sets: list[str], reps: int, log: bool, extra: tuple = ()) -> tuple[float, dict]:
+def _offline(sets: list[str], reps: int, log: bool, extra: tuple = (),
+             pure: bool = False) -> tuple[float, dict]:
     """Best ticks/s of `reps` full Table 3 runs on the virtual clock."""
     best, last = 0.0, {}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(reps):
             path = f"{tmp}/off-{i}.mcap" if log else None
-            s = rigd_json(["loop.clock=virtual", *sets], 150.0, path, extra)
+            s = rigd_json(["loop.clock=virtual", *sets], 150.0, path, extra, pure)
             if log:
                 s["mcap_samples"] = mcap_view(path)["mcap_samples"]
             if s["ticks_per_s"] > best:
@@ -226,11 +230,17 @@ def sec_offline(a) -> None:
     from rigd.config import load
 
     tps, s = a.offline_log = _offline([], a.reps, log=True)
-    n = s["ticks"]
+    n, tm = s["ticks"], s["tick_modules"]
     row("offline", f"Table 3, 150 s @ 1 kHz, MCAP on: ticks/s (best of {a.reps})", tps, None,
         None, ">= 100,000", tps >= 1e5, "", f"MCAP holds {s['mcap_samples']} /rig/sample of "
         f"{n} ticks; u_norm2 {s['tanks'][0]['u_norm2']:.2f}; {n / s['cpu_s']:,.0f} ticks per "
-        f"CPU-second of the daemon process (the writer process runs beside it)")
+        f"CPU-second of the daemon process (the writer process runs beside it); tick modules "
+        f"{tm['compiled']} compiled, {tm['source']} from source (tools/compile.py)")
+    ptps, ps = _offline([], a.reps, log=True, pure=True)
+    same_bits = ps["tanks"] == s["tanks"]
+    row("offline", "the same, tick modules from source (RIGD_PURE=1): ticks/s", tps, ptps,
+        tps / ptps, "same summary", same_bits, "ticks/s", f"compiled / pure; summaries "
+        f"{'bit-identical' if same_bits else 'DIFFERENT'}")
     cfg = load(TABLE3, ["log.enabled=false"])
     pc = bench_pycontrol.run(cfg, a.pc_s)
     ref = rigd_json(["loop.clock=virtual"], a.pc_s, None)["tanks"][0]["u_norm2"]

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from math import sqrt
 from typing import Callable, Sequence
 
+import cython
 from cython.cimports.libc.math import sqrt as csqrt  # C's when compiled (rigd/accel.py)
 
 Signal = Callable[[float], tuple[float, float]]
@@ -61,19 +62,20 @@ class PlantParams:
         return len(self.k_odd)
 
 
-@dataclass(slots=True)
+@cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
 class Plant:
     """The rig's true state. advance_to(t) integrates with the held command; measure(t) senses."""
 
-    params: PlantParams
-    t: float = 0.0
-    h: list[float] = field(default_factory=list)
-    c: list[float] = field(default_factory=list)
-    p: list[float] = field(default_factory=list)
-    cmd: list[float] = field(default_factory=list)
-    rng: random.Random = field(default_factory=random.Random)
+    params = cython.declare(object, visibility="public")  # PlantParams (faults replace it)
+    t = cython.declare(cython.double, visibility="public")
+    h = cython.declare(object, visibility="public")
+    c = cython.declare(object, visibility="public")
+    p = cython.declare(object, visibility="public")
+    cmd = cython.declare(object, visibility="public")
+    rng = cython.declare(object, visibility="public")
 
-    def __post_init__(self) -> None:
+    def __init__(self, params: PlantParams) -> None:
+        self.params = params
         self.reset()
 
     def reset(self) -> None:
@@ -167,10 +169,14 @@ class Plant:
         # the same order (so the same bits), without the per-stage lists of the general path.
         x: float; ko: float; ke: float; pi: float; half: float; w: float; hmax: float
         a: float; b: float; c: float; d: float; s: float  # all C doubles when compiled
+        i: cython.Py_ssize_t; j: cython.Py_ssize_t; n: cython.Py_ssize_t  # C indices
         half, w, hmax = dt / 2, dt / 6.0, pr.h_max
-        out = []
-        for x, ko, ke, pi in zip(self.h, pr.k_odd, pr.k_even, self.cmd):
-            for _ in range(steps):
+        h0, k_odd, k_even, cmd = self.h, pr.k_odd, pr.k_even, self.cmd
+        n = len(h0)
+        out = [0.0] * n
+        for i in range(n):
+            x, ko, ke, pi = h0[i], k_odd[i], k_even[i], cmd[i]
+            for j in range(steps):
                 a = ko * csqrt(x if x > 0.0 else 0.0) + ke * pi  # (64)-(65)
                 s = x + half * a
                 b = ko * csqrt(s if s > 0.0 else 0.0) + ke * pi
@@ -181,19 +187,20 @@ class Plant:
                 x = x + w * (a + 2 * (b + c) + d)
                 x = 0.0 if 0.0 > x else x  # min(max(x, 0), h_max): dry at 0, spills at h_max
                 x = hmax if hmax < x else x
-            out.append(x)
+            out[i] = x
         self.h = out
         self.p = self.cmd
         self.t = t
 
     def true_output(self, t: float) -> list[float]:
         """y = x + d (73) without sensor effects: levels plus coupling and external disturbance."""
-        dist, c = self.params.disturbance, self.c
-        nd = len(dist)
-        out = []
-        for i, hi in enumerate(self.h):
+        i: cython.Py_ssize_t; n: cython.Py_ssize_t; nd: cython.Py_ssize_t  # C indices
+        dist, c, h = self.params.disturbance, self.c, self.h
+        n, nd = len(h), len(dist)
+        out = [0.0] * n
+        for i in range(n):
             d = dist[i] if i < nd else None
-            out.append(hi + c[i] + (d(t)[0] if d is not None else 0.0))
+            out[i] = h[i] + c[i] + (d(t)[0] if d is not None else 0.0)
         return out
 
     def measure(self, t: float) -> list[float]:

@@ -78,24 +78,27 @@ class ControlLaw:
         than called from observer.py / model.py (the same arithmetic, so the same bits: a test
         holds the two equal); the tick is the hot path, and calls and lists cost more than the
         arithmetic."""
-        g: float; a: float; yi: float; xi: float; di: float; ri: float; k: float  # C doubles
-        v: float; m: float; lo: float; hi: float  # when compiled (rigd/accel.py)
+        g: float; a: float; yi: float; xi: float; di: float; v: float; m: float  # C doubles
+        i: cython.Py_ssize_t; n: cython.Py_ssize_t  # and a C index when compiled (accel.py)
         xhat, dhat, yp = self.xhat, self.dhat, self._y
+        n = len(xhat)
         obs = self.observer
         if yp is not None and dt > 0.0:
             g = obs.gain(dt)
-            dhat = self.dhat = [di + g * (yi - xi - di)  # DO, exact ZOH (observer.step)
-                                for yi, xi, di in zip(yp, xhat, dhat)]
+            dhat = self.dhat = [dhat[i] + g * (yp[i] - xhat[i] - dhat[i])  # DO, exact ZOH
+                                for i in range(n)]  # (observer.step)
             xhat = self.xhat = self.model.step(xhat, self.u, dt)  # (74) with the applied u
             if self.closed_loop:
                 self.held = self.controller.adapt(dt, self.saturated)
         self._y = y
         a = obs.alpha
-        dd, e, F = [], [], []
-        for yi, xi, di, ri, k in zip(y, xhat, dhat, yr, self.model.k_odd):
-            dd.append(a * (yi - xi - di))  # dhat_dot (observer.rate)
-            e.append(yi - ri)  # (25)
-            F.append(k * csqrt(xi if xi > 0.0 else 0.0))  # drift F(xhat) of (74) (model.F)
+        k_odd = self.model.k_odd
+        dd, e, F = [0.0] * n, [0.0] * n, [0.0] * n
+        for i in range(n):
+            yi, xi, di = y[i], xhat[i], dhat[i]
+            dd[i] = a * (yi - xi - di)  # dhat_dot (observer.rate)
+            e[i] = yi - yr[i]  # (25)
+            F[i] = k_odd[i] * csqrt(xi if xi > 0.0 else 0.0)  # drift F(xhat) of (74) (model.F)
         self.dhat_dot = dd
         if t < self.open_loop_until_s:
             u_raw = list(self.open_loop_u)
@@ -105,11 +108,13 @@ class ControlLaw:
                 self.controller.start(e, dd)
             u_raw = self.controller.update(e, F, dd, yr_dot, t - self._t0)
         self.u_raw = u_raw
-        u, sat = [], []
-        for v, lo, hi in zip(u_raw, self.limits.u_min, self.limits.u_max):
-            m = lo if lo > v else v  # = min(max(v, lo), hi), NaN passing through alike
-            m = hi if hi < m else m
-            u.append(m)
-            sat.append(m != v)
+        lo, hi = self.limits.u_min, self.limits.u_max
+        u, sat = [0.0] * n, [False] * n
+        for i in range(n):
+            v = u_raw[i]
+            m = lo[i] if lo[i] > v else v  # = min(max(v, lo), hi), NaN passing through alike
+            m = hi[i] if hi[i] < m else m
+            u[i] = m
+            sat[i] = m != v
         self.u, self.saturated = u, sat
         return u

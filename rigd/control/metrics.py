@@ -9,28 +9,38 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from math import inf, sqrt
 
+import cython
 
-@dataclass(slots=True)
+
+@cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
 class TankStats:
-    window: tuple[float, float] = (0.0, inf)
-    sample_s: float = 0.1
-    _se: float = 0.0
-    _ne: int = 0
-    _su2: float = 0.0
-    _ns: int = 0
-    _next: float = 0.0
-    _last_s: float | None = None
-    _tv_s: float = 0.0
-    _last: float | None = None
-    _tv: float = 0.0
-    _umax: float = 0.0
-    _energy: float = 0.0
-    _t_last: float | None = None
-    _sample_idx: int = field(default=0)
-    _bad: int = 0
+    """One tank's run metrics, accumulated a tick at a time by add()."""
+
+    window = cython.declare(object, visibility="public")
+    sample_s = cython.declare(object, visibility="public")
+    _se = cython.declare(cython.double, visibility="public")
+    _ne = cython.declare(object, visibility="public")
+    _su2 = cython.declare(cython.double, visibility="public")
+    _ns = cython.declare(object, visibility="public")
+    _next = cython.declare(cython.double, visibility="public")
+    _last_s = cython.declare(object, visibility="public")
+    _tv_s = cython.declare(cython.double, visibility="public")
+    _last = cython.declare(object, visibility="public")
+    _tv = cython.declare(cython.double, visibility="public")
+    _umax = cython.declare(cython.double, visibility="public")
+    _energy = cython.declare(cython.double, visibility="public")
+    _t_last = cython.declare(object, visibility="public")
+    _sample_idx = cython.declare(object, visibility="public")
+    _bad = cython.declare(object, visibility="public")
+
+    def __init__(self, window: tuple[float, float] = (0.0, inf), sample_s: float = 0.1) -> None:
+        self.window, self.sample_s = window, sample_s
+        self._se = self._su2 = self._next = self._tv_s = self._tv = 0.0
+        self._umax = self._energy = 0.0
+        self._ne = self._ns = self._sample_idx = self._bad = 0
+        self._last_s = self._last = self._t_last = None
 
     def add(self, t: float, y: float, yr: float, u: float) -> None:
         e: float; a: float  # C doubles when compiled (rigd/accel.py)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cython
 from cython.cimports.libc.math import sqrt  # math's in Python, C's when compiled (accel.py)
 
 
@@ -28,11 +29,14 @@ class TankModel:
 
     def step(self, x: list[float], u: list[float], dt: float) -> list[float]:
         """One RK4 step of (74) with u held over dt (the applied, saturated voltage)."""
-        out = []
-        ko: float; ke: float; xi: float; ui: float; b: float; xn: float  # C doubles when compiled
+        ko: float; ke: float; xi: float; b: float; xn: float  # C doubles when compiled
         k1: float; k2: float; k3: float; k4: float; x2: float; x3: float; x4: float
-        for ko, ke, xi, ui in zip(self.k_odd, self.k_even, x, u):
-            b = ke * ui
+        i: cython.Py_ssize_t  # a C index when compiled
+        k_odd, k_even, n = self.k_odd, self.k_even, len(x)
+        out = [0.0] * n
+        for i in range(n):
+            ko, ke, xi = k_odd[i], k_even[i], x[i]
+            b = ke * u[i]
             k1 = ko * sqrt(xi if xi > 0.0 else 0.0) + b
             x2 = xi + 0.5 * dt * k1
             k2 = ko * sqrt(x2 if x2 > 0.0 else 0.0) + b
@@ -41,5 +45,5 @@ class TankModel:
             x4 = xi + dt * k3
             k4 = ko * sqrt(x4 if x4 > 0.0 else 0.0) + b
             xn = xi + dt * (k1 + 2.0 * (k2 + k3) + k4) / 6.0
-            out.append(xn if xn > 0.0 else 0.0)
+            out[i] = xn if xn > 0.0 else 0.0
         return out

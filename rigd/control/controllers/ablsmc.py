@@ -78,18 +78,18 @@ class ABLSMC:
     def update(self, e: list[float], F: list[float], dhat_dot: list[float],
                yr_dot: list[float], t_c: float) -> list[float]:
         c: float; w: float; cabs: float; s: float; p: float; ui: float; gi: float; bj: float
-        kj: float  # C doubles when compiled (rigd/accel.py)
+        kj: float; i: cython.Py_ssize_t  # C doubles and a C index when compiled (accel.py)
         c, g, w, beta, kappa, gid = self.c, self.g, self.w, self.beta, self.kappa, self._gid
         cabs = abs(c)
         sigma = self.sigma = [c * ei for ei in e]  # (27)
         phi = self.phi
-        u = []
-        for i, s in enumerate(sigma):
-            j = gid[i]
+        u = [0.0] * len(sigma)
+        for i in range(len(sigma)):
+            s, j = sigma[i], gid[i]
             kj, bj, gi = kappa[j], beta[j], g[i]
             phi[i] = p = ctanh(0.5 * kj * s)  # (47), tanh form avoids exp overflow
             ui = -(F[i] + dhat_dot[i] - yr_dot[i]) / gi  # equivalent part, base.equivalent
-            u.append(ui - (w * s + bj * cabs * p) / (c * gi))  # (43)
+            u[i] = ui - (w * s + bj * cabs * p) / (c * gi)  # (43)
         return u
 
     def adapt(self, dt: float, saturated: list[bool]) -> bool:
