@@ -2,8 +2,10 @@
 
 `tools/compile.py` (run by `tools/setup.sh`) builds each module below into an extension beside
 its .py: the same source, so the same arithmetic and the same bits (a test holds a compiled
-run equal to a pure one), at about 1.5x the speed. Python imports an extension before a .py of
-the same name; the finder installed here decides instead:
+run equal to a pure one), at about 2.4x the speed on Table 3. The hot numerics carry the hints
+Cython reads (`x: float` locals, `cython.cimports.libc.math`, `@cython.cclass`); in plain
+Python they change nothing. Python imports an extension before a .py of the same name; the
+finder installed here decides instead:
 - RIGD_PURE=1 in the environment: always the .py (to compare, or to debug with pdb);
 - an extension older than its .py (the source was edited or pulled since the build): the .py,
   with one warning, so a stale build never runs code that is not in the source;
