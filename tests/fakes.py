@@ -2,13 +2,17 @@
 
 
 class FakeTime:
-    """Monotonic ns that moves only when sleep() is called or a test advances `now`."""
+    """Monotonic ns that moves only when sleep() is called, a test advances `now`, or (with
+    poll_ns) each reading costs poll_ns of fake time, as a busy-wait's polls do."""
 
-    def __init__(self, start: int = 1_000_000_000):
-        self.now = start
+    def __init__(self, start: int = 1_000_000_000, poll_ns: int = 0):
+        self.now, self.poll_ns = start, poll_ns
+        self.polls = 0  # time_ns() calls
         self.sleeps: list[float] = []
 
     def time_ns(self) -> int:
+        self.polls += 1
+        self.now += self.poll_ns
         return self.now
 
     def sleep(self, s: float) -> None:

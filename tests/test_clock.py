@@ -44,20 +44,13 @@ def test_skip_drops_missed_deadlines_and_reports_how_many():
 
 
 def test_spin_window_sleeps_short_then_busy_waits():
-    ft = FakeTime()
-    polls = {"n": 0}
-
-    def time_ns():
-        polls["n"] += 1
-        ft.now += 50_000  # each poll costs 50 us of fake time
-        return ft.now
-
-    c = WallClock(0.01, spin_s=0.002, time_ns=time_ns, sleep=ft.sleep)
+    ft = FakeTime(poll_ns=50_000)  # each poll costs 50 us of fake time
+    c = WallClock(0.01, spin_s=0.002, time_ns=ft.time_ns, sleep=ft.sleep)
     c.start()
     c.next()
     c.next()
     assert ft.sleeps and ft.sleeps[-1] < 0.0081  # slept until ~2 ms before the deadline
-    assert polls["n"] > 10  # then spun
+    assert ft.polls > 10  # then spun
 
 
 def test_virtual_clock_is_exact_and_paces_only_when_asked():

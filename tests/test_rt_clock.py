@@ -134,19 +134,12 @@ def test_sim_sample_clock_latches_on_a_fixed_grid():
 
 
 def test_sim_sample_clock_spins_the_last_stretch():
-    ft = FakeTime(5_000 * MS)
-    polls = {"n": 0}
-
-    def time_ns():
-        polls["n"] += 1
-        ft.now += 10_000  # each poll costs 10 us of fake time
-        return ft.now
-
-    sc = SampleClock(0.01, spin_s=0.001, time_ns=time_ns, sleep=ft.sleep)
+    ft = FakeTime(5_000 * MS, poll_ns=10_000)  # each poll costs 10 us of fake time
+    sc = SampleClock(0.01, spin_s=0.001, time_ns=ft.time_ns, sleep=ft.sleep)
     sc.wait(1.0)
     sc.wait(1.0)
     assert ft.sleeps and ft.sleeps[-1] < 0.0095  # slept up to ~1 ms before the edge
-    assert polls["n"] > 50  # then polled the clock to the edge
+    assert ft.polls > 50  # then polled the clock to the edge
 
 
 class FakeTimeSim:
