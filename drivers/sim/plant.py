@@ -16,11 +16,10 @@ from __future__ import annotations
 
 import random
 from dataclasses import dataclass, field
-from math import sqrt
 from typing import Callable, Sequence
 
 import cython
-from cython.cimports.libc.math import sqrt as csqrt  # C's when compiled (rigd/accel.py)
+from cython.cimports.libc.math import sqrt  # math's in Python, C's when compiled (accel.py)
 
 Signal = Callable[[float], tuple[float, float]]
 
@@ -177,13 +176,13 @@ class Plant:
         for i in range(n):
             x, ko, ke, pi = h0[i], k_odd[i], k_even[i], cmd[i]
             for j in range(steps):
-                a = ko * csqrt(x if x > 0.0 else 0.0) + ke * pi  # (64)-(65)
+                a = ko * sqrt(x if x > 0.0 else 0.0) + ke * pi  # (64)-(65)
                 s = x + half * a
-                b = ko * csqrt(s if s > 0.0 else 0.0) + ke * pi
+                b = ko * sqrt(s if s > 0.0 else 0.0) + ke * pi
                 s = x + half * b
-                c = ko * csqrt(s if s > 0.0 else 0.0) + ke * pi
+                c = ko * sqrt(s if s > 0.0 else 0.0) + ke * pi
                 s = x + dt * c
-                d = ko * csqrt(s if s > 0.0 else 0.0) + ke * pi
+                d = ko * sqrt(s if s > 0.0 else 0.0) + ke * pi
                 x = x + w * (a + 2 * (b + c) + d)
                 x = 0.0 if 0.0 > x else x  # min(max(x, 0), h_max): dry at 0, spills at h_max
                 x = hmax if hmax < x else x

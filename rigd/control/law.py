@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import cython
-from cython.cimports.libc.math import sqrt as csqrt  # C's when compiled (rigd/accel.py)
+from cython.cimports.libc.math import sqrt  # math's in Python, C's when compiled (accel.py)
 
 from .controllers.base import Controller
 from .model import TankModel
@@ -98,7 +98,7 @@ class ControlLaw:
             yi, xi, di = y[i], xhat[i], dhat[i]
             dd[i] = a * (yi - xi - di)  # dhat_dot (observer.rate)
             e[i] = yi - yr[i]  # (25)
-            F[i] = k_odd[i] * csqrt(xi if xi > 0.0 else 0.0)  # drift F(xhat) of (74) (model.F)
+            F[i] = k_odd[i] * sqrt(xi if xi > 0.0 else 0.0)  # drift F(xhat) of (74) (model.F)
         self.dhat_dot = dd
         if t < self.open_loop_until_s:
             u_raw = list(self.open_loop_u)

@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-from math import exp, tanh
-
 import cython
-
-from cython.cimports.libc.math import tanh as ctanh  # C's when compiled (rigd/accel.py)
+from cython.cimports.libc.math import exp, tanh  # math's in Python, C's when compiled
 
 from .base import groups_for
 
@@ -87,7 +84,7 @@ class ABLSMC:
         for i in range(len(sigma)):
             s, j = sigma[i], gid[i]
             kj, bj, gi = kappa[j], beta[j], g[i]
-            phi[i] = p = ctanh(0.5 * kj * s)  # (47), tanh form avoids exp overflow
+            phi[i] = p = tanh(0.5 * kj * s)  # (47), tanh form avoids exp overflow
             ui = -(F[i] + dhat_dot[i] - yr_dot[i]) / gi  # equivalent part, base.equivalent
             u[i] = ui - (w * s + bj * cabs * p) / (c * gi)  # (43)
         return u
