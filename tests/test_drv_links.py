@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 import threading
 import time
-import tty
 
 import pytest
 
@@ -17,6 +16,7 @@ from drivers.emulators import make
 from drivers.modbus.config import ModbusDriverConfig
 from drivers.modbus.driver import ModbusDriver
 from drivers.emulators.process import free_port
+from drivers.emulators.pty_link import close_pty, open_pty
 from drivers.serial import protocol
 from drivers.serial.config import SerialDriverConfig
 from drivers.serial.driver import SerialDriver
@@ -30,30 +30,23 @@ def test_serial_absent_port_is_a_connection_error(tmp_path):
     d.close()
 
 
-def _pty(tmp_path):
-    master, slave = os.openpty()
-    tty.setraw(slave)
-    link = tmp_path / "tty"
-    link.symlink_to(os.ttyname(slave))
-    return master, slave, str(link)
-
-
 def test_serial_port_with_no_firmware_is_a_connection_error(tmp_path):
-    master, slave, link = _pty(tmp_path)
+    master, slave, _ = open_pty(tmp_path / "tty")
+    link = str(tmp_path / "tty")
     d = SerialDriver(SerialDriverConfig(port=link, timeout_s=0.02), 2)
     try:
         with pytest.raises(DriverConnectionError, match="no DAQ answers"):
             d.open()
     finally:
         d.close()
-        os.close(master)
-        os.close(slave)
+        close_pty((master, slave))
 
 
 def test_serial_skips_stale_answers_and_garbage(tmp_path):
     """A hand-played firmware answers each read with junk, then an answer to an older request,
     then the right one: the driver must return the right one without a retry."""
-    master, slave, link = _pty(tmp_path)
+    master, slave, _ = open_pty(tmp_path / "tty")
+    link = str(tmp_path / "tty")
     seen: list[bytes] = []
 
     def firmware():
@@ -82,8 +75,7 @@ def test_serial_skips_stale_answers_and_garbage(tmp_path):
     finally:
         d.close()
         th.join(2.0)
-        os.close(master)
-        os.close(slave)
+        close_pty((master, slave))
     assert r.levels == [pytest.approx(10.0), pytest.approx(20.0)]
     assert d.resyncs == 1 and len(seen) == 2  # one junk line dropped, no re-send
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from drivers.emulators.process import free_port
 from rigd.config import load
 from rigd.replay import to_rerun
 from rigd.run import execute
@@ -55,9 +56,7 @@ def test_save_writes_a_verified_rrd_with_levels_references_and_pumps(tmp_path):
 
 
 def test_connect_to_a_missing_viewer_warns_and_loses_nothing_in_mcap(tmp_path):
-    with socket.socket() as s:  # a port nobody listens on
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_port()  # a port nobody listens on
     log = tmp_path / "run.mcap"
     cfg = load(None, ["rig.duration_s=2", "loop.clock=wall", f"log.path='{log}'",
                       f"rerun.mode='connect:rerun+http://127.0.0.1:{port}/proxy'"])
@@ -75,9 +74,7 @@ def test_connect_to_a_missing_viewer_warns_and_loses_nothing_in_mcap(tmp_path):
 
 
 def test_serve_listens_on_loopback_only():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_port()
     proc, url = start_server("127.0.0.1", port)
     try:
         assert url == f"rerun+http://127.0.0.1:{port}/proxy"

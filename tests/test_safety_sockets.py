@@ -7,13 +7,14 @@ process tree by inode, so whatever opens them (pymodbus, the rerun binary) is co
 import ipaddress
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+
+from drivers.emulators.process import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -83,12 +84,6 @@ def _loopback(entry: str) -> bool:
     return ipaddress.ip_address(host).is_loopback
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _watch(argv, want_listener: bool, settle_s: float = 2.0, timeout_s: float = 30.0):
     """Start argv, collect its sockets until it listens (or settle_s passes), stop it."""
     p = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
@@ -125,7 +120,7 @@ RIGD = [sys.executable, "-m", "rigd"]
 
 
 def test_modbus_tcp_emulator_listens_on_loopback_only():
-    port = _free_port()
+    port = free_port()
     seen = _watch([*RIGD, "emulate", "--config", "config/hil-modbus-tcp.toml",
                    "--set", f"driver.port={port}"], want_listener=True)
     assert any(e.endswith(f":{port}") for e in seen), seen
@@ -139,7 +134,7 @@ def test_pty_emulators_open_no_network_listener(config):
 
 
 def test_rerun_serve_mode_listens_on_loopback_only(tmp_path):
-    port = _free_port()
+    port = free_port()
     seen = _watch([*RIGD, "run", "--rerun", f"serve:{port}", "--set", "loop.clock=wall",
                    "--duration", "60", "--log", str(tmp_path / "r.mcap")], want_listener=True)
     assert any(e.endswith(f":{port}") for e in seen), seen
@@ -149,7 +144,7 @@ def test_rerun_serve_mode_listens_on_loopback_only(tmp_path):
 def test_a_wider_bind_is_an_explicit_choice_and_is_seen(tmp_path):
     """rerun.bind = 0.0.0.0 is the config saying otherwise: the listener is on all interfaces
     (which this detector must see, or the tests above prove nothing)."""
-    port = _free_port()
+    port = free_port()
     seen = _watch([*RIGD, "run", "--rerun", f"serve:{port}", "--set", "loop.clock=wall",
                    "--set", 'rerun.bind="0.0.0.0"', "--duration", "60",
                    "--log", str(tmp_path / "r.mcap")], want_listener=True)
