@@ -32,8 +32,10 @@ class QueueSink:
 
     name = "sink"
 
-    def __init__(self, n_tanks: int, virtual: bool, batch: int, batch_s: float,
-                 queue_batches: int) -> None:
+    def __init__(self, n_tanks: int, virtual: bool, batch: int | None = None,
+                 batch_s: float = 0.1, queue_batches: int = 64) -> None:
+        if batch is None:  # wall clock: a batch every batch_s; virtual: every 1024 ticks
+            batch = 1024 if virtual else 4096
         self.fields = fields(n_tanks)
         self._wall = self.fields.index("wall_ns")
         self._t = self.fields.index("t")

@@ -20,7 +20,7 @@ from typing import Any
 
 from . import encoding
 from .base import QueueSink, SinkError
-from .mcap_writer import EV_HEAD, frame
+from .mcap_writer import EV_HEAD, FRAME, frame
 
 
 def default_path(controller: str, directory: str = "runs") -> Path:
@@ -40,11 +40,10 @@ class McapSink(QueueSink):
     def __init__(self, path: str | Path, n_tanks: int, virtual: bool, meta: dict[str, Any],
                  flush_s: float = 0.5, compression: str = "zstd",
                  chunk_size: int = 1 << 20, queue_batches: int = 64) -> None:
-        # wall clock: hand a batch over every 0.1 s; virtual: every 1024 ticks
-        super().__init__(n_tanks, virtual, batch=1024 if virtual else 4096,
-                         batch_s=0.1, queue_batches=queue_batches)
+        super().__init__(n_tanks, virtual, queue_batches=queue_batches)
         self.path = Path(path)
-        self._pack = encoding.layout(self.fields).struct.pack
+        st = encoding.layout(self.fields).struct
+        self._pack, self._size = st.pack, st.size
         self._meta = {**meta, "fields": list(self.fields)}
         self._args = (compression, str(flush_s), str(chunk_size))
         try:
@@ -102,7 +101,8 @@ class McapSink(QueueSink):
         self._proc.stdin.write(data)
 
     def write_samples(self, batch: list[bytes]) -> None:
-        self._send(frame(b"S", b"".join(batch)))
+        # header and records in one join: frame() would copy the joined batch once more
+        self._send(b"".join([FRAME.pack(b"S", len(batch) * self._size), *batch]))
         self._proc.stdin.flush()
 
     def write_event(self, t: float, severity: str, code: str, message: str) -> None:

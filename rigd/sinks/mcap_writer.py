@@ -151,7 +151,7 @@ def _serve(argv: list[str]) -> int:
             kind, n = FRAME.unpack_from(buf, pos)
             if len(buf) - pos - FRAME.size < n:
                 break
-            body = bytes(buf[pos + FRAME.size:pos + FRAME.size + n])
+            body = bytes(memoryview(buf)[pos + FRAME.size:pos + FRAME.size + n])  # one copy
             pos += FRAME.size + n
             if kind == b"S":
                 lw.samples_frame(body)

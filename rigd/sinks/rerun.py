@@ -24,7 +24,7 @@ from typing import Any
 from urllib.parse import urlparse
 
 from .base import QueueSink
-from .rerun_mode import DEFAULT_PORT, Mode, parse
+from .rerun_mode import DEFAULT_PORT, Mode, local_url, parse
 
 PROBE_EVERY_S = 3.0
 LOOPBACK = ("127.0.0.1", "::1", "localhost")
@@ -140,7 +140,7 @@ def start_server(bind: str, port: int, wait_s: float = 10.0) -> tuple[subprocess
 def spawn_viewer(port: int = DEFAULT_PORT, wait_s: float = 10.0) -> str:
     """A local viewer listening on 127.0.0.1:port (an already running one is reused); returns
     its URL. The viewer outlives the run, so the user keeps the plots."""
-    url = f"rerun+http://127.0.0.1:{port}/proxy"
+    url = local_url(port)
     if not probe(url, 0.2):
         proc = _start(["--port", str(port)], url, "rerun viewer", wait_s)
         time.sleep(1.0)  # without a display it binds its port first, then exits
@@ -160,8 +160,7 @@ class RerunSink(QueueSink):
 
     def __init__(self, mode: Mode, n_tanks: int, virtual: bool, every: int,
                  bind: str = "127.0.0.1") -> None:
-        super().__init__(n_tanks, virtual, batch=1024 if virtual else 4096, batch_s=0.1,
-                         queue_batches=64)
+        super().__init__(n_tanks, virtual)
         self.mode, self.n, self.every, self.bind = mode, n_tanks, every, bind
         self.rec = None
         self._bp = None
@@ -214,7 +213,7 @@ class RerunSink(QueueSink):
             self._live = True
             return
         if self._url is None:  # spawn failed (reported): keep probing its port
-            self._url = f"rerun+http://127.0.0.1:{DEFAULT_PORT}/proxy"
+            self._url = local_url()
             self._next_probe = time.monotonic() + PROBE_EVERY_S
             return
         self._try_connect(first=True)

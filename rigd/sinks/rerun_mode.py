@@ -13,6 +13,11 @@ class Mode(NamedTuple):
     arg: str = ""  # save: path; connect: URL; serve: port
 
 
+def local_url(port: int | str = DEFAULT_PORT) -> str:
+    """The URL of a viewer on this machine's loopback at `port`."""
+    return f"rerun+http://127.0.0.1:{port}/proxy"
+
+
 def parse(text: str) -> Mode:
     """'save:run.rrd' -> Mode('save', 'run.rrd'); raise ValueError naming the choices."""
     kind, sep, arg = text.strip().partition(":")
@@ -21,9 +26,7 @@ def parse(text: str) -> Mode:
     if kind == "save" and arg:
         return Mode(kind, arg)
     if kind == "connect":
-        url = arg or f"rerun+http://127.0.0.1:{DEFAULT_PORT}/proxy"
-        if arg.isdigit():
-            url = f"rerun+http://127.0.0.1:{arg}/proxy"
+        url = local_url(arg) if arg.isdigit() else arg or local_url()
         if not url.startswith(("rerun://", "rerun+http://", "rerun+https://")):
             raise ValueError(f"connect URL must start with rerun+http:// (or rerun://, "
                              f"rerun+https://), got {arg!r}")
