@@ -140,7 +140,7 @@ class Dobsmc36Config(_M):
     omega2: float = Field(5.5, gt=0.0)
     lambda_: float = Field(0.9, gt=0.0, alias="lambda")
 
-    model_config = ConfigDict(extra="forbid", populate_by_name=True, allow_inf_nan=False)
+    model_config = ConfigDict(populate_by_name=True)  # merged with _M's strict settings
 
 
 class NdosmcConfig(_M):
@@ -215,10 +215,7 @@ class Config(_M):
             raise ValueError(f"open_loop.u needs {n} voltage(s), has {len(self.open_loop.u)}")
         if len(self.model.x0) < n:
             raise ValueError(f"model.x0 needs {n} level(s), has {len(self.model.x0)}")
-        if self.driver.kind == "sim" and len(self.driver.tanks) < n:
-            raise ValueError(f"driver.tanks lists {len(self.driver.tanks)} tank(s), rig.tanks "
-                             f"is {n}")
-        if hasattr(self.driver, "check_tanks"):  # hardware drivers: enough channels mapped
+        if hasattr(self.driver, "check_tanks"):  # the driver has what n tanks need
             self.driver.check_tanks(n)
         a, b = self.metrics.window_s
         if b <= a:

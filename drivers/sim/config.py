@@ -53,7 +53,10 @@ class SimDriverConfig(_M):
                                     "([[driver.faults]], faults.py)")
 
     def check_tanks(self, n: int) -> None:
-        """Config validation (rigd.config): every fault names a channel the rig has."""
+        """Config validation (rigd.config): a tank entry per tank, and every fault names a
+        channel the rig has."""
+        if len(self.tanks) < n:
+            raise ValueError(f"driver.tanks lists {len(self.tanks)} tank(s), rig.tanks is {n}")
         for i, f in enumerate(self.faults):
             if f.target[-1].isdigit() and int(f.target[-1]) > n:
                 raise ValueError(f"driver.faults[{i}] targets {f.target}, but rig.tanks is {n}")
