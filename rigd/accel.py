@@ -45,6 +45,12 @@ def extension(name: str) -> Path | None:
     return None
 
 
+def up_to_date(name: str) -> bool:
+    """Module `name` has a built extension no older than its source."""
+    ext = extension(name)
+    return ext is not None and ext.stat().st_mtime >= source(name).stat().st_mtime
+
+
 def pure() -> bool:
     return os.environ.get("RIGD_PURE", "") not in ("", "0")
 
@@ -55,15 +61,12 @@ class _Finder:
     warned: set[str] = set()
 
     def find_spec(self, name: str, path=None, target=None):
-        if name not in MODULES:
-            return None
-        ext = extension(name)
-        if ext is None:
-            return None  # nothing built: the normal finders take the .py
+        if name not in MODULES or extension(name) is None:
+            return None  # not a tick module, or nothing built: the normal finders decide
         src = source(name)
         if not pure():
-            if ext.stat().st_mtime >= src.stat().st_mtime:
-                return None  # up to date: the normal finders take the extension
+            if up_to_date(name):
+                return None  # the normal finders take the extension
             if name not in self.warned:
                 self.warned.add(name)
                 print(f"rigd: the compiled {name} is older than {src.relative_to(ROOT)}; "

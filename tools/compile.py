@@ -37,8 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.clean:
         return clean()
-    todo = [n for n in accel.MODULES if args.force or accel.extension(n) is None
-            or accel.extension(n).stat().st_mtime < accel.source(n).stat().st_mtime]
+    todo = [n for n in accel.MODULES if args.force or not accel.up_to_date(n)]
     if not todo:
         print(f"compile: all {len(accel.MODULES)} modules up to date")
         return 0
