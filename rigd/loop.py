@@ -60,6 +60,10 @@ class RunResult:
     rt: dict = field(default_factory=dict)  # real-time settings applied (rigd.rt.report)
     cpu_s: float = 0.0  # process CPU time over the run
 
+    def histograms(self) -> dict[str, Histogram]:
+        """The timing histograms by TickTimes.NAMES: what a tick's timing row folds into."""
+        return {"lateness": self.lateness, "compute": self.compute, **self.phases}
+
 
 class Loop:
     """Runs `law` against `driver` on `clock` for `duration_s` of rig time."""
@@ -104,7 +108,7 @@ class Loop:
         last_k = int(round(self.duration_s / self.period_s))
         sinks = self.sinks
         late_ns = self.late_ns
-        times = TickTimes({"lateness": res.lateness, "compute": res.compute, **res.phases})
+        times = TickTimes(res.histograms())
         buf, buf_end, j = times.buf, times.size, 0  # raw ns per tick, folded a block at a time
         sink_us = 0.0  # the previous tick's sink time: a record cannot hold its own
         perf, wall_ns, ctrl = time.perf_counter_ns, time.time_ns, law.controller

@@ -69,7 +69,7 @@ def result_of(log: Log, cfg) -> Any:
         res.late_ticks = int(np.count_nonzero(lat_ns > late_ns))
         res.skipped_ticks = int((s["k"][-1] - s["k"][0]) - (s["seq"][-1] - s["seq"][0]))
         cols = {"lateness": lat_ns, "compute": s["compute_us"]}
-        hists = {"lateness": res.lateness, "compute": res.compute, **res.phases}
+        hists = res.histograms()
         for p in res.phases:
             if f"{p}_us" in names:
                 cols[p] = s[f"{p}_us"][1:] if p == "sink" else s[f"{p}_us"]

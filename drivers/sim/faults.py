@@ -101,7 +101,8 @@ class FaultInjector:
         self.sensing = self.actuating = False
         self.armed = False  # any fault scheduled or active (read by the driver every tick)
         self._drop: _Active | None = None  # an active link drop
-        self.leaks = [0.0] * n
+        self._sensors: list[_Active] = []  # the active faults on sensors, and on pumps
+        self._pumps: list[_Active] = []
         self._base_k: tuple[float, ...] | None = None
         for s in specs:
             self.add(s)
@@ -116,8 +117,9 @@ class FaultInjector:
         self.armed = True
         self.next_s = min(self.next_s, a.start_s())
 
-    def _update(self, t: float) -> None:
-        """Open the windows that start by t, close those that have ended."""
+    def _update(self, t: float) -> list[float]:
+        """Open the windows that start by t, close those that have ended; the extra outflow
+        of each tank's active leaks."""
         while self.pending and self.pending[0].start_s() <= t:
             self.active.append(self.pending.pop(0))
         self.active = [a for a in self.active if a.spec.end_s > t]
@@ -126,22 +128,22 @@ class FaultInjector:
             nxt.append(self.pending[0].start_s())
         self.next_s = min(nxt, default=INF)
         self.armed = bool(self.pending or self.active)
-        targets = [a.spec.target for a in self.active]
-        self.sensing = any(x.startswith("sensor") for x in targets)
-        self.actuating = any(x.startswith("pump") for x in targets)
+        self._sensors = [a for a in self.active if a.spec.target.startswith("sensor")]
+        self._pumps = [a for a in self.active if a.spec.target.startswith("pump")]
+        self.sensing, self.actuating = bool(self._sensors), bool(self._pumps)
         self._drop = next((a for a in self.active if a.spec.kind == "drop"), None)
         leaks = [0.0] * self.n
         for a in self.active:
             if a.spec.kind == "leak":
                 leaks[a.ch] += a.spec.leak_k
-        self.leaks = leaks
+        return leaks
 
     def before_read(self, t: float, plant) -> None:
         """Advance the schedule; raise on a dropped link; set leaks in the plant physics."""
         if t >= self.next_s:
-            self._update(t)
+            leaks = self._update(t)
             base = self._base_k = self._base_k or plant.params.k_odd
-            k = tuple(b - lk for b, lk in zip(base, self.leaks))  # leak: extra outflow (64)-(65)
+            k = tuple(b - lk for b, lk in zip(base, leaks))  # leak: extra outflow (64)-(65)
             if k != plant.params.k_odd:
                 plant.params = replace(plant.params, k_odd=k)
         self.link(t)
@@ -156,10 +158,9 @@ class FaultInjector:
         stale = [False] * len(y)
         ts = [t] * len(y)
         lo, hi = self.SENSOR_RANGE
-        for a in self.active:
-            if a.spec.target.startswith("sensor"):
-                i = a.ch
-                y[i], ts[i], stale[i] = a.apply(t, y[i], ts[i], self.rng, lo, hi, nan)
+        for a in self._sensors:
+            i = a.ch
+            y[i], ts[i], stale[i] = a.apply(t, y[i], ts[i], self.rng, lo, hi, nan)
         return Reading(min(ts), y, stale=stale)
 
     def actuate(self, t: float, u: Sequence[float]) -> Sequence[float]:
@@ -169,8 +170,7 @@ class FaultInjector:
             return u  # Plant.command copies it
         out = list(u)
         lo, hi = self.pump_range
-        for a in self.active:
-            if a.spec.target.startswith("pump"):
-                i = a.ch
-                out[i] = a.apply(t, out[i], t, self.rng, lo, hi, 0.0)[0]
+        for a in self._pumps:
+            i = a.ch
+            out[i] = a.apply(t, out[i], t, self.rng, lo, hi, 0.0)[0]
         return out

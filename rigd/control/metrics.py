@@ -18,7 +18,8 @@ import cython
 class TankStats:
     """One tank's run metrics, accumulated a tick at a time by add()."""
 
-    window = cython.declare(object, visibility="public")
+    _w0 = cython.declare(cython.double, visibility="public")  # the ss_eRMS window [s]
+    _w1 = cython.declare(cython.double, visibility="public")
     sample_s = cython.declare(object, visibility="public")
     _se = cython.declare(cython.double, visibility="public")
     _ne = cython.declare(object, visibility="public")
@@ -36,7 +37,8 @@ class TankStats:
     _bad = cython.declare(object, visibility="public")
 
     def __init__(self, window: tuple[float, float] = (0.0, inf), sample_s: float = 0.1) -> None:
-        self.window, self.sample_s = window, sample_s
+        self._w0, self._w1 = window
+        self.sample_s = sample_s
         self._se = self._su2 = self._next = self._tv_s = self._tv = 0.0
         self._umax = self._energy = 0.0
         self._ne = self._ns = self._sample_idx = self._bad = 0
@@ -44,7 +46,7 @@ class TankStats:
 
     def add(self, t: float, y: float, yr: float, u: float) -> None:
         e: float; a: float  # C doubles when compiled (rigd/accel.py)
-        if self.window[0] <= t <= self.window[1]:
+        if self._w0 <= t <= self._w1:
             e = yr - y
             if e - e == 0.0:  # finite: a NaN/inf level (a sensor fault held safe) is counted apart
                 self._se += e * e

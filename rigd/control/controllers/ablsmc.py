@@ -48,6 +48,7 @@ class ABLSMC:
     sigma = cython.declare(object, visibility="public")
     phi = cython.declare(object, visibility="public")
     _gid = cython.declare(object, visibility="public")
+    _S = cython.declare(object, visibility="public")
 
     kind = "ablsmc"
 
@@ -59,6 +60,7 @@ class ABLSMC:
         self.g, self.c, self.w, self.rho1, self.rho2 = g, C, w, rho1, rho2
         self.beta_max, self.kappa_max = beta_max, kappa_max
         self.dydu, self.dydu_value = dydu, dydu_value
+        self._S = tuple(dydu_value / gi for gi in g)  # S_i of the "constant" reading
         self.groups = groups_for(len(g), per_tank)
         self.beta = [beta0] * len(self.groups)
         self.kappa = [kappa0] * len(self.groups)
@@ -93,7 +95,7 @@ class ABLSMC:
         s: float; p: float; S: float; psi: float; db: float; dk: float; b: float; k: float
         beta: float; rho1: float; rho2: float  # C doubles when compiled (rigd/accel.py)
         held = False
-        sigma, phi, g, rho1, rho2 = self.sigma, self.phi, self.g, self.rho1, self.rho2
+        sigma, phi, S_c, rho1, rho2 = self.sigma, self.phi, self._S, self.rho1, self.rho2
         s_all = 1.0 if self.dydu == "G" else dt if self.dydu == "G_Ts" else None
         for j, grp in enumerate(self.groups):
             frozen = False
@@ -108,7 +110,7 @@ class ABLSMC:
             db = dk = 0.0
             for i in grp:
                 s, p = sigma[i], phi[i]
-                S = s_all if s_all is not None else self.dydu_value / g[i]  # S = C dy/du (CG)^-1
+                S = s_all if s_all is not None else S_c[i]  # S = C dy/du (CG)^-1
                 psi = 0.25 * s * (1.0 - p * p)  # (48): 1/cosh^2(a) = 1 - tanh^2(a)
                 db += s * S * p
                 dk += s * S * psi
