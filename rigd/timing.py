@@ -84,10 +84,10 @@ class Histogram:
         for i in np.flatnonzero(bc).tolist():
             counts[i] += int(bc[i])
 
-    def histogram(self, edges_us: tuple[float, ...] = ()) -> dict[str, list]:
+    def histogram(self) -> dict[str, list]:
         """Counts in coarse bins [previous edge, edge) [us], the last bin open-ended; each fine
         bucket goes to the bin holding its lower edge (so within 2 % of the true value)."""
-        edges = list(edges_us or HIST_EDGES_US)
+        edges = list(HIST_EDGES_US)
         out = [0] * (len(edges) + 1)
         for b, c in enumerate(self.counts):
             if c:

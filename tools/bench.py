@@ -210,14 +210,13 @@ def sec_compute(a) -> None:
             f"p99 {up['p99']:.1f}; whole tick (read+update+write) p50 {comp['p50']:.1f}")
 
 
-def _offline(sets: list[str], reps: int, log: bool, extra: tuple = (),
-             pure: bool = False) -> tuple[float, dict]:
+def _offline(reps: int, log: bool, extra: tuple = (), pure: bool = False) -> tuple[float, dict]:
     """Best ticks/s of `reps` full Table 3 runs on the virtual clock."""
     best, last = 0.0, {}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(reps):
             path = f"{tmp}/off-{i}.mcap" if log else None
-            s = rigd_json(["loop.clock=virtual", *sets], 150.0, path, extra, pure)
+            s = rigd_json(["loop.clock=virtual"], 150.0, path, extra, pure)
             if log:
                 s["mcap_samples"] = mcap_view(path)["mcap_samples"]
             if s["ticks_per_s"] > best:
@@ -229,14 +228,14 @@ def sec_offline(a) -> None:
     import bench_pycontrol
     from rigd.config import load
 
-    tps, s = a.offline_log = _offline([], a.reps, log=True)
+    tps, s = a.offline_log = _offline(a.reps, log=True)
     n, tm = s["ticks"], s["tick_modules"]
     row("offline", f"Table 3, 150 s @ 1 kHz, MCAP on: ticks/s (best of {a.reps})", tps, None,
         None, ">= 100,000", tps >= 1e5, "", f"MCAP holds {s['mcap_samples']} /rig/sample of "
         f"{n} ticks; u_norm2 {s['tanks'][0]['u_norm2']:.2f}; {n / s['cpu_s']:,.0f} ticks per "
         f"CPU-second of the daemon process (the writer process runs beside it); tick modules "
         f"{tm['compiled']} compiled, {tm['source']} from source (tools/compile.py)")
-    ptps, ps = _offline([], a.reps, log=True, pure=True)
+    ptps, ps = _offline(a.reps, log=True, pure=True)
     same_bits = ps["tanks"] == s["tanks"]
     row("offline", "the same, tick modules from source (RIGD_PURE=1): ticks/s", tps, ptps,
         tps / ptps, "same summary", same_bits, "ticks/s", f"compiled / pure; summaries "
@@ -258,19 +257,14 @@ def sec_sinks(a) -> None:
     (the control thread's record + submit, and the sink thread's share of the GIL); the MCAP
     writer is a separate process and not in it. Throughput with a sink is also bounded by how
     fast its consumer drains the queue (virtual clock: back-pressure), reported beside it."""
-    base, s0 = _offline([], a.reps, log=False)
+    base, s0 = _offline(a.reps, log=False)
     cpu0 = 1e6 * s0["cpu_s"] / s0["ticks"]
     row("sinks", f"Table 3 offline, no sink: ticks/s (best of {a.reps})", base, None, None, "",
         None, "", f"daemon CPU {cpu0:.2f} us/tick; tick compute p50 "
         f"{s0['compute_us']['p50']:.1f} us")
-    log = getattr(a, "offline_log", None) or _offline([], a.reps, log=True)
+    log = getattr(a, "offline_log", None) or _offline(a.reps, log=True)
     with tempfile.TemporaryDirectory() as tmp:
-        rr_best, rr = 0.0, {}
-        for i in range(a.reps):
-            s = rigd_json(["loop.clock=virtual"], 150.0, None,
-                          ("--rerun", f"save:{tmp}/bench-{i}.rrd"))
-            if s["ticks_per_s"] > rr_best:
-                rr_best, rr = s["ticks_per_s"], s
+        rr_best, rr = _offline(a.reps, log=False, extra=("--rerun", f"save:{tmp}/bench.rrd"))
     for name, (tps, s) in (("MCAP", log), ("Rerun (save)", (rr_best, rr))):
         us = 1e6 * s["cpu_s"] / s["ticks"] - cpu0
         row("sinks", f"{name} sink: control-thread cost per tick", us, None, None, "< 10 us",

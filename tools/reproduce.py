@@ -53,7 +53,7 @@ class Recorder:
         self.idx = {k: names.index(k) for k in names}
         self.n, self.every, self.k = n, every, 0
         self.cols: dict[str, list[float]] = {k: [] for k in self._keys()}
-        self.u_abs_t: list[tuple[float, float]] = []  # (|u1|, t) at full rate: when max|u1| occurs
+        self.umax, self.tmax = -1.0, 0.0  # max|u1| at full rate, and when (the latest, on a tie)
 
     def _keys(self):
         yield "t"
@@ -63,7 +63,9 @@ class Recorder:
 
     def submit(self, rec: tuple) -> None:
         i = self.idx
-        self.u_abs_t.append((abs(rec[i["u1"]]), rec[i["t"]]))
+        a = abs(rec[i["u1"]])
+        if a >= self.umax:
+            self.umax, self.tmax = a, rec[i["t"]]
         if self.k % self.every == 0:
             for key, col in self.cols.items():
                 col.append(rec[i[key]])
@@ -298,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
                 sets += [f"controller.dydu={dydu}", f"controller.dydu_value={val}"]
             s, rec = _run(ROOT / "config" / "paper-table3.toml", sets, every=20)
             t = s["tanks"][0]
-            umax, tmax = max(rec.u_abs_t)
+            umax, tmax = rec.umax, rec.tmax
             ref = p3[kind]
             label = dydu + (f"={val:g}" if dydu == "constant" else "") if dydu else "-"
             say(f"| {LABEL[kind]} | {label} | {t['u_norm2']:.2f} | {ref['u1_norm2']:.2f} | "
@@ -309,7 +311,6 @@ def main(argv: list[str] | None = None) -> int:
             t3_results[(kind, dydu)] = (s, rec)
             if dydu in (None, "G"):
                 table3_runs[kind] = (s, rec)
-            rec.u_abs_t = []  # keep memory flat across runs
     say()
     # which dy/du fits best: distance of (norm, max, ss) ratios from 1, in log terms
     fit = {}
@@ -354,7 +355,6 @@ def main(argv: list[str] | None = None) -> int:
         for kind in KINDS:
             s, rec = _run(None, [f"controller.kind={kind}", f"driver.coupling.mode={mode}"],
                           every=10)
-            rec.u_abs_t = []
             a, b = s["tanks"]
             ref = p4[kind]
             say(f"| {LABEL[kind]} | {a['u_norm2']:.2f} | {ref['u_norm2'][0]:.2f} | "
