@@ -29,7 +29,6 @@ class _Latest:
         self.lengths = lengths
         self.data: dict[int, tuple[bytes, float]] = {}
         self.fault: DriverError | None = None
-        self.now = time.monotonic
 
     def __call__(self, msg) -> None:  # can.Listener protocol: Notifier calls listeners
         need = self.lengths.get(msg.arbitration_id)
@@ -41,14 +40,11 @@ class _Latest:
                     f"malformed sensor frame 0x{msg.arbitration_id:X}: {len(msg.data)} data "
                     f"byte(s), expected {need}" + (" (error frame)" if msg.is_error_frame else ""))
             return
-        self.data[msg.arbitration_id] = (bytes(msg.data), self.now())
+        self.data[msg.arbitration_id] = (bytes(msg.data), time.monotonic())
 
     def on_error(self, exc: Exception) -> None:
         if self.fault is None:
             self.fault = DriverConnectionError(f"CAN bus error: {exc}")
-
-    def stop(self) -> None:
-        pass
 
 
 class CanDriver(Driver):
@@ -60,6 +56,7 @@ class CanDriver(Driver):
         self.cal = Calibration(self.levels, self.pumps)
         self.listener = _Latest(frames.frame_lengths(self.levels))
         self._ext = {s.id: s.extended for s in self.pumps}
+        self._lengths = frames.frame_lengths(self.pumps)  # the pump frames' layout, fixed
         self.bus = None
         self._notifier = None
         self.emulator = None
@@ -116,7 +113,7 @@ class CanDriver(Driver):
         return Reading(t, self.cal.levels(raw), "stale" if any(stale) else "ok", stale)
 
     def write(self, t: float, u: Sequence[float]) -> None:
-        payloads = frames.pack(self.pumps, self.cal.pump_raw(u))
+        payloads = frames.pack(self.pumps, self.cal.pump_raw(u), self._lengths)
         try:
             for fid, data in payloads.items():
                 self.bus.send(self._message(arbitration_id=fid, data=data,

@@ -25,9 +25,11 @@ def pack_into(buf: bytearray, s, value: float) -> None:
     buf[s.start:s.start + s.size] = v.to_bytes(s.size, s.byte_order, signed=s.signed)
 
 
-def pack(signals: Sequence, values: Sequence[float]) -> dict[int, bytearray]:
-    """Frames (id -> payload) carrying the given raw values."""
-    frames = {i: bytearray(n) for i, n in frame_lengths(signals).items()}
+def pack(signals: Sequence, values: Sequence[float],
+         lengths: dict[int, int] | None = None) -> dict[int, bytearray]:
+    """Frames (id -> payload) carrying the given raw values; `lengths` is frame_lengths of the
+    signals, for a caller that sends the same layout every tick."""
+    frames = {i: bytearray(n) for i, n in (lengths or frame_lengths(signals)).items()}
     for s, v in zip(signals, values):
         pack_into(frames[s.id], s, v)
     return frames

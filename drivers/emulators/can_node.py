@@ -23,6 +23,7 @@ class CanNodeEmulator:
         self.cal = Calibration(self.levels, self.pumps)
         self._cmd_len = frames.frame_lengths(self.pumps)
         self._ext = {s.id: s.extended for s in self.levels}
+        self._level_len = frames.frame_lengths(self.levels)
         self._raw_cmd = [0.0] * n
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -82,7 +83,7 @@ class CanNodeEmulator:
 
     def _send_sensors(self, malformed: bool) -> None:
         raw = self.cal.level_raw(self.rig.sample())
-        for fid, data in frames.pack(self.levels, raw).items():
+        for fid, data in frames.pack(self.levels, raw, self._level_len).items():
             if malformed:
                 data = data[:1]
             self.bus.send(self._msg(arbitration_id=fid, data=data, is_extended_id=self._ext[fid]))
