@@ -7,6 +7,17 @@ EXIT_DRIVER = 3  # driver or link fault
 EXIT_SAFETY = 4  # safety trip
 
 
+# a fault that ends the loop: its event code prefix -> (stop-reason wording, exit code)
+FAULTS = {"driver": ("driver fault", EXIT_DRIVER), "safety": ("safety trip", EXIT_SAFETY)}
+
+
+def fault_ending(kind: str, code: str, message: str) -> tuple[str, int]:
+    """stop_reason and exit code of a run the loop ended on fault `kind` ("driver" |
+    "safety"); its event is `{kind}_{code}` with `message`, so replay rebuilds the same."""
+    wording, exit_code = FAULTS[kind]
+    return f"{wording} ({code}): {message}", exit_code
+
+
 class SafetyTrip(Exception):
     """The supervisor stopped the run; pumps are already at 0 V."""
 

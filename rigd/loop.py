@@ -15,7 +15,7 @@ from drivers.base import Driver, DriverError
 from .control.law import ControlLaw
 from .control.metrics import TankStats
 from .control.signals import Signal
-from .errors import EXIT_DRIVER, EXIT_OK, EXIT_SAFETY, SafetyTrip
+from .errors import EXIT_OK, SafetyTrip, fault_ending
 from .record import saturation_mask
 from .safety import Supervisor
 from .timing import PHASES, Histogram, TickTimes
@@ -178,10 +178,10 @@ class Loop:
             if sup is not None:  # ramp down on a signal; a run ending tripped is a trip
                 t = sup.finish(driver, clock, t, self.stop_requested)
         except DriverError as exc:
-            res.exit_code, res.stop_reason = EXIT_DRIVER, f"driver fault ({exc.code}): {exc}"
+            res.stop_reason, res.exit_code = fault_ending("driver", exc.code, str(exc))
             self.event(t, "error", f"driver_{exc.code}", str(exc))
         except SafetyTrip as exc:
-            res.exit_code, res.stop_reason = EXIT_SAFETY, f"safety trip ({exc.code}): {exc}"
+            res.stop_reason, res.exit_code = fault_ending("safety", exc.code, str(exc))
             self.event(t, "error", f"safety_{exc.code}", str(exc))
         finally:
             driver.safe_state()

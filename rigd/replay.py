@@ -13,7 +13,7 @@ from __future__ import annotations
 import sys
 from typing import TYPE_CHECKING, Any
 
-from .errors import EXIT_DRIVER, EXIT_ERROR, EXIT_OK, EXIT_SAFETY, EXIT_USAGE
+from .errors import EXIT_ERROR, EXIT_OK, EXIT_USAGE, FAULTS, fault_ending
 from .sinks.read import Log, LogError, read_log
 
 if TYPE_CHECKING:
@@ -31,10 +31,9 @@ def config_of(log: Log) -> Config:
 def _ending(events: list[tuple[float, str, str, str]]) -> tuple[str, int]:
     """stop_reason and exit_code as the loop set them, from its events."""
     for _, sev, code, msg in events:
-        if sev == "error" and code.startswith("driver_"):
-            return f"driver fault ({code[7:]}): {msg}", EXIT_DRIVER
-        if sev == "error" and code.startswith("safety_"):
-            return f"safety trip ({code[7:]}): {msg}", EXIT_SAFETY
+        kind, _, sub = code.partition("_")
+        if sev == "error" and kind in FAULTS:
+            return fault_ending(kind, sub, msg)
     for _, _, code, msg in events:
         if code == "stopped":
             return msg, EXIT_OK
