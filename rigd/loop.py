@@ -58,6 +58,7 @@ class RunResult:
     rig_time_s: float = 0.0
     wall_time_s: float = 0.0
     rt: dict = field(default_factory=dict)  # real-time settings applied (rigd.rt.report)
+    tick_modules: dict = field(default_factory=dict)  # compiled or source (rigd.accel.status)
     cpu_s: float = 0.0  # process CPU time over the run
 
     def histograms(self) -> dict[str, Histogram]:

@@ -8,7 +8,7 @@ from typing import Any, Callable, Sequence
 
 from drivers.base import DriverError
 
-from . import build, sinks as sinks_mod
+from . import accel, build, sinks as sinks_mod
 from .config import Config
 from .errors import EXIT_DRIVER, EXIT_USAGE
 from .loop import Event, Loop, RunResult, Sink
@@ -67,6 +67,7 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (),
     finally:
         rt.restore()
         loop.result.rt = rt.report()
+        loop.result.tick_modules = accel.status()
         sinks_mod.close_all(own)
         for sig, h in old.items():
             signal.signal(sig, h)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from . import accel
 from .config import Config
 from .loop import RunResult
 
@@ -19,7 +18,7 @@ def summarise(cfg: Config, res: RunResult) -> dict[str, Any]:
         "compute_us": res.compute.stats(),
         "phases_us": {name: h.stats() for name, h in res.phases.items()},
         "rt": res.rt,
-        "tick_modules": accel.status(),  # compiled or source (rigd/accel.py)
+        "tick_modules": res.tick_modules,  # the run's, not this process's (replay: none)
         "tanks": [{"tank": i + 1, **s.result()} for i, s in enumerate(res.tanks)],
         "rate_hz": cfg.loop.rate_hz,
         "clock": cfg.loop.clock,
@@ -100,7 +99,7 @@ def to_json(obj: Any) -> str:
 
 def _build(st: dict | None) -> str:
     if not st:
-        return "tick modules: unknown"
+        return "tick modules: not recorded"
     why = " (RIGD_PURE)" if st["pure_forced"] else ""
     return f"tick modules: {st['compiled']} compiled, {st['source']} from source{why}"
 
