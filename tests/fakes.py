@@ -1,4 +1,5 @@
-"""Fakes the timing tests share: a time source that moves only when told to."""
+"""Fakes the tests share: a time source that moves only when told to, sinks that keep what
+they are given, and drivers that pass through to a real one but for what a test fakes."""
 
 
 class FakeTime:
@@ -44,3 +45,28 @@ class StopAfter(Keep):
         super().submit(rec)
         if len(self.records) == self.n:
             self.loop.stop_requested = "SIGTERM"
+
+
+class Wrapped:
+    """A driver passing everything through to `inner`; a subclass overrides what it fakes."""
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
+class StallingDriver(Wrapped):
+    """`inner`, whose read stalls the fake time `ft` by stall_ms: at read number `at`, or at
+    every `every`-th read."""
+
+    def __init__(self, inner, ft, stall_ms, at=None, every=None):
+        super().__init__(inner)
+        self.ft, self.stall_ns, self.at, self.every, self.k = ft, stall_ms * 1_000_000, at, every, 0
+
+    def read(self, t):
+        self.k += 1
+        if self.k == self.at or (self.every and self.k % self.every == 0):
+            self.ft.now += self.stall_ns
+        return self.inner.read(t)

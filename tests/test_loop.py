@@ -7,7 +7,7 @@ from rigd.record import fields
 
 from drivers.base import DriverTimeoutError
 
-from fakes import FakeTime, StopAfter
+from fakes import FakeTime, StallingDriver, StopAfter, Wrapped
 
 
 def test_stop_request_zeroes_pumps_and_records_an_event(make_loop):
@@ -23,23 +23,18 @@ def test_stop_request_zeroes_pumps_and_records_an_event(make_loop):
     assert res.events[-1].code == "stopped" and "SIGTERM" in res.stop_reason
 
 
-class FailingSim:
+class FailingSim(Wrapped):
     """The sim driver whose link times out at tick n (a driver fault mid-run)."""
 
     def __init__(self, inner, n):
-        self.inner, self.n, self.k = inner, n, 0
+        super().__init__(inner)
+        self.n, self.k = n, 0
 
     def read(self, t):
         self.k += 1
         if self.k == self.n:
             raise DriverTimeoutError("no answer from the DAQ within 50 ms")
         return self.inner.read(t)
-
-    def write(self, t, u):
-        self.inner.write(t, u)
-
-    def safe_state(self):
-        self.inner.safe_state()
 
 
 def test_driver_fault_mid_run_exits_3_with_pumps_zeroed(make_loop):
@@ -52,25 +47,6 @@ def test_driver_fault_mid_run_exits_3_with_pumps_zeroed(make_loop):
     assert res.events[-1].code == "driver_timeout" and "50 ms" in res.events[-1].message
 
 
-class Staller:
-    """The sim driver, with a 35 ms stall (3.5 periods at 100 Hz) every 50th read."""
-
-    def __init__(self, ft, inner):
-        self.ft, self.inner, self.k = ft, inner, 0
-
-    def read(self, t):
-        self.k += 1
-        if self.k % 50 == 0:
-            self.ft.now += 35_000_000
-        return self.inner.read(t)
-
-    def write(self, t, u):
-        self.inner.write(t, u)
-
-    def safe_state(self):
-        self.inner.safe_state()
-
-
 def test_skipped_ticks_are_counted_and_reported_without_a_flood(make_loop):
     """A 35 ms stall every 50 ticks at 100 Hz, skip policy: every skipped tick is counted, and
     overrun_skip events come at most once per second of rig time, carrying the counts."""
@@ -80,7 +56,7 @@ def test_skipped_ticks_are_counted_and_reported_without_a_flood(make_loop):
     ft = FakeTime()
     drv = build.driver(cfg)
     drv.open()
-    loop = make_loop(cfg, Staller(ft, drv))
+    loop = make_loop(cfg, StallingDriver(drv, ft, 35, every=50))  # 3.5 periods at 100 Hz
     loop.clock = WallClock(0.01, "skip", 0.0, time_ns=ft.time_ns, sleep=ft.sleep)
     res = loop.run()
     skips = [e for e in res.events if e.code == "overrun_skip"]

@@ -9,12 +9,11 @@ import pytest
 from rigd import build
 from rigd.clock import WallClock
 from rigd.config import load
-from rigd.loop import Loop
 from rigd.record import fields
 from rigd.summary import render, summarise
 from rigd.timing import HIST_EDGES_US, PHASES, Histogram, TickTimes
 
-from fakes import FakeTime, Keep
+from fakes import FakeTime, Keep, StallingDriver
 
 
 def test_vector_fold_puts_every_value_in_the_same_bucket_as_add():
@@ -81,31 +80,15 @@ def test_phases_are_in_every_record_and_the_summary(make_loop):
     assert "phases p50/p99/p99.9/max" in render(s) and "lateness histogram" in render(s)
 
 
-class StallingSim:
-    """The sim driver whose read at tick n stalls the (fake) clock for `stall_ms`."""
-
-    def __init__(self, inner, ft, n, stall_ms):
-        self.inner, self.ft, self.n, self.stall, self.k = inner, ft, n, stall_ms, 0
-
-    def read(self, t):
-        self.k += 1
-        if self.k == self.n:
-            self.ft.now += self.stall * 1_000_000
-        return self.inner.read(t)
-
-    def __getattr__(self, name):
-        return getattr(self.inner, name)
-
-
 @pytest.mark.parametrize("overrun", ["catch_up", "skip"])
-def test_a_stall_is_counted_tick_by_tick_and_nothing_vanishes(overrun):
+def test_a_stall_is_counted_tick_by_tick_and_nothing_vanishes(overrun, make_loop):
     cfg = load("config/paper-table3.toml", ["rig.duration_s=1", "log.enabled=false"])
     ft = FakeTime(10**12)
     drv = build.driver(cfg)
     drv.open()
     clock = WallClock(1e-3, overrun=overrun, spin_s=0.0, time_ns=ft.time_ns, sleep=ft.sleep)
-    loop = Loop(StallingSim(drv, ft, 100, 40), build.law(cfg), build.references(cfg), clock,
-                1.0, 1e-3, build.tank_stats(cfg))
+    loop = make_loop(cfg, StallingDriver(drv, ft, 40, at=100))
+    loop.clock = clock
     res = loop.run()
     lat = res.lateness
     # tick 99 ends 40 ms late, at deadline 139: deadlines 100 .. 138 have passed by then

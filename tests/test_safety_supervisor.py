@@ -12,7 +12,7 @@ from rigd.errors import SafetyTrip
 from rigd.safety import RUNNING, STOPPED, TRIPPED, Supervisor
 from rigd.safety_config import SafetyConfig
 
-from fakes import StopAfter
+from fakes import StopAfter, Wrapped
 
 DT = 0.01
 
@@ -214,16 +214,13 @@ def test_config_rejects_empty_ranges():
         load(None, ["safety.u_min=13"])
 
 
-class RecordingSim:
+class RecordingSim(Wrapped):
     """The real sim driver, with every command it is given kept."""
 
     def __init__(self, cfg):
-        self.inner = build.driver(cfg)
+        super().__init__(build.driver(cfg))
         self.inner.open()
         self.writes = []
-
-    def read(self, t):
-        return self.inner.read(t)
 
     def write(self, t, u):
         self.writes.append((t, list(u)))
