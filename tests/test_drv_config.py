@@ -69,10 +69,22 @@ def test_unknown_driver_kind_lists_the_known_ones():
         driver_class("nope")
 
 
+def _plugin(where, module: str, cls: str, source: str) -> None:
+    """An installed-style distribution of `module` (a dist-info whose entry point registers
+    its class `cls` as driver kind <module without "rigd_">) in the folder `where`."""
+    (where / f"{module}.py").write_text(textwrap.dedent(source))
+    dist = where / f"{module}-0.1.dist-info"
+    dist.mkdir()
+    name = module.replace("_", "-")
+    (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 0.1\n")
+    kind = module.removeprefix("rigd_")
+    (dist / "entry_points.txt").write_text(f"[rigd.drivers]\n{kind} = {module}:{cls}\n")
+
+
 def test_third_party_driver_found_by_entry_point(tmp_path):
     """A real installed-style distribution (dist-info with entry_points.txt) on sys.path of a
     child process: nothing is installed into the venv."""
-    (tmp_path / "rigd_fake_daq.py").write_text(textwrap.dedent("""
+    _plugin(tmp_path, "rigd_fake_daq", "FakeDaq", """
         from drivers.base import Driver, Reading
         class FakeDaq(Driver):
             kind = "fake_daq"
@@ -80,11 +92,7 @@ def test_third_party_driver_found_by_entry_point(tmp_path):
             def read(self, t): return Reading(t, [1.0] * self.n)
             def write(self, t, u): pass
             def safe_state(self): pass
-    """))
-    dist = tmp_path / "rigd_fake_daq-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: rigd-fake-daq\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text("[rigd.drivers]\nfake_daq = rigd_fake_daq:FakeDaq\n")
+    """)
     code = ("from drivers import driver_class; d = driver_class('fake_daq')(None, 2); "
             "d.open(); print(type(d).__name__, d.read(0.5).levels)")
     env = {"PYTHONPATH": f"{tmp_path}:{ROOT}", "PATH": "/usr/bin:/bin"}
@@ -104,7 +112,7 @@ def test_emulate_refuses_what_it_cannot_serve(capsys):
 def test_third_party_driver_config_is_validated_by_its_own_model(tmp_path):
     """A plugin kind in [driver] resolves through its entry point; its keys are checked by the
     plugin's config_model before anything runs, and the daemon runs against it."""
-    (tmp_path / "rigd_echo_daq.py").write_text(textwrap.dedent("""
+    _plugin(tmp_path, "rigd_echo_daq", "EchoDaq", """
         from typing import Literal
         from pydantic import BaseModel, ConfigDict
         from drivers.base import Driver, Reading
@@ -119,11 +127,7 @@ def test_third_party_driver_config_is_validated_by_its_own_model(tmp_path):
             def read(self, t): return Reading(t, [self.level] * self.n)
             def write(self, t, u): pass
             def safe_state(self): pass
-    """))
-    dist = tmp_path / "rigd_echo_daq-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: rigd-echo-daq\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text("[rigd.drivers]\necho_daq = rigd_echo_daq:EchoDaq\n")
+    """)
     good = tmp_path / "good.toml"
     good.write_text('[rig]\ntanks = 1\n[open_loop]\nuntil_s = 0\nu = [0]\n'
                     '[driver]\nkind = "echo_daq"\nlevel_cm = 4.0\n')
