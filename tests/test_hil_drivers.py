@@ -12,12 +12,11 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from drivers.emulators.process import EmulatorProcess, hil_config, private_sets
+from drivers.emulators.process import EmulatorProcess, hil_config, private_sets, rigd_args
 from rigd.config import load
 from rigd.run import execute
 from rigd.summary import summarise
@@ -30,8 +29,7 @@ SIM_CM = 0.03
 
 
 def run_daemon(cfg: str, sets: list[str], timeout: float = 60.0) -> subprocess.CompletedProcess:
-    args = [sys.executable, "-m", "rigd", "--config", cfg, "--json",
-            *(a for s in sets for a in ("--set", s))]
+    args = rigd_args([], cfg, sets) + ["--json"]
     return subprocess.run(args, capture_output=True, text=True, timeout=timeout, cwd=ROOT)
 
 

@@ -10,14 +10,13 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
 from drivers.emulators import make
-from drivers.emulators.process import EmulatorProcess, hil_config, private_sets
+from drivers.emulators.process import EmulatorProcess, hil_config, private_sets, rigd_args
 from rigd.config import load
 from rigd.errors import EXIT_DRIVER, EXIT_OK
 from rigd.run import execute
@@ -25,11 +24,16 @@ from rigd.run import execute
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def cfg_for(name: str, tmp: Path, *extra: str):
-    sets = private_sets(name, str(tmp)) + ["log.enabled=false", "rig.duration_s=4.0", *extra]
+def _sets(name: str, tmp: Path, *extra: str) -> list[str]:
+    sets = private_sets(name, str(tmp)) + list(extra)
     if name == "can":  # the test plays the node itself, on the same virtual bus
         sets.append("driver.emulator.in_process=false")
-    return load(ROOT / "config" / f"hil-{name}.toml", sets)
+    return sets
+
+
+def cfg_for(name: str, tmp: Path, *extra: str):
+    return load(hil_config(name), _sets(name, tmp, "log.enabled=false", "rig.duration_s=4.0",
+                                        *extra))
 
 
 def run_with_fault(name: str, tmp: Path, mode: str, after_s: float = 1.2, *extra: str):
@@ -95,12 +99,9 @@ def test_serial_resynchronises_after_a_burst_of_garbage(tmp_path):
 @pytest.mark.parametrize("name", ["serial", "modbus-tcp", "modbus-rtu", "can", "can-slcan"])
 def test_device_absent_at_start(name, tmp_path):
     """No device: a clear error naming the link, exit 3, no tick recorded."""
-    sets = private_sets(name, str(tmp_path)) + [f'log.dir="{tmp_path}/logs"']
-    if name == "can":
-        sets.append("driver.emulator.in_process=false")
-    args = [sys.executable, "-m", "rigd", "--config", hil_config(name), "--json",
-            *(a for s in sets for a in ("--set", s))]
-    out = subprocess.run(args, capture_output=True, text=True, timeout=30, cwd=ROOT)
+    sets = _sets(name, tmp_path, f'log.dir="{tmp_path}/logs"')
+    out = subprocess.run(rigd_args([], hil_config(name), sets) + ["--json"],
+                         capture_output=True, text=True, timeout=30, cwd=ROOT)
     assert out.returncode == EXIT_DRIVER, out.stderr
     s = json.loads(out.stdout)
     assert s["ticks"] == 0 and s["events"][-1]["code"] == "driver_connection"
@@ -120,10 +121,8 @@ def test_emulator_watchdog_zeroes_pumps_when_daemon_is_killed(name, tmp_path):
     cfg = hil_config(name)
     sets = private_sets(name, str(tmp_path)) + ["log.enabled=false", "rig.duration_s=60"]
     with EmulatorProcess(cfg, sets) as emu:
-        args = [sys.executable, "-m", "rigd", "--config", cfg,
-                *(a for s in sets for a in ("--set", s))]
-        daemon = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                  cwd=ROOT)
+        daemon = subprocess.Popen(rigd_args([], cfg, sets), stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.DEVNULL, cwd=ROOT)
         try:
             assert emu.wait_for("pumps on", 20.0), emu.output  # past the step at 1 s
             time.sleep(0.3)

@@ -12,10 +12,15 @@ import time
 from typing import Sequence
 
 
+def rigd_args(command: Sequence[str], config: str, sets: Sequence[str] = ()) -> list[str]:
+    """argv of `rigd COMMAND --config CONFIG --set S ...` in this interpreter."""
+    return [sys.executable, "-m", "rigd", *command, "--config", str(config),
+            *(a for s in sets for a in ("--set", s))]
+
+
 class EmulatorProcess:
     def __init__(self, config: str, sets: Sequence[str] = (), ready_s: float = 20.0) -> None:
-        self.cmd = [sys.executable, "-m", "rigd", "emulate", "--config", config,
-                    *(a for s in sets for a in ("--set", s))]
+        self.cmd = rigd_args(["emulate"], config, sets)
         self.ready_s = ready_s
         self.lines: list[str] = []
         self.proc: subprocess.Popen | None = None
