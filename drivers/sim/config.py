@@ -58,7 +58,7 @@ class SimDriverConfig(_M):
         if len(self.tanks) < n:
             raise ValueError(f"driver.tanks lists {len(self.tanks)} tank(s), rig.tanks is {n}")
         for i, f in enumerate(self.faults):
-            if f.target[-1].isdigit() and int(f.target[-1]) > n:
+            if f.channel >= n:
                 raise ValueError(f"driver.faults[{i}] targets {f.target}, but rig.tanks is {n}")
 
     def plant_params(self, n: int):

@@ -59,5 +59,10 @@ class FaultSpec(BaseModel):
         return self
 
     @property
+    def channel(self) -> int:
+        """The 0-based tank/pump channel of the target; -1 for the link."""
+        return int(self.target[-1]) - 1 if self.target[-1].isdigit() else -1
+
+    @property
     def end_s(self) -> float:
         return self.at_s + self.for_s if self.for_s is not None else float("inf")

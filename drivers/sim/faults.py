@@ -28,7 +28,7 @@ class _Active:
 
     def __init__(self, spec: FaultSpec) -> None:
         self.spec = spec
-        self.ch = int(spec.target[-1]) - 1 if spec.target[-1].isdigit() else -1
+        self.ch = spec.channel
         self.held: float | None = spec.value if spec.kind == "stuck" else None
         self.held_t = -INF
         self.hist: deque[tuple[float, float]] = deque()
