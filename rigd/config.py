@@ -221,8 +221,7 @@ class Config(_M):
         if b <= a:
             raise ValueError(f"metrics.window_s must be [start, end] with end > start, got "
                              f"[{a}, {b}]")
-        lo = self.safety.u_min if self.safety.u_min is not None else self.pumps.u_min
-        hi = self.safety.u_max if self.safety.u_max is not None else self.pumps.u_max
+        lo, hi = self.safety.pump_range(self.pumps.u_min, self.pumps.u_max)
         if lo >= hi:
             raise ValueError(f"safety pump range [{lo}, {hi}] is empty (safety.u_min/u_max "
                              f"default to pumps.u_min/u_max)")

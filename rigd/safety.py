@@ -100,9 +100,7 @@ class Supervisor:
         self.beats = 0  # ticks seen, read by the watchdog thread
         self.watchdog_msg: str | None = None  # set by the watchdog thread
         self._wd_ns = int(cfg.watchdog_s * 1e9)
-        lim = law.limits
-        self._umin = cfg.u_min if cfg.u_min is not None else min(lim.u_min)
-        self._umax = cfg.u_max if cfg.u_max is not None else max(lim.u_max)
+        self._umin, self._umax = cfg.pump_range(min(law.limits.u_min), max(law.limits.u_max))
         self._ymin, self._ymax, self._high = cfg.y_min, cfg.y_max, cfg.level_high
         self._rate = cfg.rate_cm_s if cfg.rate_cm_s else float("inf")
         self._jump, self._bad_max, self._stale_s = cfg.jump_cm, cfg.bad_samples, cfg.stale_s

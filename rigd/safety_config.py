@@ -56,6 +56,12 @@ class SafetyConfig(BaseModel):
     ramp_down_s: float = Field(0.0, ge=0.0, description="SIGINT/SIGTERM: ramp the pumps to 0 V "
                                "over this [s] before the safe state; 0 = at once")
 
+    def pump_range(self, u_min: float, u_max: float) -> tuple[float, float]:
+        """The pump range the supervisor enforces: u_min/u_max, or where unset the given
+        pump range ([pumps])."""
+        return (self.u_min if self.u_min is not None else u_min,
+                self.u_max if self.u_max is not None else u_max)
+
     @model_validator(mode="after")
     def _order(self) -> "SafetyConfig":
         if self.u_min is not None and self.u_max is not None and self.u_min >= self.u_max:
