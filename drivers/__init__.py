@@ -7,15 +7,13 @@ from __future__ import annotations
 import importlib
 from importlib.metadata import entry_points
 
-import rigd  # noqa: F401 - installs the finder for the compiled sim modules (rigd/accel.py)
-
 from .base import Driver, DriverError
 
 BUILTIN = {
-    "sim": "drivers.sim.driver:SimDriver",
-    "serial": "drivers.serial.driver:SerialDriver",
-    "modbus": "drivers.modbus.driver:ModbusDriver",
-    "can": "drivers.can.driver:CanDriver",
+    "sim": "rigd.drivers.sim.driver:SimDriver",
+    "serial": "rigd.drivers.serial.driver:SerialDriver",
+    "modbus": "rigd.drivers.modbus.driver:ModbusDriver",
+    "can": "rigd.drivers.can.driver:CanDriver",
 }
 
 

@@ -27,11 +27,18 @@ MODULES = (  # everything a simulated tick runs, from the clock to the sink hand
     "rigd.control.metrics", "rigd.control.controllers.base", "rigd.control.controllers.ablsmc",
     "rigd.control.controllers.asmc", "rigd.control.controllers.dobsmc",
     "rigd.sinks.base", "rigd.sinks.mcap", "rigd.sinks.encoding",
-    "drivers.base", "drivers.sim.plant", "drivers.sim.driver", "drivers.sim.faults",
+    "rigd.drivers.base", "rigd.drivers.sim.plant", "rigd.drivers.sim.driver", "rigd.drivers.sim.faults",
 )
 
 
+PACKAGE_DIRS = {"rigd.drivers": "drivers"}  # pyproject's package-dir: rigd.drivers is drivers/
+
+
 def source(name: str) -> Path:
+    """The .py of module `name` in the checkout."""
+    for pkg, folder in PACKAGE_DIRS.items():
+        if name.startswith(pkg + "."):
+            return ROOT.joinpath(folder, *name[len(pkg) + 1:].split(".")).with_suffix(".py")
     return ROOT.joinpath(*name.split(".")).with_suffix(".py")
 
 
@@ -76,7 +83,7 @@ class _Finder:
 
 
 def install() -> None:
-    """Put the finder first on sys.meta_path (once); rigd and drivers call this on import."""
+    """Put the finder first on sys.meta_path (once); rigd calls this on import."""
     if not any(isinstance(f, _Finder) for f in sys.meta_path):
         sys.meta_path.insert(0, _Finder())
 

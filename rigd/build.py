@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from drivers import driver_class
-from drivers.base import Driver
-from drivers.plugin_config import PluginDriverConfig
+from rigd.drivers import driver_class
+from rigd.drivers.base import Driver
+from rigd.drivers.plugin_config import PluginDriverConfig
 
 from .clock import DeviceClock, VirtualClock, WallClock
 from .config import Config
@@ -20,6 +20,7 @@ from .control.signals import Signal
 
 if TYPE_CHECKING:
     from .safety import Supervisor
+    from .sinks.base import QueueSink
 
 
 def model(cfg: Config) -> TankModel:
@@ -81,3 +82,31 @@ def supervisor(cfg: Config, law: ControlLaw) -> Supervisor | None:
     from .safety import supervisor as make
 
     return make(cfg.safety, cfg.rig.tanks, law, 1.0 / cfg.loop.rate_hz)
+
+
+def sinks(cfg: Config) -> list[QueueSink]:
+    """The sinks cfg asks for ([log], [rerun]), not started: the MCAP log first (it is closed
+    last). Raises SinkError for a log that cannot be created, before the rig is touched."""
+    virtual = cfg.loop.clock == "virtual"
+    out: list[QueueSink] = []
+    if cfg.log.enabled:
+        from datetime import datetime, timezone
+
+        from . import __version__
+        from .config import dump
+        from .sinks.mcap import McapSink, default_path
+
+        lg = cfg.log
+        meta = {"rigd_version": __version__,
+                "created_utc": datetime.now(timezone.utc).isoformat(),
+                "config": cfg.model_dump(mode="json", by_alias=True), "toml": dump(cfg)}
+        out.append(McapSink(lg.path or default_path(cfg.controller.kind, lg.dir), cfg.rig.tanks,
+                            virtual, meta, lg.flush_s, lg.compression,
+                            queue_batches=lg.queue_batches))
+    if cfg.rerun.mode != "off":
+        from .sinks.rerun import RerunSink, decimation
+        from .sinks.rerun_mode import parse
+
+        r = cfg.rerun
+        out.append(RerunSink(parse(r.mode), cfg.rig.tanks, virtual, decimation(cfg), r.bind))
+    return out

@@ -27,7 +27,7 @@ def cmd_emulate(args) -> int:
     cfg = _load(args)
     if cfg is None:
         return EXIT_USAGE
-    from drivers.emulators import make
+    from rigd.drivers.emulators import make
 
     if cfg.driver.kind == "can" and cfg.driver.interface == "virtual":
         print("rigd emulate: python-can's virtual bus lives in one process, so no separate "

@@ -150,7 +150,7 @@ class DeviceClock:
         self.idle: Idle | None = None
 
     def start(self) -> None:
-        from drivers.base import DriverError
+        from rigd.drivers.base import DriverError
 
         make = getattr(self.driver, "sample_clock", None)
         if make is None:

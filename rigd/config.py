@@ -14,11 +14,11 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import (BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError,
                       model_validator)
 
-from drivers.can.config import CanDriverConfig
-from drivers.plugin_config import PluginDriverConfig
-from drivers.modbus.config import ModbusDriverConfig
-from drivers.serial.config import SerialDriverConfig
-from drivers.sim.config import SimDriverConfig
+from rigd.drivers.can.config import CanDriverConfig
+from rigd.drivers.plugin_config import PluginDriverConfig
+from rigd.drivers.modbus.config import ModbusDriverConfig
+from rigd.drivers.serial.config import SerialDriverConfig
+from rigd.drivers.sim.config import SimDriverConfig
 
 from .safety_config import SafetyConfig
 from .sinks.log_config import LogConfig, RerunConfig

@@ -10,7 +10,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, Protocol, Sequence
 
-from drivers.base import Driver, DriverError
+from rigd.drivers.base import Driver, DriverError
 
 from .control.law import ControlLaw
 from .control.metrics import TankStats

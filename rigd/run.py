@@ -6,7 +6,7 @@ import signal
 import sys
 from typing import Any, Callable, Sequence
 
-from drivers.base import DriverError
+from rigd.drivers.base import DriverError
 
 from . import accel, build, sinks as sinks_mod
 from .config import Config
@@ -26,7 +26,7 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (),
     """Run cfg. A driver that cannot open ends the run with exit code 3 before any tick.
     `progress`: True for the stderr progress line, or a callable(t, total, result)."""
     try:
-        own = sinks_mod.from_config(cfg)  # [log], [rerun]: a bad log path fails before the rig
+        own = build.sinks(cfg)  # [log], [rerun]: a bad log path fails before the rig
     except sinks_mod.SinkError as exc:
         return None, RunResult(tanks=build.tank_stats(cfg), exit_code=EXIT_USAGE,
                                stop_reason=str(exc))

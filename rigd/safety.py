@@ -19,7 +19,7 @@ from typing import Callable, Sequence
 
 import cython
 
-from drivers.base import Driver, Reading
+from rigd.drivers.base import Driver, Reading
 
 from .control.law import ControlLaw
 from .errors import SafetyTrip

@@ -10,13 +10,13 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
-from drivers.base import DriverRangeError
-from drivers.calibration import Calibration, Channel
-from drivers.can import frames
-from drivers.can.config import CanSignal
-from drivers.modbus import registers
-from drivers.modbus.config import InputPoint, OutputPoint
-from drivers.serial import protocol
+from rigd.drivers.base import DriverRangeError
+from rigd.drivers.calibration import Calibration, Channel
+from rigd.drivers.can import frames
+from rigd.drivers.can.config import CanSignal
+from rigd.drivers.modbus import registers
+from rigd.drivers.modbus.config import InputPoint, OutputPoint
+from rigd.drivers.serial import protocol
 
 
 # ---- calibration ---------------------------------------------------------------------------

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from drivers import driver_class
+from rigd.drivers import driver_class
 from rigd.cli import main
 from rigd.config import ConfigError, load
 
@@ -63,7 +63,7 @@ def test_help_and_check_do_not_import_the_protocol_libraries():
 
 
 def test_unknown_driver_kind_lists_the_known_ones():
-    from drivers.base import DriverError
+    from rigd.drivers.base import DriverError
 
     with pytest.raises(DriverError, match="can, modbus, serial, sim"):
         driver_class("nope")
@@ -85,7 +85,7 @@ def test_third_party_driver_found_by_entry_point(tmp_path):
     """A real installed-style distribution (dist-info with entry_points.txt) on sys.path of a
     child process: nothing is installed into the venv."""
     _plugin(tmp_path, "rigd_fake_daq", "FakeDaq", """
-        from drivers.base import Driver, Reading
+        from rigd.drivers.base import Driver, Reading
         class FakeDaq(Driver):
             kind = "fake_daq"
             def __init__(self, config, n_tanks): self.n = n_tanks
@@ -93,7 +93,7 @@ def test_third_party_driver_found_by_entry_point(tmp_path):
             def write(self, t, u): pass
             def safe_state(self): pass
     """)
-    code = ("from drivers import driver_class; d = driver_class('fake_daq')(None, 2); "
+    code = ("from rigd.drivers import driver_class; d = driver_class('fake_daq')(None, 2); "
             "d.open(); print(type(d).__name__, d.read(0.5).levels)")
     env = {"PYTHONPATH": f"{tmp_path}:{ROOT}", "PATH": "/usr/bin:/bin"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
@@ -115,7 +115,7 @@ def test_third_party_driver_config_is_validated_by_its_own_model(tmp_path):
     _plugin(tmp_path, "rigd_echo_daq", "EchoDaq", """
         from typing import Literal
         from pydantic import BaseModel, ConfigDict
-        from drivers.base import Driver, Reading
+        from rigd.drivers.base import Driver, Reading
         class EchoConfig(BaseModel):
             model_config = ConfigDict(extra="forbid")
             kind: Literal["echo_daq"]

@@ -9,17 +9,17 @@ import time
 
 import pytest
 
-from drivers.base import DriverConnectionError, DriverTimeoutError
-from drivers.can.config import CanDriverConfig
-from drivers.can.driver import CanDriver
-from drivers.emulators import make
-from drivers.modbus.config import ModbusDriverConfig
-from drivers.modbus.driver import ModbusDriver
-from drivers.emulators.process import free_port
-from drivers.emulators.pty_link import close_pty, open_pty
-from drivers.serial import protocol
-from drivers.serial.config import SerialDriverConfig
-from drivers.serial.driver import SerialDriver
+from rigd.drivers.base import DriverConnectionError, DriverTimeoutError
+from rigd.drivers.can.config import CanDriverConfig
+from rigd.drivers.can.driver import CanDriver
+from rigd.drivers.emulators import make
+from rigd.drivers.modbus.config import ModbusDriverConfig
+from rigd.drivers.modbus.driver import ModbusDriver
+from rigd.drivers.emulators.process import free_port
+from rigd.drivers.emulators.pty_link import close_pty, open_pty
+from rigd.drivers.serial import protocol
+from rigd.drivers.serial.config import SerialDriverConfig
+from rigd.drivers.serial.driver import SerialDriver
 
 
 def test_serial_absent_port_is_a_connection_error(tmp_path):

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from drivers.emulators.process import EmulatorProcess, hil_config, private_sets, rigd_args
+from rigd.drivers.emulators.process import EmulatorProcess, hil_config, private_sets, rigd_args
 from rigd.config import load
 from rigd.run import execute
 from rigd.summary import summarise
@@ -70,8 +70,8 @@ def test_hil_run_tracks_and_matches_sim(name: str, tmp_path: Path) -> None:
 
 def test_lab_register_map_runs_against_the_emulated_module():
     """config/lab.toml's ADAM-6024 map (fc 3 at 0-1, fc 16 at 10-11), served on 127.0.0.1."""
-    from drivers.emulators import make
-    from drivers.emulators.process import free_port
+    from rigd.drivers.emulators import make
+    from rigd.drivers.emulators.process import free_port
 
     cfg = load(ROOT / "config" / "lab.toml",
                ['driver.host="127.0.0.1"', f"driver.port={free_port()}", "log.enabled=false",

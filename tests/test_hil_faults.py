@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from drivers.emulators import make
-from drivers.emulators.process import EmulatorProcess, hil_config, private_sets, rigd_args
+from rigd.drivers.emulators import make
+from rigd.drivers.emulators.process import EmulatorProcess, hil_config, private_sets, rigd_args
 from rigd.config import load
 from rigd.errors import EXIT_DRIVER, EXIT_OK
 from rigd.run import execute
@@ -142,7 +142,7 @@ def test_emulator_watchdog_zeroes_pumps_when_daemon_is_killed(name, tmp_path):
 def test_can_node_watchdog_zeroes_pumps_when_commands_stop(tmp_path):
     """The CAN node's watchdog (in-process: a virtual bus cannot outlive the daemon's process,
     so the daemon's death is played by a driver that stops sending)."""
-    from drivers.can.driver import CanDriver
+    from rigd.drivers.can.driver import CanDriver
 
     cfg = cfg_for("can", tmp_path)
     lines: list[str] = []

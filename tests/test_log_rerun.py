@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.emulators.process import free_port
+from rigd.drivers.emulators.process import free_port
 from rigd.config import load
 from rigd.replay import to_rerun
 from rigd.run import execute

@@ -5,7 +5,7 @@ from rigd.config import load
 from rigd.errors import EXIT_DRIVER
 from rigd.record import fields
 
-from drivers.base import DriverTimeoutError
+from rigd.drivers.base import DriverTimeoutError
 
 from fakes import FakeTime, StallingDriver, StopAfter, Wrapped
 

@@ -3,8 +3,8 @@ clock, the simulated DAQ's sample clock, and the loop paced by it."""
 
 import pytest
 
-from drivers.base import DriverError, DriverTimeoutError
-from drivers.sim.sample_clock import SampleClock
+from rigd.drivers.base import DriverError, DriverTimeoutError
+from rigd.drivers.sim.sample_clock import SampleClock
 from rigd import build
 from rigd.clock import DeviceClock, VirtualClock, WallClock
 from rigd.config import load

@@ -7,7 +7,7 @@ import copy
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.sim.plant import Plant, PlantParams
+from rigd.drivers.sim.plant import Plant, PlantParams
 from rigd.config import load
 from rigd import build
 

@@ -5,10 +5,10 @@ import math
 import pytest
 from pydantic import ValidationError
 
-from drivers.base import DriverConnectionError
-from drivers.sim.config import SimDriverConfig
-from drivers.sim.driver import SimDriver
-from drivers.sim.fault_config import FaultSpec
+from rigd.drivers.base import DriverConnectionError
+from rigd.drivers.sim.config import SimDriverConfig
+from rigd.drivers.sim.driver import SimDriver
+from rigd.drivers.sim.fault_config import FaultSpec
 from rigd.config import ConfigError, load
 
 DT = 0.01

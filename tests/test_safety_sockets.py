@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from drivers.emulators.process import free_port
+from rigd.drivers.emulators.process import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 

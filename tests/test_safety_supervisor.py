@@ -5,7 +5,7 @@ import threading
 
 import pytest
 
-from drivers.base import Reading
+from rigd.drivers.base import Reading
 from rigd import build
 from rigd.config import load
 from rigd.errors import SafetyTrip

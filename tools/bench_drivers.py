@@ -22,7 +22,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from drivers.emulators.process import EmulatorProcess, hil_config, private_sets  # noqa: E402
+from rigd.drivers.emulators.process import EmulatorProcess, hil_config, private_sets  # noqa: E402
 from rigd import build  # noqa: E402
 from rigd.config import load  # noqa: E402
 from rigd.run import execute  # noqa: E402

@@ -20,7 +20,7 @@ DT = 0.01
 
 
 def main() -> None:
-    from drivers.base import Reading
+    from rigd.drivers.base import Reading
     from rigd import build
     from rigd.config import load
 

@@ -152,7 +152,6 @@ class NoOp:
 
 def wall_sink_cost(tmp: Path, seconds: float) -> dict[str, dict]:
     """The loop's sink phase at 1 kHz on the wall clock: what the control thread pays."""
-    from rigd import sinks as sinks_mod
 
     out = {}
     rrd = f"rerun.mode='save:{tmp}/w.rrd'"
@@ -162,7 +161,7 @@ def wall_sink_cost(tmp: Path, seconds: float) -> dict[str, dict]:
         log = tmp / f"wall-{len(out)}.mcap"
         cfg = load(TABLE3, [f"rig.duration_s={seconds}", "loop.clock=wall",
                             f"log.path='{log}'", *extra])
-        own = sinks_mod.from_config(cfg) or [NoOp()]
+        own = build.sinks(cfg) or [NoOp()]
         res = run_loop(cfg, own)[2]
         h = res.phases["sink"]
         out[name] = {**h.summary(), "mean": h.total_us / max(h.n, 1), "late": res.late_ticks,

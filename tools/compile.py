@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     exts = [Extension(n, [str(accel.source(n).relative_to(ROOT))]) for n in todo]
     os.chdir(ROOT)
-    setup(name="rigd-tick", ext_modules=cythonize(
+    setup(name="rigd-tick", package_dir=accel.PACKAGE_DIRS, ext_modules=cythonize(
               exts, build_dir="build/cython", quiet=True, nthreads=os.cpu_count() or 1,
               compiler_directives={"language_level": 3}),
           script_args=["-q", "build_ext", "--inplace", "--build-temp", "build/temp",

@@ -21,7 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from drivers.sim.plant import Plant, PlantParams  # noqa: E402
+from rigd.drivers.sim.plant import Plant, PlantParams  # noqa: E402
 from rigd.config import load  # noqa: E402
 from rigd.control import signals  # noqa: E402
 from rigd.control.metrics import erms  # noqa: E402

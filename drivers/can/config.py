@@ -7,8 +7,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from drivers.calibration import Channel, check_channels
-from drivers.emulators.config import EmulatorConfig
+from rigd.drivers.calibration import Channel, check_channels
+from rigd.drivers.emulators.config import EmulatorConfig
 
 
 class CanSignal(Channel):

@@ -8,9 +8,9 @@ from __future__ import annotations
 import threading
 import time
 
-from drivers.calibration import Calibration
-from drivers.can import frames
-from drivers.can.config import CanDriverConfig
+from rigd.drivers.calibration import Calibration
+from rigd.drivers.can import frames
+from rigd.drivers.can.config import CanDriverConfig
 
 from .rig import EmulatedRig, Log, stdout_log
 

@@ -11,7 +11,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from drivers.sim.config import SimCoupling, SimDriverConfig
+from rigd.drivers.sim.config import SimCoupling, SimDriverConfig
 
 
 class _M(BaseModel):

@@ -14,9 +14,9 @@ import select
 import threading
 from pathlib import Path
 
-from drivers.calibration import Calibration
-from drivers.modbus import registers
-from drivers.modbus.config import ModbusDriverConfig
+from rigd.drivers.calibration import Calibration
+from rigd.drivers.modbus import registers
+from rigd.drivers.modbus.config import ModbusDriverConfig
 
 from .pty_link import close_pty, open_pty
 from .rig import EmulatedRig, Log, stdout_log

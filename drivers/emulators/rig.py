@@ -10,7 +10,7 @@ import threading
 import time
 from typing import Callable, Sequence
 
-from drivers.sim.plant import Plant
+from rigd.drivers.sim.plant import Plant
 
 from .config import EmulatorConfig
 

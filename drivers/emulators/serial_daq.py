@@ -9,9 +9,9 @@ import select
 import threading
 from pathlib import Path
 
-from drivers.calibration import Calibration
-from drivers.serial import protocol
-from drivers.serial.config import SerialDriverConfig
+from rigd.drivers.calibration import Calibration
+from rigd.drivers.serial import protocol
+from rigd.drivers.serial.config import SerialDriverConfig
 
 from .pty_link import close_pty, open_pty
 from .rig import EmulatedRig, Log, stdout_log

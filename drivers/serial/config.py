@@ -6,8 +6,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from drivers.calibration import Channel, check_channels
-from drivers.emulators.config import EmulatorConfig
+from rigd.drivers.calibration import Channel, check_channels
+from rigd.drivers.emulators.config import EmulatorConfig
 
 
 def _levels() -> list[Channel]:  # 10-bit ADC, 0-1023 counts = 0-30 cm (firmware default)

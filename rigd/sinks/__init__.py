@@ -5,6 +5,6 @@ Light on purpose: importing this package imports no heavy library (mcap, rerun, 
 
 from __future__ import annotations
 
-from .base import SinkError, close_all, from_config, log_only
+from .base import SinkError, close_all, log_only
 
-__all__ = ["SinkError", "close_all", "from_config", "log_only"]
+__all__ = ["SinkError", "close_all", "log_only"]

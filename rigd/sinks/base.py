@@ -165,21 +165,6 @@ class QueueSink:
         """Flush and release, on the worker thread."""
 
 
-def from_config(cfg: Any) -> list[QueueSink]:
-    """The sinks cfg asks for, not started: the MCAP log first (it is closed last)."""
-    out: list[QueueSink] = []
-    virtual = cfg.loop.clock == "virtual"
-    if cfg.log.enabled:
-        from .mcap import McapSink
-
-        out.append(McapSink.for_config(cfg, virtual))
-    if cfg.rerun.mode != "off":
-        from .rerun import RerunSink
-
-        out.append(RerunSink.for_config(cfg, virtual))
-    return out
-
-
 def close_all(sinks: list[QueueSink]) -> None:
     """Close in reverse order, so the MCAP log (first) still records the others' last events."""
     for s in reversed(sinks):

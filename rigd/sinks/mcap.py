@@ -53,19 +53,6 @@ class McapSink(QueueSink):
             raise SinkError(f"log: cannot create {self.path}: {exc.strerror or exc}") from None
         self._proc: subprocess.Popen | None = None
 
-    @classmethod
-    def for_config(cls, cfg: Any, virtual: bool) -> "McapSink":
-        from .. import __version__
-        from ..config import dump
-
-        lg = cfg.log
-        path = lg.path or default_path(cfg.controller.kind, lg.dir)
-        meta = {"rigd_version": __version__, "created_utc": datetime.now(timezone.utc)
-                .isoformat(), "config": cfg.model_dump(mode="json", by_alias=True),
-                "toml": dump(cfg)}
-        return cls(path, cfg.rig.tanks, virtual, meta, lg.flush_s, lg.compression,
-                   queue_batches=lg.queue_batches)
-
     def start(self, report) -> None:
         try:
             self._proc = subprocess.Popen(

@@ -170,11 +170,6 @@ class RerunSink(QueueSink):
         self._server: subprocess.Popen | None = None
         self.missed = 0  # decimated records not sent because no viewer was there
 
-    @classmethod
-    def for_config(cls, cfg: Any, virtual: bool) -> "RerunSink":
-        r = cfg.rerun
-        return cls(parse(r.mode), cfg.rig.tanks, virtual, decimation(cfg), r.bind)
-
     def start(self, report) -> None:
         """Before the first tick: imports (on the worker they would hold the GIL for ~0.3 s)
         and the viewer or server process (its start-up would compete with ticks)."""
