@@ -12,7 +12,7 @@ def test_pyproject_lists_every_package():
     found = set()
     for init in [*ROOT.glob("rigd/**/__init__.py"), *ROOT.glob("drivers/**/__init__.py")]:
         parts = init.parent.relative_to(ROOT).parts
-        found.add(".".join(("rigd", *parts[1:])) if parts[0] == "drivers" else ".".join(parts))
+        found.add(".".join(("rigd", *parts)) if parts[0] == "drivers" else ".".join(parts))
     assert set(cfg["packages"]) == found
     assert dirs == {"rigd.drivers": "drivers"}
 
