@@ -3,21 +3,48 @@
 import os
 import shutil
 import tempfile
+from pathlib import Path
 
-import pytest
-
-from rigd import build
-from rigd.loop import Loop
-
-
-# Default run logs (runs/<stamp>-<controller>.mcap) go to a temp dir, not the checkout. Set at
-# import, before test modules copy os.environ for their subprocesses.
+# Default run logs (runs/<stamp>-<controller>.mcap) go to a temp dir, not the checkout. Set
+# before anything imports rigd: Config's default LogConfig() reads $RIGD_LOG_DIR once, when
+# rigd.config is imported (set after it, every in-process run without --log wrote to runs/),
+# and before test modules copy os.environ for their subprocesses.
 _RUNS = tempfile.mkdtemp(prefix="rigd-test-runs-")
 os.environ["RIGD_LOG_DIR"] = _RUNS
 
+import pytest  # noqa: E402
+
+from rigd import build  # noqa: E402
+from rigd.loop import Loop  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+# what set-up and Python itself leave in a checkout; anything else a test run adds is a leak
+_OWN = {".git", ".venv", "__pycache__", ".pytest_cache", ".hypothesis", "build"}
+
+
+def _checkout_files() -> set[str]:
+    out = set()
+    for d, dirs, files in os.walk(ROOT):
+        dirs[:] = [x for x in dirs if x not in _OWN and not x.endswith(".egg-info")]
+        out.update(os.path.relpath(os.path.join(d, f), ROOT) for f in files
+                   if not f.endswith(".so"))  # compiled tick modules (tools/compile.py)
+    return out
+
+
+_BEFORE = _checkout_files()
+
 
 def pytest_sessionfinish(session, exitstatus):
+    """Fail the run if the tests left files in the checkout (a log in runs/, a stray output)."""
     shutil.rmtree(_RUNS, ignore_errors=True)
+    left = sorted(_checkout_files() - _BEFORE)
+    if left:
+        shown = ", ".join(left[:10]) + (f" and {len(left) - 10} more" if len(left) > 10 else "")
+        tr = session.config.pluginmanager.get_plugin("terminalreporter")
+        tr.write("\n")
+        tr.write_line(f"FAILED: the test run left {len(left)} file(s) in the checkout: {shown}",
+                      red=True)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
 @pytest.fixture
