@@ -1,12 +1,17 @@
-"""`rigd recover BAD.mcap -o GOOD.mcap`: a valid, indexed copy of a cut-off log.
+"""`rigd recover BAD.mcap -o GOOD.mcap`: a valid, indexed copy of a cut-off or damaged log.
 
-Every complete record is copied in file order (schemas, channels, messages, metadata) into a
-new file with chunk and message indexes and a summary, so the mcap indexed reader, Foxglove
-and Rerun open it; a `rigd_recovered` metadata record says what was cut off.
+The input is read as replay reads it (rigd.sinks.read: chunk CRCs, plausible records, what
+fails skipped and counted), and everything that checks out is written to a new file with
+chunk and message indexes and a summary, so the mcap indexed reader, Foxglove and Rerun open
+it: schemas, channels, the config and events as they were, samples with the MCAP header they
+were checked against (sequence, log_time and publish_time from seq, t and wall_ns), in
+log-time order, then the metadata. A `rigd_recovered` metadata record says what the input had
+lost, and so does stderr; replay of the copy reports it too.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -14,55 +19,67 @@ from .errors import EXIT_OK, EXIT_USAGE
 
 
 def recover(src: str | Path, dst: str | Path) -> dict[str, object]:
-    """Copy src's readable records to dst; returns counts and where reading stopped."""
-    from mcap.records import Channel, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader
+    """Copy src's records that check out to dst; returns counts and what src had lost."""
     from mcap.writer import Writer
+
+    from .sinks.encoding import CDR_LE
+    from .sinks.read import log_of, scan
 
     src, dst = Path(src), Path(dst)
     if src.resolve() == dst.resolve():
         raise ValueError("output must differ from the input (the input is only read)")
-    with open(src, "rb") as f:
-        if f.read(8) != b"\x89MCAP0\r\n":
-            raise ValueError(f"{src}: not an MCAP file (bad magic)")
-    schema_map: dict[int, int] = {}
-    channel_map: dict[int, int] = {}
-    counts = {"messages": 0, "metadata": 0}
-    stopped = None
-    with open(src, "rb") as f, open(dst, "xb") as out:
+    sc, writing = scan(src)
+    log = log_of(src, sc, writing)
+    losses = log.losses()
+    s = log.samples
+    seqs, ts, walls = s["seq"].tolist(), s["t"].tolist(), s["wall_ns"].tolist()
+    raw, size = s.tobytes(), s.dtype.itemsize
+    with open(dst, "xb") as out:
         w = Writer(out)
         w.start(profile="", library="rigd recover")
-        try:
-            for rec in StreamReader(f).records:
-                if isinstance(rec, Schema) and rec.id not in schema_map:
-                    schema_map[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
-                elif isinstance(rec, Channel) and rec.id not in channel_map:
-                    channel_map[rec.id] = w.register_channel(
-                        rec.topic, rec.message_encoding, schema_map.get(rec.schema_id, 0),
-                        dict(rec.metadata))
-                elif isinstance(rec, Message) and rec.channel_id in channel_map:
-                    w.add_message(channel_map[rec.channel_id], rec.log_time, rec.data,
-                                  rec.publish_time, rec.sequence)
-                    counts["messages"] += 1
-                elif isinstance(rec, Metadata):
-                    w.add_metadata(rec.name, dict(rec.metadata))
-                    counts["metadata"] += 1
-        except Exception as exc:  # noqa: BLE001 - the cut-off record ends the copy
-            stopped = f"input ends inside a record at byte {f.tell()} ({type(exc).__name__})"
-        w.add_metadata("rigd_recovered", {"source": str(src), "stopped": stopped or "no"})
+        sids = {sid: w.register_schema(*sc.schemas[sid]) for sid in
+                {c[2] for c in sc.channels.values()} if sid in sc.schemas}
+        cids = {cid: w.register_channel(topic, enc, sids.get(sid, 0), md)
+                for cid, (topic, enc, sid, md) in sc.channels.items()}
+        ch, i, n = cids[sc.sample_ch], 0, len(seqs)
+
+        def samples_until(log_time: float) -> None:
+            nonlocal i
+            while i < n and ts[i] * 1e9 < log_time:
+                w.add_message(ch, int(round(ts[i] * 1e9)),
+                              CDR_LE + raw[i * size:(i + 1) * size], walls[i],
+                              seqs[i] & 0xFFFFFFFF)
+                i += 1
+
+        for cid, seq, log_time, pub, data in sc.messages:
+            samples_until(log_time)
+            w.add_message(cids[cid], log_time, data, pub, seq)
+        samples_until(float("inf"))
+        for name, md in sc.metadata:
+            if name != "rigd_recovered":  # an earlier recovery's losses are in `losses`
+                w.add_metadata(name, md)
+        w.add_metadata("rigd_recovered", {
+            "source": str(src), "stopped": log.truncated or "no", "losses": "; ".join(losses),
+            "skipped": json.dumps(log.damage.counts())})
         w.finish()
-    return {**counts, "stopped": stopped}
+    return {"samples": n, "messages": n + len(sc.messages), "metadata": len(sc.metadata),
+            "stopped": log.truncated, "losses": losses, "skipped": log.damage.counts()}
 
 
 def main(args) -> int:
+    from .sinks.read import LogError
+
     try:
         r = recover(args.log, args.output)
     except FileExistsError:
         print(f"rigd recover: {args.output} exists; choose a new output file", file=sys.stderr)
         return EXIT_USAGE
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, LogError) as exc:
         print(f"rigd recover: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    print(f"rigd recover: {args.output}: {r['messages']} messages, {r['metadata']} metadata "
-          f"records copied; {r['stopped'] or 'input was complete'}", file=sys.stderr)
+    print(f"rigd recover: {args.output}: {r['samples']} samples, "
+          f"{r['messages'] - r['samples']} other messages and {r['metadata']} metadata "
+          f"records copied", file=sys.stderr)
+    for loss in r["losses"] or ["nothing was lost: every record checked out"]:
+        print(f"rigd recover: {args.log}: {loss}", file=sys.stderr)
     return EXIT_OK

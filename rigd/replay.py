@@ -87,16 +87,20 @@ def result_of(log: Log, cfg) -> Any:
     res.events = [Event(*e) for e in log.events]
     res.stop_reason, res.exit_code = _ending(log.events)
     if log.end is None or log.end.get("closed") == "false":
-        res.stop_reason = f"log cut short at t = {res.rig_time_s:.3f} s (daemon killed?)"
+        why = "still being written" if log.writing else "daemon killed?"
+        res.stop_reason = f"log cut short at t = {res.rig_time_s:.3f} s ({why})"
         res.exit_code = EXIT_ERROR
     return res
 
 
 def summary_of(log: Log) -> dict[str, Any]:
+    """The run's summary, plus what the log lost or could not vouch for: `log_losses` (one
+    line each, empty for a whole log) and `log_skipped` (counts of what failed a check)."""
     from .summary import summarise
 
     cfg = config_of(log)
-    return summarise(cfg, result_of(log, cfg))
+    return summarise(cfg, result_of(log, cfg)) | {"log_losses": log.losses(),
+                                                  "log_skipped": log.damage.counts()}
 
 
 def comparison(logs: list[Log], sums: list[dict[str, Any]]) -> str:
@@ -212,15 +216,17 @@ def main(args) -> int:
     if args.rerun and args.rerun.startswith("save:") and len(logs) != 1:
         print("rigd replay: --rerun save:PATH takes exactly one log", file=sys.stderr)
         return EXIT_USAGE
+    sums = []
     for lg in logs:
         for loss in lg.losses():
             print(f"rigd replay: {lg.path}: {loss}", file=sys.stderr)
-    try:
-        sums = [summary_of(lg) for lg in logs]
-    except (ValueError, ArithmeticError) as exc:  # corrupt values (e.g. t running backwards)
-        print(f"rigd replay: {' '.join(args.logs)}: samples are corrupt ({exc}); "
-              f"try `rigd recover`", file=sys.stderr)
-        return EXIT_USAGE
+        try:
+            config_of(lg)
+        except ValueError as exc:  # pydantic's ValidationError is one
+            print(f"rigd replay: {lg.path}: its config record does not validate: "
+                  f"{str(exc).splitlines()[0]}", file=sys.stderr)
+            return EXIT_USAGE
+        sums.append(summary_of(lg))
     if args.json:
         print(to_json(sums[0] if len(sums) == 1 else sums))
     elif len(sums) == 1:

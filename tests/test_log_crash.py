@@ -73,6 +73,10 @@ def test_sigkill_of_daemon_and_writer_loses_at_most_1_s(tmp_path):
     finally:
         proc.kill()
         proc.wait()
+    for _ in range(300):  # until the kernel has ended the writer (and dropped its log lock)
+        if not alive(writer):
+            break
+        time.sleep(0.1)
     log = read_log(path)
     s = log.samples
     assert len(s) >= 250 and list(s["seq"]) == list(range(len(s)))  # contiguous from tick 0

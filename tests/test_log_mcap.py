@@ -78,7 +78,8 @@ def test_replay_recomputes_the_live_summary(two_tank):
     cfg, res, path = two_tank
     live = json.loads(json.dumps(summarise(cfg, res)))
     replayed = json.loads(json.dumps(summary_of(read_log(path))))
-    assert replayed.keys() == live.keys()
+    assert replayed.keys() == live.keys() | {"log_losses", "log_skipped"}
+    assert replayed["log_losses"] == [] and not any(replayed["log_skipped"].values())
     assert comparable(replayed) == comparable(live)
     assert replayed["phases_us"]["sink"]["n"] == live["phases_us"]["sink"]["n"] - 1
 

@@ -4,6 +4,9 @@ Why a process: on the virtual clock a writer *thread* costs the loop its CPU tim
 GIL (add_message ~3.6 us, chunk compression ~4.5 ms per MiB); in a process, encoding,
 indexing and compression run on the other core, and the daemon pays a struct pack per tick.
 
+While it writes, the process holds an flock on the file (`lock`): that is how a reader knows
+the log is still being written.
+
 Crash safety: the open chunk is closed and written out (Writer.flush) at least every
 `flush_s` of wall time while data arrives, so a SIGKILL of both processes loses at most
 flush_s plus the daemon's batch time of samples. If only the daemon dies, stdin reaches EOF and
@@ -128,11 +131,30 @@ def main(argv: list[str]) -> int:
         return exc.errno if exc.errno and 0 < exc.errno < 126 else 1
 
 
+def lock(fd: int) -> None:
+    """Hold an exclusive advisory lock (flock) on the log until this process exits, so replay
+    and recover can tell a log still being written from one whose writer died: the kernel
+    drops a flock with the last descriptor, however the process ends, so no stale lock is
+    left (a lock file or pid would be). A reader tests it with a shared lock it drops at once:
+    a few short retries cover that instant; a file system without flock goes unlocked."""
+    import fcntl
+
+    for _ in range(50):
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return
+        except BlockingIOError:
+            time.sleep(0.01)
+        except OSError:
+            return
+
+
 def _serve(argv: list[str]) -> int:
     fd, compression, flush_s, chunk_size = int(argv[0]), argv[1], float(argv[2]), int(argv[3])
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
     os.nice(10)  # on a busy machine the control loop, not the log, gets the CPU first
+    lock(fd)
     out = os.fdopen(fd, "wb", buffering=1 << 16)
     lw = LogWriter(out, compression, flush_s, chunk_size)
     inp = sys.stdin.buffer.fileno()
