@@ -12,15 +12,15 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
+
+from rigd.control.params import Params
 
 from .base import DriverRangeError
 
 
-class Channel(BaseModel):
+class Channel(Params):
     """One analog channel: eng = gain * raw + offset, valid in [lo, hi] engineering units."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     gain: float = Field(1.0, description="engineering units (cm or V) per raw unit")
     offset: float = Field(0.0, description="engineering value at raw = 0")

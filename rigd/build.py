@@ -11,7 +11,8 @@ from rigd.drivers.plugin_config import PluginDriverConfig
 
 from .clock import DeviceClock, VirtualClock, WallClock
 from .config import Config
-from .control.controllers import ABLSMC, ASMC, DOBSMC35, DOBSMC36, NDOSMC, Controller
+from .control import controllers
+from .control.controllers import Controller
 from .control.law import ControlLaw, Limits
 from .control.metrics import TankStats
 from .control.model import TankModel
@@ -28,24 +29,16 @@ def model(cfg: Config) -> TankModel:
     return TankModel((m.k1, m.k3)[:n], (m.k2, m.k4)[:n])
 
 
-def controller(cfg: Config, g: tuple[float, ...]) -> Controller:
+def controller(cfg: Config, tm: TankModel) -> Controller:
+    """The configured law ([controller] kind) with its own table of gains, from the registry."""
     c = cfg.controller
-    if c.kind == "ablsmc":
-        return ABLSMC(g, c.C, c.w, c.rho1, c.rho2, c.beta0, c.kappa0, c.beta_max, c.kappa_max,
-                      c.dydu, c.dydu_value, c.per_tank)
-    if c.kind == "asmc":
-        return ASMC(g, c.C, c.w, c.delta, c.beta0, c.beta_max, c.per_tank)
-    if c.kind == "dobsmc35":
-        return DOBSMC35(g, c.C, c.omega)
-    if c.kind == "dobsmc36":
-        return DOBSMC36(g, c.C, c.omega1, c.omega2, c.lambda_)
-    return NDOSMC(g, c.C, c.omega)
+    return controllers.law(c.kind).make(c.gains(), tm, 1.0 / cfg.loop.rate_hz)
 
 
 def law(cfg: Config) -> ControlLaw:
     n = cfg.rig.tanks
     tm = model(cfg)
-    return ControlLaw(tm, OutputDO(cfg.observer.alpha), controller(cfg, tm.k_even),
+    return ControlLaw(tm, OutputDO(cfg.observer.alpha), controller(cfg, tm),
                       Limits((cfg.pumps.u_min,) * n, (cfg.pumps.u_max,) * n),
                       x0=cfg.model.x0[:n], open_loop_until_s=cfg.open_loop.until_s,
                       open_loop_u=cfg.open_loop.u[:n])

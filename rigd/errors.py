@@ -24,3 +24,7 @@ class SafetyTrip(Exception):
     def __init__(self, code: str, message: str) -> None:
         super().__init__(message)
         self.code = code
+
+
+class ConfigError(Exception):
+    """A config that cannot run; the message is ready for the user (no traceback)."""

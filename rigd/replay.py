@@ -22,10 +22,10 @@ if TYPE_CHECKING:
 
 
 def config_of(log: Log) -> Config:
-    """The run's resolved config, validated by today's model."""
-    from .config import Config
+    """The run's resolved config, validated by today's model (older logs migrated)."""
+    from .config import from_log
 
-    return Config.model_validate(log.meta["config"])
+    return from_log(log.meta["config"])
 
 
 def _ending(events: list[tuple[float, str, str, str]]) -> tuple[str, int]:

@@ -8,12 +8,12 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
+
+from rigd.control.params import Params
 
 
-class SafetyConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
+class SafetyConfig(Params):
     enabled: bool = Field(True, description="false: no supervisor at all (offline studies only)")
     policy: Literal["stop", "hold"] = Field(
         "stop", description="on a trip: stop the run (exit 4), or hold the pumps at 0 V and "

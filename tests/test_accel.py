@@ -23,10 +23,11 @@ SCRIPT = r"""
 import json, sys
 from rigd import accel
 from rigd.config import load
+from rigd.control import controllers
 from rigd.run import execute
 runs = [("config/paper-table3.toml", ["rig.duration_s=30", f"controller.kind={k}"])
-        for k in ("ablsmc", "asmc", "dobsmc35", "dobsmc36", "ndosmc")]
-runs.append(("config/sim.toml", ["rig.duration_s=200", "controller.per_tank=true",
+        for k in controllers.kinds()]
+runs.append(("config/sim.toml", ["rig.duration_s=200", "controller.ablsmc.per_tank=true",
              "driver.pump.lag_s=0.05", "driver.tanks=[{noise_std=0.01,quant=0.01},{offset=0.1}]",
              "driver.faults=[{target='sensor1',kind='garbage',at_s=100.0,for_s=0.5},"
              "{target='tank2',kind='leak',at_s=150.0,for_s=20.0}]",

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from rigd.control import controllers
+
 ROOT = Path(__file__).resolve().parents[1]
 RIGD = [sys.executable, "-m", "rigd"]
 
@@ -18,7 +20,7 @@ def run(*args, timeout=120):
                           cwd=ROOT)
 
 
-@pytest.mark.parametrize("kind", ["ablsmc", "asmc", "dobsmc35", "dobsmc36", "ndosmc"])
+@pytest.mark.parametrize("kind", controllers.kinds())
 def test_json_summary_for_every_controller(kind):
     r = run("--config", "config/paper-table3.toml", "--set", f"controller.kind={kind}",
             "--duration", "20", "--json")

@@ -5,12 +5,13 @@ from pathlib import Path
 import pytest
 
 from rigd.config import load
+from rigd.control import controllers
 from rigd.run import execute
 from rigd.summary import summarise
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLE3 = ROOT / "config" / "paper-table3.toml"
-KINDS = ["ablsmc", "asmc", "dobsmc35", "dobsmc36", "ndosmc"]
+KINDS = controllers.kinds()
 
 
 @pytest.mark.parametrize("kind", KINDS)

@@ -4,7 +4,9 @@ import math
 
 import pytest
 
-from rigd.control.controllers import ABLSMC, ASMC, DOBSMC35, DOBSMC36, NDOSMC
+from rigd.control.controllers.ablsmc import ABLSMC
+from rigd.control.controllers.asmc import ASMC
+from rigd.control.controllers.dobsmc import DOBSMC35, DOBSMC36, NDOSMC
 from rigd.control.estimator import ParamEstimator, least_squares
 from rigd.control.model import TankModel
 from rigd.control.observer import OutputDO, StateDO
@@ -91,7 +93,7 @@ def test_dobsmc35_A1_A5():
 
 
 def test_dobsmc36_B1_B6():
-    c = DOBSMC36(G, C=10.5, omega1=0.5, omega2=5.5, lam=0.9)
+    c = DOBSMC36(G, C=10.5, omega1=0.5, omega2=5.5, lambda_=0.9)
     c.start([-1.0], [0.0])  # s(0) = -10.5
     # t_c = 1: s = 2.1, s' = 2.1 + 10.5 e^{-0.9} = 6.36898...;
     # u = EQ - (0.9 (-10.5) e^{-0.9} + 0.5 s' + 5.5) / (10.5 * 0.1944)

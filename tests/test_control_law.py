@@ -4,7 +4,8 @@ import math
 
 import pytest
 
-from rigd.control.controllers import ABLSMC, NDOSMC
+from rigd.control.controllers.ablsmc import ABLSMC
+from rigd.control.controllers.dobsmc import NDOSMC
 from rigd.control.law import ControlLaw, Limits
 from rigd.control.model import TankModel
 from rigd.control.observer import OutputDO

@@ -5,7 +5,8 @@ import math
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rigd.control.controllers import ABLSMC, ASMC
+from rigd.control.controllers.ablsmc import ABLSMC
+from rigd.control.controllers.asmc import ASMC
 from rigd.control.controllers.ablsmc import phi, psi
 
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)

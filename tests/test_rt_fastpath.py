@@ -10,8 +10,9 @@ from hypothesis import strategies as st
 from rigd.drivers.sim.plant import Plant, PlantParams
 from rigd.config import load
 from rigd import build
+from rigd.control import controllers
 
-KINDS = ("ablsmc", "asmc", "dobsmc35", "dobsmc36", "ndosmc")
+KINDS = controllers.kinds()
 
 
 def reference_step(law, t, dt, y, yr, yr_dot):

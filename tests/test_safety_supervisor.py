@@ -153,7 +153,7 @@ def test_nonfinite_command_and_gain_bound_stop_under_any_policy():
 def test_gain_bound_watches_every_tank_with_per_tank_gains():
     """per_tank: tank 2's group growing past the bound trips, though tank 1's (the logged
     gains) stays small."""
-    cfg = load(None, ["controller.per_tank=true", "safety.gain_max=10.0"])
+    cfg = load(None, ["controller.ablsmc.per_tank=true", "safety.gain_max=10.0"])
     law = build.law(cfg)
     sup = Supervisor(cfg.safety, 2, law, DT)
     sup.bind(Events())

@@ -44,9 +44,10 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
 from fault_matrix import mcap_view  # noqa: E402  (the indexed reader's counts)
+from rigd.control import controllers  # noqa: E402
 
 TABLE3 = str(ROOT / "config" / "paper-table3.toml")
-KINDS = ("ablsmc", "asmc", "dobsmc35", "dobsmc36", "ndosmc")
+KINDS = controllers.kinds()
 ROWS: list[dict] = []
 
 

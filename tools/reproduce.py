@@ -27,11 +27,12 @@ from rigd.control import signals  # noqa: E402
 from rigd.control.metrics import erms  # noqa: E402
 from rigd.control.model import TankModel  # noqa: E402
 from rigd.control.observer import OutputDO, StateDO  # noqa: E402
+from rigd.control import controllers  # noqa: E402
 from rigd.record import fields  # noqa: E402
 from rigd.run import execute  # noqa: E402
 from rigd.summary import summarise  # noqa: E402
 
-KINDS = ["asmc", "dobsmc35", "dobsmc36", "ndosmc", "ablsmc"]
+KINDS = [k for k in controllers.kinds() if k != "ablsmc"] + ["ablsmc"]  # the paper's row order
 LABEL = {"asmc": "ASMC", "dobsmc35": "DOB-SMC [35]", "dobsmc36": "DOB-SMC [36]",
          "ndosmc": "NDO-SMC [27]", "ablsmc": "ABLSMC"}
 DYDU = [("G", 1.0), ("G_Ts", 1.0), ("constant", 1.0)]
@@ -297,7 +298,7 @@ def main(argv: list[str] | None = None) -> int:
         for dydu, val in variants:
             sets = [f"controller.kind={kind}"]
             if dydu:
-                sets += [f"controller.dydu={dydu}", f"controller.dydu_value={val}"]
+                sets += [f"controller.ablsmc.dydu={dydu}", f"controller.ablsmc.dydu_value={val}"]
             s, rec = _run(ROOT / "config" / "paper-table3.toml", sets, every=20)
             t = s["tanks"][0]
             umax, tmax = rec.umax, rec.tmax

@@ -5,8 +5,9 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
+from rigd.control.params import Params
 from rigd.drivers.calibration import Channel, check_channels
 from rigd.drivers.emulators.config import EmulatorConfig
 
@@ -37,8 +38,7 @@ def _pumps() -> list[CanSignal]:  # 1 mV per count
     return [CanSignal(id=0x201, start=2 * i, gain=0.001, lo=0.0, hi=12.0) for i in range(2)]
 
 
-class CanDriverConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+class CanDriverConfig(Params):
 
     kind: Literal["can"] = "can"
     interface: str = Field("socketcan", description="any python-can interface name: "

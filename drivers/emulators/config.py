@@ -9,20 +9,16 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
+from rigd.control.params import Params
 from rigd.drivers.sim.config import SimCoupling, SimDriverConfig
-
-
-class _M(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
 
 FaultMode = Literal["none", "silent", "lost", "garbage", "bad_checksum", "error", "burst",
                     "exception", "malformed"]
 
 
-class FaultSpec(_M):
+class FaultSpec(Params):
     """A link fault the emulated device injects, timed from the first pump command it gets."""
 
     mode: FaultMode = Field("none", description="silent: stop answering; lost: drop the link; "
@@ -33,7 +29,7 @@ class FaultSpec(_M):
     duration_s: float = Field(math.inf, gt=0.0, description="how long the fault lasts")
 
 
-class EmulatorConfig(_M):
+class EmulatorConfig(Params):
     watchdog_s: float = Field(0.5, gt=0.0, description="no pump command for this long: the "
                               "device zeroes its pumps by itself, as DAQ firmware should")
     plant: SimDriverConfig = Field(

@@ -8,8 +8,9 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
+from rigd.control.params import Params
 from rigd.drivers.calibration import Channel, check_channels
 from rigd.drivers.emulators.config import EmulatorConfig
 
@@ -45,8 +46,7 @@ def _pumps() -> list[OutputPoint]:
     return [OutputPoint(address=10 + i, gain=0.001, lo=0.0, hi=12.0) for i in range(2)]
 
 
-class ModbusDriverConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+class ModbusDriverConfig(Params):
 
     kind: Literal["modbus"] = "modbus"
     transport: Literal["tcp", "rtu"] = "tcp"

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
+from rigd.control.params import Params
 from rigd.drivers.calibration import Channel, check_channels
 from rigd.drivers.emulators.config import EmulatorConfig
 
@@ -18,8 +19,7 @@ def _pumps() -> list[Channel]:  # 12-bit DAC, 0-4095 counts = 0-12 V
     return [Channel(gain=12.0 / 4095, lo=0.0, hi=12.0) for _ in range(2)]
 
 
-class SerialDriverConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+class SerialDriverConfig(Params):
 
     kind: Literal["serial"] = "serial"
     port: str = Field("/dev/ttyACM0", description="serial device path (or a pyserial URL)")

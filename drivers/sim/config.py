@@ -4,18 +4,15 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-from rigd.signal_spec import SignalSpec
+from rigd.control.params import Params
+from rigd.control.signal_spec import SignalSpec
 
 from .fault_config import FaultSpec
 
 
-class _M(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
-
-class SimTank(_M):
+class SimTank(Params):
     k_odd: float = Field(-0.1795, lt=0.0, description="outflow coefficient k1/k3 of (64)-(65)")
     k_even: float = Field(0.1944, gt=0.0, description="pump gain k2/k4 [cm/s per V]")
     h0: float = Field(0.0, ge=0.0, description="initial level [cm]")
@@ -25,7 +22,7 @@ class SimTank(_M):
     offset: float = Field(0.0, description="sensor offset [cm]")
 
 
-class SimCoupling(_M):
+class SimCoupling(Params):
     mode: Literal["paths", "orifice", "off"] = "paths"
     open_at_s: float = Field(179.0, ge=0.0, description="coupling valve opening time")
     path_a: tuple[float, float] = (-0.0255, -0.0202)
@@ -33,14 +30,14 @@ class SimCoupling(_M):
     orifice_k: float = Field(0.05, ge=0.0, description="orifice flow coefficient [cm^0.5/s]")
 
 
-class SimPump(_M):
+class SimPump(Params):
     u_min: float = 0.0
     u_max: float = 12.0
     deadband: float = Field(0.0, ge=0.0, description="|u| below this gives no flow [V]")
     lag_s: float = Field(0.0, ge=0.0, description="first-order pump lag time constant, 0 = none")
 
 
-class SimDriverConfig(_M):
+class SimDriverConfig(Params):
     kind: Literal["sim"] = "sim"
     seed: int = 0
     tanks: list[SimTank] = Field(default_factory=lambda: [SimTank(), SimTank()],

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
+
+from rigd.control.params import Params
 
 PX4_KINDS = ("off", "stuck", "garbage", "wrong", "slow", "delayed", "intermittent")
 KINDS_BY_TARGET = {
@@ -19,10 +21,8 @@ KINDS_BY_TARGET = {
 }
 
 
-class FaultSpec(BaseModel):
+class FaultSpec(Params):
     """One scheduled fault; parameters not used by its kind keep their defaults."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     target: Literal["sensor1", "sensor2", "pump1", "pump2", "link", "tank1", "tank2"]
     kind: Literal["off", "stuck", "garbage", "wrong", "slow", "delayed", "intermittent",

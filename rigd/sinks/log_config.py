@@ -5,16 +5,14 @@ from __future__ import annotations
 import os
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import Field, field_validator
+
+from rigd.control.params import Params
 
 from .rerun_mode import MODES, parse
 
 
-class _M(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
-
-class LogConfig(_M):
+class LogConfig(Params):
     """Every tick to MCAP. CLI: --log PATH, --no-log."""
 
     enabled: bool = True
@@ -29,7 +27,7 @@ class LogConfig(_M):
                                "(wall clock; a full queue drops and counts, never waits)")
 
 
-class RerunConfig(_M):
+class RerunConfig(Params):
     """Live viewer stream, decimated. CLI: --rerun MODE."""
 
     mode: str = Field("off", description=MODES)

@@ -5,9 +5,33 @@ from __future__ import annotations
 import cython
 from cython.cimports.libc.math import exp, tanh  # math's in Python, C's when compiled
 
-from .base import groups_for
+from typing import Literal
+
+from pydantic import Field
+
+from ..params import Params
+from .base import Law, groups_for
 
 DYDU_CHOICES = ("G", "G_Ts", "constant")
+
+
+class AblsmcGains(Params):
+    """[controller.ablsmc]: Table 2's gains, plus the bounds and choices the paper leaves open."""
+
+    C: float = Field(30.5, gt=0.0)
+    w: float = Field(0.15, gt=0.0)
+    rho1: float = Field(0.05, gt=0.0)
+    rho2: float = Field(0.12, gt=0.0)
+    beta0: float = Field(0.5, ge=0.0)
+    kappa0: float = Field(0.5, gt=0.0)
+    beta_max: float = Field(1000.0, gt=0.0, description="adaptive gain bound")
+    kappa_max: float = Field(1000.0, gt=0.0, description="adaptive gain bound")
+    dydu: Literal["G", "G_Ts", "constant"] = Field(
+        "G", description="dy/du in S = C (dy/du) (CG)^-1 of (44)-(45): G gives S = I, G_Ts gives "
+        "S = Ts I, constant gives S = dydu_value / g")
+    dydu_value: float = Field(1.0, gt=0.0)
+    per_tank: bool = Field(False, description="one set of adaptive gains per tank "
+                           "(printed form: shared)")
 
 
 def phi(kappa: float, sigma: float) -> float:
@@ -128,3 +152,7 @@ class ABLSMC:
 
     def peak_gains(self) -> tuple[float, float]:
         return max(self.beta), max(self.kappa)
+
+
+LAW = Law("ablsmc", "ABLSMC, Theorem 4 (43)-(48)", AblsmcGains,
+          lambda gains, model, period_s: ABLSMC(model.k_even, **dict(gains)))

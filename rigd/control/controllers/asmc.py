@@ -4,7 +4,22 @@ from __future__ import annotations
 
 from math import sqrt
 
-from .base import equivalent, groups_for, sign
+from pydantic import Field
+
+from ..params import Params
+from .base import Law, equivalent, groups_for, sign
+
+
+class AsmcGains(Params):
+    """[controller.asmc]: Table 2's gains, plus the adaptive gain's bound."""
+
+    C: float = Field(0.1, gt=0.0)
+    w: float = Field(1.1, gt=0.0)
+    delta: float = Field(10.15, gt=0.0)
+    beta0: float = Field(0.5, ge=0.0)
+    beta_max: float = Field(1000.0, gt=0.0, description="adaptive gain bound")
+    per_tank: bool = Field(False, description="one adaptive gain per tank (printed form: "
+                           "shared)")
 
 
 class ASMC:
@@ -55,3 +70,7 @@ class ASMC:
 
     def peak_gains(self) -> tuple[float, float]:
         return max(self.beta), float("nan")
+
+
+LAW = Law("asmc", "ASMC, Theorem 3 (31)-(32)", AsmcGains,
+          lambda gains, model, period_s: ASMC(model.k_even, **dict(gains)))

@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Callable, Protocol
+
+from ..model import TankModel
+from ..params import Params
 
 NAN = math.nan
 
@@ -46,11 +49,16 @@ class Controller(Protocol):
         ...
 
 
-@dataclass(frozen=True, slots=True)
-class Plant:
-    """What a law needs of the nominal model: the input gains g_i = k_even (74)."""
+@dataclass(frozen=True)
+class Law:
+    """A control law as the registry (controllers/__init__.py) knows it: its kind, its gains
+    model (a Params subclass whose defaults are Table 2's), and how to build it. `make(gains,
+    model, period_s)` gets the validated gains, the nominal model (74) and the loop period."""
 
-    g: tuple[float, ...]
+    kind: str
+    title: str
+    params: type[Params]
+    make: Callable[[Any, TankModel, float], Controller]
 
 
 def equivalent(g: tuple[float, ...], F: list[float], dhat_dot: list[float],

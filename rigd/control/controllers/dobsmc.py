@@ -5,7 +5,35 @@ from __future__ import annotations
 
 from math import exp
 
-from .base import NoAdaptation, equivalent, sign
+from pydantic import ConfigDict, Field
+
+from ..params import Params
+from .base import Law, NoAdaptation, equivalent, sign
+
+
+class Dobsmc35Gains(Params):
+    """[controller.dobsmc35]: Table 2's gains."""
+
+    C: float = Field(5.0, gt=0.0)
+    omega: float = Field(10.5, gt=0.0)
+
+
+class Dobsmc36Gains(Params):
+    """[controller.dobsmc36]: Table 2's gains (`lambda` in TOML, a Python keyword)."""
+
+    model_config = ConfigDict(populate_by_name=True)  # merged with Params' strict settings
+
+    C: float = Field(10.5, gt=0.0)
+    omega1: float = Field(0.5, gt=0.0)
+    omega2: float = Field(5.5, gt=0.0)
+    lambda_: float = Field(0.9, gt=0.0, alias="lambda")
+
+
+class NdosmcGains(Params):
+    """[controller.ndosmc]: Table 2's gains."""
+
+    C: float = Field(2.5, gt=0.0)
+    omega: float = Field(10.25, gt=0.0)
 
 
 class DOBSMC35(NoAdaptation):
@@ -33,8 +61,8 @@ class DOBSMC36(NoAdaptation):
     kind = "dobsmc36"
 
     def __init__(self, g: tuple[float, ...], C: float, omega1: float, omega2: float,
-                 lam: float) -> None:
-        self.g, self.c, self.omega1, self.omega2, self.lam = g, C, omega1, omega2, lam
+                 lambda_: float) -> None:
+        self.g, self.c, self.omega1, self.omega2, self.lam = g, C, omega1, omega2, lambda_
         self.s0 = [0.0] * len(g)
         self.sigma = [0.0] * len(g)
 
@@ -67,3 +95,11 @@ class NDOSMC(NoAdaptation):
         s = self.sigma = [c * ei for ei in e]  # (C1)
         u = equivalent(g, F, dhat_dot, yr_dot)
         return [ui - self.omega * sign(si) / (c * gi) for ui, si, gi in zip(u, s, g)]  # (C5)
+
+
+LAW_35 = Law("dobsmc35", "DOB-SMC [35], (A1)-(A5)", Dobsmc35Gains,
+             lambda gains, model, period_s: DOBSMC35(model.k_even, **dict(gains)))
+LAW_36 = Law("dobsmc36", "DOB-SMC [36], (B1)-(B6)", Dobsmc36Gains,
+             lambda gains, model, period_s: DOBSMC36(model.k_even, **dict(gains)))
+LAW_NDO = Law("ndosmc", "NDO-SMC [27], (C1)-(C5)", NdosmcGains,
+              lambda gains, model, period_s: NDOSMC(model.k_even, **dict(gains)))

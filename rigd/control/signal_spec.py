@@ -14,13 +14,14 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
-from .control import signals
+from . import signals
+from .params import Params
 
 
-class _Spec(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+class _Spec(Params):
+    model_config = ConfigDict(frozen=True)  # merged with Params' strict settings
 
 
 class ConstantSpec(_Spec):

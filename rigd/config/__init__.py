@@ -1,0 +1,8 @@
+"""rigd's one config: the schema (schema.py) and its loading (loader.py). TOML -> pydantic,
+validated before any hardware is touched; see the README's configuration page."""
+
+from ..errors import ConfigError
+from .loader import dump, from_log, load, resolved
+from .schema import Config
+
+__all__ = ["Config", "ConfigError", "dump", "from_log", "load", "resolved"]

@@ -1,0 +1,204 @@
+"""rigd's config schema: one pydantic model per section, composed into Config.
+
+Each section's model lives with what it configures (the laws' gains in their law modules, the
+drivers' sections in rigd.drivers, [safety], [log] and [rerun] beside their code); this module
+holds rigd's own sections and the composition. The defaults *are* the embedded default job: the
+paper's real-time scenario (80)-(81) on the simulated coupled rig, both tanks, ABLSMC, virtual
+clock (config/sim.toml spells it out).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import ConfigDict, Discriminator, Field, Tag, create_model, model_validator
+
+from rigd.control import controllers
+from rigd.control.params import Params
+from rigd.control.signal_spec import PaperSpec, SignalSpec
+from rigd.drivers.can.config import CanDriverConfig
+from rigd.drivers.modbus.config import ModbusDriverConfig
+from rigd.drivers.plugin_config import PluginDriverConfig
+from rigd.drivers.serial.config import SerialDriverConfig
+from rigd.drivers.sim.config import SimDriverConfig
+
+from ..safety_config import SafetyConfig
+from ..sinks.log_config import LogConfig, RerunConfig
+
+
+class RigConfig(Params):
+    tanks: Literal[1, 2] = Field(2, description="active channels: tank 1, or tanks 1 and 2")
+    duration_s: float = Field(980.0, gt=0.0, description="run length in rig time")
+
+
+class LoopConfig(Params):
+    rate_hz: float = Field(100.0, gt=0.0, le=20000.0)
+    clock: Literal["wall", "virtual", "device"] = Field(
+        "virtual", description="wall: absolute deadlines on time.monotonic_ns; virtual: as fast "
+        "as possible; device: the driver's sample clock paces the loop (blocking read)")
+    speed: float = Field(0.0, ge=0.0, description="virtual clock: 0 = as fast as possible, "
+                         "else a multiple of real time")
+    overrun: Literal["catch_up", "skip"] = Field(
+        "catch_up", description="wall clock, deadline missed: run the missed ticks at once "
+        "(catch_up) or drop them and realign to the next deadline (skip); both are counted")
+    spin_us: float = Field(200.0, ge=0.0, description="wall clock: busy-wait this long before "
+                           "each deadline instead of sleeping")
+    # real-time settings (rigd/rt.py); the process-wide ones apply to wall and device clocks
+    timer_slack_ns: int = Field(1, ge=0, description="prctl timer slack for sleeps, 0 = the "
+                                "kernel's default (50 us)")
+    priority: int = Field(0, ge=0, le=99, description="SCHED_FIFO priority, 0 = normal "
+                          "scheduling (a warning if not permitted)")
+    cpus: list[int] = Field(default_factory=list, description="CPU affinity, [] = any")
+    mlock: bool = Field(False, description="mlockall: no page faults on the tick")
+    gc: Literal["freeze", "normal"] = Field(
+        "freeze", description="freeze: gc.freeze() after start-up, no automatic collections; "
+        "young generations collected in a tick's slack")
+    gc_every_s: float = Field(1.0, gt=0.0, description="gc freeze: at most one collection per "
+                              "this many seconds")
+    gc_budget_us: float = Field(300.0, ge=0.0, description="gc freeze: collect only in a slack "
+                                "at least this long")
+    switch_interval_us: float = Field(500.0, ge=0.0, description="sys.setswitchinterval: "
+                                      "longest wait of the tick for the GIL held by a sink "
+                                      "thread, 0 = Python's default (5 ms)")
+    device_timeout_s: float = Field(0.5, gt=0.0, description="device clock: no sample for this "
+                                    "long is a link fault (exit 3)")
+    progress_s: float = Field(2.0, ge=0.0, description="wall seconds between progress lines, "
+                              "0 = none")
+
+
+class ModelConfig(Params):
+    """The controllers' nominal model (74); on the real rig, from `rigd identify`."""
+
+    k1: float = -0.1795
+    k2: float = Field(0.1944, gt=0.0)
+    k3: float = -0.1795
+    k4: float = Field(0.1944, gt=0.0)
+    x0: list[float] = Field(default_factory=lambda: [0.0, 0.0], description="initial xhat [cm]")
+
+
+class ObserverConfig(Params):
+    alpha: float = Field(15.0, gt=0.0, description="DO bandwidth [1/s] (Example 1's value; "
+                         "the paper gives none for the closed loops)")
+
+
+class PumpsConfig(Params):
+    u_min: float = 0.0
+    u_max: float = 12.0
+
+    @model_validator(mode="after")
+    def _order(self) -> "PumpsConfig":
+        if self.u_min >= self.u_max:
+            raise ValueError(f"u_min ({self.u_min}) must be below u_max ({self.u_max})")
+        return self
+
+
+class ControllerBase(Params):
+    """[controller]: the active law's `kind`, and one table of gains per law
+    ([controller.ablsmc], [controller.asmc], ...), each validated by its law's own model with
+    Table 2 as the defaults. A switch of kind takes the chosen law's table whole."""
+
+    model_config = ConfigDict(populate_by_name=True)  # merged with Params' strict settings
+
+    def gains(self) -> Params:
+        """The active law's gains."""
+        return getattr(self, _FIELD[self.kind])
+
+
+def _field_name(kind: str) -> str:
+    return kind if kind.isidentifier() and kind != "kind" else f"law_{kind.replace('-', '_')}"
+
+
+_FIELD = {k: _field_name(k) for k in controllers.kinds()}
+
+
+def _controller_model() -> type[ControllerBase]:
+    """The [controller] model for the laws the registry knows (built-ins and plugins)."""
+    tables = {}
+    for kind, name in _FIELD.items():
+        law = controllers.law(kind)
+        tables[name] = (law.params, Field(default_factory=law.params, alias=kind,
+                                          description=law.title))
+    return create_model("ControllerConfig", __base__=ControllerBase,
+                        kind=(Literal[tuple(_FIELD)], Field(
+                            "ablsmc", description="the active control law")),
+                        **tables)
+
+
+ControllerConfig = _controller_model()
+DriverConfig = Annotated[Union[SimDriverConfig, SerialDriverConfig, ModbusDriverConfig,
+                               CanDriverConfig], Field(discriminator="kind")]
+
+
+def _by_kind(union: Any) -> dict[str, type[Params]]:
+    """kind -> model of a discriminated union of config models."""
+    return {k: m for m in union.__origin__.__args__
+            for k in m.model_fields["kind"].annotation.__args__}
+
+
+DRIVER_KINDS = _by_kind(DriverConfig)
+
+
+def _driver_tag(v: Any) -> str:
+    kind = v.get("kind") if isinstance(v, dict) else getattr(v, "kind", None)
+    return "plugin" if isinstance(kind, str) and kind not in DRIVER_KINDS else "builtin"
+
+
+# built-in drivers by their discriminated union; any other kind through its entry point
+AnyDriverConfig = Annotated[Union[Annotated[DriverConfig, Tag("builtin")],
+                                  Annotated[PluginDriverConfig, Tag("plugin")]],
+                            Discriminator(_driver_tag)]
+
+
+class ReferenceConfig(Params):
+    tank1: SignalSpec = PaperSpec(kind="paper", name="eq80")
+    tank2: SignalSpec = PaperSpec(kind="paper", name="eq81")
+
+
+class OpenLoopConfig(Params):
+    """Before until_s the pumps get the fixed voltages u (the real-time run holds ~1 cm)."""
+
+    until_s: float = Field(40.0, ge=0.0)
+    u: list[float] = Field(default_factory=lambda: [0.9234, 0.9234],
+                           description="open-loop pump voltages [V]; 0.9234 V holds 1 cm")
+
+
+class MetricsConfig(Params):
+    window_s: tuple[float, float] = Field((40.0, 900.0), description="ss_eRMS window")
+    sample_s: float = Field(0.1, gt=0.0, description="sampling of ||u||2 and TV (paper: 0.1 s)")
+
+
+class Config(Params):
+    rig: RigConfig = RigConfig()
+    loop: LoopConfig = LoopConfig()
+    model: ModelConfig = ModelConfig()
+    observer: ObserverConfig = ObserverConfig()
+    pumps: PumpsConfig = PumpsConfig()
+    controller: ControllerConfig = Field(default_factory=ControllerConfig)
+    reference: ReferenceConfig = ReferenceConfig()
+    open_loop: OpenLoopConfig = OpenLoopConfig()
+    metrics: MetricsConfig = MetricsConfig()
+    safety: SafetyConfig = SafetyConfig()
+    log: LogConfig = LogConfig()
+    rerun: RerunConfig = RerunConfig()
+    driver: AnyDriverConfig = SimDriverConfig()
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "Config":
+        n = self.rig.tanks
+        if len(self.open_loop.u) < n:
+            raise ValueError(f"open_loop.u needs {n} voltage(s), has {len(self.open_loop.u)}")
+        if len(self.model.x0) < n:
+            raise ValueError(f"model.x0 needs {n} level(s), has {len(self.model.x0)}")
+        if hasattr(self.driver, "check_tanks"):  # the driver has what n tanks need
+            self.driver.check_tanks(n)
+        a, b = self.metrics.window_s
+        if b <= a:
+            raise ValueError(f"metrics.window_s must be [start, end] with end > start, got "
+                             f"[{a}, {b}]")
+        lo, hi = self.safety.pump_range(self.pumps.u_min, self.pumps.u_max)
+        if lo >= hi:
+            raise ValueError(f"safety pump range [{lo}, {hi}] is empty (safety.u_min/u_max "
+                             f"default to pumps.u_min/u_max)")
+        return self
+
+
