@@ -40,3 +40,17 @@ def no_driver(monkeypatch):
     def refuse(cfg):
         raise AssertionError("a driver was built for input that should have been refused")
     monkeypatch.setattr(build, "driver", refuse)
+
+
+@pytest.fixture(scope="session")
+def firmware_build():
+    """The compiled firmware and its simavr harness (tools/build_firmware.sh, run by set-up).
+    Without them the test skips and says why, unless RIGD_REQUIRE_FIRMWARE=1 (CI sets it):
+    then it fails, so a missing toolchain cannot pass as a skip."""
+    from rigd.drivers.emulators.avr import missing
+
+    why = missing()
+    if why is not None:
+        if os.environ.get("RIGD_REQUIRE_FIRMWARE") == "1":
+            pytest.fail(f"RIGD_REQUIRE_FIRMWARE=1 but {why}")
+        pytest.skip(why)

@@ -1,5 +1,6 @@
 """HIL: the whole daemon (`rigd --config config/hil-*.toml`, wall clock) against each device
 emulator over its real protocol stack, then the same scenario on the in-process sim driver.
+The serial DAQ twice: the Python emulator and the real firmware on simavr (hil-firmware.toml).
 CAN twice: on the virtual bus with the node inside the daemon (hil-can.toml as shipped), and
 across processes through python-can's slcan interface and an emulated SLCAN adapter (pty).
 
@@ -22,7 +23,7 @@ from rigd.run import execute
 from rigd.summary import summarise
 
 ROOT = Path(__file__).resolve().parents[1]
-NAMES = ["serial", "modbus-tcp", "modbus-rtu", "can", "can-slcan"]
+NAMES = ["serial", "firmware", "modbus-tcp", "modbus-rtu", "can", "can-slcan"]
 TRACK_CM = 0.05
 EFFORT_REL = 0.05
 SIM_CM = 0.03
@@ -34,16 +35,21 @@ def run_daemon(cfg: str, sets: list[str], timeout: float = 60.0) -> subprocess.C
 
 
 def sim_twin(cfg_path: str, sets: list[str]) -> dict:
-    """The same scenario on the in-process sim driver (the emulator's plant), virtual clock."""
+    """The same scenario on the in-process sim driver (the emulator's plant; the firmware's
+    with its ADC's quantisation), virtual clock."""
     cfg = load(cfg_path, sets)
-    cfg = cfg.model_copy(update={"driver": cfg.driver.emulator.plant,
+    emu = cfg.driver.emulator
+    plant = emu.firmware.sim_equivalent(emu.plant) if emu.device == "firmware" else emu.plant
+    cfg = cfg.model_copy(update={"driver": plant,
                                  "loop": cfg.loop.model_copy(update={"clock": "virtual"})})
     _, res = execute(cfg, progress=False, handle_signals=False)
     return summarise(cfg, res)
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_hil_run_tracks_and_matches_sim(name: str, tmp_path: Path) -> None:
+def test_hil_run_tracks_and_matches_sim(name: str, tmp_path: Path, request) -> None:
+    if name == "firmware":  # the compiled tools/rigdaq on simavr (config/hil-firmware.toml)
+        request.getfixturevalue("firmware_build")
     cfg = hil_config(name)
     sets = private_sets(name, str(tmp_path)) + ["log.enabled=false"]
     if name == "can":  # the virtual bus is per process: the daemon starts the node itself
@@ -57,7 +63,8 @@ def test_hil_run_tracks_and_matches_sim(name: str, tmp_path: Path) -> None:
     s = json.loads(out.stdout)
     assert s["stop_reason"] == "completed"
     assert s["ticks"] + s["skipped_ticks"] >= 0.95 * s["rate_hz"] * 6.0, s  # ran to the end
-    assert "first command" in emu_log and "stopped" in emu_log, emu_log
+    first = "first bytes from the host" if name == "firmware" else "first command"
+    assert first in emu_log and "stopped" in emu_log, emu_log
     twin = sim_twin(cfg, sets)
     for hil, ref in zip(s["tanks"], twin["tanks"]):
         assert hil["ss_erms"] < TRACK_CM, (name, hil)

@@ -13,6 +13,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from rigd.drivers.sim.config import SimCoupling, SimDriverConfig
 
+from .firmware_config import FirmwareConfig
+
 
 class _M(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
@@ -46,6 +48,10 @@ class EmulatorConfig(_M):
                                   "frames this often")
     in_process: bool = Field(False, description="CAN only: the driver starts this emulator "
                              "inside the daemon (python-can's virtual bus is per process)")
+    device: Literal["python", "firmware"] = Field(
+        "python", description="serial: 'firmware' runs the compiled tools/rigdaq sketch on an "
+        "emulated AVR (simavr) in place of the Python emulation of the protocol")
+    firmware: FirmwareConfig = FirmwareConfig()
 
     def check_tanks(self, n: int) -> None:
         if len(self.plant.tanks) < n:

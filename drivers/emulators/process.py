@@ -88,7 +88,7 @@ def private_sets(name: str, tmp: str) -> list[str]:
     """--set overrides that give one HIL config (hil_config(name)) a link nobody else uses, so
     runs in parallel (other engineers, CI) do not meet on the same port, path or bus."""
     tag = f"{os.getpid()}-{time.monotonic_ns()}"
-    if name == "serial":
+    if name in ("serial", "firmware"):
         return [f'driver.port="{tmp}/daq"']
     if name == "modbus-tcp":
         return [f"driver.port={free_port()}"]

@@ -68,6 +68,22 @@ class EmulatedRig:
                 self.tripped = False
                 self.log(f"t={t:.3f} commands again after a watchdog trip")
 
+    def drive(self, u: Sequence[float]) -> None:
+        """Pump voltages from the device's own outputs (firmware in the loop: the MCU's PWM
+        through its filter and amplifier), applied now. Not a host command: the device's
+        firmware, not this object, keeps the watchdog."""
+        with self._lock:
+            t = self.now()
+            self.plant.advance_to(t)
+            self.plant.command(u)
+
+    def contact(self) -> None:
+        """The host's first bytes reached a device that does not decode them here (the
+        firmware): fault timing starts now, as it does at the first command elsewhere."""
+        with self._lock:
+            if self.first_cmd is None:
+                self.first_cmd = self.now()
+
     def poll_watchdog(self) -> bool:
         """Zero the pumps if the last command is older than watchdog_s; True when it trips."""
         with self._lock:

@@ -83,11 +83,15 @@ class SerialDaqEmulator:
     def _answer(self, line: bytes) -> bytes:
         rig = self.rig
         fault = rig.fault()
+        if not line.strip(b"\r"):
+            return b""  # an empty line is ignored
         try:
             f = protocol.decode(line)
         except protocol.FrameError as exc:
             return protocol.encode("E", "-", "CHK" if exc.kind == "checksum" else "FRM")
-        seq = f[1] if len(f) > 1 else "-"
+        if len(f) < 2:
+            return protocol.encode("E", "-", "FRM")  # no sequence number
+        seq = f[1]
         if fault == "silent":
             return b""
         if fault == "garbage":
@@ -113,11 +117,11 @@ class SerialDaqEmulator:
             raw = protocol.counts(self.cal.level_raw(rig.sample()))
             return protocol.encode("D", seq, flags, *raw)
         if cmd == "W":
-            try:
-                raw = [int(v) for v in f[2:2 + n]]
-            except ValueError:
-                return protocol.encode("E", seq, "ARG")
-            if len(raw) != n or any(not 0 <= r <= protocol.RAW_MAX for r in raw):
+            values = f[2:]
+            if len(values) != n or not all(v.isascii() and v.isdigit() for v in values):
+                return protocol.encode("E", seq, "ARG")  # exactly n decimal counts
+            raw = [int(v) for v in values]
+            if any(r > protocol.RAW_MAX for r in raw):
                 return protocol.encode("E", seq, "ARG")
             rig.command(self.cal.pumps_from_raw(raw))
             return protocol.encode("A", seq, flags)

@@ -29,6 +29,7 @@ class SerialDriver(Driver):
         self._seq = 0
         self.flags = 0  # device status bits of the last answer (PROTOCOL.md)
         self.resyncs = 0  # frames dropped and recovered from, for diagnostics
+        self._unused: list[int] = []  # W carries every output the device has: these at 0
         self._link_errors: tuple[type[BaseException], ...] = (OSError,)
 
     def open(self) -> None:
@@ -54,6 +55,7 @@ class SerialDriver(Driver):
         if n_ai < self.n or n_ao < self.n:
             raise DriverProtocolError(f"serial port {c.port}: device has {n_ai} AI / {n_ao} AO, "
                                       f"the rig needs {self.n} of each")
+        self._unused = [0] * (n_ao - self.n)
 
     def read(self, t: float) -> Reading:
         f = self._transact("R")
@@ -66,13 +68,14 @@ class SerialDriver(Driver):
         return Reading(t, self.cal.levels(raw), "ok" if not self.flags else f"flags={self.flags:x}")
 
     def write(self, t: float, u: Sequence[float]) -> None:
-        self._transact("W", protocol.counts(self.cal.pump_raw(u)))
+        self._transact("W", protocol.counts(self.cal.pump_raw(u)) + self._unused)
 
     def safe_state(self) -> None:
         if self._ser is None:
             return
         try:
-            self._transact("W", protocol.counts(self.cal.pump_raw([0.0] * self.n)), retries=0)
+            self._transact("W", protocol.counts(self.cal.pump_raw([0.0] * self.n)) + self._unused,
+                           retries=0)
         except DriverError:
             pass  # best effort: the device's watchdog zeroes the pumps when the link is gone
 
