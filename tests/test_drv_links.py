@@ -108,3 +108,30 @@ def test_can_flags_stale_values_then_times_out():
     finally:
         d.close()
         node.stop()
+
+
+def test_serial_boot_s_waits_for_a_board_that_reboots_on_open(tmp_path):
+    """An Uno resets when its port opens and hears nothing until its sketch runs: boot_s
+    holds the first request back until then (here the board is deaf for 0.25 s)."""
+    master, slave, _ = open_pty(tmp_path / "tty")
+    opened = time.monotonic()
+
+    def board():
+        buf = b""
+        while b"\n" not in buf:
+            data = os.read(master, 256)
+            if time.monotonic() - opened >= 0.25:  # booted: from now on it listens
+                buf += data
+        f = protocol.decode(buf.partition(b"\n")[0])
+        os.write(master, protocol.encode("I", f[1], "RIGDAQ", 1, 2, 2))
+
+    th = threading.Thread(target=board, daemon=True)
+    th.start()
+    d = SerialDriver(SerialDriverConfig(port=str(tmp_path / "tty"), timeout_s=0.05,
+                                        boot_s=0.3), 2)
+    try:
+        d.open()  # raises "no DAQ answers" if the I request went out while the board was deaf
+    finally:
+        d.close()
+        th.join(2.0)
+        close_pty((master, slave))

@@ -5,6 +5,8 @@ loop rate from a ladder that the whole daemon loop (wall clock, skip policy) sus
 --seconds with no late and no skipped tick. Baseline: the in-process sim driver (no I/O);
 ratios are driver / baseline. Emulators of serial and Modbus run as `rigd emulate` child
 processes (as in a HIL run); the CAN node shares this process (python-can's virtual bus).
+`firmware` is the real sketch on simavr at its 115200 baud (config/hil-firmware.toml),
+`firmware-500k` the same sketch built with BAUD=500000 (built here if needed).
 
     .venv/bin/python tools/bench_drivers.py [--n 2000] [--seconds 2] [--only serial,can]
 """
@@ -27,16 +29,28 @@ from rigd import build  # noqa: E402
 from rigd.config import load  # noqa: E402
 from rigd.run import execute  # noqa: E402
 
-NAMES = ["sim", "serial", "modbus-tcp", "modbus-rtu", "can"]
-LADDER = [100, 200, 500, 1000, 2000, 5000, 10000, 20000]
+NAMES = ["sim", "serial", "firmware", "firmware-500k", "modbus-tcp", "modbus-rtu", "can"]
+LADDER = [100, 150, 200, 300, 500, 1000, 2000, 5000, 10000, 20000]
+FAST = ROOT / "build" / "firmware-500000"  # the sketch built with BAUD=500000
+BASE = {"sim": "serial", "firmware-500k": "firmware"}  # row -> config/hil-BASE.toml
+SETS = {"firmware-500k": [f'driver.emulator.firmware.elf="{FAST}/rigdaq.elf"',
+                          "driver.baudrate=500000"]}
+
+
+def build_fast_firmware() -> None:
+    """The firmware-500k row's ELF (set-up builds only the 115200 one); make: if changed."""
+    import subprocess
+
+    subprocess.run(["make", "-C", str(ROOT / "tools" / "rigdaq"), "-s", "BAUD=500000",
+                    f"OBJDIR={FAST}"], check=True, capture_output=True)
 
 
 def config(name: str, link: list[str], *extra: str):
     """The HIL scenario of config/hil-NAME.toml on a private link (sim: hil-serial's plant on
-    the sim driver)."""
-    base = "serial" if name == "sim" else name
+    the sim driver; firmware-500k: hil-firmware's with the 500 kbaud build)."""
+    base = BASE.get(name, name)
     cfg = load(hil_config(base),
-               [*link, "log.enabled=false", "loop.progress_s=0", *extra])
+               [*link, "log.enabled=false", "loop.progress_s=0", *SETS.get(name, []), *extra])
     if name == "sim":
         cfg = cfg.model_copy(update={"driver": cfg.driver.emulator.plant})
     return cfg
@@ -89,7 +103,7 @@ def emulator(name: str, link: list[str]):
     if name in ("sim", "can"):  # sim: no device; can: the driver starts the node in-process
         yield
         return
-    with EmulatorProcess(hil_config(name), link):
+    with EmulatorProcess(hil_config(BASE.get(name, name)), [*link, *SETS.get(name, [])]):
         yield
 
 
@@ -100,9 +114,12 @@ def main() -> int:
     ap.add_argument("--only", default=",".join(NAMES), help="comma-separated driver names")
     args = ap.parse_args()
     rows = []
-    for name in args.only.split(","):
+    names = args.only.split(",")
+    if "firmware-500k" in names:
+        build_fast_firmware()
+    for name in names:
         with tempfile.TemporaryDirectory() as tmp:
-            link = private_sets("serial" if name == "sim" else name, tmp)
+            link = private_sets(BASE.get(name, name), tmp)
             with emulator(name, link):
                 n = args.n if name != "modbus-rtu" else max(200, args.n // 10)
                 p50, p99 = round_trip_us(config(name, link), n)

@@ -24,4 +24,7 @@ if ! .venv/bin/python tools/compile.py > .venv/compile.log 2>&1; then
        "rigd runs as plain Python" >&2
   .venv/bin/python tools/compile.py --clean > /dev/null
 fi
+# the serial DAQ firmware and its simavr harness (optional: skipped, and said, without the AVR
+# toolchain; RIGD_REQUIRE_FIRMWARE=1 makes that an error)
+bash tools/build_firmware.sh
 .venv/bin/rigd --version >/dev/null || { echo "setup failed: the rigd command does not run" >&2; exit 1; }

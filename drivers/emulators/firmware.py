@@ -26,6 +26,8 @@ from .pty_link import close_pty, open_pty
 from .rig import EmulatedRig, Log, stdout_log
 
 LINE_FAULTS = {"silent": "mute", "garbage": "noise", "bad_checksum": "flip"}  # the wire's
+LINE_SAYS = {"mute": "drops the device's bytes", "noise": "turns the device's bytes to noise",
+             "flip": "flips a bit in each of the device's frames"}
 OTHER_FAULTS = {"none", "lost", "burst"}
 LED = 1 << 5  # PB5, the Uno's L LED: lit while the watchdog holds the outputs at 0
 OC1 = ((avr_mod.OCR1AL, 7, 1), (avr_mod.OCR1BL, 5, 2))  # OCR1x, COM1x1 bit, PB pin
@@ -179,7 +181,7 @@ class FirmwareEmulator:
         out = self.outputs
         if not self._ran and any(out):
             self._ran = True
-            self.log(f"t={t:.3f} pumps on {rig._fmt(out)}")
+            self.log(f"t={t:.3f} pumps on {rig._fmt(out)} ({self._registers()})")
         if self.zeroed_by is None and self._ran and not any(out):
             self.zeroed_by = "watchdog" if led else "host"
         elif any(out):
@@ -188,13 +190,17 @@ class FirmwareEmulator:
             self.trips += 1
             quiet = t - self._last_rx_t if self._last_rx_t is not None else math.nan
             self.log(f"t={t:.3f} watchdog: outputs zeroed by the firmware {quiet:.3f} s after "
-                     f"the host's last byte (OCR1A {mcu.peek16(avr_mod.OCR1AL)}, OCR1B "
-                     f"{mcu.peek16(avr_mod.OCR1BL)}, L LED on), pumps "
+                     f"the host's last byte ({self._registers()}, L LED on), pumps "
                      f"{rig._fmt(self._before)} -> {rig._fmt(out)}")
         elif self.led and not led:
             self.log(f"t={t:.3f} commands again after a watchdog trip (L LED off)")
         self.led = led
         self._before = list(out)
+
+    def _registers(self) -> str:
+        mcu = self.mcu
+        return (f"OCR1A {mcu.peek16(avr_mod.OCR1AL)}, OCR1B {mcu.peek16(avr_mod.OCR1BL)}, "
+                f"ICR1 {mcu.peek16(avr_mod.ICR1L)}")
 
     def _apply_fault(self) -> None:
         fault = self.rig.fault()
@@ -207,7 +213,7 @@ class FirmwareEmulator:
             self.log(f"t={t:.3f} fault over: the wire carries the device's bytes again")
         if fault in LINE_FAULTS:
             self.mcu.line(LINE_FAULTS[fault])
-            self.log(f"t={t:.3f} fault: the wire {LINE_FAULTS[fault]}s the device's bytes")
+            self.log(f"t={t:.3f} fault: the wire {LINE_SAYS[LINE_FAULTS[fault]]}")
         elif fault == "lost" and self._fds[0] >= 0:
             self.log(f"t={t:.3f} fault: link lost (pty closed); the firmware runs on")
             self._drop_link()

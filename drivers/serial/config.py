@@ -28,6 +28,9 @@ class SerialDriverConfig(BaseModel):
                              "this long is a timeout")
     retries: int = Field(1, ge=0, description="re-sends of a request after a timeout or a bad "
                          "frame before the link counts as faulty")
+    boot_s: float = Field(0.0, ge=0.0, le=10.0, description="wait this long after opening the "
+                          "port before the first request: an Arduino Uno resets when its port "
+                          "opens and its bootloader listens first (2.0 there; docs/firmware.md)")
     levels: list[Channel] = Field(default_factory=_levels, description="AI counts -> cm")
     pumps: list[Channel] = Field(default_factory=_pumps, description="V -> AO counts")
     emulator: EmulatorConfig = EmulatorConfig()

@@ -42,6 +42,8 @@ class SerialDriver(Driver):
         except (serial.SerialException, OSError, ValueError) as exc:
             raise DriverConnectionError(f"serial port {c.port}: cannot open: {exc}") from None
         self._link_errors = (serial.SerialException, OSError)
+        if c.boot_s:
+            time.sleep(c.boot_s)  # the board reboots on open (DTR); what it says then is not ours
         self._ser.reset_input_buffer()
         try:
             f = self._transact("I")

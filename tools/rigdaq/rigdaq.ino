@@ -12,6 +12,10 @@
 // one conformance suite run against this firmware and the Python emulator alike.
 // Flashing a real Uno, wiring and commissioning: docs/firmware.md.
 
+#ifndef RIGDAQ_BAUD
+#define RIGDAQ_BAUD 115200  // make -C tools/rigdaq BAUD=500000 builds a faster one (exact at 16 MHz)
+#endif
+
 const uint8_t N = 2;
 const uint8_t AI_PIN[N] = {A0, A1};
 const uint16_t PWM_TOP = 4095;
@@ -129,7 +133,7 @@ void setup() {
   setupPwm();  // outputs are 0 until the first W
   pinMode(LED_BUILTIN, OUTPUT);
   digitalWrite(LED_BUILTIN, LOW);
-  Serial.begin(115200);
+  Serial.begin(RIGDAQ_BAUD);
 }
 
 void loop() {
