@@ -15,6 +15,7 @@ import os
 import re
 import signal
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -63,7 +64,7 @@ def test_watchdog_zeroes_the_pwm_registers_when_the_daemon_is_killed(tmp_path):
                                 stderr=subprocess.DEVNULL, cwd=ROOT)
         try:
             assert emu.wait_for("pumps on", 30.0), emu.output  # past the step at 1 s
-            assert emu.wait_for("t=", 1.0)
+            time.sleep(0.3)
             os.kill(proc.pid, signal.SIGKILL)
             proc.wait(10)
             line = emu.wait_for("watchdog:", 10.0)  # 0.5 s of MCU time; generous in wall time

@@ -108,6 +108,11 @@ class Avr:
     def peek16(self, addr: int) -> int:
         return self.peek(addr) | self.peek(addr + 1) << 8
 
+    @property
+    def rx_bytes(self) -> int:
+        """Bytes the host has sent into UART0 so far."""
+        return self._lib.hil_rx_bytes(self._h)
+
     def stats(self) -> dict[str, float]:
         lib, h = self._lib, self._h
         return {"rx_bytes": lib.hil_rx_bytes(h), "tx_bytes": lib.hil_tx_bytes(h),

@@ -171,7 +171,7 @@ class FirmwareEmulator:
         outputs falling to 0 (by the host's W, or by the watchdog: the L LED), and why."""
         mcu, rig = self.mcu, self.rig
         t = rig.now()
-        rx = mcu.stats()["rx_bytes"]
+        rx = mcu.rx_bytes
         if rx != self._rx:
             if not self._rx:
                 rig.contact()

@@ -43,7 +43,8 @@ class FirmwareConfig(BaseModel):
         """The emulator's plant as the sim driver, with the front end's ADC step as its sensor
         quantisation: what a firmware-in-the-loop run should match (tests/test_hil_drivers.py).
         The quantisation is what tells the two apart (on config/hil-firmware.toml it moves
-        sqrt(int u^2 dt) by 2.6 and 5.1 %); the RC filter's 4.7 ms lag moves it by 0.1 %, left out."""
+        sqrt(int u^2 dt) by 2.6 and 5.1 %); the RC filter's 4.7 ms lag moves it by 0.1 %,
+        left out."""
         step = self.adc_step_cm()
         return plant.model_copy(update={"tanks": [t.model_copy(update={"quant": step})
                                                   for t in plant.tanks]})

@@ -96,7 +96,9 @@ class SerialDriver(Driver):
         answer = ANSWER[cmd]
         problems: list[str] = []
         tries = (c.retries if retries is None else retries) + 1
+        seen = 0  # problems before the last attempt
         for _ in range(tries):
+            seen = len(problems)
             self._seq = (self._seq + 1) & 0xFF
             seq = str(self._seq)
             try:
@@ -129,8 +131,11 @@ class SerialDriver(Driver):
                 raise DriverConnectionError(f"serial port {c.port}: link lost: {exc}") from None
             except ValueError as exc:  # pyserial: operation on a closed port
                 raise DriverConnectionError(f"serial port {c.port}: {exc}") from None
-        if problems:
+        if len(problems) > seen:  # the last attempt got bad frames: the link garbles
             raise DriverProtocolError(f"serial {cmd} request: no valid answer in {tries} "
                                       f"attempt(s); last: {problems[-1]}")
+        # the last attempt got nothing: the link is silent now, whatever came before (a frame
+        # cut short as the line went quiet)
+        before = f"; before that: {problems[-1]}" if problems else ""
         raise DriverTimeoutError(f"serial {cmd} request: no answer within {c.timeout_s * 1e3:g} "
-                                 f"ms, {tries} attempt(s)")
+                                 f"ms, {tries} attempt(s){before}")
