@@ -1,21 +1,17 @@
 """The real serial DAQ firmware (tools/rigdaq, compiled) on simavr, as real processes: `rigd
 emulate --config config/hil-firmware.toml` and the daemon or a pyserial client on its pty.
-What only the firmware can show: its registers (OCR1A/OCR1B set by W, zeroed by its own
-watchdog when the daemon is SIGKILLed, within 0.5 s plus a tick of the host's last byte on the
-MCU's own clock, so machine load cannot move it), its 12-bit output range, and the daemon's
-fault paths when the wire itself goes mute, noisy or corrupt, or the cable is pulled.
-The HIL scenario's tracking is tests/test_hil_drivers.py[firmware]; the protocol's rules,
-tests/test_protocol.py[firmware].
+What only the firmware can show: its registers (OCR1A/OCR1B set by W), its 12-bit output
+range, and the daemon's fault paths when the wire itself goes mute, noisy or corrupt, or the
+cable is pulled. The HIL scenario's tracking is tests/test_hil_drivers.py[firmware]; the
+SIGKILLed daemon (the firmware's watchdog zeroes OCR1A/OCR1B within 0.5 s plus a tick of the
+host's last byte, on the MCU's own clock, so machine load cannot move it),
+tests/test_hil_faults.py[firmware]; the protocol's rules, tests/test_protocol.py[firmware].
 """
 
 from __future__ import annotations
 
 import json
-import os
-import re
-import signal
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
@@ -26,8 +22,6 @@ from rigd.errors import EXIT_DRIVER, EXIT_OK, EXIT_USAGE
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG = hil_config("firmware")
-TICK_S = 0.01  # config/hil-firmware.toml: 100 Hz
-STEP_S = 0.001  # the emulator sees the MCU's registers every 1 ms of MCU time
 pytestmark = pytest.mark.usefixtures("firmware_build")
 
 
@@ -55,30 +49,6 @@ def test_w_counts_land_in_ocr1a_ocr1b_and_reach_the_pumps(tmp_path):
     # 2048 / 4095 of 5 V through the x2.4 amplifier: 6.001 V; 1000 counts: 2.930 V
     assert line and "pumps on [6.001, 2.930] V (OCR1A 2048, OCR1B 1000, ICR1 4095)" in line, \
         emu.output
-
-
-def test_watchdog_zeroes_the_pwm_registers_when_the_daemon_is_killed(tmp_path):
-    sets = sets_for(tmp_path, "rig.duration_s=60")
-    with EmulatorProcess(CFG, sets) as emu:
-        proc = subprocess.Popen(rigd_args([], CFG, sets), stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL, cwd=ROOT)
-        try:
-            assert emu.wait_for("pumps on", 30.0), emu.output  # past the step at 1 s
-            time.sleep(0.3)
-            os.kill(proc.pid, signal.SIGKILL)
-            proc.wait(10)
-            line = emu.wait_for("watchdog:", 10.0)  # 0.5 s of MCU time; generous in wall time
-        finally:
-            if proc.poll() is None:
-                os.kill(proc.pid, signal.SIGKILL)
-                proc.wait(10)
-    assert line is not None, emu.output
-    quiet = float(re.search(r"firmware ([0-9.]+) s after the host's last byte", line).group(1))
-    assert 0.5 - TICK_S <= quiet <= 0.5 + TICK_S + STEP_S, line  # on the MCU's clock
-    assert "OCR1A 0, OCR1B 0" in line and "L LED on" in line, line
-    before = line.split("pumps [")[1].split("]")[0]
-    assert any(float(v) > 0.0 for v in before.split(",")), line  # they were running
-    assert line.endswith("-> [0.000, 0.000] V"), line
 
 
 # (fault on the wire, the daemon's error, who zeroes the pumps): the host's safe-state W still

@@ -2,12 +2,14 @@
 calls it) against the device emulator over the real protocol stack, the fault injected by the
 emulator. Each must end with an error event, exit code 3 and the pumps at 0 V (commanded by
 the daemon where the link still carries it, else by the device's own watchdog). Device absent
-at start and SIGKILL of the daemon go through the real CLI processes."""
+at start and SIGKILL of the daemon go through the real CLI processes, the SIGKILL against the
+real serial firmware too (its faults of the wire: tests/test_firmware.py)."""
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import time
@@ -116,8 +118,11 @@ def test_device_absent_at_start(name, tmp_path):
         assert "/rig/sample" not in topics, topics
 
 
-@pytest.mark.parametrize("name", ["serial", "modbus-tcp", "modbus-rtu", "can-slcan"])
-def test_emulator_watchdog_zeroes_pumps_when_daemon_is_killed(name, tmp_path):
+@pytest.mark.parametrize("name", ["serial", "firmware", "modbus-tcp", "modbus-rtu",
+                                  "can-slcan"])
+def test_emulator_watchdog_zeroes_pumps_when_daemon_is_killed(name, tmp_path, request):
+    if name == "firmware":  # the real sketch on simavr: its own watchdog, on its own clock
+        request.getfixturevalue("firmware_build")
     cfg = hil_config(name)
     sets = private_sets(name, str(tmp_path)) + ["log.enabled=false", "rig.duration_s=60"]
     with EmulatorProcess(cfg, sets) as emu:
@@ -128,7 +133,7 @@ def test_emulator_watchdog_zeroes_pumps_when_daemon_is_killed(name, tmp_path):
             time.sleep(0.3)
             os.kill(daemon.pid, signal.SIGKILL)
             daemon.wait(10)
-            line = emu.wait_for("watchdog:", 3.0)
+            line = emu.wait_for("watchdog:", 10.0)  # 0.5 s after the kill; generous
         finally:
             if daemon.poll() is None:
                 os.kill(daemon.pid, signal.SIGKILL)
@@ -137,6 +142,12 @@ def test_emulator_watchdog_zeroes_pumps_when_daemon_is_killed(name, tmp_path):
     before = line.split("pumps [")[1].split("]")[0]
     assert any(float(v) > 0.0 for v in before.split(",")), line  # they were running
     assert line.endswith("-> [0.000, 0.000] V"), line
+    if name == "firmware":  # seen on the MCU: its registers, timed by its cycle count
+        quiet = float(re.search(r"firmware ([0-9.]+) s after the host's last byte",
+                                line).group(1))
+        tick = 1.0 / load(cfg).loop.rate_hz
+        assert 0.5 - tick <= quiet <= 0.5 + tick + 0.001, line  # 1 ms: the emulator's step
+        assert "OCR1A 0, OCR1B 0" in line and "L LED on" in line, line
 
 
 def test_can_node_watchdog_zeroes_pumps_when_commands_stop(tmp_path):
