@@ -14,6 +14,8 @@ from pydantic import Field
 from rigd.control.params import Params
 from rigd.drivers.sim.config import SimCoupling, SimDriverConfig
 
+from .firmware_config import FirmwareConfig
+
 FaultMode = Literal["none", "silent", "lost", "garbage", "bad_checksum", "error", "burst",
                     "exception", "malformed"]
 
@@ -42,6 +44,10 @@ class EmulatorConfig(Params):
                                   "frames this often")
     in_process: bool = Field(False, description="CAN only: the driver starts this emulator "
                              "inside the daemon (python-can's virtual bus is per process)")
+    device: Literal["python", "firmware"] = Field(
+        "python", description="serial: 'firmware' runs the compiled tools/rigdaq sketch on an "
+        "emulated AVR (simavr) in place of the Python emulation of the protocol")
+    firmware: FirmwareConfig = FirmwareConfig()
 
     def check_tanks(self, n: int) -> None:
         if len(self.plant.tanks) < n:

@@ -29,6 +29,7 @@ class SerialDriver(Driver):
         self._seq = 0
         self.flags = 0  # device status bits of the last answer (PROTOCOL.md)
         self.resyncs = 0  # frames dropped and recovered from, for diagnostics
+        self._unused: list[int] = []  # W carries every output the device has: these at 0
         self._link_errors: tuple[type[BaseException], ...] = (OSError,)
 
     def open(self) -> None:
@@ -41,6 +42,8 @@ class SerialDriver(Driver):
         except (serial.SerialException, OSError, ValueError) as exc:
             raise DriverConnectionError(f"serial port {c.port}: cannot open: {exc}") from None
         self._link_errors = (serial.SerialException, OSError)
+        if c.boot_s:
+            time.sleep(c.boot_s)  # the board reboots on open (DTR); what it says then is not ours
         self._ser.reset_input_buffer()
         try:
             f = self._transact("I")
@@ -54,6 +57,7 @@ class SerialDriver(Driver):
         if n_ai < self.n or n_ao < self.n:
             raise DriverProtocolError(f"serial port {c.port}: device has {n_ai} AI / {n_ao} AO, "
                                       f"the rig needs {self.n} of each")
+        self._unused = [0] * (n_ao - self.n)
 
     def read(self, t: float) -> Reading:
         f = self._transact("R")
@@ -66,13 +70,14 @@ class SerialDriver(Driver):
         return Reading(t, self.cal.levels(raw), "ok" if not self.flags else f"flags={self.flags:x}")
 
     def write(self, t: float, u: Sequence[float]) -> None:
-        self._transact("W", protocol.counts(self.cal.pump_raw(u)))
+        self._transact("W", protocol.counts(self.cal.pump_raw(u)) + self._unused)
 
     def safe_state(self) -> None:
         if self._ser is None:
             return
         try:
-            self._transact("W", protocol.counts(self.cal.pump_raw([0.0] * self.n)), retries=0)
+            self._transact("W", protocol.counts(self.cal.pump_raw([0.0] * self.n)) + self._unused,
+                           retries=0)
         except DriverError:
             pass  # best effort: the device's watchdog zeroes the pumps when the link is gone
 
@@ -91,7 +96,9 @@ class SerialDriver(Driver):
         answer = ANSWER[cmd]
         problems: list[str] = []
         tries = (c.retries if retries is None else retries) + 1
+        seen = 0  # problems before the last attempt
         for _ in range(tries):
+            seen = len(problems)
             self._seq = (self._seq + 1) & 0xFF
             seq = str(self._seq)
             try:
@@ -124,8 +131,11 @@ class SerialDriver(Driver):
                 raise DriverConnectionError(f"serial port {c.port}: link lost: {exc}") from None
             except ValueError as exc:  # pyserial: operation on a closed port
                 raise DriverConnectionError(f"serial port {c.port}: {exc}") from None
-        if problems:
+        if len(problems) > seen:  # the last attempt got bad frames: the link garbles
             raise DriverProtocolError(f"serial {cmd} request: no valid answer in {tries} "
                                       f"attempt(s); last: {problems[-1]}")
+        # the last attempt got nothing: the link is silent now, whatever came before (a frame
+        # cut short as the line went quiet)
+        before = f"; before that: {problems[-1]}" if problems else ""
         raise DriverTimeoutError(f"serial {cmd} request: no answer within {c.timeout_s * 1e3:g} "
-                                 f"ms, {tries} attempt(s)")
+                                 f"ms, {tries} attempt(s){before}")
