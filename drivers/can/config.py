@@ -8,7 +8,11 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from rigd.drivers.calibration import Channel, check_channels
+from rigd.drivers.can.frames import frame_lengths
 from rigd.drivers.emulators.config import EmulatorConfig
+
+
+NOTIFIER_POLL_S = 0.05  # the Notifier thread's recv timeout, and its pause after a bus error
 
 
 class CanSignal(Channel):
@@ -73,3 +77,12 @@ class CanDriverConfig(BaseModel):
 
     def where(self) -> str:
         return f"can {self.interface}:{self.channel}"
+
+    def link_fault_bound_s(self) -> float:
+        """Worst-case wall time from the node or adapter dying to the driver having raised its
+        fault, tried safe_state and closed (add one loop period: a fault is raised by the next
+        tick's read). Detection: no sensor frame for timeout_s, seen within a Notifier poll (a
+        dead adapter's error arrives at once); safe_state: each pump frame's send is bounded
+        by timeout_s; close: the Notifier's join (timeout_s + a poll) and the adapter's
+        goodbye write (timeout_s)."""
+        return self.timeout_s * (3 + len(frame_lengths(self.pumps))) + 2 * NOTIFIER_POLL_S

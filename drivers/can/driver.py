@@ -3,6 +3,12 @@ is kept; read() uses it and flags it stale past `stale_s`; write() sends the com
 
 With `driver.emulator.in_process = true` the driver starts the emulated node on the same bus
 inside this process first: python-can's `virtual` bus does not cross processes.
+
+python-can 4.6 facts this relies on: the Notifier's thread hands an exception of bus.recv to
+the listener's on_error and then calls recv again (so a dead adapter would spin it: on_error
+throttles); interfaces raise can.CanError subclasses, but slcan also lets pyserial's errors
+and a ValueError from an unparseable adapter line through, and its shutdown() writes "C" to
+the adapter first (which fails when the adapter is gone, before the port is closed).
 """
 
 from __future__ import annotations
@@ -15,7 +21,7 @@ from ..base import (Driver, DriverConnectionError, DriverError, DriverProtocolEr
                     DriverTimeoutError, Reading)
 from ..calibration import Calibration
 from . import frames
-from .config import CanDriverConfig
+from .config import NOTIFIER_POLL_S, CanDriverConfig
 
 
 def _stderr_log(msg: str) -> None:
@@ -29,6 +35,7 @@ class _Latest:
         self.lengths = lengths
         self.data: dict[int, tuple[bytes, float]] = {}
         self.fault: DriverError | None = None
+        self.link_errors: tuple[type[BaseException], ...] = (OSError,)  # + can.CanError
 
     def __call__(self, msg) -> None:  # can.Listener protocol: Notifier calls listeners
         need = self.lengths.get(msg.arbitration_id)
@@ -43,8 +50,15 @@ class _Latest:
         self.data[msg.arbitration_id] = (bytes(msg.data), time.monotonic())
 
     def on_error(self, exc: Exception) -> None:
+        """An exception in the Notifier's thread: the adapter or the link failed (a CanError or
+        an OSError, pyserial's included), or what the adapter sent could not be parsed."""
         if self.fault is None:
-            self.fault = DriverConnectionError(f"CAN bus error: {exc}")
+            if isinstance(exc, self.link_errors):
+                self.fault = DriverConnectionError(f"CAN bus error: {exc}")
+            else:
+                self.fault = DriverProtocolError(f"CAN adapter sent what python-can cannot "
+                                                 f"parse: {type(exc).__name__}: {exc}")
+        time.sleep(NOTIFIER_POLL_S)  # the Notifier calls recv again at once: do not spin
 
 
 class CanDriver(Driver):
@@ -61,13 +75,15 @@ class CanDriver(Driver):
         self._notifier = None
         self.emulator = None
         self._message = None
-        self._can_error: type[BaseException] = OSError
+        self._can_error: tuple[type[BaseException], ...] = (OSError,)
+        self._link_down = False  # a link failure was met (and raised, or logged by the loop)
 
     def open(self) -> None:
         import can  # python-can, only when this driver is chosen
 
         c = self.config
-        self._message, self._can_error = can.Message, can.CanError
+        self._message, self._can_error = can.Message, (can.CanError, OSError)
+        self.listener.link_errors = self._can_error
         if c.emulator.in_process:
             from ..emulators.can_node import CanNodeEmulator
 
@@ -78,10 +94,12 @@ class CanDriver(Driver):
                 raise DriverConnectionError(f"{c.where()}: in-process node: {exc}") from None
         try:
             self.bus = can.Bus(**c.bus_kwargs())
+            self.bus.set_filters([{"can_id": i, "can_mask": 0x1FFFFFFF}
+                                  for i in self.listener.lengths])
+            self._notifier = can.Notifier(self.bus, [self.listener], timeout=NOTIFIER_POLL_S)
         except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
+            self._link_down = True  # close() releases what was opened, quietly
             raise DriverConnectionError(f"{c.where()}: cannot open: {exc}") from None
-        self.bus.set_filters([{"can_id": i, "can_mask": 0x1FFFFFFF} for i in self.listener.lengths])
-        self._notifier = can.Notifier(self.bus, [self.listener], timeout=0.05)
 
     def activate(self) -> None:
         """Wait for one frame of every sensor id: no node, no run."""
@@ -120,23 +138,32 @@ class CanDriver(Driver):
                                             is_extended_id=self._ext[fid]),
                               timeout=self.config.timeout_s)  # longer: a link fault
         except self._can_error as exc:
+            self._link_down = True
             raise DriverConnectionError(f"{self.config.where()}: send failed: {exc}") from None
 
     def safe_state(self) -> None:
+        """0 V in every pump frame, each send bounded by timeout_s; never raises."""
         if self.bus is None:
             return
         try:
             self.write(0.0, [0.0] * self.n)
-        except Exception:
-            pass  # best effort, never raises; the node's watchdog zeroes its pumps
+        except Exception:  # noqa: BLE001 - never raises
+            pass  # best effort; the node's watchdog zeroes its pumps
 
     def close(self) -> None:
-        if self._notifier is not None:
-            self._notifier.stop()
-            self._notifier = None
-        if self.bus is not None:
-            self.bus.shutdown()
-            self.bus = None
-        if self.emulator is not None:
-            self.emulator.stop()
-            self.emulator = None
+        """Release the bus, the Notifier and an in-process node, all of them whatever fails. A
+        failure to shut the bus down is a DriverConnectionError, unless the link was already
+        known to be down (then it is that fault again, reported by the call that met it)."""
+        notifier, bus, emulator = self._notifier, self.bus, self.emulator
+        self._notifier = self.bus = self.emulator = None
+        try:
+            if notifier is not None:
+                notifier.stop(self.config.timeout_s + NOTIFIER_POLL_S)
+            if bus is not None:
+                bus.shutdown()
+        except self._can_error as exc:
+            if not (self._link_down or self.listener.fault is not None):
+                raise DriverConnectionError(f"{self.config.where()}: shutdown: {exc}") from None
+        finally:
+            if emulator is not None:
+                emulator.stop()

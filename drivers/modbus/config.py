@@ -12,6 +12,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from rigd.drivers.calibration import Channel, check_channels
 from rigd.drivers.emulators.config import EmulatorConfig
+from rigd.drivers.modbus import registers
 
 RegType = Literal["int16", "uint16", "int32", "uint32", "float32"]
 
@@ -67,6 +68,16 @@ class ModbusDriverConfig(BaseModel):
     def check_tanks(self, n: int) -> None:
         check_channels(self.levels, self.pumps, n)
         self.emulator.check_tanks(n)
+
+    def link_fault_bound_s(self) -> float:
+        """Worst-case wall time from the module dying (unplugged, killed, hung) to the driver
+        having raised its fault and tried safe_state (add one loop period: the fault is met by
+        the next tick's request). A request is a (re)connect of at most timeout_s and
+        retries + 1 attempts of at most 3 * timeout_s (pymodbus: the send, receiving up to the
+        deadline, the last receive's own wait); the failing request, then safe_state's one
+        request per pump block. A closed socket or a vanished port fails at once."""
+        request = self.timeout_s * (1 + 3 * (self.retries + 1))
+        return request * (1 + len(registers.plan(self.pumps, max_gap=1)[0]))
 
     def where(self) -> str:
         return (f"modbus tcp {self.host}:{self.port}" if self.transport == "tcp" else

@@ -1,8 +1,13 @@
 """Modbus driver: per tick one read request per register block and one write per block.
 
-pymodbus 3.16 facts this relies on: `device_id=` names the unit; an unanswered request raises
-ModbusIOException; a dropped connection raises ConnectionException; an exception response
-comes back as a PDU whose isError() is true.
+pymodbus 3.16 facts this relies on (client/base.py, transaction/transaction.py): `device_id=`
+names the unit; an unanswered request raises ModbusIOException, and so does an answer that does
+not decode, while junk that never frames is dropped until the request times out; a dropped
+connection raises ConnectionException, a socket error may come through as a bare OSError; an
+exception response comes back as a PDU whose isError() is true; the response's function code is
+not checked against the request's. So the driver checks the function code itself, and counts
+the bytes that came back (the client's trace_packet hook) to tell a silent device (timeout)
+from one answering junk (protocol).
 """
 
 from __future__ import annotations
@@ -10,8 +15,8 @@ from __future__ import annotations
 import logging
 from typing import Sequence
 
-from ..base import (Driver, DriverConnectionError, DriverError, DriverProtocolError,
-                    DriverTimeoutError, Reading)
+from ..base import (Driver, DriverConnectionError, DriverProtocolError, DriverTimeoutError,
+                    Reading)
 from ..calibration import Calibration
 from . import registers
 from .config import ModbusDriverConfig
@@ -37,6 +42,8 @@ class ModbusDriver(Driver):
         self._io_error: type[BaseException] = OSError
         self._conn_error: type[BaseException] = OSError
         self._modbus_error: type[BaseException] = OSError
+        self._rx = 0  # bytes received for the request in flight (the trace_packet hook)
+        self.resyncs = 0  # requests answered only after a re-send (retries), for diagnostics
 
     def open(self) -> None:
         from pymodbus import exceptions
@@ -47,14 +54,14 @@ class ModbusDriver(Driver):
         self._conn_error = exceptions.ConnectionException
         self._modbus_error = exceptions.ModbusException
         c = self.config
+        common = dict(timeout=c.timeout_s, retries=c.retries, reconnect_delay=0.0,
+                      trace_packet=self._on_wire)
         if c.transport == "tcp":
-            self._client = ModbusTcpClient(c.host, port=c.port, timeout=c.timeout_s,
-                                           retries=c.retries, reconnect_delay=0.0)
+            self._client = ModbusTcpClient(c.host, port=c.port, **common)
         else:
             self._client = ModbusSerialClient(c.serial_port, baudrate=c.baudrate,
                                               parity=c.parity, stopbits=c.stopbits,
-                                              bytesize=c.bytesize, timeout=c.timeout_s,
-                                              retries=c.retries, reconnect_delay=0.0)
+                                              bytesize=c.bytesize, **common)
         if not self._client.connect():
             raise DriverConnectionError(f"{c.where()}: cannot connect (is the module powered "
                                         "and on this address / port?)")
@@ -63,11 +70,20 @@ class ModbusDriver(Driver):
         except DriverTimeoutError as exc:
             raise DriverConnectionError(f"{c.where()}: no answer from the device ({exc})") from None
 
-    def _call(self, what: str, fn, *args, **kw):
+    def _on_wire(self, sending: bool, data: bytes) -> bytes:
+        if not sending:  # the receive buffer so far, for the request in flight
+            self._rx = len(data)
+        return data
+
+    def _call(self, what: str, fc: int, fn, *args, **kw):
         """One request; pymodbus outcomes mapped onto the typed driver errors."""
+        self._rx = 0
         try:
             rr = fn(*args, device_id=self.config.device_id, **kw)
         except self._io_error as exc:
+            if self._rx:
+                raise DriverProtocolError(f"{self.config.where()}: {what}: {self._rx} bytes "
+                                          f"came back, no valid answer ({exc})") from None
             raise DriverTimeoutError(f"{self.config.where()}: {what}: no answer within "
                                      f"{self.config.timeout_s * 1e3:g} ms ({exc})") from None
         except self._conn_error as exc:
@@ -81,6 +97,10 @@ class ModbusDriver(Driver):
             code = getattr(rr, "exception_code", None)
             raise DriverProtocolError(f"{self.config.where()}: {what}: exception response "
                                       f"{code} ({EXCEPTION_NAMES.get(code, 'unknown')})")
+        if rr.function_code != fc:
+            raise DriverProtocolError(f"{self.config.where()}: {what}: answered with function "
+                                      f"code {rr.function_code}")
+        self.resyncs += rr.retries
         return rr
 
     def _read_raw(self) -> list[float]:
@@ -88,7 +108,7 @@ class ModbusDriver(Driver):
         data = []
         for b, what in zip(self.read_blocks, self._read_what):
             fn = cl.read_input_registers if b.fc == 4 else cl.read_holding_registers
-            regs = self._call(what, fn, b.start, count=b.count).registers
+            regs = self._call(what, b.fc, fn, b.start, count=b.count).registers
             if len(regs) < b.count:
                 raise DriverProtocolError(f"{self.config.where()}: {what}: {len(regs)} "
                                           "registers in the answer")
@@ -110,22 +130,23 @@ class ModbusDriver(Driver):
         cl = self._client
         for b, regs, what in zip(self.write_blocks, blocks, self._write_what):
             if b.fc == 6:
-                self._call(what, cl.write_register, b.start, regs[0])
+                self._call(what, 6, cl.write_register, b.start, regs[0])
             else:
-                self._call(what, cl.write_registers, b.start, regs)
+                self._call(what, 16, cl.write_registers, b.start, regs)
 
     def safe_state(self) -> None:
+        """0 V to every pump block: bounded by the requests' timeouts (link_fault_bound_s)."""
         if self._client is None:
             return
         try:
             self.write(0.0, [0.0] * self.n)
-        except DriverError:
+        except Exception:  # noqa: BLE001 - never raises
             pass  # best effort: the module's own output watchdog takes over
 
     def close(self) -> None:
-        if self._client is not None:
+        client, self._client = self._client, None
+        if client is not None:
             try:
-                self._client.close()
-            except Exception:
-                pass
-            self._client = None
+                client.close()
+            except OSError as exc:  # pyserial's SerialException is one
+                raise DriverConnectionError(f"{self.config.where()}: close: {exc}") from None

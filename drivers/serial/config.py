@@ -32,6 +32,14 @@ class SerialDriverConfig(BaseModel):
     pumps: list[Channel] = Field(default_factory=_pumps, description="V -> AO counts")
     emulator: EmulatorConfig = EmulatorConfig()
 
+    def link_fault_bound_s(self) -> float:
+        """Worst-case wall time from the device dying (unplugged, killed, hung) to the driver
+        having raised its fault and tried safe_state (add one loop period: the fault is met by
+        the next tick's request). The failing request makes retries + 1 attempts and
+        safe_state one, each at most 3 * timeout_s: the write (write_timeout), reading up to
+        the deadline, and the last read's own timeout. A port that vanishes fails at once."""
+        return (self.retries + 2) * 3 * self.timeout_s
+
     def check_tanks(self, n: int) -> None:
         check_channels(self.levels, self.pumps, n)
         self.emulator.check_tanks(n)

@@ -2,16 +2,19 @@
 
 Resynchronises by itself: bytes before a frame start are dropped, answers to older requests
 (wrong sequence number) are skipped, and a request is re-sent up to `retries` times. Only a
-link that stays silent or garbled through every retry is a fault (timeout / protocol).
+link that stays silent or garbled through every retry is a fault (timeout / protocol). Every
+pyserial or OS failure of the port (termios's included: it is no OSError) is a
+DriverConnectionError, whichever call meets it.
 """
 
 from __future__ import annotations
 
+import termios
 import time
 from typing import Sequence
 
-from ..base import (Driver, DriverConnectionError, DriverError, DriverProtocolError,
-                    DriverTimeoutError, Reading)
+from ..base import (Driver, DriverConnectionError, DriverProtocolError, DriverTimeoutError,
+                    Reading)
 from ..calibration import Calibration
 from . import protocol
 from .config import SerialDriverConfig
@@ -29,7 +32,7 @@ class SerialDriver(Driver):
         self._seq = 0
         self.flags = 0  # device status bits of the last answer (PROTOCOL.md)
         self.resyncs = 0  # frames dropped and recovered from, for diagnostics
-        self._link_errors: tuple[type[BaseException], ...] = (OSError,)
+        self._link_errors: tuple[type[BaseException], ...] = (OSError, termios.error)
 
     def open(self) -> None:
         import serial  # pyserial, only when this driver is chosen
@@ -40,14 +43,17 @@ class SerialDriver(Driver):
                                               write_timeout=c.timeout_s)
         except (serial.SerialException, OSError, ValueError) as exc:
             raise DriverConnectionError(f"serial port {c.port}: cannot open: {exc}") from None
-        self._link_errors = (serial.SerialException, OSError)
-        self._ser.reset_input_buffer()
+        self._link_errors = (serial.SerialException, OSError, termios.error)
+        try:
+            self._ser.reset_input_buffer()
+        except self._link_errors as exc:
+            raise DriverConnectionError(f"serial port {c.port}: {exc}") from None
         try:
             f = self._transact("I")
         except DriverTimeoutError as exc:
             raise DriverConnectionError(f"serial port {c.port}: no DAQ answers ({exc}); is the "
                                         "firmware running at this baud rate?") from None
-        if len(f) < 6 or f[2] != protocol.FIRMWARE:
+        if len(f) < 6 or f[2] != protocol.FIRMWARE or not (f[4].isdigit() and f[5].isdigit()):
             raise DriverProtocolError(f"serial port {c.port}: not a {protocol.FIRMWARE} device: "
                                       f"{f}")
         n_ai, n_ao = int(f[4]), int(f[5])
@@ -69,20 +75,22 @@ class SerialDriver(Driver):
         self._transact("W", protocol.counts(self.cal.pump_raw(u)))
 
     def safe_state(self) -> None:
+        """One W of 0 V, no retry: at most 3 * timeout_s (see link_fault_bound_s)."""
         if self._ser is None:
             return
         try:
             self._transact("W", protocol.counts(self.cal.pump_raw([0.0] * self.n)), retries=0)
-        except DriverError:
+        except Exception:  # noqa: BLE001 - never raises
             pass  # best effort: the device's watchdog zeroes the pumps when the link is gone
 
     def close(self) -> None:
-        if self._ser is not None:
+        ser, self._ser = self._ser, None
+        if ser is not None:
             try:
-                self._ser.close()
-            except Exception:
-                pass
-            self._ser = None
+                ser.close()
+            except self._link_errors as exc:
+                raise DriverConnectionError(f"serial port {self.config.port}: close: "
+                                            f"{exc}") from None
 
     # ---- one transaction ----------------------------------------------------------------------
     def _transact(self, cmd: str, args: Sequence[int] = (), retries: int | None = None) -> list[str]:
@@ -110,9 +118,14 @@ class SerialDriver(Driver):
                             f = None
                         if f is not None and len(f) >= 2 and f[1] == seq:
                             if f[0] == answer:
-                                if cmd != "I":
-                                    self.flags = int(f[2], 16) if len(f) > 2 and f[2] else 0
-                                return f
+                                if cmd == "I":
+                                    return f
+                                flags = _hex(f[2] if len(f) > 2 and f[2] else "0")
+                                if flags is not None:
+                                    self.flags = flags
+                                    return f
+                                problems.append(f"bad status flags in {f}")
+                                break
                             if f[0] == "E":
                                 problems.append(f"error response {','.join(f[2:])}")
                                 break
@@ -129,3 +142,10 @@ class SerialDriver(Driver):
                                       f"attempt(s); last: {problems[-1]}")
         raise DriverTimeoutError(f"serial {cmd} request: no answer within {c.timeout_s * 1e3:g} "
                                  f"ms, {tries} attempt(s)")
+
+
+def _hex(text: str) -> int | None:
+    try:
+        return int(text, 16)
+    except ValueError:
+        return None
