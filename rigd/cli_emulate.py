@@ -28,6 +28,7 @@ def cmd_emulate(args) -> int:
     if cfg is None:
         return EXIT_USAGE
     from rigd.drivers.emulators import make
+    from rigd.drivers.emulators.pty_link import LinkError
 
     if cfg.driver.kind == "can" and cfg.driver.interface == "virtual":
         print("rigd emulate: python-can's virtual bus lives in one process, so no separate "
@@ -44,6 +45,9 @@ def cmd_emulate(args) -> int:
         signal.signal(sig, lambda *_: done.set())
     try:
         emu.start()
+    except LinkError as exc:  # the path or port to serve at is not ours to take: usage
+        print(f"rigd emulate: cannot start: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except OSError as exc:
         print(f"rigd emulate: cannot start: {exc}", file=sys.stderr)
         return EXIT_DRIVER

@@ -31,7 +31,8 @@ def test_serial_absent_port_is_a_connection_error(tmp_path):
 
 
 def test_serial_port_with_no_firmware_is_a_connection_error(tmp_path):
-    master, slave, _ = open_pty(tmp_path / "tty")
+    master, slave, name = open_pty()
+    (tmp_path / "tty").symlink_to(name)
     link = str(tmp_path / "tty")
     d = SerialDriver(SerialDriverConfig(port=link, timeout_s=0.02), 2)
     try:
@@ -45,7 +46,8 @@ def test_serial_port_with_no_firmware_is_a_connection_error(tmp_path):
 def test_serial_skips_stale_answers_and_garbage(tmp_path):
     """A hand-played firmware answers each read with junk, then an answer to an older request,
     then the right one: the driver must return the right one without a retry."""
-    master, slave, _ = open_pty(tmp_path / "tty")
+    master, slave, name = open_pty()
+    (tmp_path / "tty").symlink_to(name)
     link = str(tmp_path / "tty")
     seen: list[bytes] = []
 

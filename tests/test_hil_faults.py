@@ -16,8 +16,9 @@ from pathlib import Path
 import pytest
 
 from rigd.drivers.emulators import make
+from rigd.drivers.emulators.config import FAULT_MODES, FaultMode
 from rigd.drivers.emulators.process import EmulatorProcess, hil_config, private_sets, rigd_args
-from rigd.config import load
+from rigd.config import ConfigError, load
 from rigd.errors import EXIT_DRIVER, EXIT_OK
 from rigd.run import execute
 
@@ -64,13 +65,22 @@ CASES = [
     ("modbus-tcp", "silent", "timeout", "watchdog"),
     ("modbus-tcp", "exception", "protocol", "watchdog"),
     ("modbus-tcp", "lost", "connection", "watchdog"),
+    # junk on the wire after the request was served: the 0 V write got through too
+    ("modbus-tcp", "garbage", "protocol", "host"),
+    ("modbus-tcp", "burst", "protocol", "host"),  # retries = 0: one bad reply is a fault
     ("modbus-rtu", "silent", "timeout", "watchdog"),
     ("modbus-rtu", "exception", "protocol", "watchdog"),
     ("modbus-rtu", "lost", "connection", "watchdog"),
+    ("modbus-rtu", "garbage", "protocol", "host"),
+    ("modbus-rtu", "burst", "protocol", "host"),
+    ("modbus-rtu", "bad_checksum", "protocol", "host"),
     ("can", "silent", "timeout", "host"),
     ("can", "malformed", "protocol", "host"),
     ("can", "lost", "timeout", "watchdog"),
+    ("can", "garbage", "protocol", "host"),  # a junk sensor frame is malformed (or range)
+    ("can", "burst", "protocol", "host"),
 ]
+SURVIVED = {("serial", "burst"), ("modbus-tcp", "burst"), ("modbus-rtu", "burst")}  # below
 
 
 @pytest.mark.parametrize("name,mode,code,zeroed_by", CASES,
@@ -94,6 +104,53 @@ def test_serial_resynchronises_after_a_burst_of_garbage(tmp_path):
     assert res.exit_code == EXIT_OK, res.stop_reason
     assert any("burst" in line for line in lines)
     assert rig.zeroed_by == "host" and rig.pumps == [0.0, 0.0]
+
+
+@pytest.mark.parametrize("name", ["modbus-tcp", "modbus-rtu"])
+def test_modbus_with_a_retry_rides_out_a_burst_of_junk(name, tmp_path):
+    """One reply replaced by junk: with retries = 1 the re-sent request is answered."""
+    cfg = cfg_for(name, tmp_path, 'driver.emulator.fault.mode="burst"',
+                  "driver.emulator.fault.after_s=0.3", "rig.duration_s=1.5", "driver.retries=1")
+    lines: list[str] = []
+    emu = make(cfg.driver, cfg.rig.tanks, log=lines.append)
+    emu.start()
+    try:
+        loop, res = execute(cfg, progress=False, handle_signals=False)
+    finally:
+        emu.stop()
+    assert res.exit_code == EXIT_OK, res.stop_reason
+    assert any("one reply replaced by junk" in line for line in lines), lines
+    assert loop.driver.resyncs == 1  # the junk was met, and recovered from by one re-send
+    assert emu.rig.zeroed_by == "host" and emu.rig.pumps == [0.0, 0.0]
+
+
+def test_every_fault_a_protocol_accepts_is_injected_and_tested():
+    """No accepted mode is a silent no-op: each pair of FAULT_MODES has a case above that
+    shows its effect on the daemon."""
+    listed = {(p, m) for p, modes in FAULT_MODES.items() for m in modes}
+    tested = {(c[0], c[1]) for c in CASES} | SURVIVED
+    assert listed == tested
+
+
+REFUSED = [(p, m) for p, modes in FAULT_MODES.items() for m in FaultMode.__args__
+           if m != "none" and m not in modes]
+
+
+@pytest.mark.parametrize("name,mode", REFUSED, ids=[f"{p}-{m}" for p, m in REFUSED])
+def test_a_fault_the_protocol_cannot_inject_is_a_config_error(name, mode, tmp_path):
+    with pytest.raises(ConfigError) as err:
+        cfg_for(name, tmp_path, f'driver.emulator.fault.mode="{mode}"')
+    supported = ", ".join(FAULT_MODES[name])
+    assert (f"driver.emulator.fault.mode = {mode!r}: a {name} device cannot inject it; "
+            f"{name} supports: none, {supported}") in str(err.value)
+
+
+def test_rigd_emulate_refuses_such_a_fault_before_publishing(tmp_path):
+    sets = private_sets("serial", str(tmp_path)) + ['driver.emulator.fault.mode="exception"']
+    out = subprocess.run(rigd_args(["emulate"], hil_config("serial"), sets), timeout=60,
+                         capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 2 and "serial supports: none, silent" in out.stderr, out.stderr
+    assert list(tmp_path.iterdir()) == []  # no pty published, no lock taken
 
 
 @pytest.mark.parametrize("name", ["serial", "modbus-tcp", "modbus-rtu", "can", "can-slcan"])

@@ -9,7 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from rigd.drivers.calibration import Channel, check_channels
 from rigd.drivers.can.frames import frame_lengths
-from rigd.drivers.emulators.config import EmulatorConfig
+from rigd.drivers.emulators.config import EmulatedDriverConfig, EmulatorConfig
 
 
 NOTIFIER_POLL_S = 0.05  # the Notifier thread's recv timeout, and its pause after a bus error
@@ -41,7 +41,7 @@ def _pumps() -> list[CanSignal]:  # 1 mV per count
     return [CanSignal(id=0x201, start=2 * i, gain=0.001, lo=0.0, hi=12.0) for i in range(2)]
 
 
-class CanDriverConfig(BaseModel):
+class CanDriverConfig(EmulatedDriverConfig):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     kind: Literal["can"] = "can"
@@ -67,6 +67,9 @@ class CanDriverConfig(BaseModel):
         if self.bitrate is not None:
             kw["bitrate"] = self.bitrate
         return kw
+
+    def fault_protocol(self) -> str:
+        return "can"
 
     def check_tanks(self, n: int) -> None:
         check_channels(self.levels, self.pumps, n)

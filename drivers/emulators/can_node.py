@@ -1,10 +1,13 @@
 """A CAN I/O node emulated on any python-can bus (the `virtual` bus in-process for tests, vcan
 or a real adapter elsewhere), or behind an emulated SLCAN adapter on a pty (interface "slcan":
 a separate `rigd emulate` process, as with a USB-CAN adapter): sends its sensor frames every frame_period_s, takes command
-frames, zeroes its pumps when they stop. Faults: silent, malformed, lost."""
+frames, zeroes its pumps when they stop. Faults: silent, malformed (short sensor frames), lost
+(off the bus), garbage (junk frames: random payloads and lengths on the sensor ids, and random
+ids), burst (one period of garbage, then normal)."""
 
 from __future__ import annotations
 
+import random
 import threading
 import time
 
@@ -29,6 +32,8 @@ class CanNodeEmulator:
         self._thread: threading.Thread | None = None
         self.bus = None
         self._off = False
+        self._rng = random.Random(1)
+        self._burst_done = False
 
     def start(self) -> str:
         import can
@@ -41,7 +46,10 @@ class CanNodeEmulator:
 
             self.bus = SlcanAdapter(Path(c.emulator.link or c.channel))
         else:
-            self.bus = can.Bus(**c.bus_kwargs())
+            try:
+                self.bus = can.Bus(**c.bus_kwargs())
+            except (can.CanError, ValueError, ImportError, NotImplementedError) as exc:
+                raise OSError(f"CAN node cannot open {c.where()}: {exc}") from None
         self._msg = can.Message
         self._thread = threading.Thread(target=self._serve, name="emu-can", daemon=True)
         self._thread.start()
@@ -75,7 +83,9 @@ class CanNodeEmulator:
                         self._off = True
                         self.log(f"t={rig.now():.3f} fault: node off the bus")
                     continue  # off the bus, still powered: only the watchdog runs
-                if fault != "silent":
+                if fault == "garbage" or (fault == "burst" and not self._burst_done):
+                    self._send_junk(fault)
+                elif fault != "silent":
                     self._send_sensors(fault == "malformed")
             msg = self.bus.recv(timeout=max(0.0, nxt - time.monotonic()))
             if msg is not None and not self._off:
@@ -87,6 +97,15 @@ class CanNodeEmulator:
             if malformed:
                 data = data[:1]
             self.bus.send(self._msg(arbitration_id=fid, data=data, is_extended_id=self._ext[fid]))
+
+    def _send_junk(self, fault: str) -> None:
+        if fault == "burst":
+            self._burst_done = True
+            self.log(f"t={self.rig.now():.3f} fault: one burst of junk frames")
+        rng = self._rng
+        for fid in [*self._level_len, rng.randrange(0x800)]:
+            self.bus.send(self._msg(arbitration_id=fid, data=rng.randbytes(rng.randrange(9)),
+                                    is_extended_id=self._ext.get(fid, False)))
 
     def _on_command(self, msg) -> None:
         need = self._cmd_len.get(msg.arbitration_id)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from rigd.drivers.sim.config import SimCoupling, SimDriverConfig
 
@@ -21,14 +21,25 @@ class _M(BaseModel):
 FaultMode = Literal["none", "silent", "lost", "garbage", "bad_checksum", "error", "burst",
                     "exception", "malformed"]
 
+# The faults each emulated device really injects, by protocol (driver_config.fault_protocol()).
+# A mode its protocol has no way to play is refused when the config is validated, so no
+# accepted mode is a silent no-op; tests/test_hil_faults.py runs every pair listed here.
+FAULT_MODES: dict[str, tuple[str, ...]] = {
+    "serial": ("silent", "lost", "garbage", "bad_checksum", "error", "burst"),
+    "modbus-tcp": ("silent", "lost", "garbage", "burst", "exception"),
+    "modbus-rtu": ("silent", "lost", "garbage", "burst", "bad_checksum", "exception"),
+    "can": ("silent", "lost", "garbage", "burst", "malformed"),
+}
+
 
 class FaultSpec(_M):
     """A link fault the emulated device injects, timed from the first pump command it gets."""
 
     mode: FaultMode = Field("none", description="silent: stop answering; lost: drop the link; "
-                            "garbage: answer junk; bad_checksum / error (serial); burst: one "
-                            "burst of junk, then normal (serial); exception: Modbus exception "
-                            "responses; malformed: short CAN sensor frames")
+                            "garbage: answer junk; burst: one burst of junk, then normal; "
+                            "bad_checksum (serial, Modbus RTU); error: DAQ error answers "
+                            "(serial); exception: Modbus exception responses; malformed: "
+                            "short CAN sensor frames")
     after_s: float = Field(1.0, ge=0.0, description="seconds after the first command")
     duration_s: float = Field(math.inf, gt=0.0, description="how long the fault lasts")
 
@@ -47,7 +58,28 @@ class EmulatorConfig(_M):
     in_process: bool = Field(False, description="CAN only: the driver starts this emulator "
                              "inside the daemon (python-can's virtual bus is per process)")
 
+    def check_fault(self, protocol: str) -> None:
+        """ValueError unless the fault's mode is one a `protocol` device injects."""
+        mode, modes = self.fault.mode, FAULT_MODES[protocol]
+        if mode != "none" and mode not in modes:
+            raise ValueError(f"driver.emulator.fault.mode = {mode!r}: a {protocol} device "
+                             f"cannot inject it; {protocol} supports: none, {', '.join(modes)}")
+
     def check_tanks(self, n: int) -> None:
         if len(self.plant.tanks) < n:
             raise ValueError(f"driver.emulator.plant.tanks lists {len(self.plant.tanks)} "
                              f"tank(s), rig.tanks is {n}")
+
+
+class EmulatedDriverConfig(BaseModel):
+    """Base of the [driver] models that have a device emulator (an `emulator` field): refuses,
+    at validation, a fault its protocol cannot inject."""
+
+    def fault_protocol(self) -> str:
+        """The FAULT_MODES key of this driver's device."""
+        raise NotImplementedError
+
+    @model_validator(mode="after")
+    def _fault_injectable(self) -> "EmulatedDriverConfig":
+        self.emulator.check_fault(self.fault_protocol())
+        return self

@@ -2,7 +2,9 @@
 
 Input points are refreshed from the plant on every read request; a write to the output points
 commands the pumps and feeds the watchdog. Faults: exception (device failure responses),
-silent (requests go unanswered), lost (the server or the serial line goes away).
+silent (requests go unanswered), lost (the server or the serial line goes away), and on the
+wire, after the request was served: garbage (every reply replaced by junk bytes), burst (one
+reply replaced by junk, then normal), bad_checksum (RTU: every reply's CRC corrupted).
 """
 
 from __future__ import annotations
@@ -10,7 +12,9 @@ from __future__ import annotations
 import asyncio
 import logging
 import os
+import random
 import select
+import socket
 import threading
 from pathlib import Path
 
@@ -18,7 +22,7 @@ from rigd.drivers.calibration import Calibration
 from rigd.drivers.modbus import registers
 from rigd.drivers.modbus.config import ModbusDriverConfig
 
-from .pty_link import close_pty, open_pty
+from .pty_link import LinkError, PublishedPty, close_pty, open_pty
 from .rig import EmulatedRig, Log, stdout_log
 
 READ_FC = (3, 4)
@@ -38,6 +42,8 @@ class ModbusEmulator:
         self._relay: _PtyRelay | None = None
         self._lost = False
         self._dog: asyncio.Task | None = None
+        self._rng = random.Random(1)
+        self._burst_done = False
 
     # ---- the register image ------------------------------------------------------------------
     def _size(self) -> int:
@@ -72,10 +78,22 @@ class ModbusEmulator:
                 rig.command(self.cal.pumps_from_raw(raw))
         return None
 
+    def _on_wire(self, sending: bool, packet: bytes) -> bytes:
+        """pymodbus's trace_packet hook: what actually goes out for a reply the server built."""
+        fault = self.rig.fault() if sending else None
+        if fault == "garbage" or (fault == "burst" and not self._burst_done):
+            if fault == "burst":
+                self._burst_done = True
+                self.log(f"t={self.rig.now():.3f} fault: one reply replaced by junk")
+            return self._rng.randbytes(len(packet))
+        if fault == "bad_checksum":
+            return packet[:-1] + bytes([packet[-1] ^ 0xFF])
+        return packet
+
     async def _drop(self) -> None:
         self.log(f"t={self.rig.now():.3f} fault: link lost (server closed)")
         if self._relay is not None:
-            self._relay.close()
+            self._relay.drop()
         await self._server.shutdown()
 
     # ---- serving -----------------------------------------------------------------------------
@@ -88,13 +106,14 @@ class ModbusEmulator:
         device = SimDevice(id=c.device_id, simdata=[SimData(
             address=0, count=self._size(), datatype=DataType.REGISTERS)], action=self._action)
         if c.transport == "tcp":
-            self._server = ModbusTcpServer(device, address=("127.0.0.1", c.port))
+            self._server = ModbusTcpServer(device, address=("127.0.0.1", c.port),
+                                           trace_packet=self._on_wire)
             where = f"tcp 127.0.0.1:{c.port}"
         else:
-            self._relay = _PtyRelay(Path(c.emulator.link or c.serial_port))
             self._server = ModbusSerialServer(device, port=self._relay.server_port,
                                               baudrate=c.baudrate, parity=c.parity,
-                                              stopbits=c.stopbits, bytesize=c.bytesize)
+                                              stopbits=c.stopbits, bytesize=c.bytesize,
+                                              trace_packet=self._on_wire)
             where = f"rtu on {self._relay.client_port}, published at {self._relay.link}"
         await self._server.serve_forever(background=True)
         self._dog = self._loop.create_task(self._watchdog())
@@ -118,11 +137,19 @@ class ModbusEmulator:
         self._loop.run_forever()
 
     def start(self) -> str:
-        """Serve in a thread; returns where. Raises OSError if the port cannot be taken."""
+        """Serve in a thread; returns where. Raises LinkError if the TCP port is taken or the
+        RTU link's path may not be published at (pty_link), OSError if serving fails."""
+        c = self.cfg
+        if c.transport == "tcp":
+            _check_port_free(c.port)
+        else:
+            self._relay = _PtyRelay(Path(c.emulator.link or c.serial_port))
         self._thread = threading.Thread(target=self._run, name="emu-modbus", daemon=True)
         self._thread.start()
         self._ready.wait(10.0)
         if self._error is not None:
+            if self._relay is not None:
+                self._relay.close()
             raise OSError(f"modbus emulator cannot serve: {self._error}")
         return self.cfg.where()
 
@@ -149,15 +176,15 @@ class _PtyRelay:
     driver the other, published at `link`. Bytes are copied unchanged in both directions."""
 
     def __init__(self, link: Path) -> None:
-        self.link = link
-        *self._a, self.client_port = open_pty(link)  # driver side
+        self._a = PublishedPty(link)  # driver side; LinkError if link may not be published at
+        self.link, self.client_port = link, self._a.name
         *self._b, self.server_port = open_pty()  # server side
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._copy, name="emu-pty-relay", daemon=True)
         self._thread.start()
 
     def _copy(self) -> None:
-        ma, mb = self._a[0], self._b[0]
+        ma, mb = self._a.master, self._b[0]
         peer = {ma: mb, mb: ma}
         while not self._stop.is_set():
             r, _, _ = select.select([ma, mb], [], [], 0.05)
@@ -168,9 +195,26 @@ class _PtyRelay:
                 except OSError:
                     pass  # the far side is not open yet (or just closed)
 
+    def drop(self) -> None:
+        """The line goes dead (both ptys closed); the published path stays held."""
+        if not self._stop.is_set():
+            self._stop.set()
+            self._thread.join(1.0)
+            close_pty(tuple(self._b))
+            self._a.drop()
+
     def close(self) -> None:
-        if self._stop.is_set():
-            return
-        self._stop.set()
-        self._thread.join(1.0)
-        close_pty((*self._a, *self._b), self.link)
+        self.drop()
+        self._a.close()
+
+
+def _check_port_free(port: int) -> None:
+    """LinkError if 127.0.0.1:port cannot be listened on (another emulator or server has it):
+    the same bind the server does, said plainly (pymodbus only says it "could not listen")."""
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as asyncio's server does
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError as exc:
+            raise LinkError(f"tcp 127.0.0.1:{port}: {exc.strerror} (another emulator or "
+                            "server listens there?): choose another driver.port") from None

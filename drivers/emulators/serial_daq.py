@@ -13,7 +13,7 @@ from rigd.drivers.calibration import Calibration
 from rigd.drivers.serial import protocol
 from rigd.drivers.serial.config import SerialDriverConfig
 
-from .pty_link import close_pty, open_pty
+from .pty_link import PublishedPty
 from .rig import EmulatedRig, Log, stdout_log
 
 VERSION = "1"
@@ -29,16 +29,17 @@ class SerialDaqEmulator:
         self.link = Path(cfg.emulator.link or cfg.port)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._master = self._slave = -1
+        self._pty: PublishedPty | None = None
         self._rng = random.Random(1)
         self._burst_done = False
 
     def start(self) -> str:
-        """Create the pty, publish it, serve in a thread; returns the published path."""
-        self._master, self._slave, name = open_pty(self.link)
+        """Create the pty, publish it, serve in a thread; returns the published path. Raises
+        LinkError if the link's path may not be published at (pty_link)."""
+        self._pty = PublishedPty(self.link)
         self._thread = threading.Thread(target=self._serve, name="emu-serial", daemon=True)
         self._thread.start()
-        self.log(f"serial DAQ on {name}, published at {self.link}; watchdog "
+        self.log(f"serial DAQ on {self._pty.name}, published at {self.link}; watchdog "
                  f"{self.cfg.emulator.watchdog_s:g} s; ready")
         return str(self.link)
 
@@ -46,37 +47,34 @@ class SerialDaqEmulator:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(2.0)
-        self._drop_link()
+        if self._pty is not None:
+            self._pty.close()
         self.log(self.rig.summary())
-
-    def _drop_link(self) -> None:
-        close_pty((self._master, self._slave), self.link)
-        self._master = self._slave = -1
 
     def _serve(self) -> None:
         buf = b""
-        rig = self.rig
+        rig, pty = self.rig, self._pty
         while not self._stop.is_set():
-            r = select.select([self._master], [], [], 0.02)[0] if self._master >= 0 else \
+            r = select.select([pty.master], [], [], 0.02)[0] if pty.master >= 0 else \
                 self._stop.wait(0.02)
             rig.poll_watchdog()
-            if self._master < 0:
+            if pty.master < 0:
                 continue  # link lost: the firmware's watchdog still runs
             if rig.fault() == "lost":
                 self.log(f"t={rig.now():.3f} fault: link lost (pty closed)")
-                self._drop_link()
+                pty.drop()
                 continue
             if not r:
                 continue
             try:
-                buf += os.read(self._master, 4096)
+                buf += os.read(pty.master, 4096)
             except OSError:
                 continue  # no slave open right now (the daemon has not opened it yet)
             while b"\n" in buf:
                 line, _, buf = buf.partition(b"\n")
                 reply = self._answer(line)
                 if reply:
-                    os.write(self._master, reply)
+                    os.write(pty.master, reply)
             if len(buf) > protocol.MAX_LINE:
                 buf = buf[-protocol.MAX_LINE:]
 

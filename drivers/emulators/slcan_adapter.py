@@ -12,7 +12,7 @@ import os
 import select
 from pathlib import Path
 
-from .pty_link import close_pty, open_pty
+from .pty_link import PublishedPty
 
 
 class SlcanAdapter:
@@ -20,8 +20,8 @@ class SlcanAdapter:
         import can
 
         self._msg = can.Message
-        self.link = link
-        self._master, self._slave, _ = open_pty(link)
+        self._pty = PublishedPty(link)  # LinkError if link may not be published at
+        self._master = self._pty.master
         self._buf = b""
         self.open = False  # the host sent O: frames flow
 
@@ -88,4 +88,4 @@ class SlcanAdapter:
         return msg
 
     def shutdown(self) -> None:
-        close_pty((self._master, self._slave), self.link)
+        self._pty.close()

@@ -11,7 +11,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from rigd.drivers.calibration import Channel, check_channels
-from rigd.drivers.emulators.config import EmulatorConfig
+from rigd.drivers.emulators.config import EmulatedDriverConfig, EmulatorConfig
 from rigd.drivers.modbus import registers
 
 RegType = Literal["int16", "uint16", "int32", "uint32", "float32"]
@@ -46,7 +46,7 @@ def _pumps() -> list[OutputPoint]:
     return [OutputPoint(address=10 + i, gain=0.001, lo=0.0, hi=12.0) for i in range(2)]
 
 
-class ModbusDriverConfig(BaseModel):
+class ModbusDriverConfig(EmulatedDriverConfig):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     kind: Literal["modbus"] = "modbus"
@@ -64,6 +64,9 @@ class ModbusDriverConfig(BaseModel):
     levels: list[InputPoint] = Field(default_factory=_levels)
     pumps: list[OutputPoint] = Field(default_factory=_pumps)
     emulator: EmulatorConfig = EmulatorConfig()
+
+    def fault_protocol(self) -> str:
+        return f"modbus-{self.transport}"
 
     def check_tanks(self, n: int) -> None:
         check_channels(self.levels, self.pumps, n)

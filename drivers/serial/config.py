@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
 from rigd.drivers.calibration import Channel, check_channels
-from rigd.drivers.emulators.config import EmulatorConfig
+from rigd.drivers.emulators.config import EmulatedDriverConfig, EmulatorConfig
 
 
 def _levels() -> list[Channel]:  # 10-bit ADC, 0-1023 counts = 0-30 cm (firmware default)
@@ -18,7 +18,7 @@ def _pumps() -> list[Channel]:  # 12-bit DAC, 0-4095 counts = 0-12 V
     return [Channel(gain=12.0 / 4095, lo=0.0, hi=12.0) for _ in range(2)]
 
 
-class SerialDriverConfig(BaseModel):
+class SerialDriverConfig(EmulatedDriverConfig):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     kind: Literal["serial"] = "serial"
@@ -31,6 +31,9 @@ class SerialDriverConfig(BaseModel):
     levels: list[Channel] = Field(default_factory=_levels, description="AI counts -> cm")
     pumps: list[Channel] = Field(default_factory=_pumps, description="V -> AO counts")
     emulator: EmulatorConfig = EmulatorConfig()
+
+    def fault_protocol(self) -> str:
+        return "serial"
 
     def link_fault_bound_s(self) -> float:
         """Worst-case wall time from the device dying (unplugged, killed, hung) to the driver
