@@ -31,7 +31,8 @@ def test_serial_absent_port_is_a_connection_error(tmp_path):
 
 
 def test_serial_port_with_no_firmware_is_a_connection_error(tmp_path):
-    master, slave, _ = open_pty(tmp_path / "tty")
+    master, slave, name = open_pty()
+    (tmp_path / "tty").symlink_to(name)
     link = str(tmp_path / "tty")
     d = SerialDriver(SerialDriverConfig(port=link, timeout_s=0.02), 2)
     try:
@@ -45,7 +46,8 @@ def test_serial_port_with_no_firmware_is_a_connection_error(tmp_path):
 def test_serial_skips_stale_answers_and_garbage(tmp_path):
     """A hand-played firmware answers each read with junk, then an answer to an older request,
     then the right one: the driver must return the right one without a retry."""
-    master, slave, _ = open_pty(tmp_path / "tty")
+    master, slave, name = open_pty()
+    (tmp_path / "tty").symlink_to(name)
     link = str(tmp_path / "tty")
     seen: list[bytes] = []
 
@@ -113,7 +115,7 @@ def test_can_flags_stale_values_then_times_out():
 def test_serial_boot_s_waits_for_a_board_that_reboots_on_open(tmp_path):
     """An Uno resets when its port opens and hears nothing until its sketch runs: boot_s
     holds the first request back until then (here the board is deaf for 0.25 s)."""
-    master, slave, _ = open_pty(tmp_path / "tty")
+    master, slave, name = open_pty()
     opened = time.monotonic()
 
     def board():
@@ -127,8 +129,7 @@ def test_serial_boot_s_waits_for_a_board_that_reboots_on_open(tmp_path):
 
     th = threading.Thread(target=board, daemon=True)
     th.start()
-    d = SerialDriver(SerialDriverConfig(port=str(tmp_path / "tty"), timeout_s=0.05,
-                                        boot_s=0.3), 2)
+    d = SerialDriver(SerialDriverConfig(port=name, timeout_s=0.05, boot_s=0.3), 2)
     try:
         d.open()  # raises "no DAQ answers" if the I request went out while the board was deaf
     finally:

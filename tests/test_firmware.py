@@ -76,6 +76,14 @@ def test_link_fault_ends_in_exit_3_and_pumps_off(tmp_path, mode, code, zeroed_by
     assert f"pumps [0.000, 0.000] V (zeroed by {zeroed_by})" in log, log
 
 
+def test_every_fault_the_firmware_accepts_has_a_case():
+    """No accepted mode is a silent no-op (FAULT_MODES, as tests/test_hil_faults.py holds the
+    Python emulators to it)."""
+    from rigd.drivers.emulators.config import FAULT_MODES
+
+    assert set(FAULT_MODES["firmware"]) == {c[0] for c in CASES} | {"burst"}
+
+
 def test_burst_of_garbage_is_resynchronised(tmp_path):
     sets = sets_for(tmp_path, "rig.duration_s=2.5", 'driver.emulator.fault.mode="burst"',
                     "driver.emulator.fault.after_s=1.2")
@@ -91,4 +99,4 @@ def test_emulate_refuses_a_fault_the_firmware_cannot_have(tmp_path):
         tmp_path, 'driver.emulator.fault.mode="error"')) + ["--duration", "1"],
         capture_output=True, text=True, timeout=30, cwd=ROOT)
     assert out.returncode == EXIT_USAGE, out.stdout + out.stderr
-    assert "'error' is not a fault of the wire" in out.stderr, out.stderr
+    assert "'error': a firmware device cannot inject it" in out.stderr, out.stderr

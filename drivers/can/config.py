@@ -7,9 +7,12 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from rigd.control.params import Params
 from rigd.drivers.calibration import Channel, check_channels
-from rigd.drivers.emulators.config import EmulatorConfig
+from rigd.drivers.can.frames import frame_lengths
+from rigd.drivers.emulators.config import EmulatedDriverConfig, EmulatorConfig
+
+
+NOTIFIER_POLL_S = 0.05  # the Notifier thread's recv timeout, and its pause after a bus error
 
 
 class CanSignal(Channel):
@@ -38,7 +41,7 @@ def _pumps() -> list[CanSignal]:  # 1 mV per count
     return [CanSignal(id=0x201, start=2 * i, gain=0.001, lo=0.0, hi=12.0) for i in range(2)]
 
 
-class CanDriverConfig(Params):
+class CanDriverConfig(EmulatedDriverConfig):
 
     kind: Literal["can"] = "can"
     interface: str = Field("socketcan", description="any python-can interface name: "
@@ -64,6 +67,9 @@ class CanDriverConfig(Params):
             kw["bitrate"] = self.bitrate
         return kw
 
+    def fault_protocol(self) -> str:
+        return "can"
+
     def check_tanks(self, n: int) -> None:
         check_channels(self.levels, self.pumps, n)
         self.emulator.check_tanks(n)
@@ -73,3 +79,12 @@ class CanDriverConfig(Params):
 
     def where(self) -> str:
         return f"can {self.interface}:{self.channel}"
+
+    def link_fault_bound_s(self) -> float:
+        """Worst-case wall time from the node or adapter dying to the driver having raised its
+        fault, tried safe_state and closed (add one loop period: a fault is raised by the next
+        tick's read). Detection: no sensor frame for timeout_s, seen within a Notifier poll (a
+        dead adapter's error arrives at once); safe_state: each pump frame's send is bounded
+        by timeout_s; close: the Notifier's join (timeout_s + a poll) and the adapter's
+        goodbye write (timeout_s)."""
+        return self.timeout_s * (3 + len(frame_lengths(self.pumps))) + 2 * NOTIFIER_POLL_S

@@ -22,13 +22,12 @@ from pathlib import Path
 from rigd.drivers.serial.config import SerialDriverConfig
 
 from . import avr as avr_mod
-from .pty_link import close_pty, open_pty
+from .pty_link import PublishedPty
 from .rig import EmulatedRig, Log, stdout_log
 
 LINE_FAULTS = {"silent": "mute", "garbage": "noise", "bad_checksum": "flip"}  # the wire's
 LINE_SAYS = {"mute": "drops the device's bytes", "noise": "turns the device's bytes to noise",
              "flip": "flips a bit in each of the device's frames"}
-OTHER_FAULTS = {"none", "lost", "burst"}
 LED = 1 << 5  # PB5, the Uno's L LED: lit while the watchdog holds the outputs at 0
 OC1 = ((avr_mod.OCR1AL, 7, 1), (avr_mod.OCR1BL, 5, 2))  # OCR1x, COM1x1 bit, PB pin
 PHASE_CORRECT_TOP = {1: 0xFF, 2: 0x1FF, 3: 0x3FF}
@@ -59,11 +58,7 @@ class FirmwareEmulator:
     """The serial DAQ board as a whole: firmware, MCU, wire, front end and rig."""
 
     def __init__(self, cfg: SerialDriverConfig, n: int, log: Log = stdout_log) -> None:
-        fw, fault = cfg.emulator.firmware, cfg.emulator.fault.mode
-        if fault not in LINE_FAULTS and fault not in OTHER_FAULTS:
-            raise ValueError(f"driver.emulator.fault.mode {fault!r} is not a fault of the wire "
-                             f"or the link ({', '.join(sorted({*LINE_FAULTS, *OTHER_FAULTS}))}): "
-                             "the firmware answers errors only to what it receives")
+        fw = cfg.emulator.firmware
         if len(fw.adc_channels) < n:
             raise ValueError(f"driver.emulator.firmware.adc_channels lists "
                              f"{len(fw.adc_channels)} input(s), rig.tanks is {n}")
@@ -72,7 +67,7 @@ class FirmwareEmulator:
         self.elf = Path(fw.elf) if fw.elf else avr_mod.ELF
         self.mcu: avr_mod.Avr | None = None
         self.rig = EmulatedRig(cfg.emulator, n, log, time_fn=self._mcu_time)
-        self._fds: tuple[int, int] = (-1, -1)
+        self._pty: PublishedPty | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._rng = random.Random(1)
@@ -105,9 +100,9 @@ class FirmwareEmulator:
             self.mcu = avr_mod.Avr(self.elf, fw.mcu, fw.f_cpu_hz, fw.vcc_v, fw.avcc_v, fw.aref_v)
         except avr_mod.AvrError as exc:
             raise OSError(str(exc)) from None
-        master, slave, name = open_pty(self.link)
-        self._fds = (master, slave)
-        self.mcu.attach(master)
+        self._pty = PublishedPty(self.link)  # LinkError if the path is not ours to take
+        name = self._pty.name
+        self.mcu.attach(self._pty.master)
         self._thread = threading.Thread(target=self._serve, name="emu-firmware", daemon=True)
         self._thread.start()
         self.log(f"firmware {self.elf} on simavr ({fw.mcu} at {fw.f_cpu_hz / 1e6:g} MHz, "
@@ -120,16 +115,16 @@ class FirmwareEmulator:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(5.0)
-        self._drop_link()
+        if self.mcu is not None:
+            self.mcu.attach(-1)
+        if self._pty is not None:
+            self._pty.close()
         self.log(self.summary())
         if self.mcu is not None and (self._thread is None or not self._thread.is_alive()):
             self.mcu.close()
 
-    def _drop_link(self) -> None:
-        if self.mcu is not None:
-            self.mcu.attach(-1)
-        close_pty(self._fds, self.link)
-        self._fds = (-1, -1)
+    def _linked(self) -> bool:
+        return self._pty is not None and self._pty.master >= 0
 
     def summary(self) -> str:
         state = (f"zeroed by {self.zeroed_by}" if self.zeroed_by else
@@ -214,9 +209,10 @@ class FirmwareEmulator:
         if fault in LINE_FAULTS:
             self.mcu.line(LINE_FAULTS[fault])
             self.log(f"t={t:.3f} fault: the wire {LINE_SAYS[LINE_FAULTS[fault]]}")
-        elif fault == "lost" and self._fds[0] >= 0:
+        elif fault == "lost" and self._linked():
             self.log(f"t={t:.3f} fault: link lost (pty closed); the firmware runs on")
-            self._drop_link()
-        elif fault == "burst" and self._fds[0] >= 0:
+            self.mcu.attach(-1)
+            self._pty.drop()  # the device vanishes; the path stays held
+        elif fault == "burst" and self._linked():
             self.log(f"t={t:.3f} fault: one burst of garbage on the wire")
-            os.write(self._fds[0], bytes(self._rng.randrange(0, 256) for _ in range(64)) + b"\n")
+            os.write(self._pty.master, bytes(self._rng.randrange(0, 256) for _ in range(64)) + b"\n")

@@ -6,9 +6,8 @@ from typing import Literal
 
 from pydantic import Field
 
-from rigd.control.params import Params
 from rigd.drivers.calibration import Channel, check_channels
-from rigd.drivers.emulators.config import EmulatorConfig
+from rigd.drivers.emulators.config import EmulatedDriverConfig, EmulatorConfig
 
 
 def _levels() -> list[Channel]:  # 10-bit ADC, 0-1023 counts = 0-30 cm (firmware default)
@@ -19,7 +18,7 @@ def _pumps() -> list[Channel]:  # 12-bit DAC, 0-4095 counts = 0-12 V
     return [Channel(gain=12.0 / 4095, lo=0.0, hi=12.0) for _ in range(2)]
 
 
-class SerialDriverConfig(Params):
+class SerialDriverConfig(EmulatedDriverConfig):
 
     kind: Literal["serial"] = "serial"
     port: str = Field("/dev/ttyACM0", description="serial device path (or a pyserial URL)")
@@ -34,6 +33,17 @@ class SerialDriverConfig(Params):
     levels: list[Channel] = Field(default_factory=_levels, description="AI counts -> cm")
     pumps: list[Channel] = Field(default_factory=_pumps, description="V -> AO counts")
     emulator: EmulatorConfig = EmulatorConfig()
+
+    def fault_protocol(self) -> str:
+        return "firmware" if self.emulator.device == "firmware" else "serial"
+
+    def link_fault_bound_s(self) -> float:
+        """Worst-case wall time from the device dying (unplugged, killed, hung) to the driver
+        having raised its fault and tried safe_state (add one loop period: the fault is met by
+        the next tick's request). The failing request makes retries + 1 attempts and
+        safe_state one, each at most 3 * timeout_s: the write (write_timeout), reading up to
+        the deadline, and the last read's own timeout. A port that vanishes fails at once."""
+        return (self.retries + 2) * 3 * self.timeout_s
 
     def check_tanks(self, n: int) -> None:
         check_channels(self.levels, self.pumps, n)
