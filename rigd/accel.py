@@ -26,6 +26,7 @@ MODULES = (  # everything a simulated tick runs, from the clock to the sink hand
     "rigd.control.law", "rigd.control.model", "rigd.control.observer", "rigd.control.signals",
     "rigd.control.metrics", "rigd.control.controllers.base", "rigd.control.controllers.ablsmc",
     "rigd.control.controllers.asmc", "rigd.control.controllers.dobsmc",
+    "rigd.control.controllers.pi", "rigd.control.controllers.open_loop",
     "rigd.sinks.base", "rigd.sinks.mcap", "rigd.sinks.encoding",
     "rigd.drivers.base", "rigd.drivers.sim.plant", "rigd.drivers.sim.driver", "rigd.drivers.sim.faults",
 )

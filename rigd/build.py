@@ -3,6 +3,7 @@ implementations, so the CLI, replay and tools build runs the same way."""
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 from rigd.drivers import driver_class
@@ -13,6 +14,7 @@ from .clock import DeviceClock, VirtualClock, WallClock
 from .config import Config
 from .control import controllers
 from .control.controllers import Controller
+from .control.controllers.open_loop import OpenLoop
 from .control.law import ControlLaw, Limits
 from .control.metrics import TankStats
 from .control.model import TankModel
@@ -36,12 +38,16 @@ def controller(cfg: Config, tm: TankModel) -> Controller:
 
 
 def law(cfg: Config) -> ControlLaw:
+    """The control step: the [open_loop] signals until open_loop.until_s, then the configured
+    law. An open-loop phase that lasts the run keeps its last tick open too: that tick's
+    t = duration_s would otherwise close the loop for the one tick that ends the run."""
     n = cfg.rig.tanks
     tm = model(cfg)
+    ol = cfg.open_loop
+    until = ol.until_s if ol.until_s < cfg.rig.duration_s else math.inf
     return ControlLaw(tm, OutputDO(cfg.observer.alpha), controller(cfg, tm),
                       Limits((cfg.pumps.u_min,) * n, (cfg.pumps.u_max,) * n),
-                      x0=cfg.model.x0[:n], open_loop_until_s=cfg.open_loop.until_s,
-                      open_loop_u=cfg.open_loop.u[:n])
+                      x0=cfg.model.x0[:n], open_loop_until_s=until, open_loop=OpenLoop(n, ol))
 
 
 def references(cfg: Config) -> list[Signal]:

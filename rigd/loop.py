@@ -112,7 +112,7 @@ class Loop:
         times = TickTimes(res.histograms())
         buf, buf_end, j = times.buf, times.size, 0  # raw ns per tick, folded a block at a time
         sink_us = 0.0  # the previous tick's sink time: a record cannot hold its own
-        perf, wall_ns, ctrl = time.perf_counter_ns, time.time_ns, law.controller
+        perf, wall_ns = time.perf_counter_ns, time.time_ns
         wall0, cpu0 = time.monotonic(), time.process_time()
         next_progress = wall0 + self.progress_s if self.progress and self.progress_s else None
         t = 0.0
@@ -153,12 +153,11 @@ class Loop:
                 buf[j + 3], buf[j + 4] = c2 - c1, c3 - c2
                 if sinks:
                     c4 = perf()
-                    beta, kappa = ctrl.gains()
                     rec = (res.ticks - 1, tick.k, t, wall_ns(), lat_ns * 1e-3, (c3 - c0) * 1e-3,
                            (c1 - c0) * 1e-3, (c2 - c1) * 1e-3, (c3 - c2) * 1e-3, sink_us,
                            *y, *yr, *yrd, *law.u_raw, *u, *law.xhat, *law.dhat, *law.dhat_dot,
-                           *ctrl.sigma, beta, kappa, saturation_mask(law.saturated),
-                           law.held, law.closed_loop)
+                           *law.controller.sigma, *law.law_fields(),
+                           saturation_mask(law.saturated), law.held, law.closed_loop)
                     for s in sinks:
                         s.submit(rec)
                     buf[j + 5] = sink_ns = perf() - c4

@@ -106,7 +106,7 @@ class Supervisor:
         self._jump, self._bad_max, self._stale_s = cfg.jump_cm, cfg.bad_samples, cfg.stale_s
         self._stuck_s, self._slew, self._dry_s = cfg.stuck_s, cfg.slew_v_s, cfg.dry_s
         self._stuck_du, self._dry_u, self._dry_rise = cfg.stuck_du, cfg.dry_u, cfg.dry_rise_cm
-        self._gmax, self._gains = cfg.gain_max, law.controller.peak_gains  # every tank's group
+        self._gmax, self._gains = cfg.gain_max, law.peak_gain  # every tank's group
         self._wd: _Watchdog | None = None
         self.zero = [0.0] * n
         self.u_last = [0.0] * n
@@ -281,10 +281,10 @@ class Supervisor:
     def command(self, t: float, dt: float, u: list[float]) -> list[float]:
         """Filter the law's u into what the driver gets; the law is told what was applied."""
         if self.state != TRIPPED:
-            beta, kappa = self._gains()
-            if beta > self._gmax or kappa > self._gmax:  # NaN (no adaptive law) passes
-                self._trip(t, "gain_bound", f"adaptive gains beta={beta:.4g}, kappa={kappa:.4g} "
-                           f"exceed {self._gmax:g}")
+            if self._gains() > self._gmax:  # NaN (no adaptive law) passes
+                gains = ", ".join(f"{k}={max(v):.4g}" for k, v in
+                                  self.law.controller.state().items())
+                self._trip(t, "gain_bound", f"adaptive gains {gains} exceed {self._gmax:g}")
         if self.state == TRIPPED:
             return self._apply(u, self.zero)
         v: float; lo: float; hi: float  # C doubles when compiled (rigd/accel.py)

@@ -18,7 +18,8 @@ from rigd import accel
 ROOT = accel.ROOT
 
 # every law on the Table 3 scenario (30 s: past the 87.33 s step is not needed for equality),
-# and the default two-tank job with noise, quantisation, pump lag, a sensor fault and a leak
+# the default two-tank job with noise, quantisation, pump lag, a sensor fault and a leak, PI
+# through its bumpless start and the valve opening, and open loop on a PRBS and a chirp
 SCRIPT = r"""
 import json, sys
 from rigd import accel
@@ -32,6 +33,11 @@ runs.append(("config/sim.toml", ["rig.duration_s=200", "controller.ablsmc.per_ta
              "driver.faults=[{target='sensor1',kind='garbage',at_s=100.0,for_s=0.5},"
              "{target='tank2',kind='leak',at_s=150.0,for_s=20.0}]",
              "safety.policy='hold'"]))
+runs.append(("config/sim.toml", ["rig.duration_s=200", "controller.kind=pi",
+             "driver.tanks=[{noise_std=0.01},{}]"]))
+runs.append(("config/sim-identify.toml", ["rig.duration_s=100", "controller.open_loop.u=["
+             "{kind='prbs',low=1.0,high=4.0,bit_s=3.0,seed=5},"
+             "{kind='chirp',offset=2.5,amplitude=1.0,f0_hz=0.01,f1_hz=0.5,duration_s=80.0}]"]))
 out = []
 for path, sets in runs:
     _, res = execute(load(path, sets + ["log.enabled=false"]), progress=False,
@@ -64,7 +70,7 @@ def test_compiled_tick_is_bit_identical_to_the_source():
     assert pure["status"] == {"compiled": 0, "source": fast["status"]["compiled"],
                               "pure_forced": True}
     assert fast["runs"] == pure["runs"]  # json floats: repr round-trips, so this is bitwise
-    assert any(code.startswith("state_tripped") for _, code in fast["runs"][-1][3])
+    assert any(code.startswith("state_tripped") for run in fast["runs"] for _, code in run[3])
 
 
 def test_a_stale_extension_gives_way_to_its_source(tmp_path, monkeypatch, capsys):

@@ -4,9 +4,10 @@ import math
 
 import pytest
 
-from rigd.control.controllers.ablsmc import ABLSMC
-from rigd.control.controllers.asmc import ASMC
-from rigd.control.controllers.dobsmc import DOBSMC35, DOBSMC36, NDOSMC
+from rigd.control.controllers.ablsmc import ABLSMC, AblsmcGains
+from rigd.control.controllers.asmc import ASMC, AsmcGains
+from rigd.control.controllers.dobsmc import (DOBSMC35, DOBSMC36, NDOSMC, Dobsmc35Gains,
+                                             Dobsmc36Gains, NdosmcGains)
 from rigd.control.estimator import ParamEstimator, least_squares
 from rigd.control.model import TankModel
 from rigd.control.observer import OutputDO, StateDO
@@ -47,26 +48,26 @@ def test_state_do_13_14():
 
 
 def test_asmc_31():
-    c = ASMC(G, C=0.1, w=1.1, delta=10.15, beta0=0.5, beta_max=1e3)
+    c = ASMC(G, AsmcGains(C=0.1, w=1.1, delta=10.15, beta0=0.5, beta_max=1e3))
     # e = -2 -> sigma = -0.2; u = EQ - (1.1 * -0.2 + 0.5 * 0.1 * sqrt(0.2) * -1) / (0.1 * 0.1944)
     u = c.update([-2.0], F, DD, YRD, 0.0)
     assert u[0] == pytest.approx(13.285014391718002)
     assert c.sigma == [pytest.approx(-0.2)]
     # (32): beta' = delta ||C|| ||sigma||^{3/2} = 10.15 * 0.1 * 0.2^1.5
-    c.adapt(0.01, [False])
+    c.adapt(0.01, [0.0], [False])
     assert c.beta[0] == pytest.approx(0.5 + 0.01 * 10.15 * 0.1 * 0.2 ** 1.5)
 
 
 def test_ablsmc_43_to_48():
-    c = ABLSMC(G, C=30.5, w=0.15, rho1=0.05, rho2=0.12, beta0=0.5, kappa0=0.5,
-               beta_max=1e3, kappa_max=1e3, dydu="G")
+    c = ABLSMC(G, AblsmcGains(C=30.5, w=0.15, rho1=0.05, rho2=0.12, beta0=0.5, kappa0=0.5,
+                              beta_max=1e3, kappa_max=1e3, dydu="G"))
     # e = -0.1 -> sigma = -3.05, phi = tanh(0.5 * 0.5 * -3.05) = -0.642547...  (47)
     u = c.update([-0.1], F, DD, YRD, 0.0)
     assert c.phi[0] == pytest.approx(-0.642547152682299)
     assert u[0] == pytest.approx(2.547703582001798)  # (43)
     # (48) in its printed exp form: psi = s e^{-ks} / (1 + e^{-ks})^2 = -0.44768903...
     # (44): beta' = rho1 s phi = 0.0979884...; (45): kappa' = rho2 beta s psi = 0.0819270...
-    c.adapt(0.1, [False])
+    c.adapt(0.1, [0.0], [False])
     assert c.beta[0] == pytest.approx(0.5 + 0.1 * 0.0979884407840506)
     assert c.kappa[0] == pytest.approx(0.5 + 0.1 * 0.08192709283626363)
 
@@ -74,27 +75,27 @@ def test_ablsmc_43_to_48():
 @pytest.mark.parametrize("dydu,value,scale", [("G", 1.0, 1.0), ("G_Ts", 1.0, 0.1),
                                                ("constant", 0.5, 0.5 / 0.1944)])
 def test_ablsmc_dydu_choices_scale_adaptation(dydu, value, scale):
-    c = ABLSMC(G, 30.5, 0.15, 0.05, 0.12, 0.5, 0.5, 1e3, 1e3, dydu=dydu, dydu_value=value)
+    c = ABLSMC(G, AblsmcGains(dydu=dydu, dydu_value=value))  # Table 2
     c.update([-0.1], F, DD, YRD, 0.0)
-    c.adapt(0.1, [False])  # S = C (dy/du) (CG)^-1 scales both rates
+    c.adapt(0.1, [0.0], [False])  # S = C (dy/du) (CG)^-1 scales both rates
     assert c.beta[0] == pytest.approx(0.5 + 0.1 * 0.0979884407840506 * scale)
 
 
 def test_ablsmc_rejects_unknown_dydu():
     with pytest.raises(ValueError, match="dydu"):
-        ABLSMC(G, 30.5, 0.15, 0.05, 0.12, 0.5, 0.5, 1e3, 1e3, dydu="H")
+        AblsmcGains(dydu="H")
 
 
 def test_dobsmc35_A1_A5():
-    c = DOBSMC35(G, C=5.0, omega=10.5)
+    c = DOBSMC35(G, Dobsmc35Gains(C=5.0, omega=10.5))
     # s = 5 (-0.1) + 5 (0.3) = 1 > 0 -> u = EQ - 10.5 / (5 * 0.1944)
     assert c.update([-0.1], F, DD, YRD, 0.0)[0] == pytest.approx(-9.984567901234568)
     assert c.sigma == [pytest.approx(1.0)]
 
 
 def test_dobsmc36_B1_B6():
-    c = DOBSMC36(G, C=10.5, omega1=0.5, omega2=5.5, lambda_=0.9)
-    c.start([-1.0], [0.0])  # s(0) = -10.5
+    c = DOBSMC36(G, Dobsmc36Gains(C=10.5, omega1=0.5, omega2=5.5, lambda_=0.9))
+    c.start([-1.0], F, [0.0], YRD, [0.0])  # s(0) = -10.5
     # t_c = 1: s = 2.1, s' = 2.1 + 10.5 e^{-0.9} = 6.36898...;
     # u = EQ - (0.9 (-10.5) e^{-0.9} + 0.5 s' + 5.5) / (10.5 * 0.1944)
     u = c.update([-0.1], F, DD, YRD, 1.0)
@@ -103,24 +104,25 @@ def test_dobsmc36_B1_B6():
 
 
 def test_ndosmc_C1_C5():
-    c = NDOSMC(G, C=2.5, omega=10.25)
+    c = NDOSMC(G, NdosmcGains(C=2.5, omega=10.25))
     # s = 2.5 (-0.1) < 0 -> u = EQ + 10.25 / (2.5 * 0.1944)
     assert c.update([-0.1], F, DD, YRD, 0.0)[0] == pytest.approx(21.90843621399177)
 
 
 def test_sign_of_zero_is_zero():
-    c = NDOSMC(G, C=2.5, omega=10.25)
+    c = NDOSMC(G, NdosmcGains(C=2.5, omega=10.25))
     assert c.update([0.0], [0.0], [0.0], [0.0], 0.0) == [0.0]
 
 
 def test_two_tank_asmc_uses_the_vector_norm():
     # shared gains: ||sigma|| over both tanks (31); sigma = 0.1 [-3, 4] -> ||sigma|| = 0.5
-    c = ASMC((0.1944, 0.2), C=0.1, w=1.1, delta=10.15, beta0=0.5, beta_max=1e3)
+    c = ASMC((0.1944, 0.2), AsmcGains(C=0.1, w=1.1, delta=10.15, beta0=0.5, beta_max=1e3))
     u = c.update([-3.0, 4.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], 0.0)
     r = 0.5 * 0.1 * math.sqrt(0.5)
     assert u[0] == pytest.approx(-(1.1 * -0.3 - r) / (0.1 * 0.1944))
     assert u[1] == pytest.approx(-(1.1 * 0.4 + r) / (0.1 * 0.2))
-    per = ASMC((0.1944, 0.2), C=0.1, w=1.1, delta=10.15, beta0=0.5, beta_max=1e3, per_tank=True)
+    per = ASMC((0.1944, 0.2), AsmcGains(C=0.1, w=1.1, delta=10.15, beta0=0.5, beta_max=1e3,
+                                        per_tank=True))
     u2 = per.update([-3.0, 4.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], 0.0)
     assert u2[0] == pytest.approx(-(1.1 * -0.3 - 0.5 * 0.1 * math.sqrt(0.3)) / (0.1 * 0.1944))
 

@@ -4,8 +4,9 @@ import math
 
 import pytest
 
-from rigd.control.controllers.ablsmc import ABLSMC
-from rigd.control.controllers.dobsmc import NDOSMC
+from rigd.control.controllers.ablsmc import ABLSMC, AblsmcGains
+from rigd.control.controllers.dobsmc import NDOSMC, NdosmcGains
+from rigd.control.controllers.open_loop import OpenLoop, OpenLoopGains
 from rigd.control.law import ControlLaw, Limits
 from rigd.control.model import TankModel
 from rigd.control.observer import OutputDO
@@ -14,7 +15,7 @@ M1 = TankModel((-0.1795,), (0.1944,))
 
 
 def _law(ctrl=None, lo=-1e3, hi=1e3, **kw):
-    ctrl = ctrl or NDOSMC((0.1944,), 2.5, 10.25)
+    ctrl = ctrl or NDOSMC((0.1944,), NdosmcGains())
     return ControlLaw(M1, OutputDO(15.0), ctrl, Limits((lo,), (hi,)), **kw)
 
 
@@ -40,21 +41,21 @@ def test_observer_follows_slow_disturbance_with_lag_one_over_alpha():
 
 
 def test_saturation_clamps_and_flags_and_freezes_adaptation():
-    ctrl = ABLSMC((0.1944,), 30.5, 0.15, 0.05, 0.12, 0.5, 0.5, 1e3, 1e3)
+    ctrl = ABLSMC((0.1944,), AblsmcGains())
     law = _law(ctrl, lo=0.0, hi=5.0)
     u = law.step(0.0, 0.0, [0.0], [10.0], [0.0])  # large error: u_raw >> 5 V
     assert u == [5.0] and law.u_raw[0] > 5.0 and law.saturated == [True]
     beta0 = ctrl.beta[0]
     law.step(0.01, 0.01, [0.0], [10.0], [0.0])
     assert ctrl.beta[0] == beta0 and law.held  # anti-windup: frozen while saturated
-    law2 = _law(ABLSMC((0.1944,), 30.5, 0.15, 0.05, 0.12, 0.5, 0.5, 1e3, 1e3))
+    law2 = _law(ABLSMC((0.1944,), AblsmcGains()))
     law2.step(0.0, 0.0, [0.0], [10.0], [0.0])
     law2.step(0.01, 0.01, [0.0], [10.0], [0.0])
     assert law2.controller.beta[0] > beta0 and not law2.held  # unsaturated: it adapts
 
 
 def test_gain_bound_clamps_and_is_flagged():
-    ctrl = ABLSMC((0.1944,), 30.5, 0.15, 0.05, 0.12, 0.5, 0.5, beta_max=0.6, kappa_max=1e3)
+    ctrl = ABLSMC((0.1944,), AblsmcGains(beta_max=0.6))
     law = _law(ctrl)
     for k in range(200):
         law.step(k * 0.01, 0.01 if k else 0.0, [0.0], [10.0], [0.0])
@@ -62,7 +63,7 @@ def test_gain_bound_clamps_and_is_flagged():
 
 
 def test_open_loop_phase_applies_fixed_voltage_then_starts_the_law():
-    law = _law(open_loop_until_s=1.0, open_loop_u=[0.9])
+    law = _law(open_loop_until_s=1.0, open_loop=OpenLoop(1, OpenLoopGains(u=[0.9])))
     assert law.step(0.0, 0.0, [0.0], [10.0], [0.0]) == [0.9] and not law.closed_loop
     u = law.step(1.0, 1.0, [0.0], [10.0], [0.0])
     assert law.closed_loop and u[0] > 0.9

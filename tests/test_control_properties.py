@@ -5,9 +5,8 @@ import math
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rigd.control.controllers.ablsmc import ABLSMC
-from rigd.control.controllers.asmc import ASMC
-from rigd.control.controllers.ablsmc import phi, psi
+from rigd.control.controllers.ablsmc import ABLSMC, AblsmcGains, phi, psi
+from rigd.control.controllers.asmc import ASMC, AsmcGains
 
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
 kappas = st.floats(min_value=1e-3, max_value=1e3)
@@ -15,8 +14,7 @@ G = (0.1944, 0.1944)
 
 
 def _ablsmc(**kw):
-    return ABLSMC(G, C=30.5, w=0.15, rho1=0.05, rho2=0.12, beta0=0.5, kappa0=0.5,
-                  beta_max=1e12, kappa_max=1e12, **kw)
+    return ABLSMC(G, AblsmcGains(beta_max=1e12, kappa_max=1e12, **kw))  # Table 2
 
 
 @given(kappa=kappas, s=finite)
@@ -63,7 +61,7 @@ def test_ablsmc_gains_never_decrease(seq, dydu):
     beta, kappa = c.beta[0], c.kappa[0]
     for e1, e2 in seq:
         c.update([e1 * 1e-3, e2 * 1e-3], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], 0.0)
-        c.adapt(0.01, [False, False])
+        c.adapt(0.01, [0.0, 0.0], [False, False])
         assert c.beta[0] >= beta and c.kappa[0] >= kappa  # (44)-(45): rates >= 0 while beta >= 0
         beta, kappa = c.beta[0], c.kappa[0]
 
@@ -71,10 +69,10 @@ def test_ablsmc_gains_never_decrease(seq, dydu):
 @settings(max_examples=200)
 @given(seq=errors)
 def test_asmc_gain_never_decreases_and_respects_its_bound(seq):
-    c = ASMC(G, C=0.1, w=1.1, delta=10.15, beta0=0.5, beta_max=50.0)
+    c = ASMC(G, AsmcGains(beta_max=50.0))
     beta = c.beta[0]
     for e1, e2 in seq:
         c.update([e1, e2], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], 0.0)
-        c.adapt(0.01, [False, False])
+        c.adapt(0.01, [0.0, 0.0], [False, False])
         assert beta <= c.beta[0] <= 50.0  # (32) grows; the configured bound caps it
         beta = c.beta[0]

@@ -21,17 +21,18 @@ def reference_step(law, t, dt, y, yr, yr_dot):
         law.dhat = law.observer.step(law._y, law.xhat, law.dhat, dt)
         law.xhat = law.model.step(law.xhat, law.u, dt)
         if law.closed_loop:
-            law.held = law.controller.adapt(dt, law.saturated)
+            law.held = law.controller.adapt(dt, law.u, law.saturated)
     law._y = y
     dd = law.dhat_dot = law.observer.rate(y, law.xhat, law.dhat)
+    e = [yi - ri for yi, ri in zip(y, yr)]
+    F = law.model.F(law.xhat)
     if t < law.open_loop_until_s:
-        u_raw = list(law.open_loop_u)
+        u_raw = law.open_loop.update(e, F, dd, yr_dot, t)
     else:
-        e = [yi - ri for yi, ri in zip(y, yr)]
         if not law.closed_loop:
             law.closed_loop, law._t0 = True, t
-            law.controller.start(e, dd)
-        u_raw = law.controller.update(e, law.model.F(law.xhat), dd, yr_dot, t - law._t0)
+            law.controller.start(e, F, dd, yr_dot, law.u)
+        u_raw = law.controller.update(e, F, dd, yr_dot, t - law._t0)
     law.u_raw = u_raw
     law.u = [min(max(v, a), b) for v, a, b in zip(u_raw, law.limits.u_min, law.limits.u_max)]
     law.saturated = [ui != vi for ui, vi in zip(law.u, u_raw)]
@@ -60,8 +61,8 @@ def test_control_law_step_is_bit_identical_to_the_module_composition(kind, tanks
             reference_step(ref, t, dt if k else 0.0, y, yr, yrd)
         for attr in ("xhat", "dhat", "dhat_dot", "u_raw", "saturated", "held"):
             assert getattr(fast, attr) == getattr(ref, attr), attr
-        assert fast.controller.sigma == ref.controller.sigma
-        assert repr(fast.controller.gains()) == repr(ref.controller.gains())  # NaN-safe
+        assert repr(fast.controller.sigma) == repr(ref.controller.sigma)  # NaN-safe
+        assert repr(fast.law_fields()) == repr(ref.law_fields())
 
 
 @settings(max_examples=40, deadline=None)

@@ -158,7 +158,7 @@ def test_gain_bound_watches_every_tank_with_per_tank_gains():
     sup = Supervisor(cfg.safety, 2, law, DT)
     sup.bind(Events())
     law.controller.beta[1] = 50.0
-    assert law.controller.gains()[0] < 10.0
+    assert law.law_fields()[0] < 10.0  # the record's beta: tank 1's group
     sup.check(0.0, 0, Reading(0.0, [5.0, 5.0]))
     assert sup.command(0.0, DT, [1.0, 1.0]) == [0.0, 0.0]
     assert sup.cause == "gain_bound" and sup.trip is not None

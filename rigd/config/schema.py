@@ -14,6 +14,7 @@ from typing import Annotated, Any, Literal, Union
 from pydantic import ConfigDict, Discriminator, Field, Tag, create_model, model_validator
 
 from rigd.control import controllers
+from rigd.control.controllers.open_loop import OpenLoopGains, PumpSignal
 from rigd.control.params import Params
 from rigd.control.signal_spec import PaperSpec, SignalSpec
 from rigd.drivers.can.config import CanDriverConfig
@@ -154,12 +155,15 @@ class ReferenceConfig(Params):
     tank2: SignalSpec = PaperSpec(kind="paper", name="eq81")
 
 
-class OpenLoopConfig(Params):
-    """Before until_s the pumps get the fixed voltages u (the real-time run holds ~1 cm)."""
+class OpenLoopConfig(OpenLoopGains):
+    """Before until_s the pumps follow u, the open_loop law's signals (the real-time run holds
+    ~1 cm); then the configured law starts from them. until_s >= rig.duration_s keeps the whole
+    run open, its last tick included."""
 
     until_s: float = Field(40.0, ge=0.0)
-    u: list[float] = Field(default_factory=lambda: [0.9234, 0.9234],
-                           description="open-loop pump voltages [V]; 0.9234 V holds 1 cm")
+    u: list[PumpSignal] = Field(default_factory=lambda: [0.9234, 0.9234], min_length=1,
+                                max_length=2, description="open-loop pump voltages [V], a "
+                                "number or a signal per tank; 0.9234 V holds 1 cm")
 
 
 class MetricsConfig(Params):
@@ -185,12 +189,19 @@ class Config(Params):
     @model_validator(mode="after")
     def _consistent(self) -> "Config":
         n = self.rig.tanks
-        if len(self.open_loop.u) < n:
-            raise ValueError(f"open_loop.u needs {n} voltage(s), has {len(self.open_loop.u)}")
         if len(self.model.x0) < n:
             raise ValueError(f"model.x0 needs {n} level(s), has {len(self.model.x0)}")
         if hasattr(self.driver, "check_tanks"):  # the driver has what n tanks need
             self.driver.check_tanks(n)
+        kind = self.controller.kind
+        for where, law, section in (  # so have the open-loop phase and the active law
+                ("open_loop", controllers.law("open_loop"), self.open_loop),
+                (f"controller.{kind}", controllers.law(kind), self.controller.gains())):
+            if law.check is not None:
+                try:
+                    law.check(section, n)
+                except ValueError as exc:
+                    raise ValueError(f"{where}.{exc}") from None
         a, b = self.metrics.window_s
         if b <= a:
             raise ValueError(f"metrics.window_s must be [start, end] with end > start, got "

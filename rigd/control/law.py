@@ -1,24 +1,48 @@
-"""One control step: nominal model (74), output DO, a sliding-mode law, pump saturation and
+"""One control step: nominal model (74), output DO, a control law, pump saturation and
 anti-windup, composed so the daemon, replay and offline simulation call the same thing.
 
 Order within a tick k (measured dt = t_k - t_{k-1}):
   1. advance xhat (74) with the previously applied u, dhat (DO) with the previous y, and the
-     adaptive gains with the previous sigma, all over the measured dt;
-  2. dhat_dot = alpha (y - xhat - dhat); sigma and u_raw from the law;
+     law's state (adaptive gains, integrators) over the measured dt with the applied u;
+  2. dhat_dot = alpha (y - xhat - dhat); sigma and u_raw from the law (before open_loop.until_s
+     the open-loop signals; at the first tick after, the law starts from the applied u);
   3. saturate u_raw to the pump range; flag channels at a limit (freezes adaptation next tick).
 **Decision** (equations.md, "What x is on the rig"): x in the laws and the DO is xhat.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from operator import itemgetter
+from typing import Callable
 
 import cython
 from cython.cimports.libc.math import sqrt  # math's in Python, C's when compiled (accel.py)
 
+from . import controllers
 from .controllers.base import Controller
+from .controllers.open_loop import OpenLoop, OpenLoopGains
 from .model import TankModel
 from .observer import OutputDO
+
+_NAN1 = (math.nan,)
+
+
+def record_picker(controller: Controller, n: int) -> Callable[[], tuple]:
+    """() -> the record's law fields this tick (the registry's union, rigd.record): the law's
+    own values where it has the field, NaN elsewhere. Built once per law: a constant for a law
+    without fields, else its record() through one C-level itemgetter."""
+    own = controllers.law(controller.kind).fields(n)
+    union = [name for f in controllers.record_fields() for name in f.names(n)]
+    if not own:
+        nans = (math.nan,) * len(union)
+        return lambda: nans
+    get, record = itemgetter(*[own.index(name) if name in own else len(own)
+                               for name in union]), controller.record
+    if len(union) == 1:
+        return lambda: (get(record() + _NAN1),)
+    return lambda: get(record() + _NAN1)
 
 
 @dataclass(frozen=True, slots=True)
@@ -32,7 +56,8 @@ class Limits:
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
 class ControlLaw:
     """Stateful but pure: everything it knows comes in through step(); results are attributes
-    (u, u_raw, xhat, dhat, dhat_dot, sigma, saturated, held) read by the recorder."""
+    (u, u_raw, xhat, dhat, dhat_dot, saturated, held, closed_loop), the controller's sigma and
+    law_fields(), read by the recorder, and peak_gain(), read by the supervisor."""
 
     # the compiled class's fields (public: the recorder and the supervisor read them)
     model = cython.declare(object, visibility="public")
@@ -40,7 +65,7 @@ class ControlLaw:
     controller = cython.declare(object, visibility="public")
     limits = cython.declare(object, visibility="public")
     open_loop_until_s = cython.declare(cython.double, visibility="public")
-    open_loop_u = cython.declare(object, visibility="public")
+    open_loop = cython.declare(object, visibility="public")
     xhat = cython.declare(object, visibility="public")
     dhat = cython.declare(object, visibility="public")
     dhat_dot = cython.declare(object, visibility="public")
@@ -51,14 +76,20 @@ class ControlLaw:
     held = cython.declare(object, visibility="public")
     _y = cython.declare(object, visibility="public")
     _t0 = cython.declare(cython.double, visibility="public")
+    law_fields = cython.declare(object, visibility="public")
 
     def __init__(self, model: TankModel, observer: OutputDO, controller: Controller,
                  limits: Limits, x0: list[float] | None = None,
-                 open_loop_until_s: float = 0.0, open_loop_u: list[float] | None = None) -> None:
+                 open_loop_until_s: float = 0.0, open_loop: Controller | None = None) -> None:
+        """open_loop drives the pumps before open_loop_until_s (default: 0 V); the controller
+        starts at the first tick at or after it (never, for an infinite until)."""
         n = model.n
         self.model, self.observer, self.controller, self.limits = model, observer, controller, limits
         self.open_loop_until_s = open_loop_until_s
-        self.open_loop_u = list(open_loop_u) if open_loop_u is not None else [0.0] * n
+        self.open_loop = (open_loop if open_loop is not None
+                          else OpenLoop(n, OpenLoopGains(u=[0.0] * n)))
+        # () -> the record's law fields this tick, NaN where the law has none (rigd.record)
+        self.law_fields = record_picker(controller, n)
         self.xhat = list(x0) if x0 is not None else [0.0] * n
         self.dhat = [0.0] * n
         self.dhat_dot = [0.0] * n
@@ -69,6 +100,10 @@ class ControlLaw:
         self.held = False
         self._y = None  # previous measurement, for the DO's ZOH step
         self._t0 = 0.0
+
+    def peak_gain(self) -> float:
+        """The active law's largest adaptive gain (NaN: none), for the safety supervisor."""
+        return self.controller.peak_gain()
 
     def step(self, t: float, dt: float, y: list[float], yr: list[float],
              yr_dot: list[float]) -> list[float]:
@@ -89,7 +124,7 @@ class ControlLaw:
                                 for i in range(n)]  # (observer.step)
             xhat = self.xhat = self.model.step(xhat, self.u, dt)  # (74) with the applied u
             if self.closed_loop:
-                self.held = self.controller.adapt(dt, self.saturated)
+                self.held = self.controller.adapt(dt, self.u, self.saturated)
         self._y = y
         a = obs.alpha
         k_odd = self.model.k_odd
@@ -101,11 +136,11 @@ class ControlLaw:
             F[i] = k_odd[i] * sqrt(xi if xi > 0.0 else 0.0)  # drift F(xhat) of (74) (model.F)
         self.dhat_dot = dd
         if t < self.open_loop_until_s:
-            u_raw = list(self.open_loop_u)
+            u_raw = self.open_loop.update(e, F, dd, yr_dot, t)
         else:
-            if not self.closed_loop:
+            if not self.closed_loop:  # the law takes over from what the pumps have now
                 self.closed_loop, self._t0 = True, t
-                self.controller.start(e, dd)
+                self.controller.start(e, F, dd, yr_dot, self.u)
             u_raw = self.controller.update(e, F, dd, yr_dot, t - self._t0)
         self.u_raw = u_raw
         lo, hi = self.limits.u_min, self.limits.u_max

@@ -5,6 +5,10 @@
     { kind = "sine", offset = 10.0, amplitude = 3.0, omega = 0.15 }          # rad/s
     { kind = "square", offset = 10.0, amplitude = 3.0, omega = 0.03 }
     { kind = "paper", name = "eq80" }                                        # (78)-(81)
+    { kind = "staircase", start = 1.0, step = 0.5, step_s = 60.0, steps = 4, at_s = 0.0 }
+    { kind = "prbs", low = 2.0, high = 3.5, bit_s = 5.0, order = 10, seed = 0 }  # m-sequence
+    { kind = "chirp", offset = 3.0, amplitude = 1.0, f0_hz = 0.001, f1_hz = 0.05,
+      duration_s = 600.0 }                                                   # linear sweep
     { kind = "piecewise", segments = [ { start_s = 0.0, kind = "constant", value = 10.0 },
                                        { start_s = 87.33, kind = "sine", offset = 10.0,
                                          amplitude = 3.0, omega = 0.15 } ] }
@@ -64,16 +68,53 @@ class SquareSpec(_Spec):
         return signals.Square(self.offset, self.amplitude, self.omega, self.phase)
 
 
+class StaircaseSpec(_Spec):
+    kind: Literal["staircase"]
+    start: float = 0.0
+    step: float
+    step_s: float = Field(gt=0.0)
+    steps: int = Field(1, ge=1)
+    at_s: float = Field(0.0, ge=0.0)
+
+    def build(self) -> signals.Signal:
+        return signals.Staircase(self.start, self.step, self.step_s, self.steps, self.at_s)
+
+
+class PrbsSpec(_Spec):
+    kind: Literal["prbs"]
+    low: float
+    high: float
+    bit_s: float = Field(gt=0.0, description="bit time (the shortest pulse)")
+    order: int = Field(10, ge=min(signals.PRBS_TAPS), le=max(signals.PRBS_TAPS),
+                       description="LFSR register length: the sequence repeats after "
+                       "2^order - 1 bits")
+    seed: int = Field(0, ge=0)
+    at_s: float = Field(0.0, ge=0.0)
+
+    def build(self) -> signals.Signal:
+        return signals.Prbs(self.low, self.high, self.bit_s, self.order, self.seed, self.at_s)
+
+
+class ChirpSpec(_Spec):
+    kind: Literal["chirp"]
+    offset: float = 0.0
+    amplitude: float
+    f0_hz: float = Field(ge=0.0)
+    f1_hz: float = Field(ge=0.0)
+    duration_s: float = Field(gt=0.0, description="sweep time from f0_hz to f1_hz")
+    at_s: float = Field(0.0, ge=0.0)
+
+    def build(self) -> signals.Signal:
+        return signals.Chirp(self.offset, self.amplitude, self.f0_hz, self.f1_hz,
+                             self.duration_s, self.at_s)
+
+
 class PaperSpec(_Spec):
     kind: Literal["paper"]
     name: Literal["eq78", "eq79", "eq80", "eq81"]
 
     def build(self) -> signals.Signal:
         return signals.paper_preset(self.name)
-
-
-SimpleSpec = Annotated[Union[ConstantSpec, StepSpec, SineSpec, SquareSpec, PaperSpec],
-                       Field(discriminator="kind")]
 
 
 class _Segment(_Spec):
@@ -85,10 +126,13 @@ class StepSeg(_Segment, StepSpec): ...
 class SineSeg(_Segment, SineSpec): ...
 class SquareSeg(_Segment, SquareSpec): ...
 class PaperSeg(_Segment, PaperSpec): ...
+class StaircaseSeg(_Segment, StaircaseSpec): ...
+class PrbsSeg(_Segment, PrbsSpec): ...
+class ChirpSeg(_Segment, ChirpSpec): ...
 
 
-Segment = Annotated[Union[ConstantSeg, StepSeg, SineSeg, SquareSeg, PaperSeg],
-                    Field(discriminator="kind")]
+Segment = Annotated[Union[ConstantSeg, StepSeg, SineSeg, SquareSeg, PaperSeg, StaircaseSeg,
+                          PrbsSeg, ChirpSeg], Field(discriminator="kind")]
 
 
 class PiecewiseSpec(_Spec):
@@ -101,4 +145,10 @@ class PiecewiseSpec(_Spec):
 
 
 SignalSpec = Annotated[Union[ConstantSpec, StepSpec, SineSpec, SquareSpec, PaperSpec,
-                             PiecewiseSpec], Field(discriminator="kind")]
+                             StaircaseSpec, PrbsSpec, ChirpSpec, PiecewiseSpec],
+                       Field(discriminator="kind")]
+
+
+def build(spec: float | SignalSpec) -> signals.Signal:
+    """A signal from its spec; a bare number is a constant (open-loop voltages take either)."""
+    return signals.Constant(float(spec)) if isinstance(spec, (int, float)) else spec.build()

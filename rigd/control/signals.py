@@ -1,7 +1,9 @@
 """Time signals: reference profiles and disturbance profiles.
 
 Each signal maps rig time t [s] to (value, derivative). References use the value as yr and the
-derivative as yr_dot; the simulated rig uses the same signals as external disturbances (79).
+derivative as yr_dot; the simulated rig uses the same signals as external disturbances (79);
+the open-loop law drives the pumps with them (step, staircase, PRBS, chirp: a step test or an
+identification run).
 Pure functions of t: no state, so replay and offline simulation see exactly what the daemon saw.
 """
 
@@ -9,7 +11,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol, Sequence
 
 
@@ -83,6 +85,95 @@ class Piecewise:
     def __call__(self, t: float) -> tuple[float, float]:
         i = bisect_right(self.starts, t) - 1
         return self.segments[i if i > 0 else 0](t)
+
+
+@dataclass(frozen=True, slots=True)
+class Staircase:
+    """start, then `step` more at at_s and again every step_s, `steps` times in all, then held:
+    a step test (steps = 1) or a staircase of operating points."""
+
+    start: float
+    step: float
+    step_s: float
+    steps: int = 1
+    at_s: float = 0.0
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        k = math.floor((t - self.at_s) / self.step_s) + 1 if t >= self.at_s else 0
+        return self.start + self.step * (k if k < self.steps else self.steps), 0.0
+
+
+# Fibonacci LFSR taps of a maximal-length sequence per register order (x^n + ... + 1)
+PRBS_TAPS = {3: (3, 2), 4: (4, 3), 5: (5, 3), 6: (6, 5), 7: (7, 6), 8: (8, 6, 5, 4), 9: (9, 5),
+             10: (10, 7), 11: (11, 9), 12: (12, 11, 10, 4), 13: (13, 12, 11, 8),
+             14: (14, 13, 12, 2), 15: (15, 14), 16: (16, 15, 13, 4)}
+
+
+def m_sequence(order: int, seed: int) -> tuple[bool, ...]:
+    """One period (2^order - 1 bits) of the maximal-length LFSR sequence of PRBS_TAPS[order],
+    from the non-zero register state the seed picks (a seed shifts the sequence)."""
+    taps, n = PRBS_TAPS[order], (1 << order) - 1
+    reg, bits = seed % n + 1, []
+    for _ in range(n):
+        bits.append(bool(reg & 1))
+        fb = 0
+        for tp in taps:
+            fb ^= reg >> (order - tp)
+        reg = (reg >> 1) | ((fb & 1) << (order - 1))
+    return tuple(bits)
+
+
+@dataclass(frozen=True, slots=True)
+class Prbs:
+    """A pseudo-random binary sequence between low and high, one bit every bit_s from at_s on
+    (low before): the maximal-length LFSR sequence of `order`, seeded. A pure function of t
+    (the period is computed once), so replay and offline runs see the daemon's bits."""
+
+    low: float
+    high: float
+    bit_s: float
+    order: int = 10
+    seed: int = 0
+    at_s: float = 0.0
+    bits: tuple[bool, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "bits", m_sequence(self.order, self.seed))
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        if t < self.at_s:
+            return self.low, 0.0
+        bits = self.bits
+        k = math.floor((t - self.at_s) / self.bit_s) % len(bits)
+        return (self.high if bits[k] else self.low), 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class Chirp:
+    """offset + amplitude sin(phase), the frequency swept linearly from f0_hz at at_s to f1_hz
+    at at_s + duration_s, then held at f1_hz; offset before at_s."""
+
+    offset: float
+    amplitude: float
+    f0_hz: float
+    f1_hz: float
+    duration_s: float
+    at_s: float = 0.0
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        tau = t - self.at_s
+        if tau < 0.0:
+            return self.offset, 0.0
+        f0, f1, T = self.f0_hz, self.f1_hz, self.duration_s
+        if tau <= T:
+            f = f0 + (f1 - f0) * tau / T
+            cycles = f0 * tau + 0.5 * (f1 - f0) * tau * tau / T
+        else:
+            f = f1
+            cycles = 0.5 * (f0 + f1) * T + f1 * (tau - T)
+        a = 2.0 * math.pi * cycles
+        return (self.offset + self.amplitude * math.sin(a),
+                self.amplitude * 2.0 * math.pi * f * math.cos(a))
 
 
 def paper_preset(name: str) -> Signal:

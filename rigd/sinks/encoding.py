@@ -7,7 +7,7 @@ the file, so a log stays readable after the record gains fields.
 
 A sample is a flat struct: little-endian CDR (encapsulation header 00 01 00 00) with every
 field aligned to its size from the payload start, which `Layout` computes from the field names
-of rigd/record.py, the single source of the field order.
+and types of rigd/record.py, the single declaration of the record.
 """
 
 from __future__ import annotations
@@ -15,11 +15,12 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
+from .. import record
+
 CDR_LE = b"\x00\x01\x00\x00"  # CDR encapsulation: plain CDR, little endian
 
-# Fields that are not float64, by name; every other record field is a float64.
-INT_TYPES = {"seq": "uint64", "k": "uint64", "wall_ns": "int64", "saturated": "uint8",
-             "held": "bool", "closed_loop": "bool"}
+# Fields that are not float64, by name (all scalars, so one tank's schema has them all)
+INT_TYPES = {name: t for name, t in record.schema(1) if t != "float64"}
 _CODES = {"float64": "d", "uint64": "Q", "int64": "q", "uint8": "B", "bool": "?",
           "uint32": "I", "int32": "i", "float32": "f"}
 _NP = {"float64": "<f8", "uint64": "<u8", "int64": "<i8", "uint8": "u1", "bool": "?",

@@ -1,7 +1,8 @@
 """The control laws, found by kind (python-can's BACKENDS, ros2_control's pluginlib): the
 built-ins below, or third-party ones registered in the entry-point group `rigd.controllers`,
 each entry point naming a `Law` (controllers/base.py). Adding a law is one module and one line
-here, or one entry point; the config schema, build.py, tools and tests take the kinds from here.
+here, or one entry point; the config schema, build.py, tools and tests take the kinds from here,
+and the record takes its law fields from record_fields() (docs/contributing.md).
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ import importlib
 from functools import cache
 from importlib.metadata import entry_points
 
-from .base import Controller, Law
+from .base import Controller, Law, LawField
 
 BUILTIN = {
     "ablsmc": "rigd.control.controllers.ablsmc:LAW",
@@ -18,6 +19,8 @@ BUILTIN = {
     "dobsmc35": "rigd.control.controllers.dobsmc:LAW_35",
     "dobsmc36": "rigd.control.controllers.dobsmc:LAW_36",
     "ndosmc": "rigd.control.controllers.dobsmc:LAW_NDO",
+    "pi": "rigd.control.controllers.pi:LAW",
+    "open_loop": "rigd.control.controllers.open_loop:LAW",
 }
 GROUP = "rigd.controllers"
 
@@ -38,6 +41,11 @@ def kinds() -> tuple[str, ...]:
     return (*BUILTIN, *plugins)
 
 
+def tracking() -> tuple[str, ...]:
+    """The kinds that track a reference (feedback laws), in kinds() order."""
+    return tuple(k for k in kinds() if law(k).feedback)
+
+
 @cache
 def law(kind: str) -> Law:
     """The Law of `kind`; UnknownLaw names the known kinds."""
@@ -54,4 +62,21 @@ def law(kind: str) -> Law:
     return found
 
 
-__all__ = ["BUILTIN", "Controller", "GROUP", "Law", "UnknownLaw", "kinds", "law"]
+@cache
+def record_fields() -> tuple[LawField, ...]:
+    """The law fields of the record: every known law's, each name once, in kind order. One
+    schema for the whole run whichever law is active (a live switch keeps the log's schema);
+    a field the active law lacks is NaN. Laws that share a name share a column (beta)."""
+    out: dict[str, LawField] = {}
+    for kind in kinds():
+        for f in law(kind).record:
+            seen = out.setdefault(f.name, f)
+            if seen.per_tank != f.per_tank:
+                raise UnknownLaw(f"controller kind {kind!r}: record field {f.name!r} is "
+                                 f"{'per tank' if f.per_tank else 'scalar'}, but another law "
+                                 f"declares it {'per tank' if seen.per_tank else 'scalar'}")
+    return tuple(out.values())
+
+
+__all__ = ["BUILTIN", "Controller", "GROUP", "Law", "LawField", "UnknownLaw", "kinds", "law",
+           "record_fields", "tracking"]

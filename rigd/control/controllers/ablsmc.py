@@ -5,14 +5,12 @@ from __future__ import annotations
 import cython
 from cython.cimports.libc.math import exp, tanh  # math's in Python, C's when compiled
 
-from typing import Literal
+from typing import Literal, Mapping, Sequence
 
 from pydantic import Field
 
 from ..params import Params
-from .base import Law, groups_for
-
-DYDU_CHOICES = ("G", "G_Ts", "constant")
+from .base import BETA, KAPPA, Law, checked_state, groups_for
 
 
 class AblsmcGains(Params):
@@ -58,6 +56,7 @@ class ABLSMC:
 
     # the compiled class's fields (rigd/accel.py)
     g = cython.declare(object, visibility="public")
+    gains = cython.declare(object, visibility="public")
     c = cython.declare(object, visibility="public")
     w = cython.declare(object, visibility="public")
     rho1 = cython.declare(object, visibility="public")
@@ -76,26 +75,50 @@ class ABLSMC:
 
     kind = "ablsmc"
 
-    def __init__(self, g: tuple[float, ...], C: float, w: float, rho1: float, rho2: float,
-                 beta0: float, kappa0: float, beta_max: float, kappa_max: float,
-                 dydu: str = "G", dydu_value: float = 1.0, per_tank: bool = False) -> None:
-        if dydu not in DYDU_CHOICES:
-            raise ValueError(f"dydu must be one of {DYDU_CHOICES}, got {dydu!r}")
-        self.g, self.c, self.w, self.rho1, self.rho2 = g, C, w, rho1, rho2
-        self.beta_max, self.kappa_max = beta_max, kappa_max
-        self.dydu, self.dydu_value = dydu, dydu_value
-        self._S = tuple(dydu_value / gi for gi in g)  # S_i of the "constant" reading
-        self.groups = groups_for(len(g), per_tank)
-        self.beta = [beta0] * len(self.groups)
-        self.kappa = [kappa0] * len(self.groups)
+    def __init__(self, g: tuple[float, ...], gains: AblsmcGains) -> None:
+        self.g = g
         self.sigma = [0.0] * len(g)
         self.phi = [0.0] * len(g)
+        self.groups = []
+        self.set_gains(gains)
+
+    def set_gains(self, gains: AblsmcGains) -> None:
+        """New gains; beta and kappa carry over (clamped to new bounds), or restart from beta0
+        and kappa0 when per_tank changes the number of gain groups."""
+        g = self.g
+        self.gains = gains
+        self.c, self.w, self.rho1, self.rho2 = gains.C, gains.w, gains.rho1, gains.rho2
+        self.beta_max, self.kappa_max = gains.beta_max, gains.kappa_max
+        self.dydu, self.dydu_value = gains.dydu, gains.dydu_value
+        self._S = tuple(gains.dydu_value / gi for gi in g)  # S_i of the "constant" reading
+        groups = groups_for(len(g), gains.per_tank)
+        if len(groups) != len(self.groups):
+            self.groups = groups
+            self.reset()
+        else:
+            self.beta = [min(b, self.beta_max) for b in self.beta]
+            self.kappa = [min(k, self.kappa_max) for k in self.kappa]
         self._gid = [0] * len(g)
         for j, grp in enumerate(self.groups):
             for i in grp:
                 self._gid[i] = j
 
-    def start(self, e: list[float], dhat_dot: list[float]) -> None:
+    def reset(self) -> None:
+        self.beta = [self.gains.beta0] * len(self.groups)
+        self.kappa = [self.gains.kappa0] * len(self.groups)
+
+    def state(self) -> dict[str, list[float]]:
+        return {"beta": list(self.beta), "kappa": list(self.kappa)}
+
+    def restore(self, state: Mapping[str, Sequence[float]]) -> None:
+        st = checked_state(self.kind, self.state(), state,
+                           {"beta": (0.0, self.beta_max), "kappa": (0.0, self.kappa_max)})
+        self.beta, self.kappa = st["beta"], st["kappa"]
+
+    def start(self, e: list[float], F: list[float], dhat_dot: list[float],
+              yr_dot: list[float], u: list[float]) -> None:
+        """Not bumpless: (43) is a static map of sigma and the adaptive gains, so its first u is
+        what it is; bending beta or kappa to meet the applied u would falsify (44)-(45)."""
         return None
 
     def update(self, e: list[float], F: list[float], dhat_dot: list[float],
@@ -115,7 +138,7 @@ class ABLSMC:
             u[i] = ui - (w * s + bj * cabs * p) / (c * gi)  # (43)
         return u
 
-    def adapt(self, dt: float, saturated: list[bool]) -> bool:
+    def adapt(self, dt: float, u: list[float], saturated: list[bool]) -> bool:
         s: float; p: float; S: float; psi: float; db: float; dk: float; b: float; k: float
         beta: float; rho1: float; rho2: float  # C doubles when compiled (rigd/accel.py)
         held = False
@@ -147,12 +170,14 @@ class ABLSMC:
             self.beta[j], self.kappa[j] = b, k
         return held
 
-    def gains(self) -> tuple[float, float]:
+    def record(self) -> tuple[float, ...]:
         return self.beta[0], self.kappa[0]
 
-    def peak_gains(self) -> tuple[float, float]:
-        return max(self.beta), max(self.kappa)
+    def peak_gain(self) -> float:
+        b: float = max(self.beta)
+        k: float = max(self.kappa)
+        return b if b > k else k
 
 
 LAW = Law("ablsmc", "ABLSMC, Theorem 4 (43)-(48)", AblsmcGains,
-          lambda gains, model, period_s: ABLSMC(model.k_even, **dict(gains)))
+          lambda gains, model, period_s: ABLSMC(model.k_even, gains), (BETA, KAPPA))

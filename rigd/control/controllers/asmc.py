@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from math import sqrt
+from typing import Mapping, Sequence
 
 from pydantic import Field
 
 from ..params import Params
-from .base import Law, equivalent, groups_for, sign
+from .base import BETA, Law, checked_state, equivalent, groups_for, sign
 
 
 class AsmcGains(Params):
@@ -29,15 +30,37 @@ class ASMC:
 
     kind = "asmc"
 
-    def __init__(self, g: tuple[float, ...], C: float, w: float, delta: float, beta0: float,
-                 beta_max: float, per_tank: bool = False) -> None:
-        self.g, self.c, self.w, self.delta, self.beta_max = g, C, w, delta, beta_max
-        self.groups = groups_for(len(g), per_tank)
-        self.beta = [beta0] * len(self.groups)
+    def __init__(self, g: tuple[float, ...], gains: AsmcGains) -> None:
+        self.g = g
         self.sigma = [0.0] * len(g)
-        self._norm = [0.0] * len(self.groups)
+        self.groups: list[list[int]] = []
+        self.set_gains(gains)
 
-    def start(self, e: list[float], dhat_dot: list[float]) -> None:
+    def set_gains(self, gains: AsmcGains) -> None:
+        """New gains; beta carries over (clamped to the new bound), or restarts from beta0
+        when per_tank changes the number of gain groups."""
+        self.gains = gains
+        self.c, self.w, self.delta, self.beta_max = gains.C, gains.w, gains.delta, gains.beta_max
+        groups = groups_for(len(self.g), gains.per_tank)
+        if len(groups) != len(self.groups):
+            self.groups, self._norm = groups, [0.0] * len(groups)
+            self.reset()
+        else:
+            self.beta = [min(b, self.beta_max) for b in self.beta]
+
+    def reset(self) -> None:
+        self.beta = [self.gains.beta0] * len(self.groups)
+
+    def state(self) -> dict[str, list[float]]:
+        return {"beta": list(self.beta)}
+
+    def restore(self, state: Mapping[str, Sequence[float]]) -> None:
+        self.beta = checked_state(self.kind, self.state(), state,
+                                  {"beta": (0.0, self.beta_max)})["beta"]
+
+    def start(self, e: list[float], F: list[float], dhat_dot: list[float],
+              yr_dot: list[float], u: list[float]) -> None:
+        """Not bumpless: (31) is a static map of sigma and beta (see ABLSMC.start)."""
         return None
 
     def update(self, e: list[float], F: list[float], dhat_dot: list[float],
@@ -53,7 +76,7 @@ class ASMC:
                 u[i] -= (self.w * sigma[i] + r * sign(sigma[i])) / (c * g[i])  # (31)
         return u
 
-    def adapt(self, dt: float, saturated: list[bool]) -> bool:
+    def adapt(self, dt: float, u: list[float], saturated: list[bool]) -> bool:
         held = False
         for j, grp in enumerate(self.groups):
             if any(saturated[i] for i in grp):  # anti-windup: frozen while a pump saturates
@@ -65,12 +88,12 @@ class ASMC:
             self.beta[j] = b
         return held
 
-    def gains(self) -> tuple[float, float]:
-        return self.beta[0], float("nan")
+    def record(self) -> tuple[float, ...]:
+        return (self.beta[0],)
 
-    def peak_gains(self) -> tuple[float, float]:
-        return max(self.beta), float("nan")
+    def peak_gain(self) -> float:
+        return max(self.beta)
 
 
 LAW = Law("asmc", "ASMC, Theorem 3 (31)-(32)", AsmcGains,
-          lambda gains, model, period_s: ASMC(model.k_even, **dict(gains)))
+          lambda gains, model, period_s: ASMC(model.k_even, gains), (BETA,))

@@ -1,14 +1,16 @@
-"""What every sliding-mode law of the paper shares.
+"""What every control law shares: the Controller protocol the loop drives, the Law the registry
+knows, the record fields a law contributes, and the checks on a law's named state.
 
-All five laws have the form u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + extra], C = c I and
-G = diag(g): per channel u_i = -(F_i + dhat_dot_i - yr_dot_i) / g_i - extra_i / (c g_i).
+The sliding-mode laws of the paper have the form u = -(CG)^-1 [C F + C dhat_dot - C yr_dot +
+extra], C = c I and G = diag(g): per channel u_i = -(F_i + dhat_dot_i - yr_dot_i) / g_i -
+extra_i / (c g_i).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Protocol
+from typing import Any, Callable, Mapping, Protocol, Sequence
 
 from ..model import TankModel
 from ..params import Params
@@ -22,43 +24,108 @@ def sign(v: float) -> float:
 
 
 class Controller(Protocol):
-    """Pure numerics: state in the object, inputs per call, no clock and no I/O."""
+    """Pure numerics: state in the object, inputs per call, no clock and no I/O.
+
+    Call order per tick (rigd.control.law): adapt() over the interval just ended, then update()
+    for this tick's sample. start() comes once, on the law's first tick, before its update().
+    The law's state has one owner, the law: the loop and the supervisor read it (record(),
+    state(), peak_gain()) and change it only through these methods.
+    """
 
     kind: str
-    sigma: list[float]
+    sigma: list[float]  # the sliding variable of the last update (NaN: the law has none)
+    gains: Params  # the validated gains it runs with (its Law's params model)
 
-    def start(self, e: list[float], dhat_dot: list[float]) -> None:
-        """Called on the first closed-loop tick (DOB-SMC [36] takes s(0) there)."""
+    def start(self, e: list[float], F: list[float], dhat_dot: list[float],
+              yr_dot: list[float], u: list[float]) -> None:
+        """Called on the law's first tick, with that tick's inputs and the pump voltages applied
+        until now (u), so a law with memory can take over without a step in u (bumpless)."""
 
     def update(self, e: list[float], F: list[float], dhat_dot: list[float],
                yr_dot: list[float], t_c: float) -> list[float]:
-        """u_raw for tracking error e = y - yr (25); t_c = time since the control start."""
+        """u_raw for tracking error e = y - yr (25); t_c = time since the law's start."""
         ...
 
-    def adapt(self, dt: float, saturated: list[bool]) -> bool:
-        """Advance adaptive gains over dt; return True when adaptation was frozen or clamped."""
+    def adapt(self, dt: float, u: list[float], saturated: list[bool]) -> bool:
+        """Advance the law's state over the dt just ended, in which the pumps got u (after
+        saturation and the supervisor) and `saturated` channels were clamped; return True when
+        adaptation was frozen or clamped (anti-windup)."""
         ...
 
-    def gains(self) -> tuple[float, float]:
-        """(beta, kappa) of tank 1's group for the log; NaN where the law has none."""
+    def record(self) -> tuple[float, ...]:
+        """This tick's values of the Law's record fields, in their order (Law.fields(n))."""
         ...
 
-    def peak_gains(self) -> tuple[float, float]:
-        """The largest beta and kappa over all gain groups (per_tank: every tank's), for the
-        safety supervisor's gain bound; NaN where the law has none."""
+    def state(self) -> dict[str, list[float]]:
+        """The named adaptive state (e.g. {"beta": [...], "kappa": [...]}, one value per gain
+        group): what `status` shows and a state file keeps. {} for a law with none."""
         ...
+
+    def restore(self, state: Mapping[str, Sequence[float]]) -> None:
+        """Take a state() back (a state file, a transfer); ValueError naming what is wrong."""
+        ...
+
+    def reset(self) -> None:
+        """The adaptive state back to its configured initial values."""
+        ...
+
+    def set_gains(self, gains: Params) -> None:
+        """Run on with new gains (validated by Law.gains_with); the adaptive state carries over
+        where its shape allows, and is reset where it does not (per_tank changed)."""
+        ...
+
+    def peak_gain(self) -> float:
+        """The largest adaptive gain over every gain group (per_tank: every tank's), for the
+        safety supervisor's gain bound; NaN for a law without adaptive gains."""
+        ...
+
+
+@dataclass(frozen=True)
+class LawField:
+    """A record field a law contributes: float64, NaN while another law is active."""
+
+    name: str
+    unit: str
+    meaning: str
+    per_tank: bool = False  # one field per tank, the tank number appended (name1, name2)
+
+    def names(self, n: int) -> tuple[str, ...]:
+        return tuple(f"{self.name}{i + 1}" for i in range(n)) if self.per_tank else (self.name,)
+
+
+# the adaptive gains' fields, shared by the laws that have them (one column across a switch)
+BETA = LawField("beta", "-", "adaptive gain beta: ABLSMC (44), ASMC (32); tank 1's group")
+KAPPA = LawField("kappa", "-", "adaptive boundary-layer gain kappa of ABLSMC (45); tank 1's "
+                 "group")
 
 
 @dataclass(frozen=True)
 class Law:
     """A control law as the registry (controllers/__init__.py) knows it: its kind, its gains
-    model (a Params subclass whose defaults are Table 2's), and how to build it. `make(gains,
-    model, period_s)` gets the validated gains, the nominal model (74) and the loop period."""
+    model (a Params subclass whose defaults are Table 2's), how to build it, and the record
+    fields it contributes. `make(gains, model, period_s)` gets the validated gains, the nominal
+    model (74) and the loop period."""
 
     kind: str
     title: str
     params: type[Params]
     make: Callable[[Any, TankModel, float], Controller]
+    record: tuple[LawField, ...] = ()
+    feedback: bool = True  # False: the law does not track a reference (open_loop)
+    # config validation: raise ValueError when the gains lack a value for one of n tanks (a
+    # function, not a method of the gains model: pydantic refuses a compiled model's methods)
+    check: Callable[[Any, int], None] | None = None
+
+    def fields(self, n: int) -> tuple[str, ...]:
+        """Names of the record fields this law fills, for n tanks, in record() order."""
+        return tuple(name for f in self.record for name in f.names(n))
+
+    def gains_with(self, current: Params, changes: Mapping[str, Any]) -> Params:
+        """`current` with `changes` (any subset, by name or TOML alias), validated whole by this
+        law's model: a pydantic ValidationError names the field."""
+        alias = {f.alias: name for name, f in self.params.model_fields.items() if f.alias}
+        merged = {**current.model_dump(), **{alias.get(k, k): v for k, v in changes.items()}}
+        return self.params.model_validate(merged)
 
 
 def equivalent(g: tuple[float, ...], F: list[float], dhat_dot: list[float],
@@ -67,20 +134,54 @@ def equivalent(g: tuple[float, ...], F: list[float], dhat_dot: list[float],
     return [-(f + dd - yd) / gi for gi, f, dd, yd in zip(g, F, dhat_dot, yr_dot)]
 
 
-class NoAdaptation:
-    """Mixin for the fixed-gain laws (Appendices A-C)."""
+def checked_state(kind: str, current: dict[str, list[float]],
+                  new: Mapping[str, Sequence[float]],
+                  bounds: Mapping[str, tuple[float, float]]) -> dict[str, list[float]]:
+    """`new` as a state of the same shape as `current`: the same names, as many values each,
+    finite and within bounds[name] (inclusive). ValueError names the law, the key, the value."""
+    if set(new) != set(current):
+        raise ValueError(f"{kind} state: expected keys {sorted(current)}, got {sorted(new)}")
+    out = {}
+    for name, now in current.items():
+        vals = new[name]
+        if isinstance(vals, (str, bytes)) or not isinstance(vals, Sequence) \
+                or len(vals) != len(now):
+            raise ValueError(f"{kind} state: {name!r} needs a list of {len(now)} value(s), "
+                             f"got {vals!r}")
+        lo, hi = bounds.get(name, (-math.inf, math.inf))
+        for v in vals:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or not lo <= v <= hi:
+                raise ValueError(f"{kind} state: {name!r} value {v!r} is not a finite number in "
+                                 f"[{lo:g}, {hi:g}]")
+        out[name] = [float(v) for v in vals]
+    return out
 
-    def start(self, e: list[float], dhat_dot: list[float]) -> None:
+
+class NoAdaptation:
+    """Mixin for the fixed-gain laws (Appendices A-C): no adaptive state, nothing recorded."""
+
+    def start(self, e: list[float], F: list[float], dhat_dot: list[float],
+              yr_dot: list[float], u: list[float]) -> None:
         return None
 
-    def adapt(self, dt: float, saturated: list[bool]) -> bool:
+    def adapt(self, dt: float, u: list[float], saturated: list[bool]) -> bool:
         return False
 
-    def gains(self) -> tuple[float, float]:
-        return NAN, NAN
+    def record(self) -> tuple[float, ...]:
+        return ()
 
-    def peak_gains(self) -> tuple[float, float]:
-        return NAN, NAN
+    def state(self) -> dict[str, list[float]]:
+        return {}
+
+    def restore(self, state: Mapping[str, Sequence[float]]) -> None:
+        checked_state(self.kind, {}, state, {})
+
+    def reset(self) -> None:
+        return None
+
+    def peak_gain(self) -> float:
+        return NAN
 
 
 def groups_for(n: int, per_tank: bool) -> list[list[int]]:

@@ -36,14 +36,22 @@ class NdosmcGains(Params):
     omega: float = Field(10.25, gt=0.0)
 
 
-class DOBSMC35(NoAdaptation):
+class _Switching(NoAdaptation):
+    """The constructor and gains of the one-omega switching laws, DOB-SMC [35], NDO-SMC [27]."""
+
+    def __init__(self, g: tuple[float, ...], gains: Dobsmc35Gains | NdosmcGains) -> None:
+        self.g = g
+        self.sigma = [0.0] * len(g)
+        self.set_gains(gains)
+
+    def set_gains(self, gains: Dobsmc35Gains | NdosmcGains) -> None:
+        self.gains, self.c, self.omega = gains, gains.C, gains.omega
+
+
+class DOBSMC35(_Switching):
     """s = C e + C dhat_dot (A1); u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + omega sign(s)] (A5)."""
 
     kind = "dobsmc35"
-
-    def __init__(self, g: tuple[float, ...], C: float, omega: float) -> None:
-        self.g, self.c, self.omega = g, C, omega
-        self.sigma = [0.0] * len(g)
 
     def update(self, e: list[float], F: list[float], dhat_dot: list[float],
                yr_dot: list[float], t_c: float) -> list[float]:
@@ -60,14 +68,22 @@ class DOBSMC36(NoAdaptation):
 
     kind = "dobsmc36"
 
-    def __init__(self, g: tuple[float, ...], C: float, omega1: float, omega2: float,
-                 lambda_: float) -> None:
-        self.g, self.c, self.omega1, self.omega2, self.lam = g, C, omega1, omega2, lambda_
+    def __init__(self, g: tuple[float, ...], gains: Dobsmc36Gains) -> None:
+        self.g = g
         self.s0 = [0.0] * len(g)
         self.sigma = [0.0] * len(g)
+        self.set_gains(gains)
 
-    def start(self, e: list[float], dhat_dot: list[float]) -> None:
-        self.s0 = [self.c * ei + self.c * dd for ei, dd in zip(e, dhat_dot)]  # s(0) of s = C e + C dhat_dot, (B1)
+    def set_gains(self, gains: Dobsmc36Gains) -> None:
+        """New gains; s(0) stays the start's (it is not adaptive state: it restarts with the
+        law, at every start)."""
+        self.gains, self.c, self.omega1 = gains, gains.C, gains.omega1
+        self.omega2, self.lam = gains.omega2, gains.lambda_
+
+    def start(self, e: list[float], F: list[float], dhat_dot: list[float],
+              yr_dot: list[float], u: list[float]) -> None:
+        """s(0) of s = C e + C dhat_dot (B1). Not bumpless: (B6) is fixed by s and s(0)."""
+        self.s0 = [self.c * ei + self.c * dd for ei, dd in zip(e, dhat_dot)]
 
     def update(self, e: list[float], F: list[float], dhat_dot: list[float],
                yr_dot: list[float], t_c: float) -> list[float]:
@@ -80,14 +96,10 @@ class DOBSMC36(NoAdaptation):
                 for ui, si, s0, gi in zip(u, sp, self.s0, g)]  # (B6)
 
 
-class NDOSMC(NoAdaptation):
+class NDOSMC(_Switching):
     """s = C e (C1); u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + omega sign(s)] (C5)."""
 
     kind = "ndosmc"
-
-    def __init__(self, g: tuple[float, ...], C: float, omega: float) -> None:
-        self.g, self.c, self.omega = g, C, omega
-        self.sigma = [0.0] * len(g)
 
     def update(self, e: list[float], F: list[float], dhat_dot: list[float],
                yr_dot: list[float], t_c: float) -> list[float]:
@@ -98,8 +110,8 @@ class NDOSMC(NoAdaptation):
 
 
 LAW_35 = Law("dobsmc35", "DOB-SMC [35], (A1)-(A5)", Dobsmc35Gains,
-             lambda gains, model, period_s: DOBSMC35(model.k_even, **dict(gains)))
+             lambda gains, model, period_s: DOBSMC35(model.k_even, gains))
 LAW_36 = Law("dobsmc36", "DOB-SMC [36], (B1)-(B6)", Dobsmc36Gains,
-             lambda gains, model, period_s: DOBSMC36(model.k_even, **dict(gains)))
+             lambda gains, model, period_s: DOBSMC36(model.k_even, gains))
 LAW_NDO = Law("ndosmc", "NDO-SMC [27], (C1)-(C5)", NdosmcGains,
-              lambda gains, model, period_s: NDOSMC(model.k_even, **dict(gains)))
+              lambda gains, model, period_s: NDOSMC(model.k_even, gains))

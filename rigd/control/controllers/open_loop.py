@@ -1,0 +1,58 @@
+"""Open loop: the pump voltages follow signals of time (step, staircase, PRBS, chirp, ...), so a
+step test or an identification run is one config, and the start-up phase before the loop
+closes ([open_loop]) is this law too."""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import Field
+
+from ..params import Params
+from ..signal_spec import SignalSpec, build
+from .base import Law, NoAdaptation
+
+NAN = math.nan
+
+PumpSignal = float | SignalSpec  # a bare number is a constant voltage
+
+
+class OpenLoopGains(Params):
+    """[controller.open_loop]: one pump-voltage signal per tank [V], of the time since the law
+    started (rig time when it runs from t = 0)."""
+
+    u: list[PumpSignal] = Field(default_factory=lambda: [0.0, 0.0], min_length=1,
+                                max_length=2, description="pump voltages [V], one signal or "
+                                "number per tank; pumps off by default")
+
+
+def check_tanks(gains: OpenLoopGains, n: int) -> None:
+    """A signal per tank (config validation, and every gains update)."""
+    if len(gains.u) < n:
+        raise ValueError(f"u needs {n} signal(s), has {len(gains.u)}")
+
+
+class OpenLoop(NoAdaptation):
+    """u_i = signal_i(t_c): no feedback, no sliding variable (sigma is NaN), nothing adapted.
+    Not bumpless: the signals say what the pumps get from the first tick on."""
+
+    kind = "open_loop"
+
+    def __init__(self, n: int, gains: OpenLoopGains) -> None:
+        self.n = n
+        self.sigma = [NAN] * n
+        self.set_gains(gains)
+
+    def set_gains(self, gains: OpenLoopGains) -> None:
+        check_tanks(gains, self.n)
+        self.gains = gains
+        self.signals = [build(s) for s in gains.u[:self.n]]
+
+    def update(self, e: list[float], F: list[float], dhat_dot: list[float],
+               yr_dot: list[float], t_c: float) -> list[float]:
+        return [s(t_c)[0] for s in self.signals]
+
+
+LAW = Law("open_loop", "open loop: pump voltages from signals", OpenLoopGains,
+          lambda gains, model, period_s: OpenLoop(model.n, gains), feedback=False,
+          check=check_tanks)
