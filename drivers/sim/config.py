@@ -23,11 +23,17 @@ class SimTank(Params):
 
 
 class SimCoupling(Params):
-    mode: Literal["paths", "orifice", "off"] = "paths"
+    """The coupling valve: a physical orifice by default, its coefficient calibrated against the
+    paper's paths (orifice.py, docs/coupling.md); or those paths (75)-(76) as printed, taken as
+    output disturbances (73) (config/sim-paths.toml); or none."""
+
+    mode: Literal["paths", "orifice", "off"] = "orifice"
     open_at_s: float = Field(179.0, ge=0.0, description="coupling valve opening time")
     path_a: tuple[float, float] = (-0.0255, -0.0202)
     path_b: tuple[float, float] = (0.0462, 0.0499)
-    orifice_k: float = Field(0.05, ge=0.0, description="orifice flow coefficient [cm^0.5/s]")
+    orifice_k: float = Field(0.1269, ge=0.0, description="orifice flow coefficient "
+                             "[cm^0.5/s] (orifice.py: the paths' best fit, bounded so tank 2 "
+                             "stays holdable at 5 cm)")
 
 
 class SimPump(Params):

@@ -35,11 +35,11 @@ class PlantParams:
     k_even: tuple[float, ...] = (0.1944, 0.1944)
     h0: tuple[float, ...] = (0.0, 0.0)
     h_max: float = 30.0
-    coupling: str = "paths"  # "paths" | "orifice" | "off"
+    coupling: str = "orifice"  # "paths" | "orifice" | "off" (config.py's SimCoupling)
     coupling_open_s: float = 0.0
     path_a: tuple[float, float] = (-0.0255, -0.0202)  # (75), (76)
     path_b: tuple[float, float] = (0.0462, 0.0499)
-    orifice_k: float = 0.05
+    orifice_k: float = 0.1269
     u_min: float = 0.0
     u_max: float = 12.0
     deadband: float = 0.0
