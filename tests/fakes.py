@@ -1,5 +1,6 @@
 """Fakes the tests share: a time source that moves only when told to, sinks that keep what
-they are given, and drivers that pass through to a real one but for what a test fakes."""
+they are given, drivers that pass through to a real one but for what a test fakes, and an
+installed-style plugin distribution for the entry-point tests."""
 
 
 class FakeTime:
@@ -70,3 +71,18 @@ class StallingDriver(Wrapped):
         if self.k == self.at or (self.every and self.k % self.every == 0):
             self.ft.now += self.stall_ns
         return self.inner.read(t)
+
+
+def plugin_dist(where, module: str, target: str, source: str, group: str = "rigd.drivers") -> None:
+    """An installed-style distribution of `module` in the folder `where`: the module, and a
+    dist-info whose entry point in `group` names `module:target` as the kind <module without
+    "rigd_">. On a child process's sys.path it is found like an installed plugin."""
+    import textwrap
+
+    (where / f"{module}.py").write_text(textwrap.dedent(source))
+    dist = where / f"{module}-0.1.dist-info"
+    dist.mkdir()
+    name = module.replace("_", "-")
+    (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 0.1\n")
+    kind = module.removeprefix("rigd_")
+    (dist / "entry_points.txt").write_text(f"[{group}]\n{kind} = {module}:{target}\n")

@@ -7,7 +7,6 @@ import json
 import os
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import pytest
@@ -15,6 +14,8 @@ import pytest
 from rigd.drivers import driver_class
 from rigd.cli import main
 from rigd.config import ConfigError, load
+
+from fakes import plugin_dist
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -69,22 +70,10 @@ def test_unknown_driver_kind_lists_the_known_ones():
         driver_class("nope")
 
 
-def _plugin(where, module: str, cls: str, source: str) -> None:
-    """An installed-style distribution of `module` (a dist-info whose entry point registers
-    its class `cls` as driver kind <module without "rigd_">) in the folder `where`."""
-    (where / f"{module}.py").write_text(textwrap.dedent(source))
-    dist = where / f"{module}-0.1.dist-info"
-    dist.mkdir()
-    name = module.replace("_", "-")
-    (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 0.1\n")
-    kind = module.removeprefix("rigd_")
-    (dist / "entry_points.txt").write_text(f"[rigd.drivers]\n{kind} = {module}:{cls}\n")
-
-
 def test_third_party_driver_found_by_entry_point(tmp_path):
     """A real installed-style distribution (dist-info with entry_points.txt) on sys.path of a
     child process: nothing is installed into the venv."""
-    _plugin(tmp_path, "rigd_fake_daq", "FakeDaq", """
+    plugin_dist(tmp_path, "rigd_fake_daq", "FakeDaq", """
         from rigd.drivers.base import Driver, Reading
         class FakeDaq(Driver):
             kind = "fake_daq"
@@ -112,7 +101,7 @@ def test_emulate_refuses_what_it_cannot_serve(capsys):
 def test_third_party_driver_config_is_validated_by_its_own_model(tmp_path):
     """A plugin kind in [driver] resolves through its entry point; its keys are checked by the
     plugin's config_model before anything runs, and the daemon runs against it."""
-    _plugin(tmp_path, "rigd_echo_daq", "EchoDaq", """
+    plugin_dist(tmp_path, "rigd_echo_daq", "EchoDaq", """
         from typing import Literal
         from pydantic import BaseModel, ConfigDict
         from rigd.drivers.base import Driver, Reading

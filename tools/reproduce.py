@@ -4,9 +4,11 @@
 
 Table 1: the output DO (3)-(4) (as decided in equations.md) and the state DO (13)-(14) on
 Examples 1 and 2, for disturbances chosen here (the paper only draws them). Tables 3 and 4: the
-five controllers through rigd's own loop on the virtual clock (config/paper-table3.toml and
-config/sim.toml), for each dy/du choice of ABLSMC. Every figure is printed beside the paper's
-(shared/paper/tables.json) with the ratio; PNGs and REPORT.md go to --out.
+paper's five controllers and the lab's PI baseline (a sixth row, no paper figure) through
+rigd's own loop on the virtual clock (config/paper-table3.toml; Table 4 on the default job's
+calibrated orifice, config/sim.toml, and on the paper's literal coupling paths,
+config/sim-paths.toml), for each dy/du choice of ABLSMC. Every figure is printed beside the
+paper's (shared/paper/tables.json) with the ratio; PNGs and REPORT.md go to --out.
 """
 
 from __future__ import annotations
@@ -32,9 +34,10 @@ from rigd.record import fields  # noqa: E402
 from rigd.run import execute  # noqa: E402
 from rigd.summary import summarise  # noqa: E402
 
-KINDS = [k for k in controllers.kinds() if k != "ablsmc"] + ["ablsmc"]  # the paper's row order
+PAPER_KINDS = ("asmc", "dobsmc35", "dobsmc36", "ndosmc", "ablsmc")  # the paper's row order
+KINDS = [*PAPER_KINDS, *(k for k in controllers.tracking() if k not in PAPER_KINDS)]  # + PI
 LABEL = {"asmc": "ASMC", "dobsmc35": "DOB-SMC [35]", "dobsmc36": "DOB-SMC [36]",
-         "ndosmc": "NDO-SMC [27]", "ablsmc": "ABLSMC"}
+         "ndosmc": "NDO-SMC [27]", "ablsmc": "ABLSMC", "pi": "PI (SIMC)"}
 DYDU = [("G", 1.0), ("G_Ts", 1.0), ("constant", 1.0)]
 
 
@@ -180,11 +183,11 @@ def plot_runs(runs: dict, out: Path, name: str, tanks: int, title: str) -> list[
                 ax = axes[r][i]
                 if what == "tracking":
                     ax.plot(c["t"], c[f"yr{i + 1}"], "k", lw=1.0, label="yr")
-                    ax.plot(c["t"], c[f"y{i + 1}"], "r", lw=0.8, label=f"y ({LABEL[kind]})")
+                    ax.plot(c["t"], c[f"y{i + 1}"], "r", lw=0.8, label=f"y ({_label(kind)})")
                 else:
-                    ax.plot(c["t"], c[f"u{i + 1}"], "b", lw=0.5, label=f"u ({LABEL[kind]})")
+                    ax.plot(c["t"], c[f"u{i + 1}"], "b", lw=0.5, label=f"u ({_label(kind)})")
                 ax.set_ylabel(ylab, fontsize=8)
-                ax.set_title(f"{LABEL[kind]}, tank {i + 1}", fontsize=8)
+                ax.set_title(f"{_label(kind)}, tank {i + 1}", fontsize=8)
                 ax.grid(alpha=0.3)
                 ax.legend(fontsize=6, loc="lower right")
         for ax in axes[-1]:
@@ -210,6 +213,10 @@ CHOICES = """## Modelling choices and their effect
   Table 3 figures and their fit. `G` (S = I) adapts fastest and gives the lowest ss_eRMS at the cost
   of ‖u1‖2; `G_Ts` (S = Ts I) lands closest to the paper's ‖u1‖2; `constant` (S = 1/g) adapts
   5x faster than `G`.
+- **PI** (the sixth row, the lab's own baseline; the paper has none): one PI per tank on the
+  tracking error, tuned by SIMC on the nominal model (tau_c = 1 s; docs/controllers.md), with
+  anti-windup by back-calculation and a bumpless start; no model or disturbance feed-forward,
+  so it meets (79)'s steps and (80)'s square wave by feedback alone.
 - **Rate and integration**: 1 kHz for Table 3 (fine step), RK4 for both plant (sub-steps <= 1 ms)
   and model. The 100 Hz table shows the rate's effect: the switching laws' ‖u‖2 moves by a few per
   cent, the continuous ABLSMC's hardly at all.
@@ -227,9 +234,11 @@ CHOICES = """## Modelling choices and their effect
   both. (3) Table 4 on the simulated rig: with the paper's paths (75)-(76) taken as output
   disturbances, pump 1 feeds tank 2's reading with DC gain 0.0499/0.0202 = 2.47 cm/V; once tank 1
   is at 10 cm (u1 ~ 2.9 V) the disturbance alone exceeds yr2 = 5 cm and no pump voltage >= 0 can
-  bring tank 2 down: its ss_eRMS is set by the model, not the controller. The physical orifice
-  variant tracks tank 2 to 0.11-0.13 cm. Tank 1's ss_eRMS (0.61-0.63 cm for every law) is dominated
-  by the square wave of (80), whose 6 cm steps saturate the 0-12 V pumps.
+  bring tank 2 down: its ss_eRMS is set by the model, not the controller. The default job
+  couples the tanks through a physical orifice instead, its coefficient fitted to (75)-(76)
+  about (10, 5) cm and bounded so that tank 2 stays holdable (docs/coupling.md); every law then
+  tracks tank 2. Tank 1's ss_eRMS is dominated by the square wave of (80), whose 6 cm steps
+  saturate the 0-12 V pumps.
 - **Not reproduced**: the Besnard et al. observer (not specified in the paper) and the real rig
   itself (Table 4 is the real rig; here it is the simulated rig running the same profiles).
 """
@@ -237,8 +246,16 @@ CHOICES = """## Modelling choices and their effect
 
 # ---- tables ------------------------------------------------------------------------------------
 
-def _ratio(a: float, b: float) -> str:
+def _ratio(a: float, b: float | None) -> str:
     return f"{a / b:.3f}" if b else "-"
+
+
+def _paper_cell(v: float | None, digits: int) -> str:
+    return "-" if v is None else f"{v:.{digits}f}"  # the paper has no figure (PI)
+
+
+def _label(kind: str) -> str:
+    return LABEL.get(kind) or controllers.law(kind).title  # a plugin law: its own title
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -302,12 +319,14 @@ def main(argv: list[str] | None = None) -> int:
             s, rec = _run(ROOT / "config" / "paper-table3.toml", sets, every=20)
             t = s["tanks"][0]
             umax, tmax = rec.umax, rec.tmax
-            ref = p3[kind]
+            ref = p3.get(kind, {})
             label = dydu + (f"={val:g}" if dydu == "constant" else "") if dydu else "-"
-            say(f"| {LABEL[kind]} | {label} | {t['u_norm2']:.2f} | {ref['u1_norm2']:.2f} | "
-                f"{_ratio(t['u_norm2'], ref['u1_norm2'])} | {umax:.2f} | {ref['u1_max']:.2f} | "
-                f"{_ratio(umax, ref['u1_max'])} | {tmax:.2f} | {t['ss_erms']:.4f} | "
-                f"{ref['ss_erms']:.4f} | {_ratio(t['ss_erms'], ref['ss_erms'])} | "
+            say(f"| {_label(kind)} | {label} | {t['u_norm2']:.2f} | "
+                f"{_paper_cell(ref.get('u1_norm2'), 2)} | "
+                f"{_ratio(t['u_norm2'], ref.get('u1_norm2'))} | {umax:.2f} | "
+                f"{_paper_cell(ref.get('u1_max'), 2)} | {_ratio(umax, ref.get('u1_max'))} | "
+                f"{tmax:.2f} | {t['ss_erms']:.4f} | {_paper_cell(ref.get('ss_erms'), 4)} | "
+                f"{_ratio(t['ss_erms'], ref.get('ss_erms'))} | "
                 f"{t['u_energy']:.2f} | {t['u_tv']:.1f} | {t['u_tv_rate']:.1f} |")
             t3_results[(kind, dydu)] = (s, rec)
             if dydu in (None, "G"):
@@ -337,16 +356,17 @@ def main(argv: list[str] | None = None) -> int:
         slow, rec = _run(ROOT / "config" / "paper-table3.toml",
                          [f"controller.kind={kind}", "loop.rate_hz=100"], every=1000)
         slow = slow["tanks"][0]
-        say(f"| {LABEL[kind]} | {fast['u_norm2']:.2f} | {slow['u_norm2']:.2f} | "
+        say(f"| {_label(kind)} | {fast['u_norm2']:.2f} | {slow['u_norm2']:.2f} | "
             f"{fast['ss_erms']:.4f} | {slow['ss_erms']:.4f} |")
     say()
 
     # Table 4 (simulated coupled rig)
     p4 = paper["table4_real_time"]
-    for mode, note in (("paths", "the paper's coupling paths (75)-(76) as output disturbances, "
-                        "valve opened at 179 s (config/sim.toml as shipped)"),
-                       ("orifice", "a physical inter-tank orifice instead (coefficient 0.05 "
-                        "cm^0.5/s), valve opened at 179 s")):
+    for mode, path, note in (
+            ("orifice", None, "the default job: a physical inter-tank orifice calibrated "
+             "against (75)-(76) (docs/coupling.md), valve opened at 179 s (config/sim.toml)"),
+            ("paths", ROOT / "config" / "sim-paths.toml", "the paper's coupling paths (75)-(76) "
+             "as output disturbances, valve opened at 179 s (config/sim-paths.toml)")):
         say(f"## Table 4 columns on the simulated rig: (80)-(81), both tanks, 100 Hz; {note}")
         say()
         say("| controller | ‖u1‖2 | paper | ratio | ‖u2‖2 | paper | ratio | ss_eRMS 1 | paper "
@@ -354,16 +374,17 @@ def main(argv: list[str] | None = None) -> int:
         say("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
         runs = {}
         for kind in KINDS:
-            s, rec = _run(None, [f"controller.kind={kind}", f"driver.coupling.mode={mode}"],
-                          every=10)
+            s, rec = _run(path, [f"controller.kind={kind}"], every=10)
             a, b = s["tanks"]
-            ref = p4[kind]
-            say(f"| {LABEL[kind]} | {a['u_norm2']:.2f} | {ref['u_norm2'][0]:.2f} | "
-                f"{_ratio(a['u_norm2'], ref['u_norm2'][0])} | {b['u_norm2']:.2f} | "
-                f"{ref['u_norm2'][1]:.2f} | {_ratio(b['u_norm2'], ref['u_norm2'][1])} | "
-                f"{a['ss_erms']:.4f} | {ref['ss_erms'][0]:.4f} | "
-                f"{_ratio(a['ss_erms'], ref['ss_erms'][0])} | {b['ss_erms']:.4f} | "
-                f"{ref['ss_erms'][1]:.4f} | {_ratio(b['ss_erms'], ref['ss_erms'][1])} |")
+            ref = p4.get(kind)
+            cells = []
+            for got, key, i in ((a, "u_norm2", 0), (b, "u_norm2", 1), (a, "ss_erms", 0),
+                                (b, "ss_erms", 1)):
+                paper = ref[key][i] if ref else None
+                cells += [f"{got[key]:.{2 if key == 'u_norm2' else 4}f}",
+                          _paper_cell(paper, 2 if key == "u_norm2" else 4),
+                          _ratio(got[key], paper)]
+            say(f"| {_label(kind)} | " + " | ".join(cells) + " |")
             runs[kind] = (s, rec)
         say()
         if not args.no_plots:
