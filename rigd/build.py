@@ -3,6 +3,7 @@ implementations, so the CLI, replay and tools build runs the same way."""
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 from rigd.drivers import driver_class
@@ -11,7 +12,9 @@ from rigd.drivers.plugin_config import PluginDriverConfig
 
 from .clock import DeviceClock, VirtualClock, WallClock
 from .config import Config
-from .control.controllers import ABLSMC, ASMC, DOBSMC35, DOBSMC36, NDOSMC, Controller
+from .control import controllers
+from .control.controllers import Controller
+from .control.controllers.open_loop import OpenLoop
 from .control.law import ControlLaw, Limits
 from .control.metrics import TankStats
 from .control.model import TankModel
@@ -28,27 +31,23 @@ def model(cfg: Config) -> TankModel:
     return TankModel((m.k1, m.k3)[:n], (m.k2, m.k4)[:n])
 
 
-def controller(cfg: Config, g: tuple[float, ...]) -> Controller:
+def controller(cfg: Config, tm: TankModel) -> Controller:
+    """The configured law ([controller] kind) with its own table of gains, from the registry."""
     c = cfg.controller
-    if c.kind == "ablsmc":
-        return ABLSMC(g, c.C, c.w, c.rho1, c.rho2, c.beta0, c.kappa0, c.beta_max, c.kappa_max,
-                      c.dydu, c.dydu_value, c.per_tank)
-    if c.kind == "asmc":
-        return ASMC(g, c.C, c.w, c.delta, c.beta0, c.beta_max, c.per_tank)
-    if c.kind == "dobsmc35":
-        return DOBSMC35(g, c.C, c.omega)
-    if c.kind == "dobsmc36":
-        return DOBSMC36(g, c.C, c.omega1, c.omega2, c.lambda_)
-    return NDOSMC(g, c.C, c.omega)
+    return controllers.law(c.kind).make(c.gains(), tm, 1.0 / cfg.loop.rate_hz)
 
 
 def law(cfg: Config) -> ControlLaw:
+    """The control step: the [open_loop] signals until open_loop.until_s, then the configured
+    law. An open-loop phase that lasts the run keeps its last tick open too: that tick's
+    t = duration_s would otherwise close the loop for the one tick that ends the run."""
     n = cfg.rig.tanks
     tm = model(cfg)
-    return ControlLaw(tm, OutputDO(cfg.observer.alpha), controller(cfg, tm.k_even),
+    ol = cfg.open_loop
+    until = ol.until_s if ol.until_s < cfg.rig.duration_s else math.inf
+    return ControlLaw(tm, OutputDO(cfg.observer.alpha), controller(cfg, tm),
                       Limits((cfg.pumps.u_min,) * n, (cfg.pumps.u_max,) * n),
-                      x0=cfg.model.x0[:n], open_loop_until_s=cfg.open_loop.until_s,
-                      open_loop_u=cfg.open_loop.u[:n])
+                      x0=cfg.model.x0[:n], open_loop_until_s=until, open_loop=OpenLoop(n, ol))
 
 
 def references(cfg: Config) -> list[Signal]:

@@ -4,18 +4,15 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-from rigd.signal_spec import SignalSpec
+from rigd.control.params import Params
+from rigd.control.signal_spec import SignalSpec
 
 from .fault_config import FaultSpec
 
 
-class _M(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
-
-class SimTank(_M):
+class SimTank(Params):
     k_odd: float = Field(-0.1795, lt=0.0, description="outflow coefficient k1/k3 of (64)-(65)")
     k_even: float = Field(0.1944, gt=0.0, description="pump gain k2/k4 [cm/s per V]")
     h0: float = Field(0.0, ge=0.0, description="initial level [cm]")
@@ -25,22 +22,28 @@ class SimTank(_M):
     offset: float = Field(0.0, description="sensor offset [cm]")
 
 
-class SimCoupling(_M):
-    mode: Literal["paths", "orifice", "off"] = "paths"
+class SimCoupling(Params):
+    """The coupling valve: a physical orifice by default, its coefficient calibrated against the
+    paper's paths (orifice.py, docs/coupling.md); or those paths (75)-(76) as printed, taken as
+    output disturbances (73) (config/sim-paths.toml); or none."""
+
+    mode: Literal["paths", "orifice", "off"] = "orifice"
     open_at_s: float = Field(179.0, ge=0.0, description="coupling valve opening time")
     path_a: tuple[float, float] = (-0.0255, -0.0202)
     path_b: tuple[float, float] = (0.0462, 0.0499)
-    orifice_k: float = Field(0.05, ge=0.0, description="orifice flow coefficient [cm^0.5/s]")
+    orifice_k: float = Field(0.1269, ge=0.0, description="orifice flow coefficient "
+                             "[cm^0.5/s] (orifice.py: the paths' best fit, bounded so tank 2 "
+                             "stays holdable at 5 cm)")
 
 
-class SimPump(_M):
+class SimPump(Params):
     u_min: float = 0.0
     u_max: float = 12.0
     deadband: float = Field(0.0, ge=0.0, description="|u| below this gives no flow [V]")
     lag_s: float = Field(0.0, ge=0.0, description="first-order pump lag time constant, 0 = none")
 
 
-class SimDriverConfig(_M):
+class SimDriverConfig(Params):
     kind: Literal["sim"] = "sim"
     seed: int = 0
     tanks: list[SimTank] = Field(default_factory=lambda: [SimTank(), SimTank()],
