@@ -56,15 +56,17 @@ def said(summary, err, path, words):
     return bool(lines) and all(f"{path}: {x}" in err for x in lines)
 
 
-def test_corruption_fuzz_1000_cases(bases, capsys):
+def test_corruption_fuzz_1000_cases(bases, capsys, tmp_path):
     """0 tracebacks, 0 hangs, 0 silently wrong results over 1,000 corrupt logs (36 commands as
-    real rigd processes); the figures are printed for the README."""
+    real rigd processes); the figures are printed for the README. The files of failing cases
+    are kept, beside the real logs they came from."""
     t0 = time.monotonic()
-    t = chaos.run(1000, 12, seed=1, bases=bases)
+    t = chaos.run(1000, 12, seed=1, bases=bases, keep=tmp_path)
     with capsys.disabled():
         print("\n" + chaos.report(t, time.monotonic() - t0))
     assert t.cases == 1000 and set(t.kinds) == set(chaos.KINDS) and t.processes == 36
-    assert (t.tracebacks, t.hangs, t.silently_wrong, t.unclear) == (0, 0, 0, 0), t.failures[:5]
+    assert (t.tracebacks, t.hangs, t.silently_wrong, t.unclear) == (0, 0, 0, 0), (
+        f"files in {tmp_path}, logs in {next(iter(bases.values())).parent}", t.failures[:5])
     for outcome in ("replay same as clean", "replay differs, says what was lost",
                     "replay refused", "recover differs, says what was lost"):
         assert t.outcomes[outcome] > 0, outcome  # the fuzz reaches every kind of outcome

@@ -7,7 +7,9 @@ tests/test_log_corrupt.py runs it and asserts zeros; run it to print the figures
 The logs are real: three 5 s runs of `rigd` (BASES: zstd, lz4 and uncompressed chunks; one and
 two tanks; the wall and the virtual clock; a clean end, a trip, a sensor fault logging NaN
 levels). A case picks a log and a corruption (KINDS) with its own seeded generator, so case N
-of a seed is the same file everywhere (`--case N` reruns one, `--keep DIR` keeps the files).
+of a seed is the same corruption of them (`--case N` reruns one; the runs are real, so each
+run of this tool has new logs: `--keep DIR` keeps the failing files and their logs, and
+`--logs DIR` takes the logs from such a DIR again).
 
 Every case runs the three commands in this process through rigd.cli.main (what the `rigd`
 script calls), each with a wall-time bound; `--procs` cases also run as real `rigd` processes.
@@ -563,6 +565,9 @@ def run(n_cases: int = 1200, n_procs: int = 12, seed: int = 1, only: list[str] |
             if keep is not None and t.bad() > bad:
                 keep.mkdir(parents=True, exist_ok=True)
                 path.rename(keep / path.name)
+                for p in bases.values():
+                    if not (keep / p.name).exists():
+                        (keep / p.name).write_bytes(p.read_bytes())
             path.unlink(missing_ok=True)
     return t
 
@@ -588,9 +593,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="+", choices=list(KINDS), help="these kinds only")
     ap.add_argument("--case", type=int, help="run case N alone (in process and as processes)")
     ap.add_argument("--keep", type=Path, help="keep the files of failing cases here")
+    ap.add_argument("--logs", type=Path, help="the clean logs from a --keep DIR, not new runs")
     a = ap.parse_args(argv)
     t0 = time.monotonic()
-    t = run(a.cases, a.procs, a.seed, a.only, a.keep, case=a.case)
+    bases = a.logs and {name: a.logs / f"{name}.mcap" for name in BASES}
+    t = run(a.cases, a.procs, a.seed, a.only, a.keep, bases, a.case)
     print(report(t, time.monotonic() - t0))
     return 1 if t.bad() else 0
 

@@ -40,7 +40,8 @@ _MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _CHUNK = struct.Struct("<QQQII")  # start/end time, uncompressed size, its CRC, len(compression)
 _U32, _U64 = struct.Struct("<I"), struct.Struct("<Q")
 OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x02, 0x03, 0x04, 0x05, 0x06
-OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX, OP_DATA_END = 0x0B, 0x0C, 0x0D, 0x0F
+OP_CHUNK_INDEX, OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX = 0x08, 0x0B, 0x0C, 0x0D
+OP_DATA_END = 0x0F
 HEAD = 9 + 22 + 4  # record header, message header, CDR header: then the sample's fields
 MAX_CHUNK = 1 << 30  # a larger uncompressed size is a damaged header (rigd writes 1 MiB)
 RUN = 8192  # sample records checked per numpy call
@@ -107,7 +108,7 @@ class Log:
     recovered: dict[str, str] | None = None  # rigd_recovered metadata: made by `rigd recover`
     listed: dict[str, int] | None = None  # messages per topic by the file's summary section
     listed_metadata: list[str] = field(default_factory=list)  # metadata names, by the summary
-    summary_note: str | None = None  # what is wrong with the summary section, if anything
+    summary_notes: list[str] = field(default_factory=list)  # what its summary section says
 
     def losses(self) -> list[str]:
         """Human-readable account of what this log is missing or could not vouch for, empty
@@ -142,8 +143,7 @@ class Log:
         elif self.end.get("samples", str(len(s))) != str(len(s)):
             out.append(f"the daemon logged {self.end['samples']} samples, "
                        f"{len(s)} are readable")
-        if self.summary_note:
-            out.append(self.summary_note)
+        out += self.summary_notes
         for topic, what, n in (("/rig/sample", "samples", len(s)),
                                ("/rig/event", "events", len(self.events))):
             want = (self.listed or {}).get(topic, n)
@@ -197,9 +197,10 @@ def _decompress(comp: bytes, data, size: int) -> bytes:
     raise ValueError(f"unknown compression {comp!r}")
 
 
-def _string(b, off: int) -> tuple[str, int]:
+def _string(b, off: int, end: int | None = None) -> tuple[str, int]:
+    """An MCAP string at off, inside b[:end]; its text and the offset after it."""
     (n,) = _U32.unpack_from(b, off)
-    if off + 4 + n > len(b):
+    if off + 4 + n > (len(b) if end is None else end):
         raise ValueError("string runs past its record")
     return bytes(b[off + 4:off + 4 + n]).decode(), off + 4 + n
 
@@ -242,7 +243,8 @@ class Scan:
         self._loose: list = []  # sample records outside chunks, not yet checked
         self.listed: dict[int, int] | None = None  # messages per channel, by the summary
         self.listed_metadata: list[str] = []  # metadata record names, by the summary
-        self.summary_note: str | None = None  # what is wrong with the summary section
+        self.summary_notes: list[str] = []  # what the summary section says is wrong
+        self._order: list[tuple[int, int, int]] = []  # (start, end, size) of chunks read
         self._max_seq: int | None = None  # of the newest sample kept
         self._max_t: float | None = None
 
@@ -327,39 +329,56 @@ class Scan:
         return 0 < op <= OP_DATA_END or op >= 0x80  # other known records, private records
 
     def _summary(self, start: int) -> None:
-        """The summary section (after DataEnd): when the footer's CRC vouches for it, its
-        Statistics say how many messages each channel holds and its metadata index which
-        metadata records exist, so a chunk missing whole (every CRC intact) or a damaged
-        log-end record is still noticed. Replay needs nothing else from it."""
-        mm, size, pos, stats, names = self.mm, self.size, start, None, []
-        while pos + 9 <= size:
-            op, ln = _REC.unpack_from(mm, pos)
-            if pos + 9 + ln > size:
-                break
-            if op == OP_STATISTICS:
-                stats = pos + 9
-            elif op == OP_METADATA_INDEX and ln >= 20:
-                try:
-                    names.append(_string(mm[pos + 25:pos + 9 + ln], 0)[0])
-                except (ValueError, struct.error, UnicodeDecodeError):
-                    pass  # the footer's CRC, checked next, fails then
-            elif op == OP_FOOTER and ln == 20:
-                s_start, _, crc = struct.unpack_from("<QQI", mm, pos + 9)
-                if crc and zlib.crc32(mm[start:pos + 25]) == crc:
-                    self.listed_metadata = names
-                    if stats is not None:
-                        self.listed = _channel_counts(mm, stats)
-                    if s_start and s_start != start:
-                        self.summary_note = (
-                            f"the data section is {abs(start - s_start)} bytes "
-                            f"{'longer' if start > s_start else 'shorter'} than the file's "
-                            "summary records: bytes were inserted or lost")
-                    return
-                break
-            pos += 9 + ln
-        self.summary_note = ("the file's summary section (its indexes) is damaged or missing: "
-                             "replay does not need it, the mcap indexed reader and Foxglove "
-                             "do; `rigd recover` writes a copy with a new one")
+        """The summary section (after DataEnd). When the footer's CRC vouches for it, its
+        Statistics say how many messages each channel holds, its metadata index which metadata
+        records exist and its chunk index the chunks' order, so a chunk missing whole or moved
+        (every CRC intact) and a damaged log-end record are still noticed. Replay needs nothing
+        else from it; a log cut short has none, and these three go unchecked."""
+        mm, size, pos, stats, names, order = self.mm, self.size, start, None, [], []
+        try:
+            while pos + 9 <= size:
+                op, ln = _REC.unpack_from(mm, pos)
+                body = pos + 9
+                if body + ln > size:
+                    break
+                if op == OP_STATISTICS:
+                    stats = body
+                elif op == OP_METADATA_INDEX:
+                    names.append(_string(mm, body + 16, body + ln)[0])
+                elif op == OP_CHUNK_INDEX:
+                    t0, t1, _, _, n = struct.unpack_from("<QQQQI", mm, body)
+                    _, at = _string(mm, body + 44 + n, body + ln)  # the compression's name
+                    order.append((t0, t1, _U64.unpack_from(mm, at + 8)[0]))
+                elif op == OP_FOOTER and ln == 20:
+                    s_start, _, crc = struct.unpack_from("<QQI", mm, body)
+                    if crc and zlib.crc32(mm[start:body + 16]) == crc:
+                        self._check_summary(start, s_start, stats, names, order)
+                        return
+                    break
+                pos = body + ln
+        except (ValueError, struct.error, UnicodeDecodeError):
+            pass  # the footer's CRC would fail too
+        self.summary_notes.append(
+            "the file's summary section (its indexes) is damaged or missing: replay does not "
+            "need it, the mcap indexed reader and Foxglove do; `rigd recover` writes a copy "
+            "with a new one")
+
+    def _check_summary(self, start: int, s_start: int, stats: int | None, names: list[str],
+                       order: list[tuple[int, int, int]]) -> None:
+        self.listed_metadata = names
+        if stats is not None:
+            self.listed = _channel_counts(self.mm, stats)
+        if s_start and s_start != start:
+            self.summary_notes.append(
+                f"the data section is {abs(start - s_start)} bytes "
+                f"{'longer' if start > s_start else 'shorter'} than the file's summary "
+                "records: bytes were inserted or lost")
+        rank = {key: i for i, key in enumerate(order)}
+        ranks = [rank[k] for k in self._order if k in rank]
+        if any(b < a for a, b in zip(ranks, ranks[1:])):
+            self.summary_notes.append(
+                "chunks are not in the order the file's index lists: some were moved, so "
+                "events may be out of order")
 
     # ---- chunks ----------------------------------------------------------------------------
     def _chunk(self, body: int, end: int) -> bool:
@@ -386,6 +405,7 @@ class Scan:
                 self.first_damage = body - 9
             return True
         self._seen.add(key)
+        self._order.append(key[:3])
         self._records(buf, verified=bool(crc))
         return True
 
@@ -557,7 +577,7 @@ class Scan:
     def notes(self) -> list[str]:
         """What this scan skipped or could not read, in the words of Log.losses."""
         return self.damage.notes(self.first_damage) + [
-            x for x in (self.summary_note, self.truncated) if x]
+            x for x in (*self.summary_notes, self.truncated) if x]
 
 
 def scan(path: str | Path) -> tuple[Scan, bool]:
@@ -604,4 +624,4 @@ def log_of(path: str | Path, sc: Scan, writing: bool) -> Log:
         sc.channels[cid][0]: n for cid, n in sc.listed.items() if cid in sc.channels}
     return Log(str(path), meta, sc.layout, sc.samples(), events, md.get("rigd_log_end"),
                sc.truncated, sc.damage, sc.first_damage, writing, md.get("rigd_recovered"),
-               listed, sc.listed_metadata, sc.summary_note)
+               listed, sc.listed_metadata, sc.summary_notes)
