@@ -25,7 +25,6 @@ chaos = sys.modules["log_chaos"] = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(chaos)
 
 ZSTD, LZ4, NONE = "zstd-2tank-wall", "lz4-1tank-1khz-trip", "none-2tank-wall-nan"
-SAME = ("log_losses", "log_skipped")  # the keys that may differ from the clean log's
 
 
 @pytest.fixture(scope="module")
@@ -133,7 +132,7 @@ def test_duplicated_or_reordered_chunks(kind, words, cleans, tmp_path):
     log = read_log(p)
     assert list(log.samples["seq"]) == sorted(set(log.samples["seq"]))  # rising, no repeat
     if kind == "dup":
-        assert chaos._strip(s, *SAME) == chaos._strip(c.replay, *SAME)
+        assert chaos.same(s, c.replay)
     else:
         assert 0 < c.replay["ticks"] - s["ticks"] < 30  # one chunk of 0.1 s lost, no more
 
@@ -186,7 +185,7 @@ def test_cut_at_every_kind_of_point(cleans, tmp_path):
         raw, size = log.samples.tobytes(), log.samples.dtype.itemsize
         assert all(c.rows[q] == raw[i * size:(i + 1) * size]
                    for i, q in enumerate(log.samples["seq"].tolist()))
-        if chaos._strip(s, *SAME) != chaos._strip(c.replay, *SAME):
+        if not chaos.same(s, c.replay):
             assert s["log_losses"] and all(f"{p}: {x}" in err for x in s["log_losses"])
         if n % 7 == 0:  # recover a sample of them
             out = tmp_path / f"rec{n}.mcap"
@@ -213,7 +212,7 @@ def test_recover_reports_what_it_dropped(cleans, tmp_path):
     code, s, rerr = replay(out)
     assert code == 0 and s["ticks"] == n < c.replay["ticks"]
     assert said(s, rerr, out, "made by `rigd recover`")
-    assert chaos._strip(s, *SAME) == chaos._strip(replay(p)[1], *SAME)
+    assert chaos.same(s, replay(p)[1])
 
 
 def test_replay_says_a_log_is_still_being_written(tmp_path):

@@ -389,8 +389,11 @@ def run_proc(argv: list[str]) -> tuple[int, str, str]:
     return p.returncode, p.stdout, p.stderr
 
 
-def _strip(d: dict, *keys: str) -> dict:
-    return {k: v for k, v in d.items() if k not in keys}
+def same(a: dict, b: dict, *keys: str) -> bool:
+    """Equal but for keys (by default what replay says about the log itself)."""
+    keys = keys or ("log_losses", "log_skipped")
+    return {k: v for k, v in a.items() if k not in keys} == {
+        k: v for k, v in b.items() if k not in keys}
 
 
 @dataclass
@@ -478,8 +481,7 @@ def judge(c: Clean, path: Path, run, name: str, t: Tally, tmp: Path) -> None:
     summary = None
     if usable(r, "replay"):
         summary = json.loads(r[1])
-        if _strip(summary, "log_losses", "log_skipped") == _strip(c.replay, "log_losses",
-                                                                  "log_skipped"):
+        if same(summary, c.replay):
             t.outcomes["replay same as clean"] += 1
         elif _said(r[2], p, summary["log_losses"]):
             t.outcomes["replay differs, says what was lost"] += 1
@@ -502,14 +504,11 @@ def judge(c: Clean, path: Path, run, name: str, t: Tally, tmp: Path) -> None:
         except Exception as exc:  # noqa: BLE001
             t.fail("silently_wrong", name, f"recover wrote an unreadable copy: {exc!r}")
         else:
-            if summary is None or n != rec["ticks"] or _strip(
-                    rec, "log_losses", "log_skipped") != _strip(summary, "log_losses",
-                                                                "log_skipped"):
+            if summary is None or n != rec["ticks"] or not same(rec, summary):
                 t.fail("silently_wrong", name, "the recovered copy replays differently")
-            elif _strip(rec, "log_losses", "log_skipped") == _strip(
-                    c.replay, "log_losses", "log_skipped"):
+            elif same(rec, c.replay):
                 t.outcomes["recover same as clean"] += 1
-            elif "nothing was lost" not in r[2] and rec["log_losses"]:
+            elif _said(r[2], p, summary["log_losses"]) and rec["log_losses"]:
                 t.outcomes["recover differs, says what was lost"] += 1
             else:
                 t.fail("silently_wrong", name, f"recover: {r[2]}")
@@ -518,8 +517,7 @@ def judge(c: Clean, path: Path, run, name: str, t: Tally, tmp: Path) -> None:
     r = call(["identify", p, "--json"])
     if usable(r, "identify"):
         ident = json.loads(r[1])
-        if c.identify is not None and _strip(ident, "log", "log_losses") == _strip(
-                c.identify, "log", "log_losses"):
+        if c.identify is not None and same(ident, c.identify, "log", "log_losses"):
             t.outcomes["identify same as clean"] += 1
         elif _said(r[2], p, ident["log_losses"]):
             t.outcomes["identify differs, says what was lost"] += 1
