@@ -14,26 +14,35 @@ from typing import Sequence
 
 from pydantic import Field, model_validator
 
-from rigd.control.params import Params
+from rigd.control.bounds import LEVEL_CM
+from rigd.control.params import At, Params, ordered
 
 from .base import DriverRangeError
 
 
 class Channel(Params):
-    """One analog channel: eng = gain * raw + offset, valid in [lo, hi] engineering units."""
+    """One analog channel: eng = gain * raw + offset, valid in [lo, hi] engineering units;
+    lo or hi left out (None) is no limit on that side."""
 
-    gain: float = Field(1.0, description="engineering units (cm or V) per raw unit")
-    offset: float = Field(0.0, description="engineering value at raw = 0")
-    lo: float = Field(-math.inf, description="lowest valid value [cm] / lowest command [V]")
-    hi: float = Field(math.inf, description="highest valid value [cm] / highest command [V]")
+    gain: float = Field(1.0, ge=-1e9, le=1e9, description="engineering units (cm or V) per raw "
+                        "unit, non-zero, |gain| in [1e-9, 1e9]")
+    offset: float = Field(0.0, ge=-1e9, le=1e9, description="engineering value at raw = 0")
+    lo: float | None = Field(None, ge=-LEVEL_CM, le=LEVEL_CM, description="lowest valid value "
+                             "[cm] / lowest command [V]; none: no limit")
+    hi: float | None = Field(None, ge=-LEVEL_CM, le=LEVEL_CM, description="highest valid value "
+                             "[cm] / highest command [V]; none: no limit")
 
     @model_validator(mode="after")
     def _valid(self) -> "Channel":
-        if self.gain == 0.0 or not math.isfinite(self.gain):
-            raise ValueError(f"gain must be finite and non-zero, got {self.gain}")
-        if self.lo >= self.hi:
-            raise ValueError(f"lo ({self.lo}) must be below hi ({self.hi})")
+        if abs(self.gain) < 1e-9:
+            raise At("gain", f"must be non-zero, |gain| at least 1e-9, got {self.gain}")
+        ordered(self, "lo", "hi")
         return self
+
+    def limits(self) -> tuple[float, float]:
+        """(lo, hi) with no limit as -inf / inf, for the compiled calibration."""
+        return (-math.inf if self.lo is None else self.lo,
+                math.inf if self.hi is None else self.hi)
 
 
 class Calibration:
@@ -42,8 +51,8 @@ class Calibration:
     __slots__ = ("_in", "_out")
 
     def __init__(self, levels: Sequence[Channel], pumps: Sequence[Channel]) -> None:
-        self._in = [(c.gain, c.offset, c.lo, c.hi) for c in levels]
-        self._out = [(c.gain, c.offset, c.lo, c.hi) for c in pumps]
+        self._in = [(c.gain, c.offset, *c.limits()) for c in levels]
+        self._out = [(c.gain, c.offset, *c.limits()) for c in pumps]
 
     def levels(self, raw: Sequence[float]) -> list[float]:
         """Raw inputs -> levels [cm]; raises DriverRangeError for a value outside its limits."""

@@ -10,51 +10,67 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from rigd.control.params import Params
+from rigd.control.bounds import LEVEL_CM, VOLTS, WAIT_S, YEAR_S
+from rigd.control.params import At, Params, ordered
 
 
 class SafetyConfig(Params):
-    enabled: bool = Field(True, description="false: no supervisor at all (offline studies only)")
+    enabled: bool = Field(True, description="false: no supervisor at all (offline studies "
+                          "only): refused with any driver but sim, unless the command line says "
+                          "--allow-unsupervised-hardware")
     policy: Literal["stop", "hold"] = Field(
         "stop", description="on a trip: stop the run (exit 4), or hold the pumps at 0 V and "
         "resume when every check has passed for resume_s")
-    resume_s: float = Field(2.0, ge=0.0, description="hold policy: healthy time before resuming")
+    resume_s: float = Field(2.0, ge=0.0, le=3600.0, description="hold policy: healthy time "
+                            "before resuming [s], at most an hour")
     # pump command filter (after the law's own saturation)
-    u_min: float | None = Field(None, description="lowest pump voltage sent to the driver [V]; "
-                                "default: [pumps] u_min")
-    u_max: float | None = Field(None, description="highest pump voltage sent to the driver "
-                                "[V]; default: [pumps] u_max")
-    slew_v_s: float = Field(0.0, ge=0.0, description="pump slew limit [V/s], 0 = none")
+    u_min: float | None = Field(None, ge=-VOLTS, le=VOLTS, description="lowest pump voltage "
+                                "sent to the driver [V]; default: [pumps] u_min")
+    u_max: float | None = Field(None, ge=-VOLTS, le=VOLTS, description="highest pump voltage "
+                                "sent to the driver [V]; default: [pumps] u_max")
+    slew_v_s: float = Field(0.0, ge=0.0, le=1e6, description="pump slew limit [V/s], 0 = none")
     # level limits
-    level_high: float = Field(28.0, description="high-level trip [cm], below the overflow")
-    level_hysteresis: float = Field(1.0, ge=0.0, description="hold policy: resume only below "
-                                    "level_high - this [cm]")
-    dry_u: float = Field(10.0, gt=0.0, description="dry-run guard: a pump at or above this [V] ...")
-    dry_s: float = Field(10.0, ge=0.0, description="... for this long [s] (0 = guard off) ...")
-    dry_rise_cm: float = Field(0.5, ge=0.0, description="... must raise its level by this [cm]")
+    level_high: float = Field(28.0, ge=-LEVEL_CM, le=LEVEL_CM, description="high-level trip "
+                              "[cm], below the overflow")
+    level_hysteresis: float = Field(1.0, ge=0.0, le=LEVEL_CM, description="hold policy: resume "
+                                    "only below level_high - this [cm]")
+    dry_u: float = Field(10.0, gt=0.0, le=VOLTS, description="dry-run guard: a pump at or "
+                         "above this [V] ...")
+    dry_s: float = Field(10.0, ge=0.0, le=YEAR_S, description="... for this long [s] (0 = "
+                         "guard off) ...")
+    dry_rise_cm: float = Field(0.5, ge=0.0, le=LEVEL_CM, description="... must raise its "
+                               "level by this [cm]")
     # sensor plausibility
-    y_min: float = Field(-1.0, description="lowest plausible level reading [cm]")
-    y_max: float = Field(35.0, description="highest plausible level reading [cm]")
-    rate_cm_s: float = Field(5.0, ge=0.0, description="largest plausible level rate [cm/s], "
-                             "0 = no rate check")
-    jump_cm: float = Field(2.0, ge=0.0, description="allowance for noise and steps on top of "
-                         "the rate [cm] (the paper's (79) steps by 1.5 cm)")
-    bad_samples: int = Field(3, ge=1, description="consecutive implausible samples that trip; "
-                             "fewer hold the last command")
-    stale_s: float = Field(0.2, ge=0.0, description="oldest acceptable sample [s], 0 = no check")
-    stuck_s: float = Field(5.0, ge=0.0, description="a reading unchanged this long [s] ...")
-    stuck_du: float = Field(1.0, ge=0.0, description="... while its pump moved by this [V] is "
-                            "stuck (0 s = no check)")
+    y_min: float = Field(-1.0, ge=-LEVEL_CM, le=LEVEL_CM, description="lowest plausible "
+                         "level reading [cm]")
+    y_max: float = Field(35.0, ge=-LEVEL_CM, le=LEVEL_CM, description="highest plausible "
+                         "level reading [cm]")
+    rate_cm_s: float = Field(5.0, ge=0.0, le=1e6, description="largest plausible level rate "
+                             "[cm/s], 0 = no rate check")
+    jump_cm: float = Field(2.0, ge=0.0, le=LEVEL_CM, description="allowance for noise and "
+                           "steps on top of the rate [cm] (the paper's (79) steps by 1.5 cm)")
+    bad_samples: int = Field(3, ge=1, le=1000, description="consecutive implausible samples "
+                             "that trip; fewer hold the last command (at most 1000)")
+    stale_s: float = Field(0.2, ge=0.0, le=WAIT_S, description="oldest acceptable sample [s], "
+                           "0 = no check; at most a minute (bounds.WAIT_S)")
+    stuck_s: float = Field(5.0, ge=0.0, le=YEAR_S, description="a reading unchanged this long "
+                           "[s] ...")
+    stuck_du: float = Field(1.0, ge=0.0, le=VOLTS, description="... while its pump moved by "
+                            "this [V] is stuck (0 s = no check)")
     # controller
-    gain_max: float = Field(1e4, gt=0.0, description="trip when an adaptive gain exceeds this")
+    gain_max: float = Field(1e4, gt=0.0, le=1e12, description="trip when an adaptive gain "
+                            "exceeds this")
     # the loop itself
-    watchdog_s: float = Field(1.0, ge=0.0, description="wall clock: a tick later than this, or "
-                              "a loop silent this long, trips (0 = off)")
+    watchdog_s: float = Field(1.0, ge=0.0, le=WAIT_S, description="wall clock: a tick later "
+                              "than this, or a loop silent this long, trips (0 = off); at most "
+                              "a minute (bounds.WAIT_S)")
     on_log_failure: Literal["stop", "continue"] = Field(
         "stop", description="the MCAP log dies mid-run (disk full, unwritable): stop safely "
         "(pumps 0 V, exit 4), or go on controlling without a log; either way it is an event")
-    ramp_down_s: float = Field(0.0, ge=0.0, description="SIGINT/SIGTERM: ramp the pumps to 0 V "
-                               "over this [s] before the safe state; 0 = at once")
+    ramp_down_s: float = Field(0.0, ge=0.0, le=WAIT_S, description="SIGINT/SIGTERM: ramp the "
+                               "pumps to 0 V over this [s] before the safe state; 0 = at once. "
+                               "At most a minute: a stopping rig must reach 0 V well before "
+                               "systemd's 90 s stop timeout kills it")
 
     def pump_range(self, u_min: float, u_max: float) -> tuple[float, float]:
         """The pump range the supervisor enforces: u_min/u_max, or where unset the given
@@ -64,10 +80,9 @@ class SafetyConfig(Params):
 
     @model_validator(mode="after")
     def _order(self) -> "SafetyConfig":
-        if self.u_min is not None and self.u_max is not None and self.u_min >= self.u_max:
-            raise ValueError(f"u_min ({self.u_min}) must be below u_max ({self.u_max})")
-        if self.y_min >= self.y_max:
-            raise ValueError(f"y_min ({self.y_min}) must be below y_max ({self.y_max})")
+        ordered(self, "u_min", "u_max")
+        ordered(self, "y_min", "y_max")
         if not self.y_min < self.level_high <= self.y_max:
-            raise ValueError(f"level_high ({self.level_high}) must lie in (y_min, y_max]")
+            raise At("level_high", f"must lie in (y_min, y_max] = ({self.y_min}, {self.y_max}], "
+                     f"got {self.level_high}")
         return self

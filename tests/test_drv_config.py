@@ -22,12 +22,13 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.mark.parametrize("name", ["hil-serial", "hil-modbus-tcp", "hil-modbus-rtu", "hil-can",
                                   "lab"])
 def test_shipped_configs_validate(name):
-    cfg = load(ROOT / "config" / f"{name}.toml")
+    fill = ['driver.host="127.0.0.1"'] if name == "lab" else []  # the template's one blank
+    cfg = load(ROOT / "config" / f"{name}.toml", fill)
     assert driver_class(cfg.driver.kind).kind == cfg.driver.kind
 
 
 def test_lab_config_is_a_complete_modbus_example():
-    cfg = load(ROOT / "config" / "lab.toml")
+    cfg = load(ROOT / "config" / "lab.toml", ['driver.host="127.0.0.1"'])
     d = cfg.driver
     assert d.kind == "modbus" and d.transport == "tcp" and d.port == 502
     assert [(p.fc, p.address) for p in d.levels] == [(3, 0), (3, 1)]  # 40001, 40002
@@ -39,7 +40,7 @@ def test_lab_config_is_a_complete_modbus_example():
 
 def test_too_few_channels_is_a_config_error_naming_the_file(tmp_path):
     f = tmp_path / "one.toml"
-    f.write_text('[driver]\nkind = "serial"\nlevels = [{ gain = 0.1 }]\n')
+    f.write_text('[driver]\nkind = "serial"\nport = "/dev/null"\nlevels = [{ gain = 0.1 }]\n')
     with pytest.raises(ConfigError, match=r"one.toml: .*1 level and 2 pump channel\(s\), "
                                           r"rig.tanks is 2"):
         load(f)
@@ -47,7 +48,7 @@ def test_too_few_channels_is_a_config_error_naming_the_file(tmp_path):
 
 def test_bad_point_names_its_path(tmp_path):
     f = tmp_path / "bad.toml"
-    f.write_text('[driver]\nkind = "modbus"\n'
+    f.write_text('[driver]\nkind = "modbus"\nhost = "127.0.0.1"\n'
                  'levels = [{ address = 0 }, { address = 1, type = "int64" }]\n')
     with pytest.raises(ConfigError, match=r"bad.toml: driver.levels\[1\].type"):
         load(f)

@@ -81,7 +81,7 @@ def test_serial_skips_stale_answers_and_garbage(tmp_path):
 
 
 def test_modbus_tcp_nobody_listening_is_a_connection_error():
-    d = ModbusDriver(ModbusDriverConfig(port=free_port(), timeout_s=0.05), 2)
+    d = ModbusDriver(ModbusDriverConfig(host="127.0.0.1", port=free_port(), timeout_s=0.05), 2)
     with pytest.raises(DriverConnectionError, match="127.0.0.1:.*cannot connect"):
         d.open()
     d.close()

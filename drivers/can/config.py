@@ -3,11 +3,12 @@ here. Each signal is one analog value at a byte offset of a frame, plus its cali
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, StringConstraints, model_validator
 
-from rigd.control.params import Params
+from rigd.control.bounds import CHANNELS, WAIT_S
+from rigd.control.params import At, ExactInt, Params, Text
 from rigd.drivers.calibration import Channel, check_channels
 from rigd.drivers.emulators.config import EmulatorConfig
 
@@ -16,17 +17,17 @@ class CanSignal(Channel):
     id: int = Field(ge=0, le=0x1FFFFFFF, description="arbitration id of the frame")
     extended: bool = Field(False, description="29-bit id")
     start: int = Field(0, ge=0, le=7, description="first byte of the value in the frame")
-    size: Literal[1, 2, 4] = Field(2, description="bytes")
+    size: Annotated[Literal[1, 2, 4], ExactInt] = Field(2, description="bytes")
     signed: bool = False
     byte_order: Literal["little", "big"] = "little"
 
     @model_validator(mode="after")
     def _fits(self) -> "CanSignal":
         if self.start + self.size > 8:
-            raise ValueError(f"bytes {self.start}..{self.start + self.size - 1} do not fit in "
-                             "a classic CAN frame (8 bytes)")
+            raise At("start", f"bytes {self.start}..{self.start + self.size - 1} do not fit in "
+                     "a classic CAN frame (8 bytes)")
         if not self.extended and self.id > 0x7FF:
-            raise ValueError(f"id 0x{self.id:X} needs extended = true (11-bit ids end at 0x7FF)")
+            raise At("id", f"0x{self.id:X} needs extended = true (11-bit ids end at 0x7FF)")
         return self
 
 
@@ -41,20 +42,24 @@ def _pumps() -> list[CanSignal]:  # 1 mV per count
 class CanDriverConfig(Params):
 
     kind: Literal["can"] = "can"
-    interface: str = Field("socketcan", description="any python-can interface name: "
-                           "socketcan, pcan, kvaser, slcan, virtual, ...")
-    channel: str = Field("can0", description="the interface's channel")
-    bitrate: int | None = Field(None, gt=0, description="None: leave the interface's")
-    options: dict[str, str | int | float | bool] = Field(
-        default_factory=dict, description="further keyword arguments for can.Bus")
-    levels: list[CanSignal] = Field(default_factory=_levels)
-    pumps: list[CanSignal] = Field(default_factory=_pumps)
-    stale_s: float = Field(0.03, gt=0.0, description="a sensor value older than this is "
-                           "flagged stale (the safety supervisor trips on staleness that "
-                           "lasts safety.stale_s)")
-    timeout_s: float = Field(0.1, gt=0.0, description="no sensor frame for this long is a "
-                             "link timeout, exit 3 (keep it below safety.stale_s); at start: "
-                             "the node is absent")
+    interface: Text = Field("socketcan", description="any python-can interface name: "
+                            "socketcan, pcan, kvaser, slcan, virtual, ...")
+    channel: Text = Field(description="the interface's channel (can0, PCAN_USBBUS1, ...); "
+                          "required: rigd puts no frame on a bus its user has not named")
+    bitrate: int | None = Field(None, gt=0, le=10_000_000, description="None: leave the "
+                                "interface's; at most 10 Mbit/s (CAN FD's data phase)")
+    options: dict[Annotated[str, StringConstraints(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")],
+                  Text | Annotated[int, Field(ge=-2**31, le=2**31 - 1)] | float | bool] = Field(
+        default_factory=dict, max_length=32, description="further keyword arguments for "
+        "can.Bus (names are Python identifiers, ints 32-bit)")
+    levels: list[CanSignal] = Field(default_factory=_levels, max_length=CHANNELS)
+    pumps: list[CanSignal] = Field(default_factory=_pumps, max_length=CHANNELS)
+    stale_s: float = Field(0.03, gt=0.0, le=WAIT_S, description="a sensor value older than "
+                           "this is flagged stale (the safety supervisor trips on staleness "
+                           "that lasts safety.stale_s); at most a minute")
+    timeout_s: float = Field(0.1, gt=0.0, le=WAIT_S, description="no sensor frame for this "
+                             "long is a link timeout, exit 3 (keep it below safety.stale_s); "
+                             "at start: the node is absent; at most a minute")
     emulator: EmulatorConfig = EmulatorConfig()
 
     def bus_kwargs(self) -> dict:
@@ -68,8 +73,8 @@ class CanDriverConfig(Params):
         check_channels(self.levels, self.pumps, n)
         self.emulator.check_tanks(n)
         if self.timeout_s < self.stale_s:
-            raise ValueError(f"driver.timeout_s ({self.timeout_s}) must be >= driver.stale_s "
-                             f"({self.stale_s})")
+            raise At("timeout_s", f"must be >= driver.stale_s ({self.stale_s}), got "
+                     f"{self.timeout_s}")
 
     def where(self) -> str:
         return f"can {self.interface}:{self.channel}"

@@ -6,12 +6,12 @@ both ends of a HIL run (`rigd emulate --config F &` then `rigd --config F`).
 
 from __future__ import annotations
 
-import math
 from typing import Literal
 
 from pydantic import Field
 
-from rigd.control.params import Params
+from rigd.control.bounds import WAIT_S, YEAR_S
+from rigd.control.params import Params, Text
 from rigd.drivers.sim.config import SimCoupling, SimDriverConfig
 
 FaultMode = Literal["none", "silent", "lost", "garbage", "bad_checksum", "error", "burst",
@@ -25,21 +25,28 @@ class FaultSpec(Params):
                             "garbage: answer junk; bad_checksum / error (serial); burst: one "
                             "burst of junk, then normal (serial); exception: Modbus exception "
                             "responses; malformed: short CAN sensor frames")
-    after_s: float = Field(1.0, ge=0.0, description="seconds after the first command")
-    duration_s: float = Field(math.inf, gt=0.0, description="how long the fault lasts")
+    after_s: float = Field(1.0, ge=0.0, le=YEAR_S, description="seconds after the first command")
+    duration_s: float | None = Field(None, gt=0.0, le=YEAR_S, description="how long the fault "
+                                     "lasts [s]; none (left out): to the end")
+
+    @property
+    def end_s(self) -> float:
+        """When the fault ends, seconds after the first command (inf: never)."""
+        return self.after_s + self.duration_s if self.duration_s is not None else float("inf")
 
 
 class EmulatorConfig(Params):
-    watchdog_s: float = Field(0.5, gt=0.0, description="no pump command for this long: the "
-                              "device zeroes its pumps by itself, as DAQ firmware should")
+    watchdog_s: float = Field(0.5, gt=0.0, le=WAIT_S, description="no pump command for this "
+                              "long: the device zeroes its pumps by itself, as DAQ firmware "
+                              "should; at most a minute")
     plant: SimDriverConfig = Field(
         default_factory=lambda: SimDriverConfig(coupling=SimCoupling(mode="off")),
         description="the simulated rig behind the device (the [driver] table of kind sim)")
-    link: str | None = Field(None, description="serial / RTU: path where the emulator "
+    link: Text | None = Field(None, description="serial / RTU: path where the emulator "
                              "publishes its pty (default: the driver's port)")
     fault: FaultSpec = FaultSpec()
-    frame_period_s: float = Field(0.01, gt=0.0, description="CAN: the node sends its sensor "
-                                  "frames this often")
+    frame_period_s: float = Field(0.01, ge=1e-4, le=1.0, description="CAN: the node sends its "
+                                  "sensor frames this often, 0.1 ms to 1 s")
     in_process: bool = Field(False, description="CAN only: the driver starts this emulator "
                              "inside the daemon (python-can's virtual bus is per process)")
 

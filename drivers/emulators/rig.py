@@ -96,7 +96,7 @@ class EmulatedRig:
         if f.mode == "none" or self.first_cmd is None:
             return None
         age = self.now() - self.first_cmd
-        return f.mode if f.after_s <= age < f.after_s + f.duration_s else None
+        return f.mode if f.after_s <= age < f.end_s else None
 
     def summary(self) -> str:
         state = (f"zeroed by {self.zeroed_by}" if self.zeroed_by else

@@ -8,9 +8,12 @@ from __future__ import annotations
 
 from typing import Literal
 
+from typing import Annotated
+
 from pydantic import Field, model_validator
 
-from rigd.control.params import Params
+from rigd.control.bounds import CHANNELS, REQUEST_S, RETRIES
+from rigd.control.params import At, ExactInt, Params, Text
 from rigd.drivers.calibration import Channel, check_channels
 from rigd.drivers.emulators.config import EmulatorConfig
 
@@ -25,16 +28,18 @@ class _Point(Channel):
 
 
 class InputPoint(_Point):
-    fc: Literal[3, 4] = Field(4, description="3 = holding, 4 = input registers")
+    fc: Annotated[Literal[3, 4], ExactInt] = Field(4, description="3 = holding, 4 = input "
+                                                   "registers")
 
 
 class OutputPoint(_Point):
-    fc: Literal[6, 16] = Field(16, description="6 = write single register, 16 = multiple")
+    fc: Annotated[Literal[6, 16], ExactInt] = Field(16, description="6 = write single "
+                                                    "register, 16 = multiple")
 
     @model_validator(mode="after")
     def _fc6_16bit(self) -> "OutputPoint":
         if self.fc == 6 and self.type not in ("int16", "uint16"):
-            raise ValueError(f"fc 6 writes one register; type {self.type} needs fc 16")
+            raise At("type", f"fc 6 writes one register; type {self.type} needs fc 16")
         return self
 
 
@@ -50,19 +55,33 @@ class ModbusDriverConfig(Params):
 
     kind: Literal["modbus"] = "modbus"
     transport: Literal["tcp", "rtu"] = "tcp"
-    host: str = Field("127.0.0.1", description="tcp: the module's address")
+    host: Text | None = Field(None, description="tcp: the module's address; required with "
+                              "tcp (rigd has no default address: a template reaches nothing "
+                              "until its user fills one in)")
     port: int = Field(502, ge=1, le=65535, description="tcp port")
-    serial_port: str = Field("/dev/ttyUSB0", description="rtu: serial device path")
-    baudrate: int = Field(115200, gt=0, description="rtu")
+    serial_port: Text | None = Field(None, description="rtu: serial device path; required with "
+                                     "rtu")
+    baudrate: int = Field(115200, gt=0, le=10_000_000, description="rtu, at most 10 Mbaud")
     parity: Literal["N", "E", "O"] = "N"
-    stopbits: Literal[1, 2] = 1
-    bytesize: Literal[7, 8] = 8
+    stopbits: Annotated[Literal[1, 2], ExactInt] = 1
+    bytesize: Annotated[Literal[7, 8], ExactInt] = 8
     device_id: int = Field(1, ge=0, le=255, description="unit / slave id")
-    timeout_s: float = Field(0.1, gt=0.0, description="per request")
-    retries: int = Field(0, ge=0, description="pymodbus re-sends after a timeout")
-    levels: list[InputPoint] = Field(default_factory=_levels)
-    pumps: list[OutputPoint] = Field(default_factory=_pumps)
+    timeout_s: float = Field(0.1, gt=0.0, le=REQUEST_S, description="per request; at most 1 s "
+                             "(bounds.REQUEST_S)")
+    retries: int = Field(0, ge=0, le=RETRIES, description="pymodbus re-sends after a timeout; "
+                         "at most 10")
+    levels: list[InputPoint] = Field(default_factory=_levels, max_length=CHANNELS)
+    pumps: list[OutputPoint] = Field(default_factory=_pumps, max_length=CHANNELS)
     emulator: EmulatorConfig = EmulatorConfig()
+
+    @model_validator(mode="after")
+    def _address(self) -> "ModbusDriverConfig":
+        key = "host" if self.transport == "tcp" else "serial_port"
+        if getattr(self, key) is None:
+            what = "the module's IP address or host name" if key == "host" else "its device path"
+            raise At(key, f"required with transport = {self.transport!r}: {what} (rigd has no "
+                     f"default)")
+        return self
 
     def check_tanks(self, n: int) -> None:
         check_channels(self.levels, self.pumps, n)

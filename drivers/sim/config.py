@@ -2,52 +2,73 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, ClassVar, Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
-from rigd.control.params import Params
+from rigd.control.bounds import CHANNELS, ITEMS, LEVEL_CM, MODEL_K, VOLTS, YEAR_S
+from rigd.control.params import Params, ordered
 from rigd.control.signal_spec import SignalSpec
 
 from .fault_config import FaultSpec
 
 
 class SimTank(Params):
-    k_odd: float = Field(-0.1795, lt=0.0, description="outflow coefficient k1/k3 of (64)-(65)")
-    k_even: float = Field(0.1944, gt=0.0, description="pump gain k2/k4 [cm/s per V]")
-    h0: float = Field(0.0, ge=0.0, description="initial level [cm]")
+    k_odd: float = Field(-0.1795, ge=-MODEL_K, lt=0.0, description="outflow coefficient k1/k3 "
+                         "of (64)-(65) [cm^0.5/s]")
+    k_even: float = Field(0.1944, gt=0.0, le=MODEL_K, description="pump gain k2/k4 [cm/s per V]")
+    h0: float = Field(0.0, ge=0.0, le=LEVEL_CM, description="initial level [cm]")
     disturbance: SignalSpec | None = Field(None, description="output disturbance added to y (79)")
-    noise_std: float = Field(0.0, ge=0.0, description="sensor noise std [cm]")
-    quant: float = Field(0.0, ge=0.0, description="sensor quantisation step [cm], 0 = none")
-    offset: float = Field(0.0, description="sensor offset [cm]")
+    noise_std: float = Field(0.0, ge=0.0, le=LEVEL_CM, description="sensor noise std [cm]")
+    quant: float = Field(0.0, ge=0.0, le=LEVEL_CM, description="sensor quantisation step [cm], "
+                         "0 = none")
+    offset: float = Field(0.0, ge=-LEVEL_CM, le=LEVEL_CM, description="sensor offset [cm]")
+
+
+_PATH = Annotated[float, Field(ge=-MODEL_K, le=MODEL_K)]
 
 
 class SimCoupling(Params):
     mode: Literal["paths", "orifice", "off"] = "paths"
-    open_at_s: float = Field(179.0, ge=0.0, description="coupling valve opening time")
-    path_a: tuple[float, float] = (-0.0255, -0.0202)
-    path_b: tuple[float, float] = (0.0462, 0.0499)
-    orifice_k: float = Field(0.05, ge=0.0, description="orifice flow coefficient [cm^0.5/s]")
+    open_at_s: float = Field(179.0, ge=0.0, le=YEAR_S, description="coupling valve opening "
+                             "time [s]")
+    path_a: tuple[_PATH, _PATH] = Field((-0.0255, -0.0202), strict=False)
+    path_b: tuple[_PATH, _PATH] = Field((0.0462, 0.0499), strict=False)
+    orifice_k: float = Field(0.05, ge=0.0, le=MODEL_K, description="orifice flow coefficient "
+                             "[cm^0.5/s]")
 
 
 class SimPump(Params):
-    u_min: float = 0.0
-    u_max: float = 12.0
-    deadband: float = Field(0.0, ge=0.0, description="|u| below this gives no flow [V]")
-    lag_s: float = Field(0.0, ge=0.0, description="first-order pump lag time constant, 0 = none")
+    u_min: float = Field(0.0, ge=-VOLTS, le=VOLTS)
+    u_max: float = Field(12.0, ge=-VOLTS, le=VOLTS)
+    deadband: float = Field(0.0, ge=0.0, le=VOLTS, description="|u| below this gives no flow "
+                            "[V]")
+    lag_s: float = Field(0.0, ge=0.0, le=3600.0, description="first-order pump lag time "
+                         "constant, 0 = none; at most an hour")
+
+    @model_validator(mode="after")
+    def _order(self) -> "SimPump":
+        ordered(self, "u_min", "u_max")
+        return self
 
 
 class SimDriverConfig(Params):
+    hardware: ClassVar[bool] = False  # may run without the safety supervisor (rigd.config)
+
     kind: Literal["sim"] = "sim"
-    seed: int = 0
+    seed: int = Field(0, ge=0, le=2**64 - 1)
     tanks: list[SimTank] = Field(default_factory=lambda: [SimTank(), SimTank()],
-                                 min_length=1, max_length=2)
+                                 min_length=1, max_length=CHANNELS)
     coupling: SimCoupling = SimCoupling()
     pump: SimPump = SimPump()
-    h_max: float = Field(30.0, gt=0.0, description="tank height: level spills over above it")
-    max_step_s: float = Field(0.01, gt=0.0, description="largest RK4 sub-step")
-    faults: list[FaultSpec] = Field(default_factory=list, description="injected faults "
-                                    "([[driver.faults]], faults.py)")
+    h_max: float = Field(30.0, gt=0.0, le=LEVEL_CM, description="tank height: level spills "
+                         "over above it [cm]")
+    max_step_s: float = Field(0.01, ge=1e-5, le=1.0, description="largest RK4 sub-step [s], "
+                              "10 us (ten thousand sub-steps in a tick of 0.1 s, already far "
+                              "past the tanks' dynamics) to 1 s")
+    faults: list[FaultSpec] = Field(default_factory=list, max_length=ITEMS,
+                                    description="injected faults ([[driver.faults]], "
+                                    "faults.py)")
 
     def check_tanks(self, n: int) -> None:
         """Config validation (rigd.config): a tank entry per tank, and every fault names a

@@ -11,7 +11,8 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from rigd.control.params import Params
+from rigd.control.bounds import LEVEL_CM, VOLTS, YEAR_S
+from rigd.control.params import At, Params, ordered
 
 PX4_KINDS = ("off", "stuck", "garbage", "wrong", "slow", "delayed", "intermittent")
 KINDS_BY_TARGET = {
@@ -27,35 +28,41 @@ class FaultSpec(Params):
     target: Literal["sensor1", "sensor2", "pump1", "pump2", "link", "tank1", "tank2"]
     kind: Literal["off", "stuck", "garbage", "wrong", "slow", "delayed", "intermittent",
                   "failure", "drop", "leak"]
-    at_s: float = Field(ge=0.0, description="rig time the fault starts [s]")
-    for_s: float | None = Field(None, gt=0.0, description="how long [s]; omitted = to the end")
-    value: float | None = Field(None, description="stuck: the value held (default: the value "
-                                "at onset)")
-    bias: float = Field(0.0, description="wrong: added after scaling")
-    scale: float = Field(1.0, description="wrong: gain applied to the true value")
-    low: float | None = Field(None, description="garbage: lowest value (sensor -50 cm, pump "
-                              "its u_min)")
-    high: float | None = Field(None, description="garbage: highest value (sensor 100 cm, pump "
-                               "its u_max)")
-    rate_hz: float = Field(2.0, gt=0.0, description="slow: update rate of the sensor or pump")
-    delay_s: float = Field(0.5, gt=0.0, description="delayed: age of what gets through [s]")
-    period_s: float = Field(1.0, gt=0.0, description="intermittent: one up + down cycle [s]")
+    at_s: float = Field(ge=0.0, le=YEAR_S, description="rig time the fault starts [s]")
+    for_s: float | None = Field(None, gt=0.0, le=YEAR_S, description="how long [s]; omitted = "
+                                "to the end")
+    value: float | None = Field(None, ge=-LEVEL_CM, le=LEVEL_CM, description="stuck: the value "
+                                "held [cm or V] (default: the value at onset)")
+    bias: float = Field(0.0, ge=-LEVEL_CM, le=LEVEL_CM, description="wrong: added after "
+                        "scaling [cm or V]")
+    scale: float = Field(1.0, ge=-1e3, le=1e3, description="wrong: gain applied to the true "
+                         "value")
+    low: float | None = Field(None, ge=-LEVEL_CM, le=LEVEL_CM, description="garbage: lowest "
+                              "value (sensor -50 cm, pump its u_min)")
+    high: float | None = Field(None, ge=-LEVEL_CM, le=LEVEL_CM, description="garbage: highest "
+                               "value (sensor 100 cm, pump its u_max)")
+    rate_hz: float = Field(2.0, ge=1e-3, le=1e5, description="slow: update rate of the sensor "
+                           "or pump, 1 mHz to 100 kHz")
+    delay_s: float = Field(0.5, gt=0.0, le=10.0, description="delayed: age of what gets "
+                           "through [s]; at most 10 s, as the fault keeps that much history "
+                           "(200k samples at 20 kHz)")
+    period_s: float = Field(1.0, ge=1e-3, le=YEAR_S, description="intermittent: one up + down "
+                            "cycle [s]")
     duty: float = Field(0.5, ge=0.0, lt=1.0, description="intermittent: fraction of the cycle "
                         "that works")
-    leak_k: float = Field(0.2, gt=0.0, description="leak: extra Torricelli outflow "
+    leak_k: float = Field(0.2, gt=0.0, le=10.0, description="leak: extra Torricelli outflow "
                           "coefficient [cm^0.5/s] (k_odd is -0.1795)")
 
     @model_validator(mode="after")
     def _fits(self) -> "FaultSpec":
         allowed = KINDS_BY_TARGET[self.target]
         if self.kind not in allowed:
-            raise ValueError(f"{self.target} cannot have kind {self.kind!r}; expected one of "
-                             f"{', '.join(allowed)}")
+            raise At("kind", f"{self.target} cannot have kind {self.kind!r}; expected one of "
+                     f"{', '.join(allowed)}")
         if self.kind == "failure" and self.for_s is not None:
-            raise ValueError("a pump failure is permanent: omit for_s (use kind = \"off\" for "
-                             "a pump that comes back)")
-        if self.low is not None and self.high is not None and self.low >= self.high:
-            raise ValueError(f"garbage range low ({self.low}) must be below high ({self.high})")
+            raise At("for_s", "a pump failure is permanent: omit for_s (use kind = \"off\" for "
+                     "a pump that comes back)")
+        ordered(self, "low", "high", "garbage range")
         return self
 
     @property

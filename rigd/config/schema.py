@@ -11,10 +11,13 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import ConfigDict, Discriminator, Field, Tag, create_model, model_validator
+from pydantic import (ConfigDict, Discriminator, Field, Tag, ValidationInfo, create_model,
+                      field_validator, model_validator)
 
 from rigd.control import controllers
-from rigd.control.params import Params
+from rigd.control.bounds import (CHANNELS, LEVEL_CM, MIN_RATE_HZ, MODEL_K, RATE_HZ, VOLTS, WAIT_S,
+                                 YEAR_S)
+from rigd.control.params import At, ExactInt, Params, ordered
 from rigd.control.signal_spec import PaperSpec, SignalSpec
 from rigd.drivers.can.config import CanDriverConfig
 from rigd.drivers.modbus.config import ModbusDriverConfig
@@ -27,68 +30,89 @@ from ..sinks.log_config import LogConfig, RerunConfig
 
 
 class RigConfig(Params):
-    tanks: Literal[1, 2] = Field(2, description="active channels: tank 1, or tanks 1 and 2")
-    duration_s: float = Field(980.0, gt=0.0, description="run length in rig time")
+    tanks: Annotated[Literal[1, 2], ExactInt] = Field(
+        2, description="active channels: tank 1, or tanks 1 and 2")
+    duration_s: float = Field(980.0, gt=0.0, le=YEAR_S, description="run length in rig time "
+                              "[s], at most a year (bounds.YEAR_S: a run that should not end "
+                              "will get a spelling of its own, not a huge number)")
 
 
 class LoopConfig(Params):
-    rate_hz: float = Field(100.0, gt=0.0, le=20000.0)
+    rate_hz: float = Field(100.0, ge=MIN_RATE_HZ, le=RATE_HZ, description="loop rate, 1 Hz "
+                           "(a tick within every timeout) to 20 kHz (a tick takes microseconds)")
     clock: Literal["wall", "virtual", "device"] = Field(
         "virtual", description="wall: absolute deadlines on time.monotonic_ns; virtual: as fast "
         "as possible; device: the driver's sample clock paces the loop (blocking read)")
-    speed: float = Field(0.0, ge=0.0, description="virtual clock: 0 = as fast as possible, "
-                         "else a multiple of real time")
+    speed: float = Field(0.0, ge=0.0, le=1e6, description="virtual clock: 0 = as fast as "
+                         "possible, else a multiple of real time, 0.01 (one tick of 1 s per "
+                         "100 s) to 1e6")
     overrun: Literal["catch_up", "skip"] = Field(
         "catch_up", description="wall clock, deadline missed: run the missed ticks at once "
         "(catch_up) or drop them and realign to the next deadline (skip); both are counted")
-    spin_us: float = Field(200.0, ge=0.0, description="wall clock: busy-wait this long before "
-                           "each deadline instead of sleeping")
+    spin_us: float = Field(200.0, ge=0.0, le=1e6, description="wall clock: busy-wait this long "
+                           "before each deadline instead of sleeping (at most 1 s, the longest "
+                           "period)")
     # real-time settings (rigd/rt.py); the process-wide ones apply to wall and device clocks
-    timer_slack_ns: int = Field(1, ge=0, description="prctl timer slack for sleeps, 0 = the "
-                                "kernel's default (50 us)")
+    timer_slack_ns: int = Field(1, ge=0, le=10**9, description="prctl timer slack for sleeps, "
+                                "0 = the kernel's default (50 us); at most 1 s")
     priority: int = Field(0, ge=0, le=99, description="SCHED_FIFO priority, 0 = normal "
                           "scheduling (a warning if not permitted)")
-    cpus: list[int] = Field(default_factory=list, description="CPU affinity, [] = any")
+    cpus: list[Annotated[int, Field(ge=0, le=8191)]] = Field(
+        default_factory=list, max_length=8192, description="CPU affinity, [] = any (CPU "
+        "numbers below Linux's largest NR_CPUS, 8192)")
     mlock: bool = Field(False, description="mlockall: no page faults on the tick")
     gc: Literal["freeze", "normal"] = Field(
         "freeze", description="freeze: gc.freeze() after start-up, no automatic collections; "
         "young generations collected in a tick's slack")
-    gc_every_s: float = Field(1.0, gt=0.0, description="gc freeze: at most one collection per "
-                              "this many seconds")
-    gc_budget_us: float = Field(300.0, ge=0.0, description="gc freeze: collect only in a slack "
-                                "at least this long")
-    switch_interval_us: float = Field(500.0, ge=0.0, description="sys.setswitchinterval: "
+    gc_every_s: float = Field(1.0, gt=0.0, le=3600.0, description="gc freeze: at most one "
+                              "collection per this many seconds (at most an hour)")
+    gc_budget_us: float = Field(300.0, ge=0.0, le=1e6, description="gc freeze: collect only in "
+                                "a slack at least this long (at most 1 s)")
+    switch_interval_us: float = Field(500.0, ge=0.0, le=1e6, description="sys.setswitchinterval: "
                                       "longest wait of the tick for the GIL held by a sink "
-                                      "thread, 0 = Python's default (5 ms)")
-    device_timeout_s: float = Field(0.5, gt=0.0, description="device clock: no sample for this "
-                                    "long is a link fault (exit 3)")
-    progress_s: float = Field(2.0, ge=0.0, description="wall seconds between progress lines, "
-                              "0 = none")
+                                      "thread, 0 = Python's default (5 ms); at most 1 s")
+    device_timeout_s: float = Field(0.5, gt=0.0, le=WAIT_S, description="device clock: no "
+                                    "sample for this long is a link fault (exit 3); at most a "
+                                    "minute (bounds.WAIT_S)")
+    progress_s: float = Field(2.0, ge=0.0, le=3600.0, description="wall seconds between "
+                              "progress lines, 0 = none; at most an hour")
+
+    @field_validator("speed")
+    @classmethod
+    def _speed(cls, v: float) -> float:
+        if 0.0 < v < 0.01:
+            raise ValueError(f"must be 0 (as fast as possible) or at least 0.01: at {v:g} x "
+                             f"real time a tick would take hours")
+        return v
 
 
 class ModelConfig(Params):
-    """The controllers' nominal model (74); on the real rig, from `rigd identify`."""
+    """The controllers' nominal model (74); on the real rig, from `rigd identify`. Each |k| is
+    at most bounds.MODEL_K, 50 times the 33-230's."""
 
-    k1: float = -0.1795
-    k2: float = Field(0.1944, gt=0.0)
-    k3: float = -0.1795
-    k4: float = Field(0.1944, gt=0.0)
-    x0: list[float] = Field(default_factory=lambda: [0.0, 0.0], description="initial xhat [cm]")
+    k1: float = Field(-0.1795, ge=-MODEL_K, le=MODEL_K, description="tank 1 outflow [cm^0.5/s]")
+    k2: float = Field(0.1944, gt=0.0, le=MODEL_K, description="pump 1 gain [cm/s per V]")
+    k3: float = Field(-0.1795, ge=-MODEL_K, le=MODEL_K, description="tank 2 outflow [cm^0.5/s]")
+    k4: float = Field(0.1944, gt=0.0, le=MODEL_K, description="pump 2 gain [cm/s per V]")
+    x0: list[Annotated[float, Field(ge=-LEVEL_CM, le=LEVEL_CM)]] = Field(
+        default_factory=lambda: [0.0, 0.0], max_length=CHANNELS,
+        description="initial xhat [cm], one per tank")
 
 
 class ObserverConfig(Params):
-    alpha: float = Field(15.0, gt=0.0, description="DO bandwidth [1/s] (Example 1's value; "
-                         "the paper gives none for the closed loops)")
+    alpha: float = Field(15.0, gt=0.0, le=1e4, description="DO bandwidth [1/s] (Example 1's "
+                         "value; the paper gives none for the closed loops); at most 1e4, "
+                         "half the top loop rate")
 
 
 class PumpsConfig(Params):
-    u_min: float = 0.0
-    u_max: float = 12.0
+    u_min: float = Field(0.0, ge=-VOLTS, le=VOLTS, description="lowest pump command [V]")
+    u_max: float = Field(12.0, ge=-VOLTS, le=VOLTS, description="highest pump command [V] "
+                         "(at most bounds.VOLTS, paper-table3.toml's unsaturated pumps)")
 
     @model_validator(mode="after")
     def _order(self) -> "PumpsConfig":
-        if self.u_min >= self.u_max:
-            raise ValueError(f"u_min ({self.u_min}) must be below u_max ({self.u_max})")
+        ordered(self, "u_min", "u_max")
         return self
 
 
@@ -157,14 +181,18 @@ class ReferenceConfig(Params):
 class OpenLoopConfig(Params):
     """Before until_s the pumps get the fixed voltages u (the real-time run holds ~1 cm)."""
 
-    until_s: float = Field(40.0, ge=0.0)
-    u: list[float] = Field(default_factory=lambda: [0.9234, 0.9234],
-                           description="open-loop pump voltages [V]; 0.9234 V holds 1 cm")
+    until_s: float = Field(40.0, ge=0.0, le=YEAR_S, description="rig time the loop closes [s]")
+    u: list[Annotated[float, Field(ge=-VOLTS, le=VOLTS)]] = Field(
+        default_factory=lambda: [0.9234, 0.9234], min_length=1, max_length=CHANNELS,
+        description="open-loop pump voltages [V], one per tank; 0.9234 V holds 1 cm")
 
 
 class MetricsConfig(Params):
-    window_s: tuple[float, float] = Field((40.0, 900.0), description="ss_eRMS window")
-    sample_s: float = Field(0.1, gt=0.0, description="sampling of ||u||2 and TV (paper: 0.1 s)")
+    window_s: tuple[Annotated[float, Field(ge=0.0, le=YEAR_S)],
+                    Annotated[float, Field(ge=0.0, le=YEAR_S)]] = Field(
+        (40.0, 900.0), strict=False, description="ss_eRMS window [start, end] in rig time [s]")
+    sample_s: float = Field(0.1, ge=1e-5, le=3600.0, description="sampling of ||u||2 and TV "
+                            "(paper: 0.1 s) [s]; 10 us (below the top loop period) to an hour")
 
 
 class Config(Params):
@@ -178,27 +206,41 @@ class Config(Params):
     open_loop: OpenLoopConfig = OpenLoopConfig()
     metrics: MetricsConfig = MetricsConfig()
     safety: SafetyConfig = SafetyConfig()
-    log: LogConfig = LogConfig()
+    log: LogConfig = Field(default_factory=LogConfig)  # reads $RIGD_LOG_DIR when loading
     rerun: RerunConfig = RerunConfig()
     driver: AnyDriverConfig = SimDriverConfig()
 
     @model_validator(mode="after")
-    def _consistent(self) -> "Config":
+    def _consistent(self, info: ValidationInfo) -> "Config":
         n = self.rig.tanks
         if len(self.open_loop.u) < n:
-            raise ValueError(f"open_loop.u needs {n} voltage(s), has {len(self.open_loop.u)}")
+            raise At("open_loop.u", f"needs {n} voltage(s) (rig.tanks), has "
+                     f"{len(self.open_loop.u)}")
         if len(self.model.x0) < n:
-            raise ValueError(f"model.x0 needs {n} level(s), has {len(self.model.x0)}")
+            raise At("model.x0", f"needs {n} level(s) (rig.tanks), has {len(self.model.x0)}")
         if hasattr(self.driver, "check_tanks"):  # the driver has what n tanks need
-            self.driver.check_tanks(n)
+            try:
+                self.driver.check_tanks(n)
+            except At as exc:
+                raise At(".".join(("driver", *exc.path)), str(exc)) from None
+            except ValueError as exc:
+                raise At("driver", str(exc)) from None
         a, b = self.metrics.window_s
         if b <= a:
-            raise ValueError(f"metrics.window_s must be [start, end] with end > start, got "
-                             f"[{a}, {b}]")
+            raise At("metrics.window_s", f"must be [start, end] with end > start, got [{a}, {b}]")
         lo, hi = self.safety.pump_range(self.pumps.u_min, self.pumps.u_max)
         if lo >= hi:
-            raise ValueError(f"safety pump range [{lo}, {hi}] is empty (safety.u_min/u_max "
-                             f"default to pumps.u_min/u_max)")
+            raise At("safety", f"the safety pump range [{lo}, {hi}] is empty (safety.u_min / "
+                     f"u_max default to pumps.u_min / u_max)")
+        if (not self.safety.enabled and getattr(type(self.driver), "hardware", True)
+                and not (info.context or {}).get(UNSUPERVISED)):
+            raise At("safety.enabled", f"false is refused with driver.kind = "
+                     f"{self.driver.kind!r}: with no supervisor, a NaN or runaway command "
+                     f"reaches the pumps. Only the sim driver runs without it, unless the "
+                     f"command line says --allow-unsupervised-hardware")
         return self
 
 
+UNSUPERVISED = "unsupervised_hardware"
+"""Validation context key: True lets safety.enabled = false pass with a hardware driver (the
+CLI's --allow-unsupervised-hardware; replay of a log of such a run, which touches no hardware)."""

@@ -17,7 +17,14 @@ from typing import Annotated, Literal, Union
 from pydantic import ConfigDict, Field
 
 from . import signals
+from .bounds import ITEMS, LEVEL_CM, YEAR_S
 from .params import Params
+
+# signal values are levels [cm] (references, output disturbances): at most bounds.LEVEL_CM;
+# times at most bounds.YEAR_S; frequencies at most OMEGA, so that omega t stays finite
+Level = Annotated[float, Field(ge=-LEVEL_CM, le=LEVEL_CM)]
+Time = Annotated[float, Field(ge=0.0, le=YEAR_S)]
+OMEGA = 1e5
 
 
 class _Spec(Params):
@@ -26,7 +33,7 @@ class _Spec(Params):
 
 class ConstantSpec(_Spec):
     kind: Literal["constant"]
-    value: float
+    value: Level
 
     def build(self) -> signals.Signal:
         return signals.Constant(self.value)
@@ -34,9 +41,9 @@ class ConstantSpec(_Spec):
 
 class StepSpec(_Spec):
     kind: Literal["step"]
-    before: float = 0.0
-    after: float
-    at_s: float = Field(ge=0.0)
+    before: Level = 0.0
+    after: Level
+    at_s: Time
 
     def build(self) -> signals.Signal:
         return signals.Step(self.before, self.after, self.at_s)
@@ -44,10 +51,10 @@ class StepSpec(_Spec):
 
 class SineSpec(_Spec):
     kind: Literal["sine"]
-    offset: float = 0.0
-    amplitude: float
-    omega: float = Field(description="rad/s")
-    phase: float = 0.0
+    offset: Level = 0.0
+    amplitude: Level
+    omega: float = Field(ge=-OMEGA, le=OMEGA, description="rad/s, |omega| at most 1e5")
+    phase: float = Field(0.0, ge=-1e3, le=1e3, description="rad")
 
     def build(self) -> signals.Signal:
         return signals.Sine(self.offset, self.amplitude, self.omega, self.phase)
@@ -55,10 +62,10 @@ class SineSpec(_Spec):
 
 class SquareSpec(_Spec):
     kind: Literal["square"]
-    offset: float = 0.0
-    amplitude: float
-    omega: float = Field(gt=0.0, description="rad/s")
-    phase: float = 0.0
+    offset: Level = 0.0
+    amplitude: Level
+    omega: float = Field(gt=0.0, le=OMEGA, description="rad/s, at most 1e5")
+    phase: float = Field(0.0, ge=-1e3, le=1e3, description="rad")
 
     def build(self) -> signals.Signal:
         return signals.Square(self.offset, self.amplitude, self.omega, self.phase)
@@ -77,7 +84,7 @@ SimpleSpec = Annotated[Union[ConstantSpec, StepSpec, SineSpec, SquareSpec, Paper
 
 
 class _Segment(_Spec):
-    start_s: float = Field(ge=0.0)
+    start_s: Time
 
 
 class ConstantSeg(_Segment, ConstantSpec): ...
@@ -93,7 +100,7 @@ Segment = Annotated[Union[ConstantSeg, StepSeg, SineSeg, SquareSeg, PaperSeg],
 
 class PiecewiseSpec(_Spec):
     kind: Literal["piecewise"]
-    segments: list[Segment] = Field(min_length=1)
+    segments: list[Segment] = Field(min_length=1, max_length=ITEMS)
 
     def build(self) -> signals.Signal:
         segs = sorted(self.segments, key=lambda s: s.start_s)

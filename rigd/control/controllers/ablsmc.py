@@ -9,6 +9,7 @@ from typing import Literal
 
 from pydantic import Field
 
+from ..bounds import GAIN
 from ..params import Params
 from .base import Law, groups_for
 
@@ -16,20 +17,21 @@ DYDU_CHOICES = ("G", "G_Ts", "constant")
 
 
 class AblsmcGains(Params):
-    """[controller.ablsmc]: Table 2's gains, plus the bounds and choices the paper leaves open."""
+    """[controller.ablsmc]: Table 2's gains, plus the bounds and choices the paper leaves open;
+    every gain at most bounds.GAIN."""
 
-    C: float = Field(30.5, gt=0.0)
-    w: float = Field(0.15, gt=0.0)
-    rho1: float = Field(0.05, gt=0.0)
-    rho2: float = Field(0.12, gt=0.0)
-    beta0: float = Field(0.5, ge=0.0)
-    kappa0: float = Field(0.5, gt=0.0)
-    beta_max: float = Field(1000.0, gt=0.0, description="adaptive gain bound")
-    kappa_max: float = Field(1000.0, gt=0.0, description="adaptive gain bound")
+    C: float = Field(30.5, gt=0.0, le=GAIN)
+    w: float = Field(0.15, gt=0.0, le=GAIN)
+    rho1: float = Field(0.05, gt=0.0, le=GAIN)
+    rho2: float = Field(0.12, gt=0.0, le=GAIN)
+    beta0: float = Field(0.5, ge=0.0, le=GAIN)
+    kappa0: float = Field(0.5, gt=0.0, le=GAIN)
+    beta_max: float = Field(1000.0, gt=0.0, le=GAIN, description="adaptive gain bound")
+    kappa_max: float = Field(1000.0, gt=0.0, le=GAIN, description="adaptive gain bound")
     dydu: Literal["G", "G_Ts", "constant"] = Field(
         "G", description="dy/du in S = C (dy/du) (CG)^-1 of (44)-(45): G gives S = I, G_Ts gives "
         "S = Ts I, constant gives S = dydu_value / g")
-    dydu_value: float = Field(1.0, gt=0.0)
+    dydu_value: float = Field(1.0, gt=0.0, le=GAIN)
     per_tank: bool = Field(False, description="one set of adaptive gains per tank "
                            "(printed form: shared)")
 

@@ -6,18 +6,20 @@ from math import sqrt
 
 from pydantic import Field
 
+from ..bounds import GAIN
 from ..params import Params
 from .base import Law, equivalent, groups_for, sign
 
 
 class AsmcGains(Params):
-    """[controller.asmc]: Table 2's gains, plus the adaptive gain's bound."""
+    """[controller.asmc]: Table 2's gains, plus the adaptive gain's bound; every gain at most
+    bounds.GAIN."""
 
-    C: float = Field(0.1, gt=0.0)
-    w: float = Field(1.1, gt=0.0)
-    delta: float = Field(10.15, gt=0.0)
-    beta0: float = Field(0.5, ge=0.0)
-    beta_max: float = Field(1000.0, gt=0.0, description="adaptive gain bound")
+    C: float = Field(0.1, gt=0.0, le=GAIN)
+    w: float = Field(1.1, gt=0.0, le=GAIN)
+    delta: float = Field(10.15, gt=0.0, le=GAIN)
+    beta0: float = Field(0.5, ge=0.0, le=GAIN)
+    beta_max: float = Field(1000.0, gt=0.0, le=GAIN, description="adaptive gain bound")
     per_tank: bool = Field(False, description="one adaptive gain per tank (printed form: "
                            "shared)")
 

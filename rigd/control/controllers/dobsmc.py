@@ -7,33 +7,35 @@ from math import exp
 
 from pydantic import ConfigDict, Field
 
+from ..bounds import GAIN
 from ..params import Params
 from .base import Law, NoAdaptation, equivalent, sign
 
 
 class Dobsmc35Gains(Params):
-    """[controller.dobsmc35]: Table 2's gains."""
+    """[controller.dobsmc35]: Table 2's gains, each at most bounds.GAIN."""
 
-    C: float = Field(5.0, gt=0.0)
-    omega: float = Field(10.5, gt=0.0)
+    C: float = Field(5.0, gt=0.0, le=GAIN)
+    omega: float = Field(10.5, gt=0.0, le=GAIN)
 
 
 class Dobsmc36Gains(Params):
-    """[controller.dobsmc36]: Table 2's gains (`lambda` in TOML, a Python keyword)."""
+    """[controller.dobsmc36]: Table 2's gains (`lambda` in TOML, a Python keyword), each at
+    most bounds.GAIN."""
 
     model_config = ConfigDict(populate_by_name=True)  # merged with Params' strict settings
 
-    C: float = Field(10.5, gt=0.0)
-    omega1: float = Field(0.5, gt=0.0)
-    omega2: float = Field(5.5, gt=0.0)
-    lambda_: float = Field(0.9, gt=0.0, alias="lambda")
+    C: float = Field(10.5, gt=0.0, le=GAIN)
+    omega1: float = Field(0.5, gt=0.0, le=GAIN)
+    omega2: float = Field(5.5, gt=0.0, le=GAIN)
+    lambda_: float = Field(0.9, gt=0.0, le=GAIN, alias="lambda")
 
 
 class NdosmcGains(Params):
-    """[controller.ndosmc]: Table 2's gains."""
+    """[controller.ndosmc]: Table 2's gains, each at most bounds.GAIN."""
 
-    C: float = Field(2.5, gt=0.0)
-    omega: float = Field(10.25, gt=0.0)
+    C: float = Field(2.5, gt=0.0, le=GAIN)
+    omega: float = Field(10.25, gt=0.0, le=GAIN)
 
 
 class DOBSMC35(NoAdaptation):
