@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from functools import cache
 
 from .errors import EXIT_ERROR, EXIT_OK, EXIT_USAGE
 
@@ -19,18 +20,26 @@ COMMAND_MODULES = {
 }
 
 
+UNSUPERVISED_FLAG = "--allow-unsupervised-hardware"
+
+
 def _config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", "-c", metavar="FILE",
                    help="TOML config (default: the embedded default, the paper's real-time "
                         "scenario on the simulated rig)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value, validated like the file (repeatable), "
-                        "e.g. --set controller.kind=asmc --set loop.rate_hz=1000")
+                        "e.g. --set controller.kind=asmc --set loop.rate_hz=1000 "
+                        "--set driver.levels[0].gain=0.01")
+    p.add_argument(UNSUPERVISED_FLAG, dest="unsupervised", action="store_true",
+                   help="let safety.enabled = false run with a hardware driver: nothing then "
+                        "stands between the law and the pumps (never needed with the sim)")
 
 
+@cache  # built once per process: main() may be called many times (tools, tests)
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="rigd", description="Real-time controller daemon for the Feedback 33-230 "
+        prog="rigd", allow_abbrev=False, description="Real-time controller daemon for the Feedback 33-230 "
         "coupled-tank rig (Gandikota & Das 2019 DO + ABLSMC and baselines). "
         "`rigd --config F` is `rigd run --config F`.")
     from . import __version__
@@ -44,7 +53,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 def register(sub) -> None:
-    r = sub.add_parser("run", help="run the loop (the default command)")
+    r = sub.add_parser("run", help="run the loop (the default command)", allow_abbrev=False)
     _config_args(r)
     r.add_argument("--duration", type=float, metavar="S", help="rig time to run [s]")
     r.add_argument("--json", action="store_true",
@@ -53,17 +62,16 @@ def register(sub) -> None:
 
     add_run_args(r)  # --log PATH, --no-log, --rerun MODE
     r.set_defaults(func=cmd_run)
-    c = sub.add_parser("check", help="validate a config and print it resolved")
+    c = sub.add_parser("check", help="validate a config and print it resolved",
+                       allow_abbrev=False)
     _config_args(c)
     c.set_defaults(func=cmd_check)
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] not in COMMAND_MODULES and argv[0] not in ("-h", "--help", "--version"):
-        argv.insert(0, "run")
-    elif not argv:
-        argv = ["run"]
+    if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help", "--version")):
+        argv.insert(0, "run")  # `rigd --config F` is `rigd run --config F`; a word is a command
     try:
         args = parser().parse_args(argv)
     except SystemExit as exc:  # argparse: usage errors exit 2, --help exits 0
@@ -75,19 +83,18 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _load(args):
+    """The config of a command: file, --set, then the command's flags (--duration, --log, ...),
+    all validated as one config before anything is touched; None after saying why."""
+    from .cli_log import run_overrides
     from .config import ConfigError, load
+    from .config.loader import Override
 
     try:
-        cfg = load(args.config, args.sets)
+        flags = run_overrides(args)
         if getattr(args, "duration", None) is not None:
-            if not 0 < args.duration < float("inf"):  # also refuses nan
-                raise ConfigError(f"--duration: must be a finite number > 0 s, got "
-                                  f"{args.duration}")
-            cfg = cfg.model_copy(update={"rig": cfg.rig.model_copy(
-                update={"duration_s": args.duration})})
-        from .cli_log import apply_run_args
-
-        return apply_run_args(cfg, args)
+            flags.append(Override(f"--duration {args.duration:g}", ("rig", "duration_s"),
+                                  args.duration))
+        return load(args.config, args.sets, overrides=flags, unsupervised_ok=args.unsupervised)
     except ConfigError as exc:
         print(f"rigd: config error:\n{exc}", file=sys.stderr)
         return None

@@ -14,7 +14,8 @@ def register(sub) -> None:
     from .cli import _config_args
 
     p = sub.add_parser("emulate", help="serve the simulated rig over F's driver protocol "
-                       "(serial DAQ on a pty, Modbus TCP/RTU, CAN node) for HIL runs")
+                       "(serial DAQ on a pty, Modbus TCP/RTU, CAN node) for HIL runs",
+                       allow_abbrev=False)
     _config_args(p)
     p.add_argument("--duration", type=float, metavar="S",
                    help="stop after S seconds (default: until SIGINT/SIGTERM)")

@@ -20,27 +20,26 @@ def add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rerun", metavar="MODE", help=RERUN_HELP)
 
 
-def apply_run_args(cfg: Any, args: argparse.Namespace) -> Any:
-    """cfg with the run's logging flags applied, validated like the file (ConfigError)."""
+def run_overrides(args: argparse.Namespace) -> list[Any]:
+    """The run's logging flags as config overrides (rigd.config.loader.Override), validated
+    like the file; --rerun MODE is checked here for its own wording."""
     from .config import ConfigError
+    from .config.loader import Override
     from .sinks.rerun_mode import parse
 
-    log, rr = {}, {}
+    out = []
     if getattr(args, "log", None):
-        log = {"enabled": True, "path": args.log}
+        out += [Override(f"--log {args.log}", ("log", "enabled"), True),
+                Override(f"--log {args.log}", ("log", "path"), args.log)]
     if getattr(args, "no_log", False):
-        log = {"enabled": False}
+        out.append(Override("--no-log", ("log", "enabled"), False))
     if getattr(args, "rerun", None):
         try:
             parse(args.rerun)
         except ValueError as exc:
             raise ConfigError(f"--rerun: {exc}") from None
-        rr = {"mode": args.rerun}
-    if log:
-        cfg = cfg.model_copy(update={"log": cfg.log.model_copy(update=log)})
-    if rr:
-        cfg = cfg.model_copy(update={"rerun": cfg.rerun.model_copy(update=rr)})
-    return cfg
+        out.append(Override(f"--rerun {args.rerun}", ("rerun", "mode"), args.rerun))
+    return out
 
 
 def register(sub) -> None:

@@ -22,10 +22,14 @@ if TYPE_CHECKING:
 
 
 def config_of(log: Log) -> Config:
-    """The run's resolved config, validated by today's model (older logs migrated)."""
-    from .config import from_log
+    """The run's resolved config, validated by today's model (older logs migrated); LogError
+    naming the log and the field if it does not load."""
+    from .config import ConfigError, from_log
 
-    return from_log(log.meta["config"])
+    try:
+        return from_log(log.meta["config"], f"{log.path}: the run's config")
+    except ConfigError as exc:
+        raise LogError(str(exc)) from None
 
 
 def _ending(events: list[tuple[float, str, str, str]]) -> tuple[str, int]:
@@ -217,6 +221,9 @@ def main(args) -> int:
             print(f"rigd replay: {lg.path}: {loss}", file=sys.stderr)
     try:
         sums = [summary_of(lg) for lg in logs]
+    except LogError as exc:  # its config does not load
+        print(f"rigd replay: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except (ValueError, ArithmeticError) as exc:  # corrupt values (e.g. t running backwards)
         print(f"rigd replay: {' '.join(args.logs)}: samples are corrupt ({exc}); "
               f"try `rigd recover`", file=sys.stderr)

@@ -5,16 +5,20 @@ across processes through python-can's slcan interface and an emulated SLCAN adap
 
 Scenario (the shipped configs): steps 0 -> 3 cm (tank 1) and 0 -> 2 cm (tank 2) at 1 s, 6 s.
 Bounds: after settling (3-6 s) RMS tracking error < 0.05 cm per tank; against the sim driver,
-the pump effort sqrt(int u^2 dt) within 5 % and the settled RMS error within 0.03 cm.
+the pump effort sqrt(int u^2 dt) within 5 % and the settled RMS error within 0.03 cm. Each
+run's MCAP log replays (`rigd replay LOG --json`) to the live run's summary, exit code included.
 """
 
 from __future__ import annotations
 
 import json
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
+
+from test_log_mcap import comparable
 
 from rigd.drivers.emulators.process import EmulatorProcess, hil_config, private_sets, rigd_args
 from rigd.config import load
@@ -45,7 +49,8 @@ def sim_twin(cfg_path: str, sets: list[str]) -> dict:
 @pytest.mark.parametrize("name", NAMES)
 def test_hil_run_tracks_and_matches_sim(name: str, tmp_path: Path) -> None:
     cfg = hil_config(name)
-    sets = private_sets(name, str(tmp_path)) + ["log.enabled=false"]
+    log = tmp_path / "hil.mcap"
+    sets = private_sets(name, str(tmp_path)) + [f"log.path='{log}'"]
     if name == "can":  # the virtual bus is per process: the daemon starts the node itself
         out = run_daemon(cfg, sets)
         emu_log = out.stderr
@@ -58,7 +63,12 @@ def test_hil_run_tracks_and_matches_sim(name: str, tmp_path: Path) -> None:
     assert s["stop_reason"] == "completed"
     assert s["ticks"] + s["skipped_ticks"] >= 0.95 * s["rate_hz"] * 6.0, s  # ran to the end
     assert "first command" in emu_log and "stopped" in emu_log, emu_log
-    twin = sim_twin(cfg, sets)
+    replay = subprocess.run([sys.executable, "-m", "rigd", "replay", str(log), "--json"],
+                            capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert replay.returncode == 0, replay.stderr
+    replayed = json.loads(replay.stdout)
+    assert comparable(replayed) == comparable(s)  # exit_code and stop_reason among them
+    twin = sim_twin(cfg, sets + ["log.enabled=false"])
     for hil, ref in zip(s["tanks"], twin["tanks"]):
         assert hil["ss_erms"] < TRACK_CM, (name, hil)
         assert abs(hil["ss_erms"] - ref["ss_erms"]) < SIM_CM, (name, hil, ref)

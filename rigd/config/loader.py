@@ -1,62 +1,235 @@
-"""Loading a config: TOML file -> `--set` overrides -> validation, with errors that name the
-file, the field path and what was expected (ConfigError); and the resolved config back out as
-TOML (`rigd check`, the log's /rig/config record).
+"""Loading a config: TOML file -> overrides (`--set`, and the run's flags) -> validation, with
+errors that say "where: field.path: what was wrong (got X)" (ConfigError), where is the file or
+the `--set` that gave the value; and the resolved config back out as TOML (`rigd check`, the
+log's /rig/config record), which loads again to an equal config.
+
+Only a regular file of at most MAX_BYTES is read (a FIFO, /dev/zero or a tty would block, grow
+without bound or touch a device), and no value nests deeper than MAX_DEPTH.
 """
 
 from __future__ import annotations
 
 import copy
+import json
+import math
+import os
+import re
+import stat
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 from pydantic import ValidationError
 
 from rigd.control import controllers
+from rigd.control.params import At
 
 from ..errors import ConfigError
-from .schema import DRIVER_KINDS, Config
+from .schema import DRIVER_KINDS, UNSUPERVISED, Config
+
+MAX_BYTES = 1 << 20  # 1 MiB; the longest shipped config is 5 kB
+MAX_DEPTH = 16  # tables and arrays; the deepest key of the schema is 9 levels down
+_BARE = re.compile(r"[A-Za-z0-9_-]+")
+_PART = re.compile(r"([A-Za-z0-9_-]+)((?:\[\d+\])*)")
+_FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
+               (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+               (stat.S_ISSOCK, "a socket"))
 
 
-def _parse_value(text: str) -> Any:
-    """A --set value is a TOML value (number, bool, string, array, inline table) or a bare string."""
+@dataclass(frozen=True)
+class Override:
+    """One value put over the file's: `label` names it in errors (`--set a.b=v`,
+    `--duration 5`), `path` is the key path (str keys, int array indices)."""
+
+    label: str
+    path: tuple[str | int, ...]
+    value: Any
+
+
+def _read_text(path: str | Path) -> str:
+    """A config file's text; ConfigError unless it is a regular UTF-8 file of at most MAX_BYTES.
+    Checked before opening (opening a tty can reset a board) and again on the open file."""
+    source = str(path)
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise ConfigError(f"{source}: no such file") from None
+    except (OSError, ValueError) as exc:  # ValueError: a NUL in the path
+        raise ConfigError(f"{source}: cannot read: {exc}") from None
+    _check_file(source, st)
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | os.O_CLOEXEC)
+    except OSError as exc:
+        raise ConfigError(f"{source}: cannot read: {exc.strerror}") from None
+    with os.fdopen(fd, "rb") as f:
+        _check_file(source, os.fstat(fd))  # the path may have changed since the stat
+        try:
+            data = f.read(MAX_BYTES + 1)
+        except OSError as exc:
+            raise ConfigError(f"{source}: cannot read: {exc.strerror}") from None
+    if len(data) > MAX_BYTES:
+        raise ConfigError(f"{source}: larger than {MAX_BYTES} bytes: not a config")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{source}: cannot read: not UTF-8 text ({exc.reason} at byte "
+                          f"{exc.start})") from None
+
+
+def _check_file(source: str, st: os.stat_result) -> None:
+    for test, kind in _FILE_KINDS:
+        if test(st.st_mode):
+            raise ConfigError(f"{source}: is {kind}, not a config file")
+    if st.st_size > MAX_BYTES:
+        raise ConfigError(f"{source}: {st.st_size} bytes, larger than {MAX_BYTES}: not a config")
+
+
+def _parse_toml(text: str, source: str) -> dict:
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{source}: not valid TOML: nested too deeply") from None
+    _check_depth(raw, source)
+    return raw
+
+
+def _check_depth(value: Any, source: str) -> None:
+    stack = [(value, 0)]
+    while stack:
+        v, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise ConfigError(f"{source}: nested deeper than {MAX_DEPTH} tables or arrays")
+        if isinstance(v, dict):
+            stack += [(x, depth + 1) for x in v.values()]
+        elif isinstance(v, list):
+            stack += [(x, depth + 1) for x in v]
+
+
+def _key_path(key: str) -> tuple[str | int, ...] | None:
+    """`a.b[0].c` -> ("a", "b", 0, "c"); None if it is not such a path."""
+    out: list[str | int] = []
+    for part in key.split("."):
+        m = _PART.fullmatch(part)
+        if m is None:
+            return None
+        out.append(m.group(1))
+        out += [int(i) for i in re.findall(r"\[(\d+)\]", m.group(2))]
+    return tuple(out)
+
+
+def _show_path(path: Sequence[str | int]) -> str:
+    """("a", "b", 0, "c") -> a.b[0].c; a key that is not a bare TOML key is quoted."""
+    out = "".join(f"[{p}]" if isinstance(p, int) else
+                  f".{p}" if _BARE.fullmatch(p) else f".{json.dumps(p)}" for p in path)
+    return out.removeprefix(".")
+
+
+def _shown(text: str, n: int = 80) -> str:
+    """text for an error line: one line (control characters escaped), at most n characters."""
+    if not text.isprintable():
+        text = repr(text)[1:-1]
+    return text if len(text) <= n else text[:n - 3] + "..."
+
+
+def _parse_value(text: str, label: str) -> Any:
+    """A --set value is one TOML value (number, bool, string, array, inline table), else the
+    text itself as a string (a bare word: loop.clock=wall)."""
+    try:
+        doc = tomllib.loads(f"v = {text}")
     except tomllib.TOMLDecodeError:
         return text
+    except RecursionError:
+        raise ConfigError(f"{label}: the value is nested too deeply") from None
+    if list(doc) != ["v"]:
+        return text  # "1\nx = 2" is not one value
+    _check_depth(doc["v"], label)
+    return doc["v"]
 
 
-def apply_set(raw: dict, assignment: str) -> None:
-    """Apply one `--set a.b=v` to the raw TOML dict (before validation)."""
+def parse_set(assignment: str) -> Override:
+    """`--set KEY.PATH=VALUE` (KEY.PATH may index arrays: driver.levels[0].gain)."""
+    label = f"--set {_shown(assignment)}"
     key, sep, value = assignment.partition("=")
-    key = key.strip()
-    if not sep or not key or any(not p for p in key.split(".")):
-        raise ConfigError(f"--set {assignment!r}: expected KEY.PATH=VALUE, e.g. loop.rate_hz=1000")
-    node = raw
-    parts = key.split(".")
-    for p in parts[:-1]:
-        nxt = node.setdefault(p, {})
-        if not isinstance(nxt, dict):
-            raise ConfigError(f"--set {key}: {p!r} is a value, not a table")
-        node = nxt
-    node[parts[-1]] = _parse_value(value.strip())
-    if parts == ["driver", "kind"]:
+    path = _key_path(key.strip())
+    if not sep or path is None:
+        raise ConfigError(f"{label}: expected KEY.PATH=VALUE, e.g. loop.rate_hz=1000 or "
+                          f"driver.levels[0].gain=0.01")
+    return Override(label, path, _parse_value(value.strip(), label))
+
+
+def _apply(raw: dict, o: Override, context: dict) -> None:
+    """Put o's value at its path in raw (before validation). An array the file does not give
+    is taken from the defaults, so that its elements can be reached; index len(array) appends."""
+    node: Any = raw
+    for i, part in enumerate(o.path):
+        above = _show_path(o.path[:i])
+        last = i == len(o.path) - 1
+        if isinstance(part, int):
+            if not isinstance(node, list):
+                raise ConfigError(f"{o.label}: {above} is not an array")
+            if part > len(node):
+                raise ConfigError(f"{o.label}: {above} has {len(node)} element(s); index "
+                                  f"{len(node)} appends one")
+            if last:
+                node[part:part + 1] = [o.value]
+                return
+            if part == len(node):
+                node.append({} if isinstance(o.path[i + 1], str) else [])
+        else:
+            if not isinstance(node, dict):
+                raise ConfigError(f"{o.label}: {above} is a value, not a table")
+            if last:
+                node[part] = o.value
+                break
+            if part not in node:
+                default = _default(raw, o.path[:i + 1], context) if isinstance(
+                    o.path[i + 1], int) else None
+                node[part] = default if default is not None else (
+                    [] if isinstance(o.path[i + 1], int) else {})
+        node = node[part]
+    if o.path == ("driver", "kind"):
         # switching driver keeps only the keys the new kind can take: its defaults apply (a
         # law's gains need no such care: each law has a table of its own)
         section = raw["driver"]
-        model = DRIVER_KINDS.get(section["kind"]) if isinstance(section["kind"], str) else None
+        model = DRIVER_KINDS.get(o.value) if isinstance(o.value, str) else None
         accepted = {f.alias or n for n, f in model.model_fields.items()} if model else set()
         for k in [k for k in section if k != "kind" and k not in accepted]:
             del section[k]
 
 
-def _loc(loc: tuple, raw: dict) -> str:
-    """Field path for an error location; drops pydantic's union tags (controller.ablsmc.C)."""
-    out: list[str] = []
+def _validate(raw: dict, context: dict) -> Config:
+    if isinstance(raw.get("driver"), dict):
+        raw["driver"].setdefault("kind", "sim")  # a partial section keeps the default kind
+    return Config.model_validate(raw, context=context)
+
+
+def _default(raw: dict, path: Sequence[str | int], context: dict) -> list | None:
+    """The array at path that raw, as it stands, resolves to (the default), or None when raw
+    does not validate yet or holds no array there."""
+    try:
+        node: Any = _validate(copy.deepcopy(raw), context).model_dump(
+            mode="json", by_alias=True, exclude_none=True)
+    except ValidationError:
+        return None
+    for p in path:
+        if isinstance(p, int):
+            node = node[p] if isinstance(node, list) and p < len(node) else None
+        else:
+            node = node.get(p) if isinstance(node, dict) else None
+    return node if isinstance(node, list) else None
+
+
+def _loc(loc: tuple, raw: dict) -> list[str | int]:
+    """Field path of an error location, without pydantic's union tags and validator wrappers
+    (controller.ablsmc.C, not controller.ablsmc.function-after[...].C)."""
+    out: list[str | int] = []
     node: Any = raw
     for part in loc:
         if isinstance(part, int):
-            out[-1:] = [f"{out[-1]}[{part}]" if out else f"[{part}]"]
+            out.append(part)
             node = node[part] if isinstance(node, list) and part < len(node) else None
             continue
         if isinstance(node, dict) and part not in node and node.get("kind") == part:
@@ -66,57 +239,72 @@ def _loc(loc: tuple, raw: dict) -> str:
             continue  # the driver section's builtin/plugin tag, or a validator wrapper
         out.append(part)
         node = node.get(part) if isinstance(node, dict) else None
-    return ".".join(out) or "(top level)"
+    return out
 
 
-def format_validation(err: ValidationError, source: str, raw: dict) -> str:
+def _short(v: Any, n: int = 60) -> str:
+    r = repr(v)
+    return r if len(r) <= n else r[:n - 3] + "..."
+
+
+def _message(e: dict, raw: dict) -> str:
+    msg = e["msg"]
+    if e["type"] == "extra_forbidden":
+        msg = "unknown key (not in rigd's config; check the spelling)"
+        if len(e["loc"]) == 2 and e["loc"][0] == "controller" and _gain_of_some_law(e["loc"][1]):
+            kind = raw.get("controller", {}).get("kind", "ablsmc")
+            msg = (f"unknown key: a law's gains go in its own table, e.g. "
+                   f"[controller.{kind if isinstance(kind, str) else 'ablsmc'}] "
+                   f"{e['loc'][1]} = ...")
+    elif e["type"] == "union_tag_invalid":
+        msg = (f"unknown kind {_short(e['input'].get('kind'))}; expected "
+               f"{e['ctx']['expected_tags']}")
+    elif e["type"] == "union_tag_not_found":
+        msg = f"missing 'kind'; expected {e['ctx'].get('discriminator', 'kind')}"
+    elif e["type"] == "value_error":
+        msg = str(e["ctx"]["error"])  # without pydantic's "Value error, "
+    elif e["type"] != "missing" and "input" in e:
+        msg = f"{msg} (got {_short(e['input'])})"
+    return msg
+
+
+def format_validation(err: ValidationError, source: str, raw: dict,
+                      overrides: Sequence[Override] = ()) -> str:
+    """One line per error: "where: field.path: what was wrong (got X)"; where is the last
+    override that set the field, a table above it or a key inside it (a missing key's or a
+    model check's table), else the file."""
     lines = []
     for e in err.errors():
         path = _loc(tuple(e["loc"]), raw)
-        msg = e["msg"]
-        if e["type"] == "extra_forbidden":
-            msg = "unknown key (not in rigd's config; check the spelling)"
-            if len(e["loc"]) == 2 and e["loc"][0] == "controller" and _gain_of_some_law(
-                    e["loc"][1]):
-                msg = (f"unknown key: a law's gains go in its own table, e.g. "
-                       f"[controller.{raw['controller'].get('kind', 'ablsmc')}] "
-                       f"{e['loc'][1]} = ...")
-        elif e["type"] == "union_tag_invalid":
-            msg = f"unknown kind {e['input'].get('kind')!r}; expected {e['ctx']['expected_tags']}"
-        elif e["type"] == "union_tag_not_found":
-            msg = f"missing 'kind'; expected {e['ctx'].get('discriminator', 'kind')}"
-        elif "input" in e and not isinstance(e["input"], dict):
-            msg = f"{msg} (got {e['input']!r})"
-        lines.append(f"{source}: {path}: {msg}")
+        table = tuple(path[:-1]) if e["type"] == "missing" else tuple(path)
+        at = e.get("ctx", {}).get("error") if e["type"] == "value_error" else None
+        if isinstance(at, At):
+            path += list(at.path)
+        where = next((o.label for o in reversed(overrides) if path and (
+            tuple(path[:len(o.path)]) == o.path or (table and o.path[:len(table)] == table))),
+            None)
+        if where is None:
+            where = source + (f" (with {', '.join(o.label for o in overrides)})"
+                              if overrides else "")
+        lines.append(f"{where}: {_show_path(path) or '(top level)'}: {_message(e, raw)}")
     return "\n".join(lines)
 
 
-def load(path: str | Path | None, sets: list[str] | None = None) -> Config:
-    """Read, override and validate a config. path None means the embedded default."""
+def load(path: str | Path | None, sets: Sequence[str] | None = None, *,
+         overrides: Sequence[Override] = (), unsupervised_ok: bool = False) -> Config:
+    """Read, override and validate a config. path None means the embedded default; sets are
+    `--set` assignments, applied in order, then overrides (the run's flags);
+    unsupervised_ok lets safety.enabled = false pass with a hardware driver."""
     source = str(path) if path is not None else "(default config)"
-    raw: dict = {}
-    if path is not None:
-        p = Path(path)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise ConfigError(f"{source}: no such file") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"{source}: cannot read: {exc}") from None
-        try:
-            raw = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{source}: not valid TOML: {exc}") from None
-    for s in sets or []:
-        apply_set(raw, s)
-    if isinstance(raw.get("driver"), dict):
-        raw["driver"].setdefault("kind", "sim")  # a partial section keeps the default kind
-    if sets:
-        source += " with --set " + " ".join(sets)
+    raw = _parse_toml(_read_text(path), source) if path is not None else {}
+    context = {UNSUPERVISED: unsupervised_ok}
+    applied = [*(parse_set(s) for s in sets or ()), *overrides]
+    for o in applied:
+        _apply(raw, o, context)
     try:
-        return Config.model_validate(raw)
+        return _validate(raw, context)
     except ValidationError as exc:
-        raise ConfigError(format_validation(exc, source, raw)) from None
+        raise ConfigError(format_validation(exc, source, raw, applied)) from None
 
 
 def _gain_of_some_law(key: Any) -> bool:
@@ -127,7 +315,8 @@ def _gain_of_some_law(key: Any) -> bool:
 def resolved(cfg: Config) -> dict[str, Any]:
     """The resolved config as plain data: every section in full, but of [controller] only the
     active law's table and the tables the config itself gave (the other laws' defaults would
-    bury the gains that run)."""
+    bury the gains that run). An unset optional key (None) is left out: it loads back as its
+    default, None."""
     data = cfg.model_dump(mode="json", by_alias=True, exclude_none=True)
     c = cfg.controller
     given = {type(c).model_fields[n].alias or n for n in c.model_fields_set}
@@ -143,15 +332,28 @@ def dump(cfg: Config) -> str:
     return tomli_w.dumps(resolved(cfg))
 
 
-def from_log(stored: dict[str, Any]) -> Config:
-    """A config stored in a log's /rig/config record, validated by today's model. Logs written
-    before each law had a table of its own kept the active law's gains flat in [controller]:
-    those move into the law's table."""
-    raw = copy.deepcopy(stored)
+def from_log(stored: dict[str, Any], source: str = "the log's config") -> Config:
+    """A config stored in a log's /rig/config record, validated by today's model (ConfigError
+    naming source). It ran once, so safety.enabled = false passes whatever the driver. Older
+    logs are migrated: their inf (the emulator's fault.duration_s, a channel's lo / hi) is
+    today's None, "no end" / "no limit"; and logs written before each law had a table of its
+    own kept the active law's gains flat in [controller], which move into the law's table."""
+    raw = _inf_to_none(copy.deepcopy(stored))
     c = raw.get("controller")
     if isinstance(c, dict):
         kind = c.get("kind", "ablsmc")
         flat = {k: c.pop(k) for k in list(c) if k != "kind" and k not in controllers.kinds()}
         if flat and isinstance(kind, str):
             c.setdefault(kind, {}).update(flat)
-    return Config.model_validate(raw)
+    try:
+        return Config.model_validate(raw, context={UNSUPERVISED: True})
+    except ValidationError as exc:
+        raise ConfigError(format_validation(exc, source, raw)) from None
+
+
+def _inf_to_none(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {k: _inf_to_none(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_inf_to_none(x) for x in v]
+    return None if isinstance(v, float) and math.isinf(v) else v
