@@ -2,6 +2,7 @@
 
 import os
 import shutil
+import sys
 import tempfile
 
 import pytest
@@ -18,6 +19,13 @@ os.environ["RIGD_LOG_DIR"] = _RUNS
 
 def pytest_sessionfinish(session, exitstatus):
     shutil.rmtree(_RUNS, ignore_errors=True)
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The config fuzz's figure (tests/test_config_fuzz.py), when it ran."""
+    fuzz = sys.modules.get("test_config_fuzz")
+    if fuzz is not None and fuzz.TALLY["cases"]:
+        terminalreporter.write_line(fuzz.report())
 
 
 @pytest.fixture

@@ -1,0 +1,54 @@
+"""What validating a config costs: strict (rigd's models) beside the same models run lax, per
+shipped config, and a whole `rigd.config.load` (file, TOML, validation).
+
+    .venv/bin/python tools/bench_config.py
+
+It runs once per run, but studies will load thousands of configs; strict must not cost more
+than lax. Prints us per config (best of 5 rounds of 500) and the ratio strict / lax.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+N = 500
+FILL = {"lab.toml": {"driver": {"host": "127.0.0.1"}}}  # the template's one blank
+
+
+def best_us(*fns) -> list[float]:
+    """Best us per call of each fn over 5 rounds, the fns interleaved within each round (so a
+    load on the machine hits them alike)."""
+    best = [float("inf")] * len(fns)
+    for _ in range(5):
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            for _ in range(N):
+                fn()
+            best[i] = min(best[i], (time.perf_counter() - t0) / N * 1e6)
+    return best
+
+
+def main() -> None:
+    from rigd.config import Config, load
+
+    print("| config | strict [us] | lax [us] | strict / lax | load() [us] |")
+    print("|---|---|---|---|---|")
+    for p in sorted((ROOT / "config").glob("*.toml")):
+        raw = tomllib.loads(p.read_text())
+        for section, keys in FILL.get(p.name, {}).items():
+            raw[section].update(keys)
+        sets = [f'{s}.{k}="{v}"' for s, kv in FILL.get(p.name, {}).items() for k, v in kv.items()]
+        strict, lax, whole = best_us(lambda: Config.model_validate(raw),
+                                     lambda: Config.model_validate(raw, strict=False),
+                                     lambda: load(p, sets))
+        print(f"| {p.name} | {strict:.0f} | {lax:.0f} | {strict / lax:.2f} | {whole:.0f} |")
+
+
+if __name__ == "__main__":
+    main()
