@@ -14,7 +14,7 @@ G = (0.1944, 0.1944)
 
 
 def _ablsmc(**kw):
-    return ABLSMC(G, AblsmcGains(beta_max=1e12, kappa_max=1e12, **kw))  # Table 2
+    return ABLSMC(G, AblsmcGains(beta_max=1e6, kappa_max=1e6, **kw))  # Table 2
 
 
 @given(kappa=kappas, s=finite)

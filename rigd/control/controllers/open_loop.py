@@ -5,16 +5,19 @@ closes ([open_loop]) is this law too."""
 from __future__ import annotations
 
 import math
+from typing import Annotated
 
 from pydantic import Field
 
-from ..params import Params
+from ..bounds import VOLTS
+from ..params import At, Params
 from ..signal_spec import SignalSpec, build
 from .base import Law, NoAdaptation
 
 NAN = math.nan
 
-PumpSignal = float | SignalSpec  # a bare number is a constant voltage
+# a bare number is a constant voltage
+PumpSignal = Annotated[float, Field(ge=-VOLTS, le=VOLTS)] | SignalSpec
 
 
 class OpenLoopGains(Params):
@@ -29,7 +32,7 @@ class OpenLoopGains(Params):
 def check_tanks(gains: OpenLoopGains, n: int) -> None:
     """A signal per tank (config validation, and every gains update)."""
     if len(gains.u) < n:
-        raise ValueError(f"u needs {n} signal(s), has {len(gains.u)}")
+        raise At("u", f"needs {n} signal(s) (rig.tanks), has {len(gains.u)}")
 
 
 class OpenLoop(NoAdaptation):
