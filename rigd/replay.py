@@ -22,10 +22,14 @@ if TYPE_CHECKING:
 
 
 def config_of(log: Log) -> Config:
-    """The run's resolved config, validated by today's model (older logs migrated)."""
-    from .config import from_log
+    """The run's resolved config, validated by today's model (older logs migrated); LogError
+    naming the log and the field if it does not load."""
+    from .config import ConfigError, from_log
 
-    return from_log(log.meta["config"])
+    try:
+        return from_log(log.meta["config"], f"{log.path}: the run's config")
+    except ConfigError as exc:
+        raise LogError(str(exc)) from None
 
 
 def _ending(events: list[tuple[float, str, str, str]]) -> tuple[str, int]:
@@ -221,12 +225,10 @@ def main(args) -> int:
         for loss in lg.losses():
             print(f"rigd replay: {lg.path}: {loss}", file=sys.stderr)
         try:
-            config_of(lg)
-        except ValueError as exc:  # pydantic's ValidationError is one
-            print(f"rigd replay: {lg.path}: its config record does not validate: "
-                  f"{str(exc).splitlines()[0]}", file=sys.stderr)
+            sums.append(summary_of(lg))
+        except LogError as exc:  # its config does not load (names the log and the field)
+            print(f"rigd replay: {exc}", file=sys.stderr)
             return EXIT_USAGE
-        sums.append(summary_of(lg))
     if args.json:
         print(to_json(sums[0] if len(sums) == 1 else sums))
     elif len(sums) == 1:

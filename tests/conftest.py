@@ -2,6 +2,7 @@
 
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
@@ -45,6 +46,13 @@ def pytest_sessionfinish(session, exitstatus):
         tr.write_line(f"FAILED: the test run left {len(left)} file(s) in the checkout: {shown}",
                       red=True)
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The config fuzz's figure (tests/test_config_fuzz.py), when it ran."""
+    fuzz = sys.modules.get("test_config_fuzz")
+    if fuzz is not None and fuzz.TALLY["cases"]:
+        terminalreporter.write_line(fuzz.report())
 
 
 @pytest.fixture

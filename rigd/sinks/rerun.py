@@ -24,7 +24,7 @@ from typing import Any
 from urllib.parse import urlparse
 
 from .base import QueueSink
-from .rerun_mode import DEFAULT_PORT, Mode, local_url, parse
+from .rerun_mode import DEFAULT_PORT, Mode, local_url
 
 PROBE_EVERY_S = 3.0
 LOOPBACK = ("127.0.0.1", "::1", "localhost")
