@@ -22,7 +22,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 MODULES = (  # everything a simulated tick runs, from the clock to the sink hand-off
-    "rigd.loop", "rigd.safety", "rigd.clock", "rigd.timing", "rigd.record",
+    "rigd.loop", "rigd.safety.supervisor", "rigd.safety.sensors", "rigd.safety.command",
+    "rigd.clock", "rigd.timing", "rigd.record",
     "rigd.control.law", "rigd.control.model", "rigd.control.observer", "rigd.control.signals",
     "rigd.control.metrics", "rigd.control.controllers.base", "rigd.control.controllers.ablsmc",
     "rigd.control.controllers.asmc", "rigd.control.controllers.dobsmc",

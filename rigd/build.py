@@ -102,7 +102,7 @@ def sinks(cfg: Config) -> list[QueueSink]:
                 "config": cfg.model_dump(mode="json", by_alias=True), "toml": dump(cfg)}
         out.append(McapSink(lg.path or default_path(cfg.controller.kind, lg.dir), cfg.rig.tanks,
                             virtual, meta, lg.flush_s, lg.compression,
-                            queue_batches=lg.queue_batches))
+                            queue_batches=lg.queue_batches, stall_s=lg.stall_s))
     if cfg.rerun.mode != "off":
         from .sinks.rerun import RerunSink, decimation
         from .sinks.rerun_mode import parse

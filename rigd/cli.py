@@ -49,6 +49,8 @@ def register(sub) -> None:
     r.add_argument("--duration", type=float, metavar="S", help="rig time to run [s]")
     r.add_argument("--json", action="store_true",
                    help="print the run summary as one JSON object on stdout, nothing else")
+    r.add_argument("--debug", action="store_true",
+                   help="on a fault or an internal error, also print its traceback to stderr")
     from .cli_log import add_run_args
 
     add_run_args(r)  # --log PATH, --no-log, --rerun MODE
@@ -115,13 +117,26 @@ def cmd_run(args) -> int:
         _, res = execute(cfg, progress=not args.json or sys.stderr.isatty())
     except Exception as exc:  # last resort: say what happened, exit 1
         print(f"rigd: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return EXIT_ERROR
-    s = summarise(cfg, res)
-    if args.json:
-        print(to_json(s))
-    else:
-        print(render(s))
-    if res.exit_code:
-        print(f"rigd: {res.stop_reason}", file=sys.stderr)
-    return res.exit_code
+        if args.debug:
+            import traceback
 
+            traceback.print_exception(exc)
+        return EXIT_ERROR
+    if args.json:
+        print(to_json(summarise(cfg, res)))
+    elif res.started:  # a run that ended in start-up has no figures to show
+        print(render(summarise(cfg, res)))
+    if res.exit_code or not res.started:
+        print(f"rigd: {res.stop_reason}", file=sys.stderr)
+    if args.debug and res.error is not None:
+        import traceback
+
+        traceback.print_exception(res.error)
+    if res.abandoned:  # a thread stuck in a driver or sink call must not hold the exit
+        import os
+
+        print(f"rigd: abandoned on the way out: {', '.join(res.abandoned)}", file=sys.stderr)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(res.exit_code)
+    return res.exit_code

@@ -7,13 +7,18 @@ EXIT_DRIVER = 3  # driver or link fault
 EXIT_SAFETY = 4  # safety trip
 
 
-# a fault that ends the loop: its event code prefix -> (stop-reason wording, exit code)
-FAULTS = {"driver": ("driver fault", EXIT_DRIVER), "safety": ("safety trip", EXIT_SAFETY)}
+# a fault that ends the loop: its event code prefix -> (stop-reason wording, exit code); the
+# event is `{kind}_{code}` (internal: the exception's type), so replay rebuilds the ending
+FAULTS = {"driver": ("driver fault", EXIT_DRIVER), "safety": ("safety trip", EXIT_SAFETY),
+          "internal": ("internal error", EXIT_ERROR)}
+# the clean endings' event codes (exit 0): the run's last event of these or a FAULTS kind is
+# its ending
+CLEAN = ("completed", "stopped")
 
 
 def fault_ending(kind: str, code: str, message: str) -> tuple[str, int]:
     """stop_reason and exit code of a run the loop ended on fault `kind` ("driver" |
-    "safety"); its event is `{kind}_{code}` with `message`, so replay rebuilds the same."""
+    "safety" | "internal"); its event is `{kind}_{code}` with `message`, so replay rebuilds the same."""
     wording, exit_code = FAULTS[kind]
     return f"{wording} ({code}): {message}", exit_code
 

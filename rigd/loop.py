@@ -2,26 +2,52 @@
 record. The daemon and the offline simulation are this loop on a wall or a virtual clock.
 
 Nothing after driver.write may delay the next tick: sinks take records without waiting.
+
+Every way out is a tick in the log, where the pumps can still be reached:
+- the run's last tick (k = duration / period) is its safe tick: the law still steps, the pumps
+  get 0 V, and that is the last sample;
+- a stop request (a signal) ramps the pumps from the last command to 0 V over ramp_down_s,
+  each ramp tick a sample, then the safe tick; a second signal (`forced`) ends the ramp at the
+  next tick;
+- a fault mid-tick (a driver error, a reading that fails the boundary check, a blocked call
+  caught by the watchdog, an internal error) zeroes the pumps with safe_state(), bounded, and
+  records that as the safe sample (levels NaN where the tick got none); a safety trip's own
+  tick already sends 0 V and is the last sample.
+Then the ending event (`completed`, `stopped`, `driver_<code>`, `safety_<code>`,
+`internal_<type>`) and `state_stopped`, after the last sample in file order.
 """
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Protocol, Sequence
 
+import cython
+
 from rigd.drivers.base import Driver, DriverError
 
+from . import boundary
 from .control.law import ControlLaw
 from .control.metrics import TankStats
 from .control.signals import Signal
-from .errors import EXIT_OK, SafetyTrip, fault_ending
+from .errors import EXIT_OK, FAULTS, SafetyTrip, fault_ending
 from .record import saturation_mask
 from .safety import Supervisor
+from .safety.command import finite
+from .safety.watchdog import INTERRUPT, LinkHung, Watchdog, interrupter, new_beat
 from .timing import PHASES, Histogram, TickTimes
 
 
 SKIP_EVENT_S = 1.0  # at most one overrun_skip event per second of rig time
+
+# what the loop commands: the law (through the supervisor), a ramp to 0 V, the safe tick
+CONTROL, RAMP, SAFE, EXITING = 0, 1, 2, 3
+# where a tick is, to tell a driver's fault from rigd's own
+P_CLOCK, P_READ, P_CHECK, P_UPDATE, P_WRITE, P_RECORD = 0, 1, 2, 3, 4, 5
+_DRIVER_CALLS = {P_READ: "read", P_WRITE: "write"}
 
 
 def default_late_ns(period_s: float) -> int:
@@ -32,6 +58,10 @@ def default_late_ns(period_s: float) -> int:
 class Sink(Protocol):
     def submit(self, record: tuple) -> None: ...
     def event(self, t: float, severity: str, code: str, message: str) -> None: ...
+
+
+class ForcedStop(BaseException):
+    """A second stop signal while the loop had not yet taken the first (it is blocked)."""
 
 
 @dataclass(slots=True)
@@ -60,10 +90,33 @@ class RunResult:
     rt: dict = field(default_factory=dict)  # real-time settings applied (rigd.rt.report)
     tick_modules: dict = field(default_factory=dict)  # compiled or source (rigd.accel.status)
     cpu_s: float = 0.0  # process CPU time over the run
+    error: BaseException | None = None  # the exception that ended it (for --debug), if any
+    started: bool = False  # the loop ran (False: the run ended during start-up)
+    abandoned: list[str] = field(default_factory=list)  # threads given up on the way out
 
     def histograms(self) -> dict[str, Histogram]:
         """The timing histograms by TickTimes.NAMES: what a tick's timing row folds into."""
         return {"lateness": self.lateness, "compute": self.compute, **self.phases}
+
+    def end(self, kind: str, code: str, message: str) -> tuple[str, str, str]:
+        """Set the ending (kind: "completed" | "stopped" | a FAULTS kind); returns its event
+        (severity, code, message), from which replay rebuilds the same ending."""
+        if kind in FAULTS:
+            self.stop_reason, self.exit_code = fault_ending(kind, code, message)
+            return "error", f"{kind}_{code}", message
+        self.stop_reason, self.exit_code = (message if kind == "stopped" else "completed"), EXIT_OK
+        return "info", kind, message
+
+
+@cython.cfunc
+def _record(seq, k, t, wall, lat_ns, c_ns, r_ns, u_ns, w_ns, sink_us, y, yr, yrd, u,
+            law) -> tuple:
+    """The tick's record, in rigd.record.fields order (the one place it is built)."""
+    beta, kappa = law.gains()
+    return (seq, k, t, wall, lat_ns * 1e-3, c_ns * 1e-3, r_ns * 1e-3, u_ns * 1e-3, w_ns * 1e-3,
+            sink_us, *y, *yr, *yrd, *law.u_raw, *u, *law.xhat, *law.dhat, *law.dhat_dot,
+            *law.sigma, beta, kappa, saturation_mask(law.saturated), law.held,
+            law.closed_loop)
 
 
 class Loop:
@@ -73,7 +126,8 @@ class Loop:
                  duration_s: float, period_s: float, tank_stats: list[TankStats],
                  sinks: Sequence[Sink] = (), late_threshold_s: float | None = None,
                  progress: Callable[[float, float, RunResult], None] | None = None,
-                 progress_s: float = 2.0, supervisor: Supervisor | None = None) -> None:
+                 progress_s: float = 2.0, supervisor: Supervisor | None = None,
+                 ramp_down_s: float = 0.0, watchdog_s: float = 1.0) -> None:
         self.driver, self.law, self.refs, self.clock = driver, law, list(references), clock
         self.duration_s, self.period_s = duration_s, period_s
         self.sinks = list(sinks)
@@ -82,6 +136,17 @@ class Loop:
         self.progress, self.progress_s = progress, progress_s
         self.result = RunResult(tanks=tank_stats)
         self.stop_requested: str | None = None  # set by a signal handler: the reason
+        self.forced: str | None = None  # a second signal: no ramp, no waiting on the way out
+        self.mode = CONTROL  # what the loop commands now (read by the signal handler)
+        self.ramp_down_s = ramp_down_s
+        self.watchdog_s = watchdog_s  # a driver call longer than this is a link fault (0: off)
+        self.call_s = watchdog_s or 1.0  # the bound of each driver call on the way out
+        self.hard_exit: Callable[[str], None] | None = None  # the daemon's last resort
+        self.beat = new_beat()  # the tick's driver stretch, for the watchdog
+        self._watchdog: Watchdog | None = None
+        self._ramp_u0: list[float] = []
+        self._ramp_steps = self._ramp_k = 0
+        self._safe_done = False  # the safe tick (0 V) has been sent
         self._skip_pending, self._skip_next_t = 0, 0.0
         self.supervisor = supervisor  # rigd.safety: checks each reading, filters each u
         if supervisor is not None:
@@ -104,6 +169,7 @@ class Loop:
 
     def run(self) -> RunResult:
         res = self.result
+        res.started = True
         clock, driver, law, refs, stats = self.clock, self.driver, self.law, self.refs, res.tanks
         n = len(refs)
         last_k = int(round(self.duration_s / self.period_s))
@@ -112,35 +178,67 @@ class Loop:
         times = TickTimes(res.histograms())
         buf, buf_end, j = times.buf, times.size, 0  # raw ns per tick, folded a block at a time
         sink_us = 0.0  # the previous tick's sink time: a record cannot hold its own
-        perf, wall_ns, ctrl = time.perf_counter_ns, time.time_ns, law.controller
+        perf, wall_ns = time.perf_counter_ns, time.time_ns
         wall0, cpu0 = time.monotonic(), time.process_time()
         next_progress = wall0 + self.progress_s if self.progress and self.progress_s else None
         t = 0.0
         sup = self.supervisor
+        beat = self.beat
         yr, yrd = [0.0] * n, [0.0] * n  # refilled each tick; the law and records copy them
-        if sup is not None:
-            sup.begin(driver, wall=not getattr(clock, "virtual", False))
+        mode: cython.int = CONTROL
+        phase: cython.int = P_CLOCK
+        i: cython.Py_ssize_t
+        rt: cython.double
+        t_read: cython.double = float("-inf")  # the last reading's time: it never runs back
+        tick = reading = u = None
+        c0 = c1 = c2 = 0
+        ending = None
+        self.mode = CONTROL
+        old_handler = self._watch()
         try:
             clock.start()  # a device clock's driver may have no sample clock: a driver fault
-            while self.stop_requested is None:
+            while True:
+                if mode == CONTROL and self.stop_requested is not None:
+                    mode = self._wind_down(t)
+                phase = P_CLOCK
                 tick = clock.next()
-                if tick.k > last_k:
-                    break
+                if mode == CONTROL and tick.k >= last_k:
+                    mode = self.mode = SAFE  # the run's last tick: the pumps go to 0 V
                 c0 = perf()
+                beat[0] = c0
+                phase = P_READ
                 t, dt, lat_ns = tick.t, tick.dt, tick.lateness_ns
                 reading = driver.read(t)
-                c1 = perf()
+                phase = P_CHECK  # the boundary: n floats at a finite time that never runs back
                 y = reading.levels
+                rt = reading.t
+                st = reading.stale
+                if not (rt - rt == 0.0 and rt >= t_read and len(y) == n) or (st and len(st) != n):
+                    raise boundary.contract(driver, reading, n, t_read)
+                for i in range(n):
+                    if not isinstance(y[i], float):
+                        raise boundary.contract(driver, reading, n, t_read)
+                t_read = rt
+                c1 = perf()
+                phase = P_UPDATE
                 for i in range(n):
                     yr[i], yrd[i] = refs[i](t)
-                if sup is None:
+                if mode:  # ramp-down or the safe tick: the loop's own command
+                    u = self._exit_command(mode, t, dt, lat_ns, reading, y, yr, yrd)
+                elif sup is None:
                     u = law.step(t, dt, y, yr, yrd)
+                    if not finite(u):  # whatever the safety setting: never to a driver
+                        raise SafetyTrip("u_nonfinite", f"control law output {list(u)} "
+                                         f"([safety] is disabled: the loop's own check)")
                 else:  # a sample that fails the checks never reaches the law
                     u = sup.command(t, dt, law.step(t, dt, y, yr, yrd)
-                                    if sup.check(t, lat_ns, reading) else law.u)
+                                    if sup.check(t, lat_ns, reading) else None)
                 c2 = perf()
+                phase = P_WRITE
                 driver.write(t, u)
                 c3 = perf()
+                beat[1] = c3
+                phase = P_RECORD
                 res.ticks += 1
                 if lat_ns > late_ns:
                     res.late_ticks += 1
@@ -153,12 +251,8 @@ class Loop:
                 buf[j + 3], buf[j + 4] = c2 - c1, c3 - c2
                 if sinks:
                     c4 = perf()
-                    beta, kappa = ctrl.gains()
-                    rec = (res.ticks - 1, tick.k, t, wall_ns(), lat_ns * 1e-3, (c3 - c0) * 1e-3,
-                           (c1 - c0) * 1e-3, (c2 - c1) * 1e-3, (c3 - c2) * 1e-3, sink_us,
-                           *y, *yr, *yrd, *law.u_raw, *u, *law.xhat, *law.dhat, *law.dhat_dot,
-                           *ctrl.sigma, beta, kappa, saturation_mask(law.saturated),
-                           law.held, law.closed_loop)
+                    rec = _record(res.ticks - 1, tick.k, t, wall_ns(), lat_ns, c3 - c0, c1 - c0,
+                                  c2 - c1, c3 - c2, sink_us, y, yr, yrd, u, law)
                     for s in sinks:
                         s.submit(rec)
                     buf[j + 5] = sink_ns = perf() - c4
@@ -171,29 +265,226 @@ class Loop:
                     j = 0
                 if sup is not None and sup.trip is not None:
                     raise sup.trip  # pumps got 0 V this tick and the tick is recorded
+                if mode:
+                    if self._safe_done:
+                        break
+                    mode = self.mode  # a ramp that reached its end asks for the safe tick
                 if next_progress is not None and not (res.ticks & 255):
                     now = time.monotonic()
                     if now >= next_progress:
                         next_progress = now + self.progress_s
                         self.progress(t, self.duration_s, res)
-            if sup is not None:  # ramp down on a signal; a run ending tripped is a trip
-                t = sup.finish(driver, clock, t, self.stop_requested)
+            if self.stop_requested is not None:
+                ending = ("stopped", "", f"stopped by {self.stop_requested}"
+                          + (" (second signal: ramp cut short)" if self.forced else ""))
+            else:
+                ending = ("completed", "", f"completed: {t:.3f} s of rig time")
+                if sup is not None:
+                    sup.finish(None)  # a hold run that ends still tripped is a trip
+        except LinkHung as exc:
+            if self._watchdog is not None:
+                self._watchdog.acked.set()
+            ending = ("driver", "timeout", self._hung(exc))
+            res.error = exc
+        except ForcedStop as exc:
+            ending = ("stopped", "", f"stopped by {self.stop_requested} (forced by a second "
+                      f"{exc}{self._stuck_in(phase, c0)})")
+        except KeyboardInterrupt:  # no signal handlers (a library caller): Ctrl-C
+            ending = ("stopped", "", "stopped by SIGINT")
         except DriverError as exc:
-            res.stop_reason, res.exit_code = fault_ending("driver", exc.code, str(exc))
-            self.event(t, "error", f"driver_{exc.code}", str(exc))
+            ending = ("driver", exc.code, str(exc))
+            res.error = exc
         except SafetyTrip as exc:
-            res.stop_reason, res.exit_code = fault_ending("safety", exc.code, str(exc))
-            self.event(t, "error", f"safety_{exc.code}", str(exc))
-        finally:
-            driver.safe_state()
-            times.fold(j)
+            ending = ("safety", exc.code, str(exc))
+        except Exception as exc:  # noqa: BLE001 - a driver's (by phase) or rigd's own
+            res.error = exc
+            if phase == P_CHECK:
+                err = boundary.contract(driver, reading, n, t_read)
+                ending = ("driver", err.code, str(err))
+            elif phase in _DRIVER_CALLS or (phase == P_CLOCK and hasattr(clock, "driver")):
+                err = boundary.crash(driver, _DRIVER_CALLS.get(phase, "sample_clock"), exc)
+                ending = ("driver", err.code, str(err))
+            else:
+                ending = ("internal", type(exc).__name__, f"{exc} (in the loop, phase "
+                          f"{('clock', 'read', 'check', 'update', 'write', 'record')[phase]})")
+        self.mode = EXITING
+        self._unwatch(old_handler)
+        if P_READ <= phase <= P_WRITE or not self._zero(u):  # the last sample is not at 0 V
+            t, j, sink_us = self._safe_sample(tick, phase, reading, t, c0, c1, c2, buf, j,
+                                              sink_us, times)
+        elif not self.forced:
+            boundary.bounded(driver.safe_state, self.call_s, "safe-state",
+                             lambda: self.forced is not None)
+        times.fold(j)
         self._skips(t, 0, final=True)
-        if self.stop_requested is not None and res.exit_code == EXIT_OK:
-            res.stop_reason = f"stopped by {self.stop_requested}"
-            self.event(t, "info", "stopped", res.stop_reason)
+        severity, code, message = res.end(*ending)
+        self.event(t, severity, code, message)
         if sup is not None:
             sup.end(t, res.stop_reason)
         res.rig_time_s = t
         res.wall_time_s = time.monotonic() - wall0
         res.cpu_s = time.process_time() - cpu0  # every thread of this process (not the writer)
         return res
+
+    # ---- the way out ---------------------------------------------------------------------
+
+    def _wind_down(self, t: float) -> int:
+        """A stop was requested: ramp from the last command to 0 V over ramp_down_s, or go to
+        the safe tick at once (no ramp asked for, pumps already off, or the supervisor has
+        them at 0 V)."""
+        sup, u0 = self.supervisor, list(self.law.u)
+        steps = int(round(self.ramp_down_s / self.period_s))
+        if (steps > 1 and any(u0) and not self.forced
+                and (sup is None or sup.state != "tripped")):
+            self._ramp_u0, self._ramp_steps, self._ramp_k = u0, steps, 0
+            self.event(t, "info", "ramp_down", f"pumps {', '.join(f'{v:.2f}' for v in u0)} V "
+                       f"to 0 V over {self.ramp_down_s:g} s ({steps} ticks)")
+            self.mode = RAMP
+        else:
+            self.mode = SAFE
+        return self.mode
+
+    def _exit_command(self, mode: int, t: float, dt: float, lat_ns: int, reading, y, yr,
+                      yrd) -> list[float]:
+        """The command of a ramp or safe tick. The supervisor still judges the sample (a
+        fault trips and zeroes at once), the law still steps on good samples (its estimates
+        stay in the log) and is told what was applied instead of its own u."""
+        sup, law = self.supervisor, self.law
+        ok = sup.check(t, lat_ns, reading) if sup is not None else True
+        if ok:
+            law.step(t, dt, y, yr, yrd)
+        if mode == RAMP and self.forced is None:
+            self._ramp_k += 1
+            f = 1.0 - self._ramp_k / self._ramp_steps
+            u = [v * f for v in self._ramp_u0]
+            if sup is not None:
+                u = sup.command(t, dt, u)
+            if self._ramp_k >= self._ramp_steps - 1:
+                self.mode = SAFE
+        else:
+            u = [0.0] * len(y)
+            self.mode, self._safe_done = SAFE, True
+        law.applied(u, [a != b for a, b in zip(u, law.u)])
+        return u
+
+    def _safe_sample(self, tick, phase: int, reading, t: float, c0: int, c1: int, c2: int,
+                     buf, j: int, sink_us: float, times: TickTimes) -> tuple[float, int, float]:
+        """The pumps to 0 V with safe_state() (bounded), recorded as the last sample: at the
+        interrupted tick (its levels where its reading passed the check, else NaN), or, when
+        the fault fell between ticks, at the next deadline. Returns (t, j, sink_us)."""
+        res, n, law = self.result, len(self.refs), self.law
+        ok, exc = boundary.bounded(self.driver.safe_state, self.call_s, "safe-state",
+                                   lambda: self.forced is not None)
+        if not ok or exc is not None:
+            why = (f"safe_state() did not return within {self.call_s:g} s" if not ok else
+                   f"safe_state() raised {type(exc).__name__}: {exc}")
+            self.event(t, "error", "safe_state_failed", f"{boundary.describe(self.driver)} "
+                       f"{why}: the pumps could not be confirmed at 0 V")
+            return t, j, sink_us
+        now = time.perf_counter_ns()
+        if tick is None:
+            return t, j, sink_us  # the clock never started: no tick to speak of
+        within = P_READ <= phase <= P_WRITE
+        if within:  # the interrupted tick becomes the safe sample
+            k, t, lat_ns = tick.k, tick.t, tick.lateness_ns
+            if tick.skipped:
+                res.skipped_ticks += tick.skipped
+                self._skips(t, tick.skipped)
+        else:  # between ticks: the next deadline
+            k, lat_ns = tick.k + 1, 0
+            t = k * self.period_s
+            c0 = c1 = c2 = now
+        read_ns = (c1 if phase > P_CHECK else now) - c0
+        upd_ns = (c2 if phase > P_UPDATE else now) - c1 if phase > P_CHECK else 0
+        wr_ns = now - c2 if phase == P_WRITE else 0
+        y = list(reading.levels) if phase > P_CHECK and within else [float("nan")] * n
+        yr, yrd = [0.0] * n, [0.0] * n
+        for i in range(n):
+            yr[i], yrd[i] = self.refs[i](t)
+        u = [0.0] * n
+        law.applied(u, [a != b for a, b in zip(u, law.u)])
+        res.ticks += 1
+        if lat_ns > self.late_ns:
+            res.late_ticks += 1
+        for i in range(n):
+            res.tanks[i].add(t, y[i], yr[i], 0.0)
+        buf[j], buf[j + 1], buf[j + 2] = lat_ns, now - c0, read_ns
+        buf[j + 3], buf[j + 4], buf[j + 5] = upd_ns, wr_ns, 0
+        j += 6
+        if j == times.size:
+            times.fold(j)
+            j = 0
+        if self.sinks:
+            rec = _record(res.ticks - 1, k, t, time.time_ns(), lat_ns, now - c0, read_ns, upd_ns,
+                          wr_ns, sink_us, y, yr, yrd, u, law)
+            for s in self.sinks:
+                try:
+                    s.submit(rec)
+                except Exception as exc:  # noqa: BLE001 - a broken sink must not stop the way out
+                    self.event(t, "error", "sink_failed", f"{type(exc).__name__}: {exc}")
+        return t, j, 0.0
+
+    def last_gasp(self, why: str, zeroed: bool) -> None:
+        """The watchdog's last resort, from its thread while the control thread is stuck in a
+        driver call it cannot be interrupted out of: the 0 V sample at the stuck tick (levels
+        NaN; only when the watchdog's safe_state() returned) and the ending event."""
+        res, n, law, tick = self.result, len(self.refs), self.law, self.clock.tick
+        self.mode = EXITING
+        t = tick.t
+        if zeroed and self.sinks:
+            yr, yrd = [0.0] * n, [0.0] * n
+            for i in range(n):
+                yr[i], yrd[i] = self.refs[i](t)
+            busy = time.perf_counter_ns() - self.beat[0]
+            rec = _record(res.ticks, tick.k, t, time.time_ns(), tick.lateness_ns, busy, busy,
+                          0, 0, 0.0, [float("nan")] * n, yr, yrd, [0.0] * n, law)
+            for s in self.sinks:
+                s.submit(rec)
+                hand_over = getattr(s, "hand_over", None)
+                if hand_over is not None:
+                    hand_over()  # before the event, from this thread too
+        self.event(t, *res.end("driver", "timeout", why))
+
+    @staticmethod
+    def _zero(u) -> bool:
+        return u is not None and not any(u)
+
+    def _hung(self, exc: LinkHung) -> str:
+        wd = self._watchdog
+        return wd.message if wd is not None and wd.message else str(exc)
+
+    def _stuck_in(self, phase: int, c0: int) -> str:
+        """For a forced stop: where the loop was, when it was stuck in a driver call."""
+        if P_READ <= phase <= P_WRITE:
+            return (f"; the loop was in driver {_DRIVER_CALLS.get(phase, 'tick')} for "
+                    f"{(time.perf_counter_ns() - c0) * 1e-9:.2f} s")
+        return ""
+
+    # ---- the watchdog --------------------------------------------------------------------
+
+    def _watch(self):
+        """Start the watchdog (watchdog_s > 0) and, on the main thread, its interrupt handler;
+        returns the handler it replaced."""
+        if not self.watchdog_s:
+            return None
+        here = threading.current_thread()
+        old = None
+        if here is threading.main_thread():
+            def on_interrupt(signum, frame):
+                wd = self._watchdog
+                if wd is not None and wd.message is not None and self.mode != EXITING:
+                    wd.acked.set()
+                    raise LinkHung(wd.message)
+            old = signal.signal(INTERRUPT, on_interrupt)
+        self.beat[0] = self.beat[1] = 0
+        self._watchdog = Watchdog(self.beat, self.driver, self.watchdog_s, interrupter(here),
+                                  self.hard_exit)
+        self._watchdog.start()
+        return old
+
+    def _unwatch(self, old) -> None:
+        wd = self._watchdog
+        if wd is not None:
+            wd.halt()
+        if old is not None:
+            signal.signal(INTERRUPT, old)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import sys
 from typing import TYPE_CHECKING, Any
 
-from .errors import EXIT_ERROR, EXIT_OK, EXIT_USAGE, FAULTS, fault_ending
+from .errors import CLEAN, EXIT_ERROR, EXIT_OK, EXIT_USAGE, FAULTS, fault_ending
 from .sinks.read import Log, LogError, read_log
 
 if TYPE_CHECKING:
@@ -29,14 +29,15 @@ def config_of(log: Log) -> Config:
 
 
 def _ending(events: list[tuple[float, str, str, str]]) -> tuple[str, int]:
-    """stop_reason and exit_code as the loop set them, from its events."""
-    for _, sev, code, msg in events:
+    """stop_reason and exit_code as the loop set them: its ending is the last event that is a
+    clean ending (`completed`, `stopped`) or an error of a FAULTS kind. The last, not the
+    first: under policy "hold" a trip's safety_<code> is followed by a resume and the end."""
+    for _, sev, code, msg in reversed(events):
         kind, _, sub = code.partition("_")
         if sev == "error" and kind in FAULTS:
             return fault_ending(kind, sub, msg)
-    for _, _, code, msg in events:
-        if code == "stopped":
-            return msg, EXIT_OK
+        if code in CLEAN:
+            return (msg if code == "stopped" else "completed"), EXIT_OK
     return "completed", EXIT_OK
 
 

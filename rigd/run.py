@@ -1,18 +1,35 @@
-"""Run a config end to end: build, open the driver, loop, close, summarise."""
+"""Run a config end to end: build, open the driver, loop, close, summarise.
+
+Every way out is bounded (the wall-time bounds, with the defaults watchdog_s = 1 s and
+shutdown_s = 10 s, are in the README's "Exit paths"):
+- start-up: a stop signal (rigd.stop) or a driver that cannot open (or raises anything) ends
+  the run before the first tick: whatever was opened is closed (each driver call bounded by
+  watchdog_s) and the log, if any, holds the config and the event that says why;
+- the loop's own ending (rigd.loop): the last sample is the pumps at 0 V where they can be
+  reached, then the ending event;
+- then driver.deactivate() and close(), each bounded by watchdog_s, and the sinks, all within
+  safety.shutdown_s; what has not finished is abandoned (an error event with the samples lost,
+  and `abandoned` in the result: the CLI then ends the process without waiting for it);
+- in the daemon (handle_signals), a timer ends the process if the way out ever overruns its
+  bound, and the watchdog's last resort (a control thread that cannot be interrupted) closes
+  the sinks and exits 3 itself.
+"""
 
 from __future__ import annotations
 
-import signal
+import os
 import sys
-from typing import Any, Callable, Sequence
+import threading
+from typing import Callable, Sequence
 
 from rigd.drivers.base import DriverError
 
-from . import accel, build, sinks as sinks_mod
+from . import accel, boundary, build, sinks as sinks_mod
 from .config import Config
-from .errors import EXIT_DRIVER, EXIT_USAGE
+from .errors import EXIT_DRIVER, EXIT_OK, EXIT_USAGE
 from .loop import Event, Loop, RunResult, Sink
 from .rt import Realtime, RtSettings
+from .stop import StartupStop, Stopper
 
 
 def _progress(t: float, total: float, res: RunResult) -> None:
@@ -20,59 +37,208 @@ def _progress(t: float, total: float, res: RunResult) -> None:
           f"{res.late_ticks} late", file=sys.stderr, flush=True)
 
 
+def way_out_s(cfg: Config) -> float:
+    """The bound on the way out after the loop has ended [s]: safe_state, deactivate and close
+    (watchdog_s each) and the sinks (shutdown_s)."""
+    return 3 * (cfg.safety.watchdog_s or 1.0) + cfg.safety.shutdown_s
+
+
 def execute(cfg: Config, sinks: Sequence[Sink] = (),
             progress: bool | Callable[[float, float, RunResult], None] = True,
             handle_signals: bool = True) -> tuple[Loop | None, RunResult]:
     """Run cfg. A driver that cannot open ends the run with exit code 3 before any tick.
-    `progress`: True for the stderr progress line, or a callable(t, total, result)."""
+    `progress`: True for the stderr progress line, or a callable(t, total, result).
+    handle_signals: the daemon's stop signals (rigd.stop) and its last-resort exits."""
+    stopper = Stopper().install() if handle_signals else None
+    run = _Run(cfg, stopper)
     try:
-        own = build.sinks(cfg)  # [log], [rerun]: a bad log path fails before the rig
-    except sinks_mod.SinkError as exc:
-        return None, RunResult(tanks=build.tank_stats(cfg), exit_code=EXIT_USAGE,
-                               stop_reason=str(exc))
-    driver = build.driver(cfg)
-    try:
-        driver.open()
-        driver.activate()
-    except DriverError as exc:
-        driver.safe_state()
-        driver.close()
-        res = RunResult(tanks=build.tank_stats(cfg), exit_code=EXIT_DRIVER,
-                        stop_reason=f"driver fault ({exc.code}) at start: {exc}")
-        res.events.append(Event(0.0, "error", f"driver_{exc.code}", res.stop_reason))
-        sinks_mod.log_only(own, "error", f"driver_{exc.code}", res.stop_reason)
-        return None, res
-    law = build.law(cfg)
-    loop = Loop(driver, law, build.references(cfg), build.clock(cfg, driver),
-                cfg.rig.duration_s, 1.0 / cfg.loop.rate_hz, build.tank_stats(cfg), [*sinks, *own],
-                progress=progress if callable(progress) else (_progress if progress else None),
-                progress_s=cfg.loop.progress_s,
-                supervisor=build.supervisor(cfg, law))
-    old: dict[int, Any] = {}
-    if handle_signals:
-        def stop(signum, frame):
-            loop.stop_requested = signal.Signals(signum).name
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            old[sig] = signal.signal(sig, stop)
-    for s in own:
-        s.start(loop.event)
-    if loop.supervisor is not None:
-        loop.supervisor.watch(own)  # [safety] on_log_failure: a dead MCAP log stops or not
-    rt = Realtime(RtSettings.from_loop(cfg.loop), wall=cfg.loop.clock != "virtual")
-    for code, message in rt.apply():  # after start-up, so gc.freeze covers it all
-        loop.event(0.0, "warning", code, message)
-    loop.clock.idle = rt.gc_policy.idle if rt.gc_policy is not None else None
-    try:
-        res = loop.run()
+        return run.execute(sinks, progress)
     finally:
-        rt.restore()
-        loop.result.rt = rt.report()
-        loop.result.tick_modules = accel.status()
-        sinks_mod.close_all(own)
-        for sig, h in old.items():
-            signal.signal(sig, h)
+        if run.timer is not None:
+            run.timer.cancel()
+        if stopper is not None:
+            stopper.restore()
+
+
+class _Run:
+    """One run's parts and its way out."""
+
+    def __init__(self, cfg: Config, stopper: Stopper | None) -> None:
+        self.cfg, self.stopper = cfg, stopper
+        self.res = RunResult(tanks=build.tank_stats(cfg))
+        self.own: list = []  # the sinks this run built ([log], [rerun])
+        self.started: list = []
+        self.driver = None
+        self.loop: Loop | None = None
+        self.call_s = cfg.safety.watchdog_s or 1.0
+        self.timer: threading.Timer | None = None  # the way out's hard deadline (daemon)
+        self._exiting = threading.Lock()
+
+    def abort(self) -> bool:
+        return self.stopper is not None and self.stopper.abort()
+
+    def _deferred(self):
+        from contextlib import nullcontext
+
+        return self.stopper.deferred() if self.stopper is not None else nullcontext()
+
+    def execute(self, sinks: Sequence[Sink], progress) -> tuple[Loop | None, RunResult]:
+        cfg, res, stage = self.cfg, self.res, "start-up (log)"
         try:
-            driver.deactivate()
+            try:
+                with self._deferred():
+                    self.own = build.sinks(cfg)  # [log], [rerun]: a bad log path fails first
+            except sinks_mod.SinkError as exc:
+                res.exit_code, res.stop_reason = EXIT_USAGE, str(exc)
+                return None, res
+            stage = "driver build"
+            self.driver = build.driver(cfg)
+            stage = "driver open"
+            self.driver.open()
+            stage = "driver activate"
+            self.driver.activate()
+            stage = "start-up"
+            law = build.law(cfg)
+            loop = Loop(self.driver, law, build.references(cfg), build.clock(cfg, self.driver),
+                        cfg.rig.duration_s, 1.0 / cfg.loop.rate_hz, res.tanks,
+                        [*sinks, *self.own],
+                        progress=progress if callable(progress) else (
+                            _progress if progress else None),
+                        progress_s=cfg.loop.progress_s,
+                        supervisor=build.supervisor(cfg, law),
+                        ramp_down_s=cfg.safety.ramp_down_s, watchdog_s=cfg.safety.watchdog_s)
+            loop.result = res
+            with self._deferred():
+                for s in self.own:
+                    s.start(loop.event)
+                    self.started.append(s)
+            if loop.supervisor is not None:
+                loop.supervisor.watch(self.own)  # on_log_failure: a dead MCAP log stops or not
+            rt = Realtime(RtSettings.from_loop(cfg.loop), wall=cfg.loop.clock != "virtual")
+            for code, message in rt.apply():  # after start-up, so gc.freeze covers it all
+                loop.event(0.0, "warning", code, message)
+            loop.clock.idle = rt.gc_policy.idle if rt.gc_policy is not None else None
+        except StartupStop as exc:
+            return None, self._startup_end("stopped", "", f"stopped by {exc} during {stage}")
+        except DriverError as exc:
+            res.error = exc
+            return None, self._startup_end("driver", exc.code, f"at start: {exc}")
+        except Exception as exc:  # noqa: BLE001 - a driver's constructor, open or activate
+            res.error = exc
+            if not stage.startswith("driver"):
+                return None, self._startup_end("internal", type(exc).__name__,
+                                               f"{exc} (during {stage})")
+            call = stage.split()[1]
+            if self.driver is None:
+                err = boundary.DriverCrashError(f"driver {cfg.driver.kind!r} could not be "
+                                                f"built: {type(exc).__name__}: {exc}")
+            else:
+                err = boundary.crash(self.driver, call, exc)
+            return None, self._startup_end("driver", err.code, f"at start: {err}")
+        return self._run(loop, rt)
+
+    def _run(self, loop: Loop, rt: Realtime) -> tuple[Loop, RunResult]:
+        self.loop = loop
+        if self.stopper is not None:
+            loop.hard_exit = self._hard_exit
+            self.stopper.running(loop)
+        try:
+            res = loop.run()
         finally:
-            driver.close()
-    return loop, res
+            self._shutting_down()
+            rt.restore()
+            loop.result.rt = rt.report()
+            loop.result.tick_modules = accel.status()
+            self._close_driver(loop.event, loop.result.rig_time_s)
+            self._close_sinks()
+        return loop, res
+
+    # ---- the way out ---------------------------------------------------------------------
+
+    def _shutting_down(self) -> None:
+        if self.stopper is None:
+            return
+        self.stopper.shutting_down()
+        if self.timer is None:
+            self.timer = threading.Timer(way_out_s(self.cfg) + 2.0, self._overrun)
+            self.timer.daemon = True
+            self.timer.start()
+
+    def _startup_end(self, kind: str, code: str, message: str) -> RunResult:
+        """A run that ends before its first tick: the driver closed, the log says why."""
+        self._shutting_down()
+        res = self.res
+        severity, ev_code, ev_message = res.end(kind, code, message)
+        if self.driver is not None:
+            self._close_driver(None, 0.0, safe=True)
+        res.events.append(Event(0.0, severity, ev_code, ev_message))
+        for s in self.own:
+            if s not in self.started:
+                s.start(None)
+            s.event(0.0, severity, ev_code, ev_message)
+        self._close_sinks()
+        return res
+
+    def _close_driver(self, emit, t: float, safe: bool = False) -> None:
+        """safe_state (start-up only: the loop does its own), deactivate, close: each bounded
+        by watchdog_s; a call that fails or hangs is a warning (the pumps are already at
+        0 V where they can be), and a hung one is abandoned."""
+        drv, res = self.driver, self.res
+        calls = (("safe_state", drv.safe_state),) if safe else ()
+        for name, fn in (*calls, ("deactivate", drv.deactivate), ("close", drv.close)):
+            done, exc = boundary.bounded(fn, self.call_s, f"driver-{name}", self.abort)
+            if done and exc is None:
+                continue
+            if not done:
+                res.abandoned.append(f"driver.{name}")
+            why = (f"did not return within {self.call_s:g} s (abandoned)" if not done else
+                   f"raised {type(exc).__name__}: {exc}")
+            message = f"{boundary.describe(drv)} {name}() {why}"
+            if emit is not None:
+                emit(t, "warning", f"driver_{name}_failed", message)
+            else:
+                res.events.append(Event(t, "warning", f"driver_{name}_failed", message))
+                for s in self.own:
+                    s.event(t, "warning", f"driver_{name}_failed", message)
+            if not done:
+                return  # the link is wedged: no further calls into it
+
+    def _close_sinks(self) -> None:
+        """The sinks within shutdown_s; a log lost on the way out is a log failure
+        ([safety] on_log_failure) unless the run already ended on a fault."""
+        res = self.res
+        lost = sinks_mod.close_all(self.own, self.cfg.safety.shutdown_s, self.abort)
+        res.abandoned += lost
+        log = next((s for s in self.own if s.name == "mcap"), None)
+        if (log is None or res.exit_code != EXIT_OK or not res.started or self.abort()
+                or not (log.name in lost or log.failed is not None)
+                or any(e.code == "log_lost" for e in res.events)):
+            return
+        why = (f"MCAP log {log.path} failed: {log.failed}" if log.failed else
+               f"MCAP log {log.path} abandoned on the way out")
+        if self.cfg.safety.on_log_failure == "stop":
+            severity, code, message = res.end("safety", "log_failed", why)
+        else:
+            severity, code, message = "warning", "log_lost", f"{why}; on_log_failure = continue"
+        res.events.append(Event(res.rig_time_s, severity, code, message))
+
+    def _hard_exit(self, why: str) -> None:
+        """The watchdog's last resort (the control thread cannot be interrupted): the event,
+        the sinks closed against their deadline, exit 3 with no summary."""
+        if not self._exiting.acquire(blocking=False):
+            return
+        wd = self.loop._watchdog if self.loop is not None else None
+        if self.loop is not None:
+            self.loop.last_gasp(why, bool(wd is not None and wd.zeroed))
+        sinks_mod.close_all(self.own, self.cfg.safety.shutdown_s, self.abort)
+        print(f"rigd: driver fault (timeout): {why}; exiting without a summary", file=sys.stderr,
+              flush=True)
+        os._exit(EXIT_DRIVER)
+
+    def _overrun(self) -> None:
+        """The way out took longer than its bound: end the process (a defect if ever seen)."""
+        if not self._exiting.acquire(blocking=False):
+            return
+        print(f"rigd: the way out overran its bound of {way_out_s(self.cfg):g} s "
+              f"({self.res.stop_reason}); exiting", file=sys.stderr, flush=True)
+        os._exit(self.res.exit_code or 1)

@@ -48,13 +48,21 @@ class SafetyConfig(BaseModel):
     # controller
     gain_max: float = Field(1e4, gt=0.0, description="trip when an adaptive gain exceeds this")
     # the loop itself
-    watchdog_s: float = Field(1.0, ge=0.0, description="wall clock: a tick later than this, or "
-                              "a loop silent this long, trips (0 = off)")
+    watchdog_s: float = Field(1.0, ge=0.0, description="a driver call (the tick's read to "
+                              "write) that has not returned after this [s] is a link fault, on "
+                              "every clock: pumps to 0 V, exit 3; and on the wall clock a tick "
+                              "that starts this late trips (0 = off); it also bounds each driver "
+                              "call on the way out")
     on_log_failure: Literal["stop", "continue"] = Field(
         "stop", description="the MCAP log dies mid-run (disk full, unwritable): stop safely "
         "(pumps 0 V, exit 4), or go on controlling without a log; either way it is an event")
-    ramp_down_s: float = Field(0.0, ge=0.0, description="SIGINT/SIGTERM: ramp the pumps to 0 V "
-                               "over this [s] before the safe state; 0 = at once")
+    ramp_down_s: float = Field(0.0, ge=0.0, description="SIGINT/SIGTERM/SIGHUP/SIGQUIT: ramp "
+                               "the pumps to 0 V over this [s] before the safe state; 0 = at "
+                               "once; a second signal ends the ramp at the next tick")
+    shutdown_s: float = Field(10.0, gt=0.0, le=600.0, description="the way out's deadline for the "
+                              "sinks [s]: log writer, feeder and viewer threads not done by then "
+                              "(or stalled for log.stall_s) are abandoned, with an error event "
+                              "and the samples lost")
 
     def pump_range(self, u_min: float, u_max: float) -> tuple[float, float]:
         """The pump range the supervisor enforces: u_min/u_max, or where unset the given

@@ -68,5 +68,23 @@ def test_a_failing_sink_reports_once_and_keeps_draining():
     for i in range(100):
         s.submit(rec(i))
     s.close()
-    assert [e[2] for e in events] == ["gate_failed"] and "disk full" in events[0][3]
+    assert [e[2] for e in events] == ["gate_failed", "gate_lost"]  # once, then the loss
+    assert "disk full" in events[0][3] and "100 of 100 samples never written" in events[1][3]
     assert s.failed and s.records == 100
+
+
+def test_a_stalled_worker_fails_the_sink_and_the_producer_stops_waiting():
+    """Virtual clock: a worker stuck on one write for stall_s is a failed sink; the producer
+    drops and counts from then on instead of waiting forever, and close() abandons it."""
+    events = []
+    s = Gate(virtual=True)
+    s._stall_ns = int(0.3e9)
+    s.start(lambda *e: events.append(e))
+    for i in range(100):  # never returns on main: the gate stays shut
+        s.submit(rec(i))
+    assert s.failed and "stalled" in s.failed and s.dropped > 0
+    assert s.close(timeout_s=1.0) is False
+    codes = [e[2] for e in events]
+    assert codes[0] == "gate_failed" and "gate_abandoned" in codes
+    assert s.records + s.dropped == 100
+    s.gate.set()

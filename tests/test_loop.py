@@ -16,11 +16,27 @@ def test_stop_request_zeroes_pumps_and_records_an_event(make_loop):
     drv = loop.driver
     sink.loop = loop
     res = loop.run()
-    assert res.ticks == 500 and res.exit_code == 0
-    i = fields(2).index("u1")
-    assert sink.records[-1][i] > 0.0  # pump 1 was running when the stop came
+    assert res.ticks == 501 and res.exit_code == 0  # 500 of control, then the safe tick
+    f = fields(2)
+    u1, u2, y1 = f.index("u1"), f.index("u2"), f.index("y1")
+    assert sink.records[-2][u1] > 0.0  # pump 1 was running when the stop came
+    last = sink.records[-1]
+    assert (last[u1], last[u2]) == (0.0, 0.0) and last[y1] == last[y1]  # measured, at 0 V
+    assert [r[0] for r in sink.records] == list(range(501))
     assert drv.plant.cmd == [0.0, 0.0]
     assert res.events[-1].code == "stopped" and "SIGTERM" in res.stop_reason
+
+
+def test_a_completed_run_ends_on_its_safe_tick(make_loop):
+    """The run's last tick (t = duration) sends 0 V and is the last sample."""
+    sink = StopAfter(10**9)
+    loop = make_loop(load(None, ["open_loop.until_s=0", "rig.duration_s=5"]), sinks=[sink])
+    res = loop.run()
+    f = fields(2)
+    assert res.ticks == 501 and res.stop_reason == "completed"
+    assert sink.records[-1][f.index("t")] == 5.0
+    assert sink.records[-1][f.index("u1")] == 0.0 < sink.records[-2][f.index("u1")]
+    assert res.events[-1].code == "completed"
 
 
 class FailingSim(Wrapped):
@@ -41,10 +57,16 @@ def test_driver_fault_mid_run_exits_3_with_pumps_zeroed(make_loop):
     cfg = load(None, ["open_loop.until_s=0"])
     drv = build.driver(cfg)
     drv.open()
-    res = make_loop(cfg, FailingSim(drv, 300)).run()
-    assert res.exit_code == EXIT_DRIVER and res.ticks == 299
+    sink = StopAfter(10**9)
+    res = make_loop(cfg, FailingSim(drv, 300), sinks=[sink]).run()
+    assert res.exit_code == EXIT_DRIVER and res.ticks == 300  # 299, then the safe sample
     assert drv.plant.cmd == [0.0, 0.0]
     assert res.events[-1].code == "driver_timeout" and "50 ms" in res.events[-1].message
+    f = fields(2)
+    last = sink.records[-1]
+    assert last[f.index("u1")] == last[f.index("u2")] == 0.0
+    assert last[f.index("y1")] != last[f.index("y1")]  # no reading at that tick: NaN
+    assert last[f.index("k")] == 299 and last[f.index("t")] == 2.99  # the tick that faulted
 
 
 def test_skipped_ticks_are_counted_and_reported_without_a_flood(make_loop):

@@ -182,14 +182,14 @@ def test_loop_paced_by_the_device_runs_every_sample_on_its_grid():
     res = loop.run()
     assert res.exit_code == 0 and res.ticks == 201 and res.skipped_ticks == 0
     assert res.rig_time_s == pytest.approx(2.0)
-    # paced by the (fake) device alone: 2 s of samples, plus the wait for the one past the end
-    assert sum(ft.sleeps) == pytest.approx(2.01)
+    # paced by the (fake) device alone: 2 s of samples (the last, at t = 2 s, the safe tick)
+    assert sum(ft.sleeps) == pytest.approx(2.0)
 
 
 def test_a_device_that_stops_sampling_is_a_link_fault_with_pumps_at_zero():
     ft = FakeTime(5_000 * MS)
     drv, loop = _device_loop(ft, stop_after=50)
     res = loop.run()
-    assert res.exit_code == EXIT_DRIVER and res.ticks == 50
+    assert res.exit_code == EXIT_DRIVER and res.ticks == 51  # 50, then the 0 V sample
     assert res.events[-1].code == "driver_timeout"
     assert drv.plant.cmd == [0.0]

@@ -23,13 +23,14 @@ def test_fault_cell(case, policy, tmp_path):
     assert r["logged"] == r["ticks"] == r["mcap_samples"] and r["seq_contiguous"], r
     assert r["mcap_events"] == r["events"]  # the indexed reader sees the same events
     assert r["commanded_end"] == [0.0, 0.0]
+    assert r["last_u_zero"] and r["replay_same"], r  # every ending: 0 V last; replay agrees
     if not case.cause and not case.driver_fault:
         assert not any(e.startswith(("safety_", "driver_")) or e == "state_tripped"
                        for e in r["events"]), r
         return
     assert r["detect_ticks"] is not None and 1 <= r["detect_ticks"] <= case.max_ticks, r
     if case.driver_fault:
-        assert "driver_connection" in r["events"]
+        assert f"driver_{case.driver_fault}" in r["events"]
         return
     assert r["cause"] == case.cause, r
     assert f"safety_{case.cause}" in r["events"] and "state_tripped" in r["events"]

@@ -2,6 +2,7 @@
 
 import math
 import threading
+import time
 
 import pytest
 
@@ -107,7 +108,7 @@ def test_stale_timestamp_and_stale_flags_trip():
 
 def test_stuck_needs_the_pump_to_move():
     sup, _, _ = make(stuck_s=1.0, stuck_du=1.0)
-    sup.u_last = [3.0, 3.0]
+    sup.commands.u_last = [3.0, 3.0]
     assert feed(sup, [(5.0, 5.0)] * 300, u=(3.0, 3.0)) is None  # constant pump: no evidence
     sup, _, _ = make(stuck_s=1.0, stuck_du=1.0)
     k = None
@@ -174,27 +175,49 @@ def test_late_tick_trips_the_watchdog():
 class BlockingDriver:
     """A driver whose read hangs (a wedged DAQ) until released."""
 
+    kind = "blocking"
+
     def __init__(self):
         self.safe = threading.Event()
-        self.release = threading.Event()
 
     def safe_state(self):
         self.safe.set()
 
 
-def test_watchdog_thread_zeroes_pumps_of_a_silent_loop():
-    sup, _, _ = make(watchdog_s=0.2)
-    drv = BlockingDriver()
-    sup.check(0.0, 0, Reading(0.0, [5.0, 5.0]))
-    sup.begin(drv, wall=True)
+def test_watchdog_zeroes_the_pumps_of_an_open_stretch_then_interrupts():
+    """A tick's driver stretch open for longer than watchdog_s: safe_state from the thread,
+    then the interrupt of the control thread (here a callback), with a message naming the
+    driver."""
+    from rigd.safety.watchdog import Watchdog
+
+    drv, hit = BlockingDriver(), threading.Event()
+    beat = [time.perf_counter_ns(), 0]  # a stretch that opened now and never closes
+    wd = Watchdog(beat, drv, 0.2, interrupt=hit.set)
+    wd.start()
     try:
-        assert drv.safe.wait(timeout=10.0), "the watchdog never zeroed the pumps"
+        assert hit.wait(timeout=30.0), "the watchdog never interrupted"
     finally:
-        sup.end(0.0, "test over")
-    # the loop comes back: its next check reports the trip
-    sup.state = RUNNING
-    sup.check(DT, 0, Reading(DT, [5.0, 5.0]))
-    assert sup.cause == "watchdog" and "loop silent" in sup.trip.args[0]
+        wd.halt()
+    assert drv.safe.is_set() and wd.zeroed
+    assert "driver 'blocking'" in wd.message and "did not return within 0.2 s" in wd.message
+
+
+def test_watchdog_leaves_a_ticking_loop_alone():
+    from rigd.safety.watchdog import Watchdog
+
+    drv, hit = BlockingDriver(), threading.Event()
+    beat = [0, 0]
+    wd = Watchdog(beat, drv, 0.1, interrupt=hit.set)
+    wd.start()
+    try:
+        t_end = time.monotonic() + 1.0
+        while time.monotonic() < t_end:  # short stretches, each closed at once
+            beat[0] = time.perf_counter_ns()
+            time.sleep(0.001)
+            beat[1] = time.perf_counter_ns()
+    finally:
+        wd.halt()
+    assert not hit.is_set() and not drv.safe.is_set()
 
 
 def test_finish_raises_when_a_hold_run_ends_tripped():
@@ -202,8 +225,8 @@ def test_finish_raises_when_a_hold_run_ends_tripped():
     feed(sup, [(5.0, 5.0)] * 3)
     feed(sup, [(40.0, 5.0)] * 3, k0=3)
     with pytest.raises(SafetyTrip):
-        sup.finish(None, None, 0.06, None)
-    assert sup.finish(None, None, 0.06, "SIGINT") == 0.06  # a user stop stays a clean stop
+        sup.finish(None)
+    sup.finish("SIGINT")  # a user stop stays a clean stop
 
 
 def test_config_rejects_empty_ranges():
@@ -232,20 +255,47 @@ class RecordingSim(Wrapped):
 
 
 def test_signal_stop_ramps_the_pumps_down_then_zeroes_them():
+    """The ramp belongs to the loop: every ramp tick and the final 0 V tick is a sample."""
     from rigd.loop import Loop
+    from rigd.record import fields
 
     cfg = load(None, ["open_loop.until_s=100", "safety.ramp_down_s=0.5"])
     drv = RecordingSim(cfg)
     law = build.law(cfg)
     sink = StopAfter(200)
     loop = Loop(drv, law, build.references(cfg), build.clock(cfg), 10.0, 0.01,
-                build.tank_stats(cfg), [sink], supervisor=build.supervisor(cfg, law))
+                build.tank_stats(cfg), [sink], supervisor=build.supervisor(cfg, law),
+                ramp_down_s=cfg.safety.ramp_down_s)
     sink.loop = loop
     res = loop.run()
-    assert res.exit_code == 0 and res.ticks == 200
-    ramp = [u[0] for t, u in drv.writes[200:]]
-    assert len(ramp) == 51 and ramp[-1] == 0.0  # 50 ramp ticks, then the safe state
-    assert all(a > b for a, b in zip(ramp[:50], ramp[1:50]))  # strictly falling
+    assert res.exit_code == 0 and res.ticks == 250  # 200, then 49 ramp ticks and the safe tick
+    i = fields(2).index("u1")
+    ramp = [r[i] for r in sink.records[200:]]
+    assert ramp == [u[0] for t, u in drv.writes[200:250]]  # the log holds what was sent
+    assert len(ramp) == 50 and ramp[-1] == 0.0
+    assert all(a > b for a, b in zip(ramp, ramp[1:]))  # strictly falling
     assert ramp[0] == pytest.approx(0.9234 * 49 / 50)
     codes = [e.code for e in res.events]
     assert codes.index("ramp_down") < codes.index("stopped") < codes.index("state_stopped")
+
+
+def test_a_second_signal_cuts_the_ramp_short():
+    from rigd.loop import Loop
+
+    class Forcing(StopAfter):
+        def submit(self, rec):
+            super().submit(rec)
+            if len(self.records) == 210:
+                self.loop.forced = "SIGINT"
+
+    cfg = load(None, ["open_loop.until_s=100", "safety.ramp_down_s=1e4"])
+    drv = RecordingSim(cfg)
+    law = build.law(cfg)
+    sink = Forcing(200)
+    loop = Loop(drv, law, build.references(cfg), build.clock(cfg), 1e5, 0.01,
+                build.tank_stats(cfg), [sink], supervisor=build.supervisor(cfg, law),
+                ramp_down_s=cfg.safety.ramp_down_s)
+    sink.loop = loop
+    res = loop.run()
+    assert res.ticks == 211 and drv.writes[210][1] == [0.0, 0.0]  # the next tick is safe
+    assert "second signal" in res.stop_reason and res.exit_code == 0

@@ -36,7 +36,7 @@ class Case:
     cause: str  # expected trip code ("" = not a supervisor trip)
     max_ticks: int  # detection bound after onset [ticks]
     latched: bool = False  # stops under every policy
-    driver_fault: bool = False  # a link fault: exit 3 under every policy
+    driver_fault: str = ""  # a driver fault's code (driver_<code>): exit 3 under every policy
     why: str = ""  # how it is caught
     extra: tuple[str, ...] = ()  # more --set overrides for this case
 
@@ -59,7 +59,8 @@ CASES = [
     Case("sensor slow (2 Hz)", f'target="sensor1", kind="slow", rate_hz=2.0, {S5}', "stale", 25,
          why="sample older than 0.2 s"),
     Case("sensor delayed (0.5 s)", f'target="sensor2", kind="delayed", delay_s=0.5, {S5}',
-         "stale", 1, why="timestamp 0.5 s old"),
+         "", 1, driver_fault="contract",
+         why="its sample time runs 0.5 s back: the driver boundary"),
     Case("sensor intermittent", f'target="sensor1", kind="intermittent", period_s=1.0, '
          f'duty=0.5, {S5}', "stale", 75, why="dropout longer than 0.2 s"),
     Case("pump off", 'target="pump1", kind="off"', "dry_run", 1500, latched=True,
@@ -75,8 +76,8 @@ CASES = [
          why="pump at >= 10 V for 10 s, level not rising"),
     Case("tank leak (k 0.6)", 'target="tank1", kind="leak", leak_k=0.6', "dry_run", 1500,
          latched=True, why="pump near full cannot hold the level"),
-    Case("link drop", 'target="link", kind="drop", for_s=1.0', "", 1, driver_fault=True,
-         why="DriverConnectionError"),
+    Case("link drop", 'target="link", kind="drop", for_s=1.0', "", 1,
+         driver_fault="connection", why="DriverConnectionError"),
 ]
 # not tripped, by design: the DO and the law absorb them (see the README)
 BENIGN = [
@@ -120,10 +121,15 @@ def run_case(case: Case, policy: str, log_path: Path) -> dict:
     from rigd.run import execute
     from rigd.sinks.read import read_log
 
+    from rigd.replay import summary_of
+    from rigd.summary import summarise, to_json
+
     cfg = load(None, BASE + [*case.extra, case.faults(), f"safety.policy={policy}",
                              f'log.path="{log_path}"'])
     loop, res = execute(cfg, progress=False, handle_signals=False)
     log = read_log(log_path)
+    same = ("ticks", "late_ticks", "skipped_ticks", "tanks", "stop_reason", "exit_code")
+    live, rep = summarise(cfg, res), summary_of(log)
     s = log.samples
     indexed = mcap_view(log_path)
     onset_k = int(round(AT_S * RATE_HZ))
@@ -141,6 +147,9 @@ def run_case(case: Case, policy: str, log_path: Path) -> dict:
         "cause": (first[3].split(":")[1].strip() if trip else first[2]) if first else "",
         "events": [e[2] for e in log.events],
         "commanded_end": list(loop.driver.commanded) if loop else None,
+        "last_u_zero": bool(len(s) and u1[-1] == 0.0 and u2[-1] == 0.0),
+        # replay rebuilds the live run's figures, stop reason and exit code from the log
+        "replay_same": to_json({k: live[k] for k in same}) == to_json({k: rep[k] for k in same}),
         **indexed,
     }
     if trip:  # pumps at 0 V from the trip tick on (in the log, that tick included)

@@ -31,8 +31,11 @@ class Limits:
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
 class ControlLaw:
-    """Stateful but pure: everything it knows comes in through step(); results are attributes
-    (u, u_raw, xhat, dhat, dhat_dot, sigma, saturated, held) read by the recorder."""
+    """Stateful but pure: everything it knows comes in through step() and applied(); results
+    are attributes (u, u_raw, xhat, dhat, dhat_dot, saturated, held, closed_loop) and sigma,
+    gains(), peak_gains(), read by the recorder and the supervisor. Only its own methods change
+    its state: whoever changes what reaches the pumps (the supervisor's filter, a trip, the
+    loop's ramp-down) says so through applied()."""
 
     # the compiled class's fields (public: the recorder and the supervisor read them)
     model = cython.declare(object, visibility="public")
@@ -51,6 +54,8 @@ class ControlLaw:
     held = cython.declare(object, visibility="public")
     _y = cython.declare(object, visibility="public")
     _t0 = cython.declare(cython.double, visibility="public")
+    gains = cython.declare(object, visibility="public")
+    peak_gains = cython.declare(object, visibility="public")
 
     def __init__(self, model: TankModel, observer: OutputDO, controller: Controller,
                  limits: Limits, x0: list[float] | None = None,
@@ -69,6 +74,23 @@ class ControlLaw:
         self.held = False
         self._y = None  # previous measurement, for the DO's ZOH step
         self._t0 = 0.0
+        # () -> (beta, kappa) of tank 1's group for the record / the largest over all groups
+        # for the supervisor's gain bound; NaN where the law has none. The controller's own
+        # bound methods: delegation without a call layer on the tick
+        self.gains = controller.gains
+        self.peak_gains = controller.peak_gains
+
+    @property
+    def sigma(self) -> list[float]:
+        """The sliding variable C e (25)-(30) of the last step, per channel."""
+        return self.controller.sigma
+
+    def applied(self, u: list[float], clamped: list[bool]) -> None:
+        """What reached the pumps this tick, where it differs from step()'s u: the model (74)
+        advances with it next tick, and a clamped channel freezes adaptation next tick, as
+        saturation does (anti-windup)."""
+        self.u = list(u)
+        self.saturated = list(clamped)
 
     def step(self, t: float, dt: float, y: list[float], yr: list[float],
              yr_dot: list[float]) -> list[float]:

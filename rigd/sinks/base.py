@@ -7,15 +7,21 @@ thread drains the queue. Policy when the queue is full:
 - wall clock: the batch is dropped, counted, and the first drop is logged as an event; the
   tick never waits;
 - virtual clock: there is no deadline and dropping would corrupt an offline result, so the
-  control thread waits for the worker (back-pressure).
-Events go through the same queue. A worker that fails reports one error event and keeps
-draining, so a dead sink never stops control.
+  control thread waits for the worker (back-pressure), but never for a stalled one: a worker
+  stuck on one item for `stall_s` (a stopped or hung log writer) fails the sink, which then
+  drops and counts like a full queue.
+Events go through the same queue, after the samples buffered before them (an event from the
+control thread hands its buffer over first), so a run's last events follow its last sample
+in the log. A worker that fails reports one error event and keeps draining, so a dead sink
+never stops control. close() has a deadline: a worker that has not finished by then is
+abandoned, with an error event that counts the samples it never wrote.
 """
 
 from __future__ import annotations
 
 import queue
 import threading
+import time
 from typing import Any, Callable
 
 from ..record import fields
@@ -33,7 +39,7 @@ class QueueSink:
     name = "sink"
 
     def __init__(self, n_tanks: int, virtual: bool, batch: int | None = None,
-                 batch_s: float = 0.1, queue_batches: int = 64) -> None:
+                 batch_s: float = 0.1, queue_batches: int = 64, stall_s: float = 2.0) -> None:
         if batch is None:  # wall clock: a batch every batch_s; virtual: every 1024 ticks
             batch = 1024 if virtual else 4096
         self.fields = fields(n_tanks)
@@ -47,11 +53,19 @@ class QueueSink:
         self._report: Report | None = None
         self._thread: threading.Thread | None = None
         self.records = 0  # handed to the worker
-        self.dropped = 0  # records lost to a full queue (wall clock only)
+        self.dropped = 0  # records lost to a full queue (wall clock) or a stalled worker
         self.dropped_events = 0
         self.failed: str | None = None
         self.last_t = 0.0
+        self.sent = 0  # records the worker has written
+        self._stall_ns = int(stall_s * 1e9)
+        self._busy_ns = 0  # monotonic ns at which the worker took its current item (0: idle)
+        self._stalled = False
+        self._owner: int | None = None  # the control thread (the one that started the sink)
         self._closing = False
+        self._deadline = float("inf")  # closing: monotonic s by which the worker must be done
+        self._abort: Callable[[], bool] | None = None
+        self._abandoned = False
 
     # ---- control thread ------------------------------------------------------------------
     def submit(self, record: tuple) -> None:
@@ -68,76 +82,127 @@ class QueueSink:
         if last is not None:
             self._due = last[self._wall] + self._batch_ns
             self.last_t = last[self._t]
-        try:
-            if self.virtual or self._closing:  # no deadline to protect: wait, lose nothing
-                self._q.put(("s", batch))
-            else:
-                self._q.put_nowait(("s", batch))
+        if self._put(("s", batch)):
             self.records += len(batch)
-        except queue.Full:
-            first = self.dropped == 0
-            self.dropped += len(batch)
-            if first:
-                self.say("warning", f"{self.name}_queue_full",
-                         f"{self.name} sink queue full: {len(batch)} samples dropped "
-                         f"(counted; the total is logged at the end of the run)")
+            return
+        first = self.dropped == 0
+        self.dropped += len(batch)
+        if first:
+            self.say("warning", f"{self.name}_queue_full",
+                     f"{self.name} sink queue full: {len(batch)} samples dropped "
+                     f"(counted; the total is logged at the end of the run)")
+
+    def _put(self, item: tuple) -> bool:
+        """Queue item: on the wall clock at once or not at all; on the virtual clock or when
+        closing, waiting for the worker, but not for a stalled one, nor past the deadline."""
+        if not (self.virtual or self._closing):
+            try:
+                self._q.put_nowait(item)
+                return True
+            except queue.Full:
+                return False
+        while not self._stalled:
+            try:
+                self._q.put(item, timeout=0.05)
+                return True
+            except queue.Full:
+                if self.check_stall() or (self._closing and (
+                        time.monotonic() >= self._deadline
+                        or (self._abort is not None and self._abort()))):
+                    break
+        return False
+
+    def check_stall(self) -> bool:
+        """A worker on one item for stall_s fails the sink (from any thread; cheap)."""
+        busy = self._busy_ns
+        if busy and not self._stalled and time.monotonic_ns() - busy > self._stall_ns:
+            self._stalled = True
+            self._fail(SinkError(f"{self.name} worker stalled: one write has taken over "
+                                 f"{self._stall_ns * 1e-9:g} s (stall_s); a stopped or hung "
+                                 f"consumer"))
+        return self._stalled
+
+    def hand_over(self) -> None:
+        """Queue the buffered samples now (the control thread, or one acting for it)."""
+        self._push()
 
     def event(self, t: float, severity: str, code: str, message: str) -> None:
-        """Thread-safe: the loop and the workers both report events."""
-        item = ("e", (t, severity, code, message))
-        if self.virtual or self._closing:
-            self._q.put(item)
-            return
-        try:
-            self._q.put_nowait(item)
-        except queue.Full:
+        """Thread-safe: the loop and the workers both report events. From the control thread
+        the buffered samples go first, so the event follows them in the log."""
+        if threading.get_ident() == self._owner:
+            self._push()
+        if not self._put(("e", (t, severity, code, message))):
             self.dropped_events += 1
 
     # ---- lifecycle -----------------------------------------------------------------------
     def start(self, report: Report | None) -> None:
         """Start the worker; `report` routes the sink's own events into the run's events."""
         self._report = report
+        self._owner = threading.get_ident()
         self._thread = threading.Thread(target=self._work, name=f"rigd-{self.name}",
                                         daemon=True)
         self._thread.start()
 
-    def close(self, timeout_s: float = 30.0) -> None:
-        """Hand over what is buffered, report losses, stop the worker and wait for it."""
+    def close(self, timeout_s: float = 30.0, abort: Callable[[], bool] | None = None) -> bool:
+        """Hand over what is buffered, report losses, stop the worker and wait for it, for at
+        most timeout_s (less once abort() is true). False: the worker did not finish and is
+        abandoned (an error event `<name>_abandoned` counts what it never wrote)."""
+        self._deadline, self._abort = time.monotonic() + timeout_s, abort
         self._closing = True  # the run is over: no deadline left to protect, so wait
         self._push()
         if self.dropped:
             self.say("warning", f"{self.name}_dropped", f"{self.name} sink dropped "
                      f"{self.dropped} samples and {self.dropped_events} events to a full queue")
+        if self.failed is not None and self.records > self.sent:
+            self.say("error", f"{self.name}_lost", f"{self.name} sink failed ({self.failed}): "
+                     f"{self.records - self.sent} of {self.records} samples never written")
         if self._thread is None:
-            return
-        try:
-            self._q.put(("x", None), timeout=timeout_s)
-        except queue.Full:
-            pass
-        self._thread.join(timeout_s)
+            return True
+        self._put(("x", None))
+        while (self._thread.is_alive() and time.monotonic() < self._deadline
+               and not (abort is not None and abort()) and not self.check_stall()):
+            self._thread.join(0.05)
+        if not self._thread.is_alive():
+            return True
+        self._abandoned = True
+        why = ("stalled" if self._stalled else f"still busy after {timeout_s:g} s"
+               if time.monotonic() >= self._deadline else "cut short by a second signal")
+        self.say("error", f"{self.name}_abandoned", f"{self.name} sink worker {why}: "
+                 f"abandoned with {self.records - self.sent} of {self.records} samples not "
+                 f"written")
+        return False
 
     def _work(self) -> None:
+        self._busy_ns = time.monotonic_ns()
         try:
             self.open_worker()
         except Exception as exc:  # noqa: BLE001 - reported, and the run goes on
             self._fail(exc)
-        while True:
+        self._busy_ns = 0
+        while not self._abandoned:
             kind, item = self._q.get()
             if kind == "x":
                 break
             if self.failed is not None:
                 continue  # keep draining so the control thread never blocks on a dead sink
+            self._busy_ns = time.monotonic_ns()
             try:
                 if kind == "s":
                     self.write_samples(item)
+                    self.sent += len(item)
                 else:
                     self.write_event(*item)
             except Exception as exc:  # noqa: BLE001
                 self._fail(exc)
+            self._busy_ns = 0
+        if self._abandoned:
+            return
+        self._busy_ns = time.monotonic_ns()
         try:
             self.close_worker()
         except Exception as exc:  # noqa: BLE001
             self._fail(exc)
+        self._busy_ns = 0
 
     def say(self, severity: str, code: str, message: str) -> None:
         """Report one of the sink's own events into the run (from any thread)."""
@@ -145,7 +210,7 @@ class QueueSink:
             self._report(self.last_t, severity, code, message)
 
     def _fail(self, exc: BaseException) -> None:
-        if self.failed is not None:
+        if self.failed is not None or self._abandoned:
             return
         self.failed = f"{type(exc).__name__}: {exc}"
         self.say("error", f"{self.name}_failed",
@@ -165,15 +230,24 @@ class QueueSink:
         """Flush and release, on the worker thread."""
 
 
-def close_all(sinks: list[QueueSink]) -> None:
-    """Close in reverse order, so the MCAP log (first) still records the others' last events."""
-    for s in reversed(sinks):
-        s.close()
+def close_all(sinks: list[QueueSink], timeout_s: float = 30.0,
+              abort: Callable[[], bool] | None = None) -> list[str]:
+    """Close in reverse order, so the MCAP log (first) still records the others' last events,
+    all within timeout_s: each sink but the log gets at most half of what is left. Returns the
+    names of the sinks abandoned."""
+    end = time.monotonic() + timeout_s
+    out = []
+    for i, s in enumerate(reversed(sinks)):
+        left = max(0.0, end - time.monotonic())
+        if not s.close(left if i == len(sinks) - 1 else left / 2, abort):
+            out.append(s.name)
+    return out
 
 
-def log_only(sinks: list[QueueSink], severity: str, code: str, message: str) -> None:
+def log_only(sinks: list[QueueSink], severity: str, code: str, message: str,
+             timeout_s: float = 30.0) -> list[str]:
     """A run that ends before its first tick (e.g. the driver cannot open): log why, close."""
     for s in sinks:
         s.start(None)
         s.event(0.0, severity, code, message)
-    close_all(sinks)
+    return close_all(sinks, timeout_s)

@@ -39,8 +39,9 @@ class McapSink(QueueSink):
 
     def __init__(self, path: str | Path, n_tanks: int, virtual: bool, meta: dict[str, Any],
                  flush_s: float = 0.5, compression: str = "zstd",
-                 chunk_size: int = 1 << 20, queue_batches: int = 64) -> None:
-        super().__init__(n_tanks, virtual, queue_batches=queue_batches)
+                 chunk_size: int = 1 << 20, queue_batches: int = 64,
+                 stall_s: float = 2.0) -> None:
+        super().__init__(n_tanks, virtual, queue_batches=queue_batches, stall_s=stall_s)
         self.path = Path(path)
         st = encoding.layout(self.fields).struct
         self._pack, self._size = st.pack, st.size
@@ -57,7 +58,8 @@ class McapSink(QueueSink):
         try:
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "rigd.sinks.mcap_writer", str(self._fd), *self._args],
-                stdin=subprocess.PIPE, pass_fds=(self._fd,), close_fds=True)
+                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, pass_fds=(self._fd,),
+                close_fds=True)  # not the daemon's stdout: it carries the --json summary
         finally:
             os.close(self._fd)  # the writer holds its own copy
         super().start(report)
@@ -85,22 +87,29 @@ class McapSink(QueueSink):
 
     # ---- worker thread -------------------------------------------------------------------
     def _send(self, data: bytes) -> None:
-        self._proc.stdin.write(data)
+        """Write to the pipe's raw fd: no Python lock is held while a stopped writer keeps the
+        pipe full, so an abandoned feeder never blocks the daemon's exit (the fd stays open
+        until then: closed while a write waits, its number could be reused)."""
+        fd, view = self._proc.stdin.fileno(), memoryview(data)
+        while view:
+            if self._abandoned:
+                raise SinkError("abandoned")
+            view = view[os.write(fd, view):]
 
     def write_samples(self, batch: list[bytes]) -> None:
         # header and records in one join: frame() would copy the joined batch once more
         self._send(b"".join([FRAME.pack(b"S", len(batch) * self._size), *batch]))
-        self._proc.stdin.flush()
 
     def write_event(self, t: float, severity: str, code: str, message: str) -> None:
         body = EV_HEAD.pack(encoding.log_time_ns(t), time.time_ns())
         self._send(frame(b"E", body + encoding.encode_event(t, severity, code, message)))
-        self._proc.stdin.flush()
 
     def open_worker(self) -> None:
         self._send(frame(b"C", json.dumps(self._meta).encode()))  # the config frame goes first
 
     def close_worker(self) -> None:
+        """The end frame, then the writer seals the file; waited for until close()'s deadline
+        (at least 1 s): a writer still sealing after that finishes on its own, and says so."""
         proc = self._proc
         try:
             end = {"closed": "true", "samples": self.records, "dropped": self.dropped,
@@ -108,7 +117,12 @@ class McapSink(QueueSink):
             self._send(frame(b"Z", json.dumps(end).encode()))
             proc.stdin.close()
         finally:
-            rc = proc.wait(timeout=60)
+            try:
+                rc = proc.wait(timeout=max(1.0, self._deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                self.say("warning", "mcap_sealing", f"the log writer is still sealing "
+                         f"{self.path}; it finishes on its own (pid {proc.pid})")
+                return
         if rc != 0:
             raise SinkError(f"log writer process exited with code {rc}; {self.path} may be "
                             f"incomplete (`rigd recover` repairs it)")

@@ -242,28 +242,42 @@ class RerunSink(QueueSink):
         cols = dict(zip(self.fields, zip(*batch)))
         send_columns(self.rec, self.fields, cols, self.n)
 
+    def close(self, timeout_s: float = 30.0, abort=None) -> bool:
+        """QueueSink.close; a worker abandoned (stuck in a send) leaves no exit hook behind
+        that would wait for its stream, nor a server process."""
+        if super().close(timeout_s, abort):
+            return True
+        self._let_go()
+        return False
+
+    def _let_go(self) -> None:
+        """rerun's exit hook would wait for a stuck stream forever: the run must end."""
+        import atexit
+
+        import rerun as rr
+
+        atexit.unregister(rr.rerun_shutdown)
+        if self._server is not None:
+            self._server.kill()
+
     def close_worker(self) -> None:
+        flush_s = max(0.1, min(2.0, self._deadline - time.monotonic() - 0.5))
         if self.rec is not None:
             try:
                 if self._live:
-                    self.rec.flush(timeout_sec=2.0)
+                    self.rec.flush(timeout_sec=flush_s)
                 self.rec.disconnect()
             except Exception as exc:  # noqa: BLE001 - a stuck viewer stream
-                import atexit
-
-                import rerun as rr
-
-                # rerun's exit hook would wait for this stream forever: the run must end
-                atexit.unregister(rr.rerun_shutdown)
-                self.say("warning", "rerun_stuck", f"viewer stream did not flush within 2 s "
-                         f"({type(exc).__name__}); its unsent data is dropped")
+                self._let_go()
+                self.say("warning", "rerun_stuck", f"viewer stream did not flush within "
+                         f"{flush_s:.1f} s ({type(exc).__name__}); its unsent data is dropped")
         if self._server is not None:
             self._server.terminate()  # the binary itself, not a wrapper
             try:
-                self._server.wait(5.0)
+                self._server.wait(1.0)
             except subprocess.TimeoutExpired:
                 self._server.kill()
-                self._server.wait()
+                self._server.wait(1.0)
         if self.missed:
             self.say("warning", "rerun_missed",
                      f"{self.missed} viewer samples not sent: no viewer was connected")

@@ -1,0 +1,149 @@
+"""The sensor checks: is a sample plausible enough to reach the control law?
+
+Per channel: finite, inside [y_min, y_max], a change from the last good sample no larger than
+rate_cm_s x elapsed + jump_cm (after bad_samples implausible samples in a row it is a fault;
+fewer hold the last command), below level_high, fresh (the sample's own time and the channel's
+stale flag, stale_s), and not stuck (unchanged bit for bit for stuck_s after its pump moved by
+stuck_du). The checks find faults; the state machine (supervisor.py) decides what a fault does.
+"""
+
+from __future__ import annotations
+
+from math import isfinite
+
+import cython
+
+from rigd.drivers.base import Reading
+
+from ..safety_config import SafetyConfig
+
+Fault = tuple  # (code, message)
+
+
+@cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
+class SensorChecks:
+    """Judges each sample of n level channels; keeps the last good level per channel."""
+
+    cfg = cython.declare(object, visibility="public")
+    n = cython.declare(object, visibility="public")
+    ok = cython.declare(object, visibility="public")
+    _ymin = cython.declare(object, visibility="public")
+    _ymax = cython.declare(object, visibility="public")
+    _high = cython.declare(object, visibility="public")
+    _rate = cython.declare(object, visibility="public")
+    _jump = cython.declare(object, visibility="public")
+    _bad_max = cython.declare(object, visibility="public")
+    _stale_s = cython.declare(object, visibility="public")
+    _stuck_s = cython.declare(object, visibility="public")
+    _stuck_du = cython.declare(object, visibility="public")
+    y_good = cython.declare(object, visibility="public")
+    _t_good = cython.declare(object, visibility="public")
+    _bad = cython.declare(object, visibility="public")
+    _fresh_t = cython.declare(object, visibility="public")
+    _stuck_y = cython.declare(object, visibility="public")
+    _moved_t = cython.declare(object, visibility="public")
+    _stuck_lo = cython.declare(object, visibility="public")
+    _stuck_hi = cython.declare(object, visibility="public")
+    _pending = cython.declare(object, visibility="public")
+
+    def __init__(self, cfg: SafetyConfig, n: int) -> None:
+        self.cfg, self.n = cfg, n
+        self.ok = True  # the last sample judged was plausible on every channel
+        self._ymin, self._ymax, self._high = cfg.y_min, cfg.y_max, cfg.level_high
+        self._rate = cfg.rate_cm_s if cfg.rate_cm_s else float("inf")
+        self._jump, self._bad_max, self._stale_s = cfg.jump_cm, cfg.bad_samples, cfg.stale_s
+        self._stuck_s, self._stuck_du = cfg.stuck_s, cfg.stuck_du
+        self.y_good = [0.0] * n  # last plausible level per channel
+        self._t_good = [None] * n  # its time (None: no good sample yet)
+        self._bad = [0] * n
+        self._fresh_t = [0.0] * n
+        self._stuck_y = [None] * n
+        self._moved_t: list[float | None] = [None] * n  # when the pump had moved stuck_du
+        self._stuck_lo = [0.0] * n
+        self._stuck_hi = [0.0] * n
+        self._pending: Fault | None = None  # a stuck sensor found, reported next
+
+    def check(self, t: float, reading: Reading, u_last: list[float], commanded: bool,
+              fault: Fault | None) -> Fault | None:
+        """Judge one sample (sets `ok`); returns `fault` if given (an earlier finding wins),
+        else the first fault found on the channels, or None. `u_last`: the pumps' last
+        command, `commanded`: a command has reached the driver (stuck evidence starts)."""
+        n = self.n
+        y = reading.levels
+        v: float; ymin: float; ymax: float; rate: float; jump: float; high: float
+        age_r: float; i: cython.Py_ssize_t  # C doubles and a C index when compiled (accel.py)
+        ok = True
+        ymin, ymax, rate, jump = self._ymin, self._ymax, self._rate, self._jump
+        yg, tg, stale, stale_s = self.y_good, self._t_good, reading.stale, self._stale_s
+        bad, fresh, high = self._bad, self._fresh_t, self._high
+        stuck = self._stuck_s and commanded  # the window opens with the first command
+        sy = self._stuck_y
+        age_r = t - reading.t  # the sample's own age
+        for i in range(n):
+            v = y[i]
+            tp = tg[i]
+            # the common case in one test: finite (v - v == 0), in range, rate (jump) plausible
+            if not (v - v == 0.0 and ymin <= v <= ymax
+                    and (tp is None or abs(v - yg[i]) <= rate * (t - tp) + jump)):
+                ok = False
+                bad[i] += 1
+                if bad[i] >= self._bad_max and fault is None:
+                    fault = self._implausible(t, i, v)
+                continue
+            bad[i] = 0
+            yg[i], tg[i] = v, t
+            if v > high and fault is None:
+                fault = ("level_high", f"tank {i + 1} level {v:.2f} cm above {high:g} cm")
+            if not (stale and stale[i]):
+                fresh[i] = t
+                if stuck:
+                    if v != sy[i]:  # a level that moves is not stuck: restart its window
+                        sy[i], self._moved_t[i] = v, None
+                        self._stuck_lo[i] = self._stuck_hi[i] = u_last[i]
+                    else:
+                        self._stuck(t, i, v, u_last)
+            if stale_s and fault is None and (age_r > stale_s or t - fresh[i] > stale_s):
+                age = max(age_r, t - fresh[i])
+                fault = ("stale", f"tank {i + 1} sample {age:.3f} s old "
+                         f"(limit {stale_s:g} s)")
+        if self._pending is not None and fault is None:
+            fault, self._pending = self._pending, None
+        self.ok = ok
+        return fault
+
+    def _implausible(self, t: float, i: int, v: float) -> Fault:
+        """Why sample v of tank i failed check(), after bad_samples of them in a row."""
+        cfg, k = self.cfg, f", {self._bad[i]} sample(s) in a row"
+        if not isfinite(v):
+            return "nan", f"tank {i + 1} level reads {v}{k}"
+        if v < cfg.y_min or v > cfg.y_max:
+            return "range", (f"tank {i + 1} level {v:.3g} cm outside "
+                             f"[{cfg.y_min:g}, {cfg.y_max:g}]{k}")
+        allow = self._rate * (t - self._t_good[i]) + self._jump
+        return "rate", (f"tank {i + 1} level jumped {v - self.y_good[i]:+.3g} cm from its last "
+                        f"good sample (allowed {allow:.3g}){k}")
+
+    def _stuck(self, t: float, i: int, v: float, u_last: list[float]) -> None:
+        """Level v of tank i is bit-for-bit the last one (check() restarts the window when it
+        moves): after its pump has moved by stuck_du, stuck_s of that is a stuck sensor (a
+        noiseless level at rest with its pump at rest is not)."""
+        t0 = self._moved_t[i]
+        if t0 is None:
+            u = u_last[i]
+            if u < self._stuck_lo[i]:
+                self._stuck_lo[i] = u
+            elif u > self._stuck_hi[i]:
+                self._stuck_hi[i] = u
+            if self._stuck_hi[i] - self._stuck_lo[i] >= self._stuck_du:
+                self._moved_t[i] = t
+        elif t - t0 >= self._stuck_s:
+            self._pending = ("stuck", f"tank {i + 1} level stuck at {v:.4g} cm for "
+                             f"{t - t0:.2f} s since pump {i + 1} moved "
+                             f"{self._stuck_hi[i] - self._stuck_lo[i]:.2f} V")
+
+    def reset(self, t: float) -> None:
+        """After a trip or a resume: the stuck and stale windows start again at t."""
+        for i in range(self.n):
+            self._stuck_y[i] = None
+            self._fresh_t[i] = t
+        self._pending = None

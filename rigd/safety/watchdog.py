@@ -1,0 +1,152 @@
+"""The loop's watchdog: a driver call that does not return within watchdog_s is a link fault,
+on every clock.
+
+A blocked call cannot be cancelled from Python in general, so the watchdog does three things
+from its own thread, in this order:
+1. zeroes the pumps: driver.safe_state() on a helper thread, given watchdog_s (it may block on
+   the same wedged link; then the pumps cannot be confirmed at 0 V, and the event says so);
+2. interrupts the control thread: SIGUSR1 to the main thread (signal.pthread_kill) wakes a
+   blocking system call with EINTR, and the loop's handler raises LinkHung there, which the
+   loop ends as `driver_timeout` (exit 3) and logs with a final 0 V sample;
+3. if the control thread has not taken the interrupt within watchdog_s (a C call that masks
+   the signal or retries on EINTR), calls `hard_exit` (the daemon's last resort: the event,
+   the sinks closed against their deadline, exit 3).
+Why not driver calls on a worker thread with a timeout: a thread hand-off costs a few
+microseconds per call, about the whole compiled tick; this costs the tick two list stores.
+
+The loop marks its ticks in `beat`, a two-slot list: beat[0] = perf_counter_ns at the start of
+the tick's driver stretch (driver.read), beat[1] = at its end (after driver.write). A stretch
+is open while beat[0] > beat[1]; the thread sleeps until the open stretch's deadline, so it
+wakes about once per watchdog_s and fires within a few ms of it (the bound measured by
+tools/chaos.py: the time from a blocked call to 0 V is watchdog_s plus scheduling latency).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+import time
+from typing import Callable
+
+from rigd.drivers.base import Driver
+
+from ..boundary import bounded, describe
+
+INTERRUPT = signal.SIGUSR1  # the watchdog -> control thread interrupt (its handler: the loop)
+LATE_NS = 50_000_000  # woken this much later than asked: the process was stopped or starved,
+CONFIRM_S = 0.01  # so a stale stretch is looked at once more after this (after a SIGCONT
+# both threads wake at once, and the loop may just be finishing its stretch)
+
+
+class LinkHung(BaseException):
+    """Raised in the control thread by the watchdog's interrupt (a BaseException, so a driver's
+    `except Exception` around its I/O cannot swallow it)."""
+
+
+def new_beat() -> list[int]:
+    """[stretch start ns, stretch end ns] (perf_counter_ns), written by the loop each tick."""
+    return [0, 0]
+
+
+class Watchdog(threading.Thread):
+    """Watches the loop's beat; on a stretch older than timeout_s, zeroes the pumps, then
+    interrupts the control thread (see the module doc)."""
+
+    def __init__(self, beat: list[int], driver: Driver, timeout_s: float,
+                 interrupt: Callable[[], None] | None = None,
+                 hard_exit: Callable[[str], None] | None = None) -> None:
+        super().__init__(name="rigd-watchdog", daemon=True)
+        self.beat, self.driver, self.timeout_s = beat, driver, timeout_s
+        self._interrupt, self._hard_exit = interrupt, hard_exit
+        self._halt = threading.Event()
+        self.message: str | None = None  # why it fired (read by the loop's handler)
+        self.zeroed: bool | None = None  # safe_state returned (None: not fired)
+        self.acked = threading.Event()  # the loop took the interrupt
+        self._main = threading.main_thread().ident
+
+    def run(self) -> None:
+        limit = int(self.timeout_s * 1e9)
+        beat, wait, now_f = self.beat, self._halt.wait, time.perf_counter_ns
+        late = False
+        while True:
+            start, end = beat[0], beat[1]
+            now = now_f()
+            if start > end and now - start >= limit:  # an open stretch past its deadline
+                if not late:
+                    self._fire(now - start)
+                    return
+                late = False
+                if wait(CONFIRM_S):
+                    return
+                continue
+            # an open stretch: sleep to its deadline; none: no deadline can fall earlier than
+            # one timeout_s from now
+            due = start + limit if start > end else now + limit
+            if wait(max(due - now, 1_000_000) * 1e-9):
+                return
+            late = now_f() - due > LATE_NS
+
+    def _fire(self, age_ns: int) -> None:
+        where = self._where()
+        head = (f"{describe(self.driver)} did not return within {self.timeout_s:g} s "
+                f"({age_ns * 1e-9:.2f} s{where}); a link fault")
+        done, exc = bounded(self.driver.safe_state, self.timeout_s, "safe-state")
+        self.zeroed = done and exc is None
+        if self.zeroed:
+            tail = "pumps zeroed by the watchdog"
+        elif done:
+            tail = f"safe_state() raised {type(exc).__name__}: {exc}"
+        else:
+            tail = (f"safe_state() did not return within {self.timeout_s:g} s either: the "
+                    f"pumps could not be confirmed at 0 V")
+        self.message = f"{head}; {tail}"
+        if self._interrupt is not None:
+            self._interrupt()
+            if self.acked.wait(self.timeout_s) or self._halt.is_set():
+                return
+        if self._hard_exit is not None:
+            self._hard_exit(f"{self.message}; the control thread did not come back within "
+                            f"{self.timeout_s:g} s of the interrupt")
+
+    def _where(self) -> str:
+        """Where the control thread is: its innermost frame, and the outermost frame of the
+        driver's own module (the call the loop made), when those are Python frames."""
+        frame = sys._current_frames().get(self._main)
+        if frame is None:
+            return ""
+        inner = frame
+        mod = sys.modules.get(type(self.driver).__module__)
+        path = getattr(mod, "__file__", None)
+        call = None
+        f = frame
+        while f is not None:
+            if path is not None and f.f_code.co_filename == path:
+                call = f
+            f = f.f_back
+        at = f", blocked at {os.path.basename(inner.f_code.co_filename)}:{inner.f_lineno} " \
+             f"in {inner.f_code.co_name}()"
+        return (f" in {call.f_code.co_name}(){at}" if call is not None else at)
+
+    def halt(self) -> None:
+        self._halt.set()
+        if self is not threading.current_thread():
+            self.join(timeout=1.0)
+
+
+def interrupter(thread: threading.Thread) -> Callable[[], None]:
+    """How to interrupt the loop's thread: the main thread gets INTERRUPT (it wakes a blocked
+    system call; the loop's handler raises LinkHung); any other thread gets LinkHung as an
+    asynchronous exception, raised when it next runs Python code (a blocked call first
+    returns)."""
+    if thread is threading.main_thread():
+        def interrupt() -> None:
+            signal.pthread_kill(thread.ident, INTERRUPT)
+    else:
+        import ctypes
+
+        def interrupt() -> None:
+            ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread.ident),
+                                                       ctypes.py_object(LinkHung))
+    return interrupt

@@ -1,0 +1,99 @@
+"""Stop signals (SIGINT, SIGTERM, SIGHUP, SIGQUIT: all the same safe stop), by phase of a run.
+
+- start-up (config, log, driver open, before the first tick): the first signal raises
+  StartupStop at once, even out of a slow driver open, so whatever was opened is closed and the
+  log says why; inside `deferred()` (creating and starting the log) it waits for the block's
+  end, so no half-made log is left behind;
+- running: the first signal asks the loop to stop (`stop_requested`: a ramp-down, then the safe
+  tick); a second forces it: during the ramp the next tick is the safe tick, and while the loop
+  has not yet taken the first (blocked in a driver call) ForcedStop is raised in it;
+- shutdown (the loop is over, the log is closing): a signal that is not the run's first
+  (`forced`) cuts every remaining wait short: what has not finished is abandoned.
+"""
+
+from __future__ import annotations
+
+import signal
+from contextlib import contextmanager
+from typing import Any, Iterator
+
+from .loop import CONTROL, ForcedStop, Loop
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
+STARTUP, RUNNING, SHUTDOWN = "start-up", "running", "shutdown"
+
+
+class StartupStop(BaseException):
+    """A stop signal during start-up (a BaseException: a driver's `except Exception` around
+    its open cannot swallow it)."""
+
+
+class Stopper:
+    """Installs the handlers for a run and knows its phase; see the module doc."""
+
+    def __init__(self) -> None:
+        self.phase = STARTUP
+        self.loop: Loop | None = None
+        self.signals: list[str] = []  # every stop signal of the run, by name
+        self.forced: str | None = None  # the second signal
+        self.stage = "start-up"  # what start-up was doing (for the stop message)
+        self._defer = 0
+        self._pending: str | None = None
+        self._old: dict[int, Any] = {}
+
+    def install(self) -> "Stopper":
+        for sig in SIGNALS:
+            self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def restore(self) -> None:
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+        self._old.clear()
+
+    def running(self, loop: Loop) -> None:
+        """Start-up is over: signals go to the loop."""
+        self.loop, self.phase = loop, RUNNING
+        if self.signals:  # one came while the last start-up step was deferred
+            loop.stop_requested = self.signals[0]
+
+    def shutting_down(self) -> None:
+        self.phase = SHUTDOWN
+
+    def abort(self) -> bool:
+        """True once waiting on the way out should stop: a signal during shutdown that is not
+        the run's first (a second one during a ramp ended the ramp; the log still closes)."""
+        return self.forced is not None
+
+    @contextmanager
+    def deferred(self) -> Iterator[None]:
+        """A start-up step a signal must not cut in half: it raises at the step's end."""
+        self._defer += 1
+        try:
+            yield
+        finally:
+            self._defer -= 1
+        if not self._defer and self._pending is not None and self.phase == STARTUP:
+            name, self._pending = self._pending, None
+            raise StartupStop(name)
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        name = signal.Signals(signum).name
+        self.signals.append(name)
+        loop = self.loop
+        if self.phase == STARTUP:
+            if self._defer:
+                self._pending = name
+                return
+            raise StartupStop(name)
+        if self.phase == RUNNING and loop is not None:
+            if loop.stop_requested is None:
+                loop.stop_requested = name
+                return
+            if loop.forced is None:
+                loop.forced = name
+                if loop.mode == CONTROL:  # the first went unheard: the loop is stuck
+                    raise ForcedStop(name)
+            return
+        if len(self.signals) > 1 and self.forced is None:
+            self.forced = name
