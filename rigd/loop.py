@@ -135,7 +135,7 @@ class Loop:
                         else default_late_ns(period_s))
         self.progress, self.progress_s = progress, progress_s
         self.result = RunResult(tanks=tank_stats)
-        self.stop_requested: str | None = None  # set by a signal handler: the reason
+        self._stop: list[str | None] = [None]  # stop_requested, read each tick from a slot
         self.forced: str | None = None  # a second signal: no ramp, no waiting on the way out
         self.mode = CONTROL  # what the loop commands now (read by the signal handler)
         self.ramp_down_s = ramp_down_s
@@ -151,6 +151,15 @@ class Loop:
         self.supervisor = supervisor  # rigd.safety: checks each reading, filters each u
         if supervisor is not None:
             supervisor.bind(self.event)
+
+    @property
+    def stop_requested(self) -> str | None:
+        """Why the run is to stop (a signal's name), set by the signal handler; None: run."""
+        return self._stop[0]
+
+    @stop_requested.setter
+    def stop_requested(self, why: str | None) -> None:
+        self._stop[0] = why
 
     def _skips(self, t: float, n: int, final: bool = False) -> None:
         """Skipped ticks become an event at most once per SKIP_EVENT_S of rig time (the first at
@@ -183,7 +192,9 @@ class Loop:
         next_progress = wall0 + self.progress_s if self.progress and self.progress_s else None
         t = 0.0
         sup = self.supervisor
-        beat = self.beat
+        beat, stop = self.beat, self._stop
+        ticks: cython.Py_ssize_t = 0  # res.ticks, kept here and written back (it is read
+        # between ticks only by the progress line and the way out)
         yr, yrd = [0.0] * n, [0.0] * n  # refilled each tick; the law and records copy them
         mode: cython.int = CONTROL
         phase: cython.int = P_CLOCK
@@ -198,7 +209,7 @@ class Loop:
         try:
             clock.start()  # a device clock's driver may have no sample clock: a driver fault
             while True:
-                if mode == CONTROL and self.stop_requested is not None:
+                if mode == CONTROL and stop[0] is not None:
                     mode = self._wind_down(t)
                 phase = P_CLOCK
                 tick = clock.next()
@@ -239,7 +250,7 @@ class Loop:
                 c3 = perf()
                 beat[1] = c3
                 phase = P_RECORD
-                res.ticks += 1
+                ticks += 1
                 if lat_ns > late_ns:
                     res.late_ticks += 1
                 if tick.skipped:
@@ -251,7 +262,7 @@ class Loop:
                 buf[j + 3], buf[j + 4] = c2 - c1, c3 - c2
                 if sinks:
                     c4 = perf()
-                    rec = _record(res.ticks - 1, tick.k, t, wall_ns(), lat_ns, c3 - c0, c1 - c0,
+                    rec = _record(ticks - 1, tick.k, t, wall_ns(), lat_ns, c3 - c0, c1 - c0,
                                   c2 - c1, c3 - c2, sink_us, y, yr, yrd, u, law)
                     for s in sinks:
                         s.submit(rec)
@@ -269,10 +280,11 @@ class Loop:
                     if self._safe_done:
                         break
                     mode = self.mode  # a ramp that reached its end asks for the safe tick
-                if next_progress is not None and not (res.ticks & 255):
+                if next_progress is not None and not (ticks & 255):
                     now = time.monotonic()
                     if now >= next_progress:
                         next_progress = now + self.progress_s
+                        res.ticks = ticks
                         self.progress(t, self.duration_s, res)
             if self.stop_requested is not None:
                 ending = ("stopped", "", f"stopped by {self.stop_requested}"
@@ -307,6 +319,7 @@ class Loop:
             else:
                 ending = ("internal", type(exc).__name__, f"{exc} (in the loop, phase "
                           f"{('clock', 'read', 'check', 'update', 'write', 'record')[phase]})")
+        res.ticks = ticks
         self.mode = EXITING
         self._unwatch(old_handler)
         if P_READ <= phase <= P_WRITE or not self._zero(u):  # the last sample is not at 0 V
@@ -436,7 +449,8 @@ class Loop:
             for i in range(n):
                 yr[i], yrd[i] = self.refs[i](t)
             busy = time.perf_counter_ns() - self.beat[0]
-            rec = _record(res.ticks, tick.k, t, time.time_ns(), tick.lateness_ns, busy, busy,
+            seq = tick.k - res.skipped_ticks - tick.skipped  # k = seq + every deadline skipped
+            rec = _record(seq, tick.k, t, time.time_ns(), tick.lateness_ns, busy, busy,
                           0, 0, 0.0, [float("nan")] * n, yr, yrd, [0.0] * n, law)
             for s in self.sinks:
                 s.submit(rec)

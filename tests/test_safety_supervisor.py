@@ -108,7 +108,7 @@ def test_stale_timestamp_and_stale_flags_trip():
 
 def test_stuck_needs_the_pump_to_move():
     sup, _, _ = make(stuck_s=1.0, stuck_du=1.0)
-    sup.commands.u_last = [3.0, 3.0]
+    sup.u_last = [3.0, 3.0]
     assert feed(sup, [(5.0, 5.0)] * 300, u=(3.0, 3.0)) is None  # constant pump: no evidence
     sup, _, _ = make(stuck_s=1.0, stuck_du=1.0)
     k = None

@@ -29,7 +29,8 @@ def finite(u: list[float]) -> bool:
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
 class CommandFilter:
-    """Filters the law's u for n pumps; `u_last` is the last command sent."""
+    """Filters the law's u for n pumps (the last command sent is the caller's: the
+    supervisor owns it, zeros of a trip included)."""
 
     n = cython.declare(object, visibility="public")
     law = cython.declare(object, visibility="public")
@@ -41,9 +42,8 @@ class CommandFilter:
     _dry_u = cython.declare(object, visibility="public")
     _dry_rise = cython.declare(object, visibility="public")
     _gmax = cython.declare(object, visibility="public")
+    _gains = cython.declare(object, visibility="public")
     zero = cython.declare(object, visibility="public")
-    u_last = cython.declare(object, visibility="public")
-    commanded = cython.declare(object, visibility="public")
     _levels = cython.declare(object, visibility="public")
     _dry_t = cython.declare(object, visibility="public")
     _dry_y = cython.declare(object, visibility="public")
@@ -57,18 +57,17 @@ class CommandFilter:
         self._umin, self._umax = cfg.pump_range(min(law.limits.u_min), max(law.limits.u_max))
         self._slew, self._dry_s = cfg.slew_v_s, cfg.dry_s
         self._dry_u, self._dry_rise = cfg.dry_u, cfg.dry_rise_cm
-        self._gmax = cfg.gain_max
+        self._gmax, self._gains = cfg.gain_max, law.peak_gains  # every tank's gain group
         self.zero = [0.0] * n
-        self.u_last = [0.0] * n
-        self.commanded = False  # a command has reached the driver
         self._levels = levels
         self._dry_t: list[float | None] = [None] * n
         self._dry_y = [0.0] * n
 
-    def filter(self, t: float, dt: float, u: list[float]) -> list[float] | None:
-        """The command to send for the law's u, or None (a fault, in `fault`): the caller
-        trips and sends zero()."""
-        beta, kappa = self.law.peak_gains()
+    def filter(self, t: float, dt: float, u: list[float],
+               u_last: list[float]) -> list[float] | None:
+        """The command to send for the law's u (`u_last`: the last one sent), or None (a
+        fault, in `fault`): the caller trips and sends zeroed()."""
+        beta, kappa = self._gains()
         if beta > self._gmax or kappa > self._gmax:  # NaN (no adaptive law) passes
             self.fault = ("gain_bound", f"adaptive gains beta={beta:.4g}, kappa={kappa:.4g} "
                           f"exceed {self._gmax:g}")
@@ -83,7 +82,7 @@ class CommandFilter:
                 out = [lo if w < lo else hi if w > hi else w for w in u]
                 break
         if self._slew and dt > 0.0:
-            out = self._slew_limit(dt, out)
+            out = self._slew_limit(dt, out, u_last)
         if self._dry_s:
             dry_u, dry_t = self._dry_u, self._dry_t
             for i in range(self.n):
@@ -91,21 +90,19 @@ class CommandFilter:
                     if self._dry_run(t, out):
                         return None
                     break
-        self.commanded = True
         if out is not u:
             return self._apply(u, out)
-        self.u_last = u
         return u
 
     def zeroed(self, u: list[float]) -> list[float]:
         """The pumps at 0 V instead of the law's u (a trip, or held tripped)."""
         return self._apply(u, self.zero)
 
-    def _slew_limit(self, dt: float, out: list[float]) -> list[float]:
+    def _slew_limit(self, dt: float, out: list[float], u_last: list[float]) -> list[float]:
         """out with each channel's change since the last command held to slew_v_s dt."""
         d = self._slew * dt
         lim = [p - d if w < p - d else p + d if w > p + d else w
-               for w, p in zip(out, self.u_last)]
+               for w, p in zip(out, u_last)]
         return out if lim == out else lim
 
     def _apply(self, u: list[float], out: list[float]) -> list[float]:
@@ -113,7 +110,6 @@ class CommandFilter:
         adaptation next tick, as saturation does (anti-windup)."""
         out = list(out)
         self.law.applied(out, [a != b for a, b in zip(out, u)])
-        self.u_last = out
         return out
 
     def _dry_run(self, t: float, out: list[float]) -> bool:

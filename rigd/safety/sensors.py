@@ -26,7 +26,6 @@ class SensorChecks:
 
     cfg = cython.declare(object, visibility="public")
     n = cython.declare(object, visibility="public")
-    ok = cython.declare(object, visibility="public")
     _ymin = cython.declare(object, visibility="public")
     _ymax = cython.declare(object, visibility="public")
     _high = cython.declare(object, visibility="public")
@@ -48,7 +47,6 @@ class SensorChecks:
 
     def __init__(self, cfg: SafetyConfig, n: int) -> None:
         self.cfg, self.n = cfg, n
-        self.ok = True  # the last sample judged was plausible on every channel
         self._ymin, self._ymax, self._high = cfg.y_min, cfg.y_max, cfg.level_high
         self._rate = cfg.rate_cm_s if cfg.rate_cm_s else float("inf")
         self._jump, self._bad_max, self._stale_s = cfg.jump_cm, cfg.bad_samples, cfg.stale_s
@@ -64,10 +62,12 @@ class SensorChecks:
         self._pending: Fault | None = None  # a stuck sensor found, reported next
 
     def check(self, t: float, reading: Reading, u_last: list[float], commanded: bool,
-              fault: Fault | None) -> Fault | None:
-        """Judge one sample (sets `ok`); returns `fault` if given (an earlier finding wins),
-        else the first fault found on the channels, or None. `u_last`: the pumps' last
-        command, `commanded`: a command has reached the driver (stuck evidence starts)."""
+              fault: Fault | None) -> tuple | None:
+        """Judge one sample: None when every channel is plausible and nothing is wrong (the
+        common case, without a tuple), else (fault, ok): `fault` if given (an earlier finding
+        wins) or the first fault found on the channels or None, and whether every channel
+        was plausible. `u_last`: the pumps' last command, `commanded`: a command has reached
+        the driver (stuck evidence starts)."""
         n = self.n
         y = reading.levels
         v: float; ymin: float; ymax: float; rate: float; jump: float; high: float
@@ -108,8 +108,7 @@ class SensorChecks:
                          f"(limit {stale_s:g} s)")
         if self._pending is not None and fault is None:
             fault, self._pending = self._pending, None
-        self.ok = ok
-        return fault
+        return None if ok and fault is None else (fault, ok)
 
     def _implausible(self, t: float, i: int, v: float) -> Fault:
         """Why sample v of tank i failed check(), after bad_samples of them in a row."""

@@ -54,6 +54,10 @@ class Supervisor:
     beats = cython.declare(object, visibility="public")
     sensors = cython.declare(object, visibility="public")
     commands = cython.declare(object, visibility="public")
+    u_last = cython.declare(object, visibility="public")
+    commanded = cython.declare(object, visibility="public")
+    _sense = cython.declare(object, visibility="public")
+    _filter = cython.declare(object, visibility="public")
     _wd_ns = cython.declare(object, visibility="public")
     _healthy_since = cython.declare(object, visibility="public")
     _logs = cython.declare(object, visibility="public")
@@ -68,6 +72,10 @@ class Supervisor:
         self.beats = 0  # samples judged (a mask of it paces the log check)
         self.sensors = SensorChecks(cfg, n)
         self.commands = CommandFilter(cfg, n, law, self.sensors.y_good)
+        self.u_last = [0.0] * n  # the last command sent (zeros of a trip included)
+        self.commanded = False  # a command has reached the driver (stuck evidence starts)
+        # bound once: a method lookup on another object each tick costs more than the call
+        self._sense, self._filter = self.sensors.check, self.commands.filter
         self._wd_ns = int(cfg.watchdog_s * 1e9)
         self._healthy_since: float | None = None
         self._logs: list = []  # MCAP sinks whose failure is a safety matter (on_log_failure)
@@ -122,10 +130,10 @@ class Supervisor:
         if self._wd_ns and lateness_ns > self._wd_ns:
             fault = ("watchdog", f"tick {lateness_ns * 1e-6:.0f} ms late "
                      f"(watchdog {self.cfg.watchdog_s:g} s)")
-        cmd = self.commands
-        sensors = self.sensors
-        fault = sensors.check(t, reading, cmd.u_last, cmd.commanded, fault)
-        ok = sensors.ok
+        found = self._sense(t, reading, self.u_last, self.commanded, fault)
+        ok = True
+        if found is not None:
+            fault, ok = found
         if self._logs and not (self.beats & SINK_POLL) and fault is None:
             fault = self._log_check(t)
         if fault is None and ok and self.state == RUNNING:
@@ -159,15 +167,16 @@ class Supervisor:
     def command(self, t: float, dt: float, u: list[float] | None) -> list[float]:
         """What the driver gets for the law's u (None: the sample failed check(), so the last
         command is held); the law is told what was applied."""
-        cmd = self.commands
         if u is None:
-            u = cmd.u_last
+            u = self.u_last
         if self.state != TRIPPED:
-            out = cmd.filter(t, dt, u)
+            out = self._filter(t, dt, u, self.u_last)
             if out is not None:
+                self.u_last, self.commanded = out, True
                 return out
-            self._trip(t, *cmd.fault)
-        return cmd.zeroed(u)
+            self._trip(t, *self.commands.fault)
+        out = self.u_last = self.commands.zeroed(u)
+        return out
 
     # ---- trips ---------------------------------------------------------------------------
 
