@@ -33,8 +33,10 @@ def tiny_disk(tmp_path):
 
 @pytest.mark.parametrize("policy", ["stop", "continue"])
 def test_disk_full_mid_run(policy, tiny_disk):
-    cfg = load(None, ["rig.duration_s=300", f'log.path="{tiny_disk / "run.mcap"}"',
-                      f"safety.on_log_failure={policy}"])
+    # paced at 100x real time (3 s of wall time): the writer meets the full disk at one of its
+    # 0.5 s flushes, well inside the run, however fast the machine is
+    cfg = load(None, ["rig.duration_s=300", "loop.speed=100",
+                      f'log.path="{tiny_disk / "run.mcap"}"', f"safety.on_log_failure={policy}"])
     loop, res = execute(cfg, progress=False, handle_signals=False)
     codes = [e.code for e in res.events]
     assert "mcap_failed" in codes  # the sink says it died, and why

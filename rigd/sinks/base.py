@@ -61,6 +61,8 @@ class QueueSink:
         self._stall_ns = int(stall_s * 1e9)
         self._busy_ns = 0  # monotonic ns at which the worker took its current item (0: idle)
         self._stalled = False
+        self._sign: object = None  # consumer_progress() when last seen changing
+        self._sign_ns = 0
         self._owner: int | None = None  # the control thread (the one that started the sink)
         self._closing = False
         self._deadline = float("inf")  # closing: monotonic s by which the worker must be done
@@ -113,14 +115,27 @@ class QueueSink:
         return False
 
     def check_stall(self) -> bool:
-        """A worker on one item for stall_s fails the sink (from any thread; cheap)."""
+        """A worker on one item for stall_s while its consumer shows no sign of progress
+        fails the sink (from any thread; cheap while the worker is idle)."""
         busy = self._busy_ns
-        if busy and not self._stalled and time.monotonic_ns() - busy > self._stall_ns:
+        if not busy or self._stalled:
+            return self._stalled
+        now = time.monotonic_ns()
+        sign = self.consumer_progress()
+        if sign is not None and sign != self._sign:  # slow, not stuck: the window restarts
+            self._sign, self._sign_ns = sign, now
+        if now - max(busy, self._sign_ns) > self._stall_ns:
             self._stalled = True
-            self._fail(SinkError(f"{self.name} worker stalled: one write has taken over "
-                                 f"{self._stall_ns * 1e-9:g} s (stall_s); a stopped or hung "
-                                 f"consumer"))
+            self._fail(SinkError(f"{self.name} worker stalled: one write has waited over "
+                                 f"{self._stall_ns * 1e-9:g} s (stall_s) on a consumer that "
+                                 f"made no progress: stopped or hung"))
         return self._stalled
+
+    def consumer_progress(self) -> object:
+        """Something that changes while the worker's consumer makes progress (a slow consumer
+        on a loaded machine is not a stalled one); None: nothing to tell, time alone
+        decides."""
+        return None
 
     def hand_over(self) -> None:
         """Queue the buffered samples now (the control thread, or one acting for it)."""

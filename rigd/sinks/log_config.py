@@ -27,9 +27,10 @@ class LogConfig(_M):
     compression: Literal["zstd", "lz4", "none"] = "zstd"
     queue_batches: int = Field(64, ge=2, description="bounded sink queue, in batches of 0.1 s "
                                "(wall clock; a full queue drops and counts, never waits)")
-    stall_s: float = Field(2.0, gt=0.0, le=600.0, description="a log writer that takes no data "
-                           "for this long [s] while some waits has failed (stopped or hung): "
-                           "the loop stops waiting for it ([safety] on_log_failure decides)")
+    stall_s: float = Field(2.0, gt=0.0, le=600.0, description="a log writer that makes no "
+                           "progress (no CPU time) for this long [s] while data waits for it "
+                           "has failed (stopped or hung): the loop stops waiting for it "
+                           "([safety] on_log_failure decides)")
 
 
 class RerunConfig(_M):

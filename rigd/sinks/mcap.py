@@ -85,6 +85,18 @@ class McapSink(QueueSink):
                                   f"{os.strerror(rc)}")
         super()._fail(exc)
 
+    def consumer_progress(self) -> object:
+        """The writer process's CPU time (utime + stime, /proc): it grows while the writer
+        works, however slowly a loaded machine lets it, and not while it is stopped."""
+        if self._proc is None:
+            return None
+        try:
+            with open(f"/proc/{self._proc.pid}/stat", "rb") as f:
+                fields = f.read().rsplit(b")", 1)[1].split()
+            return int(fields[11]) + int(fields[12])
+        except (OSError, IndexError, ValueError):
+            return None
+
     # ---- worker thread -------------------------------------------------------------------
     def _send(self, data: bytes) -> None:
         """Write to the pipe's raw fd: no Python lock is held while a stopped writer keeps the
