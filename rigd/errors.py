@@ -18,7 +18,8 @@ CLEAN = ("completed", "stopped")
 
 def fault_ending(kind: str, code: str, message: str) -> tuple[str, int]:
     """stop_reason and exit code of a run the loop ended on fault `kind` ("driver" |
-    "safety" | "internal"); its event is `{kind}_{code}` with `message`, so replay rebuilds the same."""
+    "safety" | "internal"); its event is `{kind}_{code}` with `message`, so replay rebuilds
+    the same."""
     wording, exit_code = FAULTS[kind]
     return f"{wording} ({code}): {message}", exit_code
 

@@ -325,9 +325,8 @@ class Loop:
         if P_READ <= phase <= P_WRITE or not self._zero(u):  # the last sample is not at 0 V
             t, j, sink_us = self._safe_sample(tick, phase, reading, t, c0, c1, c2, buf, j,
                                               sink_us, times)
-        elif not self.forced:
-            boundary.bounded(driver.safe_state, self.call_s, "safe-state",
-                             lambda: self.forced is not None)
+        else:  # the last sample is the pumps at 0 V: their safe state once more, to be sure
+            boundary.bounded(driver.safe_state, self.call_s, "safe-state")
         times.fold(j)
         self._skips(t, 0, final=True)
         severity, code, message = res.end(*ending)
@@ -386,8 +385,7 @@ class Loop:
         interrupted tick (its levels where its reading passed the check, else NaN), or, when
         the fault fell between ticks, at the next deadline. Returns (t, j, sink_us)."""
         res, n, law = self.result, len(self.refs), self.law
-        ok, exc = boundary.bounded(self.driver.safe_state, self.call_s, "safe-state",
-                                   lambda: self.forced is not None)
+        ok, exc = boundary.bounded(self.driver.safe_state, self.call_s, "safe-state")
         if not ok or exc is not None:
             why = (f"safe_state() did not return within {self.call_s:g} s" if not ok else
                    f"safe_state() raised {type(exc).__name__}: {exc}")
@@ -492,7 +490,7 @@ class Loop:
             old = signal.signal(INTERRUPT, on_interrupt)
         self.beat[0] = self.beat[1] = 0
         self._watchdog = Watchdog(self.beat, self.driver, self.watchdog_s, interrupter(here),
-                                  self.hard_exit)
+                                  self.hard_exit, here)
         self._watchdog.start()
         return old
 

@@ -186,7 +186,9 @@ class _Run:
         drv, res = self.driver, self.res
         calls = (("safe_state", drv.safe_state),) if safe else ()
         for name, fn in (*calls, ("deactivate", drv.deactivate), ("close", drv.close)):
-            done, exc = boundary.bounded(fn, self.call_s, f"driver-{name}", self.abort)
+            # the pumps' safe state is waited for even after a second signal
+            abort = None if name == "safe_state" else self.abort
+            done, exc = boundary.bounded(fn, self.call_s, f"driver-{name}", abort)
             if done and exc is None:
                 continue
             if not done:

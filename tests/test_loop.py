@@ -1,11 +1,15 @@
 """The loop's contract: a stop request or a driver fault leaves the pumps at 0 V."""
 
+import math
+
+import pytest
+
 from rigd import build
 from rigd.config import load
 from rigd.errors import EXIT_DRIVER
 from rigd.record import fields
 
-from rigd.drivers.base import DriverTimeoutError
+from rigd.drivers.base import DriverTimeoutError, Reading
 
 from fakes import FakeTime, StallingDriver, StopAfter, Wrapped
 
@@ -86,3 +90,102 @@ def test_skipped_ticks_are_counted_and_reported_without_a_flood(make_loop):
     assert len(skips) <= 21 and len(skips) < res.skipped_ticks
     assert sum(int(e.message.split()[0]) for e in skips) == res.skipped_ticks
     assert all(b.t - a.t >= 1.0 for a, b in zip(skips, skips[1:-1]))
+
+
+class BadReading(Wrapped):
+    """The sim driver, whose read at tick n returns `bad(reading)` instead, or raises."""
+
+    def __init__(self, inner, n, bad):
+        super().__init__(inner)
+        self.n, self.k, self.bad = n, 0, bad
+
+    def read(self, t):
+        self.k += 1
+        r = self.inner.read(t)
+        return self.bad(r) if self.k == self.n else r
+
+
+def _nan_time(r):
+    return Reading(float("nan"), r.levels)
+
+
+def _raise(r):
+    raise ValueError("a plugin's own bug")
+
+
+@pytest.mark.parametrize("bad, code, says", [
+    (lambda r: None, "contract", "NoneType None, not a Reading"),
+    (lambda r: Reading(r.t, r.levels[:1]), "contract", "1 level(s), expected 2"),
+    (lambda r: Reading(r.t, [1, 2]), "contract", "level 1 as int 1, expected a float"),
+    (_nan_time, "contract", "sample time of nan: not finite"),
+    (lambda r: Reading(r.t - 1.0, r.levels), "contract", "earlier than the last one"),
+    (lambda r: Reading(r.t, r.levels, stale=[False]), "contract", "1 stale flag(s)"),
+    (_raise, "exception", "read() raised ValueError: a plugin's own bug"),
+])
+def test_what_a_driver_returns_or_raises_is_checked_at_the_boundary(make_loop, bad, code, says):
+    """Anything but n floats at a finite, non-decreasing time (or any exception) is a driver
+    fault naming the driver: exit 3, and the last sample is the pumps at 0 V, levels NaN."""
+    cfg = load(None, ["open_loop.until_s=0"])
+    drv = build.driver(cfg)
+    drv.open()
+    sink = StopAfter(10**9)
+    res = make_loop(cfg, BadReading(drv, 100, bad), sinks=[sink]).run()
+    assert res.exit_code == EXIT_DRIVER and res.events[-1].code == f"driver_{code}"
+    assert says in res.events[-1].message and "driver 'sim'" in res.events[-1].message
+    f = fields(2)
+    last = sink.records[-1]
+    assert res.ticks == 100 and last[f.index("u1")] == last[f.index("u2")] == 0.0
+    assert math.isnan(last[f.index("y1")]) and drv.plant.cmd == [0.0, 0.0]
+
+
+def test_no_nonfinite_command_reaches_a_driver_without_the_supervisor(make_loop):
+    """[safety] disabled, a sensor reading NaN: the law's u goes NaN, the loop's own check
+    trips u_nonfinite before driver.write (exit 4)."""
+    cfg = load(None, ["open_loop.until_s=0", "safety.enabled=false",
+                      "driver.faults=[{target='sensor1', kind='off', at_s=1.0}]"])
+
+    class Writes(Wrapped):
+        def __init__(self, inner):
+            super().__init__(inner)
+            self.sent = []
+
+        def write(self, t, u):
+            self.sent.append(list(u))
+            self.inner.write(t, u)
+
+    drv = build.driver(cfg)
+    drv.open()
+    w = Writes(drv)
+    res = make_loop(cfg, w).run()
+    assert res.exit_code == 4 and res.events[-1].code == "safety_u_nonfinite"
+    assert w.sent and all(v == v for u in w.sent for v in u)  # never a NaN to the driver
+    assert drv.plant.cmd == [0.0, 0.0]
+
+
+def test_a_blocked_read_is_a_link_fault_on_the_virtual_clock(make_loop):
+    """The watchdog zeroes the pumps and interrupts the blocked call (SIGUSR1 to this, the
+    main thread): driver_timeout, exit 3, with the 0 V sample."""
+    import threading
+
+    cfg = load(None, ["open_loop.until_s=0"])
+    drv = build.driver(cfg)
+    drv.open()
+    forever = threading.Event()
+
+    class Blocks(Wrapped):
+        k = 0
+
+        def read(self, t):
+            self.k += 1
+            if self.k == 50:
+                forever.wait()
+            return self.inner.read(t)
+
+    sink = StopAfter(10**9)
+    loop = make_loop(cfg, Blocks(drv), sinks=[sink])
+    loop.watchdog_s = 0.3
+    res = loop.run()
+    assert res.exit_code == EXIT_DRIVER and res.events[-1].code == "driver_timeout"
+    assert "did not return within 0.3 s" in res.events[-1].message
+    assert "in read()" in res.events[-1].message and "pumps zeroed" in res.events[-1].message
+    assert res.ticks == 50 and sink.records[-1][fields(2).index("u1")] == 0.0

@@ -115,10 +115,12 @@ class Daemon:
                     return int(kid)
         raise RuntimeError("no MCAP writer process")
 
-    def signal(self, sig: int) -> None:
+    def signal(self, sig: int, group: bool = False) -> None:
+        """sig to the daemon, or (group) to its process group, the log writer too: how a
+        Ctrl-C or a closed terminal arrives."""
         if self.t_action is None:
             self.t_action = time.monotonic()
-        os.kill(self.proc.pid, sig)
+        (os.killpg if group else os.kill)(self.proc.pid, sig)
 
     def finish(self, timeout_s: float) -> bool:
         """Wait for the exit; False (and the process group killed) if it hangs."""
@@ -136,11 +138,20 @@ def running(d: Daemon, n: int = 100) -> None:
     d.until(lambda: d.samples() >= n)
 
 
-def sig_mid_run(sig: int) -> Callable[[Daemon], None]:
+def sig_mid_run(sig: int, group: bool = False) -> Callable[[Daemon], None]:
     def act(d: Daemon) -> None:
         running(d)
-        d.signal(sig)
+        d.signal(sig, group)
     return act
+
+
+def twice_in_block(d: Daemon) -> None:
+    """Ctrl-C twice while the driver's read blocks (before the watchdog's bound)."""
+    d.until(lambda: d.noted("fault"))
+    d.signal(signal.SIGINT, group=True)
+    time.sleep(0.2)
+    d.t_last = time.monotonic()
+    os.killpg(d.proc.pid, signal.SIGINT)
 
 
 def sig_in_open(d: Daemon) -> None:
@@ -233,12 +244,16 @@ CASES = [
     Case("SIGTERM during a slow driver open", ("driver.open_s=30",), sig_in_open, exit_code=0,
          event="stopped", zero_last=False, bound="no tick run", bound_s=float("inf"),
          note="driver closed; the log holds the config and the stop"),
-    Case("SIGINT mid-run", (), sig_mid_run(signal.SIGINT), exit_code=0, event="stopped",
-         log_reader="mcap", bound=NEXT, bound_s=2 * TICK_S),
-    Case("SIGHUP mid-run", (), sig_mid_run(signal.SIGHUP), exit_code=0, event="stopped",
-         bound=NEXT, bound_s=2 * TICK_S),
+    Case("SIGINT (Ctrl-C, to the group) mid-run", (), sig_mid_run(signal.SIGINT, True),
+         exit_code=0, event="stopped", log_reader="mcap", bound=NEXT, bound_s=2 * TICK_S),
+    Case("SIGHUP (terminal closed, to the group) mid-run", (),
+         sig_mid_run(signal.SIGHUP, True), exit_code=0, event="stopped", bound=NEXT,
+         bound_s=2 * TICK_S),
     Case("SIGQUIT mid-run", (), sig_mid_run(signal.SIGQUIT), exit_code=0, event="stopped",
          bound=NEXT, bound_s=2 * TICK_S),
+    Case("Ctrl-C twice while read blocks", mode("block_read"), twice_in_block, exit_code=0,
+         event="stopped", bound="at the 2nd signal", bound_s=float("inf"),
+         note="the 2nd stops the stuck loop before the watchdog's bound"),
     Case("second SIGTERM during a 1000 s ramp", ("safety.ramp_down_s=1000",),
          second_sig_in_ramp, exit_code=0, event="ramp_down", bound=f"{NEXT} after the 2nd",
          bound_s=2 * TICK_S),

@@ -56,7 +56,8 @@ class Watchdog(threading.Thread):
 
     def __init__(self, beat: list[int], driver: Driver, timeout_s: float,
                  interrupt: Callable[[], None] | None = None,
-                 hard_exit: Callable[[str], None] | None = None) -> None:
+                 hard_exit: Callable[[str], None] | None = None,
+                 loop_thread: threading.Thread | None = None) -> None:
         super().__init__(name="rigd-watchdog", daemon=True)
         self.beat, self.driver, self.timeout_s = beat, driver, timeout_s
         self._interrupt, self._hard_exit = interrupt, hard_exit
@@ -64,7 +65,7 @@ class Watchdog(threading.Thread):
         self.message: str | None = None  # why it fired (read by the loop's handler)
         self.zeroed: bool | None = None  # safe_state returned (None: not fired)
         self.acked = threading.Event()  # the loop took the interrupt
-        self._main = threading.main_thread().ident
+        self._loop = (loop_thread or threading.main_thread()).ident
 
     def run(self) -> None:
         limit = int(self.timeout_s * 1e9)
@@ -111,23 +112,21 @@ class Watchdog(threading.Thread):
                             f"{self.timeout_s:g} s of the interrupt")
 
     def _where(self) -> str:
-        """Where the control thread is: its innermost frame, and the outermost frame of the
-        driver's own module (the call the loop made), when those are Python frames."""
-        frame = sys._current_frames().get(self._main)
+        """Where the control thread is: its innermost frame, and the outermost frame of one of
+        the driver's own methods (the call the loop made), where those are Python frames."""
+        frame = sys._current_frames().get(self._loop)
         if frame is None:
             return ""
-        inner = frame
-        mod = sys.modules.get(type(self.driver).__module__)
-        path = getattr(mod, "__file__", None)
-        call = None
-        f = frame
+        methods = {getattr(fn, "__code__", None): name for klass in type(self.driver).__mro__
+                   for name, fn in vars(klass).items()}
+        call, f = None, frame
         while f is not None:
-            if path is not None and f.f_code.co_filename == path:
-                call = f
+            if f.f_code in methods:
+                call = methods[f.f_code]
             f = f.f_back
-        at = f", blocked at {os.path.basename(inner.f_code.co_filename)}:{inner.f_lineno} " \
-             f"in {inner.f_code.co_name}()"
-        return (f" in {call.f_code.co_name}(){at}" if call is not None else at)
+        at = (f", blocked at {os.path.basename(frame.f_code.co_filename)}:{frame.f_lineno} "
+              f"in {frame.f_code.co_name}()")
+        return f" in {call}(){at}" if call is not None else at
 
     def halt(self) -> None:
         self._halt.set()

@@ -116,20 +116,22 @@ class QueueSink:
 
     def check_stall(self) -> bool:
         """A worker on one item for stall_s while its consumer shows no sign of progress
-        fails the sink (from any thread; cheap while the worker is idle)."""
+        fails the sink (from any thread; a compare, until a write has waited stall_s)."""
         busy = self._busy_ns
         if not busy or self._stalled:
             return self._stalled
         now = time.monotonic_ns()
-        sign = self.consumer_progress()
+        if now - max(busy, self._sign_ns) <= self._stall_ns:
+            return False
+        sign = self.consumer_progress()  # only now: it may cost a system call
         if sign is not None and sign != self._sign:  # slow, not stuck: the window restarts
             self._sign, self._sign_ns = sign, now
-        if now - max(busy, self._sign_ns) > self._stall_ns:
-            self._stalled = True
-            self._fail(SinkError(f"{self.name} worker stalled: one write has waited over "
-                                 f"{self._stall_ns * 1e-9:g} s (stall_s) on a consumer that "
-                                 f"made no progress: stopped or hung"))
-        return self._stalled
+            return False
+        self._stalled = True
+        self._fail(SinkError(f"{self.name} worker stalled: one write has waited over "
+                             f"{self._stall_ns * 1e-9:g} s (stall_s) on a consumer that made "
+                             f"no progress: stopped or hung"))
+        return True
 
     def consumer_progress(self) -> object:
         """Something that changes while the worker's consumer makes progress (a slow consumer
@@ -200,7 +202,8 @@ class QueueSink:
                 break
             if self.failed is not None:
                 continue  # keep draining so the control thread never blocks on a dead sink
-            self._busy_ns = time.monotonic_ns()
+            self._sign = self.consumer_progress()  # where a stall window would start
+            self._busy_ns = self._sign_ns = time.monotonic_ns()
             try:
                 if kind == "s":
                     self.write_samples(item)

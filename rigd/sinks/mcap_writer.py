@@ -8,8 +8,9 @@ Crash safety: the open chunk is closed and written out (Writer.flush) at least e
 `flush_s` of wall time while data arrives, so a SIGKILL of both processes loses at most
 flush_s plus the daemon's batch time of samples. If only the daemon dies, stdin reaches EOF and
 this process seals the file itself (indexed, with an error event saying the daemon vanished).
-It ignores SIGINT/SIGTERM: a Ctrl-C reaches the whole process group, and the daemon, not the
-terminal, decides when the log ends. It runs at nice 10, so it never preempts the loop.
+It ignores the daemon's stop signals (SIGINT, SIGTERM, SIGHUP, SIGQUIT): a Ctrl-C or a closed
+terminal reaches the whole process group, and the daemon, not the terminal, decides when the
+log ends. It runs at nice 10, so it never preempts the loop.
 
 Frames: kind (1 byte) + length (uint32 LE) + payload:
   C: JSON {"config": ..., "toml": ..., "rigd_version": ..., "fields": [...], ...}
@@ -130,7 +131,7 @@ def main(argv: list[str]) -> int:
 
 def _serve(argv: list[str]) -> int:
     fd, compression, flush_s, chunk_size = int(argv[0]), argv[1], float(argv[2]), int(argv[3])
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT):
         signal.signal(sig, signal.SIG_IGN)
     os.nice(10)  # on a busy machine the control loop, not the log, gets the CPU first
     out = os.fdopen(fd, "wb", buffering=1 << 16)
