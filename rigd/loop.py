@@ -47,6 +47,8 @@ SKIP_EVENT_S = 1.0  # at most one overrun_skip event per second of rig time
 CONTROL, RAMP, SAFE, EXITING = 0, 1, 2, 3
 # where a tick is, to tell a driver's fault from rigd's own
 P_CLOCK, P_READ, P_CHECK, P_UPDATE, P_WRITE, P_RECORD = 0, 1, 2, 3, 4, 5
+PHASE_NAMES = ("the clock", "driver read", "the reading's check", "the law's update",
+               "driver write", "the record")
 _DRIVER_CALLS = {P_READ: "read", P_WRITE: "write"}
 
 
@@ -317,14 +319,14 @@ class Loop:
                 err = boundary.crash(driver, _DRIVER_CALLS.get(phase, "sample_clock"), exc)
                 ending = ("driver", err.code, str(err))
             else:
-                ending = ("internal", type(exc).__name__, f"{exc} (in the loop, phase "
-                          f"{('clock', 'read', 'check', 'update', 'write', 'record')[phase]})")
+                ending = ("internal", type(exc).__name__, f"{exc} (in the loop, at "
+                          f"{PHASE_NAMES[phase]})")
         res.ticks = ticks
         self.mode = EXITING
         self._unwatch(old_handler)
         if P_READ <= phase <= P_WRITE or not self._zero(u):  # the last sample is not at 0 V
-            t, j, sink_us = self._safe_sample(tick, phase, reading, t, c0, c1, c2, buf, j,
-                                              sink_us, times)
+            t, j = self._safe_sample(tick, phase, reading, t, c0, c1, c2, buf, j, sink_us,
+                                     times)
         else:  # the last sample is the pumps at 0 V: their safe state once more, to be sure
             boundary.bounded(driver.safe_state, self.call_s, "safe-state")
         times.fold(j)
@@ -380,10 +382,11 @@ class Loop:
         return u
 
     def _safe_sample(self, tick, phase: int, reading, t: float, c0: int, c1: int, c2: int,
-                     buf, j: int, sink_us: float, times: TickTimes) -> tuple[float, int, float]:
+                     buf, j: int, sink_us: float, times: TickTimes) -> tuple[float, int]:
         """The pumps to 0 V with safe_state() (bounded), recorded as the last sample: at the
         interrupted tick (its levels where its reading passed the check, else NaN), or, when
-        the fault fell between ticks, at the next deadline. Returns (t, j, sink_us)."""
+        the fault fell between ticks, at the next deadline. Returns (t, j): the sample's rig
+        time and the timing buffer's fill."""
         res, n, law = self.result, len(self.refs), self.law
         ok, exc = boundary.bounded(self.driver.safe_state, self.call_s, "safe-state")
         if not ok or exc is not None:
@@ -391,10 +394,10 @@ class Loop:
                    f"safe_state() raised {type(exc).__name__}: {exc}")
             self.event(t, "error", "safe_state_failed", f"{boundary.describe(self.driver)} "
                        f"{why}: the pumps could not be confirmed at 0 V")
-            return t, j, sink_us
+            return t, j
         now = time.perf_counter_ns()
         if tick is None:
-            return t, j, sink_us  # the clock never started: no tick to speak of
+            return t, j  # the clock never started: no tick to speak of
         within = P_READ <= phase <= P_WRITE
         if within:  # the interrupted tick becomes the safe sample
             k, t, lat_ns = tick.k, tick.t, tick.lateness_ns
@@ -433,7 +436,7 @@ class Loop:
                     s.submit(rec)
                 except Exception as exc:  # noqa: BLE001 - a broken sink must not stop the way out
                     self.event(t, "error", "sink_failed", f"{type(exc).__name__}: {exc}")
-        return t, j, 0.0
+        return t, j
 
     def last_gasp(self, why: str, zeroed: bool) -> None:
         """The watchdog's last resort, from its thread while the control thread is stuck in a
@@ -468,7 +471,7 @@ class Loop:
     def _stuck_in(self, phase: int, c0: int) -> str:
         """For a forced stop: where the loop was, when it was stuck in a driver call."""
         if P_READ <= phase <= P_WRITE:
-            return (f"; the loop was in driver {_DRIVER_CALLS.get(phase, 'tick')} for "
+            return (f"; the loop was in {PHASE_NAMES[phase]} for "
                     f"{(time.perf_counter_ns() - c0) * 1e-9:.2f} s")
         return ""
 

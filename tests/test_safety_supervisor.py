@@ -254,20 +254,27 @@ class RecordingSim(Wrapped):
         self.inner.safe_state()
 
 
-def test_signal_stop_ramps_the_pumps_down_then_zeroes_them():
-    """The ramp belongs to the loop: every ramp tick and the final 0 V tick is a sample."""
+def ramp_run(ramp_down_s, sink, duration_s=10.0):
+    """A supervised loop on the sim (open loop at 0.9234 V) whose sink asks it to stop; its
+    recording driver and the result."""
     from rigd.loop import Loop
-    from rigd.record import fields
 
-    cfg = load(None, ["open_loop.until_s=100", "safety.ramp_down_s=0.5"])
+    cfg = load(None, ["open_loop.until_s=100", f"safety.ramp_down_s={ramp_down_s}"])
     drv = RecordingSim(cfg)
     law = build.law(cfg)
-    sink = StopAfter(200)
-    loop = Loop(drv, law, build.references(cfg), build.clock(cfg), 10.0, 0.01,
+    loop = Loop(drv, law, build.references(cfg), build.clock(cfg), duration_s, 0.01,
                 build.tank_stats(cfg), [sink], supervisor=build.supervisor(cfg, law),
                 ramp_down_s=cfg.safety.ramp_down_s)
     sink.loop = loop
-    res = loop.run()
+    return drv, loop.run()
+
+
+def test_signal_stop_ramps_the_pumps_down_then_zeroes_them():
+    """The ramp belongs to the loop: every ramp tick and the final 0 V tick is a sample."""
+    from rigd.record import fields
+
+    sink = StopAfter(200)
+    drv, res = ramp_run(0.5, sink)
     assert res.exit_code == 0 and res.ticks == 250  # 200, then 49 ramp ticks and the safe tick
     i = fields(2).index("u1")
     ramp = [r[i] for r in sink.records[200:]]
@@ -280,22 +287,12 @@ def test_signal_stop_ramps_the_pumps_down_then_zeroes_them():
 
 
 def test_a_second_signal_cuts_the_ramp_short():
-    from rigd.loop import Loop
-
     class Forcing(StopAfter):
         def submit(self, rec):
             super().submit(rec)
             if len(self.records) == 210:
                 self.loop.forced = "SIGINT"
 
-    cfg = load(None, ["open_loop.until_s=100", "safety.ramp_down_s=1e4"])
-    drv = RecordingSim(cfg)
-    law = build.law(cfg)
-    sink = Forcing(200)
-    loop = Loop(drv, law, build.references(cfg), build.clock(cfg), 1e5, 0.01,
-                build.tank_stats(cfg), [sink], supervisor=build.supervisor(cfg, law),
-                ramp_down_s=cfg.safety.ramp_down_s)
-    sink.loop = loop
-    res = loop.run()
+    drv, res = ramp_run(1e4, Forcing(200), duration_s=1e5)
     assert res.ticks == 211 and drv.writes[210][1] == [0.0, 0.0]  # the next tick is safe
     assert "second signal" in res.stop_reason and res.exit_code == 0
