@@ -46,6 +46,6 @@ def test_chaos_case(case, tmp_path):
             assert o.replay[0] == o.summary["stop_reason"]
     if case.log_reader == "mcap":  # the mcap package's own indexed reader agrees
         assert o.mcap["mcap_samples"] == o.samples and o.mcap["mcap_events"] == o.log_events
-    if "open" in case.name:  # start-up: the driver closed, the log says why (not 0 bytes)
+    if case.act is chaos.sig_in_open:  # start-up: the driver closed, the log says why
         assert o.driver_closed and o.log_bytes > 0 and o.samples == 0
         assert o.log_events == ["stopped"] and "during driver open" in o.summary["stop_reason"]

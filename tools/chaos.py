@@ -49,10 +49,11 @@ kind = "hostile"
 class Daemon:
     """One rigd process against the hostile driver, in its own session; what it left."""
 
-    def __init__(self, work: Path, sets: tuple[str, ...], clock: str) -> None:
+    def __init__(self, work: Path, sets: tuple[str, ...], clock: str,
+                 config: str = CONFIG) -> None:
         self.work, self.log, self.trace = work, work / "run.mcap", work / "trace.jsonl"
         cfg = work / "chaos.toml"
-        cfg.write_text(CONFIG)
+        cfg.write_text(config)
         cmd = [sys.executable, "-m", "rigd", "--config", str(cfg), "--json", "--log",
                str(self.log), "--set", f'driver.trace="{self.trace}"',
                "--set", f"loop.clock={clock}"]
@@ -205,6 +206,10 @@ class Case:
     bound: str = "1 tick"  # the stated bound from the fault to 0 V
     bound_s: float = TICK_S
     clock: str = "wall"
+    config: str = CONFIG  # the daemon's TOML (another driver: its own config)
+    # run before the daemon starts, given the work dir (e.g. an emulator for a real protocol's
+    # driver); what it returns (processes) is killed when the case is over
+    before: Callable[[Path], list[subprocess.Popen]] | None = None
     summary: bool = True  # the daemon prints its summary (not on the watchdog's last resort)
     log_reader: str = "rigd"  # "mcap": also through the mcap package's own indexed reader
     sealed: str | None = "daemon"  # who closed the log: the daemon, its writer (let go of
@@ -308,7 +313,8 @@ def run_case(case: Case, work: Path) -> Outcome:
 
     work.mkdir(parents=True, exist_ok=True)
     install_plugin(work)
-    d = Daemon(work, case.sets, case.clock)
+    helpers = case.before(work) if case.before is not None else []
+    d = Daemon(work, case.sets, case.clock, case.config)
     try:
         if case.act is not None:
             case.act(d)
@@ -316,6 +322,10 @@ def run_case(case: Case, work: Path) -> Outcome:
     finally:
         if d.alive():
             os.killpg(d.proc.pid, signal.SIGKILL)
+        for h in helpers:
+            if h.poll() is None:
+                h.kill()
+                h.wait(30)
         if d.stopped_writer is not None:  # let it seal the file, then read it
             try:
                 os.kill(d.stopped_writer, signal.SIGCONT)
