@@ -55,9 +55,11 @@ class Limits:
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
 class ControlLaw:
-    """Stateful but pure: everything it knows comes in through step(); results are attributes
-    (u, u_raw, xhat, dhat, dhat_dot, saturated, held, closed_loop), the controller's sigma and
-    law_fields(), read by the recorder, and peak_gain(), read by the supervisor."""
+    """Stateful but pure: everything it knows comes in through step() and applied(); results
+    are attributes (u, u_raw, xhat, dhat, dhat_dot, saturated, held, closed_loop), sigma and
+    law_fields(), read by the recorder, and peak_gain(), read by the supervisor. Only its own
+    methods change its state: whoever changes what reaches the pumps (the supervisor's filter, a
+    trip, the loop's ramp-down) says so through applied()."""
 
     # the compiled class's fields (public: the recorder and the supervisor read them)
     model = cython.declare(object, visibility="public")
@@ -100,6 +102,18 @@ class ControlLaw:
         self.held = False
         self._y = None  # previous measurement, for the DO's ZOH step
         self._t0 = 0.0
+
+    @property
+    def sigma(self) -> list[float]:
+        """The sliding variable C e (25)-(30) of the last step, per channel."""
+        return self.controller.sigma
+
+    def applied(self, u: list[float], clamped: list[bool]) -> None:
+        """What reached the pumps this tick, where it differs from step()'s u: the model (74)
+        advances with it next tick, and a clamped channel freezes adaptation next tick, as
+        saturation does (anti-windup)."""
+        self.u = list(u)
+        self.saturated = list(clamped)
 
     def peak_gain(self) -> float:
         """The active law's largest adaptive gain (NaN: none), for the safety supervisor."""
