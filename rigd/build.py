@@ -22,6 +22,9 @@ from .control.observer import OutputDO
 from .control.signals import Signal
 
 if TYPE_CHECKING:
+    from .api.commands import Controls
+    from .api.server import Endpoint
+    from .loop import Loop
     from .safety import Supervisor
     from .sinks.base import QueueSink
 
@@ -109,3 +112,23 @@ def sinks(cfg: Config) -> list[QueueSink]:
         r = cfg.rerun
         out.append(RerunSink(parse(r.mode), cfg.rig.tanks, virtual, decimation(cfg), r.bind))
     return out
+
+
+def endpoint(cfg: Config) -> Endpoint | None:
+    """The control endpoint ([api]), its sockets bound, or None when it is off for this run.
+    Raises EndpointError for a socket that cannot be made safely (before the rig is touched)."""
+    if not cfg.api.active(cfg.loop.clock, cfg.loop.speed):
+        return None
+    from .api.server import Endpoint
+
+    return Endpoint(cfg.api)
+
+
+def controls(cfg: Config, loop: Loop, sinks: list[QueueSink]) -> Controls | None:
+    """The loop's command path, when the run has an endpoint or a [[commands]] schedule."""
+    if not cfg.commands and not cfg.api.active(cfg.loop.clock, cfg.loop.speed):
+        return None
+    from .api.commands import Controls
+
+    logs = [str(s.path) for s in sinks if getattr(s, "name", "") == "mcap"]
+    return Controls(cfg, loop, logs[0] if logs else None)

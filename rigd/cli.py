@@ -16,6 +16,7 @@ COMMAND_MODULES = {
     "recover": "rigd.cli_log",
     "identify": "rigd.cli_log",
     "emulate": "rigd.cli_emulate",
+    "ctl": "rigd.ctl",
 }
 
 

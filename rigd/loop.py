@@ -6,9 +6,12 @@ Nothing after driver.write may delay the next tick: sinks take records without w
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Protocol, Sequence
+
+import cython
 
 from rigd.drivers.base import Driver, DriverError
 
@@ -82,6 +85,7 @@ class Loop:
         self.progress, self.progress_s = progress, progress_s
         self.result = RunResult(tanks=tank_stats)
         self.stop_requested: str | None = None  # set by a signal handler: the reason
+        self.commands = None  # rigd.api.commands.Controls: operator commands, at the update phase
         self._skip_pending, self._skip_next_t = 0, 0.0
         self.supervisor = supervisor  # rigd.safety: checks each reading, filters each u
         if supervisor is not None:
@@ -117,6 +121,9 @@ class Loop:
         next_progress = wall0 + self.progress_s if self.progress and self.progress_s else None
         t = 0.0
         sup = self.supervisor
+        cmds = self.commands  # idle: one truth test and one compare per tick
+        inbox = cmds.inbox if cmds is not None else ()
+        next_at: cython.double = cmds.next_at if cmds is not None else math.inf
         yr, yrd = [0.0] * n, [0.0] * n  # refilled each tick; the law and records copy them
         if sup is not None:
             sup.begin(driver, wall=not getattr(clock, "virtual", False))
@@ -131,6 +138,8 @@ class Loop:
                 reading = driver.read(t)
                 c1 = perf()
                 y = reading.levels
+                if inbox or t >= next_at:  # commands change references and the law first
+                    next_at = cmds.apply(t)
                 for i in range(n):
                     yr[i], yrd[i] = refs[i](t)
                 if sup is None:

@@ -39,7 +39,7 @@ SCALARS = (
     Field("lateness_us", "float64", "us", "tick start - deadline"),
     Field("compute_us", "float64", "us", "read + update + write of this tick"),
     Field("read_us", "float64", "us", "the read phase of `compute_us`"),
-    Field("update_us", "float64", "us", "the update phase (reference, law, supervisor)"),
+    Field("update_us", "float64", "us", "the update phase (operator commands, reference, law, supervisor)"),
     Field("write_us", "float64", "us", "the write phase"),
     Field("sink_us", "float64", "us", "the previous tick's record + sink hand-over (a record "
           "cannot hold its own)"),

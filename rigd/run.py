@@ -25,9 +25,18 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (),
             handle_signals: bool = True) -> tuple[Loop | None, RunResult]:
     """Run cfg. A driver that cannot open ends the run with exit code 3 before any tick.
     `progress`: True for the stderr progress line, or a callable(t, total, result)."""
+    from .api.paths import EndpointError
+
+    try:
+        endpoint = build.endpoint(cfg)  # [api]: the socket is bound before the rig is touched
+    except EndpointError as exc:
+        return None, RunResult(tanks=build.tank_stats(cfg), exit_code=EXIT_USAGE,
+                               stop_reason=str(exc))
     try:
         own = build.sinks(cfg)  # [log], [rerun]: a bad log path fails before the rig
     except sinks_mod.SinkError as exc:
+        if endpoint is not None:
+            endpoint.close()
         return None, RunResult(tanks=build.tank_stats(cfg), exit_code=EXIT_USAGE,
                                stop_reason=str(exc))
     driver = build.driver(cfg)
@@ -37,6 +46,8 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (),
     except DriverError as exc:
         driver.safe_state()
         driver.close()
+        if endpoint is not None:
+            endpoint.close()
         res = RunResult(tanks=build.tank_stats(cfg), exit_code=EXIT_DRIVER,
                         stop_reason=f"driver fault ({exc.code}) at start: {exc}")
         res.events.append(Event(0.0, "error", f"driver_{exc.code}", res.stop_reason))
@@ -48,6 +59,7 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (),
                 progress=progress if callable(progress) else (_progress if progress else None),
                 progress_s=cfg.loop.progress_s,
                 supervisor=build.supervisor(cfg, law))
+    controls = build.controls(cfg, loop, own)  # operator commands: [api], [[commands]]
     old: dict[int, Any] = {}
     if handle_signals:
         def stop(signum, frame):
@@ -63,8 +75,14 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (),
         loop.event(0.0, "warning", code, message)
     loop.clock.idle = rt.gc_policy.idle if rt.gc_policy is not None else None
     try:
+        if endpoint is not None:
+            endpoint.start(controls)
+            loop.event(0.0, "info", "api_listening", endpoint.describe())
         res = loop.run()
     finally:
+        if endpoint is not None:
+            endpoint.close()
+            loop.event(loop.result.rig_time_s, "info", "api_closed", endpoint.counts())
         rt.restore()
         loop.result.rt = rt.report()
         loop.result.tick_modules = accel.status()

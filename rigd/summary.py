@@ -65,6 +65,12 @@ def render(s: dict[str, Any]) -> str:
         "real-time settings: " + _rt(s.get("rt", {})),
         _build(s.get("tick_modules")),
     ]
+    cmds = [e for e in s["events"] if e["code"].startswith("cmd_")]
+    if cmds:  # live and scheduled commands (rigd.api), as applied
+        lines.append(f"commands: {len(cmds)} applied")
+        lines += [f"  {e['t']:10.3f} s {e['code'][4:]} {e['message']}" for e in cmds[:50]]
+        if len(cmds) > 50:
+            lines.append(f"  ... {len(cmds) - 50} more (rigd replay --json lists every event)")
     warn = [e for e in s["events"] if e["severity"] != "info"]
     if warn:
         lines.append(f"events: {len(s['events'])} ({len(warn)} warnings/errors), last: "

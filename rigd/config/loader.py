@@ -59,7 +59,8 @@ def _loc(loc: tuple, raw: dict) -> str:
             out[-1:] = [f"{out[-1]}[{part}]" if out else f"[{part}]"]
             node = node[part] if isinstance(node, list) and part < len(node) else None
             continue
-        if isinstance(node, dict) and part not in node and node.get("kind") == part:
+        if isinstance(node, dict) and part not in node and part in (node.get("kind"),
+                                                                    node.get("method")):
             continue  # discriminator tag, not a key
         if isinstance(node, dict) and part not in node and (
                 part in ("builtin", "plugin") or part.startswith(("function-", "tagged"))):
@@ -82,7 +83,8 @@ def format_validation(err: ValidationError, source: str, raw: dict) -> str:
                        f"[controller.{raw['controller'].get('kind', 'ablsmc')}] "
                        f"{e['loc'][1]} = ...")
         elif e["type"] == "union_tag_invalid":
-            msg = f"unknown kind {e['input'].get('kind')!r}; expected {e['ctx']['expected_tags']}"
+            tag = str(e["ctx"].get("discriminator", "kind")).strip("'")
+            msg = f"unknown {tag} {e['input'].get(tag)!r}; expected {e['ctx']['expected_tags']}"
         elif e["type"] == "union_tag_not_found":
             msg = f"missing 'kind'; expected {e['ctx'].get('discriminator', 'kind')}"
         elif "input" in e and not isinstance(e["input"], dict):

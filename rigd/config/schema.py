@@ -23,6 +23,7 @@ from rigd.drivers.plugin_config import PluginDriverConfig
 from rigd.drivers.serial.config import SerialDriverConfig
 from rigd.drivers.sim.config import SimDriverConfig
 
+from ..api.config import ApiConfig, ScheduledCommand, check_schedule
 from ..safety_config import SafetyConfig
 from ..sinks.log_config import LogConfig, RerunConfig
 
@@ -103,6 +104,10 @@ class ControllerBase(Params):
     def gains(self) -> Params:
         """The active law's gains."""
         return getattr(self, _FIELD[self.kind])
+
+    def table(self, kind: str) -> Params:
+        """The gains table of law `kind` (a live switch of law starts from it)."""
+        return getattr(self, _FIELD[kind])
 
 
 def _field_name(kind: str) -> str:
@@ -185,6 +190,9 @@ class Config(Params):
     log: LogConfig = LogConfig()
     rerun: RerunConfig = RerunConfig()
     driver: AnyDriverConfig = SimDriverConfig()
+    api: ApiConfig = ApiConfig()
+    commands: list[ScheduledCommand] = Field(default_factory=list, description="[[commands]]: "
+                                             "live commands at set rig times (rigd.api)")
 
     @model_validator(mode="after")
     def _consistent(self) -> "Config":
@@ -202,6 +210,7 @@ class Config(Params):
                     law.check(section, n)
                 except ValueError as exc:
                     raise ValueError(f"{where}.{exc}") from None
+        check_schedule(self.commands, kind, self.controller, n)
         a, b = self.metrics.window_s
         if b <= a:
             raise ValueError(f"metrics.window_s must be [start, end] with end > start, got "

@@ -1,0 +1,87 @@
+"""A synchronous JSON-RPC client of the control endpoint (what `rigd ctl` and the tests use)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import socket
+from pathlib import Path
+from typing import Any, Iterator
+
+from .protocol import MAX_LINE
+
+
+class RpcFailed(Exception):
+    """The daemon answered with an error."""
+
+    def __init__(self, code: int, message: str, data: Any = None) -> None:
+        super().__init__(message)
+        self.code, self.message, self.data = code, message, data
+
+
+class Client:
+    """One connection: call() waits for its reply (notifications that arrive meanwhile are
+    kept for notifications()); every wait is bounded by timeout_s."""
+
+    def __init__(self, path: str | Path | None = None, tcp: tuple[str, int] | None = None,
+                 token: str = "", name: str = "rigd ctl", timeout_s: float = 10.0) -> None:
+        if tcp is not None:
+            self.sock = socket.create_connection(tcp, timeout=timeout_s)
+        else:
+            self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            self.sock.settimeout(timeout_s)
+            self.sock.connect(str(path))
+        self._buf = b""
+        self._ids = itertools.count(1)
+        self._notes: list[dict] = []
+        self.hello = self.call("hello", {"client": name, **({"token": token} if token else {})})
+
+    def close(self) -> None:
+        self.sock.close()
+
+    def __enter__(self) -> "Client":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _line(self) -> dict | list:
+        while b"\n" not in self._buf:
+            chunk = self.sock.recv(1 << 16)
+            if not chunk:
+                raise ConnectionError("the daemon closed the connection")
+            self._buf += chunk
+            if len(self._buf) > 64 * MAX_LINE:
+                raise ConnectionError("reply line too long")
+        raw, self._buf = self._buf.split(b"\n", 1)
+        return json.loads(raw)
+
+    def send(self, method: str, params: dict | None = None) -> int:
+        rid = next(self._ids)
+        req: dict[str, Any] = {"jsonrpc": "2.0", "id": rid, "method": method}
+        if params is not None:
+            req["params"] = params
+        self.sock.sendall(json.dumps(req).encode() + b"\n")
+        return rid
+
+    def call(self, method: str, params: dict | None = None) -> Any:
+        rid = self.send(method, params)
+        while True:
+            msg = self._line()
+            if isinstance(msg, dict) and "method" in msg and "id" not in msg:
+                self._notes.append(msg)
+                continue
+            if isinstance(msg, dict) and msg.get("id") in (rid, None):
+                if "error" in msg:
+                    e = msg["error"]
+                    raise RpcFailed(e.get("code", 0), e.get("message", ""), e.get("data"))
+                return msg["result"]
+
+    def notifications(self) -> Iterator[dict]:
+        """Notifications as they come (after subscribe), until the connection ends."""
+        while True:
+            while self._notes:
+                yield self._notes.pop(0)
+            msg = self._line()
+            if isinstance(msg, dict) and "method" in msg:
+                yield msg

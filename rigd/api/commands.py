@@ -1,0 +1,415 @@
+"""The command path: a request validated where it arrives, queued, applied by the loop.
+
+Any thread (the endpoint, a schedule, a config reload) calls Controls.submit(): the params are
+validated by the method's model (methods.parse) and the command joins `inbox`. The loop, in
+the update phase of its next tick, calls apply(t) when the inbox is not empty or a timed action
+is due (`next_at`: the [[commands]] schedule, a reference at a later rig time, the end of a
+blend): an idle tick pays one truth test and one float compare. Each command is checked against
+the loop's state, then committed whole, or refused with nothing changed (counted, and the
+client told). Every applied command is an event `cmd_<method>` naming its sender and params, at
+the rig time of the tick it changed.
+
+Controls owns the mode (auto, manual, hold) and the laws that ran in this run; the ControlLaw
+keeps owning its state, changed only through its attributes in the loop's own thread.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import json
+import math
+import threading
+import time
+from collections import deque
+from dataclasses import replace
+from typing import Any, Callable
+
+from rigd.control import controllers
+from rigd.control.law import record_picker
+from rigd.control.signal_spec import build as build_signal
+from rigd.control.signals import Constant
+
+from .. import build
+from ..record import fields
+from .methods import METHODS, Invalid, invalid, parse
+from .transfer import Blend, ManualPumps, Ramp, shifted
+
+Reply = Callable[[Any, Exception | None], None]  # (result, error), called on the loop thread
+MAX_QUEUE = 64  # commands waiting for a tick; more are refused (busy)
+POLL_S = 0.1  # how often a pending resume or an unfinished ramp or blend is looked at
+
+
+class Busy(Exception):
+    """The command queue is full."""
+
+
+class Pending:
+    """A queued command; `take` (loop) and `cancel` (a client that stopped waiting) race under
+    one lock, so a command is either applied or dropped, never both."""
+
+    __slots__ = ("method", "params", "by", "reply", "_lock", "_state")
+
+    def __init__(self, method: str, params, by: str, reply: Reply | None) -> None:
+        self.method, self.params, self.by, self.reply = method, params, by, reply
+        self._lock = threading.Lock()
+        self._state = 0  # 0 queued, 1 taken, 2 cancelled
+
+    def take(self) -> bool:
+        with self._lock:
+            if self._state:
+                return False
+            self._state = 1
+            return True
+
+    def cancel(self) -> bool:
+        """True when the command will not be applied."""
+        with self._lock:
+            if self._state == 0:
+                self._state = 2
+            return self._state == 2
+
+
+class Tap:
+    """A sink: the loop's newest record and the run's recent events, for status and the
+    subscribers. submit() is one attribute store on the tick."""
+
+    name = "api"
+
+    def __init__(self) -> None:
+        self.last: tuple | None = None
+        self.events: deque = deque(maxlen=512)
+        self._seq = itertools.count()  # next() is atomic: events come from several threads
+
+    def submit(self, record: tuple) -> None:
+        self.last = record
+
+    def event(self, t: float, severity: str, code: str, message: str) -> None:
+        self.events.append((next(self._seq), t, severity, code, message))
+
+
+def _dump(params) -> str:
+    return json.dumps(params.model_dump(mode="json", exclude_none=True), separators=(",", ":"))
+
+
+class Controls:
+    """The loop's command path (module docstring). Built for a Loop before it runs."""
+
+    def __init__(self, cfg, loop, log_path: str | None = None) -> None:
+        self.cfg, self.loop = cfg, loop
+        self.law, self.refs, self.sup = loop.law, loop.refs, loop.supervisor
+        self.n, self.period_s = len(loop.refs), loop.period_s
+        self.model = build.model(cfg)
+        self.fields = fields(self.n)
+        self.inbox: deque[Pending] = deque()
+        self.tap = Tap()
+        self.next_at = math.inf
+        self._timers: list[tuple[float, int, Callable[[float], None]]] = []
+        self._seq = itertools.count()
+        self.mode = "auto"  # auto | manual | hold
+        self.kind = cfg.controller.kind  # the closed-loop law (in manual and hold: to return to)
+        self.laws = {self.kind: loop.law.controller}  # every law that ran, its state kept
+        self._manual: ManualPumps | None = None
+        self._held_from = "auto"
+        self._resume_pending = False
+        specs = (cfg.reference.tank1, cfg.reference.tank2)[:self.n]
+        self.references: list[dict] = [{"signal": s.model_dump(mode="json")} for s in specs]
+        self.applied = self.rejected = 0
+        self.log_path = log_path
+        self.page_url: str | None = None  # set by the endpoint when it serves the page
+        self.wall0 = time.monotonic()
+        for e in cfg.commands:
+            self._at(e.at_s, lambda t, e=e: self._run(e.method, e.params, "schedule", t, None))
+        loop.commands = self
+        loop.sinks.append(self.tap)
+
+    # ---- any thread ----------------------------------------------------------------------
+
+    def submit(self, method: str, params: Any, by: str, reply: Reply | None = None) -> Pending:
+        """Validate and queue a command; Invalid (the field named) or Busy refuse it now."""
+        m = METHODS.get(method)
+        if m is None or m.kind != "command":
+            raise Invalid(f"{method!r} is not a command")
+        p = parse(method, params)
+        if len(self.inbox) >= MAX_QUEUE:
+            raise Busy(f"{MAX_QUEUE} commands already wait for the loop")
+        pending = Pending(method, p, by, reply)
+        self.inbox.append(pending)
+        return pending
+
+    # ---- the loop's thread ---------------------------------------------------------------
+
+    def apply(self, t: float) -> float:
+        """Apply what is queued and what is due at rig time t; return when to be called next
+        without a queued command."""
+        inbox = self.inbox
+        while inbox:
+            p = inbox.popleft()
+            if p.take():
+                self._run(p.method, p.params, p.by, t, p.reply)
+        timers = self._timers
+        while timers and timers[0][0] <= t + 1e-9:
+            heapq.heappop(timers)[2](t)
+        self.next_at = timers[0][0] if timers else math.inf
+        return self.next_at
+
+    def _at(self, t: float, action: Callable[[float], None]) -> None:
+        heapq.heappush(self._timers, (t, next(self._seq), action))
+        self.next_at = self._timers[0][0]
+
+    def _run(self, method: str, params, by: str, t: float, reply: Reply | None) -> None:
+        try:
+            result = APPLY[method](self, params, t, by)
+        except Invalid as exc:
+            self.rejected += 1
+            if reply is None:
+                self.loop.event(t, "warning", "command_rejected", f"{method} by {by}: {exc}")
+            else:
+                reply(None, exc)
+            return
+        except Exception as exc:  # noqa: BLE001 - a defect: refused and said, the loop goes on
+            self.rejected += 1
+            why = f"{method} by {by}: internal error {type(exc).__name__}: {exc}"
+            self.loop.event(t, "error", "command_failed", why)
+            if reply is not None:
+                reply(None, RuntimeError(why))
+            return
+        self.applied += 1
+        self.loop.event(t, "info", f"cmd_{method}", f"by {by}: {_dump(params)}")
+        if reply is not None:
+            reply({"t": t, **result}, None)
+
+    # ---- what commands change (loop thread) ----------------------------------------------
+
+    def reference(self, i: int, p, t: float) -> None:
+        sig = build_signal(p.signal)
+        if p.relative:
+            sig = shifted(sig, t)
+        if p.rate_cm_s is not None:
+            y0 = self.refs[i](t)[0]
+            sig = ramp = Ramp(sig, y0, p.rate_cm_s, t)
+            eta = abs(ramp.target(t)[0] - y0) / p.rate_cm_s
+            self._at(t + max(eta, self.period_s), lambda tt: self._unramp(i, ramp, tt))
+        self.refs[i] = sig
+        self.references[i] = {"signal": p.model_dump(mode="json")["signal"],
+                              "since_s": t, "rate_cm_s": p.rate_cm_s, "relative": p.relative}
+
+    def _unramp(self, i: int, ramp: Ramp, t: float) -> None:
+        """A ramp that has met its signal gives way to it (no wrapper left on the tick)."""
+        if self.refs[i] is not ramp:
+            return
+        if ramp.done:
+            self.refs[i] = ramp.target
+        else:
+            self._at(t + POLL_S, lambda tt: self._unramp(i, ramp, tt))
+
+    def take_over(self, ctrl, t: float, blend_s: float) -> None:
+        """ctrl runs from this tick: started by the law's step (start() with the applied u),
+        blended over blend_s. The law that ran pauses with its state."""
+        law = self.law
+        c = Blend(ctrl, blend_s) if blend_s > 0.0 else ctrl
+        law.controller = c
+        law.law_fields = record_picker(c, self.n)
+        law.closed_loop = False  # the next step starts it; its adaptation skips this tick
+        if blend_s > 0.0:
+            self._at(t + blend_s, lambda tt: self._unblend(c, tt))
+
+    def _unblend(self, c: Blend, t: float) -> None:
+        law = self.law
+        if law.controller is not c:
+            return  # another switch came first
+        if c.r0 is not None and law.closed_loop and t - law._t0 >= c.blend_s:
+            law.controller = c.inner
+            law.law_fields = record_picker(c.inner, self.n)
+        else:
+            self._at(t + POLL_S, lambda tt: self._unblend(c, tt))
+
+    def open_loop(self, source: ManualPumps) -> None:
+        """The pumps from `source` until closed again; the closed-loop law pauses (no
+        adaptation: nothing winds up while it does not act)."""
+        law = self.law
+        law.open_loop = source
+        law.open_loop_until_s = math.inf
+        law.closed_loop = False
+
+    def close_loop(self, t: float, blend_s: float) -> None:
+        self.law.open_loop_until_s = t
+        self.take_over(self.laws[self.kind], t, blend_s)
+        self.mode = "auto"
+
+    def instance(self, kind: str, gains, reset: bool):
+        """The law `kind` with `gains`: the one that ran earlier in this run (its state kept
+        unless reset), or a new one."""
+        ctrl = self.laws.get(kind)
+        if ctrl is None:
+            return controllers.law(kind).make(gains, self.model, self.period_s)
+        if gains is not ctrl.gains:
+            ctrl.set_gains(gains)
+        if reset:
+            ctrl.reset()
+        return ctrl
+
+    def gains_for(self, method: str, kind: str, changes: dict):
+        """The gains law `kind` would run with after `changes`, validated by its model."""
+        law = controllers.law(kind)
+        ctrl = self.laws.get(kind)
+        base = ctrl.gains if ctrl is not None else self.cfg.controller.table(kind)
+        if not changes:
+            return base
+        try:
+            g = law.gains_with(base, changes)
+            if law.check is not None:
+                law.check(g, self.n)
+        except ValueError as exc:  # pydantic's ValidationError is one
+            raise invalid(method, exc, changes, ("gains",)) from None
+        return g
+
+    def resume_now(self, t: float) -> None:
+        self._resume_pending = False
+        if self._held_from == "manual" and self._manual is not None:
+            self.open_loop(self._manual)
+            self.mode = "manual"
+        else:
+            self.close_loop(t, self.cfg.api.blend_s)
+
+    def _resume_poll(self, t: float) -> None:
+        if not self._resume_pending or self.mode != "hold":
+            return
+        if self.sup is None or self.sup.state == "running":
+            self.resume_now(t)
+            self.loop.event(t, "info", "resumed", f"back to {self.mode} after hold: the "
+                            f"supervisor runs")
+        else:
+            self._at(t + self.period_s, self._resume_poll)
+
+    # ---- read by the endpoint's thread ---------------------------------------------------
+
+    def status(self) -> dict[str, Any]:
+        """What `status` answers, from what the loop published (no tick waits for it)."""
+        loop, res, rec = self.loop, self.loop.result, self.tap.last
+        ctrl = self.laws[self.kind]
+        sup = self.sup
+        lat = res.lateness
+        return {
+            "state": ("stopping" if loop.stop_requested else "running" if rec else "starting"),
+            "mode": self.mode,
+            "t": rec[2] if rec else 0.0,
+            "controller": {"kind": self.kind, "active": self.mode == "auto",
+                           "kinds": list(controllers.tracking()),
+                           "blending": isinstance(self.law.controller, Blend),
+                           "gains": ctrl.gains.model_dump(mode="json"), "state": ctrl.state()},
+            "references": [{"tank": i + 1, **r} for i, r in enumerate(self.references)],
+            "sample": dict(zip(self.fields, rec)) if rec else None,
+            "supervisor": (None if sup is None else {"state": sup.state, "cause": sup.cause,
+                                                     "trips": sup.trips}),
+            "loop": {"rate_hz": 1.0 / self.period_s, "clock": self.cfg.loop.clock,
+                     "ticks": res.ticks, "late_ticks": res.late_ticks,
+                     "skipped_ticks": res.skipped_ticks,
+                     "lateness_us": lat.summary()},
+            "commands": {"applied": self.applied, "rejected": self.rejected,
+                         "queued": len(self.inbox)},
+            "log": self.log_path,
+            "page": self.page_url,
+        }
+
+    def summary(self) -> dict[str, Any]:
+        """The run summary so far (issue 13: on request through the API)."""
+        from ..summary import summarise
+
+        rec = self.tap.last
+        so_far = replace(self.loop.result, rig_time_s=rec[2] if rec else 0.0,
+                         wall_time_s=time.monotonic() - self.wall0,
+                         events=list(self.loop.result.events))
+        return summarise(self.cfg, so_far)
+
+
+# ---- the commands: check everything, then commit (a refusal changes nothing) -------------
+
+def _set_reference(c: Controls, p, t: float, by: str) -> dict:
+    i = p.tank - 1
+    if i >= c.n:
+        raise Invalid(f"set_reference: tank: the rig runs {c.n} tank(s), got {p.tank}",
+                      [{"field": "tank", "message": f"at most {c.n}"}])
+    if p.at_s is not None and p.at_s > t:
+        c._at(p.at_s, lambda tt: (c.reference(i, p, tt), c.loop.event(
+            tt, "info", "reference_set", f"tank {p.tank}: the change asked at {t:.3f} s")))
+        return {"tank": p.tank, "effective_s": p.at_s}
+    c.reference(i, p, t)
+    return {"tank": p.tank, "effective_s": t}
+
+
+def _set_gains(c: Controls, p, t: float, by: str) -> dict:
+    g = c.gains_for("set_gains", c.kind, p.gains)
+    ctrl = c.laws[c.kind]
+    ctrl.set_gains(g)
+    if p.reset:
+        ctrl.reset()
+    return {"kind": c.kind, "gains": g.model_dump(mode="json"), "state": ctrl.state()}
+
+
+def _switch_controller(c: Controls, p, t: float, by: str) -> dict:
+    g = c.gains_for("switch_controller", p.kind, p.gains)
+    ctrl = c.instance(p.kind, g, p.reset)
+    c.laws[p.kind], c.kind = ctrl, p.kind
+    blend = c.cfg.api.blend_s if p.blend_s is None else p.blend_s
+    if c.mode == "auto":
+        c.take_over(ctrl, t, blend)
+    return {"kind": p.kind, "active": c.mode == "auto", "blend_s": blend,
+            "state": ctrl.state()}
+
+
+def _manual(c: Controls, p, t: float, by: str) -> dict:
+    if len(p.u) < c.n:
+        raise Invalid(f"manual: u: needs {c.n} value(s), has {len(p.u)}",
+                      [{"field": "u", "message": f"needs {c.n} value(s)"}])
+    c._manual = ManualPumps([shifted(build_signal(s), t) for s in p.u[:c.n]])
+    if c.mode == "hold":
+        c._held_from = "manual"  # resume returns to these voltages
+        return {"mode": "hold", "after_resume": "manual"}
+    c.open_loop(c._manual)
+    c.mode = "manual"
+    return {"mode": "manual"}
+
+
+def _auto(c: Controls, p, t: float, by: str) -> dict:
+    if c.mode == "hold":
+        raise Invalid("auto: the pumps are held: resume first")
+    if c.mode == "manual":
+        c.close_loop(t, c.cfg.api.blend_s)
+    return {"mode": "auto", "kind": c.kind}
+
+
+def _hold(c: Controls, p, t: float, by: str) -> dict:
+    if c.mode != "hold":
+        c._held_from = c.mode
+    c._resume_pending = False
+    c.open_loop(ManualPumps([Constant(0.0)] * c.n))
+    c.mode = "hold"
+    return {"mode": "hold"}
+
+
+def _resume(c: Controls, p, t: float, by: str) -> dict:
+    if c.mode != "hold":
+        raise Invalid(f"resume: not held (mode {c.mode})")
+    if c.sup is None or c.sup.state == "running":
+        c.resume_now(t)
+        return {"mode": c.mode, "resumed": True}
+    c._resume_pending = True
+    c._at(t + c.period_s, c._resume_poll)
+    return {"mode": "hold", "resumed": False, "waiting_for": f"supervisor {c.sup.state}"}
+
+
+def _stop(c: Controls, p, t: float, by: str) -> dict:
+    c.loop.stop_requested = f"rigd ctl stop from {by}{': ' + p.reason if p.reason else ''}"
+    return {"stopping": True}
+
+
+def _mark(c: Controls, p, t: float, by: str) -> dict:
+    return {"note": p.note}
+
+
+APPLY: dict[str, Callable[[Controls, Any, float, str], dict]] = {
+    "set_reference": _set_reference, "set_gains": _set_gains,
+    "switch_controller": _switch_controller, "manual": _manual, "auto": _auto, "hold": _hold,
+    "resume": _resume, "stop": _stop, "mark": _mark,
+}

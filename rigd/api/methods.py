@@ -1,0 +1,182 @@
+"""The endpoint's methods by name: each one's params model (validated as the config is: the
+strict Params base, errors in the config loader's wording, naming the field) and how it is
+served. `commands.APPLY` holds what each loop command does; the server answers the rest.
+
+kinds: "command" is queued and applied by the loop at its next tick (and may be scheduled in
+[[commands]]); "query" is answered on the endpoint's thread from what the loop publishes;
+"stream" starts notifications; "session" concerns the connection only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from pydantic import Field, ValidationError, field_validator
+
+from rigd.control import controllers
+from rigd.control.controllers.open_loop import PumpSignal
+from rigd.control.params import Params
+from rigd.control.signal_spec import SignalSpec
+
+Tank = Literal[1, 2]
+
+
+class NoParams(Params):
+    pass
+
+
+class SetReference(Params):
+    tank: Tank
+    signal: SignalSpec = Field(description="a number (a constant) or any signal spec")
+    at_s: float | None = Field(None, ge=0.0, description="rig time it takes effect; none: now")
+    rate_cm_s: float | None = Field(None, gt=0.0, description="move the reference to the new "
+                                    "signal at most this fast, from its value at the change; "
+                                    "none: at once")
+    relative: bool = Field(False, description="the signal's time starts at 0 when it takes "
+                           "effect (false: rig time, as in [reference])")
+
+    @field_validator("signal", mode="before")
+    @classmethod
+    def _number(cls, v: Any) -> Any:
+        """A bare number is a constant (so a bad spec's errors name only the spec's fields)."""
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            return {"kind": "constant", "value": v}
+        return v
+
+
+class SetGains(Params):
+    gains: dict[str, Any] = Field(default_factory=dict, description="any subset of the active "
+                                  "law's gains, by name, validated by that law's model")
+    reset: bool = Field(False, description="its adaptive state back to the initial values")
+
+
+class SwitchController(Params):
+    kind: Literal[controllers.tracking()]  # type: ignore[valid-type]
+    gains: dict[str, Any] = Field(default_factory=dict, description="changes to that law's "
+                                  "gains, as set_gains")
+    blend_s: float | None = Field(None, ge=0.0, description="fade-out of the offset at the "
+                                  "switch; none: [api] blend_s")
+    reset: bool = Field(False, description="its adaptive state from the initial values, even "
+                        "if it ran earlier in this run")
+
+
+class Manual(Params):
+    u: list[PumpSignal] = Field(min_length=1, max_length=2, description="pump voltages [V], a "
+                                "number or a signal per tank (signal time from the command)")
+
+
+class Note(Params):
+    reason: str = Field("", max_length=500)
+
+
+class Mark(Params):
+    note: str = Field(min_length=1, max_length=2000)
+
+
+class Subscribe(Params):
+    rate_hz: float = Field(10.0, gt=0.0, le=100.0, description="samples per second of wall "
+                           "time (the latest sample at each)")
+    samples: bool = True
+    events: bool = True
+
+
+class Hello(Params):
+    client: str = Field("", max_length=100, description="the client's name, for the log")
+    token: str = Field("", max_length=4096, description="TCP and web: the endpoint's token")
+
+
+@dataclass(frozen=True)
+class Method:
+    name: str
+    params: type[Params]
+    kind: Literal["command", "query", "stream", "session"]
+    doc: str
+
+    @property
+    def schedulable(self) -> bool:
+        return self.kind == "command"
+
+
+METHODS = {m.name: m for m in (
+    Method("status", NoParams, "query", "state, rig time, law, gains, adaptive state, "
+           "references, last sample, supervisor, loop statistics, log path"),
+    Method("summary", NoParams, "query", "the run summary so far (rigd run --json's object)"),
+    Method("set_reference", SetReference, "command", "one tank's reference, now or at at_s"),
+    Method("set_gains", SetGains, "command", "gains of the active law"),
+    Method("switch_controller", SwitchController, "command", "another law, blended"),
+    Method("manual", Manual, "command", "operator pump voltages, supervisor on"),
+    Method("auto", NoParams, "command", "back to closed loop from manual"),
+    Method("hold", Note, "command", "pumps to 0 V, the law paused, until resume"),
+    Method("resume", NoParams, "command", "back from hold once the supervisor runs"),
+    Method("stop", Note, "command", "the clean stop of SIGTERM"),
+    Method("mark", Mark, "command", "a note in the log"),
+    Method("subscribe", Subscribe, "stream", "sample and event notifications"),
+    Method("hello", Hello, "session", "name the client; present the token (TCP, web)"),
+)}
+
+
+class Invalid(Exception):
+    """A request that is refused: the message names the method and the field."""
+
+    def __init__(self, message: str, fields: list[dict] | None = None) -> None:
+        super().__init__(message)
+        self.fields = fields or []
+
+
+def describe(err: Exception) -> str:
+    """A ValidationError in the config loader's wording (field: message (got input)), one
+    per line; another error's own message."""
+    if not isinstance(err, ValidationError):
+        return str(err)
+    from rigd.config.loader import format_validation
+
+    return format_validation(err, "\0", {}).replace("\0: ", "")
+
+
+def fields_of(err: ValidationError, prefix: tuple = ()) -> list[dict]:
+    """The failing fields of err as [{field, message}], for a client to point at."""
+    return [{"field": ".".join(str(p) for p in (*prefix, *e["loc"])), "message": e["msg"]}
+            for e in err.errors()]
+
+
+class _Prefixed:
+    """A ValidationError seen from an outer model: every location under `prefix`."""
+
+    def __init__(self, err: ValidationError, prefix: tuple) -> None:
+        self._err, self._prefix = err, prefix
+
+    def errors(self) -> list[dict]:
+        return [{**e, "loc": (*self._prefix, *e["loc"])} for e in self._err.errors()]
+
+
+def invalid(method: str, err: Exception, raw: Any, prefix: tuple = ()) -> Invalid:
+    """Invalid for a failed validation of `raw` (the params, or the part of them at prefix)."""
+    if not isinstance(err, ValidationError):
+        where = ".".join(prefix)
+        return Invalid(f"{method}: {where + ': ' if where else ''}{err}",
+                       [{"field": where, "message": str(err)}])
+    from rigd.config.loader import format_validation
+
+    outer: Any = raw
+    for p in reversed(prefix):
+        outer = {p: outer}
+    text = format_validation(_Prefixed(err, prefix), method, outer if isinstance(outer, dict)
+                             else {})
+    return Invalid(text, fields_of(err, prefix))
+
+
+def parse(name: str, params: Any) -> Params:
+    """params (a JSON object, or absent) validated by method `name`'s model; Invalid names the
+    field."""
+    m = METHODS[name]
+    if params is None:
+        params = {}
+    if not isinstance(params, dict):
+        raise Invalid(f"{name}: params must be an object (by name), got "
+                      f"{type(params).__name__}", [{"field": "params", "message": "not an "
+                                                    "object"}])
+    try:
+        return m.params.model_validate(params)
+    except ValidationError as exc:
+        raise invalid(name, exc, params) from None

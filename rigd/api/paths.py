@@ -1,0 +1,140 @@
+"""Where a daemon's control socket lives, made safe to create, and found by a client.
+
+The per-run path is $XDG_RUNTIME_DIR/rigd/<pid>.sock, or /tmp/rigd-<uid>/<pid>.sock without a
+runtime dir. The directory is the owner's alone (0700; with [api] group, 0750 of that group):
+an existing one that is a symlink, someone else's, or open wider is refused, not repaired.
+"""
+
+from __future__ import annotations
+
+import grp
+import os
+import socket
+import stat
+from pathlib import Path
+
+
+class EndpointError(Exception):
+    """The endpoint cannot be set up; the message is for the user (a config problem)."""
+
+
+def runtime_dir() -> Path:
+    xdg = os.environ.get("XDG_RUNTIME_DIR")
+    if xdg and Path(xdg).is_dir():
+        return Path(xdg) / "rigd"
+    return Path(f"/tmp/rigd-{os.getuid()}")
+
+
+def default_socket(pid: int | None = None) -> Path:
+    return runtime_dir() / f"{pid or os.getpid()}.sock"
+
+
+def group_id(name: str) -> int:
+    try:
+        return grp.getgrnam(name).gr_gid
+    except KeyError:
+        raise EndpointError(f"api.group: no group {name!r} on this machine") from None
+
+
+def private_dir(d: Path, gid: int | None) -> None:
+    """Create d (mode 0700, or 0750 of group gid), or check an existing one is as safe."""
+    want = 0o750 if gid is not None else 0o700
+    try:
+        d.parent.mkdir(parents=True, exist_ok=True)
+        os.mkdir(d, want)
+        if gid is not None:
+            os.chown(d, -1, gid)
+        os.chmod(d, want)  # mkdir's mode passes through the umask
+    except FileExistsError:
+        pass
+    except OSError as exc:
+        raise EndpointError(f"api: cannot create {d}: {exc.strerror or exc}") from None
+    st = os.lstat(d)
+    if not stat.S_ISDIR(st.st_mode):
+        raise EndpointError(f"api: {d} is not a directory (a symlink?): refusing to put the "
+                            f"control socket there")
+    if st.st_uid != os.getuid():
+        raise EndpointError(f"api: {d} belongs to uid {st.st_uid}, not to this user")
+    open_to = st.st_mode & (0o007 if gid is not None else 0o077)
+    if open_to or (gid is not None and st.st_gid != gid):
+        raise EndpointError(f"api: {d} has mode {stat.S_IMODE(st.st_mode):04o} (group "
+                            f"{st.st_gid}): others could reach the control socket; want "
+                            f"{want:04o}{' of group %d' % gid if gid is not None else ''}")
+
+
+def clear_stale(path: Path) -> None:
+    """Remove a socket file nobody listens on (a daemon that was killed); refuse a live one."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return
+    if not stat.S_ISSOCK(st.st_mode):
+        raise EndpointError(f"api: {path} exists and is not a socket")
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    s.settimeout(1.0)
+    try:
+        s.connect(str(path))
+    except OSError:
+        os.unlink(path)  # nobody there
+        return
+    finally:
+        s.close()
+    raise EndpointError(f"api: another daemon listens on {path}")
+
+
+def read_token(path: str) -> str:
+    """The token in `path`: a file of the owner's alone, at least 16 characters."""
+    try:
+        st = os.stat(path)
+        text = Path(path).read_text(encoding="utf-8").strip()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise EndpointError(f"api.token_file: cannot read {path}: "
+                            f"{getattr(exc, 'strerror', None) or exc}") from None
+    if st.st_mode & 0o077:
+        raise EndpointError(f"api.token_file: {path} has mode {stat.S_IMODE(st.st_mode):04o}: "
+                            f"others can read the token (chmod 600 {path})")
+    if len(text) < 16:
+        raise EndpointError(f"api.token_file: {path} holds {len(text)} character(s); a token "
+                            f"needs at least 16")
+    return text
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def running() -> list[Path]:
+    """The sockets of this user's running daemons at the per-run paths (dead pids left out)."""
+    d = runtime_dir()
+    out = []
+    try:
+        entries = sorted(d.glob("*.sock"))
+    except OSError:
+        return []
+    for p in entries:
+        if p.stem.isdigit() and _alive(int(p.stem)):
+            out.append(p)
+    return out
+
+
+def find(pid: int | None = None) -> Path:
+    """The socket of daemon `pid`, or of the only running daemon; EndpointError otherwise."""
+    if pid is not None:
+        p = default_socket(pid)
+        if not p.exists():
+            raise EndpointError(f"no control socket for pid {pid} at {p}")
+        return p
+    found = running()
+    if not found:
+        raise EndpointError(f"no running rigd daemon found (no live socket in {runtime_dir()}); "
+                            f"start one, or give --socket")
+    if len(found) > 1:
+        raise EndpointError("several rigd daemons are running; pick one with --pid: "
+                            + ", ".join(p.stem for p in found))
+    return found[0]

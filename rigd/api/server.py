@@ -1,0 +1,442 @@
+"""The control endpoint's thread: asyncio serving JSON-RPC lines on the Unix socket (and, when
+configured, loopback TCP with a token, and the operator page).
+
+The sockets are bound by open(), before the rig is touched (a bad socket directory is a config
+error, exit 2); serving starts with start(controls). Nothing here blocks the loop: commands go
+through Controls.submit (a deque append) and come back through call_soon_threadsafe; queries
+read what the loop publishes. Every client is bounded: a line over 64 KiB is refused and the
+connection cut, requests beyond api.rate_per_s get an error and a sustained flood is cut off, a
+client that does not read loses its stream samples and is cut off when even a reply cannot be
+buffered, and an unauthenticated TCP client has 10 s to say hello.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hmac
+import os
+import secrets
+import socket
+import struct
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from . import protocol as rpc
+from .commands import Busy, Controls
+from .methods import METHODS, Invalid, parse
+from .paths import EndpointError, clear_stale, default_socket, group_id, private_dir, read_token
+
+APPLY_TIMEOUT_S = 5.0  # a command the loop has not taken by then is dropped, and said so
+HELLO_TIMEOUT_S = 10.0
+STREAM_BUFFER = 64 * 1024  # a subscriber with this much unsent loses samples (counted)
+MAX_BUFFER = 1024 * 1024  # a client with this much unsent is cut off
+FLOOD = 3.0  # over-rate requests in a row, in seconds of the allowed rate, before the cut
+
+
+def _listen_tcp(port: int) -> socket.socket:
+    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        s.bind(("127.0.0.1", port))  # loopback only: no setting widens it
+    except OSError as exc:
+        s.close()
+        raise EndpointError(f"api: cannot listen on 127.0.0.1:{port}: {exc.strerror}") from None
+    s.listen(16)
+    s.setblocking(False)
+    return s
+
+
+class Endpoint:
+    """The daemon's control endpoint (module docstring)."""
+
+    def __init__(self, api) -> None:
+        self.cfg = api
+        self.path = Path(api.socket) if api.socket else default_socket()
+        gid = group_id(api.group) if api.group else None
+        private_dir(self.path.parent, gid)
+        clear_stale(self.path)
+        self.token = read_token(api.token_file) if api.token_file else None
+        self._socks: list[tuple[str, socket.socket]] = []
+        us = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            us.bind(str(self.path))
+            os.chmod(self.path, 0o660 if gid is not None else 0o600)
+            if gid is not None:
+                os.chown(self.path, -1, gid)
+            self._inode = os.stat(self.path).st_ino
+            us.listen(16)
+        except OSError as exc:
+            us.close()
+            raise EndpointError(f"api: cannot listen on {self.path}: "
+                                f"{exc.strerror or exc}") from None
+        us.setblocking(False)
+        self._socks.append(("unix", us))
+        try:
+            if api.tcp_port is not None:
+                self._socks.append(("tcp", _listen_tcp(api.tcp_port)))
+            self._web = _listen_tcp(api.web_port) if api.web_port is not None else None
+        except EndpointError:
+            self._unlink()
+            raise
+        self.web_token = self.token or secrets.token_urlsafe(24)
+        self.tcp_port = (self._socks[1][1].getsockname()[1] if api.tcp_port is not None
+                         else None)
+        self.controls: Controls | None = None
+        self.clients = 0
+        self.refused = 0  # requests refused here (malformed, invalid, busy, too large)
+        self.cut = 0  # connections cut off (too large, flood, slow, no hello)
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._thread: threading.Thread | None = None
+        self._stop: asyncio.Event | None = None
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self._tasks: set[asyncio.Task] = set()
+
+    # ---- the daemon's side ---------------------------------------------------------------
+
+    def start(self, controls: Controls, timeout_s: float = 10.0) -> None:
+        self.controls = controls
+        self._thread = threading.Thread(target=self._run, name="rigd-api", daemon=True)
+        self._thread.start()
+        if not self._ready.wait(timeout_s) or self._error is not None:
+            self.close()
+            raise EndpointError(f"api: the endpoint did not start: {self._error}")
+
+    def describe(self) -> str:
+        out = f"control socket {self.path}"
+        if self.tcp_port is not None:
+            out += f", tcp 127.0.0.1:{self.tcp_port} (token)"
+        if self._web is not None:
+            out += f", operator page http://127.0.0.1:{self._web.getsockname()[1]}/ (token)"
+        return out
+
+    def counts(self) -> str:
+        c = self.controls
+        applied, rejected = (c.applied, c.rejected) if c is not None else (0, 0)
+        return (f"endpoint closed: {applied} command(s) applied, {rejected + self.refused} "
+                f"request(s) rejected, {self.cut} connection(s) cut off")
+
+    def close(self, timeout_s: float = 3.0) -> None:
+        """Stop serving (clients are disconnected), remove the socket file."""
+        loop, stop = self._loop, self._stop
+        if loop is not None and stop is not None:
+            try:
+                loop.call_soon_threadsafe(stop.set)
+            except RuntimeError:
+                pass  # already closed
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+        for _, s in self._socks:
+            s.close()
+        if self._web is not None:
+            self._web.close()
+        self._unlink()
+
+    def _unlink(self) -> None:
+        try:
+            if os.stat(self.path).st_ino == self._inode:
+                os.unlink(self.path)
+        except (OSError, AttributeError):
+            pass
+
+    # ---- the endpoint's thread -----------------------------------------------------------
+
+    def _run(self) -> None:
+        loop = self._loop = asyncio.new_event_loop()
+        try:
+            loop.run_until_complete(self._main())
+        except BaseException as exc:  # noqa: BLE001 - start() reports it
+            self._error = exc
+            self._ready.set()
+        finally:
+            loop.close()
+
+    async def _main(self) -> None:
+        self._stop = asyncio.Event()
+        servers = []
+        for kind, s in self._socks:
+            def handler(r, w, kind=kind):
+                return self._client(r, w, kind)
+            if kind == "unix":
+                servers.append(await asyncio.start_unix_server(handler, sock=s,
+                                                               limit=rpc.MAX_LINE + 1))
+            else:
+                servers.append(await asyncio.start_server(handler, sock=s,
+                                                          limit=rpc.MAX_LINE + 1))
+        runner = None
+        if self._web is not None:
+            from .web.app import start_site
+
+            runner = await start_site(self._web, self.path, self.web_token)
+            port = self._web.getsockname()[1]
+            self.controls.page_url = f"http://127.0.0.1:{port}/?token={self.web_token}"
+        self._ready.set()
+        await self._stop.wait()
+        for srv in servers:
+            srv.close()
+        for t in list(self._tasks):
+            t.cancel()
+        if self._tasks:
+            await asyncio.wait(self._tasks, timeout=1.0)
+        if runner is not None:
+            await runner.cleanup()
+
+    async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter,
+                      kind: str) -> None:
+        task = asyncio.current_task()
+        self._tasks.add(task)
+        conn = _Conn(self, reader, writer, kind)
+        try:
+            if self.clients >= self.cfg.max_clients:
+                conn.send(rpc.error(None, rpc.BUSY, f"{self.clients} clients connected (api."
+                                    f"max_clients): try again later"))
+                return
+            self.clients += 1
+            try:
+                await conn.serve()
+            finally:
+                self.clients -= 1
+        except (asyncio.CancelledError, ConnectionError):
+            pass
+        finally:
+            conn.close()
+            self._tasks.discard(task)
+
+
+class _Conn:
+    """One client connection: reads lines, answers each in order, runs its stream."""
+
+    def __init__(self, ep: Endpoint, reader, writer, kind: str) -> None:
+        self.ep, self.reader, self.writer, self.kind = ep, reader, writer, kind
+        self.authed = kind == "unix"  # the socket's mode is the check; TCP needs the token
+        self.who = self._identify()
+        self.name = ""
+        rate = ep.cfg.rate_per_s
+        self.rate, self.tokens, self.t_fill = rate, rate, time.monotonic()
+        self.over = 0
+        self.stream: asyncio.Task | None = None
+        self.dropped = 0
+        self.closed = False
+
+    def _identify(self) -> str:
+        sock = self.writer.get_extra_info("socket")
+        if self.kind == "unix":
+            try:
+                pid, uid, _ = struct.unpack("3i", sock.getsockopt(
+                    socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i")))
+                return f"uid {uid} pid {pid}"
+            except (OSError, AttributeError):
+                return "unix client"
+        peer = self.writer.get_extra_info("peername")
+        return f"tcp {peer[0]}:{peer[1]}" if peer else "tcp client"
+
+    @property
+    def by(self) -> str:
+        return f"{self.who} ({self.name})" if self.name else self.who
+
+    def send(self, obj: Any, sample: bool = False) -> bool:
+        """Buffer one line for the client; False when it was not (a stream sample to a slow
+        client is dropped; a client that cannot take even a reply is cut off)."""
+        tr = self.writer.transport
+        if self.closed or tr.is_closing():
+            return False
+        size = tr.get_write_buffer_size()
+        if sample and size > STREAM_BUFFER:
+            self.dropped += 1
+            return False
+        if size > MAX_BUFFER:
+            self.ep.cut += 1
+            self.close()
+            return False
+        self.writer.write(rpc.line(obj))
+        return True
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            if self.stream is not None:
+                self.stream.cancel()
+            self.writer.transport.abort()
+
+    def _allow(self) -> bool:
+        """The token bucket: rate per second, a burst of one second's worth."""
+        now = time.monotonic()
+        self.tokens = min(self.rate, self.tokens + (now - self.t_fill) * self.rate)
+        self.t_fill = now
+        if self.tokens >= 1.0:
+            self.tokens -= 1.0
+            self.over = 0
+            return True
+        self.over += 1
+        return False
+
+    async def serve(self) -> None:
+        while not self.closed:
+            try:
+                if self.authed:
+                    data = await self.reader.readuntil(b"\n")
+                else:
+                    data = await asyncio.wait_for(self.reader.readuntil(b"\n"),
+                                                  HELLO_TIMEOUT_S)
+            except asyncio.IncompleteReadError as exc:  # the client closed
+                if exc.partial.strip():
+                    await self.handle(exc.partial)
+                return
+            except asyncio.LimitOverrunError:
+                self.ep.refused += 1
+                self.ep.cut += 1
+                self.send(rpc.error(None, rpc.TOO_LARGE, f"request over {rpc.MAX_LINE} bytes: "
+                                    f"connection closed"))
+                return
+            except asyncio.TimeoutError:
+                self.ep.cut += 1
+                self.send(rpc.error(None, rpc.UNAUTHORIZED, f"no hello with the token within "
+                                    f"{HELLO_TIMEOUT_S:g} s: connection closed"))
+                return
+            if len(data) > rpc.MAX_LINE + 1:
+                self.ep.refused += 1
+                self.send(rpc.error(None, rpc.TOO_LARGE, f"request over {rpc.MAX_LINE} bytes: "
+                                    f"connection closed"))
+                return
+            if not data.strip():
+                continue
+            await self.handle(data)
+
+    async def handle(self, data: bytes) -> None:
+        try:
+            obj = rpc.decode(data)
+        except rpc.RpcError as exc:
+            self.ep.refused += 1
+            self.send(rpc.error(None, exc.code, exc.message))
+            return
+        if isinstance(obj, list):
+            if not obj or len(obj) > rpc.MAX_BATCH:
+                self.ep.refused += 1
+                self.send(rpc.error(None, rpc.INVALID_REQUEST, f"invalid request: a batch "
+                                    f"holds 1 to {rpc.MAX_BATCH} requests"))
+                return
+            replies = [r for r in await asyncio.gather(*(self.one(o) for o in obj)) if r]
+            if replies:
+                self.send(replies)
+            return
+        reply = await self.one(obj)
+        if reply is not None:
+            self.send(reply)
+
+    async def one(self, obj: Any) -> dict | None:
+        """The reply to one request object (None for a notification)."""
+        rid, note = None, False
+        try:
+            rid, method, params, note = rpc.request(obj)
+            if not self._allow():
+                if self.over > FLOOD * self.rate:
+                    self.ep.cut += 1
+                    asyncio.get_running_loop().call_soon(self.close)
+                raise rpc.RpcError(rpc.BUSY, f"too many requests: at most "
+                                   f"{self.rate:g} per second (api.rate_per_s)")
+            if not self.authed and method != "hello":
+                asyncio.get_running_loop().call_soon(self.close)
+                raise rpc.RpcError(rpc.UNAUTHORIZED, "unauthorized: hello with the token first")
+            value = await self.call(method, params)
+        except rpc.RpcError as exc:
+            self.ep.refused += 1
+            return None if note else rpc.error(exc.id if exc.id is not None else rid,
+                                               exc.code, exc.message, exc.data)
+        except Invalid as exc:
+            self.ep.refused += not getattr(exc, "counted", False)
+            code = rpc.INVALID_PARAMS if exc.fields else rpc.REFUSED
+            return None if note else rpc.error(rid, code, str(exc), exc.fields or None)
+        except Busy as exc:
+            self.ep.refused += 1
+            return None if note else rpc.error(rid, rpc.BUSY, f"busy: {exc}")
+        except Exception as exc:  # noqa: BLE001 - a defect answers, it does not kill the link
+            self.ep.refused += not getattr(exc, "counted", False)
+            return None if note else rpc.error(rid, rpc.INTERNAL_ERROR,
+                                               f"internal error: {type(exc).__name__}: {exc}")
+        return None if note else rpc.result(rid, value)
+
+    async def call(self, method: str, params: Any) -> Any:
+        m = METHODS.get(method)
+        if m is None:
+            raise rpc.RpcError(rpc.METHOD_NOT_FOUND, f"method not found: {method[:100]!r}; "
+                               f"known: {', '.join(METHODS)}")
+        c = self.ep.controls
+        if m.kind == "command":
+            return await self.command(method, params)
+        p = parse(method, params)
+        if method == "hello":
+            if not self.authed:
+                tok = self.ep.token
+                if tok is None or not hmac.compare_digest(p.token.encode(), tok.encode()):
+                    asyncio.get_running_loop().call_soon(self.close)
+                    raise rpc.RpcError(rpc.UNAUTHORIZED, "unauthorized: wrong token")
+                self.authed = True
+            self.name = p.client
+            return {"server": "rigd", "pid": os.getpid(), "methods": list(METHODS)}
+        if method == "status":
+            st = c.status()
+            st["commands"]["rejected"] += self.ep.refused
+            return st
+        if method == "summary":
+            return c.summary()
+        if self.stream is not None:  # subscribe: one stream per connection, the latest asked
+            self.stream.cancel()
+        self.stream = asyncio.get_running_loop().create_task(self.run_stream(p))
+        return {"rate_hz": p.rate_hz, "fields": list(c.fields)}
+
+    async def command(self, method: str, params: Any) -> Any:
+        aloop = asyncio.get_running_loop()
+        fut = aloop.create_future()
+
+        def settle(res: Any, err: Exception | None) -> None:
+            if not fut.done():
+                if err is None:
+                    fut.set_result(res)
+                else:
+                    err.counted = True  # Controls counted it
+                    fut.set_exception(err)
+
+        def reply(res: Any, err: Exception | None) -> None:  # on the loop's thread
+            try:
+                aloop.call_soon_threadsafe(settle, res, err)
+            except RuntimeError:
+                pass  # the endpoint is gone: nobody to tell
+
+        pending = self.ep.controls.submit(method, params, self.by, reply)
+        try:
+            return await asyncio.wait_for(asyncio.shield(fut), APPLY_TIMEOUT_S)
+        except asyncio.TimeoutError:
+            if pending.cancel():
+                raise rpc.RpcError(rpc.TIMEOUT, f"{method}: the loop did not take it within "
+                                   f"{APPLY_TIMEOUT_S:g} s: dropped, not applied") from None
+        try:  # taken: it is being applied now
+            return await asyncio.wait_for(fut, APPLY_TIMEOUT_S)
+        except asyncio.TimeoutError:
+            raise rpc.RpcError(rpc.TIMEOUT, f"{method}: taken by the loop but no result "
+                               f"within {APPLY_TIMEOUT_S:g} s") from None
+        except RuntimeError as exc:
+            raise rpc.RpcError(rpc.INTERNAL_ERROR, str(exc)) from None
+
+    async def run_stream(self, p) -> None:
+        """Sample and event notifications at p.rate_hz of wall time: the newest sample at each
+        (decimated), every event since the last."""
+        c = self.ep.controls
+        tap, fields = c.tap, c.fields
+        seq = tap.events[-1][0] + 1 if tap.events else 0
+        last = None
+        period = 1.0 / p.rate_hz
+        while not self.closed:
+            await asyncio.sleep(period)
+            if p.events and tap.events and tap.events[-1][0] >= seq:
+                for n, t, sev, code, msg in list(tap.events):
+                    if n >= seq:
+                        self.send(rpc.notification("event", {"t": t, "severity": sev,
+                                                             "code": code, "message": msg}),
+                                  sample=True)
+                        seq = n + 1
+            rec = tap.last
+            if p.samples and rec is not None and rec is not last:
+                last = rec
+                self.send(rpc.notification("sample", dict(zip(fields, rec))), sample=True)

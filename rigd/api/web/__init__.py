@@ -1,0 +1,1 @@
+"""The operator page: an aiohttp app, a client of the daemon's control socket (docs/operation.md)."""

@@ -1,0 +1,217 @@
+"""The operator page: an aiohttp app on 127.0.0.1, a client of the daemon's control socket.
+
+The daemon serves it on its endpoint's thread ([api] web_port), or `rigd ctl serve` from outside;
+either way every request goes through the socket as any client's, named "operator page" in the
+log. Access: the page's URL carries a token once (?token=...), which becomes an HttpOnly,
+SameSite=Strict cookie; every other request needs that cookie, a Host of 127.0.0.1 or localhost
+(against DNS rebinding) and, for the RPC and the live socket, an Origin of the page itself.
+Plots: uPlot (static/uPlot.iife.min.js, MIT, vendored: the machines reach no CDN).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hmac
+import itertools
+import json
+import secrets
+import socket
+import sys
+from pathlib import Path
+from typing import Any
+
+from aiohttp import WSMsgType, web
+
+from ..protocol import MAX_LINE
+
+STATIC = Path(__file__).with_name("static")
+COOKIE = "rigd_token"
+CALL_TIMEOUT_S = 10.0
+LIVE_HZ = 10.0
+LOCAL = ("127.0.0.1", "localhost")
+
+
+class Daemon:
+    """One JSON-RPC connection to the daemon's socket per user (calls in order)."""
+
+    def __init__(self, path: Path, name: str = "operator page") -> None:
+        self.path, self.name = path, name
+        self._lock = asyncio.Lock()
+        self._rw: tuple[asyncio.StreamReader, asyncio.StreamWriter] | None = None
+        self._ids = itertools.count(1)
+
+    async def _open(self) -> tuple[asyncio.StreamReader, asyncio.StreamWriter]:
+        r, w = await asyncio.wait_for(asyncio.open_unix_connection(
+            str(self.path), limit=64 * MAX_LINE), CALL_TIMEOUT_S)
+        await self._roundtrip(r, w, "hello", {"client": self.name})
+        return r, w
+
+    async def _roundtrip(self, r, w, method: str, params: Any) -> dict:
+        rid = next(self._ids)
+        w.write(json.dumps({"jsonrpc": "2.0", "id": rid, "method": method,
+                            "params": params or {}}).encode() + b"\n")
+        while True:
+            msg = json.loads(await asyncio.wait_for(r.readline(), CALL_TIMEOUT_S) or b"null")
+            if msg is None:
+                raise ConnectionError("the daemon closed the connection")
+            if isinstance(msg, dict) and msg.get("id") in (rid, None) and "method" not in msg:
+                return msg
+
+    async def call(self, method: str, params: Any) -> dict:
+        """The daemon's JSON-RPC reply object (result or error)."""
+        async with self._lock:
+            for attempt in (0, 1):  # one reconnect: the daemon's side may have cut an idle link
+                try:
+                    if self._rw is None:
+                        self._rw = await self._open()
+                    return await self._roundtrip(*self._rw, method, params)
+                except (OSError, ConnectionError, asyncio.TimeoutError, ValueError):
+                    self.close()
+                    if attempt:
+                        raise
+        raise ConnectionError("unreachable")
+
+    def close(self) -> None:
+        if self._rw is not None:
+            self._rw[1].close()
+            self._rw = None
+
+
+def _allowed_host(request: web.Request) -> bool:
+    host = (request.host or "").rsplit(":", 1)[0]
+    return host in LOCAL
+
+
+def _same_origin(request: web.Request) -> bool:
+    origin = request.headers.get("Origin")
+    return origin is None or origin == f"http://{request.host}"
+
+
+def make_app(daemon_socket: Path, token: str) -> web.Application:
+    daemon = Daemon(daemon_socket)
+
+    def authed(request: web.Request) -> bool:
+        return hmac.compare_digest(request.cookies.get(COOKIE, "").encode(), token.encode())
+
+    @web.middleware
+    async def guard(request: web.Request, handler):
+        if not _allowed_host(request):
+            return web.Response(status=421, text="rigd: the operator page answers only to "
+                                "127.0.0.1 or localhost")
+        if request.path == "/" and "token" in request.query:
+            if not hmac.compare_digest(request.query["token"].encode(), token.encode()):
+                return web.Response(status=403, text="rigd: wrong token")
+            resp = web.HTTPFound("/")
+            resp.set_cookie(COOKIE, token, httponly=True, samesite="Strict", path="/")
+            return resp
+        if not authed(request):
+            return web.Response(status=401, text="rigd: open the page's URL with its token "
+                                "(printed by rigd ctl serve; rigd ctl status shows the "
+                                "daemon's own)")
+        if request.method != "GET" or request.path == "/live":
+            if not _same_origin(request):
+                return web.Response(status=403, text="rigd: cross-origin request refused")
+        return await handler(request)
+
+    async def index(request: web.Request) -> web.FileResponse:
+        return web.FileResponse(STATIC / "index.html")
+
+    async def rpc(request: web.Request) -> web.Response:
+        try:
+            body = await request.json()
+            method, params = body["method"], body.get("params") or {}
+            if not isinstance(method, str) or method in ("hello", "subscribe"):
+                raise ValueError(method)
+        except (ValueError, KeyError, TypeError):
+            return web.json_response({"error": {"code": -32600, "message": "expected "
+                                                "{method, params}"}}, status=400)
+        try:
+            reply = await daemon.call(method, params)
+        except (OSError, ConnectionError, asyncio.TimeoutError) as exc:
+            return web.json_response({"error": {"code": -32099, "message": f"daemon "
+                                                f"unreachable: {exc}"}}, status=502)
+        return web.json_response(reply)
+
+    async def live(request: web.Request) -> web.WebSocketResponse:
+        """The daemon's sample and event notifications, relayed (its own connection)."""
+        ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=4096)
+        await ws.prepare(request)
+        try:
+            r, w = await asyncio.wait_for(asyncio.open_unix_connection(
+                str(daemon_socket), limit=64 * MAX_LINE), CALL_TIMEOUT_S)
+        except (OSError, asyncio.TimeoutError) as exc:
+            await ws.close(message=f"daemon unreachable: {exc}".encode()[:120])
+            return ws
+        w.write(b'{"jsonrpc":"2.0","id":1,"method":"hello","params":{"client":"operator page'
+                b' (live)"}}\n{"jsonrpc":"2.0","id":2,"method":"subscribe","params":'
+                + json.dumps({"rate_hz": LIVE_HZ}).encode() + b"}\n")
+
+        async def relay() -> None:
+            while True:
+                data = await r.readline()
+                if not data:
+                    break
+                if ws.closed:
+                    break
+                # a slow browser holds this await: the daemon then drops samples for this
+                # connection (its stream buffer), nothing waits on the daemon's side
+                await ws.send_str(data.decode().rstrip("\n"))
+
+        task = asyncio.get_running_loop().create_task(relay())
+        try:
+            async for msg in ws:  # the browser sends nothing we act on; this waits for close
+                if msg.type == WSMsgType.ERROR:
+                    break
+        finally:
+            task.cancel()
+            w.close()
+        return ws
+
+    app = web.Application(middlewares=[guard], client_max_size=64 * 1024)
+    app.router.add_get("/", index)
+    app.router.add_post("/rpc", rpc)
+    app.router.add_get("/live", live)
+    app.router.add_static("/static/", STATIC)
+    app.on_cleanup.append(lambda _: _close(daemon))
+    return app
+
+
+async def _close(daemon: Daemon) -> None:
+    daemon.close()
+
+
+async def start_site(sock: socket.socket, daemon_socket: Path, token: str) -> web.AppRunner:
+    """Serve the page on an already bound loopback socket, in the running event loop."""
+    runner = web.AppRunner(make_app(daemon_socket, token), access_log=None,
+                           handle_signals=False)
+    await runner.setup()
+    await web.SockSite(runner, sock).start()
+    return runner
+
+
+def serve(args) -> int:
+    """`rigd ctl serve`: the page for the daemon `args` names, until Ctrl-C or SIGTERM."""
+    from ..paths import find
+    from ..server import _listen_tcp
+
+    path = Path(args.socket) if args.socket else find(args.pid)
+    sock = _listen_tcp(args.port)
+    token = secrets.token_urlsafe(24)
+    port = sock.getsockname()[1]
+
+    async def main() -> None:
+        runner = await start_site(sock, path, token)
+        print(f"rigd ctl: operator page for {path} at http://127.0.0.1:{port}/?token={token}",
+              flush=True)
+        stop = asyncio.Event()
+        import signal
+
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, stop.set)
+        await stop.wait()
+        await runner.cleanup()
+
+    asyncio.run(main())
+    print("rigd ctl: operator page closed", file=sys.stderr)
+    return 0

@@ -1,0 +1,258 @@
+"""`rigd ctl`: talk to a running daemon through its control endpoint (docs/operation.md).
+
+Exit codes: 0 done; 2 the daemon refused the request (invalid params, or not now: the message
+says which field or why) or a usage error; 3 no daemon reachable (no socket, connection lost);
+1 anything else (busy, timed out, internal).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+import tomllib
+from typing import Any
+
+from .errors import EXIT_DRIVER, EXIT_ERROR, EXIT_OK, EXIT_USAGE
+
+
+def register(sub) -> None:
+    c = sub.add_parser("ctl", help="control a running daemon (status, watch, ref, gains, "
+                       "switch, manual, auto, hold, resume, stop, mark, serve)")
+    c.add_argument("--socket", metavar="PATH", help="the daemon's control socket (default: "
+                   "the only running daemon's)")
+    c.add_argument("--pid", type=int, help="the daemon with this pid (its per-run socket)")
+    c.add_argument("--tcp", type=int, metavar="PORT", help="connect to 127.0.0.1:PORT instead "
+                   "([api] tcp_port); needs --token-file")
+    c.add_argument("--token-file", metavar="FILE", help="the token for --tcp")
+    c.add_argument("--json", action="store_true", help="print the daemon's reply as JSON")
+    c.add_argument("--timeout", type=float, default=10.0, metavar="S",
+                   help="give up on a reply after S seconds (default 10)")
+    s = c.add_subparsers(dest="ctl_command", metavar="COMMAND", required=True)
+    s.add_parser("status", help="state, mode, law, gains, references, last sample, loop")
+    s.add_parser("summary", help="the run summary so far")
+    w = s.add_parser("watch", help="a live one-line view: levels, commands, mode, lateness")
+    w.add_argument("--rate", type=float, default=5.0, metavar="HZ", help="updates per second")
+    w.add_argument("--count", type=int, default=0, metavar="N", help="stop after N updates "
+                   "(default: until the daemon stops or Ctrl-C)")
+    r = s.add_parser("ref", help="set a tank's reference: a number or a signal spec")
+    r.add_argument("tank", type=int)
+    r.add_argument("signal", help='a number, or a TOML inline table, e.g. '
+                   '\'{kind="sine", offset=10, amplitude=2, omega=0.1}\'')
+    r.add_argument("--at", type=float, metavar="S", help="at rig time S (default: now)")
+    r.add_argument("--rate", type=float, metavar="CM_S", help="move there at most this fast")
+    r.add_argument("--relative", action="store_true", help="the signal's time starts at the "
+                   "change")
+    g = s.add_parser("gains", help="set gains of the active law: KEY=VALUE ...")
+    g.add_argument("assign", nargs="*", metavar="KEY=VALUE")
+    g.add_argument("--reset", action="store_true", help="reset its adaptive state too")
+    sw = s.add_parser("switch", help="switch to another law, bumpless (blended)")
+    sw.add_argument("kind")
+    sw.add_argument("assign", nargs="*", metavar="KEY=VALUE", help="gains of the new law")
+    sw.add_argument("--blend", type=float, metavar="S", help="blend time (default [api] "
+                    "blend_s)")
+    sw.add_argument("--reset", action="store_true", help="its adaptive state afresh")
+    m = s.add_parser("manual", help="operator pump voltages (the supervisor stays on)")
+    m.add_argument("u", nargs="+", metavar="V", help="a voltage (or signal spec) per tank")
+    s.add_parser("auto", help="back to closed loop from manual")
+    for name, text in (("hold", "pumps to 0 V, the law paused, until resume"),
+                       ("stop", "stop the daemon cleanly (as SIGTERM)")):
+        h = s.add_parser(name, help=text)
+        h.add_argument("--reason", default="", help="said in the log")
+    s.add_parser("resume", help="back from hold once the supervisor runs")
+    mk = s.add_parser("mark", help="write a note into the log")
+    mk.add_argument("note", nargs="+")
+    sv = s.add_parser("serve", help="serve the operator page on 127.0.0.1")
+    sv.add_argument("--port", type=int, default=8765, help="TCP port (0: any free one)")
+    c.set_defaults(func=main)
+
+
+def _value(text: str) -> Any:
+    """A TOML value (number, string, array, inline table), else the text as a string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _assign(items: list[str]) -> dict[str, Any]:
+    out = {}
+    for a in items:
+        key, sep, val = a.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"{a!r}: expected KEY=VALUE, e.g. C=30.5")
+        out[key.strip()] = _value(val.strip())
+    return out
+
+
+def request(args) -> tuple[str, dict]:
+    """The (method, params) a command line asks for."""
+    cmd = args.ctl_command
+    if cmd == "ref":
+        p: dict[str, Any] = {"tank": args.tank, "signal": _value(args.signal)}
+        if args.at is not None:
+            p["at_s"] = args.at
+        if args.rate is not None:
+            p["rate_cm_s"] = args.rate
+        if args.relative:
+            p["relative"] = True
+        return "set_reference", p
+    if cmd == "gains":
+        return "set_gains", {"gains": _assign(args.assign), "reset": args.reset}
+    if cmd == "switch":
+        p = {"kind": args.kind, "gains": _assign(args.assign), "reset": args.reset}
+        if args.blend is not None:
+            p["blend_s"] = args.blend
+        return "switch_controller", p
+    if cmd == "manual":
+        return "manual", {"u": [_value(v) for v in args.u]}
+    if cmd in ("hold", "stop"):
+        return cmd, {"reason": args.reason} if args.reason else {}
+    if cmd == "mark":
+        return "mark", {"note": " ".join(args.note)}
+    return cmd, {}
+
+
+def connect(args):
+    from .api.client import Client
+    from .api.paths import find, read_token
+
+    if args.tcp is not None:
+        if not args.token_file:
+            raise ValueError("--tcp needs --token-file")
+        return Client(tcp=("127.0.0.1", args.tcp), token=read_token(args.token_file),
+                      timeout_s=args.timeout)
+    path = args.socket or find(args.pid)
+    return Client(path, timeout_s=args.timeout)
+
+
+def main(args) -> int:
+    from .api.client import RpcFailed
+    from .api.paths import EndpointError
+    from .api.protocol import INVALID_PARAMS, METHOD_NOT_FOUND, REFUSED
+
+    try:
+        if args.ctl_command == "serve":
+            from .api.web.app import serve
+
+            return serve(args)
+        method, params = request(args)
+        with connect(args) as client:
+            if args.ctl_command == "watch":
+                return watch(client, args)
+            result = client.call(method, params)
+    except ValueError as exc:
+        print(f"rigd ctl: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except RpcFailed as exc:
+        print(f"rigd ctl: {exc.message}", file=sys.stderr)
+        if args.json and exc.data is not None:
+            print(json.dumps({"error": {"code": exc.code, "message": exc.message,
+                                        "data": exc.data}}))
+        return EXIT_USAGE if exc.code in (INVALID_PARAMS, REFUSED, METHOD_NOT_FOUND) \
+            else EXIT_ERROR
+    except (EndpointError, OSError, ConnectionError) as exc:
+        print(f"rigd ctl: {exc}", file=sys.stderr)
+        return EXIT_DRIVER
+    except KeyboardInterrupt:
+        return EXIT_OK
+    print(json.dumps(result) if args.json else render(args.ctl_command, result))
+    return EXIT_OK
+
+
+def render(cmd: str, r: Any) -> str:
+    if cmd == "status":
+        return render_status(r)
+    if cmd == "summary":
+        from .summary import render as table
+
+        for t in r["tanks"]:  # JSON's null is the summary's NaN (a window not yet reached)
+            t.update({k: math.nan for k, v in t.items() if v is None})
+        return table(r)
+    return f"ok at t = {r.get('t', 0.0):.3f} s: " + ", ".join(
+        f"{k} {json.dumps(v)}" for k, v in r.items() if k != "t")
+
+
+def _f(v: Any, fmt: str = ".2f") -> str:
+    return "-" if v is None else format(v, fmt)
+
+
+def render_status(s: dict) -> str:
+    c, lp, sup = s["controller"], s["loop"], s["supervisor"]
+    lines = [f"rigd {s['state']}, mode {s['mode']}, t = {s['t']:.2f} s, "
+             f"{lp['rate_hz']:g} Hz {lp['clock']} clock",
+             f"controller {c['kind']}{' (blending)' if c['blending'] else ''}"
+             f"{'' if c['active'] else ' (after auto/resume)'}: "
+             + ", ".join(f"{k}={v}" for k, v in c["gains"].items() if v is not None),
+             "  state: " + (", ".join(f"{k}={v}" for k, v in c["state"].items()) or "none")]
+    for r in s["references"]:
+        lines.append(f"reference tank {r['tank']}: {json.dumps(r['signal'])}")
+    smp = s["sample"]
+    if smp:
+        n = len(s["references"])
+        lines.append("levels " + "  ".join(
+            f"y{i} {_f(smp.get(f'y{i}'))}/{_f(smp.get(f'yr{i}'))} cm  u{i} {_f(smp.get(f'u{i}'))} V"
+            for i in range(1, n + 1)))
+    lines.append(f"supervisor: {sup['state']}{' (' + sup['cause'] + ')' if sup['cause'] else ''}"
+                 if sup else "supervisor: off")
+    lat = lp["lateness_us"]
+    lines.append(f"loop: {lp['ticks']} ticks, {lp['late_ticks']} late, lateness p50/p99/max "
+                 f"{lat['p50']:.0f}/{lat['p99']:.0f}/{lat['max']:.0f} us")
+    cm = s["commands"]
+    lines.append(f"commands: {cm['applied']} applied, {cm['rejected']} rejected; log "
+                 f"{s['log'] or '(none)'}")
+    if s.get("page"):
+        lines.append(f"operator page: {s['page']}")
+    return "\n".join(lines)
+
+
+def watch_line(smp: dict, st: dict, n: int) -> str:
+    """The watch view: levels against references, pump commands, mode, lateness."""
+    parts = [f"t {smp['t']:8.2f} s", f"{st['mode']:6s} {st['controller']['kind']:9s}"]
+    for i in range(1, n + 1):
+        parts.append(f"y{i} {_f(smp.get(f'y{i}')):>6}/{_f(smp.get(f'yr{i}')):<6}"
+                     f" u{i} {_f(smp.get(f'u{i}')):>5} V")
+    sup = st["supervisor"]
+    parts.append(f"sup {sup['state'] if sup else 'off'}")
+    parts.append(f"late {smp['lateness_us']:6.0f} us (p99 "
+                 f"{st['loop']['lateness_us']['p99']:.0f})")
+    return " | ".join(parts)
+
+
+def watch(client, args) -> int:
+    if not 0 < args.rate <= 100:
+        raise ValueError("--rate: between 0 and 100 updates per second")
+    st = client.call("status")
+    n = len(st["references"])
+    client.call("subscribe", {"rate_hz": args.rate})
+    tty = sys.stdout.isatty()
+    shown, next_status = 0, time.monotonic() + 1.0
+    try:
+        for msg in client.notifications():
+            if msg["method"] == "event":
+                e = msg["params"]
+                print(("\r\033[K" if tty else "") + f"[{e['t']:8.2f} s] {e['severity']} "
+                      f"{e['code']}: {e['message']}", flush=True)
+                continue
+            if time.monotonic() >= next_status:
+                st, next_status = client.call("status"), time.monotonic() + 1.0
+            text = watch_line(msg["params"], st, n)
+            if args.json:
+                print(json.dumps(msg["params"]), flush=True)
+            elif tty:
+                print("\r\033[K" + text, end="", flush=True)
+            else:
+                print(text, flush=True)
+            shown += 1
+            if args.count and shown >= args.count:
+                break
+    except ConnectionError:
+        if tty:
+            print()
+        print("rigd ctl: the daemon closed the connection (stopped)", file=sys.stderr)
+        return EXIT_OK
+    if tty:
+        print()
+    return EXIT_OK
