@@ -149,3 +149,28 @@ def test_a_wider_bind_is_an_explicit_choice_and_is_seen(tmp_path):
                    "--set", 'rerun.bind="0.0.0.0"', "--duration", "60",
                    "--log", str(tmp_path / "r.mcap")], want_listener=True)
     assert f"tcp 0.0.0.0:{port}" in seen, seen
+
+
+def test_control_endpoint_and_operator_page_listen_on_loopback_only(tmp_path):
+    """[api] tcp_port and web_port: loopback, and no setting widens them (rigd.api.server)."""
+    tok = tmp_path / "token"
+    tok.write_text("a-token-of-enough-length-0123")
+    tok.chmod(0o600)
+    seen = _watch([*RIGD, "run", "--set", "loop.clock=wall", "--duration", "60",
+                   "--log", str(tmp_path / "r.mcap"), "--set", "api.tcp_port=0",
+                   "--set", f"api.token_file='{tok}'", "--set", "api.web_port=0"],
+                  want_listener=True)
+    assert len([e for e in seen if e.startswith("tcp")]) >= 2, seen
+    assert all(_loopback(e) for e in seen), seen
+
+
+def test_rigd_ctl_serve_listens_on_loopback_only(tmp_path):
+    from api_daemon import Daemon
+
+    with Daemon(tmp_path, "loop.progress_s=0") as d:
+        d.wait_ready()
+        seen = _watch([*RIGD, "ctl", "--socket", str(d.socket), "serve", "--port", "0"],
+                      want_listener=True)
+        d.stop()
+    assert any(e.startswith("tcp") for e in seen), seen
+    assert all(_loopback(e) for e in seen), seen

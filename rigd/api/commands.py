@@ -116,6 +116,7 @@ class Controls:
         self.references: list[dict] = [{"signal": s.model_dump(mode="json")} for s in specs]
         self.applied = self.rejected = 0
         self.log_path = log_path
+        self.endpoint: dict[str, Any] = {}  # where it listens (set by the endpoint)
         self.page_url: str | None = None  # set by the endpoint when it serves the page
         self.wall0 = time.monotonic()
         for e in cfg.commands:
@@ -309,6 +310,7 @@ class Controls:
             "commands": {"applied": self.applied, "rejected": self.rejected,
                          "queued": len(self.inbox)},
             "log": self.log_path,
+            "endpoint": self.endpoint,
             "page": self.page_url,
         }
 

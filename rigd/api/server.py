@@ -98,6 +98,7 @@ class Endpoint:
 
     def start(self, controls: Controls, timeout_s: float = 10.0) -> None:
         self.controls = controls
+        controls.endpoint = {"socket": str(self.path), "tcp_port": self.tcp_port}
         self._thread = threading.Thread(target=self._run, name="rigd-api", daemon=True)
         self._thread.start()
         if not self._ready.wait(timeout_s) or self._error is not None:
