@@ -191,3 +191,36 @@ def test_the_schedule_needs_no_endpoint(run):
     """An as-fast-as-possible virtual run opens no socket ([api] enabled = auto)."""
     _, log = run
     assert not _ev(log, "api_listening") and math.isfinite(float(log.samples["t"][-1]))
+
+
+HELD_TRIP = """
+[rig]
+duration_s = 15.0
+[open_loop]
+until_s = 0.0
+[safety]
+policy = "hold"
+[driver]
+kind = "sim"
+faults = [{ target = "sensor1", kind = "garbage", at_s = 5.0, for_s = 0.5 }]
+[[commands]]
+at_s = 4.0
+method = "hold"
+[[commands]]
+at_s = 5.2
+method = "resume"
+"""
+
+
+def test_resume_waits_for_the_supervisor_to_run_again(tmp_path):
+    """Resumed while the supervisor is tripped (hold policy), the pumps stay at 0 V until it
+    runs again, then the law takes over (the event `resumed` at that tick)."""
+    _, log = _run(tmp_path, text=HELD_TRIP)
+    s = log.samples
+    (trip,) = [e for e in log.events if e[2] == "state_tripped"]
+    (back,) = [e for e in log.events if e[2] == "state_running" and e[0] > trip[0]]
+    (resumed,) = _ev(log, "resumed")
+    assert 5.0 <= trip[0] < 5.2 < back[0] <= resumed[0] < back[0] + 0.02
+    i, k = at(log, 4.0), at(log, resumed[0])
+    assert not s["u1"][i:k].any() and not s["closed_loop"][i:k].any()
+    assert s["closed_loop"][k] and s["u1"][k:].any()

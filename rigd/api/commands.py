@@ -72,17 +72,23 @@ class Pending:
 
 class Tap:
     """A sink: the loop's newest record and the run's recent events, for status and the
-    subscribers. submit() is one attribute store on the tick."""
+    subscribers. submit is a one-slot deque's append, a C call: ~130 instructions on the tick
+    where a Python method costs ~770 (cachegrind, tools/bench_api.py)."""
 
     name = "api"
 
     def __init__(self) -> None:
-        self.last: tuple | None = None
+        self._last: deque = deque(maxlen=1)  # append and [-1] are atomic under the GIL
+        self.submit = self._last.append
         self.events: deque = deque(maxlen=512)
         self._seq = itertools.count()  # next() is atomic: events come from several threads
 
-    def submit(self, record: tuple) -> None:
-        self.last = record
+    @property
+    def last(self) -> tuple | None:
+        try:
+            return self._last[-1]
+        except IndexError:
+            return None
 
     def event(self, t: float, severity: str, code: str, message: str) -> None:
         self.events.append((next(self._seq), t, severity, code, message))

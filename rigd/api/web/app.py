@@ -89,6 +89,7 @@ def _same_origin(request: web.Request) -> bool:
 
 def make_app(daemon_socket: Path, token: str) -> web.Application:
     daemon = Daemon(daemon_socket)
+    sockets: set[web.WebSocketResponse] = set()  # closed on shutdown: none holds it open
 
     def authed(request: web.Request) -> bool:
         return hmac.compare_digest(request.cookies.get(COOKIE, "").encode(), token.encode())
@@ -136,6 +137,7 @@ def make_app(daemon_socket: Path, token: str) -> web.Application:
         """The daemon's sample and event notifications, relayed (its own connection)."""
         ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=4096)
         await ws.prepare(request)
+        sockets.add(ws)
         try:
             r, w = await asyncio.wait_for(asyncio.open_unix_connection(
                 str(daemon_socket), limit=64 * MAX_LINE), CALL_TIMEOUT_S)
@@ -163,15 +165,21 @@ def make_app(daemon_socket: Path, token: str) -> web.Application:
                 if msg.type == WSMsgType.ERROR:
                     break
         finally:
+            sockets.discard(ws)
             task.cancel()
             w.close()
         return ws
+
+    async def shutdown(_: web.Application) -> None:
+        for ws in list(sockets):
+            await ws.close(code=1001, message=b"rigd: the page server stops")
 
     app = web.Application(middlewares=[guard], client_max_size=64 * 1024)
     app.router.add_get("/", index)
     app.router.add_post("/rpc", rpc)
     app.router.add_get("/live", live)
     app.router.add_static("/static/", STATIC)
+    app.on_shutdown.append(shutdown)
     app.on_cleanup.append(lambda _: _close(daemon))
     return app
 
@@ -185,7 +193,7 @@ async def start_site(sock: socket.socket, daemon_socket: Path, token: str) -> we
     runner = web.AppRunner(make_app(daemon_socket, token), access_log=None,
                            handle_signals=False)
     await runner.setup()
-    await web.SockSite(runner, sock).start()
+    await web.SockSite(runner, sock, shutdown_timeout=2.0).start()
     return runner
 
 

@@ -1,0 +1,129 @@
+"""The operator page in a real headless browser (Debian's chromium, driven by selenium through
+Debian's chromedriver; never a downloaded browser): load it, see the live plot move, set a
+reference, and find the change in the daemon's MCAP log. And the page's gate, over plain HTTP:
+the token, the Host and the Origin."""
+
+import http.cookiejar
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import urllib.error
+import urllib.request
+
+import pytest
+
+from rigd.sinks.read import read_log
+
+from api_daemon import RIGD, ROOT, Daemon, at
+
+CHROMIUM, DRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
+FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync")
+
+
+@pytest.fixture
+def browser():
+    missing = [p for p in (CHROMIUM, DRIVER) if not os.path.exists(p)]
+    if missing:
+        if os.environ.get("RIGD_REQUIRE_BROWSER") == "1":
+            pytest.fail(f"RIGD_REQUIRE_BROWSER=1 but {missing} missing (apt-get install "
+                        f"chromium chromium-driver)")
+        pytest.skip(f"no {missing} (apt-get install chromium chromium-driver)")
+    os.environ.setdefault("SE_AVOID_STATS", "true")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    profile = tempfile.mkdtemp(prefix="rigd-chromium-")
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for f in (*FLAGS, f"--user-data-dir={profile}", "--window-size=1400,900"):
+        opts.add_argument(f)
+    drv = webdriver.Chrome(service=Service(DRIVER), options=opts)
+    drv.set_page_load_timeout(60)
+    try:
+        yield drv
+    finally:
+        drv.quit()
+        shutil.rmtree(profile, ignore_errors=True)
+
+
+def _serve(d):
+    p = subprocess.Popen([*RIGD, "ctl", "--socket", str(d.socket), "serve", "--port", "0"],
+                         cwd=ROOT, env=d.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    line = p.stdout.readline()  # the URL, once it listens (bounded by the test's timeouts)
+    assert "http://127.0.0.1:" in line, (line, p.poll())
+    return p, line.rsplit(" at ", 1)[1].strip()
+
+
+def test_set_a_reference_from_the_page_and_find_it_in_the_log(tmp_path, browser):
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support import expected_conditions as ec
+    from selenium.webdriver.support.ui import Select, WebDriverWait
+
+    with Daemon(tmp_path, "loop.progress_s=0", "open_loop.until_s=0.0") as d:
+        d.wait_ready()
+        page, url = _serve(d)
+        try:
+            browser.get(url)
+            wait = WebDriverWait(browser, 60)
+            wait.until(ec.text_to_be_present_in_element((By.ID, "link"), "live"))
+            wait.until(lambda b: b.find_element(By.ID, "t").text not in ("", "-"))
+            t0 = float(browser.find_element(By.ID, "t").text)
+            wait.until(lambda b: float(b.find_element(By.ID, "t").text) > t0)  # live samples
+            assert browser.find_element(By.ID, "mode").text == "auto"
+            assert "pi" in [o.text for o in Select(browser.find_element(
+                By.ID, "switch-kind")).options]
+            Select(browser.find_element(By.ID, "ref-tank")).select_by_visible_text("1")
+            browser.find_element(By.ID, "ref-value").send_keys("13.5")
+            browser.find_element(By.ID, "ref-set").click()
+            wait.until(ec.text_to_be_present_in_element((By.ID, "msg"), "set_reference: ok"))
+            browser.find_element(By.ID, "ref-value").clear()
+            browser.find_element(By.ID, "ref-value").send_keys('{"kind":"sine"}')
+            browser.find_element(By.ID, "ref-set").click()  # refused, the field named
+            wait.until(ec.text_to_be_present_in_element((By.ID, "msg"), "signal.amplitude"))
+            assert "err" in browser.find_element(By.ID, "msg").get_attribute("class")
+            wait.until(lambda b: "cmd_set_reference" in b.find_element(By.ID, "events").text)
+        finally:
+            page.terminate()
+            page.wait(timeout=30)
+        assert d.ctl("stop").returncode == 0
+        assert d.wait() == 0, d.err[-2000:]
+    log = read_log(d.log)
+    (ev,) = [e for e in log.events if e[2] == "cmd_set_reference"]
+    assert "(operator page)" in ev[3] and '"value":13.5' in ev[3]
+    i = at(log, ev[0])
+    assert log.samples["yr1"][i] == 13.5 and log.samples["yr1"][i - 1] != 13.5
+
+
+def test_the_daemons_own_page_keeps_its_gate(tmp_path):
+    with Daemon(tmp_path, "loop.progress_s=0", "api.web_port=0") as d:
+        d.wait_ready()
+        with d.client() as c:
+            url = c.call("status")["page"]
+        base, token = url.split("/?token=")
+        jar = http.cookiejar.CookieJar()
+        web = urllib.request.build_opener(urllib.request.HTTPCookieProcessor(jar))
+
+        def code(req) -> int:
+            try:
+                return web.open(req, timeout=30).status
+            except urllib.error.HTTPError as exc:
+                return exc.code
+
+        assert code(base + "/") == 401  # no token, no page
+        assert code(f"{base}/?token=wrong") == 403
+        assert code(urllib.request.Request(url, headers={"Host": "evil.example"})) == 421
+        assert code(url) == 200 and any(c.name == "rigd_token" for c in jar)  # now a cookie
+        body = json.dumps({"method": "mark", "params": {"note": "from the page"}}).encode()
+        cross = urllib.request.Request(base + "/rpc", body, {
+            "Content-Type": "application/json", "Origin": "http://evil.example"})
+        assert code(cross) == 403
+        same = urllib.request.Request(base + "/rpc", body, {"Content-Type": "application/json"})
+        reply = json.loads(web.open(same, timeout=30).read())
+        assert reply["result"]["note"] == "from the page"
+        d.stop()
+    marks = [e for e in read_log(d.log).events if e[2] == "cmd_mark"]
+    assert len(marks) == 1 and "(operator page)" in marks[0][3]

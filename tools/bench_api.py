@@ -1,0 +1,303 @@
+"""The control endpoint's costs, side by side in one run (docs/operation.md, "Costs"):
+
+    .venv/bin/python tools/bench_api.py [--commands N] [--seconds S] [--rounds R]
+
+1. Command to effect: a client sends set_reference N times at random phases against a daemon on
+   the wall clock (100 Hz and 1 kHz); the latency of each is from just before its send
+   (time.time_ns) to the wall_ns of the first logged sample carrying it (the MCAP log, after
+   the run), p50 and p99, beside one period + 1 ms (the target). The reply's round trip too.
+2. The tick's extra cost with the endpoint idle. Under a shared machine's load a 0.3 us
+   difference drowns in a 10 us tick, so it is counted, not timed: valgrind's instruction count
+   (cachegrind, PYTHONHASHSEED=0) of the Table 3 loop at 1 kHz with a sink, for 5 and 15 s of
+   rig time, without commands, with the idle hook alone, and with the hook and the tap (what an
+   idle endpoint adds to the tick); the per-tick difference, and in us at the native run's ns
+   per instruction. Beside it, timed: the same run on the virtual clock with [api] off and on
+   (the server thread listening, no client), log on and off, best of R rounds. Target: <= 0.3
+   us.
+3. 1 kHz lateness p99 on the wall clock with no client, and with a client polling status at
+   50 Hz, S seconds each, alternating for R rounds. Target: within 1.2x.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from rigd.api.client import Client  # noqa: E402
+from rigd.sinks.read import read_log  # noqa: E402
+
+RIGD = [sys.executable, "-m", "rigd"]
+
+
+def _pct(xs: list[float], q: float) -> float:
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, int(round(q / 100 * (len(xs) - 1))))]
+
+
+class Daemon:
+    def __init__(self, tmp: Path, sets: list[str], json_out: bool = False) -> None:
+        self.xdg = Path(tempfile.mkdtemp(dir=tmp))
+        os.chmod(self.xdg, 0o700)
+        self.log = self.xdg / "run.mcap"
+        env = {**os.environ, "XDG_RUNTIME_DIR": str(self.xdg)}
+        argv = [*RIGD, "run", "--log", str(self.log), "--set", "loop.progress_s=0"]
+        for s in sets:
+            argv += ["--set", s]
+        if json_out:
+            argv.append("--json")
+        self.proc = subprocess.Popen(argv, cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, text=True)
+        self.sock = self.xdg / "rigd" / f"{self.proc.pid}.sock"
+
+    def ready(self, timeout_s: float = 60.0) -> None:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if self.sock.exists():
+                try:
+                    with Client(self.sock) as c:
+                        if c.call("status")["sample"]:
+                            return
+                except OSError:
+                    pass
+            time.sleep(0.1)
+        raise SystemExit(f"daemon not ready: {self.proc.stderr.read()[-500:]}")
+
+    def finish(self, timeout_s: float = 120.0, stop: bool = True) -> dict | None:
+        """The run's summary (--json); stop: end it now with SIGTERM, else wait for its end."""
+        if stop and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        out, err = self.proc.communicate(timeout=timeout_s)
+        return json.loads(out) if out.strip().startswith("{") else None
+
+
+def latency(tmp: Path, rate_hz: float, n: int) -> dict:
+    d = Daemon(tmp, ["loop.clock=wall", f"loop.rate_hz={rate_hz}", "open_loop.until_s=0",
+                     "rig.duration_s=600", "api.rate_per_s=10000"])
+    d.ready()
+    period = 1.0 / rate_hz
+    sent, rtt = [], []
+    rng = random.Random(1)
+    with Client(d.sock) as c:
+        for k in range(n):
+            time.sleep(period * (1 + rng.random()))  # a random phase against the ticks
+            value = 10.0 + 0.001 * (k + 1)
+            t0 = time.time_ns()
+            c.call("set_reference", {"tank": 1, "signal": value})
+            rtt.append((time.time_ns() - t0) * 1e-6)
+            sent.append((value, t0))
+    d.finish()
+    log = read_log(d.log)
+    yr, wall = log.samples["yr1"], log.samples["wall_ns"]
+    lat = []
+    import numpy as np
+
+    for value, t0 in sent:
+        idx = np.flatnonzero(yr == value)
+        if len(idx):  # else its samples were dropped by a full log queue (counted below)
+            lat.append((int(wall[idx[0]]) - t0) * 1e-6)
+    return {"rate_hz": rate_hz, "n": len(lat), "lost": n - len(lat), "p50_ms": _pct(lat, 50), "p99_ms": _pct(lat, 99),
+            "max_ms": max(lat), "target_ms": period * 1e3 + 1.0,
+            "rtt_p50_ms": _pct(rtt, 50), "rtt_p99_ms": _pct(rtt, 99)}
+
+
+IDLE = r"""
+import json, sys, time
+from rigd.config import load
+from rigd.run import execute
+log, rounds = sys.argv[1], int(sys.argv[2])
+best = {}
+for r in range(rounds):
+    for on in ("false", "true"):
+        for logged in ("true", "false"):
+            cfg = load("config/paper-table3.toml", ["loop.rate_hz=1000", "rig.duration_s=50",
+                       f"log.path='{log}-{r}-{on}-{logged}.mcap'", f"log.enabled={logged}",
+                       f"api.enabled={on}", "loop.progress_s=0"])
+            c0 = time.process_time()
+            loop, res = execute(cfg, progress=False, handle_signals=False)
+            cpu = time.process_time() - c0
+            assert (loop.commands is not None) == (on == "true")
+            ph = res.phases
+            row = {"update_us": ph["update"].total_us / ph["update"].n,
+                   "sink_us": ph["sink"].total_us / ph["sink"].n,
+                   "cpu_us": cpu / res.ticks * 1e6}
+            key = (on, logged)
+            best[key] = {k: min(v, best.get(key, row)[k]) for k, v in row.items()}
+print(json.dumps({f"{on},{logged}": v for (on, logged), v in best.items()}))
+"""
+
+
+def idle(tmp: Path, rounds: int) -> dict:
+    """Best (least) per-tick figures over rounds, api off and on, log on and off: noise under
+    load only ever adds, so the least is the cleanest measure of each."""
+    env = {**os.environ, "XDG_RUNTIME_DIR": str(tmp)}
+    p = subprocess.run([sys.executable, "-c", IDLE, str(tmp / "idle"), str(rounds)], cwd=ROOT,
+                       env=env, capture_output=True, text=True, timeout=1800)
+    if p.returncode:
+        raise SystemExit(p.stderr[-2000:])
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+COUNT = r"""
+import sys
+from rigd import build
+from rigd.config import load
+from rigd.loop import Loop
+mode, dur = sys.argv[1], float(sys.argv[2])
+cfg = load("config/paper-table3.toml", ["loop.rate_hz=1000", f"rig.duration_s={dur}",
+                                        "log.enabled=false"])
+class Drop:  # a sink that takes the record, as the MCAP sink does
+    def submit(self, rec): pass
+    def event(self, *a): pass
+drv = build.driver(cfg)
+drv.open()
+law = build.law(cfg)
+loop = Loop(drv, law, build.references(cfg), build.clock(cfg), cfg.rig.duration_s, 1e-3,
+            build.tank_stats(cfg), [Drop()], supervisor=build.supervisor(cfg, law))
+if mode != "off":
+    from rigd.api.commands import Controls
+    c = Controls(cfg, loop)
+    if mode == "hook":
+        loop.sinks.remove(c.tap)
+loop.run()
+"""
+
+
+def instructions(tmp: Path) -> dict[str, float] | None:
+    """Instructions per tick by mode (module docstring), or None without valgrind."""
+    import re
+    import shutil
+
+    if shutil.which("valgrind") is None:
+        return None
+    env = {**os.environ, "PYTHONHASHSEED": "0", "XDG_RUNTIME_DIR": str(tmp)}
+    out = {}
+    for mode in ("off", "hook", "hook+tap"):
+        ir = []
+        for dur in (5, 15):
+            p = subprocess.run(["valgrind", "--tool=cachegrind", "--cache-sim=no",
+                                "--cachegrind-out-file=/dev/null", sys.executable, "-c", COUNT,
+                                mode, str(dur)], cwd=ROOT, env=env, capture_output=True,
+                               text=True, timeout=1800)
+            ir.append(int(re.search(r"I\s+refs:\s+([\d,]+)", p.stderr).group(1)
+                          .replace(",", "")))
+        out[mode] = (ir[1] - ir[0]) / 10000.0  # 10 s of rig time at 1 kHz
+    return out
+
+
+def native_us_per_tick(tmp: Path, rounds: int) -> float:
+    """The COUNT run without commands, natively: CPU time per tick (best of rounds, 5 vs 15 s
+    differenced like the counts), to turn instructions into time."""
+    import resource
+
+    env = {**os.environ, "PYTHONHASHSEED": "0", "XDG_RUNTIME_DIR": str(tmp)}
+
+    def cpu(dur: int) -> float:
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        subprocess.run([sys.executable, "-c", COUNT, "off", str(dur)], cwd=ROOT, env=env,
+                       check=True, capture_output=True, timeout=600)
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)
+    return min(cpu(15) - cpu(5) for _ in range(rounds)) / 10000.0 * 1e6
+
+
+def poller(sock: Path, hz: float, stop: threading.Event, count: list[int]) -> None:
+    try:
+        with Client(sock) as c:
+            nxt = time.monotonic()
+            while not stop.is_set():
+                c.call("status")
+                count[0] += 1
+                nxt += 1.0 / hz
+                time.sleep(max(0.0, nxt - time.monotonic()))
+    except OSError:
+        pass  # the run ended under it
+
+
+def lateness(tmp: Path, seconds: float, rounds: int) -> dict:
+    rows: dict[str, list[float]] = {"none": [], "status at 50 Hz": []}
+    polls = []
+    for _ in range(rounds):
+        for case in rows:
+            d = Daemon(tmp, ["loop.clock=wall", "loop.rate_hz=1000", "open_loop.until_s=0",
+                             f"rig.duration_s={seconds}"], json_out=True)
+            d.ready()
+            stop, count = threading.Event(), [0]
+            th = None
+            if case != "none":
+                th = threading.Thread(target=poller, args=(d.sock, 50.0, stop, count))
+                th.start()
+            s = d.finish(timeout_s=seconds + 120, stop=False)
+            stop.set()
+            if th is not None:
+                th.join(5)
+                polls.append(count[0])
+            rows[case].append(s["lateness_us"]["p99"])
+    return {"rows": rows, "polls": polls}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--commands", type=int, default=200)
+    ap.add_argument("--seconds", type=float, default=20.0, help="per lateness run")
+    ap.add_argument("--rounds", type=int, default=3)
+    a = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="rigd-bench-api-"))
+    os.chmod(tmp, 0o700)
+    print(f"# bench_api: load {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    print("\n## command -> effect (set_reference; wall clock; sim driver)")
+    print("| rate | n | p50 [ms] | p99 [ms] | max [ms] | target [ms] | reply p50/p99 [ms] | "
+          "not in the log |")
+    print("|---|---|---|---|---|---|---|---|")
+    for hz in (100.0, 1000.0):
+        r = latency(tmp, hz, a.commands)
+        print(f"| {hz:g} Hz | {r['n']} | {r['p50_ms']:.2f} | {r['p99_ms']:.2f} | "
+              f"{r['max_ms']:.2f} | {r['target_ms']:.2f} | {r['rtt_p50_ms']:.2f}/"
+              f"{r['rtt_p99_ms']:.2f} | {r['lost']} |", flush=True)
+    print("\n## the tick with the endpoint idle: instructions per tick (cachegrind)")
+    ir = instructions(tmp)
+    r = idle(tmp, a.rounds)
+    ns_per_ir = native_us_per_tick(tmp, a.rounds) * 1e3 / ir["off"] if ir else None
+    if ir is None:
+        print("(no valgrind: apt-get install valgrind)")
+    else:
+        print(f"| mode | instructions/tick | added | added [us] at {ns_per_ir:.3f} ns each |")
+        print("|---|---|---|---|")
+        for mode, n in ir.items():
+            print(f"| {mode} | {n:,.0f} | {n - ir['off']:+,.0f} | "
+                  f"{(n - ir['off']) * ns_per_ir * 1e-3:+.3f} |")
+    print(f"\n## the tick with the endpoint idle, timed (1 kHz Table 3, virtual clock, 50 s of rig "
+          f"time a run; best of {a.rounds} rounds)")
+    print("| log | per tick [us] | api off | api on (idle) | added |")
+    print("|---|---|---|---|---|")
+    for logged in ("true", "false"):
+        off, on = r[f"false,{logged}"], r[f"true,{logged}"]
+        for k in ("update_us", "sink_us", "cpu_us"):
+            print(f"| {'on' if logged == 'true' else 'off'} | {k} | {off[k]:.3f} | {on[k]:.3f} "
+                  f"| {on[k] - off[k]:+.3f} |")
+    print(f"\n## 1 kHz lateness p99 [us], wall clock, {a.seconds:g} s per run, {a.rounds} rounds")
+    r = lateness(tmp, a.seconds, a.rounds)
+    base = statistics.median(r["rows"]["none"])
+    print("| client | runs | median | ratio to none |")
+    print("|---|---|---|---|")
+    for case, xs in r["rows"].items():
+        print(f"| {case} | {', '.join(f'{x:.0f}' for x in xs)} | {statistics.median(xs):.0f} "
+              f"| {statistics.median(xs) / base:.2f} |")
+    print(f"(status polls answered per run: {r['polls']})")
+
+
+if __name__ == "__main__":
+    main()
