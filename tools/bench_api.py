@@ -86,7 +86,8 @@ class Daemon:
 
 def latency(tmp: Path, rate_hz: float, n: int) -> dict:
     d = Daemon(tmp, ["loop.clock=wall", f"loop.rate_hz={rate_hz}", "open_loop.until_s=0",
-                     "rig.duration_s=600", "api.rate_per_s=10000"])
+                     "rig.duration_s=600", "api.rate_per_s=10000",
+                     "log.queue_batches=4096"])  # a loaded machine's writer: no sample lost
     d.ready()
     period = 1.0 / rate_hz
     sent, rtt = [], []
@@ -211,7 +212,8 @@ def native_us_per_tick(tmp: Path, rounds: int) -> float:
                        check=True, capture_output=True, timeout=600)
         r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
         return (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)
-    return min(cpu(15) - cpu(5) for _ in range(rounds)) / 10000.0 * 1e6
+    long, short = min(cpu(15) for _ in range(rounds)), min(cpu(5) for _ in range(rounds))
+    return (long - short) / 10000.0 * 1e6
 
 
 def poller(sock: Path, hz: float, stop: threading.Event, count: list[int]) -> None:

@@ -306,7 +306,7 @@ class Controls:
                            "blending": isinstance(self.law.controller, Blend),
                            "gains": ctrl.gains.model_dump(mode="json"), "state": ctrl.state()},
             "references": [{"tank": i + 1, **r} for i, r in enumerate(self.references)],
-            "sample": dict(zip(self.fields, rec)) if rec else None,
+            "sample": self.sample(rec) if rec else None,
             "supervisor": (None if sup is None else {"state": sup.state, "cause": sup.cause,
                                                      "trips": sup.trips}),
             "loop": {"rate_hz": 1.0 / self.period_s, "clock": self.cfg.loop.clock,
@@ -319,6 +319,11 @@ class Controls:
             "endpoint": self.endpoint,
             "page": self.page_url,
         }
+
+    def sample(self, rec: tuple) -> dict[str, Any]:
+        """A record by field name, NaN and infinities as None (JSON has neither)."""
+        return {k: (None if isinstance(v, float) and not -math.inf < v < math.inf else v)
+                for k, v in zip(self.fields, rec)}
 
     def summary(self) -> dict[str, Any]:
         """The run summary so far (issue 13: on request through the API)."""

@@ -78,6 +78,8 @@ class Endpoint:
                 self._socks.append(("tcp", _listen_tcp(api.tcp_port)))
             self._web = _listen_tcp(api.web_port) if api.web_port is not None else None
         except EndpointError:
+            for _, sk in self._socks:
+                sk.close()
             self._unlink()
             raise
         self.web_token = self.token or secrets.token_urlsafe(24)
@@ -424,7 +426,7 @@ class _Conn:
         """Sample and event notifications at p.rate_hz of wall time: the newest sample at each
         (decimated), every event since the last."""
         c = self.ep.controls
-        tap, fields = c.tap, c.fields
+        tap = c.tap
         seq = tap.events[-1][0] + 1 if tap.events else 0
         last = None
         period = 1.0 / p.rate_hz
@@ -440,4 +442,4 @@ class _Conn:
             rec = tap.last
             if p.samples and rec is not None and rec is not last:
                 last = rec
-                self.send(rpc.notification("sample", dict(zip(fields, rec))), sample=True)
+                self.send(rpc.notification("sample", c.sample(rec)), sample=True)
