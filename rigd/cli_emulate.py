@@ -15,7 +15,7 @@ def register(sub) -> None:
 
     p = sub.add_parser("emulate", help="serve the simulated rig over F's driver protocol "
                        "(serial DAQ on a pty, or its real firmware on simavr; Modbus TCP/RTU; "
-                       "CAN node) for HIL runs")
+                       "CAN node) for HIL runs", allow_abbrev=False)
     _config_args(p)
     p.add_argument("--duration", type=float, metavar="S",
                    help="stop after S seconds (default: until SIGINT/SIGTERM)")

@@ -68,22 +68,34 @@ ScheduledCommand = Annotated[Union[tuple(_entry(m.name, m.params) for m in
 def check_schedule(entries: list, kind: str, tables: Any, n: int) -> None:
     """Each set_gains and switch_controller entry validated by the law it will meet, walking the
     schedule in time order from the configured law: a typo at 600 s fails at load, not then.
-    ValueError names the entry and the field."""
+    At names the entry and the field (commands[3].params.gains.C)."""
+    from pydantic import ValidationError
+
     from rigd.control import controllers
+    from rigd.control.params import At
 
     gains = {k: tables.table(k) for k in controllers.kinds()}
-    order = sorted(range(len(entries)), key=lambda i: entries[i].at_s)
-    for i in order:
+    for i in sorted(range(len(entries)), key=lambda i: entries[i].at_s):
         e = entries[i]
         if e.method == "switch_controller":
             kind = e.params.kind
         if e.method not in ("switch_controller", "set_gains") or not e.params.gains:
             continue
         law = controllers.law(kind)
+        where: tuple = ()
         try:
             gains[kind] = g = law.gains_with(gains[kind], e.params.gains)
             if law.check is not None:
                 law.check(g, n)
-        except ValueError as exc:  # a pydantic ValidationError is one
-            raise ValueError(f"commands[{i}].params.gains ({kind}): {methods.describe(exc)}") \
-                from None
+        except ValidationError as exc:
+            first = exc.errors()[0]
+            where, why = tuple(first["loc"]), methods.describe(exc).split(": ", 1)[-1]
+        except At as exc:
+            where, why = exc.path, str(exc)
+        except ValueError as exc:
+            why = str(exc)
+        else:
+            continue
+        err = At("commands", f"({kind}) {why.splitlines()[0]}")
+        err.path = ("commands", i, "params", "gains", *where)
+        raise err

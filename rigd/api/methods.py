@@ -10,16 +10,16 @@ kinds: "command" is queued and applied by the loop at its next tick (and may be 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, ValidationError, field_validator
 
 from rigd.control import controllers
 from rigd.control.controllers.open_loop import PumpSignal
-from rigd.control.params import Params
+from rigd.control.params import ExactInt, Params
 from rigd.control.signal_spec import SignalSpec
 
-Tank = Literal[1, 2]
+Tank = Annotated[Literal[1, 2], ExactInt]  # not True, not 1.0
 
 
 class NoParams(Params):
@@ -152,8 +152,8 @@ class _Prefixed:
 
 def invalid(method: str, err: Exception, raw: Any, prefix: tuple = ()) -> Invalid:
     """Invalid for a failed validation of `raw` (the params, or the part of them at prefix)."""
-    if not isinstance(err, ValidationError):
-        where = ".".join(prefix)
+    if not isinstance(err, ValidationError):  # a law's check: At names its field
+        where = ".".join((*prefix, *(str(p) for p in getattr(err, "path", ()))))
         return Invalid(f"{method}: {where + ': ' if where else ''}{err}",
                        [{"field": where, "message": str(err)}])
     from rigd.config.loader import format_validation
