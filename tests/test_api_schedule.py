@@ -161,7 +161,8 @@ def test_replay_lists_every_command_applied(run):
      "commands[0].params.signal.amplitude: Field required"),
     ('method = "launch"', "commands[0]: unknown method 'launch'"),
     ('method = "set_gains"\nparams = { gains = { C = -1 } }',
-     "commands[0].params.gains (ablsmc): C: Input should be greater than 0 (got -1)"),
+     "commands[0].params.gains.C: Input should be greater than 0 (got -1) (the law then: "
+     "ablsmc)"),
     ('method = "switch_controller"\nparams = { kind = "pid" }',
      "commands[0].params.kind: Input should be 'ablsmc'"),
     ('method = "mark"\nparams = { note = "" }', "commands[0].params.note: String should have"),
@@ -184,7 +185,8 @@ def test_gains_are_checked_against_the_law_they_will_meet(tmp_path, no_driver):
                  '{ C = 20.0 } }\n')
     with pytest.raises(ConfigError) as err:
         load(p)
-    assert "commands[1].params.gains (pi): C: unknown key" in str(err.value)
+    assert "commands[1].params.gains.C: unknown key" in str(err.value)
+    assert "(the law then: pi)" in str(err.value)
 
 
 def test_the_schedule_needs_no_endpoint(run):

@@ -96,6 +96,6 @@ def check_schedule(entries: list, kind: str, tables: Any, n: int) -> None:
             why = str(exc)
         else:
             continue
-        err = At("commands", f"({kind}) {why.splitlines()[0]}")
+        err = At("commands", f"{why.splitlines()[0]} (the law then: {kind})")
         err.path = ("commands", i, "params", "gains", *where)
         raise err
