@@ -135,6 +135,9 @@ def main(args) -> int:
 
     try:
         if args.ctl_command == "serve":
+            from .api.server import need_web
+
+            need_web()
             from .api.web.app import serve
 
             return serve(args)

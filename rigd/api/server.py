@@ -35,7 +35,7 @@ MAX_BUFFER = 1024 * 1024  # a client with this much unsent is cut off
 FLOOD = 3.0  # over-rate requests in a row, in seconds of the allowed rate, before the cut
 
 
-def _listen_tcp(port: int) -> socket.socket:
+def listen_loopback(port: int) -> socket.socket:
     s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
@@ -48,11 +48,22 @@ def _listen_tcp(port: int) -> socket.socket:
     return s
 
 
+def need_web() -> None:
+    """The page needs aiohttp (the `web` extra); without it, a config error before the rig."""
+    import importlib.util
+
+    if importlib.util.find_spec("aiohttp") is None:
+        raise EndpointError("api.web_port: the operator page needs aiohttp (pip install "
+                            "'rigd[web]')")
+
+
 class Endpoint:
     """The daemon's control endpoint (module docstring)."""
 
     def __init__(self, api) -> None:
         self.cfg = api
+        if api.web_port is not None:
+            need_web()
         self.path = Path(api.socket) if api.socket else default_socket()
         gid = group_id(api.group) if api.group else None
         private_dir(self.path.parent, gid)
@@ -75,8 +86,8 @@ class Endpoint:
         self._socks.append(("unix", us))
         try:
             if api.tcp_port is not None:
-                self._socks.append(("tcp", _listen_tcp(api.tcp_port)))
-            self._web = _listen_tcp(api.web_port) if api.web_port is not None else None
+                self._socks.append(("tcp", listen_loopback(api.tcp_port)))
+            self._web = listen_loopback(api.web_port) if api.web_port is not None else None
         except EndpointError:
             for _, sk in self._socks:
                 sk.close()

@@ -200,10 +200,10 @@ async def start_site(sock: socket.socket, daemon_socket: Path, token: str) -> we
 def serve(args) -> int:
     """`rigd ctl serve`: the page for the daemon `args` names, until Ctrl-C or SIGTERM."""
     from ..paths import find
-    from ..server import _listen_tcp
+    from ..server import listen_loopback
 
     path = Path(args.socket) if args.socket else find(args.pid)
-    sock = _listen_tcp(args.port)
+    sock = listen_loopback(args.port)
     token = secrets.token_urlsafe(24)
     port = sock.getsockname()[1]
 
