@@ -66,6 +66,8 @@ class Daemon:
     def ready(self, timeout_s: float = 60.0) -> None:
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
+            if self.proc.poll() is not None:
+                raise SystemExit(f"daemon ended: {self.proc.stderr.read()[-500:]}")
             if self.sock.exists():
                 try:
                     with Client(self.sock) as c:
@@ -87,7 +89,7 @@ class Daemon:
 def latency(tmp: Path, rate_hz: float, n: int) -> dict:
     d = Daemon(tmp, ["loop.clock=wall", f"loop.rate_hz={rate_hz}", "open_loop.until_s=0",
                      "rig.duration_s=600", "api.rate_per_s=10000",
-                     "log.queue_batches=4096"])  # a loaded machine's writer: no sample lost
+                     "log.queue_batches=600"])  # a loaded machine's writer: no sample lost
     d.ready()
     period = 1.0 / rate_hz
     sent, rtt = [], []
