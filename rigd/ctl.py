@@ -7,7 +7,6 @@ says which field or why) or a usage error; 3 no daemon reachable (no socket, con
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
