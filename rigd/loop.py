@@ -19,6 +19,7 @@ Then the ending event (`completed`, `stopped`, `driver_<code>`, `safety_<code>`,
 
 from __future__ import annotations
 
+import math
 import signal
 import threading
 import time
@@ -148,6 +149,7 @@ class Loop:
         self._ramp_u0: list[float] = []
         self._ramp_steps = self._ramp_k = 0
         self._safe_done = False  # the safe tick (0 V) has been sent
+        self.commands = None  # rigd.api.commands.Controls: operator commands, at the update phase
         self._skip_pending, self._skip_next_t = 0, 0.0
         self.supervisor = supervisor  # rigd.safety: checks each reading, filters each u
         if supervisor is not None:
@@ -196,6 +198,9 @@ class Loop:
         beat, stop = self.beat, self._stop
         ticks: cython.Py_ssize_t = 0  # res.ticks, kept here and written back (it is read
         # between ticks only by the progress line and the way out)
+        cmds = self.commands  # idle: one truth test and one compare per tick
+        inbox = cmds.inbox if cmds is not None else ()
+        next_at: cython.double = cmds.next_at if cmds is not None else math.inf
         yr, yrd = [0.0] * n, [0.0] * n  # refilled each tick; the law and records copy them
         mode: cython.int = CONTROL
         phase: cython.int = P_CLOCK
@@ -233,6 +238,8 @@ class Loop:
                 t_read = rt
                 c1 = perf()
                 phase = P_UPDATE
+                if mode == CONTROL and (inbox or t >= next_at):  # commands: refs and law first
+                    next_at = cmds.apply(t)
                 for i in range(n):
                     yr[i], yrd[i] = refs[i](t)
                 if mode:  # ramp-down or the safe tick: the loop's own command

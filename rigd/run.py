@@ -54,6 +54,7 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (),
     try:
         return run.execute(sinks, progress)
     finally:
+        run.close_endpoint(None, 0.0)  # a start-up that ended early
         if run.timer is not None:
             run.timer.cancel()
         if stopper is not None:
@@ -70,6 +71,8 @@ class _Run:
         self.started: list = []
         self.driver = None
         self.loop: Loop | None = None
+        self.endpoint = None  # rigd.api.server.Endpoint: the control socket ([api])
+        self.controls = None  # rigd.api.commands.Controls: the command path it feeds
         self.call_s = cfg.safety.watchdog_s or 1.0
         self.timer: threading.Timer | None = None  # the way out's hard deadline (daemon)
         self._exiting = threading.Lock()
@@ -84,7 +87,14 @@ class _Run:
 
     def execute(self, sinks: Sequence[Sink], progress) -> tuple[Loop | None, RunResult]:
         cfg, res, stage = self.cfg, self.res, "start-up (log)"
+        from .api.paths import EndpointError
+
         try:
+            try:
+                self.endpoint = build.endpoint(cfg)  # [api]: bound before the rig is touched
+            except EndpointError as exc:
+                res.exit_code, res.stop_reason = EXIT_USAGE, str(exc)
+                return None, res
             try:
                 with self._deferred():
                     self.own = build.sinks(cfg)  # [log], [rerun]: a bad log path fails first
@@ -108,6 +118,7 @@ class _Run:
                         supervisor=build.supervisor(cfg, law),
                         ramp_down_s=cfg.safety.ramp_down_s, watchdog_s=cfg.safety.watchdog_s)
             loop.result = res
+            self.controls = build.controls(cfg, loop, self.own)  # [api], [[commands]]
             with self._deferred():
                 for s in self.own:
                     s.start(loop.event)
@@ -143,9 +154,13 @@ class _Run:
             loop.hard_exit = self._hard_exit
             self.stopper.running(loop)
         try:
+            if self.endpoint is not None:
+                self.endpoint.start(self.controls)
+                loop.event(0.0, "info", "api_listening", self.endpoint.describe())
             res = loop.run()
         finally:
             self._shutting_down()
+            self.close_endpoint(loop.event, loop.result.rig_time_s)
             rt.restore()
             loop.result.rt = rt.report()
             loop.result.tick_modules = accel.status()
@@ -169,6 +184,7 @@ class _Run:
         self._shutting_down()
         res = self.res
         severity, ev_code, ev_message = res.end(kind, code, message)
+        self.close_endpoint(None, 0.0)
         if self.driver is not None:
             self._close_driver(None, 0.0, safe=True)
         res.events.append(Event(0.0, severity, ev_code, ev_message))
@@ -178,6 +194,15 @@ class _Run:
             s.event(0.0, severity, ev_code, ev_message)
         self._close_sinks()
         return res
+
+    def close_endpoint(self, emit, t: float) -> None:
+        """No more commands: clients disconnected, the socket removed (bounded)."""
+        ep, self.endpoint = self.endpoint, None
+        if ep is None:
+            return
+        ep.close()
+        if emit is not None:
+            emit(t, "info", "api_closed", ep.counts())
 
     def _close_driver(self, emit, t: float, safe: bool = False) -> None:
         """safe_state (start-up only: the loop does its own), deactivate, close: each bounded

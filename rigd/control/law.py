@@ -115,6 +115,34 @@ class ControlLaw:
         self.u = list(u)
         self.saturated = list(clamped)
 
+    def take_over(self, controller: Controller) -> None:
+        """`controller` acts from the next step: started there (start() with the applied u);
+        its adaptation skips that tick. The one that ran keeps its state (a live switch)."""
+        self.controller = controller
+        self.law_fields = record_picker(controller, len(self.u))
+        self.closed_loop = False
+
+    def unwrap(self, controller: Controller) -> None:
+        """A wrapper that has done its job (a finished blend) gives way to the controller it
+        wraps, which runs on without a restart."""
+        self.controller = controller
+        self.law_fields = record_picker(controller, len(self.u))
+
+    def drive(self, source: Controller) -> None:
+        """The pumps follow `source` until release(); the closed-loop law pauses (it does not
+        adapt while it does not act, so nothing winds up)."""
+        self.open_loop = source
+        self.open_loop_until_s = math.inf
+        self.closed_loop = False
+
+    def release(self, t: float) -> None:
+        """Back from drive(): the open-loop phase ends at t."""
+        self.open_loop_until_s = t
+
+    def closed_for(self, t: float) -> float:
+        """How long the controller has acted at rig time t (-1: not yet)."""
+        return t - self._t0 if self.closed_loop else -1.0
+
     def peak_gain(self) -> float:
         """The active law's largest adaptive gain (NaN: none), for the safety supervisor."""
         return self.controller.peak_gain()
