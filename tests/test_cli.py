@@ -4,7 +4,6 @@ import json
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -52,11 +51,16 @@ def test_usage_errors_exit_2():
     assert run("--set", "nonsense").returncode == 2
 
 
-def test_sigint_stops_cleanly_with_pumps_zeroed_and_a_summary():
+def test_sigint_stops_cleanly_with_pumps_zeroed_and_a_summary(tmp_path):
+    """SIGINT once the loop ticks (samples in its log: not a fixed sleep, which a loaded
+    machine's slow start-up outlasts)."""
+    from test_log_crash import wait_for_samples
+
+    log = tmp_path / "run.mcap"
     p = subprocess.Popen([*RIGD, "--set", "loop.clock=wall", "--set", "loop.rate_hz=100",
-                          "--duration", "60", "--json"], cwd=ROOT, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
-    time.sleep(1.5)
+                          "--duration", "60", "--json", "--log", str(log)],
+                         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wait_for_samples(log, 10, p)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=30)
     assert p.returncode == 0, err

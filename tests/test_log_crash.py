@@ -38,8 +38,8 @@ def start_daemon(path: Path) -> subprocess.Popen:
 
 
 def wait_for_samples(path: Path, n: int, proc: subprocess.Popen) -> None:
-    """Poll the growing log until it holds n samples (a safety net of 30 s, not a timing test)."""
-    for _ in range(300):
+    """Poll the growing log until it holds n samples (a safety net of 120 s, not a timing test)."""
+    for _ in range(1200):
         assert proc.poll() is None, "the daemon ended early"
         if path.exists() and path.stat().st_size > 0:
             try:
