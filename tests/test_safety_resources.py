@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from test_log_crash import wait_for_samples
 
 from rigd import cli
 from rigd.config import load
@@ -75,12 +76,12 @@ def _writer_pid(pid: int, timeout_s: float = 20.0) -> int:
 def test_killed_log_writer(policy, code, tmp_path):
     """The log writer process dies (SIGKILL) on the wall clock: the policy decides."""
     p = subprocess.Popen(
-        [sys.executable, "-m", "rigd", "run", "--set", "loop.clock=wall", "--duration", "4",
+        [sys.executable, "-m", "rigd", "run", "--set", "loop.clock=wall", "--duration", "12",
          "--set", f"safety.on_log_failure={policy}", "--log", str(tmp_path / "r.mcap"),
          "--json"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         w = _writer_pid(p.pid)
-        time.sleep(1.0)
+        wait_for_samples(tmp_path / "r.mcap", 10, p)  # the loop ticks (not a fixed sleep)
         os.kill(w, signal.SIGKILL)
         out, err = p.communicate(timeout=60)
     finally:
