@@ -16,6 +16,8 @@ COMMAND_MODULES = {
     "recover": "rigd.cli_log",
     "identify": "rigd.cli_log",
     "emulate": "rigd.cli_emulate",
+    "study": "rigd.cli_study",
+    "tune": "rigd.cli_study",
 }
 
 

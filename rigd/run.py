@@ -6,7 +6,7 @@ import signal
 import sys
 from typing import Any, Callable, Sequence
 
-from rigd.drivers.base import DriverError
+from rigd.drivers.base import Driver, DriverError
 
 from . import accel, build, sinks as sinks_mod
 from .config import Config
@@ -22,15 +22,17 @@ def _progress(t: float, total: float, res: RunResult) -> None:
 
 def execute(cfg: Config, sinks: Sequence[Sink] = (),
             progress: bool | Callable[[float, float, RunResult], None] = True,
-            handle_signals: bool = True) -> tuple[Loop | None, RunResult]:
+            handle_signals: bool = True,
+            driver: Driver | None = None) -> tuple[Loop | None, RunResult]:
     """Run cfg. A driver that cannot open ends the run with exit code 3 before any tick.
-    `progress`: True for the stderr progress line, or a callable(t, total, result)."""
+    `progress`: True for the stderr progress line, or a callable(t, total, result).
+    `driver`: one built elsewhere instead of cfg's (a counterfactual replay's plant)."""
     try:
         own = build.sinks(cfg)  # [log], [rerun]: a bad log path fails before the rig
     except sinks_mod.SinkError as exc:
         return None, RunResult(tanks=build.tank_stats(cfg), exit_code=EXIT_USAGE,
                                stop_reason=str(exc))
-    driver = build.driver(cfg)
+    driver = build.driver(cfg) if driver is None else driver
     try:
         driver.open()
         driver.activate()

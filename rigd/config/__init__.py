@@ -2,7 +2,7 @@
 validated before any hardware is touched; see the README's configuration page."""
 
 from ..errors import ConfigError
-from .loader import dump, from_log, load, resolved
+from .loader import dump, from_log, key_path, load, loads, resolved
 from .schema import Config
 
-__all__ = ["Config", "ConfigError", "dump", "from_log", "load", "resolved"]
+__all__ = ["Config", "ConfigError", "dump", "from_log", "key_path", "load", "loads", "resolved"]

@@ -6,6 +6,7 @@ TOML (`rigd check`, the log's /rig/config record).
 from __future__ import annotations
 
 import copy
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -26,21 +27,50 @@ def _parse_value(text: str) -> Any:
         return text
 
 
+_PART = re.compile(r"([A-Za-z0-9_-]+)((?:\[\d+\])*)")
+
+
+def key_path(key: str) -> tuple[str | int, ...] | None:
+    """`a.b[0].c` -> ("a", "b", 0, "c") (str keys, int array indices); None if not such a path."""
+    out: list[str | int] = []
+    for part in key.split("."):
+        m = _PART.fullmatch(part)
+        if m is None:
+            return None
+        out.append(m.group(1))
+        out += [int(i) for i in re.findall(r"\[(\d+)\]", m.group(2))]
+    return tuple(out)
+
+
 def apply_set(raw: dict, assignment: str) -> None:
-    """Apply one `--set a.b=v` to the raw TOML dict (before validation)."""
+    """Apply one `--set a.b=v` to the raw TOML dict (before validation); the path may index an
+    array the file gives (driver.tanks[1].noise_std=0.05)."""
     key, sep, value = assignment.partition("=")
     key = key.strip()
-    if not sep or not key or any(not p for p in key.split(".")):
-        raise ConfigError(f"--set {assignment!r}: expected KEY.PATH=VALUE, e.g. loop.rate_hz=1000")
-    node = raw
-    parts = key.split(".")
-    for p in parts[:-1]:
-        nxt = node.setdefault(p, {})
-        if not isinstance(nxt, dict):
-            raise ConfigError(f"--set {key}: {p!r} is a value, not a table")
-        node = nxt
-    node[parts[-1]] = _parse_value(value.strip())
-    if parts == ["driver", "kind"]:
+    path = key_path(key) if sep else None
+    if not path:
+        raise ConfigError(f"--set {assignment!r}: expected KEY.PATH=VALUE, e.g. loop.rate_hz=1000 "
+                          f"or driver.tanks[1].noise_std=0.05")
+    node: Any = raw
+    for i, p in enumerate(path[:-1]):
+        if isinstance(p, int):
+            if not isinstance(node, list) or p >= len(node):
+                raise ConfigError(f"--set {key}: {p} is not an index of the array the file "
+                                  f"gives ({len(node) if isinstance(node, list) else 0} "
+                                  f"element(s)); write the array out in the file")
+            node = node[p]
+            continue
+        if not isinstance(node, dict):
+            raise ConfigError(f"--set {key}: {path[i - 1]!r} is a value, not a table")
+        node = node.setdefault(p, [] if isinstance(path[i + 1], int) else {})
+    last = path[-1]
+    if isinstance(last, int):
+        if not isinstance(node, list) or last >= len(node):
+            raise ConfigError(f"--set {key}: {last} is not an index of the array the file gives")
+    elif not isinstance(node, dict):
+        raise ConfigError(f"--set {key}: {path[-2]!r} is a value, not a table")
+    node[last] = _parse_value(value.strip())
+    if path == ("driver", "kind"):
         # switching driver keeps only the keys the new kind can take: its defaults apply (a
         # law's gains need no such care: each law has a table of its own)
         section = raw["driver"]
@@ -94,7 +124,7 @@ def format_validation(err: ValidationError, source: str, raw: dict) -> str:
 def load(path: str | Path | None, sets: list[str] | None = None) -> Config:
     """Read, override and validate a config. path None means the embedded default."""
     source = str(path) if path is not None else "(default config)"
-    raw: dict = {}
+    text = ""
     if path is not None:
         p = Path(path)
         try:
@@ -103,10 +133,16 @@ def load(path: str | Path | None, sets: list[str] | None = None) -> Config:
             raise ConfigError(f"{source}: no such file") from None
         except (OSError, UnicodeDecodeError) as exc:
             raise ConfigError(f"{source}: cannot read: {exc}") from None
-        try:
-            raw = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{source}: not valid TOML: {exc}") from None
+    return loads(text, sets, source)
+
+
+def loads(text: str, sets: list[str] | None = None, source: str = "(text)") -> Config:
+    """load() of a config's text (a study ships its base config's text to its workers, which
+    may not share the file); `source` names it in errors."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: not valid TOML: {exc}") from None
     for s in sets or []:
         apply_set(raw, s)
     if isinstance(raw.get("driver"), dict):

@@ -1,0 +1,68 @@
+"""One study row in a worker process (a local pool's or a Dask worker's): the daemon's own run
+on the virtual clock, reduced to one flat record of the summary. A pure function of its
+arguments (the base config's text and the row's overrides), so any process on any machine
+gives the same record, timing fields aside. The worker keeps its imports between rows.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from ..config import ConfigError, loads
+from ..run import execute
+from ..summary import summarise
+from .spec import METRICS
+
+TIMING = ("wall_s", "ticks_per_s", "cpu_s")  # differ from run to run; every other field is exact
+
+
+def init() -> None:
+    """Pool initializer: the parent owns Ctrl-C (it stops the pool), so workers ignore it."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def run_row(text: str, source: str, sets: tuple[str, ...], log_path: str | None = None
+            ) -> dict[str, Any]:
+    """Run the base config (text, named source) with sets; a record, never an exception."""
+    t0 = time.perf_counter()
+    log = (f'log.path={_quoted(log_path)}', "log.enabled=true") if log_path else (
+        "log.enabled=false",)
+    try:
+        cfg = loads(text, [*sets, *log], source)
+        _, res = execute(cfg, progress=False, handle_signals=False)
+        s = summarise(cfg, res)
+    except ConfigError as exc:
+        return failed(f"config error: {exc}", t0)
+    except Exception as exc:  # a run that raises is one failed row, not a failed study
+        return failed(f"{type(exc).__name__}: {exc}", t0)
+    return record(s, time.perf_counter() - t0)
+
+
+def _quoted(path: str) -> str:
+    import json
+
+    return json.dumps(path)
+
+
+def failed(error: str, t0: float | None = None) -> dict[str, Any]:
+    return {"status": "failed", "error": error,
+            "wall_s": time.perf_counter() - t0 if t0 is not None else float("nan")}
+
+
+def record(s: dict[str, Any], wall_s: float) -> dict[str, Any]:
+    """The flat record of a run summary: what a study table keeps of each run."""
+    out: dict[str, Any] = {
+        "status": "ok", "error": "", "controller": s["controller"],
+        "exit_code": s["exit_code"], "stop_reason": s["stop_reason"], "ticks": s["ticks"],
+        "trips": sum(1 for e in s["events"]
+                     if e["severity"] == "error" and e["code"].startswith("safety_")),
+        "warnings": sum(1 for e in s["events"] if e["severity"] != "info"),
+        "wall_s": wall_s, "ticks_per_s": s["ticks_per_s"], "cpu_s": s["cpu_s"],
+    }
+    for t in s["tanks"]:
+        for m in (*METRICS, "ss_bad_samples"):
+            out[f"tank{t['tank']}.{m}"] = t[m]
+    return out
