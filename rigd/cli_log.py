@@ -52,6 +52,23 @@ def register(sub) -> None:
     r.add_argument("--plot", metavar="OUT.png", help="levels vs references, pumps, dhat "
                    "(the paper's figure layout; several logs are overlaid)")
     r.add_argument("--rerun", metavar="MODE", help=RERUN_HELP)
+    cf = r.add_argument_group("counterfactual (--as KIND): another law on the logged run's "
+                              "plant and disturbance")
+    cf.add_argument("--as", dest="as_kind", metavar="KIND",
+                    help="run law KIND against the plant identified from the log and the "
+                         "disturbance reconstructed from it; both runs side by side")
+    cf.add_argument("--plant", choices=("identified", "model"), default="identified",
+                    help="identified: k1..k4 by the Section 6.1 estimator (default); model: "
+                         "the log's [model]")
+    cf.add_argument("--disturbance", choices=("residual", "dhat"), default="residual",
+                    help="residual: y minus the plant under the logged u (default); dhat: the "
+                         "logged DO estimate (takes the log's [model])")
+    cf.add_argument("--fit-window", nargs=2, type=float, metavar=("T0", "T1"),
+                    help="identify over T0-T1 s of rig time (default: before the simulated "
+                         "coupling valve opens, else the whole log)")
+    cf.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                    help="override the counterfactual run's config (its gains: "
+                         "--set controller.asmc.C=0.2)")
     r.set_defaults(func=_cmd("replay"))
     c = sub.add_parser("recover", help="write a valid, indexed copy of a truncated MCAP log")
     c.add_argument("log", metavar="BAD.mcap")

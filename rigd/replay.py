@@ -198,6 +198,34 @@ def to_rerun(log: Log, mode_text: str) -> None:
     rec.disconnect()
 
 
+def _counterfactual(logs: list[Log], args) -> int:
+    """`--as KIND`: rigd.counterfactual, the two runs side by side."""
+    from .config import ConfigError
+    from .control import controllers
+    from .counterfactual import render, replay_as
+    from .summary import to_json
+
+    if len(logs) != 1 or args.csv or args.plot or args.rerun:
+        print("rigd replay: --as takes exactly one log, without --csv, --plot or --rerun",
+              file=sys.stderr)
+        return EXIT_USAGE
+    if args.as_kind not in controllers.tracking():
+        print(f"rigd replay: --as {args.as_kind}: not a closed-loop law; known: "
+              f"{', '.join(controllers.tracking())}", file=sys.stderr)
+        return EXIT_USAGE
+    window = tuple(args.fit_window) if args.fit_window else None
+    if window is not None and not window[0] < window[1]:
+        print("rigd replay: --fit-window T0 T1 needs T0 < T1", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        r = replay_as(logs[0], args.as_kind, args.plant, args.disturbance, window, args.sets)
+    except (ConfigError, ValueError) as exc:
+        print(f"rigd replay: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(to_json(r) if args.json else render(r))
+    return EXIT_OK
+
+
 def main(args) -> int:
     from .summary import render, to_json
 
@@ -215,6 +243,8 @@ def main(args) -> int:
     for lg in logs:
         for loss in lg.losses():
             print(f"rigd replay: {lg.path}: {loss}", file=sys.stderr)
+    if args.as_kind:
+        return _counterfactual(logs, args)
     try:
         sums = [summary_of(lg) for lg in logs]
     except (ValueError, ArithmeticError) as exc:  # corrupt values (e.g. t running backwards)

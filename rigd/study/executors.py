@@ -134,7 +134,7 @@ class DaskPool:
             futures[self.client.submit(fn, *args, pure=False,
                                        key=f"rigd-study-{self._tag}-{key}")] = key
         self._futures = list(futures)
-        for f in as_completed(futures):
+        for f in as_completed(futures, loop=self.client.loop):
             key = futures.pop(f)
             try:
                 yield key, f.result()
