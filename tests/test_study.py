@@ -239,3 +239,51 @@ def test_a_failing_run_and_a_dying_worker_are_recorded_and_the_study_goes_on(tmp
     assert "2 failed" in p.stderr
     report = (tmp_path / "out" / "REPORT.md").read_text()
     assert "Runs that did not complete (2)" in report and "raised on purpose" in report
+
+
+TUNE = """
+set = ["rig.duration_s=120", "metrics.window_s=[40.0, 120.0]"]
+[random]
+samples = 2
+seed = 1
+[[random.vary]]
+key = "driver.tanks[0].k_odd"
+dist = "uniform"
+low = 0.8
+high = 1.2
+relative = true
+[tune]
+trials = 4
+seed = 3
+cost = { ss_erms = 1.0, "tank1.u_norm2" = 0.001 }
+limits = { u_max = 12.0 }
+holdout = { samples = 1, seed = 99 }
+[tune.space.asmc]
+C = { low = 0.02, high = 0.5 }
+w = { low = 0.2, high = 5.0 }
+"""
+
+
+def test_tune_is_seeded_reports_both_sets_and_writes_a_snippet_that_loads(tmp_path):
+    study = _study(tmp_path, TUNE, name="t")
+    runs = [_rigd(["tune", "--config", str(study), "--controller", "asmc", "--out", out,
+                   "--jobs", "2"], tmp_path) for out in ("a", "b")]
+    for p in runs:
+        assert p.returncode == 0, p.stderr
+    snip_a, snip_b = ((tmp_path / o / "tuned-asmc.toml").read_text() for o in ("a", "b"))
+    assert snip_a.split("\n", 1)[1] == snip_b.split("\n", 1)[1]  # the same gains: seeded TPE
+    assert "| C | 0.1 |" in runs[0].stdout and "| w | 1.1 |" in runs[0].stdout  # Table 2
+    assert "tuning set: 2 runs" in runs[0].stdout and "held-out set: 1 runs" in runs[0].stdout
+    trials = _table(tmp_path / "a" / "trials.parquet").to_pylist()
+    assert len(trials) == 4 and all(t["complete"] for t in trials)
+    # the snippet is a [controller] section the daemon takes
+    cfg = tmp_path / "tuned.toml"
+    cfg.write_text(snip_a)
+    chk = _rigd(["check", "--config", str(cfg)], tmp_path)
+    assert chk.returncode == 0, chk.stderr
+    from rigd.config import load
+
+    c = load(cfg)
+    assert c.controller.kind == "asmc" and 0.02 <= c.controller.asmc.C <= 0.5
+    bad = _rigd(["tune", "--config", str(study), "--controller", "dobsmc35"], tmp_path)
+    assert bad.returncode == 2 and "no [tune.space.dobsmc35]" in bad.stderr

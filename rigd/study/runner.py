@@ -27,10 +27,10 @@ def tasks(study: plan.Study, rows: list[plan.Row], store: Store | None = None
         yield r.id, (study.base_text, str(study.base_path), r.sets, log)
 
 
-def progress_bar(total: int, initial: int, enabled: bool):
+def progress_bar(total: int, initial: int, enabled: bool, desc: str = "rigd study"):
     from tqdm import tqdm
 
-    return tqdm(total=total, initial=initial, desc="rigd study", unit="run", file=sys.stderr,
+    return tqdm(total=total, initial=initial, desc=desc, unit="run", file=sys.stderr,
                 disable=not enabled, smoothing=0.05, dynamic_ncols=True, mininterval=0.5)
 
 

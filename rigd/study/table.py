@@ -54,15 +54,15 @@ def to_arrow(cols: dict[str, list[Any]], nan_null: bool = False):
     return pa.table({name: _array(v, nan_null) for name, v in cols.items()})
 
 
-def write(cols: dict[str, list[Any]], out: Path) -> tuple[Path, Path]:
-    """results.parquet and results.csv in out (NaN stays NaN in Parquet, empty in CSV)."""
+def write(cols: dict[str, list[Any]], out: Path, stem: str = "results") -> tuple[Path, Path]:
+    """<stem>.parquet and <stem>.csv in out (NaN stays NaN in Parquet, empty in CSV)."""
     import pyarrow.csv as pcsv
     import pyarrow.parquet as pq
 
     from .store import write_atomic
 
-    pq_path, csv_path = out / "results.parquet", out / "results.csv"
-    tmp = pq_path.with_name(".results.parquet.tmp")
+    pq_path, csv_path = out / f"{stem}.parquet", out / f"{stem}.csv"
+    tmp = pq_path.with_name(f".{stem}.parquet.tmp")
     pq.write_table(to_arrow(cols), tmp)
     tmp.replace(pq_path)
     sink = io.BytesIO()
