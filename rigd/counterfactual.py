@@ -25,10 +25,8 @@ import copy
 import dataclasses
 from typing import Any
 
-from pydantic import ValidationError
-
-from .config import Config, ConfigError, from_log
-from .config.loader import apply_set, format_validation
+from .config import Config, from_log
+from .config.loader import apply_sets
 
 
 H_MAX = 1000.0  # cm: the model's level may pass the tank's top; the spill, if any, is in d
@@ -127,12 +125,8 @@ def plant_config(log, kind: str, k_odd: list[float], k_even: list[float],
     raw["log"] = {"enabled": False}
     raw["rerun"] = {"mode": "off"}
     raw["rig"]["duration_s"] = float(s["t"][-1]) if len(s) else cfg.rig.duration_s
-    for a in sets:
-        apply_set(raw, a)
-    try:
-        return Config.model_validate(raw)
-    except ValidationError as exc:  # a --set gave a bad value
-        raise ConfigError(format_validation(exc, f"{log.path} --as {kind}", raw)) from None
+    apply_sets(raw, sets)
+    return from_log(raw, f"{log.path} --as {kind}")  # ConfigError: a --set gave a bad value
 
 
 def replay_as(log, kind: str, plant: str = "identified", source: str = "residual",

@@ -22,10 +22,14 @@ if TYPE_CHECKING:
 
 
 def config_of(log: Log) -> Config:
-    """The run's resolved config, validated by today's model (older logs migrated)."""
-    from .config import from_log
+    """The run's resolved config, validated by today's model (older logs migrated); LogError
+    naming the log and the field if it does not load."""
+    from .config import ConfigError, from_log
 
-    return from_log(log.meta["config"])
+    try:
+        return from_log(log.meta["config"], f"{log.path}: the run's config")
+    except ConfigError as exc:
+        raise LogError(str(exc)) from None
 
 
 def _ending(events: list[tuple[float, str, str, str]]) -> tuple[str, int]:
@@ -219,7 +223,7 @@ def _counterfactual(logs: list[Log], args) -> int:
         return EXIT_USAGE
     try:
         r = replay_as(logs[0], args.as_kind, args.plant, args.disturbance, window, args.sets)
-    except (ConfigError, ValueError) as exc:
+    except (ConfigError, LogError, ValueError) as exc:
         print(f"rigd replay: {exc}", file=sys.stderr)
         return EXIT_USAGE
     print(to_json(r) if args.json else render(r))
@@ -247,6 +251,9 @@ def main(args) -> int:
         return _counterfactual(logs, args)
     try:
         sums = [summary_of(lg) for lg in logs]
+    except LogError as exc:  # its config does not load
+        print(f"rigd replay: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except (ValueError, ArithmeticError) as exc:  # corrupt values (e.g. t running backwards)
         print(f"rigd replay: {' '.join(args.logs)}: samples are corrupt ({exc}); "
               f"try `rigd recover`", file=sys.stderr)

@@ -31,30 +31,35 @@ from typing import Annotated, Mapping, Sequence
 import cython
 from pydantic import Field
 
+from ..bounds import CHANNELS, GAIN, WAIT_S, YEAR_S
 from ..model import TankModel
-from ..params import Params
+from ..params import At, Params
 from .base import Law, LawField, checked_state
 
 NAN = math.nan
-Positive = Annotated[float, Field(gt=0.0)]
+Positive = Annotated[float, Field(gt=0.0, le=GAIN)]
+Seconds = Annotated[float, Field(gt=0.0, le=YEAR_S)]
 
 
 class PiGains(Params):
     """[controller.pi]: kp and ti_s default to SIMC on the nominal model (module docstring)."""
 
-    tau_c_s: float = Field(1.0, gt=0.0, description="SIMC closed-loop time constant [s]")
+    tau_c_s: float = Field(1.0, gt=0.0, le=WAIT_S, description="SIMC closed-loop time constant "
+                           "[s]")
     x_op: list[Positive] = Field(default_factory=lambda: [10.0, 5.0], min_length=1,
-                                 max_length=2, description="operating levels of the "
+                                 max_length=CHANNELS, description="operating levels of the "
                                  "linearisation [cm] (the paper's: tank 1 at 10, tank 2 at 5)")
-    kp: list[Positive] | None = Field(None, max_length=2, description="proportional gain per "
-                                      "tank [V/cm]; none: SIMC")
-    ti_s: list[Positive] | None = Field(None, max_length=2, description="integral time per "
-                                        "tank [s]; none: SIMC")
-    td_s: float = Field(0.0, ge=0.0, description="derivative time [s]; > 0 makes it a PID")
-    n_filter: float = Field(10.0, gt=0.0, description="derivative filter: time constant "
-                            "td_s / n_filter")
-    tt_s: float | None = Field(None, gt=0.0, description="back-calculation tracking time [s]; "
-                               "none: ti (PI), sqrt(ti td) (PID), Astrom & Hagglund's choice")
+    kp: list[Positive] | None = Field(None, max_length=CHANNELS, description="proportional "
+                                      "gain per tank [V/cm]; none: SIMC")
+    ti_s: list[Seconds] | None = Field(None, max_length=CHANNELS, description="integral time "
+                                        "per tank [s]; none: SIMC")
+    td_s: float = Field(0.0, ge=0.0, le=YEAR_S, description="derivative time [s]; > 0 makes it "
+                        "a PID")
+    n_filter: float = Field(10.0, gt=0.0, le=GAIN, description="derivative filter: time "
+                            "constant td_s / n_filter")
+    tt_s: float | None = Field(None, gt=0.0, le=YEAR_S, description="back-calculation tracking "
+                               "time [s]; none: ti (PI), sqrt(ti td) (PID), Astrom & Hagglund's "
+                               "choice")
 
 
 def check_tanks(gains: PiGains, n: int) -> None:
@@ -62,7 +67,7 @@ def check_tanks(gains: PiGains, n: int) -> None:
     for name in ("x_op", "kp", "ti_s"):
         vals = getattr(gains, name)
         if vals is not None and len(vals) < n:
-            raise ValueError(f"{name} needs {n} value(s), has {len(vals)}")
+            raise At(name, f"needs {n} value(s) (rig.tanks), has {len(vals)}")
 
 
 def simc(model: TankModel, x_op: Sequence[float], tau_c: float,
