@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import statistics
 import subprocess
@@ -67,8 +68,8 @@ def dask_wall(n_workers: int, tasks) -> tuple[float, float]:
 
     t0 = time.perf_counter()
     with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                      host="127.0.0.1", dashboard_address=None,
-                      worker_dashboard_address=None) as c:
+                      host="127.0.0.1", dashboard_address=None, worker_dashboard_address=None,
+                      silence_logs=logging.CRITICAL) as c:
         pool = DaskPool(c.scheduler_address)
         start = time.perf_counter() - t0
         timed(pool, tasks[:n_workers])  # the workers import rigd: not part of the overhead

@@ -1,8 +1,9 @@
 """The markdown report of a study: for each metric and tank, each level of the compared axis
 (the controllers, usually) with its median, IQR and worst case over the plants, and the
 fraction of plants on which it ranks best. Lower is better for every metric. A run that did
-not complete (a failed row, a safety trip, a driver fault) scores +inf: it is its level's
-worst case and never ranks best; the report counts them apart.
+not complete (a failed row, a safety trip, a driver fault) scores +inf in the median and IQR
+and never ranks best; the worst case is that of the completed runs, and the runs that did not
+complete are counted beside it.
 """
 
 from __future__ import annotations
@@ -28,7 +29,8 @@ def _fmt(v: float) -> str:
 
 
 def stats(values: list[float]) -> dict[str, float]:
-    """median, quartiles (numpy's linear method) and worst of values that may hold +inf."""
+    """median and quartiles (numpy's linear method) of values that may hold +inf, and the
+    worst finite value."""
     import numpy as np
 
     if not values:
@@ -36,7 +38,8 @@ def stats(values: list[float]) -> dict[str, float]:
     big = 1e300  # inf would make the interpolation inf * 0 = nan
     q = np.quantile(np.minimum(np.asarray(values, dtype=float), big), [0.25, 0.5, 0.75])
     q25, med, q75 = (INF if x >= big / 2 else float(x) for x in q)
-    return {"median": med, "q25": q25, "q75": q75, "worst": max(values)}
+    finite = [v for v in values if v != INF]
+    return {"median": med, "q25": q25, "q75": q75, "worst": max(finite) if finite else INF}
 
 
 def summary(study: Study, cols: dict[str, list[Any]]) -> dict[str, Any]:
@@ -91,15 +94,18 @@ def render(study: Study, cols: dict[str, list[Any]], how: str) -> str:
              f"{max(1, total // max(1, samples))} grid cells; {how}.", "",
              f"Runs: {status['ok']} completed or stopped, {status['failed']} failed"
              + (f", {status['missing']} not run" if status["missing"] else "") + ". "
-             "Every figure is per tank and lower is better; a run that failed or ended on a "
-             "fault (exit code != 0) counts as `fail` (+inf): its level's worst case, never "
-             "best. *best* = the share of plants on which the level has the lowest value "
-             f"among the levels of `{compare}` (ties shared).", ""]
+             "Every figure is per tank and lower is better. A run that failed or ended on a "
+             "fault (exit code != 0) counts as `fail` (+inf) in the median and IQR and never "
+             "ranks best; *worst* is the worst completed run, *n/c* the runs not completed. "
+             "*best* = the share of plants on which the level has the lowest value among the "
+             f"levels of `{compare}` (ties shared; plants on which every level failed left "
+             "out).", ""]
     for m in study.spec.study.metrics:
         lines += [f"## {m}", ""]
         head = [compare, *others]
         for t in range(1, n + 1):
             head += [f"tank {t} median", "IQR", "worst", "best"]
+        head.append("n/c")
         lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         keys = list(s[f"tank1.{m}"])
         for key in sorted(keys, key=lambda k: (k[0], _order(study, k[1]))):
@@ -110,6 +116,7 @@ def render(study: Study, cols: dict[str, list[Any]], how: str) -> str:
                 cells += [_fmt(st["median"]), f"{_fmt(st['q25'])}-{_fmt(st['q75'])}",
                           _fmt(st["worst"]),
                           "" if math.isnan(st["best"]) else f"{100 * st['best']:.0f} %"]
+            cells.append(str(s[f"tank1.{m}"][key]["failed"]))
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     lines += _failures(study, cols) + _reruns(study, cols, s)
@@ -145,19 +152,19 @@ def _failures(study: Study, cols: dict[str, list[Any]]) -> list[str]:
 
 
 def _reruns(study: Study, cols: dict[str, list[Any]], s: dict[str, Any]) -> list[str]:
-    """The command of each level's worst run on the first metric of the last tank."""
+    """The command of each level's worst completed run on the first metric of the last tank."""
     m = study.spec.study.metrics[0]
     col = f"tank{study.base.rig.tanks}.{m}"
     worst: dict[Any, tuple[float, int]] = {}
     for i in range(len(cols["id"])):
         level = cols[study.compare][i] if study.compare else ""
         v = _score(cols, i, col)
-        if level not in worst or v > worst[level][0]:
+        if v != INF and (level not in worst or v > worst[level][0]):
             worst[level] = (v, i)
     out = ["## Rerun any row on its own", "",
            "Every row's command is the table's `command` column (results.csv / "
            "results.parquet); it runs the row's exact config, a log included "
-           f"(`rigd replay` it). The worst run of each level on {col}:", ""]
+           f"(`rigd replay` it). The worst completed run of each level on {col}:", ""]
     for level, (v, i) in worst.items():
         out.append(f"- {level} ({_fmt(v)}, row {cols['id'][i]}): "
                    f"`{study.command(study.rows[cols['id'][i]])}`")
