@@ -84,6 +84,16 @@ def finish(study: plan.Study, out: Path, records: dict[int, dict[str, Any]], how
     return paths
 
 
+def on_sigterm_interrupt():
+    """SIGTERM as Ctrl-C (KeyboardInterrupt), so the pool is stopped and its runs kept; the
+    handler it replaces, to put back."""
+    import signal
+
+    def term(signum, frame):
+        raise KeyboardInterrupt
+    return signal.signal(signal.SIGTERM, term)
+
+
 def main(args) -> int:
     import signal
 
@@ -105,9 +115,7 @@ def main(args) -> int:
         print(f"rigd study: {exc}", file=sys.stderr)
         return EXIT_USAGE
 
-    def term(signum, frame):
-        raise KeyboardInterrupt
-    old = signal.signal(signal.SIGTERM, term)
+    old = on_sigterm_interrupt()
     t0 = time.perf_counter()
     try:
         records = execute(study, out, pool, fresh=args.fresh, progress=not args.no_progress)

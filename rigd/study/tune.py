@@ -22,6 +22,7 @@ tuning set and on the held-out set, and writes the best as a [controller] TOML s
 from __future__ import annotations
 
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -229,7 +230,7 @@ def main(args) -> int:
     from ..control import controllers
     from ..errors import EXIT_OK, EXIT_USAGE
     from .executors import executor
-    from .runner import progress_bar
+    from .runner import on_sigterm_interrupt, progress_bar
     from .store import write_atomic
 
     kind = args.controller
@@ -283,6 +284,7 @@ def main(args) -> int:
     bar = progress_bar(total, 0, not args.no_progress, "rigd tune")
     tuner = Tuner(study, kind, spec, pool, bar)
     t0 = time.perf_counter()
+    old = on_sigterm_interrupt()
     try:
         (base_eval,) = tuner.run(study.rows, [baseline])
         st, log = tuner.search(study.rows, baseline, base_eval)
@@ -307,6 +309,8 @@ def main(args) -> int:
         bar.close()
         print("rigd tune: interrupted", file=sys.stderr)
         return EXIT_OK
+    finally:
+        signal.signal(signal.SIGTERM, old)
     bar.close()
     pool.close()
     note = (f"rigd tune --config {study.path} --controller {kind}: trial {best_row['trial']}, "
