@@ -119,8 +119,48 @@ def render(study: Study, cols: dict[str, list[Any]], how: str) -> str:
             cells.append(str(s[f"tank1.{m}"][key]["failed"]))
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
-    lines += _failures(study, cols) + _reruns(study, cols, s)
+    lines += _effects(study, cols) + _failures(study, cols) + _reruns(study, cols, s)
     return "\n".join(lines)
+
+
+def _effects(study: Study, cols: dict[str, list[Any]]) -> list[str]:
+    """Which varied key moves each level's first metric: Pearson's r over the completed runs
+    (a key that took the same values as another, e.g. one draw at two keys, shown once)."""
+    import numpy as np
+
+    keys, seen = [], set()
+    for k in dict.fromkeys(k for r in study.rows for k in r.params):
+        v = cols.get(k)
+        if k == study.spec.random.seed_key or v is None or not all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+            continue
+        sig = tuple(v)
+        if sig not in seen and len(set(v)) > 1:
+            seen.add(sig)
+            keys.append(k)
+    if not keys:
+        return []
+    m = study.spec.study.metrics[0]
+    out = [f"## What moves {m}", "",
+           f"Pearson's r between each varied key and {m}, per level, over its completed runs "
+           "(|r| near 1: the key explains the spread; near 0: it does not).", ""]
+    levels = list(dict.fromkeys(cols[study.compare])) if study.compare else [""]
+    for t in range(1, study.base.rig.tanks + 1):
+        col = f"tank{t}.{m}"
+        out += [f"| tank {t}: {study.compare or 'runs'} | " + " | ".join(keys) + " |",
+                "|" + "---|" * (len(keys) + 1)]
+        for lv in sorted(levels, key=lambda v: _order(study, v)):
+            idx = [i for i in range(len(cols["id"])) if (not study.compare or cols[
+                study.compare][i] == lv) and _score(cols, i, col) != INF]
+            y = np.array([cols[col][i] for i in idx], dtype=float)
+            cells = []
+            for k in keys:
+                x = np.array([cols[k][i] for i in idx], dtype=float)
+                ok = len(idx) > 2 and x.std() > 0 and y.std() > 0
+                cells.append(f"{np.corrcoef(x, y)[0, 1]:+.2f}" if ok else "")
+            out.append(f"| {lv} | " + " | ".join(cells) + " |")
+        out.append("")
+    return out
 
 
 def _order(study: Study, level: str) -> int:
