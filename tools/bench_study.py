@@ -7,7 +7,8 @@
    summary, record);
 2. pool scaling: the same runs on 1 process and on one per core (speed-up / cores);
 3. Dask's overhead: those runs on a LocalCluster on loopback (one single-threaded worker per
-   core) against the local pool, cluster start-up apart;
+   core) against the local pool (2 and 3 on warm workers, their start-up timed apart, the
+   pools alternating, best of --rounds);
 4. the wall time of a `rigd study` of --runs plants of the default job (the rig's k1..k4
    +-20 %), end to end: expansion, runs, table, report, plots.
 The machine's load average is printed with the figures: on a shared machine they move with it.
@@ -54,26 +55,29 @@ def per_process(n: int) -> dict:
             "overhead_ms": 1e3 * statistics.median(x[1] for x in out), "ticks": out[0][2]}
 
 
+def warm(pool, n: int):
+    """The pool with its n workers started and rigd imported in each (a study pays that once,
+    not per run: timed apart)."""
+    t0 = time.perf_counter()
+    assert sum(1 for _ in pool.run(run_row, _tasks(n, duration=1.0))) == n
+    return pool, time.perf_counter() - t0
+
+
 def timed(pool, tasks) -> float:
     t0 = time.perf_counter()
     got = sum(1 for _ in pool.run(run_row, tasks))
-    wall = time.perf_counter() - t0
-    pool.close()
     assert got == len(tasks)
-    return wall
+    return time.perf_counter() - t0
 
 
-def dask_wall(n_workers: int, tasks) -> tuple[float, float]:
-    from distributed import LocalCluster
-
-    t0 = time.perf_counter()
-    with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                      host="127.0.0.1", dashboard_address=None, worker_dashboard_address=None,
-                      silence_logs=logging.CRITICAL) as c:
-        pool = DaskPool(c.scheduler_address)
-        start = time.perf_counter() - t0
-        timed(pool, tasks[:n_workers])  # the workers import rigd: not part of the overhead
-        return timed(DaskPool(c.scheduler_address), tasks), start
+def compare(pools: dict, tasks, rounds: int) -> dict[str, float]:
+    """Each warm pool on the same tasks, alternating for `rounds`; the best wall of each (the
+    machine is shared: the best round is the least disturbed)."""
+    best = {k: float("inf") for k in pools}
+    for _ in range(rounds):
+        for k, p in pools.items():
+            best[k] = min(best[k], timed(p, tasks))
+    return best
 
 
 def study_wall(runs: int, jobs: int) -> float:
@@ -97,11 +101,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=1000, help="plants of the study timed in 4")
     ap.add_argument("--scaling-runs", type=int, default=0, help="runs of 2 and 3 (default: "
-                    "3 per core)")
+                    "8 per core)")
+    ap.add_argument("--rounds", type=int, default=2, help="alternating rounds of 2 and 3")
     ap.add_argument("--json", metavar="OUT", help="write the figures as JSON")
     a = ap.parse_args()
     n = cores()
-    m = a.scaling_runs or 3 * n
+    m = a.scaling_runs or 8 * n
     load0 = os.getloadavg()
     rows = []
     pp = per_process(3)
@@ -112,15 +117,28 @@ def main() -> None:
                  f"{pp['overhead_ms']:.1f} ms", "",
                  f"{pp['overhead_ms'] / 1e3 / (pp['ticks'] / pp['ticks_per_s']) * 100:.2f} % "
                  "of the run"))
+    from distributed import LocalCluster
+
     tasks = _tasks(m)
-    t1 = timed(LocalPool(1), tasks)
-    tn = timed(LocalPool(n), tasks)
-    rows.append((f"pool scaling, {m} runs: 1 process {t1:.1f} s, {n} processes {tn:.1f} s",
+    one, s1 = warm(LocalPool(1), 1)
+    many, sn = warm(LocalPool(n), n)
+    t0 = time.perf_counter()
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None, worker_dashboard_address=None,
+                      silence_logs=logging.CRITICAL) as cluster:
+        dask, sd = warm(DaskPool(cluster.scheduler_address), n)
+        sd += time.perf_counter() - t0
+        best = compare({"one": one, "many": many, "dask": dask}, tasks, a.rounds)
+        dask.close()
+    one.close()
+    many.close()
+    t1, tn, td = best["one"], best["many"], best["dask"]
+    rows.append((f"pool scaling, {m} runs: 1 process {t1:.1f} s, {n} processes {tn:.1f} s "
+                 f"(best of {a.rounds}; start-up {s1:.1f} / {sn:.1f} s apart)",
                  f"{t1 / tn:.2f}x on {n} cores", f">= {0.9 * n:.1f}x",
                  f"{t1 / tn / n:.2f} of the cores"))
-    td, start = dask_wall(n, tasks)
-    rows.append((f"Dask LocalCluster ({n} workers) against the pool, {m} runs: {td:.1f} s vs "
-                 f"{tn:.1f} s (cluster start {start:.1f} s apart)",
+    rows.append((f"Dask LocalCluster ({n} single-threaded workers) against the pool, {m} runs: "
+                 f"{td:.1f} s vs {tn:.1f} s (best of {a.rounds}; cluster start {sd:.1f} s apart)",
                  f"{100 * (td / tn - 1):+.1f} %", "<= +15 %", f"{td / tn:.3f}x"))
     tw = study_wall(a.runs, n)
     rows.append((f"rigd study of {a.runs} runs of the default job on {n} cores, end to end",
