@@ -18,6 +18,8 @@ COMMAND_MODULES = {
     "identify": "rigd.cli_log",
     "emulate": "rigd.cli_emulate",
     "ctl": "rigd.ctl",
+    "study": "rigd.cli_study",
+    "tune": "rigd.cli_study",
 }
 
 

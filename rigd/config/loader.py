@@ -108,7 +108,7 @@ def _check_depth(value: Any, source: str) -> None:
             stack += [(x, depth + 1) for x in v]
 
 
-def _key_path(key: str) -> tuple[str | int, ...] | None:
+def key_path(key: str) -> tuple[str | int, ...] | None:
     """`a.b[0].c` -> ("a", "b", 0, "c"); None if it is not such a path."""
     out: list[str | int] = []
     for part in key.split("."):
@@ -153,7 +153,7 @@ def parse_set(assignment: str) -> Override:
     """`--set KEY.PATH=VALUE` (KEY.PATH may index arrays: driver.levels[0].gain)."""
     label = f"--set {_shown(assignment)}"
     key, sep, value = assignment.partition("=")
-    path = _key_path(key.strip())
+    path = key_path(key.strip())
     if not sep or path is None:
         raise ConfigError(f"{label}: expected KEY.PATH=VALUE, e.g. loop.rate_hz=1000 or "
                           f"driver.levels[0].gain=0.01")
@@ -298,7 +298,15 @@ def load(path: str | Path | None, sets: Sequence[str] | None = None, *,
     `--set` assignments, applied in order, then overrides (the run's flags);
     unsupervised_ok lets safety.enabled = false pass with a hardware driver."""
     source = str(path) if path is not None else "(default config)"
-    raw = _parse_toml(_read_text(path), source) if path is not None else {}
+    return loads(_read_text(path) if path is not None else "", sets, source,
+                 overrides=overrides, unsupervised_ok=unsupervised_ok)
+
+
+def loads(text: str, sets: Sequence[str] | None = None, source: str = "(text)", *,
+          overrides: Sequence[Override] = (), unsupervised_ok: bool = False) -> Config:
+    """load() of a config's text, named `source` in errors (a study ships its base config's
+    text to its workers, which may not share the file)."""
+    raw = _parse_toml(text, source)
     context = {UNSUPERVISED: unsupervised_ok}
     applied = [*(parse_set(s) for s in sets or ()), *overrides]
     for o in applied:
@@ -307,6 +315,12 @@ def load(path: str | Path | None, sets: Sequence[str] | None = None, *,
         return _validate(raw, context)
     except ValidationError as exc:
         raise ConfigError(format_validation(exc, source, raw, applied)) from None
+
+
+def apply_sets(raw: dict, sets: Sequence[str]) -> None:
+    """`--set` assignments onto a raw config dict (a counterfactual replay's, from a log)."""
+    for s in sets:
+        _apply(raw, parse_set(s), {})
 
 
 def _gain_of_some_law(key: Any) -> bool:
