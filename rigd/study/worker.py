@@ -10,6 +10,7 @@ import time
 from typing import Any
 
 from ..config import ConfigError, loads
+from ..errors import EXIT_ERROR
 from ..run import execute
 from ..summary import summarise
 from .spec import METRICS
@@ -38,6 +39,8 @@ def run_row(text: str, source: str, sets: tuple[str, ...], log_path: str | None 
         return failed(f"config error: {exc}", t0)
     except Exception as exc:  # a run that raises is one failed row, not a failed study
         return failed(f"{type(exc).__name__}: {exc}", t0)
+    if res.exit_code == EXIT_ERROR:  # the loop caught a defect (a law that raised): no result
+        return failed(res.stop_reason, t0)
     return record(s, time.perf_counter() - t0)
 
 
