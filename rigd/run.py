@@ -22,7 +22,7 @@ import sys
 import threading
 from typing import Callable, Sequence
 
-from rigd.drivers.base import DriverError
+from rigd.drivers.base import Driver, DriverError
 
 from . import accel, boundary, build, sinks as sinks_mod
 from .config import Config
@@ -45,12 +45,14 @@ def way_out_s(cfg: Config) -> float:
 
 def execute(cfg: Config, sinks: Sequence[Sink] = (),
             progress: bool | Callable[[float, float, RunResult], None] = True,
-            handle_signals: bool = True) -> tuple[Loop | None, RunResult]:
+            handle_signals: bool = True,
+            driver: Driver | None = None) -> tuple[Loop | None, RunResult]:
     """Run cfg. A driver that cannot open ends the run with exit code 3 before any tick.
     `progress`: True for the stderr progress line, or a callable(t, total, result).
-    handle_signals: the daemon's stop signals (rigd.stop) and its last-resort exits."""
+    handle_signals: the daemon's stop signals (rigd.stop) and its last-resort exits.
+    `driver`: one built elsewhere instead of cfg's (a counterfactual replay's plant)."""
     stopper = Stopper().install() if handle_signals else None
-    run = _Run(cfg, stopper)
+    run = _Run(cfg, stopper, driver)
     try:
         return run.execute(sinks, progress)
     finally:
@@ -64,8 +66,9 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (),
 class _Run:
     """One run's parts and its way out."""
 
-    def __init__(self, cfg: Config, stopper: Stopper | None) -> None:
+    def __init__(self, cfg: Config, stopper: Stopper | None, driver: Driver | None) -> None:
         self.cfg, self.stopper = cfg, stopper
+        self.given = driver  # a driver built elsewhere, used instead of cfg's
         self.res = RunResult(tanks=build.tank_stats(cfg))
         self.own: list = []  # the sinks this run built ([log], [rerun])
         self.started: list = []
@@ -102,7 +105,7 @@ class _Run:
                 res.exit_code, res.stop_reason = EXIT_USAGE, str(exc)
                 return None, res
             stage = "driver build"
-            self.driver = build.driver(cfg)
+            self.driver = build.driver(cfg) if self.given is None else self.given
             stage = "driver open"
             self.driver.open()
             stage = "driver activate"
