@@ -9,6 +9,12 @@ as `rigd_hostile` through a dist-info entry point on a temp path), signals sent 
 at each phase, and the MCAP writer process stopped (SIGSTOP) or killed. The hostile driver
 notes when it started misbehaving and every 0 V command it got (time.monotonic, as this tool
 uses), so "fault -> 0 V" is measured at the driver. Adding a case is one CASES entry.
+
+The table's last rows are the link cases of tools/chaos_links.py (an emulator process SIGKILLed
+or SIGSTOPped under the daemon, per protocol), so that one command prints every case;
+`--no-links` leaves them out. There the 0 V is the device's own watchdog (nothing reaches a
+dead or hung device), so the time column is the one to the daemon's exit, against the driver's
+own bound.
 """
 
 from __future__ import annotations
@@ -404,17 +410,47 @@ def table(outcomes: list[Outcome]) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", help="case names (substrings) to run")
+    ap.add_argument("--no-links", action="store_true",
+                    help="leave out the emulator cases (tools/chaos_links.py)")
     args = ap.parse_args(argv)
     cases = [c for c in CASES if not args.only or any(o in c.name for o in args.only)]
-    out = []
+    out, links = [], []
     with tempfile.TemporaryDirectory(prefix="rigd-chaos-") as tmp:
         for i, c in enumerate(cases):
             out.append(run_case(c, Path(tmp) / f"case{i}"))
+        if not args.no_links:
+            links = link_rows(Path(tmp), args.only)
     la = os.getloadavg()
     print(f"watchdog_s {WATCHDOG_S:g} s, shutdown_s {SHUTDOWN_S:g} s, log.stall_s {STALL_S:g} s, "
           f"{RATE_HZ:g} Hz wall clock; load {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}\n")
-    print(table(out))
+    print("\n".join([table(out), *links]))
     return 0
+
+
+def link_rows(tmp: Path, only: list[str] | None) -> list[str]:
+    """tools/chaos_links.py's cases as rows of the table: the daemon's exit against the driver's
+    bound, the samples lost (ticks run - samples in the log)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("chaos_links", ROOT / "tools" / "chaos_links.py")
+    links = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(links)
+    what = {"kill": "SIGKILLed", "freeze": "SIGSTOPped"}
+    rows = []
+    for name in links.NAMES:
+        for action in links.ACTIONS:
+            label = f"{name} emulator {what[action]} mid-run"
+            if only and not any(o in label for o in only):
+                continue
+            r = links.run_case(name, action, tmp)
+            s = r["summary"]
+            lost = "-" if s is None else str(s["ticks"] - r["samples"])
+            note = ("the device is gone with its link" if action == "kill" else
+                    "thawed, the device's watchdog " + ("zeroed the pumps" if r.get("watchdog")
+                                                        else "did NOT zero the pumps"))
+            rows.append(f"| {label} | {r['exit_code']} | {r['last_error']} | - | "
+                        f"{r['exit_s']:.3f} ({r['bound_s']:.2f}) | {lost} | {note} |")
+    return rows
 
 
 if __name__ == "__main__":
