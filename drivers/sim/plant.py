@@ -29,6 +29,21 @@ def _axpy(x: list[float], k: list[float], s: float) -> list[float]:
     """x + s k, elementwise: an RK4 stage state."""
     return [a + s * b for a, b in zip(x, k)]
 
+@cython.cfunc
+@cython.inline
+def _orifice_deriv(h0: cython.double, h1: cython.double, ko0: cython.double,
+                   ko1: cython.double, ke0: cython.double, ke1: cython.double,
+                   p0: cython.double, p1: cython.double,
+                   ok: cython.double) -> tuple[cython.double, cython.double]:
+    """_deriv's dh for two tanks and the orifice: (64)-(65) plus the inter-tank flow
+    q = k_o sign(h1 - h2) sqrt(|h1 - h2|), in _deriv's order of operations."""
+    dh0: cython.double = ko0 * sqrt(h0 if h0 > 0.0 else 0.0) + ke0 * p0  # (64)-(65)
+    dh1: cython.double = ko1 * sqrt(h1 if h1 > 0.0 else 0.0) + ke1 * p1
+    dlt: cython.double = h0 - h1
+    q: cython.double = ok * (sqrt(dlt) if dlt > 0.0 else -sqrt(-dlt))
+    return dh0 - q, dh1 + q
+
+
 @dataclass(frozen=True, slots=True)
 class PlantParams:
     k_odd: tuple[float, ...] = (-0.1795, -0.1795)
@@ -157,6 +172,10 @@ class Plant:
             steps = 1
         dt = span / steps
         coupled = pr.coupling != "off" and self.t >= pr.coupling_open_s
+        if coupled and pr.coupling == "orifice" and len(self.h) == 2 and not pr.lag_s > 0.0:
+            self._orifice_steps(steps, dt)
+            self.t = t
+            return
         if pr.lag_s > 0.0 or (coupled and len(self.h) == 2):
             for _ in range(steps):
                 self._rk4(dt, coupled)
@@ -190,6 +209,37 @@ class Plant:
         self.h = out
         self.p = self.cmd
         self.t = t
+
+    def _orifice_steps(self, steps: cython.Py_ssize_t, dt: float) -> None:
+        """Two tanks joined by the orifice, without pump lag: `steps` RK4 steps of _rk4 in
+        scalars, the same arithmetic in the same order (so the same bits: the compiled and pure
+        tests hold both paths to the general one), without its per-stage lists. This is the
+        default job after the valve opens."""
+        x0: float; x1: float; ko0: float; ko1: float; ke0: float; ke1: float; p0: float
+        p1: float; ok: float; half: float; w: float; hmax: float; s0: float; s1: float
+        a0: float; a1: float; b0: float; b1: float; c0: float; c1: float; d0: float; d1: float
+        j: cython.Py_ssize_t  # all C doubles and a C index when compiled
+        pr = self.params
+        half, w, hmax, ok = dt / 2, dt / 6.0, pr.h_max, pr.orifice_k
+        ko0, ko1, ke0, ke1 = pr.k_odd[0], pr.k_odd[1], pr.k_even[0], pr.k_even[1]
+        x0, x1 = self.h[0], self.h[1]
+        p0, p1 = self.cmd[0], self.cmd[1]
+        for j in range(steps):
+            a0, a1 = _orifice_deriv(x0, x1, ko0, ko1, ke0, ke1, p0, p1, ok)
+            s0, s1 = x0 + half * a0, x1 + half * a1
+            b0, b1 = _orifice_deriv(s0, s1, ko0, ko1, ke0, ke1, p0, p1, ok)
+            s0, s1 = x0 + half * b0, x1 + half * b1
+            c0, c1 = _orifice_deriv(s0, s1, ko0, ko1, ke0, ke1, p0, p1, ok)
+            s0, s1 = x0 + dt * c0, x1 + dt * c1
+            d0, d1 = _orifice_deriv(s0, s1, ko0, ko1, ke0, ke1, p0, p1, ok)
+            x0 = x0 + w * (a0 + 2 * (b0 + c0) + d0)
+            x0 = 0.0 if 0.0 > x0 else x0  # min(max(x, 0), h_max): dry at 0, spills at h_max
+            x0 = hmax if hmax < x0 else x0
+            x1 = x1 + w * (a1 + 2 * (b1 + c1) + d1)
+            x1 = 0.0 if 0.0 > x1 else x1
+            x1 = hmax if hmax < x1 else x1
+        self.h = [x0, x1]
+        self.p = self.cmd  # no lag: the pumps deliver the command (never mutated)
 
     def true_output(self, t: float) -> list[float]:
         """y = x + d (73) without sensor effects: levels plus coupling and external disturbance."""
