@@ -55,9 +55,15 @@ def extension(name: str) -> Path | None:
 
 
 def up_to_date(name: str) -> bool:
-    """Module `name` has a built extension no older than its source."""
+    """Module `name` has a built extension no older than its source and its .pxd (the
+    compiled class's field declarations), if it has one."""
     ext = extension(name)
-    return ext is not None and ext.stat().st_mtime >= source(name).stat().st_mtime
+    if ext is None:
+        return False
+    src = source(name)
+    pxd = src.with_suffix(".pxd")
+    newest = max(src.stat().st_mtime, pxd.stat().st_mtime if pxd.exists() else 0.0)
+    return ext.stat().st_mtime >= newest
 
 
 def pure() -> bool:

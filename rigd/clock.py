@@ -42,13 +42,8 @@ class Tick:
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
 class VirtualClock:
     virtual = True
-    period_s = cython.declare(object, visibility="public")
-    speed = cython.declare(object, visibility="public")
-    _time_ns = cython.declare(object, visibility="public")
-    _sleep = cython.declare(object, visibility="public")
-    tick = cython.declare(object, visibility="public")
-    _w0 = cython.declare(object, visibility="public")
-    idle = cython.declare(object, visibility="public")
+    # its fields, the same in pure Python and compiled (clock.pxd types them)
+    __slots__ = ("period_s", "speed", "_time_ns", "_sleep", "tick", "_w0", "idle")
 
     def __init__(self, period_s: float, speed: float = 0.0,
                  time_ns: Callable[[], int] = time.monotonic_ns,

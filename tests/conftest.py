@@ -89,3 +89,24 @@ def firmware_build():
         if os.environ.get("RIGD_REQUIRE_FIRMWARE") == "1":
             pytest.fail(f"RIGD_REQUIRE_FIRMWARE=1 but {why}")
         pytest.skip(why)
+
+
+@pytest.fixture(scope="session")
+def compiled_tick():
+    """The tick's modules compiled (tools/compile.py, run by set-up), every one of them. Skips
+    only where set-up could not compile them (no C compiler) and RIGD_REQUIRE_COMPILED is not 1
+    (CI sets it): then compiled and pure cannot be compared here."""
+    import sysconfig
+
+    from rigd import accel
+
+    cc = (sysconfig.get_config_var("CC") or "cc").split()[0]
+    if shutil.which(cc) is None:  # set-up could not compile: rigd runs as plain Python
+        why = f"no C compiler ({cc}): the tick's modules cannot be compiled here"
+        if os.environ.get("RIGD_REQUIRE_COMPILED") == "1":
+            pytest.fail(f"RIGD_REQUIRE_COMPILED=1 but {why}")
+        pytest.skip(why)
+    built = [n for n in accel.MODULES if accel.up_to_date(n)]
+    assert built == list(accel.MODULES), (
+        f"compiled and up to date: {len(built)} of {len(accel.MODULES)} tick modules; "
+        f"tools/setup.sh builds them (tools/compile.py)")

@@ -5,13 +5,9 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
-import sysconfig
 import time
-
-import pytest
 
 from rigd import accel
 
@@ -57,14 +53,7 @@ def _run(pure: bool) -> dict:
     return json.loads(p.stdout)
 
 
-def test_compiled_tick_is_bit_identical_to_the_source():
-    cc = (sysconfig.get_config_var("CC") or "cc").split()[0]
-    if shutil.which(cc) is None:  # set-up could not compile: rigd runs as plain Python
-        pytest.skip(f"no C compiler ({cc}): the tick's modules cannot be compiled here")
-    built = [n for n in accel.MODULES if accel.extension(n) is not None]
-    assert built == list(accel.MODULES), (
-        f"compiled: {len(built)} of {len(accel.MODULES)} tick modules; tools/setup.sh builds "
-        f"them (tools/compile.py)")
+def test_compiled_tick_is_bit_identical_to_the_source(compiled_tick):
     fast, pure = _run(pure=False), _run(pure=True)
     assert fast["status"]["source"] == 0 and fast["status"]["compiled"] >= 15
     assert pure["status"] == {"compiled": 0, "source": fast["status"]["compiled"],

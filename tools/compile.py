@@ -30,6 +30,20 @@ def clean() -> int:
     return 0
 
 
+def pxd_tree() -> Path:
+    """Where Cython finds the .pxd of a module by its dotted name: the checkout itself, but
+    rigd.drivers is the folder drivers/ (pyproject's package-dir), so build/pxd/rigd/drivers
+    links to it."""
+    tree = ROOT / "build" / "pxd"
+    for pkg, folder in accel.PACKAGE_DIRS.items():
+        link = tree.joinpath(*pkg.split("."))
+        link.parent.mkdir(parents=True, exist_ok=True)
+        (link.parent / "__init__.py").touch()
+        if not link.is_symlink():
+            link.symlink_to(ROOT / folder, target_is_directory=True)
+    return tree
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--force", action="store_true", help="rebuild every module")
@@ -52,6 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     os.chdir(ROOT)
     setup(name="rigd-tick", package_dir=accel.PACKAGE_DIRS, ext_modules=cythonize(
               exts, build_dir="build/cython", quiet=True, nthreads=os.cpu_count() or 1,
+              include_path=[str(pxd_tree())],
               compiler_directives={"language_level": 3}),
           script_args=["-q", "build_ext", "--inplace", "--build-temp", "build/temp",
                        "-j", str(os.cpu_count() or 1)])

@@ -80,13 +80,8 @@ class PlantParams:
 class Plant:
     """The rig's true state. advance_to(t) integrates with the held command; measure(t) senses."""
 
-    params = cython.declare(object, visibility="public")  # PlantParams (faults replace it)
-    t = cython.declare(cython.double, visibility="public")
-    h = cython.declare(object, visibility="public")
-    c = cython.declare(object, visibility="public")
-    p = cython.declare(object, visibility="public")
-    cmd = cython.declare(object, visibility="public")
-    rng = cython.declare(object, visibility="public")
+    # its fields, the same in pure Python and compiled (plant.pxd types them)
+    __slots__ = ("params", "t", "h", "c", "p", "cmd", "rng")
 
     def __init__(self, params: PlantParams) -> None:
         self.params = params

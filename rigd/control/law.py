@@ -60,25 +60,10 @@ class ControlLaw:
     law_fields(), read by the recorder, and peak_gain(), read by the supervisor. Only its own
     methods change its state: whoever changes what reaches the pumps (the supervisor's filter, a
     trip, the loop's ramp-down) says so through applied()."""
-
-    # the compiled class's fields (public: the recorder and the supervisor read them)
-    model = cython.declare(object, visibility="public")
-    observer = cython.declare(object, visibility="public")
-    controller = cython.declare(object, visibility="public")
-    limits = cython.declare(object, visibility="public")
-    open_loop_until_s = cython.declare(cython.double, visibility="public")
-    open_loop = cython.declare(object, visibility="public")
-    xhat = cython.declare(object, visibility="public")
-    dhat = cython.declare(object, visibility="public")
-    dhat_dot = cython.declare(object, visibility="public")
-    u_raw = cython.declare(object, visibility="public")
-    u = cython.declare(object, visibility="public")
-    saturated = cython.declare(object, visibility="public")
-    closed_loop = cython.declare(object, visibility="public")
-    held = cython.declare(object, visibility="public")
-    _y = cython.declare(object, visibility="public")
-    _t0 = cython.declare(cython.double, visibility="public")
-    law_fields = cython.declare(object, visibility="public")
+    # its fields, the same in pure Python and compiled (law.pxd types them)
+    __slots__ = ("model", "observer", "controller", "limits", "open_loop_until_s", "open_loop",
+                 "xhat", "dhat", "dhat_dot", "u_raw", "u", "saturated", "closed_loop", "held",
+                 "_y", "_t0", "law_fields")
 
     def __init__(self, model: TankModel, observer: OutputDO, controller: Controller,
                  limits: Limits, x0: list[float] | None = None,

@@ -18,31 +18,19 @@ import cython
 class TankStats:
     """One tank's run metrics, accumulated a tick at a time by add()."""
 
-    _w0 = cython.declare(cython.double, visibility="public")  # the ss_eRMS window [s]
-    _w1 = cython.declare(cython.double, visibility="public")
-    sample_s = cython.declare(object, visibility="public")
-    _se = cython.declare(cython.double, visibility="public")
-    _ne = cython.declare(object, visibility="public")
-    _su2 = cython.declare(cython.double, visibility="public")
-    _ns = cython.declare(object, visibility="public")
-    _next = cython.declare(cython.double, visibility="public")
-    _last_s = cython.declare(object, visibility="public")
-    _tv_s = cython.declare(cython.double, visibility="public")
-    _last = cython.declare(object, visibility="public")
-    _tv = cython.declare(cython.double, visibility="public")
-    _umax = cython.declare(cython.double, visibility="public")
-    _energy = cython.declare(cython.double, visibility="public")
-    _t_last = cython.declare(object, visibility="public")
-    _sample_idx = cython.declare(object, visibility="public")
-    _bad = cython.declare(object, visibility="public")
+    # its fields, the same in pure Python and compiled (metrics.pxd types them)
+
+    __slots__ = ("_w0", "_w1", "sample_s", "_se", "_ne", "_su2", "_ns", "_next", "_last_s",
+                 "_tv_s", "_last", "_tv", "_umax", "_energy", "_t_last", "_sample_idx", "_bad",
+                 "_ticks")
 
     def __init__(self, window: tuple[float, float] = (0.0, inf), sample_s: float = 0.1) -> None:
         self._w0, self._w1 = window
         self.sample_s = sample_s
         self._se = self._su2 = self._next = self._tv_s = self._tv = 0.0
         self._umax = self._energy = 0.0
-        self._ne = self._ns = self._sample_idx = self._bad = 0
-        self._last_s = self._last = self._t_last = None
+        self._ne = self._ns = self._sample_idx = self._bad = self._ticks = 0
+        self._last_s = self._last = self._t_last = 0.0  # read once _ns / _ticks count one
 
     def add(self, t: float, y: float, yr: float, u: float) -> None:
         e: float; a: float  # C doubles when compiled (rigd/accel.py)
@@ -55,15 +43,16 @@ class TankStats:
                 self._bad += 1
         if t >= self._next - 1e-9:  # sample at 0, sample_s, 2 sample_s, ... (index, no drift)
             self._su2 += u * u
-            self._ns += 1
-            if self._last_s is not None:
+            if self._ns:  # a sample before this one
                 self._tv_s += abs(u - self._last_s)
+            self._ns += 1
             self._last_s = u
             self._sample_idx += 1
             self._next = self._sample_idx * self.sample_s
-        if self._last is not None:
+        if self._ticks:  # a tick before this one
             self._tv += abs(u - self._last)
             self._energy += self._last * self._last * (t - self._t_last)  # u held over the tick
+        self._ticks += 1
         self._last, self._t_last = u, t
         a = abs(u)
         if a > self._umax:

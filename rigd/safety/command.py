@@ -32,21 +32,10 @@ class CommandFilter:
     """Filters the law's u for n pumps (the last command sent is the caller's: the
     supervisor owns it, zeros of a trip included)."""
 
-    n = cython.declare(object, visibility="public")
-    law = cython.declare(object, visibility="public")
-    fault = cython.declare(object, visibility="public")
-    _umin = cython.declare(object, visibility="public")
-    _umax = cython.declare(object, visibility="public")
-    _slew = cython.declare(object, visibility="public")
-    _dry_s = cython.declare(object, visibility="public")
-    _dry_u = cython.declare(object, visibility="public")
-    _dry_rise = cython.declare(object, visibility="public")
-    _gmax = cython.declare(object, visibility="public")
-    _gains = cython.declare(object, visibility="public")
-    zero = cython.declare(object, visibility="public")
-    _levels = cython.declare(object, visibility="public")
-    _dry_t = cython.declare(object, visibility="public")
-    _dry_y = cython.declare(object, visibility="public")
+    # its fields, the same in pure Python and compiled (command.pxd types them)
+
+    __slots__ = ("n", "law", "fault", "_umin", "_umax", "_slew", "_dry_s", "_dry_u", "_dry_rise",
+                 "_gmax", "_gains", "zero", "_levels", "_dry_t", "_dry_y")
 
     def __init__(self, cfg: SafetyConfig, n: int, law: ControlLaw,
                  levels: list[float]) -> None:

@@ -24,26 +24,11 @@ Fault = tuple  # (code, message)
 class SensorChecks:
     """Judges each sample of n level channels; keeps the last good level per channel."""
 
-    cfg = cython.declare(object, visibility="public")
-    n = cython.declare(object, visibility="public")
-    _ymin = cython.declare(object, visibility="public")
-    _ymax = cython.declare(object, visibility="public")
-    _high = cython.declare(object, visibility="public")
-    _rate = cython.declare(object, visibility="public")
-    _jump = cython.declare(object, visibility="public")
-    _bad_max = cython.declare(object, visibility="public")
-    _stale_s = cython.declare(object, visibility="public")
-    _stuck_s = cython.declare(object, visibility="public")
-    _stuck_du = cython.declare(object, visibility="public")
-    y_good = cython.declare(object, visibility="public")
-    _t_good = cython.declare(object, visibility="public")
-    _bad = cython.declare(object, visibility="public")
-    _fresh_t = cython.declare(object, visibility="public")
-    _stuck_y = cython.declare(object, visibility="public")
-    _moved_t = cython.declare(object, visibility="public")
-    _stuck_lo = cython.declare(object, visibility="public")
-    _stuck_hi = cython.declare(object, visibility="public")
-    _pending = cython.declare(object, visibility="public")
+    # its fields, the same in pure Python and compiled (sensors.pxd types them)
+
+    __slots__ = ("cfg", "n", "_ymin", "_ymax", "_high", "_rate", "_jump", "_bad_max", "_stale_s",
+                 "_stuck_s", "_stuck_du", "y_good", "_t_good", "_bad", "_fresh_t", "_stuck_y",
+                 "_moved_t", "_stuck_lo", "_stuck_hi", "_pending")
 
     def __init__(self, cfg: SafetyConfig, n: int) -> None:
         self.cfg, self.n = cfg, n

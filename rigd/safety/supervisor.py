@@ -41,26 +41,10 @@ def _no_emit(t: float, severity: str, code: str, message: str) -> None:
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
 class Supervisor:
     """Checks samples and filters commands for n pump/tank channels; see the module doc."""
-
-    # the compiled class's fields (rigd/accel.py); public: tests and the loop read them
-    cfg = cython.declare(object, visibility="public")
-    n = cython.declare(object, visibility="public")
-    period_s = cython.declare(object, visibility="public")
-    emit = cython.declare(object, visibility="public")
-    state = cython.declare(object, visibility="public")
-    trip = cython.declare(object, visibility="public")
-    cause = cython.declare(object, visibility="public")
-    trips = cython.declare(object, visibility="public")
-    beats = cython.declare(object, visibility="public")
-    sensors = cython.declare(object, visibility="public")
-    commands = cython.declare(object, visibility="public")
-    u_last = cython.declare(object, visibility="public")
-    commanded = cython.declare(object, visibility="public")
-    _sense = cython.declare(object, visibility="public")
-    _filter = cython.declare(object, visibility="public")
-    _wd_ns = cython.declare(object, visibility="public")
-    _healthy_since = cython.declare(object, visibility="public")
-    _logs = cython.declare(object, visibility="public")
+    # its fields, the same in pure Python and compiled (supervisor.pxd types them)
+    __slots__ = ("cfg", "n", "period_s", "emit", "state", "trip", "cause", "trips", "beats",
+                 "sensors", "commands", "u_last", "commanded", "_sense", "_filter", "_wd_ns",
+                 "_healthy_since", "_logs")
 
     def __init__(self, cfg: SafetyConfig, n: int, law: ControlLaw, period_s: float) -> None:
         self.cfg, self.n, self.period_s = cfg, n, period_s

@@ -55,25 +55,9 @@ class ABLSMC:
     dy/du is not defined in the paper (equations.md **Decision**: a named choice):
     "G" gives S = I, "G_Ts" gives S = Ts I, "constant" gives S_i = dydu_value / g_i.
     """
-
-    # the compiled class's fields (rigd/accel.py)
-    g = cython.declare(object, visibility="public")
-    gains = cython.declare(object, visibility="public")
-    c = cython.declare(object, visibility="public")
-    w = cython.declare(object, visibility="public")
-    rho1 = cython.declare(object, visibility="public")
-    rho2 = cython.declare(object, visibility="public")
-    beta_max = cython.declare(object, visibility="public")
-    kappa_max = cython.declare(object, visibility="public")
-    dydu = cython.declare(object, visibility="public")
-    dydu_value = cython.declare(object, visibility="public")
-    groups = cython.declare(object, visibility="public")
-    beta = cython.declare(object, visibility="public")
-    kappa = cython.declare(object, visibility="public")
-    sigma = cython.declare(object, visibility="public")
-    phi = cython.declare(object, visibility="public")
-    _gid = cython.declare(object, visibility="public")
-    _S = cython.declare(object, visibility="public")
+    # its fields, the same in pure Python and compiled (ablsmc.pxd types them)
+    __slots__ = ("g", "gains", "c", "w", "rho1", "rho2", "beta_max", "kappa_max", "dydu",
+                 "dydu_value", "groups", "beta", "kappa", "sigma", "phi", "_gid", "_S")
 
     kind = "ablsmc"
 

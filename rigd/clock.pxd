@@ -1,0 +1,6 @@
+# The compiled VirtualClock's fields (Cython reads this beside clock.py; pure Python ignores it).
+# The names are clock.py's __slots__, held equal by tests/test_compiled.py.
+
+cdef class VirtualClock:
+    cdef public object period_s, speed, tick, idle  # the loop reads tick; run.py sets idle
+    cdef object _time_ns, _sleep, _w0

@@ -1,0 +1,7 @@
+# The compiled CommandFilter's fields (Cython reads this beside command.py; pure Python ignores
+# it). The names are command.py's __slots__, held equal by tests/test_compiled.py.
+
+cdef class CommandFilter:
+    cdef public object n, law, fault, zero
+    cdef double _umin, _umax, _slew, _dry_s, _dry_u, _dry_rise, _gmax
+    cdef object _gains, _levels, _dry_t, _dry_y

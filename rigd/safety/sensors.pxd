@@ -1,0 +1,9 @@
+# The compiled SensorChecks's fields (Cython reads this beside sensors.py; pure Python ignores
+# it). The names are sensors.py's __slots__, held equal by tests/test_compiled.py.
+
+cdef class SensorChecks:
+    cdef public object cfg, n
+    cdef public object y_good  # the command filter's dry-run guard and the supervisor read it
+    cdef double _ymin, _ymax, _high, _rate, _jump, _stale_s, _stuck_s, _stuck_du
+    cdef object _bad_max
+    cdef object _t_good, _bad, _fresh_t, _stuck_y, _moved_t, _stuck_lo, _stuck_hi, _pending

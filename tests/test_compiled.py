@@ -1,0 +1,115 @@
+"""Compiled and pure classes of the tick are the same classes: the same fields (the .py's
+__slots__, which the .pxd beside it types for Cython), the same public ones, and a state field
+that was never declared fails the same way in both (AttributeError), so a new field cannot pass
+the pure tests and fail in production. The pure side runs as RIGD_PURE=1 in its own process."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+
+from rigd import accel
+
+ROOT = accel.ROOT
+
+# every extension type of the tick: module, class, and how a test gets a real one
+SCRIPT = r"""
+import importlib, json
+from rigd import accel, build
+from rigd.config import load
+
+cfg = load("config/sim.toml", ["log.enabled=false"])
+law = build.law(cfg)
+sup = build.supervisor(cfg, law)
+drv = build.driver(cfg)
+objs = {
+    ("rigd.control.law", "ControlLaw"): law,
+    ("rigd.control.controllers.ablsmc", "ABLSMC"): law.controller,
+    ("rigd.safety.supervisor", "Supervisor"): sup,
+    ("rigd.safety.sensors", "SensorChecks"): sup.sensors,
+    ("rigd.safety.command", "CommandFilter"): sup.commands,
+    ("rigd.control.metrics", "TankStats"): build.tank_stats(cfg)[0],
+    ("rigd.clock", "VirtualClock"): build.clock(cfg, drv),
+    ("rigd.drivers.sim.plant", "Plant"): drv.plant,
+}
+out = {"status": accel.status(), "classes": {}}
+for (mod, name), obj in objs.items():
+    cls = getattr(importlib.import_module(mod), name)
+    assert type(obj) is cls, (mod, name, type(obj))
+    try:
+        obj.a_state_field_never_declared = 1.0
+        undeclared = "set"
+    except AttributeError:
+        undeclared = "AttributeError"
+    public = sorted(n for n in cls.__slots__ if hasattr(obj, n) and not n.startswith("_"))
+    out["classes"][f"{mod}:{name}"] = {"slots": list(cls.__slots__), "public": public,
+                                      "reachable": sorted(n for n in cls.__slots__
+                                                          if hasattr(obj, n)),
+                                      "undeclared": undeclared}
+print(json.dumps(out))
+"""
+
+CLASSES = (("rigd.control.law", "ControlLaw"), ("rigd.control.controllers.ablsmc", "ABLSMC"),
+           ("rigd.safety.supervisor", "Supervisor"), ("rigd.safety.sensors", "SensorChecks"),
+           ("rigd.safety.command", "CommandFilter"), ("rigd.control.metrics", "TankStats"),
+           ("rigd.clock", "VirtualClock"), ("rigd.drivers.sim.plant", "Plant"))
+PXD_FIELD = re.compile(r"^\s+cdef\s+(public\s+|readonly\s+)?(\w+)\s+([\w, ]+?)\s*(#.*)?$", re.M)
+
+
+def _run(pure: bool) -> dict:
+    env = {**os.environ, "RIGD_PURE": "1" if pure else "0"}
+    p = subprocess.run([sys.executable, "-c", SCRIPT], cwd=ROOT, env=env, capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "older than" not in p.stderr, p.stderr  # a stale build would run the source
+    return json.loads(p.stdout)
+
+
+def _pxd(mod: str, name: str) -> dict[str, bool]:
+    """The .pxd's fields of class `name`: {field: public (or readonly)}."""
+    text = accel.source(mod).with_suffix(".pxd").read_text()
+    body = text.split(f"cdef class {name}:", 1)[1]
+    out = {}
+    for m in PXD_FIELD.finditer(body):
+        for field in m.group(3).split(","):
+            out[field.strip()] = m.group(1) is not None
+    return out
+
+
+def test_compiled_and_pure_classes_have_the_same_fields(compiled_tick):
+    fast, pure = _run(pure=False), _run(pure=True)
+    assert fast["status"]["source"] == 0 and pure["status"]["compiled"] == 0
+    assert sorted(fast["classes"]) == sorted(pure["classes"]) == sorted(
+        f"{m}:{c}" for m, c in CLASSES)
+    for key, c in fast["classes"].items():
+        p = pure["classes"][key]
+        mod, name = key.split(":")
+        assert (mod, name) in CLASSES, key
+        declared = _pxd(mod, name)
+        assert sorted(declared) == sorted(c["slots"]) == sorted(p["slots"]), key
+        # the same fields reachable from outside in both (the pure object holds every slot);
+        # compiled, the public ones and exactly those
+        assert c["public"] == p["public"], key
+        assert c["reachable"] == sorted(f for f, pub in declared.items() if pub), key
+        # a field that was never declared: refused alike
+        assert c["undeclared"] == p["undeclared"] == "AttributeError", key
+
+
+def test_private_fields_are_touched_only_by_their_own_class():
+    """A compiled class's private fields (cdef, no public) exist only inside it; pure Python
+    would let another module read them, so none does: what code outside needs is public."""
+    private = {(mod, f) for mod, name in CLASSES for f, pub in _pxd(mod, name).items()
+               if not pub}
+    files = [p for d in ("rigd", "drivers", "tests", "tools") for p in (ROOT / d).rglob("*.py")]
+    found = []
+    for mod, field in private:
+        own = accel.source(mod)
+        pat = re.compile(rf"(?<![\w.])(?!self\.)\w+\.{field}\b")
+        for f in files:
+            if f != own:
+                found += [f"{f.relative_to(ROOT)}: {m.group(0)} ({mod})"
+                          for m in pat.finditer(f.read_text())]
+    assert not found, found
