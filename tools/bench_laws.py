@@ -92,10 +92,11 @@ def baseline(rev: str) -> Path:
     return tree
 
 
-def run(tree: Path, *args: str) -> str:
+def run(tree: Path, *args: str, pure: bool = False) -> str:
     """Python in a fresh interpreter with `tree` first on sys.path (before the editable
-    install of this checkout, which Python's path finder consults after PYTHONPATH)."""
-    env = {**os.environ, "PYTHONPATH": str(tree), "RIGD_PURE": "0"}
+    install of this checkout, which Python's path finder consults after PYTHONPATH); its tick
+    compiled, or its source (pure: RIGD_PURE=1)."""
+    env = {**os.environ, "PYTHONPATH": str(tree), "RIGD_PURE": "1" if pure else "0"}
     p = subprocess.run([sys.executable, *args], cwd=tree, env=env, capture_output=True,
                        text=True)
     if p.returncode != 0 or "older than" in p.stderr:

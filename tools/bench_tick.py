@@ -1,0 +1,101 @@
+"""Ticks per second of the default job, summary only, per law, compiled and pure, side by side
+with a baseline revision in one run (issue 15's "at least 250 k ticks/s per process").
+
+    .venv/bin/python tools/bench_tick.py [--base REV] [--rounds 3] [--reps 3] [--pure-reps 1]
+
+The default job is config/sim.toml (two tanks, the orifice coupling, 100 Hz on the virtual
+clock, 980 s of rig time) with the log off, as `rigd --config config/sim.toml --no-log` and a
+study's summary-only runs: the daemon's own loop (rigd.run.execute). The baseline is the
+checkout at REV (default: the merge base with main), unpacked and compiled as
+tools/bench_laws.py does. Each round starts a fresh interpreter per tree and build (compiled,
+then RIGD_PURE=1), the trees alternating which goes first; an interpreter runs every law
+`reps` times (pure: `pure-reps`). The figure is ticks / CPU time of the loop (RunResult.cpu_s,
+the process's CPU over the run: start-up and the summary excluded), as the median and the best
+over all runs; the ratio is this / base of each. The machine's load average is printed beside.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools"))
+
+from bench_laws import baseline, git, run  # noqa: E402
+from rigd.control import controllers  # noqa: E402
+
+RUN = r"""
+import json, sys
+from rigd.config import load
+from rigd.control import controllers
+from rigd.run import execute
+
+reps, out = int(sys.argv[1]), {}
+for _ in range(reps):
+    for kind in controllers.kinds():
+        cfg = load("config/sim.toml", [f"controller.kind={kind}", "log.enabled=false"])
+        _, res = execute(cfg, progress=False, handle_signals=False)
+        assert res.exit_code == 0, (kind, res.stop_reason)
+        out.setdefault(kind, []).append(res.ticks / res.cpu_s)
+        out["modules"] = res.tick_modules
+print(json.dumps(out))
+"""
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--base", default=None, help="baseline revision (default: merge base "
+                    "with main)")
+    ap.add_argument("--rounds", type=int, default=3, help="interpreters per tree and build, "
+                    "alternating")
+    ap.add_argument("--reps", type=int, default=3, help="runs of each law per compiled "
+                    "interpreter")
+    ap.add_argument("--pure-reps", type=int, default=1, help="runs of each law per pure "
+                    "interpreter (RIGD_PURE=1, about 8 s each)")
+    args = ap.parse_args(argv)
+    rev = args.base or git("merge-base", "HEAD", "main")
+    trees = {"base": baseline(rev), "this": ROOT}
+    got: dict[tuple[str, str, str], list[float]] = {}
+    for r in range(args.rounds):
+        for build, reps in (("compiled", args.reps), ("pure", args.pure_reps)):
+            if reps <= 0:
+                continue
+            for name in (("base", "this") if r % 2 == 0 else ("this", "base")):
+                res = json.loads(run(trees[name], "-c", RUN, str(reps),
+                                     pure=build == "pure"))
+                mods = res.pop("modules")
+                if (mods["source"] if build == "compiled" else mods["compiled"]):
+                    raise SystemExit(f"bench_tick: {name} {build}: {mods}")
+                for kind, tps in res.items():
+                    got.setdefault((name, build, kind), []).extend(tps)
+    la = os.getloadavg()
+    print(f"ticks/s per process, default job (config/sim.toml, 980 s at 100 Hz, virtual clock, "
+          f"summary only); baseline {git('rev-parse', '--short', rev)} vs this checkout "
+          f"{git('rev-parse', '--short', 'HEAD')}{'+' if git('status', '--porcelain') else ''}; "
+          f"{args.rounds} rounds x {args.reps} (pure {args.pure_reps}); load {la[0]:.2f} "
+          f"{la[1]:.2f} {la[2]:.2f}\n")
+    print("| law | build | base k/s (median, best) | this k/s (median, best) | this / base "
+          "(median, best) |\n|---|---|---|---|---|")
+    for build in ("compiled", "pure"):
+        for kind in controllers.kinds():
+            b, t = got.get(("base", build, kind)), got.get(("this", build, kind))
+            if not t:
+                continue
+            tm, tb = statistics.median(t) / 1e3, max(t) / 1e3
+            if not b:  # a law the baseline lacks
+                print(f"| {kind} | {build} | - | {tm:.1f}, {tb:.1f} | - |")
+                continue
+            bm, bb = statistics.median(b) / 1e3, max(b) / 1e3
+            print(f"| {kind} | {build} | {bm:.1f}, {bb:.1f} | {tm:.1f}, {tb:.1f} | "
+                  f"**{tm / bm:.2f}**, {tb / bb:.2f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
