@@ -2,6 +2,7 @@
 with a baseline revision in one run (issue 15's "at least 250 k ticks/s per process").
 
     .venv/bin/python tools/bench_tick.py [--base REV] [--rounds 3] [--reps 3] [--pure-reps 1]
+                                         [--calls]
 
 The default job is config/sim.toml (two tanks, the orifice coupling, 100 Hz on the virtual
 clock, 980 s of rig time) with the log off, as `rigd --config config/sim.toml --no-log` and a
@@ -12,6 +13,7 @@ then RIGD_PURE=1), the trees alternating which goes first; an interpreter runs e
 `reps` times (pure: `pure-reps`). The figure is ticks / CPU time of the loop (RunResult.cpu_s,
 the process's CPU over the run: start-up and the summary excluded), as the median and the best
 over all runs; the ratio is this / base of each. The machine's load average is printed beside.
+--calls adds each part of the tick timed on its own (timeit in one interpreter per tree).
 """
 
 from __future__ import annotations
@@ -48,6 +50,60 @@ print(json.dumps(out))
 """
 
 
+# the tick's calls one at a time, in-process (timeit, best of 5, ns per call): what each
+# class's declarations changed
+CALLS = r"""
+import json, sys, timeit
+from rigd import build
+from rigd.config import load
+from rigd.drivers.base import Reading
+cfg = load("config/sim.toml", ["log.enabled=false"])
+law = build.law(cfg); sup = build.supervisor(cfg, law); drv = build.driver(cfg)
+st = build.tank_stats(cfg)[0]; clk = build.clock(cfg, drv); clk.start()
+sup.bind(lambda *a: None)
+N = 20000
+out = {}
+ts = [k * 0.01 for k in range(N)]
+def stats():
+    for t in ts: st.add(t, 5.0, 5.1, 2.0)
+def clock():
+    for _ in ts: clk.next()
+def step():
+    for k, t in enumerate(ts):
+        law.step(t, 0.01, [5.0 + 1e-4 * (k % 7), 4.0], [5.0, 4.0], [0.0, 0.0])
+rd = [Reading(t, [5.0, 4.0]) for t in ts]
+u = [2.0, 2.0]
+def safety():
+    for r in rd:
+        if sup.check(r.t, 0, r): sup.command(r.t, 0.01, u)
+drv.plant.command([3.0, 3.0])
+pl = drv.plant
+def plant():
+    pl.t = 200.0  # after the valve opens
+    for t in ts: pl.advance_to(t + 200.01)
+for name, f in (("TankStats.add", stats), ("VirtualClock.next", clock), ("ControlLaw.step", step),
+                ("Supervisor check+command", safety), ("Plant.advance_to (coupled)", plant)):
+    out[name] = min(timeit.repeat(f, number=1, repeat=5)) / N * 1e9
+print(json.dumps(out))
+"""
+
+
+def calls(trees: dict[str, Path], rounds: int) -> None:
+    """ns per call of the tick's parts, the trees alternating, best over the rounds."""
+    best: dict[tuple[str, str], float] = {}
+    for r in range(rounds):
+        for name in (("base", "this") if r % 2 == 0 else ("this", "base")):
+            for part, ns in json.loads(run(trees[name], "-c", CALLS)).items():
+                best[(name, part)] = min(best.get((name, part), ns), ns)
+    la = os.getloadavg()
+    print(f"\nns per call, compiled, best of {rounds} interpreters x 5; load {la[0]:.2f}\n")
+    print("| call | base ns | this ns | this / base |\n|---|---|---|---|")
+    for name, part in best:
+        if name == "base":
+            b, t = best[("base", part)], best[("this", part)]
+            print(f"| {part} | {b:.0f} | {t:.0f} | **{t / b:.2f}** |")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--base", default=None, help="baseline revision (default: merge base "
@@ -58,6 +114,8 @@ def main(argv: list[str] | None = None) -> int:
                     "interpreter")
     ap.add_argument("--pure-reps", type=int, default=1, help="runs of each law per pure "
                     "interpreter (RIGD_PURE=1, about 8 s each)")
+    ap.add_argument("--calls", action="store_true", help="also time the tick's calls one at "
+                    "a time (law step, safety, metrics, clock, coupled plant)")
     args = ap.parse_args(argv)
     rev = args.base or git("merge-base", "HEAD", "main")
     trees = {"base": baseline(rev), "this": ROOT}
@@ -94,6 +152,8 @@ def main(argv: list[str] | None = None) -> int:
             bm, bb = statistics.median(b) / 1e3, max(b) / 1e3
             print(f"| {kind} | {build} | {bm:.1f}, {bb:.1f} | {tm:.1f}, {tb:.1f} | "
                   f"**{tm / bm:.2f}**, {tb / bb:.2f} |")
+    if args.calls:
+        calls(trees, max(args.rounds, 3))
     return 0
 
 
