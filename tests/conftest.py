@@ -110,3 +110,17 @@ def compiled_tick():
     assert built == list(accel.MODULES), (
         f"compiled and up to date: {len(built)} of {len(accel.MODULES)} tick modules; "
         f"tools/setup.sh builds them (tools/compile.py)")
+
+
+def run_both_ways(script: str, pure: bool, timeout: float = 300) -> dict:
+    """`script`'s JSON output, run in a fresh interpreter with the tick compiled or as its
+    source (RIGD_PURE=1); a stale build (which would run the source) fails."""
+    import json
+    import subprocess
+
+    env = {**os.environ, "RIGD_PURE": "1" if pure else "0"}
+    p = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True,
+                       text=True, timeout=timeout)
+    assert p.returncode == 0, p.stderr
+    assert "older than" not in p.stderr, p.stderr
+    return json.loads(p.stdout)

@@ -3,13 +3,12 @@ every controller's Table 3 summary is bit-for-bit the same, and a stale build is
 
 from __future__ import annotations
 
-import json
 import os
-import subprocess
-import sys
 import time
 
 from rigd import accel
+
+from conftest import run_both_ways
 
 ROOT = accel.ROOT
 
@@ -45,12 +44,7 @@ print(json.dumps({"status": accel.status(), "runs": out}))
 
 
 def _run(pure: bool) -> dict:
-    env = {**os.environ, "RIGD_PURE": "1" if pure else "0"}
-    p = subprocess.run([sys.executable, "-c", SCRIPT], cwd=ROOT, env=env, capture_output=True,
-                       text=True, timeout=300)
-    assert p.returncode == 0, p.stderr
-    assert "older than" not in p.stderr, p.stderr  # a stale build would run the source
-    return json.loads(p.stdout)
+    return run_both_ways(SCRIPT, pure, timeout=300)
 
 
 def test_compiled_tick_is_bit_identical_to_the_source(compiled_tick):

@@ -5,13 +5,11 @@ the pure tests and fail in production. The pure side runs as RIGD_PURE=1 in its 
 
 from __future__ import annotations
 
-import json
-import os
 import re
-import subprocess
-import sys
 
 from rigd import accel
+
+from conftest import run_both_ways
 
 ROOT = accel.ROOT
 
@@ -60,12 +58,7 @@ PXD_FIELD = re.compile(r"^\s+cdef\s+(public\s+|readonly\s+)?(\w+)\s+([\w, ]+?)\s
 
 
 def _run(pure: bool) -> dict:
-    env = {**os.environ, "RIGD_PURE": "1" if pure else "0"}
-    p = subprocess.run([sys.executable, "-c", SCRIPT], cwd=ROOT, env=env, capture_output=True,
-                       text=True, timeout=120)
-    assert p.returncode == 0, p.stderr
-    assert "older than" not in p.stderr, p.stderr  # a stale build would run the source
-    return json.loads(p.stdout)
+    return run_both_ways(SCRIPT, pure, timeout=120)
 
 
 def _pxd(mod: str, name: str) -> dict[str, bool]:

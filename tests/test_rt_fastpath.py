@@ -73,16 +73,21 @@ def test_control_law_step_is_bit_identical_to_the_module_composition(kind, tanks
 def test_plant_fast_path_is_bit_identical_to_the_general_rk4(n, h0, u, span, max_step):
     pr = PlantParams(k_odd=(-0.1795, -0.2)[:n], k_even=(0.1944, 0.21)[:n], h0=h0[:n],
                      coupling="off", max_step_s=max_step, u_min=-5.0, u_max=20.0)
+    _fast_path_matches_rk4(pr, [cmd[:n] for cmd in u], span, max_step, coupled=False)
+
+
+def _fast_path_matches_rk4(pr, u, span, max_step, coupled):
+    """advance_to (its fast path) against _rk4's sub-steps, command after command."""
     fast, slow = Plant(pr), Plant(pr)
     for k, cmd in enumerate(u):
-        fast.command(list(cmd[:n]))
-        slow.command(list(cmd[:n]))
+        fast.command(list(cmd))
+        slow.command(list(cmd))
         t = (k + 1) * span
         fast.advance_to(t)
         steps = max(1, int((t - slow.t) / max_step + 0.999999))  # advance_to's sub-steps
         dt = (t - slow.t) / steps
         for _ in range(steps):
-            slow._rk4(dt, False)
+            slow._rk4(dt, coupled)
         slow.p, slow.t = list(slow.cmd), t
         assert fast.h == slow.h
 
@@ -97,15 +102,4 @@ def test_plant_orifice_path_is_bit_identical_to_the_general_rk4(h0, u, span, max
     """The default job's plant after the valve opens: _orifice_steps against _rk4's stages."""
     pr = PlantParams(h0=h0, coupling="orifice", coupling_open_s=0.0, orifice_k=k_o,
                      max_step_s=max_step, u_min=-5.0, u_max=20.0)
-    fast, slow = Plant(pr), Plant(pr)
-    for k, cmd in enumerate(u):
-        fast.command(list(cmd))
-        slow.command(list(cmd))
-        t = (k + 1) * span
-        fast.advance_to(t)
-        steps = max(1, int((t - slow.t) / max_step + 0.999999))  # advance_to's sub-steps
-        dt = (t - slow.t) / steps
-        for _ in range(steps):
-            slow._rk4(dt, True)
-        slow.p, slow.t = list(slow.cmd), t
-        assert fast.h == slow.h
+    _fast_path_matches_rk4(pr, u, span, max_step, coupled=True)
