@@ -13,8 +13,10 @@ run's MCAP log replays (`rigd replay LOG --json`) to the live run's summary, exi
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import pytest
@@ -31,6 +33,9 @@ NAMES = ["serial", "firmware", "modbus-tcp", "modbus-rtu", "can", "can-slcan"]
 TRACK_CM = 0.05
 EFFORT_REL = 0.05
 SIM_CM = 0.03
+# the firmware's plant runs on the MCU's clock: when a loaded machine starves simavr by more
+# than two periods, the plant the daemon saw ran slower than the sim twin's
+MCU_LAG_S = 0.02
 
 
 def run_daemon(cfg: str, sets: list[str], timeout: float = 60.0) -> subprocess.CompletedProcess:
@@ -48,6 +53,13 @@ def sim_twin(cfg_path: str, sets: list[str]) -> dict:
                                  "loop": cfg.loop.model_copy(update={"clock": "virtual"})})
     _, res = execute(cfg, progress=False, handle_signals=False)
     return summarise(cfg, res)
+
+
+def mcu_lag_s(emu_log: str) -> float:
+    """How far the firmware emulator's MCU fell behind the wall clock (its stop line)."""
+    m = re.search(r"fell behind the wall clock by ([0-9.]+) ms", emu_log)
+    assert m, emu_log
+    return float(m.group(1)) / 1e3
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -76,8 +88,13 @@ def test_hil_run_tracks_and_matches_sim(name: str, tmp_path: Path, request) -> N
     replayed = json.loads(replay.stdout)
     assert comparable(replayed) == comparable(s)  # exit_code and stop_reason among them
     twin = sim_twin(cfg, sets + ["log.enabled=false"])
+    lag_s = mcu_lag_s(emu_log) if name == "firmware" else 0.0
     for hil, ref in zip(s["tanks"], twin["tanks"]):
         assert hil["ss_erms"] < TRACK_CM, (name, hil)
+        if lag_s > MCU_LAG_S:  # a starved simavr ran the plant slow: not the twin's plant
+            warnings.warn(f"{name}: the MCU fell {lag_s * 1e3:.0f} ms behind the wall clock "
+                          f"(machine load); the comparison with the sim twin is left out")
+            continue
         assert abs(hil["ss_erms"] - ref["ss_erms"]) < SIM_CM, (name, hil, ref)
         assert abs(hil["u_energy"] - ref["u_energy"]) <= EFFORT_REL * ref["u_energy"], \
             (name, hil["u_energy"], ref["u_energy"])
