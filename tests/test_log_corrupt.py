@@ -274,3 +274,21 @@ def test_identify_uses_the_longest_clean_segment(cleans, capsys):
         -0.1795, rel=0.05)
     assert cli.main(["identify", str(c.path)]) == 0
     assert f"identified over {t1['samples']} of {r['samples']}" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("field", ["dropped", "samples", "closed"])
+def test_an_implausible_log_end_record_is_said_not_raised(field, bases, tmp_path):
+    """The log-end metadata lies outside the chunks' CRCs: a byte of its value flipped to NUL
+    (the fuzz found `dropped = '\\x00'`: replay and recover raised ValueError) is said and
+    left out; nothing raises."""
+    data = bases[ZSTD].read_bytes()
+    key = field.encode()
+    i = data.rindex(struct.pack("<I", len(key)) + key) + 4 + len(key)
+    n = struct.unpack_from("<I", data, i)[0]
+    p = write(tmp_path, data[:i + 4] + b"\x00" + data[i + 5:])
+    assert n >= 1
+    code, s, err = replay(p)
+    assert code == 0 and said(s, err, p, "the log-end metadata record is implausible")
+    out = tmp_path / "good.mcap"
+    code, _, err = chaos.run_cli(["recover", str(p), "-o", str(out)])
+    assert code == 0 and "implausible" in err and "Traceback" not in err

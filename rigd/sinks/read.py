@@ -622,6 +622,28 @@ def log_of(path: str | Path, sc: Scan, writing: bool) -> Log:
     md = {name: dict(m) for name, m in reversed(sc.metadata)}  # the first of each name
     listed = None if sc.listed is None else {
         sc.channels[cid][0]: n for cid, n in sc.listed.items() if cid in sc.channels}
-    return Log(str(path), meta, sc.layout, sc.samples(), events, md.get("rigd_log_end"),
+    end, notes = md.get("rigd_log_end"), sc.summary_notes
+    bad = implausible_end(end)
+    if bad:  # metadata sits outside the chunks' CRCs: a damaged value is only seen here
+        end, notes = None, [*notes, f"the log-end metadata record is implausible ({bad}): "
+                                    f"how the daemon closed the log is unknown"]
+    return Log(str(path), meta, sc.layout, sc.samples(), events, end,
                sc.truncated, sc.damage, sc.first_damage, writing, md.get("rigd_recovered"),
-               listed, sc.listed_metadata, sc.summary_notes)
+               listed, sc.listed_metadata, notes)
+
+
+END_COUNTS = ("samples", "dropped", "dropped_events")  # rigd_log_end's integer fields
+
+
+def implausible_end(end: dict[str, str] | None) -> str:
+    """What is wrong with a rigd_log_end record ('' if nothing): counts must be decimal
+    integers and `closed` true or false, as the writer writes them."""
+    if end is None:
+        return ""
+    for k in END_COUNTS:
+        v = end.get(k)
+        if v is not None and not (v.isascii() and v.isdigit()):
+            return f"{k} = {v!r}"
+    if end.get("closed", "true") not in ("true", "false"):
+        return f"closed = {end['closed']!r}"
+    return ""
