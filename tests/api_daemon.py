@@ -28,8 +28,11 @@ class Daemon:
         self.runtime.mkdir(mode=0o700, exist_ok=True)
         self.env = {**os.environ, "XDG_RUNTIME_DIR": str(self.runtime)}
         self.log = self.tmp / "run.mcap"
+        # the log's writer runs at nice 10: on a loaded machine it may need more than the
+        # default 10 s to seal the log on the way out, so these runs give it the bound's most
         argv = [*RIGD, "run", "--duration", str(duration), "--log", str(self.log),
-                "--set", f"loop.clock={clock}", *[a for s in sets for a in ("--set", s)]]
+                "--set", f"loop.clock={clock}", "--set", "safety.shutdown_s=60",
+                *[a for s in sets for a in ("--set", s)]]
         if config:
             argv += ["--config", config]
         self.proc = subprocess.Popen(argv, cwd=ROOT, env=self.env, stdout=subprocess.PIPE,

@@ -124,6 +124,6 @@ def test_the_daemons_own_page_keeps_its_gate(tmp_path):
         same = urllib.request.Request(base + "/rpc", body, {"Content-Type": "application/json"})
         reply = json.loads(web.open(same, timeout=30).read())
         assert reply["result"]["note"] == "from the page"
-        d.stop()
+        assert d.stop() == 0, d.err[-6000:]
     marks = [e for e in read_log(d.log).events if e[2] == "cmd_mark"]
     assert len(marks) == 1 and "(operator page)" in marks[0][3]

@@ -93,3 +93,28 @@ def test_killed_log_writer(policy, code, tmp_path):
     assert "mcap_failed" in codes
     assert ("safety_log_failed" if policy == "stop" else "log_lost") in codes
     assert "Traceback" not in err
+
+
+def test_a_stop_to_the_daemons_group_at_once_leaves_a_whole_log(tmp_path):
+    """SIGTERM to the daemon's process group the moment its log writer exists, while the
+    writer may still be importing (before it ignores stop signals): the writer is in a group
+    of its own, so the log survives (it died there: the run ended 'log_failed', exit 4)."""
+    log = tmp_path / "r.mcap"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "rigd", "run", "--set", "loop.clock=wall", "--duration", "30",
+         "--log", str(log), "--json"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True, start_new_session=True)
+    try:
+        _writer_pid(p.pid)
+        os.killpg(p.pid, signal.SIGTERM)
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.communicate()
+    assert p.returncode == 0, err
+    assert "Traceback" not in err
+    from rigd.sinks.read import read_log
+
+    lg = read_log(log)
+    assert lg.end is not None and lg.end["closed"] == "true" and not lg.losses()

@@ -59,7 +59,10 @@ class McapSink(QueueSink):
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "rigd.sinks.mcap_writer", str(self._fd), *self._args],
                 stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, pass_fds=(self._fd,),
-                close_fds=True)  # not the daemon's stdout: it carries the --json summary
+                close_fds=True,  # not the daemon's stdout: it carries the --json summary
+                # its own process group: a Ctrl-C or SIGTERM to the daemon's group must not
+                # reach it while it is still importing, before it ignores them (it died there)
+                process_group=0)
         finally:
             os.close(self._fd)  # the writer holds its own copy
         super().start(report)
