@@ -2,7 +2,7 @@
 
     .venv/bin/python tools/reproduce.py [--out docs/reproduction]
 
-Table 1: the output DO (3)-(4) (as decided in equations.md) and the state DO (13)-(14) on
+Table 1: the output DO (3)-(4) (as decided in docs/paper.md) and the state DO (13)-(14) on
 Examples 1 and 2, for disturbances chosen here (the paper only draws them). Tables 3 and 4: the
 paper's five controllers and the lab's PI baseline (a sixth row, no paper figure) through
 rigd's own loop on the virtual clock (config/paper-table3.toml; Table 4 on the default job's
@@ -204,10 +204,10 @@ def plot_runs(runs: dict, out: Path, name: str, tanks: int, title: str) -> list[
 CHOICES = """## Modelling choices and their effect
 
 - **Output DO** (3)-(4): implemented as the first-order filter the proof (5)-(11) describes,
-  `dhat' = alpha (y - x - dhat)`, discretised exactly (ZOH), as decided in equations.md. alpha = 15
+  `dhat' = alpha (y - x - dhat)`, discretised exactly (ZOH), as decided in docs/paper.md. alpha = 15
   (Example 1's value) for the closed loops, where the paper gives none.
 - **x in the laws**: the nominal model's state `xhat` integrated from the applied voltage with (74)
-  (equations.md). In the simulation scenario plant and model coincide, so `xhat = x` to 1e-9 cm
+  (docs/paper.md). In the simulation scenario plant and model coincide, so `xhat = x` to 1e-9 cm
   (tests/test_closed_loop.py), and `dhat` estimates d1 of (79) alone.
 - **dy/du** (44)-(45), undefined in the paper: three named choices; the table above gives each one's
   Table 3 figures and their fit. `G` (S = I) adapts fastest and gives the lowest ss_eRMS at the cost

@@ -7,7 +7,7 @@ Order within a tick k (measured dt = t_k - t_{k-1}):
   2. dhat_dot = alpha (y - xhat - dhat); sigma and u_raw from the law (before open_loop.until_s
      the open-loop signals; at the first tick after, the law starts from the applied u);
   3. saturate u_raw to the pump range; flag channels at a limit (freezes adaptation next tick).
-**Decision** (equations.md, "What x is on the rig"): x in the laws and the DO is xhat.
+**Decision** (docs/paper.md, "What x is on the rig"): x in the laws and the DO is xhat.
 """
 
 from __future__ import annotations

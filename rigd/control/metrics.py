@@ -2,7 +2,7 @@
 
 - ss_eRMS = RMS(yr - y) over a configured window (Table 3: 10-150 s, Table 4: 40-900 s);
 - ||u||_2 = 2-norm of u sampled every `sample_s` (0.1 s: the paper's figures fit that sampling;
-  equations.md, Metrics), with the rate-independent companion sqrt(integral u^2 dt);
+  docs/paper.md, Metrics), with the rate-independent companion sqrt(integral u^2 dt);
 - max|u|; total variation sum |u[k+1] - u[k]| at the 0.1 s sampling and at the loop rate;
 - ERMS = sqrt(mean((d - dhat)^2)) (23) for the observer examples.
 """

@@ -1,7 +1,7 @@
 """Nominal tank model (74): x_i' = k_odd_i sqrt(x_i) + k_even_i u_i, per tank.
 
 (67) prints tank 2 as k3 sqrt(x1) + k4 u1; (74) has the correct k3 sqrt(x2) + k4 u2, used here.
-Levels are clamped at 0 under the root: an empty tank cannot go negative (equations.md, Plant).
+Levels are clamped at 0 under the root: an empty tank cannot go negative (docs/paper.md, "The plant").
 """
 
 from __future__ import annotations

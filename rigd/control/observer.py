@@ -1,6 +1,6 @@
 """Disturbance observers of Section 4.
 
-Output DO (3)-(4): **Decision** (equations.md): implemented as the observer the proof (5)-(11)
+Output DO (3)-(4): **Decision** (docs/paper.md, "Disturbance observers"): implemented as the observer the proof (5)-(11)
 describes, dhat' = alpha (d - dhat) with d = y - x, discretised exactly (ZOH). Taken literally,
 (3)-(4) would estimate d' instead, contradicting (11), (A8), (C9) and Table 1.
 

@@ -177,7 +177,7 @@ class Chirp:
 
 
 def paper_preset(name: str) -> Signal:
-    """The paper's named profiles. Times and values as printed; see equations.md, Scenarios."""
+    """The paper's named profiles. Times and values as printed; see docs/paper.md, Scenarios (77)-(81)."""
     if name == "eq78":  # simulation reference (78): literal reading steps at 87.33 s
         return Piecewise((0.0, 87.33), (Constant(10.0), Sine(10.0, 3.0, 0.15)))
     if name == "eq79":  # simulation output disturbance (79)

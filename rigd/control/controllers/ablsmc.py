@@ -52,7 +52,7 @@ class ABLSMC:
     phi_j = tanh(kappa sigma_j / 2) (47), psi_i = sigma_i / (4 cosh^2(kappa sigma_i / 2)) (48),
     beta' = rho1 sigma^T S phi (44), kappa' = rho2 beta sigma^T S psi (45), S = C (dy/du) (CG)^-1.
 
-    dy/du is not defined in the paper (equations.md **Decision**: a named choice):
+    dy/du is not defined in the paper (docs/paper.md, ABLSMC, **Decision (dy/du)**: a named choice):
     "G" gives S = I, "G_Ts" gives S = Ts I, "constant" gives S_i = dydu_value / g_i.
     """
 

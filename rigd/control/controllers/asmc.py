@@ -28,7 +28,7 @@ class AsmcGains(Params):
 class ASMC:
     """u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + w sigma + beta ||C|| ||sigma||^(1/2) sign(sigma)]
     (31), beta' = delta ||C|| ||sigma||^(3/2) (32). ||sigma|| is the 2-norm over the group,
-    sign elementwise (equations.md)."""
+    sign elementwise (docs/paper.md, ASMC (31)-(32))."""
 
     kind = "asmc"
 

@@ -185,6 +185,6 @@ class NoAdaptation:
 
 
 def groups_for(n: int, per_tank: bool) -> list[list[int]]:
-    """Channels that share one set of adaptive gains: all of them as printed (equations.md),
-    or one group per tank when configured."""
+    """Channels that share one set of adaptive gains: all of them as printed, or one group per
+    tank when configured (docs/paper.md, ABLSMC, "Decision (shared gains)")."""
     return [[i] for i in range(n)] if per_tank else [list(range(n))]
