@@ -1,7 +1,7 @@
 """The per-tick record, declared once: each field's name, ros2msg type, unit and meaning.
 
 The loop packs one flat tuple per tick in `fields(n)` order (only when a sink is attached), the
-MCAP sink states `schema(n)` as the log's message definition, and the README's field table is
+MCAP sink states `schema(n)` as the log's message definition, and docs/logging.md's field table is
 `table()`; tests/test_record.py holds the three equal. The law fields come from the controller
 registry (the union of every known law's, NaN where the active law has none), so the schema
 stays the same across a live switch of law.
@@ -88,7 +88,7 @@ def types(n: int) -> tuple[str, ...]:
 
 
 def table() -> str:
-    """The README's table of /rig/sample fields (two tanks), one row per declared field."""
+    """docs/logging.md's table of /rig/sample fields (two tanks), one row per declared field."""
     rows = ["| field | type | unit | meaning |", "|---|---|---|---|"]
     for f in declared():
         names = ", ".join(f"`{n}`" for n in f.names(2))

@@ -1,7 +1,7 @@
 """Run a config end to end: build, open the driver, loop, close, summarise.
 
 Every way out is bounded (the wall-time bounds, with the defaults watchdog_s = 1 s and
-shutdown_s = 10 s, are in the README's "Exit paths"):
+shutdown_s = 10 s, are in docs/safety.md, "Exit paths"):
 - start-up: a stop signal (rigd.stop) or a driver that cannot open (or raises anything) ends
   the run before the first tick: whatever was opened is closed (each driver call bounded by
   watchdog_s) and the log, if any, holds the config and the event that says why;

@@ -57,7 +57,7 @@ def said(summary, err, path, words):
 
 def test_corruption_fuzz_1000_cases(bases, capsys, tmp_path):
     """0 tracebacks, 0 hangs, 0 silently wrong results over 1,000 corrupt logs (36 commands as
-    real rigd processes); the figures are printed for the README. The files of failing cases
+    real rigd processes); the figures are printed for docs/safety.md. The files of failing cases
     are kept, beside the real logs they came from."""
     t0 = time.monotonic()
     t = chaos.run(1000, 12, seed=1, bases=bases, keep=tmp_path)

@@ -1,5 +1,5 @@
 """One record schema, declared once (rigd/record.py): what the loop packs, what the MCAP log's
-schema states and what the README's table lists are the same, for every law; a log written
+schema states and what docs/logging.md's table lists are the same, for every law; a log written
 with an older field list still replays, exports to Rerun and identifies."""
 
 import json
@@ -24,10 +24,10 @@ ROOT = Path(__file__).resolve().parents[1]
 PY_TYPES = {"uint64": int, "int64": int, "uint8": int, "bool": bool, "float64": float}
 
 
-def test_the_readme_table_is_the_declared_schema():
-    readme = (ROOT / "README.md").read_text()
-    assert record.table() in readme
-    rows = [ln for ln in readme.splitlines() if ln.startswith("| `seq` |")]
+def test_the_docs_table_is_the_declared_schema():
+    page = (ROOT / "docs" / "logging.md").read_text()
+    assert record.table() in page
+    rows = [ln for ln in page.splitlines() if ln.startswith("| `seq` |")]
     assert len(rows) == 1  # one table of the fields, not a stale second copy
 
 

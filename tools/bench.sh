@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The README's benchmark command: set up on a fresh machine, then print rigd's real-time table
+# The benchmark command (docs/realtime.md): set up on a fresh machine, then print rigd's real-time table
 # (tools/bench.py; --short for a ~3 min run, --json OUT for the rows as data).
 set -euo pipefail
 cd "$(dirname "$0")/.."

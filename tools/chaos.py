@@ -1,6 +1,6 @@
 """Chaos: every way a run can be made to end badly, each as a real daemon process, judged from
 outside (exit code, wall time, stderr) and from its MCAP log read back. tests/test_chaos.py
-asserts each case; run this file for the table the README shows:
+asserts each case; run this file for the table docs/safety.md shows:
 
     .venv/bin/python tools/chaos.py [--only NAME ...]
 

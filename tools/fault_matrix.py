@@ -1,6 +1,6 @@
 """The fault matrix: every injected fault x every supervisor policy, on the virtual clock,
 judged from the MCAP log the run wrote. tests/test_safety_matrix.py asserts it; run this file
-to print the table the README shows:
+to print the table docs/safety.md shows:
 
     .venv/bin/python tools/fault_matrix.py
 
@@ -79,7 +79,7 @@ CASES = [
     Case("link drop", 'target="link", kind="drop", for_s=1.0', "", 1,
          driver_fault="connection", why="DriverConnectionError"),
 ]
-# not tripped, by design: the DO and the law absorb them (see the README)
+# not tripped, by design: the DO and the law absorb them (see docs/safety.md)
 BENIGN = [
     Case("pump slow (1 Hz)", 'target="pump1", kind="slow", rate_hz=1.0', "", 0),
     Case("pump delayed (0.3 s)", 'target="pump1", kind="delayed", delay_s=0.3', "", 0),

@@ -1,5 +1,5 @@
 """rigd's one config: the schema (schema.py) and its loading (loader.py). TOML -> pydantic,
-validated before any hardware is touched; see the README's configuration page."""
+validated before any hardware is touched; see docs/configuration.md."""
 
 from ..errors import ConfigError
 from .loader import dump, from_log, load, resolved

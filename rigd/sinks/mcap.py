@@ -1,5 +1,5 @@
 """The MCAP log sink: every tick on /rig/sample, the config on /rig/config, events on
-/rig/event (README, "Logging and viewing", documents channels, fields and units).
+/rig/event (docs/logging.md documents channels, fields and units).
 
 This side runs in the daemon: the control thread packs each record (encoding.Layout) and
 batches the bytes (base.QueueSink); the feeder thread joins each batch into one frame and
