@@ -3,17 +3,12 @@ every controller's Table 3 summary is bit-for-bit the same, and a stale build is
 
 from __future__ import annotations
 
-import json
 import os
-import shutil
-import subprocess
-import sys
-import sysconfig
 import time
 
-import pytest
-
 from rigd import accel
+
+from conftest import run_both_ways
 
 ROOT = accel.ROOT
 
@@ -49,22 +44,10 @@ print(json.dumps({"status": accel.status(), "runs": out}))
 
 
 def _run(pure: bool) -> dict:
-    env = {**os.environ, "RIGD_PURE": "1" if pure else "0"}
-    p = subprocess.run([sys.executable, "-c", SCRIPT], cwd=ROOT, env=env, capture_output=True,
-                       text=True, timeout=300)
-    assert p.returncode == 0, p.stderr
-    assert "older than" not in p.stderr, p.stderr  # a stale build would run the source
-    return json.loads(p.stdout)
+    return run_both_ways(SCRIPT, pure, timeout=300)
 
 
-def test_compiled_tick_is_bit_identical_to_the_source():
-    cc = (sysconfig.get_config_var("CC") or "cc").split()[0]
-    if shutil.which(cc) is None:  # set-up could not compile: rigd runs as plain Python
-        pytest.skip(f"no C compiler ({cc}): the tick's modules cannot be compiled here")
-    built = [n for n in accel.MODULES if accel.extension(n) is not None]
-    assert built == list(accel.MODULES), (
-        f"compiled: {len(built)} of {len(accel.MODULES)} tick modules; tools/setup.sh builds "
-        f"them (tools/compile.py)")
+def test_compiled_tick_is_bit_identical_to_the_source(compiled_tick):
     fast, pure = _run(pure=False), _run(pure=True)
     assert fast["status"]["source"] == 0 and fast["status"]["compiled"] >= 15
     assert pure["status"] == {"compiled": 0, "source": fast["status"]["compiled"],
