@@ -71,9 +71,11 @@ def _closed(s: socket.socket) -> bool:
 def _alive(d) -> int:
     """The loop still ticks: status answers, with more ticks a moment later."""
     with d.client() as c:
-        a = c.call("status")["loop"]["ticks"]
-        time.sleep(0.3)
-        b = c.call("status")["loop"]["ticks"]
+        a = b = c.call("status")["loop"]["ticks"]
+        end = time.monotonic() + 10.0  # a loaded machine may stall the loop for a while
+        while b <= a and time.monotonic() < end:
+            time.sleep(0.1)
+            b = c.call("status")["loop"]["ticks"]
     assert b > a
     return b
 

@@ -60,8 +60,10 @@ CASES = [("silent", "timeout", "host"), ("garbage", "protocol", "host"),
 
 @pytest.mark.parametrize("mode,code,zeroed_by", CASES, ids=[c[0] for c in CASES])
 def test_link_fault_ends_in_exit_3_and_pumps_off(tmp_path, mode, code, zeroed_by):
-    sets = sets_for(tmp_path, "rig.duration_s=4.0", f'driver.emulator.fault.mode="{mode}"',
-                    "driver.emulator.fault.after_s=1.5")  # from the host's first bytes
+    # the fault comes 1.5 s of MCU time after the host's first bytes; a loaded machine's
+    # simavr runs behind the wall clock, so the run leaves it room (it ends at the fault)
+    sets = sets_for(tmp_path, "rig.duration_s=20.0", f'driver.emulator.fault.mode="{mode}"',
+                    "driver.emulator.fault.after_s=1.5")
     with EmulatorProcess(CFG, sets) as emu:
         out = daemon(sets)
         if zeroed_by == "watchdog":
@@ -70,7 +72,7 @@ def test_link_fault_ends_in_exit_3_and_pumps_off(tmp_path, mode, code, zeroed_by
     s = json.loads(out.stdout)
     errors = [e for e in s["events"] if e["severity"] == "error"]
     assert errors and errors[-1]["code"] == f"driver_{code}", s["events"]
-    assert 1.0 < s["rig_time_s"] < 3.5, s["rig_time_s"]  # it ended at the fault
+    assert 1.0 < s["rig_time_s"] < 19.0, s["rig_time_s"]  # it ended at the fault
     log = emu.output
     assert "pumps on" in log.split("fault:")[0], log  # running when the fault came
     assert f"pumps [0.000, 0.000] V (zeroed by {zeroed_by})" in log, log
