@@ -10,9 +10,10 @@ Pure functions of t: no state, so replay and offline simulation see exactly what
 from __future__ import annotations
 
 import math
-from bisect import bisect_right
 from dataclasses import dataclass, field
 from typing import Protocol, Sequence
+
+import cython
 
 
 class Signal(Protocol):
@@ -83,8 +84,19 @@ class Piecewise:
             raise ValueError("piecewise: segment starts must increase")
 
     def __call__(self, t: float) -> tuple[float, float]:
-        i = bisect_right(self.starts, t) - 1
-        return self.segments[i if i > 0 else 0](t)
+        """The active segment is the last start <= t: bisect_right's bisection, written out
+        (the same comparisons, so NaN alike) because a reference is called every tick."""
+        lo: cython.Py_ssize_t; hi: cython.Py_ssize_t; mid: cython.Py_ssize_t; s: float
+        starts = self.starts
+        lo, hi = 0, len(starts)
+        while lo < hi:  # bisect_right(starts, t)
+            mid = (lo + hi) // 2
+            s = starts[mid]
+            if t < s:
+                hi = mid
+            else:
+                lo = mid + 1
+        return self.segments[lo - 1 if lo > 1 else 0](t)
 
 
 @dataclass(frozen=True, slots=True)

@@ -160,8 +160,17 @@ class ABLSMC:
         return self.beta[0], self.kappa[0]
 
     def peak_gain(self) -> float:
-        b: float = max(self.beta)
-        k: float = max(self.kappa)
+        """max(max(beta), max(kappa)), each max as the builtin's (the first of equals kept, a
+        later value only when greater) in a C loop: the supervisor asks every tick."""
+        b: float; k: float; v: float  # C doubles when compiled (rigd/accel.py)
+        beta, kappa = self.beta, self.kappa
+        b, k = beta[0], kappa[0]
+        for v in beta:
+            if v > b:
+                b = v
+        for v in kappa:
+            if v > k:
+                k = v
         return b if b > k else k
 
 

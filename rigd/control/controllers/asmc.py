@@ -94,7 +94,14 @@ class ASMC:
         return (self.beta[0],)
 
     def peak_gain(self) -> float:
-        return max(self.beta)
+        """max(beta) as the builtin's (a later value only when greater), in a C loop."""
+        b: float; v: float  # C doubles when compiled (rigd/accel.py)
+        beta = self.beta
+        b = beta[0]
+        for v in beta:
+            if v > b:
+                b = v
+        return b
 
 
 LAW = Law("asmc", "ASMC, Theorem 3 (31)-(32)", AsmcGains,
