@@ -54,15 +54,27 @@ def extension(name: str) -> Path | None:
     return None
 
 
+def declarations(name: str) -> list[Path]:
+    """The .pxd of module `name` (its compiled class's fields and C methods), if it has one,
+    and the .pxd files that one cimports (the types it calls as C: their layout is compiled
+    into it, so a change there rebuilds it too)."""
+    pxd = source(name).with_suffix(".pxd")
+    if not pxd.exists():
+        return []
+    out = [pxd]
+    for line in pxd.read_text().splitlines():
+        words = line.split()
+        if len(words) >= 3 and words[0] == "from" and words[2] == "cimport":
+            out.append(source(words[1]).with_suffix(".pxd"))
+    return out
+
+
 def up_to_date(name: str) -> bool:
-    """Module `name` has a built extension no older than its source and its .pxd (the
-    compiled class's field declarations), if it has one."""
+    """Module `name` has a built extension no older than its source and its declarations."""
     ext = extension(name)
     if ext is None:
         return False
-    src = source(name)
-    pxd = src.with_suffix(".pxd")
-    newest = max(src.stat().st_mtime, pxd.stat().st_mtime if pxd.exists() else 0.0)
+    newest = max(p.stat().st_mtime for p in [source(name), *declarations(name)])
     return ext.stat().st_mtime >= newest
 
 

@@ -77,3 +77,26 @@ def test_a_stale_extension_gives_way_to_its_source(tmp_path, monkeypatch, capsys
     monkeypatch.setenv("RIGD_PURE", "1")
     assert f.find_spec("rigd.m").origin == str(src)
     assert f.find_spec("rigd.other") is None  # modules off the list are not touched
+
+
+def test_an_extension_is_stale_when_a_pxd_it_cimports_changed(tmp_path, monkeypatch):
+    """A caller compiled against a callee's C methods (its .pxd cimports them) is rebuilt when
+    the callee's declarations change: their layout is compiled into it."""
+    files = {name: tmp_path / f"{name.split('.')[-1]}.py" for name in ("rigd.a", "rigd.b")}
+    for src in files.values():
+        src.write_text("")
+    files["rigd.a"].with_suffix(".pxd").write_text("from rigd.b cimport B\n\ncdef class A:\n"
+                                                   "    cdef B b\n")
+    callee = files["rigd.b"].with_suffix(".pxd")
+    callee.write_text("cdef class B:\n    cpdef f(self)\n")
+    ext = tmp_path / "a.so"
+    ext.write_bytes(b"")
+    monkeypatch.setattr(accel, "source", lambda name: files[name])
+    monkeypatch.setattr(accel, "extension", lambda name: ext)
+    old = time.time() - 60
+    for p in (files["rigd.a"], files["rigd.a"].with_suffix(".pxd"), files["rigd.b"], callee):
+        os.utime(p, (old, old))
+    assert accel.declarations("rigd.a") == [files["rigd.a"].with_suffix(".pxd"), callee]
+    assert accel.up_to_date("rigd.a")
+    os.utime(callee, None)  # the callee's declarations edited after the build
+    assert not accel.up_to_date("rigd.a")

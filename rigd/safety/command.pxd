@@ -5,3 +5,5 @@ cdef class CommandFilter:
     cdef public object n, law, fault, zero
     cdef double _umin, _umax, _slew, _dry_s, _dry_u, _dry_rise, _gmax
     cdef object _gains, _levels, _dry_t, _dry_y
+    # a C call from the supervisor (supervisor.pxd cimports this type); Python callers alike
+    cpdef list filter(self, double t, double dt, object u, object u_last)

@@ -10,6 +10,8 @@ The filter finds faults; the state machine (supervisor.py) decides what a fault 
 
 from __future__ import annotations
 
+from typing import Sequence
+
 import cython
 
 from ..control.law import ControlLaw
@@ -52,14 +54,12 @@ class CommandFilter:
         self._dry_t: list[float | None] = [None] * n
         self._dry_y = [0.0] * n
 
-    def filter(self, t: float, dt: float, u: list[float],
-               u_last: list[float]) -> list[float] | None:
+    def filter(self, t: float, dt: float, u: Sequence[float],
+               u_last: Sequence[float]) -> list[float] | None:
         """The command to send for the law's u (`u_last`: the last one sent), or None (a
         fault, in `fault`): the caller trips and sends zeroed()."""
         if self._gains() > self._gmax:  # NaN (no adaptive law) passes
-            gains = ", ".join(f"{k}={max(v):.4g}" for k, v in
-                              self.law.controller.state().items())
-            self.fault = ("gain_bound", f"adaptive gains {gains} exceed {self._gmax:g}")
+            self.fault = self._gain_fault()
             return None
         v: float; lo: float; hi: float  # C doubles when compiled (rigd/accel.py)
         out, lo, hi = u, self._umin, self._umax
@@ -82,6 +82,11 @@ class CommandFilter:
         if out is not u:
             return self._apply(u, out)
         return u
+
+    def _gain_fault(self) -> Fault:
+        """Which adaptive gains exceed gain_max (out of filter(): a C method holds no closure)."""
+        gains = ", ".join(f"{k}={max(v):.4g}" for k, v in self.law.controller.state().items())
+        return "gain_bound", f"adaptive gains {gains} exceed {self._gmax:g}"
 
     def zeroed(self, u: list[float]) -> list[float]:
         """The pumps at 0 V instead of the law's u (a trip, or held tripped)."""

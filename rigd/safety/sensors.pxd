@@ -7,3 +7,6 @@ cdef class SensorChecks:
     cdef double _ymin, _ymax, _high, _rate, _jump, _stale_s, _stuck_s, _stuck_du
     cdef object _bad_max
     cdef object _t_good, _bad, _fresh_t, _stuck_y, _moved_t, _stuck_lo, _stuck_hi, _pending
+    # a C call from the supervisor (supervisor.pxd cimports this type); Python callers alike
+    cpdef tuple check(self, double t, object reading, object u_last, bint commanded,
+                      object fault)

@@ -10,6 +10,7 @@ stuck_du). The checks find faults; the state machine (supervisor.py) decides wha
 from __future__ import annotations
 
 from math import isfinite
+from typing import Sequence
 
 import cython
 
@@ -46,7 +47,7 @@ class SensorChecks:
         self._stuck_hi = [0.0] * n
         self._pending: Fault | None = None  # a stuck sensor found, reported next
 
-    def check(self, t: float, reading: Reading, u_last: list[float], commanded: bool,
+    def check(self, t: float, reading: Reading, u_last: Sequence[float], commanded: bool,
               fault: Fault | None) -> tuple | None:
         """Judge one sample: None when every channel is plausible and nothing is wrong (the
         common case, without a tuple), else (fault, ok): `fault` if given (an earlier finding

@@ -1,7 +1,13 @@
 # The compiled Supervisor's fields (Cython reads this beside supervisor.py; pure Python ignores
 # it). The names are supervisor.py's __slots__, held equal by tests/test_compiled.py.
 
+from rigd.safety.command cimport CommandFilter
+from rigd.safety.sensors cimport SensorChecks
+
 cdef class Supervisor:
     cdef public object cfg, n, period_s, emit, state, trip, cause, trips, beats
-    cdef public object sensors, commands, u_last, commanded
-    cdef object _sense, _filter, _wd_ns, _healthy_since, _logs
+    # typed: check() and command() call theirs as C methods (their .pxd declare them cpdef)
+    cdef public SensorChecks sensors
+    cdef public CommandFilter commands
+    cdef public object u_last, commanded
+    cdef object _wd_ns, _healthy_since, _logs

@@ -43,8 +43,8 @@ class Supervisor:
     """Checks samples and filters commands for n pump/tank channels; see the module doc."""
     # its fields, the same in pure Python and compiled (supervisor.pxd types them)
     __slots__ = ("cfg", "n", "period_s", "emit", "state", "trip", "cause", "trips", "beats",
-                 "sensors", "commands", "u_last", "commanded", "_sense", "_filter", "_wd_ns",
-                 "_healthy_since", "_logs")
+                 "sensors", "commands", "u_last", "commanded", "_wd_ns", "_healthy_since",
+                 "_logs")
 
     def __init__(self, cfg: SafetyConfig, n: int, law: ControlLaw, period_s: float) -> None:
         self.cfg, self.n, self.period_s = cfg, n, period_s
@@ -58,8 +58,6 @@ class Supervisor:
         self.commands = CommandFilter(cfg, n, law, self.sensors.y_good)
         self.u_last = [0.0] * n  # the last command sent (zeros of a trip included)
         self.commanded = False  # a command has reached the driver (stuck evidence starts)
-        # bound once: a method lookup on another object each tick costs more than the call
-        self._sense, self._filter = self.sensors.check, self.commands.filter
         self._wd_ns = int(cfg.watchdog_s * 1e9)
         self._healthy_since: float | None = None
         self._logs: list = []  # MCAP sinks whose failure is a safety matter (on_log_failure)
@@ -114,7 +112,7 @@ class Supervisor:
         if self._wd_ns and lateness_ns > self._wd_ns:
             fault = ("watchdog", f"tick {lateness_ns * 1e-6:.0f} ms late "
                      f"(watchdog {self.cfg.watchdog_s:g} s)")
-        found = self._sense(t, reading, self.u_last, self.commanded, fault)
+        found = self.sensors.check(t, reading, self.u_last, self.commanded, fault)
         ok = True
         if found is not None:
             fault, ok = found
@@ -154,7 +152,7 @@ class Supervisor:
         if u is None:
             u = self.u_last
         if self.state != TRIPPED:
-            out = self._filter(t, dt, u, self.u_last)
+            out = self.commands.filter(t, dt, u, self.u_last)
             if out is not None:
                 self.u_last, self.commanded = out, True
                 return out
