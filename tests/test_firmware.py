@@ -72,7 +72,9 @@ def test_link_fault_ends_in_exit_3_and_pumps_off(tmp_path, mode, code, zeroed_by
     s = json.loads(out.stdout)
     errors = [e for e in s["events"] if e["severity"] == "error"]
     assert errors and errors[-1]["code"] == f"driver_{code}", s["events"]
-    assert 1.0 < s["rig_time_s"] < 19.0, s["rig_time_s"]  # it ended at the fault
+    # it ended at the fault (1.5 s of MCU time after the host's first bytes, which come at
+    # the driver's open: a slow start-up moves it nearer rig time 0)
+    assert 0.0 < s["rig_time_s"] < 19.0, s["rig_time_s"]
     log = emu.output
     assert "pumps on" in log.split("fault:")[0], log  # running when the fault came
     assert f"pumps [0.000, 0.000] V (zeroed by {zeroed_by})" in log, log
