@@ -93,15 +93,18 @@ def sinks(cfg: Config) -> list[QueueSink]:
 
         from . import __version__
         from .config import dump
-        from .sinks.mcap import McapSink, default_path
+        from .config.record_schema import record_schema
+        from .sinks.mcap import DiskGuard, McapSink, default_path
 
         lg = cfg.log
         meta = {"rigd_version": __version__,
                 "created_utc": datetime.now(timezone.utc).isoformat(),
-                "config": cfg.model_dump(mode="json", by_alias=True), "toml": dump(cfg)}
+                "config": cfg.model_dump(mode="json", by_alias=True), "toml": dump(cfg),
+                "config_schema": record_schema()}
+        disk = DiskGuard(lg.warn_free_mb, lg.stop_free_mb) if lg.stop_free_mb > 0 else None
         out.append(McapSink(lg.path or default_path(cfg.controller.kind, lg.dir), cfg.rig.tanks,
                             virtual, meta, lg.flush_s, lg.compression,
-                            queue_batches=lg.queue_batches))
+                            queue_batches=lg.queue_batches, split=lg.split(), disk=disk))
     if cfg.rerun.mode != "off":
         from .sinks.rerun import RerunSink, decimation
         from .sinks.rerun_mode import parse

@@ -45,7 +45,8 @@ def apply_run_args(cfg: Any, args: argparse.Namespace) -> Any:
 
 def register(sub) -> None:
     r = sub.add_parser("replay", help="recompute the summary of MCAP logs; export, plot, view")
-    r.add_argument("logs", nargs="+", metavar="LOG.mcap")
+    r.add_argument("logs", nargs="+", metavar="LOG", help="MCAP log files, or a split log's "
+                   "directory; the parts of one split run are joined into that run")
     r.add_argument("--json", action="store_true", help="the summary as JSON on stdout (the "
                    "run's keys; a list for several logs)")
     r.add_argument("--csv", metavar="OUT.csv", help="every sample of one log as CSV")
@@ -59,7 +60,7 @@ def register(sub) -> None:
     c.set_defaults(func=_cmd("recover"))
     i = sub.add_parser("identify", help="estimate k1..k4 from a log: the Section 6.1 "
                        "estimator (68)-(70), cross-checked by least squares")
-    i.add_argument("log", metavar="LOG.mcap")
+    i.add_argument("log", metavar="LOG", help="an MCAP log, or a split log's directory")
     i.add_argument("--a", type=float, default=None, help="estimator pole a < 0 of (70) "
                    "(default -2)")
     i.add_argument("--p", type=float, default=None, help="estimator adaptation gain p > 0 of "

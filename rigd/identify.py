@@ -121,10 +121,13 @@ def render(r: dict[str, Any]) -> str:
 
 
 def main(args) -> int:
-    from .sinks.read import LogError, read_log
+    from .sinks.parts import read_logs
+    from .sinks.read import LogError
 
     try:
-        log = read_log(args.log)
+        (log, *more) = read_logs([args.log])  # a file, or a split log's directory
+        if more:
+            raise LogError(f"{args.log}: holds {1 + len(more)} runs; identify takes one")
         r = identify(log, A_DEFAULT if args.a is None else args.a,
                      P_DEFAULT if args.p is None else args.p)
     except (LogError, ValueError) as exc:

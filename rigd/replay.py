@@ -14,7 +14,7 @@ import sys
 from typing import TYPE_CHECKING, Any
 
 from .errors import EXIT_ERROR, EXIT_OK, EXIT_USAGE, FAULTS, fault_ending
-from .sinks.read import Log, LogError, read_log
+from .sinks.read import Log, LogError
 
 if TYPE_CHECKING:
     from .config import Config
@@ -201,8 +201,10 @@ def to_rerun(log: Log, mode_text: str) -> None:
 def main(args) -> int:
     from .summary import render, to_json
 
+    from .sinks.parts import read_logs
+
     try:
-        logs = [read_log(p) for p in args.logs]
+        logs = read_logs(args.logs)
     except LogError as exc:
         print(f"rigd replay: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -28,7 +28,7 @@ from .safety_config import SafetyConfig
 STARTING, RUNNING, TRIPPED, STOPPED = "starting", "running", "tripped", "stopped"
 # latched causes that no waiting cures (a broken law, a pump that cannot fill its tank):
 # every policy stops on them
-FATAL = frozenset({"u_nonfinite", "gain_bound", "dry_run", "log_failed"})
+FATAL = frozenset({"u_nonfinite", "gain_bound", "dry_run", "log_failed", "disk_low"})
 SINK_POLL = 63  # ticks between looks at the log sink (a mask: every 64th tick)
 
 Emit = Callable[[float, str, str, str], None]
@@ -150,8 +150,11 @@ class Supervisor:
         self._logs = [s for s in sinks if getattr(s, "name", "") == "mcap"]
 
     def _log_check(self, t: float) -> tuple[str, str] | None:
-        """A dead log: a fatal trip (stop policy) or one warning and on without it."""
+        """A dead log: a fatal trip (stop policy) or one warning and on without it. A disk
+        about to fill (the sink's free-space guard, `disk_low`) stops in either case."""
         for s in self._logs:
+            if s.disk_low is not None:
+                return "disk_low", s.disk_low
             if s.failed is not None:
                 self._logs = [x for x in self._logs if x is not s]
                 why = f"MCAP log {getattr(s, 'path', '')} failed: {s.failed}"

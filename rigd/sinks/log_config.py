@@ -25,6 +25,28 @@ class LogConfig(Params):
     compression: Literal["zstd", "lz4", "none"] = "zstd"
     queue_batches: int = Field(64, ge=2, description="bounded sink queue, in batches of 0.1 s "
                                "(wall clock; a full queue drops and counts, never waits)")
+    # split logs and retention (docs/service.md): a split log is a directory of files
+    split_s: float = Field(0.0, ge=0.0, description="start a new file every this many seconds "
+                           "of rig time, 0 = no split by time")
+    split_mb: float = Field(0.0, ge=0.0, description="start a new file when the open one "
+                            "reaches this size [MB], 0 = no split by size")
+    keep_files: int = Field(0, ge=0, description="split log: keep at most this many files, "
+                            "the open one included, deleting the oldest sealed ones; 0 = all")
+    keep_mb: float = Field(0.0, ge=0.0, description="split log: keep at most this many MB of "
+                           "files in all; 0 = no limit")
+    keep_s: float = Field(0.0, ge=0.0, description="split log: delete sealed files whose last "
+                          "sample is older than this [wall s]; 0 = no limit")
+    warn_free_mb: float = Field(1000.0, ge=0.0, description="free space on the log's file "
+                                "system below this [MB]: a warning event")
+    stop_free_mb: float = Field(200.0, ge=0.0, description="free space below this [MB]: a safe "
+                                "stop (exit 4) before the disk is full; 0 = no guard")
+
+    def split(self):
+        """The writer's split and retention settings (rigd.sinks.mcap.Split)."""
+        from .mcap import Split
+
+        return Split(self.split_s, int(self.split_mb * 1e6), self.keep_files,
+                     int(self.keep_mb * 1e6), self.keep_s)
 
 
 class RerunConfig(Params):

@@ -14,24 +14,79 @@ import os
 import subprocess
 import sys
 import time
+from dataclasses import asdict, dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 from . import encoding
 from .base import QueueSink, SinkError
-from .mcap_writer import EV_HEAD, FRAME, frame
+from .mcap_writer import EV_HEAD, FRAME, frame, part_name
 
 
 def default_path(controller: str, directory: str = "runs") -> Path:
-    """runs/<UTC timestamp>-<controller>.mcap, with -2, -3 ... if that name is taken."""
+    """runs/<UTC timestamp>-<controller>.mcap, with -2, -3 ... if that name is taken (as a
+    file, or as the directory of a split log)."""
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     base = Path(directory) / f"{stamp}-{controller}"
     p, i = base.with_suffix(".mcap"), 1
-    while p.exists():
+    while p.exists() or p.with_suffix("").exists():
         i += 1
         p = Path(f"{base}-{i}.mcap")
     return p
+
+
+def split_dir(path: str | Path) -> Path:
+    """The directory of a split log: the log path without its .mcap suffix."""
+    p = Path(path)
+    return p.with_suffix("") if p.suffix == ".mcap" else p
+
+
+@dataclass(frozen=True)
+class Split:
+    """How the writer splits and prunes a log ([log] split_s ... keep_s, in writer units)."""
+
+    split_s: float = 0.0
+    split_bytes: int = 0
+    keep_files: int = 0
+    keep_bytes: int = 0
+    keep_s: float = 0.0
+
+    @property
+    def on(self) -> bool:
+        return self.split_s > 0 or self.split_bytes > 0
+
+
+class DiskGuard:
+    """Free space on the log's file system, looked at once per `every_s` of wall time."""
+
+    def __init__(self, warn_mb: float, stop_mb: float, every_s: float = 1.0) -> None:
+        self.warn_b, self.stop_b, self.every_s = warn_mb * 1e6, stop_mb * 1e6, every_s
+        self._next = 0.0
+        self._warned = False
+
+    def check(self, directory: Path) -> tuple[str, str] | None:
+        """None, or (severity, message) once per crossing: a warning, then an error."""
+        now = time.monotonic()
+        if now < self._next:
+            return None
+        self._next = now + self.every_s
+        try:
+            st = os.statvfs(directory)
+        except OSError:
+            return None
+        free = st.f_bavail * st.f_frsize
+        where = f"{free / 1e6:.0f} MB free on the log's file system ({directory})"
+        if free < self.stop_b:
+            self._next = float("inf")  # said once; the run is stopping
+            return "error", f"{where}, below log.stop_free_mb = {self.stop_b / 1e6:g}: " \
+                            f"stopping safely before the disk is full"
+        if free < self.warn_b and not self._warned:
+            self._warned = True
+            return "warning", f"{where}, below log.warn_free_mb = {self.warn_b / 1e6:g}"
+        if free >= self.warn_b:
+            self._warned = False
+        return None
 
 
 class McapSink(QueueSink):
@@ -39,19 +94,31 @@ class McapSink(QueueSink):
 
     def __init__(self, path: str | Path, n_tanks: int, virtual: bool, meta: dict[str, Any],
                  flush_s: float = 0.5, compression: str = "zstd",
-                 chunk_size: int = 1 << 20, queue_batches: int = 64) -> None:
+                 chunk_size: int = 1 << 20, queue_batches: int = 64,
+                 split: Split = Split(), disk: DiskGuard | None = None) -> None:
         super().__init__(n_tanks, virtual, queue_batches=queue_batches)
-        self.path = Path(path)
         st = encoding.layout(self.fields).struct
         self._pack, self._size = st.pack, st.size
-        self._meta = {**meta, "fields": list(self.fields)}
-        self._args = (compression, str(flush_s), str(chunk_size))
+        epoch_ns = time.time_ns()  # the run's start on the wall-clock timeline (log_time)
+        self._meta = {**meta, "fields": list(self.fields), "start_epoch_ns": epoch_ns}
+        opts: dict[str, Any] = {"virtual": virtual, "epoch_ns": epoch_ns}
+        self.path = Path(path)
+        if split.on:  # a directory of files: <dir>/<stem>-00000.mcap, ..., index.json
+            d = split_dir(path)
+            self.path = d / part_name(d.name, 0)
+            opts.update(asdict(split), dir=str(d), stem=d.name, first=self.path.name)
+        self.directory = self.path.parent
+        self._args = (compression, str(flush_s), str(chunk_size), json.dumps(opts))
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.path.parent.mkdir(parents=True, exist_ok=not split.on)
             self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         except OSError as exc:
-            raise SinkError(f"log: cannot create {self.path}: {exc.strerror or exc}") from None
+            where = self.path.parent if isinstance(exc, FileExistsError) and split.on \
+                else self.path
+            raise SinkError(f"log: cannot create {where}: {exc.strerror or exc}") from None
         self._proc: subprocess.Popen | None = None
+        self.disk = disk
+        self.disk_low: str | None = None  # set when free space falls below the stop mark
 
     def start(self, report) -> None:
         try:
@@ -91,6 +158,20 @@ class McapSink(QueueSink):
         # header and records in one join: frame() would copy the joined batch once more
         self._send(b"".join([FRAME.pack(b"S", len(batch) * self._size), *batch]))
         self._proc.stdin.flush()
+        if self.disk is not None:
+            self._check_disk()
+
+    def _check_disk(self) -> None:
+        """The free-space guard, on the feeder thread: a warning below warn_mb, and below
+        stop_mb `disk_low`, which the supervisor turns into a safe stop (exit 4) while the
+        disk can still take the rest of the log."""
+        verdict = self.disk.check(self.directory)
+        if verdict is None:
+            return
+        severity, message = verdict
+        if severity == "error" and self.disk_low is None:
+            self.disk_low = message
+        self.say(severity, "disk_low", message)
 
     def write_event(self, t: float, severity: str, code: str, message: str) -> None:
         body = EV_HEAD.pack(encoding.log_time_ns(t), time.time_ns())

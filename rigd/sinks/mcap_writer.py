@@ -12,7 +12,8 @@ It ignores SIGINT/SIGTERM: a Ctrl-C reaches the whole process group, and the dae
 terminal, decides when the log ends. It runs at nice 10, so it never preempts the loop.
 
 Frames: kind (1 byte) + length (uint32 LE) + payload:
-  C: JSON {"config": ..., "toml": ..., "rigd_version": ..., "fields": [...], ...}
+  C: JSON {"config": ..., "toml": ..., "rigd_version": ..., "fields": [...], ...}; its
+     "config_schema" (rigd.config.record_schema) becomes the channel's schema, not the record's
   S: packed sample structs back to back (encoding.Layout), each becomes one /rig/sample message
   E: int64 log_time_ns, int64 wall_ns, CDR event payload
   Z: JSON of the log-end metadata, then the file is finished
@@ -21,6 +22,7 @@ Frames: kind (1 byte) + length (uint32 LE) + payload:
 from __future__ import annotations
 
 import json
+import math
 import os
 import select
 import signal
@@ -34,68 +36,141 @@ from .encoding import CDR_LE, encode_event
 FRAME = struct.Struct("<cI")
 EV_HEAD = struct.Struct("<qq")
 F64, I64, U64 = struct.Struct("<d"), struct.Struct("<q"), struct.Struct("<Q")
+INDEX = "index.json"  # a split run's list of files, in its directory
+INDEX_FORMAT = "rigd-split-log/1"
+# the writer's options (argv[4], JSON); dir is set for a split log: its directory
+DEFAULTS = {"virtual": False, "epoch_ns": 0, "dir": "", "stem": "", "first": "",
+            "split_s": 0.0, "split_bytes": 0, "keep_files": 0, "keep_bytes": 0, "keep_s": 0.0}
 
 
 def frame(kind: bytes, payload: bytes) -> bytes:
     return FRAME.pack(kind, len(payload)) + payload
 
 
-class LogWriter:
-    """Owns the mcap.Writer: schemas, channels, time-bounded chunks."""
+class Part:
+    """One MCAP file of the log, open for writing: its mcap.Writer and what it holds."""
 
-    def __init__(self, out, compression: str, flush_s: float, chunk_size: int) -> None:
+    def __init__(self, out, name: str, index: int, compression: str, chunk_size: int) -> None:
         from mcap.writer import CompressionType, Writer
 
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                 "none": CompressionType.NONE}[compression]
-        self.out = out
+        self.out, self.name, self.index = out, name, index
         self.w = Writer(out, chunk_size=chunk_size, compression=comp)
         self.w.start(profile="", library="rigd")
+        self.samples = 0
+        self.first_seq = self.last_seq = -1
+        self.start_t = self.end_t = 0.0
+        self.start_ns = self.end_ns = 0  # log_time of its first and last sample
+        self.opened_ns = time.time_ns()
+
+    def entry(self, closed: bool) -> dict:
+        """This part's line in the run's index."""
+        return {"file": self.name, "part": self.index, "closed": closed,
+                "samples": self.samples, "first_seq": self.first_seq,
+                "last_seq": self.last_seq, "start_t": self.start_t, "end_t": self.end_t,
+                "start_ns": self.start_ns, "end_ns": self.end_ns}
+
+
+class LogWriter:
+    """Owns the log: schemas, channels, time-bounded chunks, and, for a split log (`opts`
+    split_s / split_bytes), the roll to the next file, the run's index and retention."""
+
+    def __init__(self, out, compression: str, flush_s: float, chunk_size: int,
+                 opts: dict | None = None) -> None:
+        o = self.opts = {**DEFAULTS, **(opts or {})}
+        self.compression, self.chunk_size = compression, chunk_size
         self.flush_s = flush_s
         self.next_flush = time.monotonic() + flush_s
         self.dirty = False
-        self.sample_ch = self.event_ch = -1
+        self.sample_ch = self.event_ch = self.config_ch = -1
         self.last_t = 0.0
+        self.last_ns = o["epoch_ns"]  # log_time of the newest sample
+        self.virtual, self.epoch_ns = o["virtual"], o["epoch_ns"]
+        self.split = bool(o["dir"]) and (o["split_s"] > 0 or o["split_bytes"] > 0)
+        self.next_split_t = o["split_s"] if o["split_s"] > 0 else math.inf
+        self.meta: dict | None = None
+        self.closed: list[dict] = []  # index entries of the parts already sealed
+        self.deleted: list[dict] = []
+        self.part = Part(out, o["first"], 0, compression, chunk_size)
+
+    @property
+    def w(self):
+        return self.part.w
+
+    def log_time(self, t: float, wall_ns: int) -> int:
+        """MCAP log_time on the wall-clock timeline: the wall time of a wall or device clock's
+        tick, the run's start epoch plus rig time on the virtual clock."""
+        return self.epoch_ns + max(0, int(round(t * 1e9))) if self.virtual else wall_ns
 
     def config(self, meta: dict) -> None:
-        w = self.w
         lay = encoding.layout(meta["fields"])
         self.size = lay.size
         self.o_t = lay.offsets[lay.names.index("t")]
         self.o_wall = lay.offsets[lay.names.index("wall_ns")]
         self.o_seq = lay.offsets[lay.names.index("seq")]
-        cs = w.register_schema("rigd/Config", "jsonschema",
-                               json.dumps({"type": "object", "title": "rigd config"}).encode())
-        cc = w.register_channel("/rig/config", "json", cs)
+        self.schema = meta.pop("config_schema", None) or {"type": "object",
+                                                           "title": "rigd config"}
+        self.meta = meta
+        self._register(self.epoch_ns if self.virtual else time.time_ns())
+        self.write_index()
+
+    def _register(self, log_time: int) -> None:
+        """Schemas, channels and the config record: every part carries them, so each file is
+        readable on its own."""
+        w, meta = self.w, self.meta
+        cs = w.register_schema("rigd/Config", "jsonschema", json.dumps(self.schema).encode())
+        self.config_ch = w.register_channel("/rig/config", "json", cs)
+        lay = encoding.layout(meta["fields"])
         ss = w.register_schema(encoding.SAMPLE_SCHEMA, "ros2msg", lay.schema_text().encode())
         self.sample_ch = w.register_channel("/rig/sample", "cdr", ss)
         es = w.register_schema(encoding.EVENT_SCHEMA, "ros2msg", encoding.EVENT_MSG.encode())
         self.event_ch = w.register_channel("/rig/event", "cdr", es)
-        now = time.time_ns()
-        w.add_message(cc, 0, json.dumps(meta).encode(), now, 0)
+        body = {**meta, "part": self.part.index} if self.split else meta
+        w.add_message(self.config_ch, log_time, json.dumps(body).encode(), time.time_ns(), 0)
         w.flush()
 
     def samples_frame(self, data: bytes) -> None:
-
-        add, ch, size = self.w.add_message, self.sample_ch, self.size
+        ch, size = self.sample_ch, self.size
         o_t, o_wall, o_seq = self.o_t, self.o_wall, self.o_seq
-        t = self.last_t
+        virtual, epoch, split_t = self.virtual, self.epoch_ns, self.next_split_t
+        pt, plt, pseq = self.last_t, self.last_ns, -1  # the previous sample's
+        part, add = self.part, self.w.add_message
         for off in range(0, len(data) - size + 1, size):
             (t,) = F64.unpack_from(data, off + o_t)
             (wall,) = I64.unpack_from(data, off + o_wall)
             (seq,) = U64.unpack_from(data, off + o_seq)
-            add(ch, int(round(t * 1e9)), CDR_LE + data[off:off + size], wall, seq & 0xFFFFFFFF)
-        self.last_t = t
+            if t >= split_t:  # the first sample at or after the boundary opens the next part
+                if pseq >= 0:
+                    part.last_seq, part.end_t, part.end_ns = pseq, pt, plt
+                self.last_t, self.last_ns = pt, plt
+                self.roll(t)
+                part, add, ch, split_t = self.part, self.w.add_message, self.sample_ch, \
+                    self.next_split_t
+            lt = epoch + max(0, int(round(t * 1e9))) if virtual else wall
+            if part.samples == 0:
+                part.first_seq, part.start_t, part.start_ns = seq, t, lt
+            part.samples += 1
+            add(ch, lt, CDR_LE + data[off:off + size], wall, seq & 0xFFFFFFFF)
+            pt, plt, pseq = t, lt, seq
+        if pseq >= 0:
+            part.last_seq, part.end_t, part.end_ns = pseq, pt, plt
+        self.last_t, self.last_ns = pt, plt
         self.dirty = True
+        if self.split and self.opts["split_bytes"] > 0 and \
+                part.out.tell() >= self.opts["split_bytes"]:
+            self.roll(pt)
 
     def event_frame(self, data: bytes) -> None:
         log_time, wall = EV_HEAD.unpack_from(data)
-        self.w.add_message(self.event_ch, log_time, data[EV_HEAD.size:], wall, 0)
+        lt = self.epoch_ns + log_time if self.virtual else wall
+        self.w.add_message(self.event_ch, lt, data[EV_HEAD.size:], wall, 0)
         self.dirty = True
 
     def event(self, t: float, severity: str, code: str, message: str) -> None:
-        self.w.add_message(self.event_ch, encoding.log_time_ns(t),
-                           encode_event(t, severity, code, message), time.time_ns(), 0)
+        now = time.time_ns()
+        self.w.add_message(self.event_ch, self.log_time(t, now),
+                           encode_event(t, severity, code, message), now, 0)
 
     def maybe_flush(self) -> float:
         """Close the open chunk when flush_s has passed; return seconds to the next flush."""
@@ -107,15 +182,99 @@ class LogWriter:
             self.next_flush = now + self.flush_s
         return self.next_flush - now
 
+    # ---- split logs ----------------------------------------------------------------------
+    def roll(self, t: float) -> None:
+        """Seal the open part and go on in the next one; apply retention to the sealed ones.
+        Nothing is lost or repeated: the roll happens between two samples."""
+        old = self.part
+        self._seal(old, {"closed": "split", "part": str(old.index), "samples": old.samples})
+        self.closed.append({**old.entry(True), "bytes": _size(self._path(old.name))})
+        while t >= self.next_split_t:
+            self.next_split_t += self.opts["split_s"]
+        name = part_name(self.opts["stem"], old.index + 1)
+        fd = os.open(self._path(name), os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        self.part = Part(os.fdopen(fd, "wb", buffering=1 << 16), name, old.index + 1,
+                         self.compression, self.chunk_size)
+        self._register(self.last_ns)
+        self._retain(t)
+        self.write_index()
+
+    def _seal(self, part: Part, end: dict) -> None:
+        part.w.add_metadata("rigd_log_end", {k: str(v) for k, v in end.items()})
+        part.w.finish()
+        part.out.flush()
+        if part is not self.part or self.split:
+            part.out.close()
+
+    def _path(self, name: str) -> str:
+        return os.path.join(self.opts["dir"], name)
+
+    def _retain(self, t: float) -> None:
+        """Delete the oldest sealed parts while the run keeps more files, bytes or age than
+        [log] keep_files / keep_mb / keep_s allow; the open part is never touched."""
+        o = self.opts
+        now = time.time_ns()
+        while self.closed:
+            oldest = self.closed[0]
+            total = sum(e["bytes"] for e in self.closed) + self.part.out.tell()
+            why = ("keep_files" if o["keep_files"] and len(self.closed) + 1 > o["keep_files"]
+                   else "keep_mb" if o["keep_bytes"] and total > o["keep_bytes"]
+                   else "keep_s" if o["keep_s"] and (now - oldest["end_ns"]) * 1e-9 > o["keep_s"]
+                   else None)
+            if why is None:
+                return
+            self.closed.pop(0)
+            try:
+                os.unlink(self._path(oldest["file"]))
+                self.deleted.append({**oldest, "deleted_by": why})
+                self.event(t, "info", "log_deleted", f"retention ({why}): deleted "
+                           f"{oldest['file']}")  # the index says what it held
+            except OSError as exc:
+                self.event(t, "warning", "log_delete_failed",
+                           f"retention ({why}): cannot delete {oldest['file']}: "
+                           f"{exc.strerror or exc}")
+
+    def write_index(self, final: bool = False) -> None:
+        """The run's files in order, written atomically (a temp file renamed over it)."""
+        if not self.split:
+            return
+        files = self.closed + ([] if final else [self.part.entry(False)])
+        doc = {"format": INDEX_FORMAT, "stem": self.opts["stem"], "files": files,
+               "deleted": self.deleted, "complete": final}
+        path = self._path(INDEX)
+        tmp = path + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump(doc, f, indent=1)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+
     def finish(self, end: dict | None) -> None:
         if end is None:
             self.event(self.last_t, "error", "log_unclosed",
                        "the daemon ended without closing the log (killed?); this file was "
                        "sealed by the writer process")
             end = {"closed": "false"}
-        self.w.add_metadata("rigd_log_end", {k: str(v) for k, v in end.items()})
-        self.w.finish()
-        self.out.flush()
+        part = self.part
+        if self.split:  # this part's own count; the run's totals as the daemon gave them
+            end = {**end, "part": part.index, "run_samples": end.get("samples", ""),
+                   "samples": part.samples}
+        self._seal(part, end)
+        if self.split:
+            self.closed.append({**part.entry(True), "bytes": _size(self._path(part.name))})
+            self.write_index(final=True)
+
+
+def part_name(stem: str, index: int) -> str:
+    """A split log's file names sort in order: <stem>-00000.mcap, <stem>-00001.mcap, ..."""
+    return f"{stem}-{index:05d}.mcap"
+
+
+def _size(path: str) -> int:
+    try:
+        return os.path.getsize(path)
+    except OSError:
+        return 0
 
 
 def main(argv: list[str]) -> int:
@@ -130,11 +289,12 @@ def main(argv: list[str]) -> int:
 
 def _serve(argv: list[str]) -> int:
     fd, compression, flush_s, chunk_size = int(argv[0]), argv[1], float(argv[2]), int(argv[3])
+    opts = json.loads(argv[4]) if len(argv) > 4 else None
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
     os.nice(10)  # on a busy machine the control loop, not the log, gets the CPU first
     out = os.fdopen(fd, "wb", buffering=1 << 16)
-    lw = LogWriter(out, compression, flush_s, chunk_size)
+    lw = LogWriter(out, compression, flush_s, chunk_size, opts)
     inp = sys.stdin.buffer.fileno()
     buf = bytearray()
     end: dict | None = None
@@ -164,7 +324,8 @@ def _serve(argv: list[str]) -> int:
                 break
         del buf[:pos]
     lw.finish(end)
-    out.close()
+    if not out.closed:
+        out.close()
     return 0
 
 
