@@ -44,7 +44,7 @@ def law(cfg: Config) -> ControlLaw:
     n = cfg.rig.tanks
     tm = model(cfg)
     ol = cfg.open_loop
-    until = ol.until_s if ol.until_s < cfg.rig.duration_s else math.inf
+    until = ol.until_s if ol.until_s < cfg.rig.end_s else math.inf
     return ControlLaw(tm, OutputDO(cfg.observer.alpha), controller(cfg, tm),
                       Limits((cfg.pumps.u_min,) * n, (cfg.pumps.u_max,) * n),
                       x0=cfg.model.x0[:n], open_loop_until_s=until, open_loop=OpenLoop(n, ol))

@@ -46,7 +46,10 @@ def parser() -> argparse.ArgumentParser:
 def register(sub) -> None:
     r = sub.add_parser("run", help="run the loop (the default command)")
     _config_args(r)
-    r.add_argument("--duration", type=float, metavar="S", help="rig time to run [s]")
+    r.add_argument("--duration", metavar="S", help='rig time to run [s], or "forever": until '
+                   "a stop command, a signal or a fault (rig.duration_s)")
+    r.add_argument("--resume", action="store_true", help="start from the state file ([state]): "
+                   "closed loop at once with the learnt adaptive state (docs/service.md)")
     r.add_argument("--json", action="store_true",
                    help="print the run summary as one JSON object on stdout, nothing else")
     from .cli_log import add_run_args
@@ -78,13 +81,13 @@ def _load(args):
     from .config import ConfigError, load
 
     try:
-        cfg = load(args.config, args.sets)
-        if getattr(args, "duration", None) is not None:
-            if not 0 < args.duration < float("inf"):  # also refuses nan
-                raise ConfigError(f"--duration: must be a finite number > 0 s, got "
-                                  f"{args.duration}")
-            cfg = cfg.model_copy(update={"rig": cfg.rig.model_copy(
-                update={"duration_s": args.duration})})
+        sets = list(args.sets)
+        if getattr(args, "duration", None) is not None:  # validated like rig.duration_s
+            d = args.duration.strip()
+            sets.append(f"rig.duration_s={d!r}" if d == "forever" else f"rig.duration_s={d}")
+        if getattr(args, "resume", False):
+            sets.append("state.resume=true")
+        cfg = load(args.config, sets)
         from .cli_log import apply_run_args
 
         return apply_run_args(cfg, args)

@@ -6,6 +6,7 @@ Nothing after driver.write may delay the next tick: sinks take records without w
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Protocol, Sequence
@@ -16,6 +17,7 @@ from .control.law import ControlLaw
 from .control.metrics import TankStats
 from .control.signals import Signal
 from .errors import EXIT_OK, SafetyTrip, fault_ending
+from .events import EventLog
 from .record import saturation_mask
 from .safety import Supervisor
 from .timing import PHASES, Histogram, TickTimes
@@ -52,7 +54,7 @@ class RunResult:
     phases: dict[str, Histogram] = field(  # read / update / write / sink durations [us]
         default_factory=lambda: {p: Histogram() for p in PHASES})
     tanks: list[TankStats] = field(default_factory=list)
-    events: list[Event] = field(default_factory=list)
+    events: list[Event] = field(default_factory=EventLog)  # bounded (rigd.events)
     exit_code: int = EXIT_OK
     stop_reason: str = "completed"
     rig_time_s: float = 0.0
@@ -84,6 +86,8 @@ class Loop:
         self.stop_requested: str | None = None  # set by a signal handler: the reason
         self._skip_pending, self._skip_next_t = 0, 0.0
         self.supervisor = supervisor  # rigd.safety: checks each reading, filters each u
+        # housekeeping (rigd.service.daemon): called with t every few ticks, on this thread
+        self.service: Callable[[float], None] | None = None
         if supervisor is not None:
             supervisor.bind(self.event)
 
@@ -106,7 +110,10 @@ class Loop:
         res = self.result
         clock, driver, law, refs, stats = self.clock, self.driver, self.law, self.refs, res.tanks
         n = len(refs)
-        last_k = int(round(self.duration_s / self.period_s))
+        last_k = (int(round(self.duration_s / self.period_s)) if self.duration_s < math.inf
+                  else 1 << 62)  # a run without an end: a stop command, a signal or a fault
+        service = self.service  # called at most every every_k ticks: one int compare per tick
+        service_k, every_k = (0 if service is not None else 1 << 62), max(1, int(0.02 / self.period_s))
         sinks = self.sinks
         late_ns = self.late_ns
         times = TickTimes(res.histograms())
@@ -170,6 +177,9 @@ class Loop:
                     j = 0
                 if sup is not None and sup.trip is not None:
                     raise sup.trip  # pumps got 0 V this tick and the tick is recorded
+                if tick.k >= service_k:
+                    service_k = tick.k + every_k
+                    service(t)
                 if next_progress is not None and not (res.ticks & 255):
                     now = time.monotonic()
                     if now >= next_progress:

@@ -55,6 +55,7 @@ def result_of(log: Log, cfg) -> Any:
     import numpy as np
 
     from . import build
+    from .events import EventLog
     from .loop import Event, RunResult, default_late_ns
     from .timing import BLOCK
 
@@ -84,7 +85,7 @@ def result_of(log: Log, cfg) -> Any:
                 add(ti, yi, ri, ui)
         res.rig_time_s = t[-1]
         res.wall_time_s = float(s["wall_ns"][-1] - s["wall_ns"][0]) * 1e-9
-    res.events = [Event(*e) for e in log.events]
+    res.events = EventLog(Event(*e) for e in log.events)  # bounded as the live run's
     res.stop_reason, res.exit_code = _ending(log.events)
     if log.end is None or log.end.get("closed") == "false":
         res.stop_reason = f"log cut short at t = {res.rig_time_s:.3f} s (daemon killed?)"

@@ -10,14 +10,16 @@ from rigd.drivers.base import DriverError
 
 from . import accel, build, sinks as sinks_mod
 from .config import Config
-from .errors import EXIT_DRIVER, EXIT_USAGE
+from .errors import EXIT_DRIVER, EXIT_SAFETY, EXIT_USAGE
 from .loop import Event, Loop, RunResult, Sink
 from .rt import Realtime, RtSettings
 
 
 def _progress(t: float, total: float, res: RunResult) -> None:
-    print(f"rigd: t = {t:8.1f} / {total:g} s ({100 * t / total:5.1f} %), {res.ticks} ticks, "
-          f"{res.late_ticks} late", file=sys.stderr, flush=True)
+    where = f"/ {total:g} s ({100 * t / total:5.1f} %)" if total < float("inf") else \
+        "s (until stopped)"
+    print(f"rigd: t = {t:8.1f} {where}, {res.ticks} ticks, {res.late_ticks} late",
+          file=sys.stderr, flush=True)
 
 
 def execute(cfg: Config, sinks: Sequence[Sink] = (),
@@ -25,9 +27,13 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (),
             handle_signals: bool = True) -> tuple[Loop | None, RunResult]:
     """Run cfg. A driver that cannot open ends the run with exit code 3 before any tick.
     `progress`: True for the stderr progress line, or a callable(t, total, result)."""
+    from .service import daemon
+    from .service.state import StateError
+
     try:
+        resume = daemon.prepare(cfg)  # a state file refused: before the rig is touched
         own = build.sinks(cfg)  # [log], [rerun]: a bad log path fails before the rig
-    except sinks_mod.SinkError as exc:
+    except (StateError, sinks_mod.SinkError) as exc:
         return None, RunResult(tanks=build.tank_stats(cfg), exit_code=EXIT_USAGE,
                                stop_reason=str(exc))
     driver = build.driver(cfg)
@@ -44,18 +50,21 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (),
         return None, res
     law = build.law(cfg)
     loop = Loop(driver, law, build.references(cfg), build.clock(cfg, driver),
-                cfg.rig.duration_s, 1.0 / cfg.loop.rate_hz, build.tank_stats(cfg), [*sinks, *own],
+                cfg.rig.end_s, 1.0 / cfg.loop.rate_hz, build.tank_stats(cfg), [*sinks, *own],
                 progress=progress if callable(progress) else (_progress if progress else None),
                 progress_s=cfg.loop.progress_s,
                 supervisor=build.supervisor(cfg, law))
+    for s in own:
+        s.start(loop.event)
+    svc = daemon.attach(cfg, loop, resume, next((s.path for s in own if s.name == "mcap"), None))
     old: dict[int, Any] = {}
     if handle_signals:
         def stop(signum, frame):
             loop.stop_requested = signal.Signals(signum).name
         for sig in (signal.SIGINT, signal.SIGTERM):
             old[sig] = signal.signal(sig, stop)
-    for s in own:
-        s.start(loop.event)
+        old[signal.SIGUSR1] = signal.signal(  # the summary so far, on stderr
+            signal.SIGUSR1, lambda signum, frame: svc.later(svc.print_summary))
     if loop.supervisor is not None:
         loop.supervisor.watch(own)  # [safety] on_log_failure: a dead MCAP log stops or not
     rt = Realtime(RtSettings.from_loop(cfg.loop), wall=cfg.loop.clock != "virtual")
@@ -65,6 +74,8 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (),
     try:
         res = loop.run()
     finally:
+        svc.stopping(loop.result.stop_reason)
+        svc.close(final=loop.result.exit_code != EXIT_SAFETY)  # a trip keeps the last state
         rt.restore()
         loop.result.rt = rt.report()
         loop.result.tick_modules = accel.status()

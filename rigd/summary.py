@@ -32,8 +32,21 @@ def summarise(cfg: Config, res: RunResult) -> dict[str, Any]:
         "stop_reason": res.stop_reason,
         "exit_code": res.exit_code,
         "events": [{"t": e.t, "severity": e.severity, "code": e.code, "message": e.message}
-                   for e in res.events],
+                   for e in list(res.events)],
+        "events_omitted": getattr(res.events, "omitted", 0),  # past rigd.events' bound
     }
+
+
+def so_far(cfg: Config, res: RunResult, t: float, wall_s: float) -> dict[str, Any]:
+    """The summary of a run still going (SIGUSR1, the control API): what the loop has folded
+    into its figures up to now (timing figures lag by at most one block of ticks)."""
+    import copy
+    import time
+
+    now = copy.copy(res)
+    now.rig_time_s, now.wall_time_s, now.cpu_s = t, wall_s, time.process_time()
+    now.stop_reason = f"running (t = {t:.1f} s)"
+    return summarise(cfg, now)
 
 
 def render(s: dict[str, Any]) -> str:
@@ -66,6 +79,8 @@ def render(s: dict[str, Any]) -> str:
         _build(s.get("tick_modules")),
     ]
     warn = [e for e in s["events"] if e["severity"] != "info"]
+    if s.get("events_omitted"):
+        lines.append(f"events: {s['events_omitted']} not kept in memory (the log has them all)")
     if warn:
         lines.append(f"events: {len(s['events'])} ({len(warn)} warnings/errors), last: "
                      f"[{warn[-1]['severity']}] {warn[-1]['code']}: {warn[-1]['message']}")

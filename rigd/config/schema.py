@@ -9,9 +9,11 @@ clock (config/sim.toml spells it out).
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import ConfigDict, Discriminator, Field, Tag, create_model, model_validator
+from pydantic import (ConfigDict, Discriminator, Field, Tag, create_model, field_validator,
+                      model_validator)
 
 from rigd.control import controllers
 from rigd.control.controllers.open_loop import OpenLoopGains, PumpSignal
@@ -24,12 +26,34 @@ from rigd.drivers.serial.config import SerialDriverConfig
 from rigd.drivers.sim.config import SimDriverConfig
 
 from ..safety_config import SafetyConfig
+from ..service.state_config import StateConfig
 from ..sinks.log_config import LogConfig, RerunConfig
+
+
+FOREVER = "forever"  # rig.duration_s / --duration: a run without an end (docs/service.md)
 
 
 class RigConfig(Params):
     tanks: Literal[1, 2] = Field(2, description="active channels: tank 1, or tanks 1 and 2")
-    duration_s: float = Field(980.0, gt=0.0, description="run length in rig time")
+    duration_s: float | Literal["forever"] = Field(
+        980.0, description='run length in rig time [s], or "forever": run until a stop '
+        "command, a signal or a fault")
+
+    @field_validator("duration_s", mode="before")
+    @classmethod
+    def _duration(cls, v: Any) -> Any:
+        """One message for both spellings (a union would report each branch's complaint)."""
+        if v == FOREVER:
+            return v
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < math.inf:
+            raise ValueError(f'must be a finite number of seconds > 0, or "{FOREVER}" for a '
+                             "run without an end")
+        return float(v)
+
+    @property
+    def end_s(self) -> float:
+        """The rig time the run ends at: duration_s, or inf for "forever"."""
+        return math.inf if self.duration_s == FOREVER else self.duration_s
 
 
 class LoopConfig(Params):
@@ -184,6 +208,7 @@ class Config(Params):
     safety: SafetyConfig = SafetyConfig()
     log: LogConfig = LogConfig()
     rerun: RerunConfig = RerunConfig()
+    state: StateConfig = StateConfig()
     driver: AnyDriverConfig = SimDriverConfig()
 
     @model_validator(mode="after")

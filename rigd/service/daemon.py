@@ -1,0 +1,208 @@
+"""The daemon's housekeeping: what a service needs besides the tick, run from the loop's spare
+moments (Loop.service, every ~20 ms of rig time) and from a helper thread.
+
+On the control thread, each call costs a clock read and a compare unless something is due:
+- READY=1 at the first call (the driver is active and the loop ticks), WATCHDOG=1 every
+  quarter of WatchdogSec: only a loop that ticks sends it, so systemd sees a stalled loop
+  (a driver call that never returns) as dead; STATUS= every STATUS_S; STOPPING=1 on the way out;
+- a state snapshot every [state] every_s while the loop is closed (written by StateWriter);
+- commands queued for the loop (a SIGHUP reload) applied between two ticks.
+The helper thread does what may take milliseconds: parsing a reloaded config, printing the
+summary so far (SIGUSR1).
+"""
+
+from __future__ import annotations
+
+import queue
+import sys
+import threading
+import time
+from collections import deque
+from typing import TYPE_CHECKING, Callable
+
+from .notify import Notifier
+from .state import Snapshot, StateWriter
+
+if TYPE_CHECKING:
+    from ..config import Config
+    from ..loop import Loop
+
+STATUS_S = 2.0
+Command = Callable[["Loop", float], None]  # applied by the loop between two ticks
+
+
+class Service:
+    def __init__(self, cfg: Config, loop: Loop, notifier: Notifier | None = None,
+                 state: StateWriter | None = None, ref_offset_s: float = 0.0) -> None:
+        self.cfg, self.loop = cfg, loop
+        self.notifier = notifier or Notifier()
+        self.state = state
+        self.ref_offset_s = ref_offset_s
+        self.t = 0.0
+        self.ready = False
+        self.wall0 = time.monotonic()
+        wd = self.notifier.watchdog_s
+        self.wd_every = wd / 4 if wd else None
+        self.state_every = cfg.state.every_s if state is not None else 0.0
+        self._next = self._next_wd = self._next_status = 0.0
+        self._next_state = time.monotonic() + self.state_every
+        self.commands: deque[Command] = deque()
+        self._jobs: queue.Queue = queue.Queue()
+        self._helper = threading.Thread(target=self._work, name="rigd-service", daemon=True)
+        self._helper.start()
+
+    # ---- control thread ------------------------------------------------------------------
+    def __call__(self, t: float) -> None:
+        """Loop.service: due work only."""
+        self.t = t
+        while self.commands:
+            self.commands.popleft()(self.loop, t)
+        now = time.monotonic()
+        if now < self._next:
+            return
+        self._next = now + 0.02
+        n = self.notifier
+        if not self.ready:
+            self.ready = True
+            n.send(ready="1", status=self.status(t))
+            self._next_status = now + STATUS_S
+        if self.wd_every is not None and now >= self._next_wd:
+            self._next_wd = now + self.wd_every
+            n.send(watchdog="1")
+        if now >= self._next_status:
+            self._next_status = now + STATUS_S
+            n.send(status=self.status(t))
+        if self.state_every and now >= self._next_state and self.loop.law.closed_loop:
+            self._next_state = now + self.state_every
+            self.state.offer(self.snapshot(t))
+
+    def snapshot(self, t: float) -> Snapshot:
+        return Snapshot.of(self.loop.law, t, self.ref_offset_s)
+
+    def status(self, t: float) -> str:
+        """One line for `systemctl status`."""
+        loop, res = self.loop, self.loop.result
+        law = loop.law
+        phase = f"closed loop ({law.controller.kind})" if law.closed_loop else "open loop"
+        sup = loop.supervisor
+        if sup is not None and getattr(sup, "state", "running") != "running":
+            phase += f", safety {sup.state}"
+        line = f"t = {t:.1f} s, {phase}, {res.ticks} ticks, {res.late_ticks} late"
+        if self.state is not None and self.state.written:
+            line += f", state saved {(time.time_ns() - self.state.last_ns) * 1e-9:.0f} s ago"
+        return line
+
+    # ---- any thread ----------------------------------------------------------------------
+    def submit(self, cmd: Command) -> None:
+        """Queue a command for the loop: it runs between two ticks, on the control thread."""
+        self.commands.append(cmd)
+
+    def later(self, job: Callable[[], None]) -> None:
+        """Run job on the helper thread (a signal handler must not do the work itself)."""
+        self._jobs.put(job)
+
+    def print_summary(self) -> None:
+        """The summary so far, on stderr (the journal, under systemd)."""
+        from ..summary import render, so_far
+
+        print(render(so_far(self.cfg, self.loop.result, self.t,
+                            time.monotonic() - self.wall0)), file=sys.stderr, flush=True)
+
+    def stopping(self, why: str) -> None:
+        self.notifier.send(stopping="1", status=f"stopping: {why}")
+
+    def close(self, final: bool) -> None:
+        """The run is over: the last state (if the loop closed), the helper thread ended."""
+        self._jobs.put(None)
+        self._helper.join(2.0)
+        if self.state is not None:
+            law = self.loop.law
+            self.state.close(self.snapshot(self.t) if final and law.closed_loop else None)
+        self.notifier.close()
+
+    def _work(self) -> None:
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            try:
+                job()
+            except Exception as exc:  # noqa: BLE001 - a failed job is an event, not a crash
+                self.loop.event(self.t, "warning", "service_job_failed",
+                                f"{type(exc).__name__}: {exc}")
+
+
+class Shifted:
+    """A reference picked up where a resumed run left it: r(t + offset)."""
+
+    def __init__(self, ref, offset_s: float) -> None:
+        self.ref, self.offset_s = ref, offset_s
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        return self.ref(t + self.offset_s)
+
+
+class Resume:
+    """What start-up decided about the state file, before any hardware is touched."""
+
+    def __init__(self, body: dict | None, path: str, warning: str | None = None) -> None:
+        self.body, self.path, self.warning = body, path, warning
+
+
+def prepare(cfg: Config) -> Resume:
+    """[state] resume: load and check the state file against this config (a fresh law takes it
+    on trial), so a refusal ends the run before the rig is touched. StateError when it is
+    refused and [state] on_invalid = "refuse"."""
+    from .. import build
+    from .state import StateError, load, restore
+
+    path = cfg.state.file(cfg.log.dir)
+    if not cfg.state.resume:
+        return Resume(None, path)
+    try:
+        body = load(path, cfg)
+        restore(build.law(cfg), body, cfg, path)
+    except StateError as exc:
+        if cfg.state.on_invalid == "refuse":
+            raise
+        return Resume(None, path, f"{exc}; starting fresh ([state] on_invalid = \"fresh\")")
+    return Resume(body, path)
+
+
+def attach(cfg: Config, loop: Loop, resume: Resume, log_path=None) -> Service:
+    """The service part of a run: the resumed state put in place, the predecessor's log looked
+    at, the notifier and the state writer, and Loop.service set."""
+    from . import predecessor
+    from .state import restore
+
+    offset = 0.0
+    if resume.warning:
+        loop.event(0.0, "warning", "state_refused", resume.warning)
+    if resume.body is not None:
+        b = resume.body
+        restore(loop.law, b, cfg, resume.path)
+        offset = float(b["ref_time_s"])
+        loop.refs[:] = [Shifted(r, offset) for r in loop.refs]
+        loop.event(0.0, "info", "resumed",
+                   f"resumed from {resume.path} (written {_ago(b['written_ns'])} ago at rig "
+                   f"time {b['rig_time_s']:.3f} s of run {b['run']}): {b['controller']['kind']} "
+                   f"state {b['controller']['state']}, references from t = {offset:.3f} s; "
+                   f"closed loop from the first reading that passes the checks")
+    if cfg.log.enabled:
+        crash = predecessor.check(cfg.log.dir, log_path)
+        if crash:
+            loop.event(0.0, "warning", "predecessor_crashed", crash)
+    writer = None
+    if cfg.state.every_s > 0:
+        writer = StateWriter(resume.path, cfg, str(log_path or ""), loop.event)
+        writer.start()
+    svc = Service(cfg, loop, Notifier(), writer, offset)
+    if svc.notifier.error:
+        loop.event(0.0, "warning", "notify_failed", svc.notifier.error)
+    loop.service = svc
+    return svc
+
+
+def _ago(ns: int) -> str:
+    s = max(0.0, (time.time_ns() - ns) * 1e-9)
+    return f"{s:.1f} s" if s < 120 else f"{s / 60:.1f} min" if s < 7200 else f"{s / 3600:.1f} h"
