@@ -77,20 +77,25 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK
 
 
+def _config(args):
+    """The config the command line gives (ConfigError naming what is wrong)."""
+    from .cli_log import apply_run_args
+    from .config import load
+
+    sets = list(args.sets)
+    if getattr(args, "duration", None) is not None:  # validated like rig.duration_s
+        d = args.duration.strip()
+        sets.append(f"rig.duration_s={d!r}" if d == "forever" else f"rig.duration_s={d}")
+    if getattr(args, "resume", False):
+        sets.append("state.resume=true")
+    return apply_run_args(load(args.config, sets), args)
+
+
 def _load(args):
-    from .config import ConfigError, load
+    from .config import ConfigError
 
     try:
-        sets = list(args.sets)
-        if getattr(args, "duration", None) is not None:  # validated like rig.duration_s
-            d = args.duration.strip()
-            sets.append(f"rig.duration_s={d!r}" if d == "forever" else f"rig.duration_s={d}")
-        if getattr(args, "resume", False):
-            sets.append("state.resume=true")
-        cfg = load(args.config, sets)
-        from .cli_log import apply_run_args
-
-        return apply_run_args(cfg, args)
+        return _config(args)
     except ConfigError as exc:
         print(f"rigd: config error:\n{exc}", file=sys.stderr)
         return None
@@ -115,7 +120,8 @@ def cmd_run(args) -> int:
     from .summary import render, summarise, to_json
 
     try:
-        _, res = execute(cfg, progress=not args.json or sys.stderr.isatty())
+        _, res = execute(cfg, progress=not args.json or sys.stderr.isatty(),
+                         reload=lambda: _config(args))  # SIGHUP reads the same sources
     except Exception as exc:  # last resort: say what happened, exit 1
         print(f"rigd: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_ERROR

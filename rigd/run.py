@@ -24,9 +24,11 @@ def _progress(t: float, total: float, res: RunResult) -> None:
 
 def execute(cfg: Config, sinks: Sequence[Sink] = (),
             progress: bool | Callable[[float, float, RunResult], None] = True,
-            handle_signals: bool = True) -> tuple[Loop | None, RunResult]:
+            handle_signals: bool = True,
+            reload: Callable[[], Config] | None = None) -> tuple[Loop | None, RunResult]:
     """Run cfg. A driver that cannot open ends the run with exit code 3 before any tick.
-    `progress`: True for the stderr progress line, or a callable(t, total, result)."""
+    `progress`: True for the stderr progress line, or a callable(t, total, result).
+    `reload`: the config read again (ConfigError if it cannot be), for SIGHUP."""
     from .service import daemon
     from .service.state import StateError
 
@@ -65,6 +67,9 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (),
             old[sig] = signal.signal(sig, stop)
         old[signal.SIGUSR1] = signal.signal(  # the summary so far, on stderr
             signal.SIGUSR1, lambda signum, frame: svc.later(svc.print_summary))
+        if reload is not None:  # the config read again, its live keys applied
+            old[signal.SIGHUP] = signal.signal(
+                signal.SIGHUP, lambda signum, frame: svc.later(lambda: svc.reload(reload, own)))
     if loop.supervisor is not None:
         loop.supervisor.watch(own)  # [safety] on_log_failure: a dead MCAP log stops or not
     rt = Realtime(RtSettings.from_loop(cfg.loop), wall=cfg.loop.clock != "virtual")

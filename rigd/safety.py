@@ -100,13 +100,8 @@ class Supervisor:
         self.beats = 0  # ticks seen, read by the watchdog thread
         self.watchdog_msg: str | None = None  # set by the watchdog thread
         self._wd_ns = int(cfg.watchdog_s * 1e9)
-        self._umin, self._umax = cfg.pump_range(min(law.limits.u_min), max(law.limits.u_max))
-        self._ymin, self._ymax, self._high = cfg.y_min, cfg.y_max, cfg.level_high
-        self._rate = cfg.rate_cm_s if cfg.rate_cm_s else float("inf")
-        self._jump, self._bad_max, self._stale_s = cfg.jump_cm, cfg.bad_samples, cfg.stale_s
-        self._stuck_s, self._slew, self._dry_s = cfg.stuck_s, cfg.slew_v_s, cfg.dry_s
-        self._stuck_du, self._dry_u, self._dry_rise = cfg.stuck_du, cfg.dry_u, cfg.dry_rise_cm
-        self._gmax, self._gains = cfg.gain_max, law.peak_gain  # every tank's group
+        self._thresholds(cfg)
+        self._gains = law.peak_gain  # every tank's group
         self._wd: _Watchdog | None = None
         self.zero = [0.0] * n
         self.u_last = [0.0] * n
@@ -124,6 +119,24 @@ class Supervisor:
         self._pending: tuple[str, str] | None = None
         self._commanded = False  # a command has reached the driver (stuck evidence starts)
         self._logs: list = []  # MCAP sinks whose failure is a safety matter (on_log_failure)
+
+    def _thresholds(self, cfg: SafetyConfig) -> None:
+        """The checks' limits, copied into C fields (the tick reads them, not cfg)."""
+        law = self.law
+        self._umin, self._umax = cfg.pump_range(min(law.limits.u_min), max(law.limits.u_max))
+        self._ymin, self._ymax, self._high = cfg.y_min, cfg.y_max, cfg.level_high
+        self._rate = cfg.rate_cm_s if cfg.rate_cm_s else float("inf")
+        self._jump, self._bad_max, self._stale_s = cfg.jump_cm, cfg.bad_samples, cfg.stale_s
+        self._stuck_s, self._slew, self._dry_s = cfg.stuck_s, cfg.slew_v_s, cfg.dry_s
+        self._stuck_du, self._dry_u, self._dry_rise = cfg.stuck_du, cfg.dry_u, cfg.dry_rise_cm
+        self._gmax = cfg.gain_max
+
+    def retune(self, cfg: SafetyConfig) -> None:
+        """New thresholds for a running supervisor (a reload or a live command, between two
+        ticks); its state (tripped, held, the windows) carries on. enabled and watchdog_s are
+        not retuned: the watchdog thread runs with the value it started with."""
+        self.cfg = cfg
+        self._thresholds(cfg)
 
     # ---- lifecycle -----------------------------------------------------------------------
 

@@ -74,7 +74,7 @@ class Service:
             n.send(status=self.status(t))
         if self.state_every and now >= self._next_state and self.loop.law.closed_loop:
             self._next_state = now + self.state_every
-            self.state.offer(self.snapshot(t))
+            self.state.offer(self.snapshot(t), self.cfg)
 
     def snapshot(self, t: float) -> Snapshot:
         return Snapshot.of(self.loop.law, t, self.ref_offset_s)
@@ -101,6 +101,12 @@ class Service:
         """Run job on the helper thread (a signal handler must not do the work itself)."""
         self._jobs.put(job)
 
+    def reload(self, load: Callable[[], Config], sinks: list) -> None:
+        """SIGHUP (rigd.service.reload), on the helper thread."""
+        from .reload import reload
+
+        reload(self, load, sinks)
+
     def print_summary(self) -> None:
         """The summary so far, on stderr (the journal, under systemd)."""
         from ..summary import render, so_far
@@ -116,8 +122,9 @@ class Service:
         self._jobs.put(None)
         self._helper.join(2.0)
         if self.state is not None:
-            law = self.loop.law
-            self.state.close(self.snapshot(self.t) if final and law.closed_loop else None)
+            t = self.loop.result.rig_time_s or self.t
+            last = (self.snapshot(t), self.cfg) if final and self.loop.law.closed_loop else None
+            self.state.close(last)
         self.notifier.close()
 
     def _work(self) -> None:
@@ -194,7 +201,7 @@ def attach(cfg: Config, loop: Loop, resume: Resume, log_path=None) -> Service:
             loop.event(0.0, "warning", "predecessor_crashed", crash)
     writer = None
     if cfg.state.every_s > 0:
-        writer = StateWriter(resume.path, cfg, str(log_path or ""), loop.event)
+        writer = StateWriter(resume.path, str(log_path or ""), loop.event)
         writer.start()
     svc = Service(cfg, loop, Notifier(), writer, offset)
     if svc.notifier.error:

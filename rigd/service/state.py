@@ -160,19 +160,20 @@ def restore(law: ControlLaw, body: dict[str, Any], cfg: Config, path: str) -> No
 class StateWriter(threading.Thread):
     """Writes the newest snapshot offered, off the control thread; a failure is said once."""
 
-    def __init__(self, path: str, cfg: Config, run: str, report) -> None:
+    def __init__(self, path: str, run: str, report) -> None:
         super().__init__(name="rigd-state", daemon=True)
-        self.path, self.cfg, self.run_name, self.report = path, cfg, run, report
+        self.path, self.run_name, self.report = path, run, report
         self._cv = threading.Condition()
-        self._snap: Snapshot | None = None
+        self._snap: tuple[Snapshot, Config] | None = None
         self._closing = False
         self.written = 0
         self.last_ns = 0
         self._failed = False
 
-    def offer(self, snap: Snapshot) -> None:
+    def offer(self, snap: Snapshot, cfg: Config) -> None:
+        """The newest state and the config it runs under (a reload may have changed it)."""
         with self._cv:
-            self._snap = snap
+            self._snap = (snap, cfg)
             self._cv.notify()
 
     def run(self) -> None:
@@ -180,14 +181,14 @@ class StateWriter(threading.Thread):
             with self._cv:
                 while self._snap is None and not self._closing:
                     self._cv.wait()
-                snap, self._snap = self._snap, None
-                if snap is None:
+                item, self._snap = self._snap, None
+                if item is None:
                     return
-            self.write_now(snap)
+            self.write_now(*item)
 
-    def write_now(self, snap: Snapshot) -> bool:
+    def write_now(self, snap: Snapshot, cfg: Config) -> bool:
         try:
-            write(self.path, document(snap, self.cfg, self.run_name))
+            write(self.path, document(snap, cfg, self.run_name))
         except (OSError, TypeError, ValueError) as exc:
             if not self._failed:
                 self._failed = True
@@ -198,7 +199,7 @@ class StateWriter(threading.Thread):
         self.last_ns = snap.wall_ns
         return True
 
-    def close(self, final: Snapshot | None) -> None:
+    def close(self, final: tuple[Snapshot, Config] | None) -> None:
         """Stop the thread; write `final` (the state at the stop) if given."""
         with self._cv:
             self._closing, self._snap = True, None
@@ -206,4 +207,4 @@ class StateWriter(threading.Thread):
         if self.is_alive():
             self.join(5.0)
         if final is not None:
-            self.write_now(final)
+            self.write_now(*final)

@@ -93,6 +93,10 @@ class QueueSink:
         except queue.Full:
             self.dropped_events += 1
 
+    def call(self, fn: Callable[[], None]) -> None:
+        """Run fn on the worker thread, in order with the records before it (a live retune)."""
+        self._q.put(("c", fn))
+
     # ---- lifecycle -----------------------------------------------------------------------
     def start(self, report: Report | None) -> None:
         """Start the worker; `report` routes the sink's own events into the run's events."""
@@ -130,6 +134,8 @@ class QueueSink:
             try:
                 if kind == "s":
                     self.write_samples(item)
+                elif kind == "c":
+                    item()
                 else:
                     self.write_event(*item)
             except Exception as exc:  # noqa: BLE001

@@ -108,6 +108,7 @@ class McapSink(QueueSink):
             self.path = d / part_name(d.name, 0)
             opts.update(asdict(split), dir=str(d), stem=d.name, first=self.path.name)
         self.directory = self.path.parent
+        self.split_on = split.on
         self._args = (compression, str(flush_s), str(chunk_size), json.dumps(opts))
         try:
             self.path.parent.mkdir(parents=True, exist_ok=not split.on)
@@ -160,6 +161,13 @@ class McapSink(QueueSink):
         self._proc.stdin.flush()
         if self.disk is not None:
             self._check_disk()
+
+    def retune(self, split: Split, disk: DiskGuard | None) -> None:
+        """New split, retention and free-space settings while running (a reload); a log begun
+        as one file stays one (the caller refuses turning splitting on)."""
+        self.disk = disk
+        opts = {k: v for k, v in asdict(split).items()}
+        self.call(lambda: self._send(frame(b"O", json.dumps(opts).encode())))
 
     def _check_disk(self) -> None:
         """The free-space guard, on the feeder thread: a warning below warn_mb, and below

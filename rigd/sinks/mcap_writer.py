@@ -16,6 +16,7 @@ Frames: kind (1 byte) + length (uint32 LE) + payload:
      "config_schema" (rigd.config.record_schema) becomes the channel's schema, not the record's
   S: packed sample structs back to back (encoding.Layout), each becomes one /rig/sample message
   E: int64 log_time_ns, int64 wall_ns, CDR event payload
+  O: JSON of new split and retention settings (a reload), applied from the next sample on
   Z: JSON of the log-end metadata, then the file is finished
 """
 
@@ -183,6 +184,18 @@ class LogWriter:
         return self.next_flush - now
 
     # ---- split logs ----------------------------------------------------------------------
+    def retune(self, opts: dict) -> None:
+        """New split_s / split_bytes / keep_*: the next time boundary is the first multiple of
+        the new split_s after the newest sample; retention applies at once."""
+        if not self.opts["dir"]:
+            return  # one file from the start: it stays one
+        self.opts.update(opts)
+        s = self.opts["split_s"]
+        self.next_split_t = (math.floor(self.last_t / s) + 1) * s if s > 0 else math.inf
+        self.split = True
+        self._retain(self.last_t)
+        self.write_index()
+
     def roll(self, t: float) -> None:
         """Seal the open part and go on in the next one; apply retention to the sealed ones.
         Nothing is lost or repeated: the roll happens between two samples."""
@@ -319,6 +332,8 @@ def _serve(argv: list[str]) -> int:
                 lw.event_frame(body)
             elif kind == b"C":
                 lw.config(json.loads(body))
+            elif kind == b"O":
+                lw.retune(json.loads(body))
             elif kind == b"Z":
                 end = json.loads(body)
                 break
