@@ -83,27 +83,31 @@ def supervisor(cfg: Config, law: ControlLaw) -> Supervisor | None:
     return make(cfg.safety, cfg.rig.tanks, law, 1.0 / cfg.loop.rate_hz)
 
 
+def log_meta(cfg: Config) -> dict:
+    """What the log's /rig/config record carries, and the JSON Schema its channel declares."""
+    from datetime import datetime, timezone
+
+    from . import __version__
+    from .config import dump
+    from .config.record_schema import record_schema
+
+    return {"rigd_version": __version__, "created_utc": datetime.now(timezone.utc).isoformat(),
+            "config": cfg.model_dump(mode="json", by_alias=True), "toml": dump(cfg),
+            "config_schema": record_schema()}
+
+
 def sinks(cfg: Config) -> list[QueueSink]:
     """The sinks cfg asks for ([log], [rerun]), not started: the MCAP log first (it is closed
     last). Raises SinkError for a log that cannot be created, before the rig is touched."""
     virtual = cfg.loop.clock == "virtual"
     out: list[QueueSink] = []
     if cfg.log.enabled:
-        from datetime import datetime, timezone
-
-        from . import __version__
-        from .config import dump
-        from .config.record_schema import record_schema
         from .sinks.mcap import DiskGuard, McapSink, default_path
 
         lg = cfg.log
-        meta = {"rigd_version": __version__,
-                "created_utc": datetime.now(timezone.utc).isoformat(),
-                "config": cfg.model_dump(mode="json", by_alias=True), "toml": dump(cfg),
-                "config_schema": record_schema()}
         disk = DiskGuard(lg.warn_free_mb, lg.stop_free_mb) if lg.stop_free_mb > 0 else None
         out.append(McapSink(lg.path or default_path(cfg.controller.kind, lg.dir), cfg.rig.tanks,
-                            virtual, meta, lg.flush_s, lg.compression,
+                            virtual, log_meta(cfg), lg.flush_s, lg.compression,
                             queue_batches=lg.queue_batches, split=lg.split(), disk=disk))
     if cfg.rerun.mode != "off":
         from .sinks.rerun import RerunSink, decimation

@@ -137,17 +137,21 @@ def test_retention_keeps_the_configured_number_of_files(tmp_path):
 
 
 def test_free_space_guard_stops_safely_before_the_disk_is_full(tmp_path):
-    """The guard against the file system's real free space, with a stop mark above it."""
+    """The guard against the file system's real free space, with a stop mark above it. Two
+    queued batches make the virtual-clock loop wait for the log's worker (back-pressure), so
+    the guard's first look comes mid-run however fast the loop is."""
     import os
 
     st = os.statvfs(tmp_path)
     free_mb = st.f_bavail * st.f_frsize / 1e6
     path = tmp_path / "guard.mcap"
-    cfg, res = run(path, ["rig.duration_s=60", f"log.warn_free_mb={free_mb * 4:.0f}",
+    cfg, res = run(path, ["rig.duration_s=300", "log.queue_batches=2",
+                          f"log.warn_free_mb={free_mb * 4:.0f}",
                           f"log.stop_free_mb={free_mb * 2:.0f}"])
     assert res.exit_code == 4 and "disk_low" in res.stop_reason
+    assert "disk_low" in [e.code for e in res.events]  # the guard's own event
     log = read_log(path)
     codes = [e[2] for e in log.events]
-    assert "disk_low" in codes and "safety_disk_low" in codes
+    assert "safety_disk_low" in codes
     assert log.end is not None and log.end["closed"] == "true"
     assert log.samples["u1"][-1] == 0.0 and log.samples["u2"][-1] == 0.0

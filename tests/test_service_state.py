@@ -111,7 +111,6 @@ def test_resume_in_process_restores_the_law_state(saved):
     ("other_config", "from another config (controller.kind: state has 'ablsmc', config has "
                      "'asmc')"),
     ("other_model", "from another config (model.k2: state has 0.1944, config has 0.2)"),
-    ("missing", "no such file"),
 ])
 def test_a_bad_state_file_is_refused_before_the_rig_is_touched(saved, tmp_path, no_driver,
                                                                  case, expect):
@@ -129,8 +128,6 @@ def test_a_bad_state_file_is_refused_before_the_rig_is_touched(saved, tmp_path, 
         sets = ["controller.kind='asmc'"]
     elif case == "other_model":
         sets = ["model.k2=0.2"]
-    elif case == "missing":
-        doc = None
     res = resume(tmp_path, doc, *sets)
     assert res.exit_code == 2 and res.ticks == 0
     assert expect in res.stop_reason and str(tmp_path / "state.json") in res.stop_reason
@@ -144,3 +141,11 @@ def test_on_invalid_fresh_starts_fresh_and_says_why(saved, tmp_path):
     (ev,) = [e for e in res.events if e.code == "state_refused"]
     assert "checksum" in ev.message and 'on_invalid = "fresh"' in ev.message
     assert not any(e.code == "resumed" for e in res.events)
+
+
+def test_no_state_file_yet_is_a_fresh_start_said_in_an_event(tmp_path):
+    """The service's first start: its unit passes --resume, and there is nothing to resume."""
+    res = resume(tmp_path, None, "open_loop.until_s=2")
+    assert res.exit_code == 0
+    (ev,) = [e for e in res.events if e.code == "state_none"]
+    assert ev.severity == "info" and "no such file" in ev.message and "starting fresh" in ev.message

@@ -152,16 +152,17 @@ class Shifted:
 class Resume:
     """What start-up decided about the state file, before any hardware is touched."""
 
-    def __init__(self, body: dict | None, path: str, warning: str | None = None) -> None:
-        self.body, self.path, self.warning = body, path, warning
+    def __init__(self, body: dict | None, path: str,
+                 note: tuple[str, str, str] | None = None) -> None:
+        self.body, self.path, self.note = body, path, note  # note: (severity, code, message)
 
 
 def prepare(cfg: Config) -> Resume:
     """[state] resume: load and check the state file against this config (a fresh law takes it
     on trial), so a refusal ends the run before the rig is touched. StateError when it is
-    refused and [state] on_invalid = "refuse"."""
+    refused and [state] on_invalid = "refuse"; no file at all is a fresh start, said."""
     from .. import build
-    from .state import StateError, load, restore
+    from .state import NoState, StateError, load, restore
 
     path = cfg.state.file(cfg.log.dir)
     if not cfg.state.resume:
@@ -169,10 +170,13 @@ def prepare(cfg: Config) -> Resume:
     try:
         body = load(path, cfg)
         restore(build.law(cfg), body, cfg, path)
+    except NoState as exc:  # the service's first start: --resume is in its unit
+        return Resume(None, path, ("info", "state_none", f"{exc}; starting fresh"))
     except StateError as exc:
         if cfg.state.on_invalid == "refuse":
             raise
-        return Resume(None, path, f"{exc}; starting fresh ([state] on_invalid = \"fresh\")")
+        return Resume(None, path, ("warning", "state_refused",
+                                   f"{exc}; starting fresh ([state] on_invalid = \"fresh\")"))
     return Resume(body, path)
 
 
@@ -183,8 +187,8 @@ def attach(cfg: Config, loop: Loop, resume: Resume, log_path=None) -> Service:
     from .state import restore
 
     offset = 0.0
-    if resume.warning:
-        loop.event(0.0, "warning", "state_refused", resume.warning)
+    if resume.note:
+        loop.event(0.0, *resume.note)
     if resume.body is not None:
         b = resume.body
         restore(loop.law, b, cfg, resume.path)

@@ -38,6 +38,10 @@ class StateError(Exception):
     """A state file that cannot be resumed from; the message says which file and why."""
 
 
+class NoState(StateError):
+    """No state file yet (a first start with --resume): a fresh start, not a refusal."""
+
+
 def identity(cfg: Config) -> dict[str, Any]:
     """The config a state belongs to: everything but the live keys (and of [controller] only
     the kind: gains are live, the adaptive state is what the file carries)."""
@@ -106,7 +110,7 @@ def load(path: str, cfg: Config) -> dict[str, Any]:
         with open(path) as f:
             doc = json.load(f)
     except FileNotFoundError:
-        raise StateError(f"state file {path}: no such file (nothing to resume from)") from None
+        raise NoState(f"state file {path}: no such file (nothing to resume from)") from None
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise StateError(f"state file {path}: corrupt (not JSON: {exc})") from None
     body = doc.get("body") if isinstance(doc, dict) else None

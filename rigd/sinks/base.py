@@ -85,8 +85,8 @@ class QueueSink:
     def event(self, t: float, severity: str, code: str, message: str) -> None:
         """Thread-safe: the loop and the workers both report events."""
         item = ("e", (t, severity, code, message))
-        if self.virtual or self._closing:
-            self._q.put(item)
+        if (self.virtual or self._closing) and threading.current_thread() is not self._thread:
+            self._q.put(item)  # the worker itself never waits on its own queue: a deadlock
             return
         try:
             self._q.put_nowait(item)
