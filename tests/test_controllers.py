@@ -130,7 +130,7 @@ def test_pi_back_calculation_stops_the_integrator_winding_up():
 
 def test_pid_derivative_is_filtered():
     """A unit step of r: D jumps to kp td / (tf + dt) and decays with tf = td / N."""
-    c = PI(M2, PiGains(td_s=2.0, n_filter=10.0, kp=[1.0, 1.0], ti_s=[1e9, 1e9]), 0.01)
+    c = PI(M2, PiGains(td_s=2.0, n_filter=10.0, kp=[1.0, 1.0], ti_s=[1e7, 1e7]), 0.01)
     c.start([0.0, 0.0], ZERO, ZERO, ZERO, ZERO)
     v0 = c.update([-1.0, 0.0], ZERO, ZERO, ZERO, 0.0)[0]
     assert v0 == pytest.approx(1.0 + 2.0 / (0.2 + 0.01))  # P + the derivative kick
@@ -146,16 +146,17 @@ def test_open_loop_law_follows_its_signals_of_time_since_its_start():
     assert c.update(ZERO, ZERO, ZERO, ZERO, 4.99) == [1.0, 2.5]
     assert c.update(ZERO, ZERO, ZERO, ZERO, 5.0) == [3.0, 2.5]
     assert math.isnan(c.sigma[0]) and c.record() == () and not law.feedback
-    with pytest.raises(ValueError, match="u needs 2 signal"):
+    with pytest.raises(ValueError, match="needs 2 signal") as err:
         c.set_gains(law.params(u=[1.0]))
+    assert err.value.path == ("u",)  # At: the loader and the live API name the field
 
 
 def test_a_law_that_lacks_a_signal_per_tank_is_a_config_error():
-    with pytest.raises(ConfigError, match=r"controller\.open_loop\.u needs 2 signal"):
+    with pytest.raises(ConfigError, match=r"controller\.open_loop\.u: needs 2 signal"):
         load(None, ["controller.kind=open_loop", "controller.open_loop.u=[1.0]"])
-    with pytest.raises(ConfigError, match=r"controller\.pi\.kp needs 2 value"):
+    with pytest.raises(ConfigError, match=r"controller\.pi\.kp: needs 2 value"):
         load(None, ["controller.kind=pi", "controller.pi.kp=[1.0]"])
-    with pytest.raises(ConfigError, match=r"open_loop\.u needs 2 signal"):
+    with pytest.raises(ConfigError, match=r"open_loop\.u: needs 2 signal"):
         load(None, ["open_loop.u=[1.0]"])
 
 

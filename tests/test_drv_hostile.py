@@ -175,7 +175,7 @@ class WrongFunctionModbus:
 
 def test_modbus_answer_with_another_function_code_is_a_protocol_error():
     dev = WrongFunctionModbus()
-    d = ModbusDriver(ModbusDriverConfig(port=dev.port, timeout_s=0.5), 2)
+    d = ModbusDriver(ModbusDriverConfig(host="127.0.0.1", port=dev.port, timeout_s=0.5), 2)
     try:
         d.open()
         assert d.read(0.0).levels == [pytest.approx(1.0), pytest.approx(1.0)]
