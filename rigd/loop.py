@@ -112,8 +112,9 @@ class Loop:
         n = len(refs)
         last_k = (int(round(self.duration_s / self.period_s)) if self.duration_s < math.inf
                   else 1 << 62)  # a run without an end: a stop command, a signal or a fault
-        service = self.service  # called at most every every_k ticks: one int compare per tick
-        service_k, every_k = (0 if service is not None else 1 << 62), max(1, int(0.02 / self.period_s))
+        service = self.service  # called every every_k ticks: one int compare per tick
+        every_k = max(1, int(0.1 / self.period_s))  # every 0.1 s of rig time
+        service_k = 0 if service is not None else 1 << 62
         sinks = self.sinks
         late_ns = self.late_ns
         times = TickTimes(res.histograms())

@@ -3,6 +3,7 @@ together to the unsplit run's summary; retention; the wall-clock timeline (log_t
 config record's JSON Schema; the free-space guard."""
 
 import json
+import struct
 
 import jsonschema
 import numpy as np
@@ -12,11 +13,14 @@ from mcap.reader import make_reader
 from rigd.config import load
 from rigd.replay import summary_of
 from rigd.run import execute
+from rigd.record import fields
+from rigd.sinks.encoding import layout
 from rigd.sinks.parts import read_logs
 from rigd.sinks.read import read_log
 from rigd.summary import summarise
 
 # what two runs of one scenario share (timings describe each run's process)
+T_OFFSET = layout(fields(2)).offsets[fields(2).index("t")]
 SAME = ("controller", "ticks", "skipped_ticks", "tanks", "rig_time_s", "stop_reason",
         "exit_code", "ss_window_s", "norm_sample_s")
 
@@ -155,3 +159,57 @@ def test_free_space_guard_stops_safely_before_the_disk_is_full(tmp_path):
     assert "safety_disk_low" in codes
     assert log.end is not None and log.end["closed"] == "true"
     assert log.samples["u1"][-1] == 0.0 and log.samples["u2"][-1] == 0.0
+
+
+def test_logs_written_before_the_wall_clock_timeline_still_replay(runs, tmp_path):
+    """A log as rigd wrote them before: log_time = rig time from 0, a config channel whose schema
+    checks nothing, no start_epoch_ns. Replay gives the same summary, recover and identify
+    read it."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    from rigd.identify import identify
+    from rigd.recover import recover
+
+    src = runs["whole"][2].with_suffix(".mcap")
+    epoch = meta_epoch(src)
+    old = tmp_path / "old.mcap"
+    with open(src, "rb") as f, open(old, "wb") as out:
+        w = Writer(out)
+        w.start(profile="", library="rigd")
+        ids: dict[int, int] = {}
+        for schema, channel, msg in make_reader(f).iter_messages(log_time_order=False):
+            if channel.id not in ids:
+                data = (b'{"type": "object", "title": "rigd config"}'
+                        if channel.topic == "/rig/config" else schema.data)
+                sid = w.register_schema(schema.name, schema.encoding, data)
+                ids[channel.id] = w.register_channel(channel.topic, channel.message_encoding,
+                                                     sid)
+            body = msg.data
+            if channel.topic == "/rig/config":
+                meta = json.loads(body)
+                meta.pop("start_epoch_ns")
+                body = json.dumps(meta).encode()
+            if channel.topic == "/rig/sample":  # then: rig time since the start
+                t_ns = int(round(struct.unpack_from("<d", body, 4 + T_OFFSET)[0] * 1e9))
+            else:  # the config at 0, events at their rig time (now: the start epoch + it)
+                t_ns = 0 if channel.topic == "/rig/config" else msg.log_time - epoch
+            w.add_message(ids[channel.id], t_ns, body, msg.publish_time, msg.sequence)
+        for rec in make_reader(open(src, "rb")).iter_metadata():
+            w.add_metadata(rec.name, dict(rec.metadata))
+        w.finish()
+    a, b = summary_of(read_log(src)), summary_of(read_log(old))
+    assert json.loads(json.dumps(a)) == json.loads(json.dumps(b))
+    counts = recover(old, tmp_path / "copy.mcap")
+    assert counts["stopped"] is None and counts["messages"] > len(read_log(old).samples)
+    from rigd.summary import to_json
+
+    ident = [json.loads(to_json(identify(read_log(f)))) for f in (old, src)]
+    assert ident[0]["tanks"] == ident[1]["tanks"]
+
+
+def meta_epoch(path) -> int:
+    with open(path, "rb") as f:
+        for _, _, m in make_reader(f).iter_messages(["/rig/config"]):
+            return json.loads(m.data)["start_epoch_ns"]
+    raise AssertionError("no config record")

@@ -8,6 +8,10 @@ both runs alike, and prints the tick's cost (compute = read + law + write, and t
 the record handed to the log) and the wall-clock lateness there: p50 / p99 / max [us], and the
 split run's figures as ratios of the unsplit run's.
 
+Also what rigd.service adds to every tick: the housekeeping hook (Loop.service: an int compare
+per tick, a call every 0.1 s of rig time that sends nothing without $NOTIFY_SOCKET), timed
+in-process on the virtual clock with the hook and without, rounds alternating.
+
 Run: .venv/bin/python tools/bench_split.py [--quick] [--rounds N]
 """
 
@@ -56,6 +60,34 @@ def stats(v: np.ndarray) -> tuple[float, float, float]:
     return float(np.percentile(v, 50)), float(np.percentile(v, 99)), float(v.max())
 
 
+def hook_cost(ticks: int, rounds: int) -> tuple[float, float]:
+    """CPU us per tick of the whole loop without and with the service hook (the best round)."""
+    import time
+
+    from rigd import build
+    from rigd.config import load
+    from rigd.loop import Loop
+    from rigd.service.daemon import Service
+
+    cfg = load(None, [f"rig.duration_s={ticks / 100}", "log.enabled=false"])
+    best = {False: float("inf"), True: float("inf")}
+    for r in range(rounds):
+        for on in ((False, True) if r % 2 == 0 else (True, False)):
+            driver = build.driver(cfg)
+            driver.open()
+            law = build.law(cfg)
+            loop = Loop(driver, law, build.references(cfg), build.clock(cfg), cfg.rig.end_s,
+                        0.01, build.tank_stats(cfg), supervisor=build.supervisor(cfg, law))
+            svc = Service(cfg, loop) if on else None
+            loop.service = svc
+            t0 = time.process_time()
+            res = loop.run()
+            best[on] = min(best[on], (time.process_time() - t0) / res.ticks * 1e6)
+            if svc is not None:
+                svc.close(final=False)
+    return best[False], best[True]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs, one round")
@@ -85,6 +117,9 @@ def main() -> None:
                       f"{' / '.join(f'{x:.1f}' for x in b)} | {ratio} |")
             print(f"| {rate:g} Hz | ticks in windows | {len(both[False])} | "
                   f"{len(both[True])} | |")
+    off, on = hook_cost(50_000 if args.quick else 200_000, 3 if args.quick else 7)
+    print(f"\nservice hook, virtual clock, CPU per tick of the whole loop (best of rounds): "
+          f"without {off:.2f} us, with {on:.2f} us ({on / off:.3f}x, {on - off:+.2f} us)")
 
 
 if __name__ == "__main__":

@@ -1,5 +1,5 @@
 """The daemon's housekeeping: what a service needs besides the tick, run from the loop's spare
-moments (Loop.service, every ~20 ms of rig time) and from a helper thread.
+moments (Loop.service, every 0.1 s of rig time) and from a helper thread.
 
 On the control thread, each call costs a clock read and a compare unless something is due:
 - READY=1 at the first call (the driver is active and the loop ticks), WATCHDOG=1 every

@@ -14,8 +14,9 @@ class StateConfig(Params):
     """CLI: --resume."""
 
     path: Text = Field("", description="state file; empty = <log.dir>/rigd-state.json")
-    every_s: float = Field(0.0, ge=0.0, le=86_400.0, description="write the state file every this many wall "
-                           "seconds while the loop is closed, and at the stop; 0 = never")
+    every_s: float = Field(0.0, ge=0.0, le=86_400.0, description="write the state file every "
+                           "this many wall seconds while the loop is closed, and at the stop; "
+                           "0 = never")
     resume: bool = Field(False, description="start from the state file: closed loop at once, "
                          "the learnt adaptive state, the references where they were")
     on_invalid: Literal["refuse", "fresh"] = Field(

@@ -77,23 +77,26 @@ def join(parts: list[Log], indexes: dict[str, dict] | None = None) -> Log:
                            f"parts of one run")
     notes = [f"{lg.path}: {lg.truncated}" for lg in parts if lg.truncated]
     have = [lg.meta.get("part", 0) for lg in parts]
-    missing = sorted(set(range(have[0], have[-1] + 1)) - set(have))
-    if missing:
-        notes.append(f"parts {missing} of the split run are missing")
-    index = (indexes or {}).get(first.path) or {}
-    gone = [e for e in index.get("deleted", []) if isinstance(e, dict)
-            and e.get("part", -1) < have[0]]
+    gaps = sorted(set(range(have[0], have[-1] + 1)) - set(have))
+    if gaps:
+        notes.append(f"parts {gaps} of the split run are missing")
+    head = first.samples
     if have[0] > 0:
-        notes.append(f"parts 0-{have[0] - 1} were deleted (retention) or are missing; the run "
-                     f"is here from t = {float(first.samples['t'][0]) if len(first.samples) else 0:.3f} s")
+        t0 = float(head["t"][0]) if len(head) else 0.0
+        notes.append(f"parts 0-{have[0] - 1} were deleted (retention) or are missing: the run "
+                     f"is here from t = {t0:.3f} s")
+    index = (indexes or {}).get(first.path)
     end = dict(last.end) if last.end is not None else None
-    if end is not None and "run_samples" in end:
-        lost = sum(int(e.get("samples", 0)) for e in gone)
-        if have[0] > 0 and not gone:
-            lost = int(first.samples["seq"][0]) if len(first.samples) else 0
-        end["samples"] = str(int(end["run_samples"]) - lost)
+    if end is not None and "run_samples" in end:  # the daemon's count, less the parts before
+        if index is not None:  # ... as the index counted them
+            before = sum(int(e.get("samples", 0)) for e in index.get("deleted", [])
+                         if isinstance(e, dict) and e.get("part", -1) < have[0])
+        else:  # ... or as their seq numbers say
+            before = int(head["seq"][0]) if len(head) else 0
+        end["samples"] = str(int(end["run_samples"]) - before)
     meta = {k: v for k, v in first.meta.items() if k != "part"}
     samples = np.concatenate([lg.samples for lg in parts])
-    path = str(Path(first.path).parent) if index else "+".join(lg.path for lg in parts)
+    path = str(Path(first.path).parent) if index is not None else "+".join(
+        lg.path for lg in parts)
     return Log(path, meta, first.layout, samples, [e for lg in parts for e in lg.events], end,
                "; ".join(notes) or None)
