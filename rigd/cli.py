@@ -94,12 +94,15 @@ def _config(args):
     from .config.loader import Override
 
     flags = run_overrides(args)
-    if getattr(args, "duration", None) is not None:
-        d = args.duration.strip()
-        try:
-            value = d if d == "forever" else float(d)
-        except ValueError:
-            value = d  # refused by rig.duration_s with its own wording
+    d = getattr(args, "duration", None)  # run's is text ("forever"), emulate's a number
+    if d is not None:
+        value = d
+        if isinstance(d, str):
+            d = value = d.strip()
+            try:
+                value = d if d == "forever" else float(d)
+            except ValueError:
+                pass  # refused by rig.duration_s with its own wording
         flags.append(Override(f"--duration {d}", ("rig", "duration_s"), value))
     if getattr(args, "resume", False):
         flags.append(Override("--resume", ("state", "resume"), True))

@@ -33,8 +33,14 @@ def tiny_disk(tmp_path):
 
 @pytest.mark.parametrize("policy", ["stop", "continue"])
 def test_disk_full_mid_run(policy, tiny_disk):
+    # queue_batches=2: on the virtual clock the loop can then run at most ~2 batches ahead of
+    # the writer (back-pressure), so the writer meets ENOSPC before the run ends however the
+    # CPU is shared. With the default 64 batches (65,536 ticks) the whole 30,001-tick run fit
+    # in the queue, and whether the writer died before the end was a race the loop won under
+    # load (the writer runs at nice 10).
     cfg = load(None, ["rig.duration_s=300", f'log.path="{tiny_disk / "run.mcap"}"',
-                      f"safety.on_log_failure={policy}"])
+                      "log.queue_batches=2", f"safety.on_log_failure={policy}",
+                      "log.stop_free_mb=0"])  # the free-space guard would stop it first
     loop, res = execute(cfg, progress=False, handle_signals=False)
     codes = [e.code for e in res.events]
     assert "mcap_failed" in codes  # the sink says it died, and why

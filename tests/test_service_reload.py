@@ -104,3 +104,21 @@ def test_sighup_applies_live_keys_refuses_the_rest_and_survives_a_bad_file(tmp_p
                                                             & after["closed_loop"]], 1.3)
     assert np.all(np.diff(s["seq"]) == 1)
     assert rrd.stat().st_size > 0  # a real Rerun recording, begun by the reload
+
+
+def test_a_refused_key_does_not_ride_along_with_a_live_one():
+    from rigd.config import load
+    from rigd.service.reload import changes, merged
+
+    old = load(None)
+    new = load(None, ["controller.kind='asmc'", "controller.ablsmc.C=2.0", "safety.watchdog_s=2",
+                      "safety.level_high=20", "log.keep_files=3", "log.compression='lz4'",
+                      "loop.rate_hz=50"])
+    ok, refused = changes(old, new)
+    assert ok == ["controller.ablsmc.C", "log.keep_files", "safety.level_high"]
+    assert refused == ["controller.kind", "log.compression", "loop.rate_hz", "safety.watchdog_s"]
+    m = merged(old, new, ok)
+    assert m.controller.kind == "ablsmc" and m.controller.ablsmc.C == 2.0
+    assert m.safety.level_high == 20 and m.safety.watchdog_s == old.safety.watchdog_s
+    assert m.log.keep_files == 3 and m.log.compression == old.log.compression
+    assert m.loop == old.loop

@@ -66,8 +66,13 @@ def merged(old: Config, new: Config, keys: list[str]) -> Config:
     sections = {k.split(".", 1)[0] for k in keys}
     upd: dict[str, Any] = {}
     for s in sections:
-        if s in ("reference", "controller", "safety"):
-            upd[s] = getattr(new, s)
+        if s == "reference":
+            upd[s] = new.reference
+        elif s == "controller":  # a switch of law is refused: the kind stays
+            upd[s] = new.controller.model_copy(update={"kind": old.controller.kind})
+        elif s == "safety":
+            upd[s] = new.safety.model_copy(update={k: getattr(old.safety, k)
+                                                   for k in SAFETY_FIXED})
         elif s == "log":
             upd[s] = old.log.model_copy(update={k: getattr(new.log, k) for k in LOG_LIVE})
         elif s == "rerun":

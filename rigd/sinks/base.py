@@ -52,6 +52,7 @@ class QueueSink:
         self.failed: str | None = None
         self.last_t = 0.0
         self._closing = False
+        self._ending = False  # the worker is in close_worker: its own events are not written
 
     # ---- control thread ------------------------------------------------------------------
     def submit(self, record: tuple) -> None:
@@ -84,9 +85,19 @@ class QueueSink:
 
     def event(self, t: float, severity: str, code: str, message: str) -> None:
         """Thread-safe: the loop and the workers both report events."""
+        if threading.current_thread() is self._thread:
+            # the worker's own event (its sink's trouble, the disk guard): written at once, never
+            # queued behind itself (waiting on its own full queue would deadlock, dropping it
+            # would lose the one event that says why)
+            if self.failed is None and not self._ending:  # not after the log's end
+                try:
+                    self.write_event(t, severity, code, message)
+                except Exception as exc:  # noqa: BLE001
+                    self._fail(exc)
+            return
         item = ("e", (t, severity, code, message))
-        if (self.virtual or self._closing) and threading.current_thread() is not self._thread:
-            self._q.put(item)  # the worker itself never waits on its own queue: a deadlock
+        if self.virtual or self._closing:
+            self._q.put(item)
             return
         try:
             self._q.put_nowait(item)
@@ -140,6 +151,7 @@ class QueueSink:
                     self.write_event(*item)
             except Exception as exc:  # noqa: BLE001
                 self._fail(exc)
+        self._ending = True
         try:
             self.close_worker()
         except Exception as exc:  # noqa: BLE001

@@ -60,17 +60,23 @@ class Split:
 class DiskGuard:
     """Free space on the log's file system, looked at once per `every_s` of wall time."""
 
-    def __init__(self, warn_mb: float, stop_mb: float, every_s: float = 1.0) -> None:
-        self.warn_b, self.stop_b, self.every_s = warn_mb * 1e6, stop_mb * 1e6, every_s
+    def __init__(self, warn_mb: float, stop_mb: float, every_s: float = 1.0,
+                 every_bytes: int = 1 << 20) -> None:
+        self.warn_b, self.stop_b = warn_mb * 1e6, stop_mb * 1e6
+        self.every_s, self.every_bytes = every_s, every_bytes
         self._next = 0.0
+        self._sent = 0
         self._warned = False
 
-    def check(self, directory: Path) -> tuple[str, str] | None:
-        """None, or (severity, message) once per crossing: a warning, then an error."""
+    def check(self, directory: Path, sent: int) -> tuple[str, str] | None:
+        """After `sent` more bytes went to the writer: None, or (severity, message) once per
+        crossing, a warning and then an error. Looks every every_s, or sooner once every_bytes
+        went out (a fast virtual-clock run fills a disk faster than once a second)."""
         now = time.monotonic()
-        if now < self._next:
+        self._sent += sent
+        if now < self._next and self._sent < self.every_bytes:
             return None
-        self._next = now + self.every_s
+        self._next, self._sent = now + self.every_s, 0
         try:
             st = os.statvfs(directory)
         except OSError:
@@ -78,7 +84,7 @@ class DiskGuard:
         free = st.f_bavail * st.f_frsize
         where = f"{free / 1e6:.0f} MB free on the log's file system ({directory})"
         if free < self.stop_b:
-            self._next = float("inf")  # said once; the run is stopping
+            self._next, self.every_bytes = float("inf"), 1 << 62  # said once; stopping
             return "error", f"{where}, below log.stop_free_mb = {self.stop_b / 1e6:g}: " \
                             f"stopping safely before the disk is full"
         if free < self.warn_b and not self._warned:
@@ -160,7 +166,7 @@ class McapSink(QueueSink):
         self._send(b"".join([FRAME.pack(b"S", len(batch) * self._size), *batch]))
         self._proc.stdin.flush()
         if self.disk is not None:
-            self._check_disk()
+            self._check_disk(len(batch) * self._size)
 
     def retune(self, split: Split, disk: DiskGuard | None) -> None:
         """New split, retention and free-space settings while running (a reload); a log begun
@@ -169,11 +175,11 @@ class McapSink(QueueSink):
         opts = {k: v for k, v in asdict(split).items()}
         self.call(lambda: self._send(frame(b"O", json.dumps(opts).encode())))
 
-    def _check_disk(self) -> None:
+    def _check_disk(self, sent: int) -> None:
         """The free-space guard, on the feeder thread: a warning below warn_mb, and below
         stop_mb `disk_low`, which the supervisor turns into a safe stop (exit 4) while the
         disk can still take the rest of the log."""
-        verdict = self.disk.check(self.directory)
+        verdict = self.disk.check(self.directory, sent)
         if verdict is None:
             return
         severity, message = verdict
