@@ -4,6 +4,9 @@ Why a process: on the virtual clock a writer *thread* costs the loop its CPU tim
 GIL (add_message ~3.6 us, chunk compression ~4.5 ms per MiB); in a process, encoding,
 indexing and compression run on the other core, and the daemon pays a struct pack per tick.
 
+While it writes, the process holds an flock on the file (`lock`): that is how a reader knows
+the log is still being written.
+
 Crash safety: the open chunk is closed and written out (Writer.flush) at least every
 `flush_s` of wall time while data arrives, so a SIGKILL of both processes loses at most
 flush_s plus the daemon's batch time of samples. If only the daemon dies, stdin reaches EOF and
@@ -206,6 +209,7 @@ class LogWriter:
             self.next_split_t += self.opts["split_s"]
         name = part_name(self.opts["stem"], old.index + 1)
         fd = os.open(self._path(name), os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        lock(fd)  # the open part is locked while written; a sealed one was unlocked on close
         self.part = Part(os.fdopen(fd, "wb", buffering=1 << 16), name, old.index + 1,
                          self.compression, self.chunk_size)
         self._register(self.last_ns)
@@ -300,12 +304,31 @@ def main(argv: list[str]) -> int:
         return exc.errno if exc.errno and 0 < exc.errno < 126 else 1
 
 
+def lock(fd: int) -> None:
+    """Hold an exclusive advisory lock (flock) on the log until this process exits, so replay
+    and recover can tell a log still being written from one whose writer died: the kernel
+    drops a flock with the last descriptor, however the process ends, so no stale lock is
+    left (a lock file or pid would be). A reader tests it with a shared lock it drops at once:
+    a few short retries cover that instant; a file system without flock goes unlocked."""
+    import fcntl
+
+    for _ in range(50):
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return
+        except BlockingIOError:
+            time.sleep(0.01)
+        except OSError:
+            return
+
+
 def _serve(argv: list[str]) -> int:
     fd, compression, flush_s, chunk_size = int(argv[0]), argv[1], float(argv[2]), int(argv[3])
     opts = json.loads(argv[4]) if len(argv) > 4 else None
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
     os.nice(10)  # on a busy machine the control loop, not the log, gets the CPU first
+    lock(fd)
     out = os.fdopen(fd, "wb", buffering=1 << 16)
     lw = LogWriter(out, compression, flush_s, chunk_size, opts)
     inp = sys.stdin.buffer.fileno()

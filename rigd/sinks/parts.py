@@ -13,7 +13,7 @@ import json
 from pathlib import Path
 
 from .mcap_writer import INDEX
-from .read import Log, LogError, read_log
+from .read import Damage, Log, LogError, read_log
 
 
 def files_of(arg: str | Path) -> tuple[list[Path], dict | None]:
@@ -98,5 +98,7 @@ def join(parts: list[Log], indexes: dict[str, dict] | None = None) -> Log:
     samples = np.concatenate([lg.samples for lg in parts])
     path = str(Path(first.path).parent) if index is not None else "+".join(
         lg.path for lg in parts)
+    damage = Damage(**{k: sum(lg.damage.counts()[k] for lg in parts)
+                       for k in first.damage.counts()})
     return Log(path, meta, first.layout, samples, [e for lg in parts for e in lg.events], end,
-               "; ".join(notes) or None)
+               "; ".join(notes) or None, damage=damage, writing=last.writing)
