@@ -4,7 +4,7 @@ The input is read as replay reads it (rigd.sinks.read: chunk CRCs, plausible rec
 fails skipped and counted), and everything that checks out is written to a new file with
 chunk and message indexes and a summary, so the mcap indexed reader, Foxglove and Rerun open
 it: schemas, channels, the config and events as they were, samples with the MCAP header they
-were checked against (sequence, log_time and publish_time from seq, t and wall_ns), in
+were checked against (sequence, log_time and publish_time from seq, t or wall_ns, wall_ns), in
 log-time order, then the metadata. A `rigd_recovered` metadata record says what the input had
 lost, and so does stderr; replay of the copy reports it too.
 """
@@ -16,6 +16,18 @@ import sys
 from pathlib import Path
 
 from .errors import EXIT_OK, EXIT_USAGE
+
+
+def sample_log_times(meta: dict, ts: list[float], walls: list[int]) -> list[int]:
+    """Each sample's log_time as the writer set it: the wall-clock timeline (the tick's wall
+    time; on the virtual clock the start epoch plus rig time), or rig time for a log written
+    before it (no start_epoch_ns in its config record)."""
+    epoch = meta.get("start_epoch_ns")
+    if not isinstance(epoch, int):
+        return [int(round(t * 1e9)) for t in ts]
+    if (meta.get("config") or {}).get("loop", {}).get("clock") == "virtual":
+        return [epoch + max(0, int(round(t * 1e9))) for t in ts]
+    return list(walls)
 
 
 def recover(src: str | Path, dst: str | Path) -> dict[str, object]:
@@ -42,12 +54,12 @@ def recover(src: str | Path, dst: str | Path) -> dict[str, object]:
         cids = {cid: w.register_channel(topic, enc, sids.get(sid, 0), md)
                 for cid, (topic, enc, sid, md) in sc.channels.items()}
         ch, i, n = cids[sc.sample_ch], 0, len(seqs)
+        lts = sample_log_times(log.meta, ts, walls)
 
         def samples_until(log_time: float) -> None:
             nonlocal i
-            while i < n and ts[i] * 1e9 < log_time:
-                w.add_message(ch, int(round(ts[i] * 1e9)),
-                              CDR_LE + raw[i * size:(i + 1) * size], walls[i],
+            while i < n and lts[i] < log_time:
+                w.add_message(ch, lts[i], CDR_LE + raw[i * size:(i + 1) * size], walls[i],
                               seqs[i] & 0xFFFFFFFF)
                 i += 1
 

@@ -242,3 +242,16 @@ def test_free_space_guard_on_a_small_file_system_stops_before_it_is_full(tmp_pat
         assert st.f_bavail * st.f_frsize > 1e6  # room was left
     finally:
         subprocess.run(["umount", "-l", str(d)], check=False)
+
+
+def test_recover_keeps_the_wall_clock_timeline(runs, tmp_path):
+    """A recovered copy's log_time is the original's, on the wall-clock timeline."""
+    from rigd.recover import recover
+
+    src = runs["by_time"][2] / "by_time-00001.mcap"
+    recover(src, tmp_path / "copy.mcap")
+
+    def times(path):
+        with open(path, "rb") as f:
+            return [m.log_time for _, _, m in make_reader(f).iter_messages(["/rig/sample"])]
+    assert times(tmp_path / "copy.mcap") == times(src) and times(src)[0] > 1.7e18
