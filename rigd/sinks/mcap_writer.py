@@ -42,8 +42,9 @@ EV_HEAD = struct.Struct("<qq")
 F64, I64, U64 = struct.Struct("<d"), struct.Struct("<q"), struct.Struct("<Q")
 INDEX = "index.json"  # a split run's list of files, in its directory
 INDEX_FORMAT = "rigd-split-log/1"
-# the writer's options (argv[4], JSON); dir is set for a split log: its directory
-DEFAULTS = {"virtual": False, "epoch_ns": 0, "dir": "", "stem": "", "first": "",
+# the writer's options (argv[4], JSON); dir is set for a split log: its directory. Without a
+# start epoch (the daemon always gives one) log_time is rig time, as in logs before the epoch.
+DEFAULTS = {"virtual": True, "epoch_ns": 0, "dir": "", "stem": "", "first": "",
             "split_s": 0.0, "split_bytes": 0, "keep_files": 0, "keep_bytes": 0, "keep_s": 0.0}
 
 
