@@ -22,6 +22,9 @@ from .control.observer import OutputDO
 from .control.signals import Signal
 
 if TYPE_CHECKING:
+    from .api.commands import Controls
+    from .api.server import Endpoint
+    from .loop import Loop
     from .safety import Supervisor
     from .sinks.base import QueueSink
 
@@ -108,7 +111,8 @@ def sinks(cfg: Config) -> list[QueueSink]:
         disk = DiskGuard(lg.warn_free_mb, lg.stop_free_mb) if lg.stop_free_mb > 0 else None
         out.append(McapSink(lg.path or default_path(cfg.controller.kind, lg.dir), cfg.rig.tanks,
                             virtual, log_meta(cfg), lg.flush_s, lg.compression,
-                            queue_batches=lg.queue_batches, split=lg.split(), disk=disk))
+                            queue_batches=lg.queue_batches, stall_s=lg.stall_s,
+                            split=lg.split(), disk=disk))
     if cfg.rerun.mode != "off":
         from .sinks.rerun import RerunSink, decimation
         from .sinks.rerun_mode import parse
@@ -116,3 +120,25 @@ def sinks(cfg: Config) -> list[QueueSink]:
         r = cfg.rerun
         out.append(RerunSink(parse(r.mode), cfg.rig.tanks, virtual, decimation(cfg), r.bind))
     return out
+
+
+def endpoint(cfg: Config) -> Endpoint | None:
+    """The control endpoint ([api]), its sockets bound, or None when it is off for this run.
+    Raises EndpointError for a socket that cannot be made safely (before the rig is touched)."""
+    if not cfg.api.active(cfg.loop.clock, cfg.loop.speed):
+        return None
+    from .api.server import Endpoint
+
+    return Endpoint(cfg.api)
+
+
+def controls(cfg: Config, loop: Loop, sinks: list[QueueSink],
+             service: bool = False) -> Controls | None:
+    """The loop's command path, when the run has an endpoint, a [[commands]] schedule or is
+    the daemon (`service`: a SIGHUP reload's changes and SIGUSR2's summary take it too)."""
+    if not (service or cfg.commands or cfg.api.active(cfg.loop.clock, cfg.loop.speed)):
+        return None
+    from .api.commands import Controls
+
+    logs = [str(s.path) for s in sinks if getattr(s, "name", "") == "mcap"]
+    return Controls(cfg, loop, logs[0] if logs else None)

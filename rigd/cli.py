@@ -17,6 +17,7 @@ COMMAND_MODULES = {
     "recover": "rigd.cli_log",
     "identify": "rigd.cli_log",
     "emulate": "rigd.cli_emulate",
+    "ctl": "rigd.ctl",
 }
 
 
@@ -61,6 +62,8 @@ def register(sub) -> None:
                    "closed loop at once with the learnt adaptive state (docs/service.md)")
     r.add_argument("--json", action="store_true",
                    help="print the run summary as one JSON object on stdout, nothing else")
+    r.add_argument("--debug", action="store_true",
+                   help="on a fault or an internal error, also print its traceback to stderr")
     from .cli_log import add_run_args
 
     add_run_args(r)  # --log PATH, --no-log, --rerun MODE
@@ -135,6 +138,7 @@ def cmd_run(args) -> int:
     cfg = _load(args)
     if cfg is None:
         return EXIT_USAGE
+    from .console import say
     from .run import execute
     from .summary import render, summarise, to_json
 
@@ -142,14 +146,26 @@ def cmd_run(args) -> int:
         _, res = execute(cfg, progress=not args.json or sys.stderr.isatty(),
                          reload=lambda: _config(args))  # SIGHUP reads the same sources
     except Exception as exc:  # last resort: say what happened, exit 1
-        print(f"rigd: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return EXIT_ERROR
-    s = summarise(cfg, res)
-    if args.json:
-        print(to_json(s))
-    else:
-        print(render(s))
-    if res.exit_code:
-        print(f"rigd: {res.stop_reason}", file=sys.stderr)
-    return res.exit_code
+        say(f"rigd: internal error: {type(exc).__name__}: {exc}")
+        if args.debug:
+            import traceback
 
+            traceback.print_exception(exc)
+        return EXIT_ERROR
+    # after a run, a terminal may be gone (its window closed mid-run): rigd.console mutes it
+    if args.json:
+        say(to_json(summarise(cfg, res)), out=True)
+    elif res.started:  # a run that ended in start-up has no figures to show
+        say(render(summarise(cfg, res)), out=True)
+    if res.exit_code or not res.started:
+        say(f"rigd: {res.stop_reason}")
+    if args.debug and res.error is not None:
+        import traceback
+
+        traceback.print_exception(res.error)
+    if res.abandoned:  # a thread stuck in a driver or sink call must not hold the exit
+        import os
+
+        say(f"rigd: abandoned on the way out: {', '.join(res.abandoned)}")
+        os._exit(res.exit_code)
+    return res.exit_code

@@ -37,15 +37,15 @@ def summarise(cfg: Config, res: RunResult) -> dict[str, Any]:
     }
 
 
-def so_far(cfg: Config, res: RunResult, t: float, wall_s: float) -> dict[str, Any]:
-    """The summary of a run still going (SIGUSR1, the control API): what the loop has folded
-    into its figures up to now (timing figures lag by at most one block of ticks)."""
-    import copy
+def so_far(cfg: Config, res: RunResult, t: float, ticks: int, wall_s: float) -> dict[str, Any]:
+    """The summary of a run still going (the API's `summary`, SIGUSR2): what the loop has
+    folded into its figures up to rig time t (timing figures lag by at most one block of
+    ticks); `ticks`: the ticks so far (the loop counts in a local until its end)."""
     import time
+    from dataclasses import replace
 
-    now = copy.copy(res)
-    now.rig_time_s, now.wall_time_s, now.cpu_s = t, wall_s, time.process_time()
-    now.stop_reason = f"running (t = {t:.1f} s)"
+    now = replace(res, rig_time_s=t, ticks=ticks, wall_time_s=wall_s,
+                  cpu_s=time.process_time(), stop_reason=f"running (t = {t:.1f} s)")
     return summarise(cfg, now)
 
 
@@ -78,6 +78,12 @@ def render(s: dict[str, Any]) -> str:
         "real-time settings: " + _rt(s.get("rt", {})),
         _build(s.get("tick_modules")),
     ]
+    cmds = [e for e in s["events"] if e["code"].startswith("cmd_")]
+    if cmds:  # live and scheduled commands (rigd.api), as applied
+        lines.append(f"commands: {len(cmds)} applied")
+        lines += [f"  {e['t']:10.3f} s {e['code'][4:]} {e['message']}" for e in cmds[:50]]
+        if len(cmds) > 50:
+            lines.append(f"  ... {len(cmds) - 50} more (rigd replay --json lists every event)")
     warn = [e for e in s["events"] if e["severity"] != "info"]
     if s.get("events_omitted"):
         lines.append(f"events: {s['events_omitted']} not kept in memory (the log has them all)")

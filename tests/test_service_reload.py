@@ -1,7 +1,8 @@
 """SIGHUP reloads the config into a running daemon (a real process on the wall clock): the live
-keys take effect between two ticks (a reference, the active law's gains, the log's retention,
-the Rerun mode, a safety threshold), the others are refused with an event and the run goes on;
-a config that no longer validates changes nothing."""
+keys take effect between two ticks through the live command path (a reference by set_reference,
+the active law's gains by set_gains, the log's retention, the Rerun mode and a safety threshold
+by the internal retune: each an event by SIGHUP), the others are refused with an event and the
+run goes on; a config that no longer validates changes nothing."""
 
 import json
 import os
@@ -86,17 +87,27 @@ def test_sighup_applies_live_keys_refuses_the_rest_and_survives_a_bad_file(tmp_p
     ev = {}
     for e in summary["events"]:  # the run's own events, all kept (fewer than rigd.events' cap)
         ev.setdefault(e["code"], []).append((e["t"], e["message"]))
-    (t_reload, applied), (_, applied2) = ev["reloaded"]
+    (t_reload, queued), (_, queued2) = ev["reloaded"]
     for key in ("reference.tank1.value", "controller.ablsmc.C", "log.keep_files", "rerun.mode"):
-        assert key in applied
-    assert "safety.level_high" in applied2 and "loop.rate_hz" not in applied + applied2
+        assert key in queued
+    assert "safety.level_high" in queued2 and "loop.rate_hz" not in queued + queued2
     assert all("loop.rate_hz" in m for _, m in ev["reload_refused"])
     assert len(ev["reload_refused"]) == 2  # each reload that saw it
     assert "controller.ablsmc.C" in ev["reload_failed"][0][1]
+    # each change took the live command path, by SIGHUP, at the tick that applied it
+    ((t_ref, m_ref),) = ev["cmd_set_reference"]
+    assert m_ref.startswith("by SIGHUP: ") and '"tank":1' in m_ref and '"value":8.0' in m_ref
+    ((t_gains, m_gains),) = ev["cmd_set_gains"]
+    assert m_gains == 'by SIGHUP: {"gains":{"C":1.3},"reset":false}'
+    (t_rt, m_rt), (_, m_rt2) = ev["cmd_retune"]
+    assert m_rt.startswith("by SIGHUP: ") and '"log.keep_files":3' in m_rt and "rerun.mode" in m_rt
+    assert '"safety.level_high":0.5' in m_rt2 and "keep_files" not in m_rt2
+    assert t_reload <= t_ref == t_gains == t_rt < t_reload + 1.0  # one tick, the next one
+    assert "command_rejected" not in ev
     (log,) = read_logs([str(d)])  # what retention kept: the last 3 files, after the reload
     assert len(sorted(d.glob("*.mcap"))) == 3  # keep_files = 3, applied live
     s = log.samples
-    after = s[s["t"] > t_reload + 0.05]
+    after = s[s["t"] >= t_ref]
     assert len(after) > 100 and np.all(after["yr1"] == 8.0)  # was 6.0 in the file at start
     e = after["y1"] - after["yr1"]
     closed = after[(np.abs(e) > 0.1) & after["closed_loop"]]

@@ -232,7 +232,8 @@ def _loc(loc: tuple, raw: dict) -> list[str | int]:
             out.append(part)
             node = node[part] if isinstance(node, list) and part < len(node) else None
             continue
-        if isinstance(node, dict) and part not in node and node.get("kind") == part:
+        if isinstance(node, dict) and part not in node and part in (node.get("kind"),
+                                                                    node.get("method")):
             continue  # discriminator tag, not a key
         if isinstance(node, dict) and part not in node and (
                 part in ("builtin", "plugin") or part.startswith(("function-", "tagged"))):
@@ -257,7 +258,8 @@ def _message(e: dict, raw: dict) -> str:
                    f"[controller.{kind if isinstance(kind, str) else 'ablsmc'}] "
                    f"{e['loc'][1]} = ...")
     elif e["type"] == "union_tag_invalid":
-        msg = (f"unknown kind {_short(e['input'].get('kind'))}; expected "
+        tag = str(e["ctx"].get("discriminator", "kind")).strip("'")  # kind, or method
+        msg = (f"unknown {tag} {_short(e['input'].get(tag))}; expected "
                f"{e['ctx']['expected_tags']}")
     elif e["type"] == "union_tag_not_found":
         msg = f"missing 'kind'; expected {e['ctx'].get('discriminator', 'kind')}"

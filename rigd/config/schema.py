@@ -27,6 +27,7 @@ from rigd.drivers.plugin_config import PluginDriverConfig
 from rigd.drivers.serial.config import SerialDriverConfig
 from rigd.drivers.sim.config import SimDriverConfig
 
+from ..api.config import ApiConfig, ScheduledCommand, check_schedule
 from ..safety_config import SafetyConfig
 from ..service.state_config import StateConfig
 from ..sinks.log_config import LogConfig, RerunConfig
@@ -150,6 +151,10 @@ class ControllerBase(Params):
         """The active law's gains."""
         return getattr(self, _FIELD[self.kind])
 
+    def table(self, kind: str) -> Params:
+        """The gains table of law `kind` (a live switch of law starts from it)."""
+        return getattr(self, _FIELD[kind])
+
 
 def _field_name(kind: str) -> str:
     return kind if kind.isidentifier() and kind != "kind" else f"law_{kind.replace('-', '_')}"
@@ -235,6 +240,9 @@ class Config(Params):
     rerun: RerunConfig = RerunConfig()
     state: StateConfig = StateConfig()
     driver: AnyDriverConfig = SimDriverConfig()
+    api: ApiConfig = ApiConfig()
+    commands: list[ScheduledCommand] = Field(default_factory=list, description="[[commands]]: "
+                                             "live commands at set rig times (rigd.api)")
 
     @model_validator(mode="after")
     def _consistent(self, info: ValidationInfo) -> "Config":
@@ -257,6 +265,7 @@ class Config(Params):
                     law.check(section, n)
                 except At as exc:
                     raise At(".".join((where, *exc.path)), str(exc)) from None
+        check_schedule(self.commands, kind, self.controller, n)
         a, b = self.metrics.window_s
         if b <= a:
             raise At("metrics.window_s", f"must be [start, end] with end > start, got [{a}, {b}]")

@@ -1,15 +1,17 @@
 """SIGHUP: read the config again and apply what may change while the loop runs.
 
-Live keys (docs/service.md): the references, the gains of every law's table (the active law
-takes them through Controller.set_gains, validated by its model), the [safety] thresholds
-(Supervisor.retune; not `enabled` or `watchdog_s`), the log's split, retention and free-space
-settings, and the Rerun mode (the old stream closed, the new one started). Everything else
-needs a restart: a change to it is refused with an event naming the keys, and the run goes on
-with the rest applied.
+Live keys (docs/service.md): the references, the gains of every law's table, the [safety]
+thresholds (not `enabled`, `watchdog_s`, `shutdown_s` or `on_log_failure`), the log's split,
+retention and free-space settings, and the Rerun mode (the new stream started, then the old one
+closed). Everything else needs a restart: a change to it is refused with an event naming the
+keys, and the run goes on with the rest applied.
 
-The work is split like a live command's: parsing, validating and preparing (a new Rerun sink
-started, new reference objects) on the service's helper thread; the swap itself queued for the
-loop (Service.submit), which runs it between two ticks on the control thread.
+A reload takes the path a live command takes (rigd.api.commands.Controls): read, validated and
+prepared on the service's helper thread, then queued on the loop's command path and applied by
+the loop between two ticks, each an event `cmd_<method>` by "SIGHUP": a changed reference is a
+`set_reference`, the active law's changed gains a `set_gains`, the rest one internal `retune`
+(not open to clients). A command the loop refuses is an event `command_rejected`; the service
+then still compares the next reload with what this one asked for.
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ if TYPE_CHECKING:
 
 LOG_LIVE = {"split_s", "split_mb", "keep_files", "keep_mb", "keep_s", "warn_free_mb",
             "stop_free_mb"}
-SAFETY_FIXED = {"enabled", "watchdog_s"}
+SAFETY_FIXED = {"enabled", "watchdog_s", "shutdown_s", "on_log_failure"}  # read once, at start
+BY = "SIGHUP"
 
 
 def flat(d: Any, prefix: str = "") -> dict[str, Any]:
@@ -82,13 +85,14 @@ def merged(old: Config, new: Config, keys: list[str]) -> Config:
 
 def reload(svc: Service, load: Callable[[], Config], sinks: list) -> None:
     """The whole of a SIGHUP, on the helper thread: events say what happened."""
+    from ..api.commands import Busy
     from ..errors import ConfigError
 
     loop, old, t = svc.loop, svc.cfg, svc.t
     try:
         new = load()
     except ConfigError as exc:
-        loop.event(t, "warning", "reload_failed", f"SIGHUP: config not reloaded, the run goes "
+        loop.event(t, "warning", "reload_failed", f"{BY}: config not reloaded, the run goes "
                    f"on unchanged: {exc}")
         return
     ok, refused = changes(old, new)
@@ -98,68 +102,121 @@ def reload(svc: Service, load: Callable[[], Config], sinks: list) -> None:
             ok = [k for k in ok if k not in ("log.split_s", "log.split_mb")]
             refused += ["log.split_s/split_mb (a log begun as one file stays one)"]
     if refused:
-        loop.event(t, "warning", "reload_refused", f"SIGHUP: not changed while running (a "
+        loop.event(t, "warning", "reload_refused", f"{BY}: not changed while running (a "
                    f"restart applies them): {', '.join(refused)}")
     if not ok:
         if not refused:
-            loop.event(t, "info", "reloaded", "SIGHUP: the config has not changed")
+            loop.event(t, "info", "reloaded", f"{BY}: the config has not changed")
         return
     cfg = merged(old, new, ok)
-    apply = _prepare(svc, cfg, ok, sinks)
+    cmds, retune = _commands(svc, old, cfg, ok), Retune.of(svc, cfg, ok, sinks)
+    c = svc.controls
+    try:
+        for method, params in cmds:
+            c.submit(method, params, BY)
+        if retune is not None:
+            c.internal("retune", retune, BY)
+    except Busy as exc:  # the loop has not taken a queue's worth of commands: it is stuck
+        if retune is not None:
+            retune.cancel()
+        loop.event(t, "warning", "reload_failed", f"{BY}: {exc}; what was queued before "
+                   f"applies, the rest does not")
+        return
+    svc.cfg = cfg
+    names = [m for m, _ in cmds] + (["retune"] if retune is not None else [])
+    loop.event(t, "info", "reloaded", f"{BY}: {', '.join(ok)}: queued as {', '.join(names)} "
+               f"(applied at the next tick)")
 
-    def swap(lp: Loop, tk: float) -> None:
-        for step in apply:
-            step(lp)
-        svc.cfg = cfg
-        lp.event(tk, "info", "reloaded", f"SIGHUP: applied {', '.join(ok)}")
-    svc.submit(swap)
+
+def _commands(svc: Service, old: Config, cfg: Config, keys: list[str]) -> list[tuple]:
+    """The reload's set_reference and set_gains requests, as a client would send them."""
+    out: list[tuple] = []
+    for i in range(cfg.rig.tanks):
+        name = f"tank{i + 1}"
+        if any(k.startswith(f"reference.{name}.") or k == f"reference.{name}" for k in keys):
+            spec = getattr(cfg.reference, name).model_dump(mode="json", by_alias=True)
+            out.append(("set_reference", {"tank": i + 1, "signal": spec}))
+    active = svc.controls.kind  # the law running now (an operator may have switched)
+    gains = _changed_gains(old, cfg, active)
+    if gains:
+        out.append(("set_gains", {"gains": gains}))
+    return out
 
 
-def _prepare(svc: Service, cfg: Config, keys: list[str], sinks: list) -> list[Callable]:
-    """The steps of the swap, each cheap: what can be built beforehand is built here."""
-    from .. import build
-    from .daemon import Shifted
+def _changed_gains(old: Config, new: Config, kind: str) -> dict[str, Any]:
+    """The gains of law `kind` that differ between two configs, by name."""
+    a, b = (x.controller.table(kind).model_dump(mode="json") for x in (old, new))
+    return {k: v for k, v in b.items() if a.get(k) != v}
 
-    sections = {k.split(".", 1)[0] for k in keys}
-    steps: list[Callable] = []
-    if "reference" in sections:
-        refs = [Shifted(r, svc.ref_offset_s) if svc.ref_offset_s else r
-                for r in build.references(cfg)]
 
-        def references(lp: Loop) -> None:
-            lp.refs[:] = refs  # the loop's own list: it reads it each tick
-        steps.append(references)
-    if any(k.startswith(f"controller.{cfg.controller.kind}.") for k in keys):  # active law
-        gains = cfg.controller.gains()
-        steps.append(lambda lp: lp.law.controller.set_gains(gains))
-    if "safety" in sections:
-        steps.append(lambda lp: lp.supervisor.retune(cfg.safety) if lp.supervisor else None)
-    if "log" in sections:
+class Retune:
+    """The internal command of a reload: the safety thresholds, the log's split and retention,
+    the Rerun mode, the tables of the laws not running; prepared here (a new Rerun stream
+    started), applied whole by the loop (Controls, method `retune`)."""
+
+    def __init__(self, svc: Service, cfg: Config, keys: list[str], sinks: list) -> None:
+        self.svc, self.cfg, self.keys, self.sinks = svc, cfg, keys, sinks
+        self.old_cfg = svc.cfg
+        self.sections = {k.split(".", 1)[0] for k in keys}
+        self.old_rerun: list = []
+        self.new_rerun: list = []
+        if "rerun" in self.sections:
+            self._start_rerun()
+
+    @classmethod
+    def of(cls, svc: Service, cfg: Config, keys: list[str], sinks: list) -> "Retune | None":
+        """None when the reload changes only references and the active law's gains."""
+        active = svc.controls.kind
+        rest = [k for k in keys if not k.startswith(("reference.", f"controller.{active}."))]
+        return cls(svc, cfg, rest, sinks) if rest else None
+
+    def model_dump(self, **_: Any) -> dict[str, Any]:
+        """What its event says (Controls logs a command's params as JSON)."""
+        flat_cfg = flat(self.cfg.model_dump(mode="json", by_alias=True))
+        return {k: flat_cfg.get(k) for k in self.keys}
+
+    def _start_rerun(self) -> None:
+        from .. import build
+
+        self.old_rerun = [s for s in self.sinks if s.name == "rerun"]
+        off = self.cfg.model_copy(update={"log": self.cfg.log.model_copy(
+            update={"enabled": False})})
+        self.new_rerun = [s for s in build.sinks(off) if s.name == "rerun"]
+        for s in self.new_rerun:
+            s.start(self.svc.loop.event)
+
+    def cancel(self) -> None:
+        """Never applied: the streams it started are closed."""
+        for s in self.new_rerun:
+            self.svc.later(s.close)
+
+    def apply(self, c, t: float) -> dict[str, Any]:
+        """On the loop's thread, between two ticks: each step a few assignments."""
         from ..sinks.mcap import DiskGuard
 
-        lg = cfg.log
-        disk = DiskGuard(lg.warn_free_mb, lg.stop_free_mb) if lg.stop_free_mb > 0 else None
-        for s in sinks:
-            if s.name == "mcap":
-                steps.append(lambda lp, s=s: s.retune(lg.split(), disk))
-    if "rerun" in sections:
-        steps.append(_rerun_swap(svc, cfg, sinks))
-    return steps
+        cfg, loop = self.cfg, c.loop
+        if "safety" in self.sections:
+            if c.sup is not None:
+                c.sup.retune(cfg.safety)
+            loop.ramp_down_s = cfg.safety.ramp_down_s
+        if "controller" in self.sections:  # the laws not running: their changed gains
+            from rigd.control import controllers
 
-
-def _rerun_swap(svc: Service, cfg: Config, sinks: list) -> Callable:
-    """The new Rerun stream started now (off the tick), the old one closed after the swap."""
-    from .. import build
-
-    old = [s for s in sinks if s.name == "rerun"]
-    new = [s for s in build.sinks(cfg.model_copy(update={"log": cfg.log.model_copy(
-        update={"enabled": False})})) if s.name == "rerun"]
-    for s in new:
-        s.start(svc.loop.event)
-
-    def swap(lp: Loop) -> None:
-        lp.sinks[:] = [s for s in lp.sinks if s not in old] + new
-        sinks[:] = [s for s in sinks if s not in old] + new  # closed at the end of the run
-        for s in old:
-            svc.later(s.close)
-    return swap
+            for kind, ctrl in c.laws.items():
+                changed = _changed_gains(self.old_cfg, cfg, kind) if kind != c.kind else {}
+                if changed:
+                    ctrl.set_gains(controllers.law(kind).gains_with(ctrl.gains, changed))
+        if "log" in self.sections:
+            lg = cfg.log
+            disk = DiskGuard(lg.warn_free_mb, lg.stop_free_mb) if lg.stop_free_mb > 0 else None
+            for s in self.sinks:
+                if s.name == "mcap":
+                    s.retune(lg.split(), disk)
+        if "rerun" in self.sections:
+            old, new = self.old_rerun, self.new_rerun
+            loop.sinks[:] = [s for s in loop.sinks if s not in old] + new
+            self.sinks[:] = [s for s in self.sinks if s not in old] + new  # closed at the end
+            for s in old:
+                self.svc.later(s.close)
+        c.cfg = c.cfg.model_copy(update={s: getattr(cfg, s) for s in self.sections})
+        return {"keys": self.keys}

@@ -29,8 +29,10 @@ if TYPE_CHECKING:
 
 FORMAT = "rigd-state/1"
 # sections (or keys) a running daemon may change (SIGHUP, the control API), and so may a
-# restart: they are not part of the identity a state file must match
-LIVE = ("reference", "safety", "log", "rerun", "state", "metrics", "open_loop")
+# restart, and those that do not shape what the law learns ([api], [[commands]]): they are
+# not part of the identity a state file must match
+LIVE = ("reference", "safety", "log", "rerun", "state", "metrics", "open_loop", "api",
+        "commands")
 NOT_IDENTITY = {("rig", "duration_s"), ("loop", "progress_s")}
 
 
@@ -66,8 +68,10 @@ class Snapshot:
     wall_ns: int
 
     @classmethod
-    def of(cls, law: ControlLaw, t: float, ref_offset_s: float) -> "Snapshot":
-        c = law.controller
+    def of(cls, law: ControlLaw, t: float, ref_offset_s: float,
+           controller=None) -> "Snapshot":
+        """`controller`: the law whose state to keep (default: the one running)."""
+        c = controller if controller is not None else law.controller
         return cls(t, t + ref_offset_s, c.kind, c.state(), list(law.xhat), list(law.dhat),
                    time.time_ns())
 
@@ -203,12 +207,15 @@ class StateWriter(threading.Thread):
         self.last_ns = snap.wall_ns
         return True
 
-    def close(self, final: tuple[Snapshot, Config] | None) -> None:
-        """Stop the thread; write `final` (the state at the stop) if given."""
+    def close(self, final: tuple[Snapshot, Config] | None, timeout_s: float = 1.0) -> None:
+        """Stop the thread (waited for at most timeout_s: a write stuck on a dead disk is left
+        to the exit); write `final` (the state at the stop) if given."""
         with self._cv:
             self._closing, self._snap = True, None
             self._cv.notify()
         if self.is_alive():
-            self.join(5.0)
+            self.join(timeout_s)
+            if self.is_alive():
+                return  # the disk does not answer: the last state is not written either
         if final is not None:
             self.write_now(*final)

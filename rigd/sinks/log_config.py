@@ -7,7 +7,7 @@ from typing import Literal
 
 from pydantic import Field, field_validator
 
-from rigd.control.bounds import RATE_HZ, YEAR_S
+from rigd.control.bounds import RATE_HZ, WAIT_S, YEAR_S
 from rigd.control.params import Params, Text
 
 from .rerun_mode import MODES, parse
@@ -30,6 +30,10 @@ class LogConfig(Params):
     queue_batches: int = Field(64, ge=2, le=600, description="bounded sink queue, in batches "
                                "of 0.1 s (wall clock; a full queue drops and counts, never "
                                "waits); at most 600, a minute of samples")
+    stall_s: float = Field(2.0, gt=0.0, le=WAIT_S, description="a log writer that makes no "
+                           "progress (no CPU time) for this long [s] while data waits for it "
+                           "has failed (stopped or hung): the loop stops waiting for it "
+                           "([safety] on_log_failure decides)")
     # split logs and retention (docs/service.md): a split log is a directory of files
     split_s: float = Field(0.0, ge=0.0, le=YEAR_S, description="start a new file every this "
                            "many seconds of rig time, 0 = no split by time")
