@@ -70,8 +70,8 @@ class SafetyConfig(Params):
     on_log_failure: Literal["stop", "continue"] = Field(
         "stop", description="the MCAP log dies mid-run (disk full, unwritable): stop safely "
         "(pumps 0 V, exit 4), or go on controlling without a log; either way it is an event")
-    ramp_down_s: float = Field(0.0, ge=0.0, le=WAIT_S, description="SIGINT/SIGTERM/SIGHUP/"
-                               "SIGQUIT: ramp the pumps to 0 V over this [s] before the safe "
+    ramp_down_s: float = Field(0.0, ge=0.0, le=WAIT_S, description="SIGINT/SIGTERM/SIGQUIT "
+                               "(a stop): ramp the pumps to 0 V over this [s] before the safe "
                                "state; 0 = at once; a second signal ends the ramp at the next "
                                "tick. At most a minute: a stopping rig must reach 0 V well "
                                "before systemd's 90 s stop timeout kills it")

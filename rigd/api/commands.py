@@ -2,8 +2,8 @@
 
 Any thread (the endpoint, a schedule, a config reload) calls Controls.submit(): the params are
 validated by the method's model (methods.parse) and the command joins `inbox` (a reload's
-safety, log and Rerun changes join it as the internal command `retune`, Controls.internal). The loop, in
-the update phase of its next tick, calls apply(t) when the inbox is not empty or a timed action
+safety, log and Rerun changes join it as the internal command `retune`, Controls.internal).
+The loop, in the update phase of its next tick, calls apply(t) when the inbox is not empty or a timed action
 is due (`next_at`: the [[commands]] schedule, a reference at a later rig time, the end of a
 blend): an idle tick pays one truth test and one float compare. Each command is checked against
 the loop's state, then committed whole, or refused with nothing changed (counted, and the
