@@ -47,7 +47,7 @@ def law(cfg: Config) -> ControlLaw:
     n = cfg.rig.tanks
     tm = model(cfg)
     ol = cfg.open_loop
-    until = ol.until_s if ol.until_s < cfg.rig.duration_s else math.inf
+    until = ol.until_s if ol.until_s < cfg.rig.end_s else math.inf
     return ControlLaw(tm, OutputDO(cfg.observer.alpha), controller(cfg, tm),
                       Limits((cfg.pumps.u_min,) * n, (cfg.pumps.u_max,) * n),
                       x0=cfg.model.x0[:n], open_loop_until_s=until, open_loop=OpenLoop(n, ol))
@@ -86,25 +86,33 @@ def supervisor(cfg: Config, law: ControlLaw) -> Supervisor | None:
     return make(cfg.safety, cfg.rig.tanks, law, 1.0 / cfg.loop.rate_hz)
 
 
+def log_meta(cfg: Config) -> dict:
+    """What the log's /rig/config record carries, and the JSON Schema its channel declares."""
+    from datetime import datetime, timezone
+
+    from . import __version__
+    from .config import dump
+    from .config.record_schema import record_schema
+
+    return {"rigd_version": __version__, "created_utc": datetime.now(timezone.utc).isoformat(),
+            "config": cfg.model_dump(mode="json", by_alias=True), "toml": dump(cfg),
+            "config_schema": record_schema()}
+
+
 def sinks(cfg: Config) -> list[QueueSink]:
     """The sinks cfg asks for ([log], [rerun]), not started: the MCAP log first (it is closed
     last). Raises SinkError for a log that cannot be created, before the rig is touched."""
     virtual = cfg.loop.clock == "virtual"
     out: list[QueueSink] = []
     if cfg.log.enabled:
-        from datetime import datetime, timezone
-
-        from . import __version__
-        from .config import dump
-        from .sinks.mcap import McapSink, default_path
+        from .sinks.mcap import DiskGuard, McapSink, default_path
 
         lg = cfg.log
-        meta = {"rigd_version": __version__,
-                "created_utc": datetime.now(timezone.utc).isoformat(),
-                "config": cfg.model_dump(mode="json", by_alias=True), "toml": dump(cfg)}
+        disk = DiskGuard(lg.warn_free_mb, lg.stop_free_mb) if lg.stop_free_mb > 0 else None
         out.append(McapSink(lg.path or default_path(cfg.controller.kind, lg.dir), cfg.rig.tanks,
-                            virtual, meta, lg.flush_s, lg.compression,
-                            queue_batches=lg.queue_batches, stall_s=lg.stall_s))
+                            virtual, log_meta(cfg), lg.flush_s, lg.compression,
+                            queue_batches=lg.queue_batches, stall_s=lg.stall_s,
+                            split=lg.split(), disk=disk))
     if cfg.rerun.mode != "off":
         from .sinks.rerun import RerunSink, decimation
         from .sinks.rerun_mode import parse
@@ -124,9 +132,11 @@ def endpoint(cfg: Config) -> Endpoint | None:
     return Endpoint(cfg.api)
 
 
-def controls(cfg: Config, loop: Loop, sinks: list[QueueSink]) -> Controls | None:
-    """The loop's command path, when the run has an endpoint or a [[commands]] schedule."""
-    if not cfg.commands and not cfg.api.active(cfg.loop.clock, cfg.loop.speed):
+def controls(cfg: Config, loop: Loop, sinks: list[QueueSink],
+             service: bool = False) -> Controls | None:
+    """The loop's command path, when the run has an endpoint, a [[commands]] schedule or is
+    the daemon (`service`: a SIGHUP reload's changes and SIGUSR2's summary take it too)."""
+    if not (service or cfg.commands or cfg.api.active(cfg.loop.clock, cfg.loop.speed)):
         return None
     from .api.commands import Controls
 

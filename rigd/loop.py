@@ -35,6 +35,7 @@ from .control.law import ControlLaw
 from .control.metrics import TankStats
 from .control.signals import Signal
 from .errors import EXIT_OK, FAULTS, SafetyTrip, fault_ending
+from .events import EventLog
 from .record import saturation_mask
 from .safety import Supervisor
 from .safety.command import finite
@@ -85,7 +86,7 @@ class RunResult:
     phases: dict[str, Histogram] = field(  # read / update / write / sink durations [us]
         default_factory=lambda: {p: Histogram() for p in PHASES})
     tanks: list[TankStats] = field(default_factory=list)
-    events: list[Event] = field(default_factory=list)
+    events: list[Event] = field(default_factory=EventLog)  # bounded (rigd.events)
     exit_code: int = EXIT_OK
     stop_reason: str = "completed"
     rig_time_s: float = 0.0
@@ -152,6 +153,9 @@ class Loop:
         self.commands = None  # rigd.api.commands.Controls: operator commands, at the update phase
         self._skip_pending, self._skip_next_t = 0, 0.0
         self.supervisor = supervisor  # rigd.safety: checks each reading, filters each u
+        # housekeeping (rigd.service.daemon): called with t every 0.1 s of rig time, on this
+        # thread after the tick's record (a loop stuck in a driver call does not call it)
+        self.service: Callable[[float, int], None] | None = None  # (t, ticks so far)
         if supervisor is not None:
             supervisor.bind(self.event)
 
@@ -184,7 +188,11 @@ class Loop:
         res.started = True
         clock, driver, law, refs, stats = self.clock, self.driver, self.law, self.refs, res.tanks
         n = len(refs)
-        last_k = int(round(self.duration_s / self.period_s))
+        last_k = (int(round(self.duration_s / self.period_s)) if self.duration_s < math.inf
+                  else 1 << 62)  # a run without an end: a stop command, a signal or a fault
+        service = self.service  # called every every_k ticks: one int compare per tick
+        every_k: cython.Py_ssize_t = max(1, int(0.1 / self.period_s))  # every 0.1 s rig time
+        service_k: cython.Py_ssize_t = 0 if service is not None else 1 << 62
         sinks = self.sinks
         late_ns = self.late_ns
         times = TickTimes(res.histograms())
@@ -284,6 +292,9 @@ class Loop:
                     j = 0
                 if sup is not None and sup.trip is not None:
                     raise sup.trip  # pumps got 0 V this tick and the tick is recorded
+                if ticks >= service_k:  # housekeeping (rigd.service): notify, state file
+                    service_k = ticks + every_k
+                    service(t, ticks)
                 if mode:
                     if self._safe_done:
                         break

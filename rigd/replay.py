@@ -14,7 +14,7 @@ import sys
 from typing import TYPE_CHECKING, Any
 
 from .errors import CLEAN, EXIT_ERROR, EXIT_OK, EXIT_USAGE, FAULTS, fault_ending
-from .sinks.read import Log, LogError, read_log
+from .sinks.read import Log, LogError
 
 if TYPE_CHECKING:
     from .config import Config
@@ -60,6 +60,7 @@ def result_of(log: Log, cfg) -> Any:
     import numpy as np
 
     from . import build
+    from .events import EventLog
     from .loop import Event, RunResult, default_late_ns
     from .timing import BLOCK
 
@@ -89,7 +90,7 @@ def result_of(log: Log, cfg) -> Any:
                 add(ti, yi, ri, ui)
         res.rig_time_s = t[-1]
         res.wall_time_s = float(s["wall_ns"][-1] - s["wall_ns"][0]) * 1e-9
-    res.events = [Event(*e) for e in log.events]
+    res.events = EventLog(Event(*e) for e in log.events)  # bounded as the live run's
     res.stop_reason, res.exit_code = _ending(log.events)
     if log.end is None or log.end.get("closed") == "false":
         why = "still being written" if log.writing else "daemon killed?"
@@ -238,8 +239,10 @@ def _counterfactual(logs: list[Log], args) -> int:
 def main(args) -> int:
     from .summary import render, to_json
 
+    from .sinks.parts import read_logs
+
     try:
-        logs = [read_log(p) for p in args.logs]
+        logs = read_logs(args.logs)
     except LogError as exc:
         print(f"rigd replay: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -13,12 +13,15 @@ shutdown_s = 10 s, are in docs/safety.md, "Exit paths"):
 - in the daemon (handle_signals), a timer ends the process if the way out ever overruns its
   bound, and the watchdog's last resort (a control thread that cannot be interrupted) closes
   the sinks and exits 3 itself.
+The service part (rigd.service: systemd notify, the state file, --resume, the predecessor's
+log, SIGHUP's reload and SIGUSR2's summary through the command path) is attached before the
+loop runs; on the way out it sends STOPPING=1 first and writes the last state within CLOSE_S.
 """
 
 from __future__ import annotations
 
 import os
-import sys
+import signal
 import threading
 from typing import Callable, Sequence
 
@@ -26,33 +29,39 @@ from rigd.drivers.base import Driver, DriverError
 
 from . import accel, boundary, build, sinks as sinks_mod
 from .config import Config
-from .errors import EXIT_DRIVER, EXIT_OK, EXIT_USAGE
+from .console import say
+from .errors import EXIT_DRIVER, EXIT_OK, EXIT_SAFETY, EXIT_USAGE
 from .loop import Event, Loop, RunResult, Sink
 from .rt import Realtime, RtSettings
 from .stop import StartupStop, Stopper
 
 
 def _progress(t: float, total: float, res: RunResult) -> None:
-    print(f"rigd: t = {t:8.1f} / {total:g} s ({100 * t / total:5.1f} %), {res.ticks} ticks, "
-          f"{res.late_ticks} late", file=sys.stderr, flush=True)
+    where = f"/ {total:g} s ({100 * t / total:5.1f} %)" if total < float("inf") else \
+        "s (until stopped)"
+    say(f"rigd: t = {t:8.1f} {where}, {res.ticks} ticks, {res.late_ticks} late")
 
 
 def way_out_s(cfg: Config) -> float:
     """The bound on the way out after the loop has ended [s]: safe_state, deactivate and close
-    (watchdog_s each) and the sinks (shutdown_s)."""
-    return 3 * (cfg.safety.watchdog_s or 1.0) + cfg.safety.shutdown_s
+    (watchdog_s each), the service's last state (CLOSE_S) and the sinks (shutdown_s)."""
+    from .service.daemon import CLOSE_S
+
+    return 3 * (cfg.safety.watchdog_s or 1.0) + CLOSE_S + cfg.safety.shutdown_s
 
 
 def execute(cfg: Config, sinks: Sequence[Sink] = (),
             progress: bool | Callable[[float, float, RunResult], None] = True,
             handle_signals: bool = True,
-            driver: Driver | None = None) -> tuple[Loop | None, RunResult]:
+            driver: Driver | None = None,
+            reload: Callable[[], Config] | None = None) -> tuple[Loop | None, RunResult]:
     """Run cfg. A driver that cannot open ends the run with exit code 3 before any tick.
     `progress`: True for the stderr progress line, or a callable(t, total, result).
-    handle_signals: the daemon's stop signals (rigd.stop) and its last-resort exits.
-    `driver`: one built elsewhere instead of cfg's (a counterfactual replay's plant)."""
+    handle_signals: the daemon's signals (rigd.stop) and its last-resort exits.
+    `driver`: one built elsewhere instead of cfg's (a counterfactual replay's plant).
+    `reload`: the config read again (ConfigError if it cannot be), for SIGHUP."""
     stopper = Stopper().install() if handle_signals else None
-    run = _Run(cfg, stopper, driver)
+    run = _Run(cfg, stopper, driver, reload)
     try:
         return run.execute(sinks, progress)
     finally:
@@ -66,8 +75,9 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (),
 class _Run:
     """One run's parts and its way out."""
 
-    def __init__(self, cfg: Config, stopper: Stopper | None, driver: Driver | None) -> None:
-        self.cfg, self.stopper = cfg, stopper
+    def __init__(self, cfg: Config, stopper: Stopper | None, driver: Driver | None = None,
+                 reload: Callable[[], Config] | None = None) -> None:
+        self.cfg, self.stopper, self.reload = cfg, stopper, reload
         self.given = driver  # a driver built elsewhere, used instead of cfg's
         self.res = RunResult(tanks=build.tank_stats(cfg))
         self.own: list = []  # the sinks this run built ([log], [rerun])
@@ -76,6 +86,7 @@ class _Run:
         self.loop: Loop | None = None
         self.endpoint = None  # rigd.api.server.Endpoint: the control socket ([api])
         self.controls = None  # rigd.api.commands.Controls: the command path it feeds
+        self.service = None  # rigd.service.daemon.Service: notify, state, reload
         self.call_s = cfg.safety.watchdog_s or 1.0
         self.timer: threading.Timer | None = None  # the way out's hard deadline (daemon)
         self._exiting = threading.Lock()
@@ -91,11 +102,14 @@ class _Run:
     def execute(self, sinks: Sequence[Sink], progress) -> tuple[Loop | None, RunResult]:
         cfg, res, stage = self.cfg, self.res, "start-up (log)"
         from .api.paths import EndpointError
+        from .service import daemon
+        from .service.state import StateError
 
         try:
             try:
+                resume = daemon.prepare(cfg)  # a state file refused: before the rig is touched
                 self.endpoint = build.endpoint(cfg)  # [api]: bound before the rig is touched
-            except EndpointError as exc:
+            except (StateError, EndpointError) as exc:
                 res.exit_code, res.stop_reason = EXIT_USAGE, str(exc)
                 return None, res
             try:
@@ -113,7 +127,7 @@ class _Run:
             stage = "start-up"
             law = build.law(cfg)
             loop = Loop(self.driver, law, build.references(cfg), build.clock(cfg, self.driver),
-                        cfg.rig.duration_s, 1.0 / cfg.loop.rate_hz, res.tanks,
+                        cfg.rig.end_s, 1.0 / cfg.loop.rate_hz, res.tanks,
                         [*sinks, *self.own],
                         progress=progress if callable(progress) else (
                             _progress if progress else None),
@@ -121,11 +135,14 @@ class _Run:
                         supervisor=build.supervisor(cfg, law),
                         ramp_down_s=cfg.safety.ramp_down_s, watchdog_s=cfg.safety.watchdog_s)
             loop.result = res
-            self.controls = build.controls(cfg, loop, self.own)  # [api], [[commands]]
+            # [api], [[commands]], and the daemon's own requests (SIGHUP, SIGUSR2)
+            self.controls = build.controls(cfg, loop, self.own, service=self.stopper is not None)
             with self._deferred():
                 for s in self.own:
                     s.start(loop.event)
                     self.started.append(s)
+            log = next((s.path for s in self.own if s.name == "mcap"), None)
+            self.service = daemon.attach(cfg, loop, resume, log, self.controls)
             if loop.supervisor is not None:
                 loop.supervisor.watch(self.own)  # on_log_failure: a dead MCAP log stops or not
             rt = Realtime(RtSettings.from_loop(cfg.loop), wall=cfg.loop.clock != "virtual")
@@ -153,8 +170,13 @@ class _Run:
 
     def _run(self, loop: Loop, rt: Realtime) -> tuple[Loop, RunResult]:
         self.loop = loop
+        svc = self.service
         if self.stopper is not None:
             loop.hard_exit = self._hard_exit
+            self.stopper.on(signal.SIGUSR2, lambda: svc.later(svc.print_summary))
+            if self.reload is not None:
+                load, own = self.reload, self.own
+                self.stopper.on(signal.SIGHUP, lambda: svc.later(lambda: svc.reload(load, own)))
             self.stopper.running(loop)
         try:
             if self.endpoint is not None:
@@ -162,7 +184,9 @@ class _Run:
                 loop.event(0.0, "info", "api_listening", self.endpoint.describe())
             res = loop.run()
         finally:
+            svc.stopping(loop.result.stop_reason)
             self._shutting_down()
+            svc.close(final=loop.result.exit_code != EXIT_SAFETY)  # a trip keeps the last state
             self.close_endpoint(loop.event, loop.result.rig_time_s)
             rt.restore()
             loop.result.rt = rt.report()
@@ -261,14 +285,15 @@ class _Run:
         if self.loop is not None:
             self.loop.last_gasp(why, bool(wd is not None and wd.zeroed))
         sinks_mod.close_all(self.own, self.cfg.safety.shutdown_s, self.abort)
-        print(f"rigd: driver fault (timeout): {why}; exiting without a summary", file=sys.stderr,
-              flush=True)
+        if self.service is not None:
+            self.service.stopping(why)
+        say(f"rigd: driver fault (timeout): {why}; exiting without a summary")
         os._exit(EXIT_DRIVER)
 
     def _overrun(self) -> None:
         """The way out took longer than its bound: end the process (a defect if ever seen)."""
         if not self._exiting.acquire(blocking=False):
             return
-        print(f"rigd: the way out overran its bound of {way_out_s(self.cfg):g} s "
-              f"({self.res.stop_reason}); exiting", file=sys.stderr, flush=True)
+        say(f"rigd: the way out overran its bound of {way_out_s(self.cfg):g} s "
+            f"({self.res.stop_reason}); exiting")
         os._exit(self.res.exit_code or 1)

@@ -32,8 +32,21 @@ def summarise(cfg: Config, res: RunResult) -> dict[str, Any]:
         "stop_reason": res.stop_reason,
         "exit_code": res.exit_code,
         "events": [{"t": e.t, "severity": e.severity, "code": e.code, "message": e.message}
-                   for e in res.events],
+                   for e in list(res.events)],
+        "events_omitted": getattr(res.events, "omitted", 0),  # past rigd.events' bound
     }
+
+
+def so_far(cfg: Config, res: RunResult, t: float, ticks: int, wall_s: float) -> dict[str, Any]:
+    """The summary of a run still going (the API's `summary`, SIGUSR2): what the loop has
+    folded into its figures up to rig time t (timing figures lag by at most one block of
+    ticks); `ticks`: the ticks so far (the loop counts in a local until its end)."""
+    import time
+    from dataclasses import replace
+
+    now = replace(res, rig_time_s=t, ticks=ticks, wall_time_s=wall_s,
+                  cpu_s=time.process_time(), stop_reason=f"running (t = {t:.1f} s)")
+    return summarise(cfg, now)
 
 
 def render(s: dict[str, Any]) -> str:
@@ -72,6 +85,8 @@ def render(s: dict[str, Any]) -> str:
         if len(cmds) > 50:
             lines.append(f"  ... {len(cmds) - 50} more (rigd replay --json lists every event)")
     warn = [e for e in s["events"] if e["severity"] != "info"]
+    if s.get("events_omitted"):
+        lines.append(f"events: {s['events_omitted']} not kept in memory (the log has them all)")
     if warn:
         lines.append(f"events: {len(s['events'])} ({len(warn)} warnings/errors), last: "
                      f"[{warn[-1]['severity']}] {warn[-1]['code']}: {warn[-1]['message']}")

@@ -174,7 +174,8 @@ def test_duration_flag_is_bounded_before_any_driver(no_driver, capsys):
 
     assert cli.main(["--duration", "1e308", "--config", str(ROOT / "config" / "sim.toml")]) == 2
     err = capsys.readouterr().err
-    assert "--duration 1e+308: rig.duration_s: Input should be less than or equal to" in err
+    assert ("--duration 1e308: rig.duration_s: must be a finite number of seconds > 0 and "
+            '<= 31622400 (a year), or "forever"') in err
     assert "Traceback" not in err
 
 

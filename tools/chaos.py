@@ -40,7 +40,8 @@ sys.path.insert(0, str(ROOT))
 # leaves them be, so the same cases run against an older rigd)
 WATCHDOG_S, SHUTDOWN_S, STALL_S, RATE_HZ = 1.0, 10.0, 2.0, 100.0
 TICK_S = 1.0 / RATE_HZ
-WAY_OUT_S = 3 * WATCHDOG_S + SHUTDOWN_S  # rigd.run.way_out_s with these settings
+CLOSE_S = 2.0  # the service's last state (rigd.service.daemon.CLOSE_S)
+WAY_OUT_S = 3 * WATCHDOG_S + CLOSE_S + SHUTDOWN_S  # rigd.run.way_out_s with these settings
 CONFIG = f"""
 [rig]
 duration_s = 30.0
@@ -152,6 +153,16 @@ def sig_mid_run(sig: int, group: bool = False) -> Callable[[Daemon], None]:
     return act
 
 
+def hangup_then_stop(d: Daemon) -> None:
+    """A closed terminal's SIGHUP to the group: a reload, the run goes on; then a SIGTERM."""
+    running(d)
+    os.killpg(d.proc.pid, signal.SIGHUP)
+    time.sleep(1.0)
+    if not d.alive():
+        raise RuntimeError(f"SIGHUP ended the run (exit {d.proc.returncode})")
+    d.signal(signal.SIGTERM)
+
+
 def twice_in_block(d: Daemon) -> None:
     """Ctrl-C twice while the driver's read blocks (before the watchdog's bound)."""
     d.until(lambda: d.noted("fault"))
@@ -257,9 +268,9 @@ CASES = [
          note="driver closed; the log holds the config and the stop"),
     Case("SIGINT (Ctrl-C, to the group) mid-run", (), sig_mid_run(signal.SIGINT, True),
          exit_code=0, event="stopped", log_reader="mcap", bound=NEXT, bound_s=2 * TICK_S),
-    Case("SIGHUP (terminal closed, to the group) mid-run", (),
-         sig_mid_run(signal.SIGHUP, True), exit_code=0, event="stopped", bound=NEXT,
-         bound_s=2 * TICK_S),
+    Case("SIGHUP (terminal closed, to the group) mid-run", (), hangup_then_stop, exit_code=0,
+         event="reloaded", bound=f"{NEXT} after a SIGTERM 1 s later", bound_s=2 * TICK_S,
+         note="a reload, not a stop: the run goes on"),
     Case("SIGQUIT mid-run", (), sig_mid_run(signal.SIGQUIT), exit_code=0, event="stopped",
          bound=NEXT, bound_s=2 * TICK_S),
     Case("Ctrl-C twice while read blocks", mode("block_read"), twice_in_block, exit_code=0,

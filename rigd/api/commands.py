@@ -1,8 +1,9 @@
 """The command path: a request validated where it arrives, queued, applied by the loop.
 
 Any thread (the endpoint, a schedule, a config reload) calls Controls.submit(): the params are
-validated by the method's model (methods.parse) and the command joins `inbox`. The loop, in
-the update phase of its next tick, calls apply(t) when the inbox is not empty or a timed action
+validated by the method's model (methods.parse) and the command joins `inbox` (a reload's
+safety, log and Rerun changes join it as the internal command `retune`, Controls.internal).
+The loop, in the update phase of its next tick, calls apply(t) when the inbox is not empty or a timed action
 is due (`next_at`: the [[commands]] schedule, a reference at a later rig time, the end of a
 blend): an idle tick pays one truth test and one float compare. Each command is checked against
 the loop's state, then committed whole, or refused with nothing changed (counted, and the
@@ -22,7 +23,6 @@ import math
 import threading
 import time
 from collections import deque
-from dataclasses import replace
 from typing import Any, Callable
 
 from rigd.control import controllers
@@ -124,6 +124,7 @@ class Controls:
         self.endpoint: dict[str, Any] = {}  # where it listens (set by the endpoint)
         self.page_url: str | None = None  # set by the endpoint when it serves the page
         self.wall0 = time.monotonic()
+        self.ref_offset_s = 0.0  # a resumed run's reference time at t = 0 (rigd.service)
         for e in cfg.commands:
             self._at(e.at_s, lambda t, e=e: self._run(e.method, e.params, "schedule", t, None))
         loop.commands = self
@@ -137,9 +138,19 @@ class Controls:
         if m is None or m.kind != "command":
             raise Invalid(f"{method!r} is not a command")
         p = parse(method, params)
+        return self._queue(method, p, by, reply)
+
+    def internal(self, method: str, params: Any, by: str) -> Pending:
+        """Queue a command rigd makes itself (a SIGHUP reload's `retune`): not a method a
+        client or a schedule can name; `params` carries its own apply(controls, t)."""
+        if method not in INTERNAL:
+            raise Invalid(f"{method!r} is not an internal command")
+        return self._queue(method, params, by, None)
+
+    def _queue(self, method: str, params: Any, by: str, reply: Reply | None) -> Pending:
         if len(self.inbox) >= MAX_QUEUE:
             raise Busy(f"{MAX_QUEUE} commands already wait for the loop")
-        pending = Pending(method, p, by, reply)
+        pending = Pending(method, params, by, reply)
         self.inbox.append(pending)
         return pending
 
@@ -191,6 +202,8 @@ class Controls:
         sig = build_signal(p.signal)
         if p.relative:
             sig = shifted(sig, t)
+        elif self.ref_offset_s:  # a resumed run: the [reference] timeline, picked up there
+            sig = shifted(sig, -self.ref_offset_s)
         if p.rate_cm_s is not None:
             y0 = self.refs[i](t)[0]
             sig = ramp = Ramp(sig, y0, p.rate_cm_s, t)
@@ -322,15 +335,12 @@ class Controls:
                 for k, v in zip(self.fields, rec)}
 
     def summary(self) -> dict[str, Any]:
-        """The run summary so far (issue 13: on request through the API)."""
-        from ..summary import summarise
+        """The run summary so far (issue 13: `summary` on the API, SIGUSR2 on stderr)."""
+        from ..summary import so_far
 
         rec = self.tap.last
-        so_far = replace(self.loop.result, rig_time_s=rec[2] if rec else 0.0,
-                         ticks=self.ticks(rec),
-                         wall_time_s=time.monotonic() - self.wall0,
-                         events=list(self.loop.result.events))
-        return summarise(self.cfg, so_far)
+        return so_far(self.cfg, self.loop.result, rec[2] if rec else 0.0, self.ticks(rec),
+                      time.monotonic() - self.wall0)
 
 
 # ---- the commands: check everything, then commit (a refusal changes nothing) -------------
@@ -418,8 +428,13 @@ def _mark(c: Controls, p, t: float, by: str) -> dict:
     return {"note": p.note}
 
 
+def _retune(c: Controls, p, t: float, by: str) -> dict:
+    return p.apply(c, t)  # prepared off the loop (rigd.service.reload.Retune)
+
+
+INTERNAL = frozenset({"retune"})  # queued by rigd itself (Controls.internal), never by a client
 APPLY: dict[str, Callable[[Controls, Any, float, str], dict]] = {
     "set_reference": _set_reference, "set_gains": _set_gains,
     "switch_controller": _switch_controller, "manual": _manual, "auto": _auto, "hold": _hold,
-    "resume": _resume, "stop": _stop, "mark": _mark,
+    "resume": _resume, "stop": _stop, "mark": _mark, "retune": _retune,
 }

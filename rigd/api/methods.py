@@ -34,7 +34,8 @@ class SetReference(Params):
                                     "signal at most this fast, from its value at the change; "
                                     "none: at once")
     relative: bool = Field(False, description="the signal's time starts at 0 when it takes "
-                           "effect (false: rig time, as in [reference])")
+                           "effect (false: the [reference] timeline: rig time, or on a "
+                           "resumed run the time the resumed references run on)")
 
     @field_validator("signal", mode="before")
     @classmethod

@@ -9,6 +9,7 @@ clock (config/sim.toml spells it out).
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import (ConfigDict, Discriminator, Field, Tag, ValidationInfo, create_model,
@@ -28,15 +29,36 @@ from rigd.drivers.sim.config import SimDriverConfig
 
 from ..api.config import ApiConfig, ScheduledCommand, check_schedule
 from ..safety_config import SafetyConfig
+from ..service.state_config import StateConfig
 from ..sinks.log_config import LogConfig, RerunConfig
+
+
+FOREVER = "forever"  # rig.duration_s / --duration: a run without an end (docs/service.md)
 
 
 class RigConfig(Params):
     tanks: Annotated[Literal[1, 2], ExactInt] = Field(
         2, description="active channels: tank 1, or tanks 1 and 2")
-    duration_s: float = Field(980.0, gt=0.0, le=YEAR_S, description="run length in rig time "
-                              "[s], at most a year (bounds.YEAR_S: a run that should not end "
-                              "will get a spelling of its own, not a huge number)")
+    duration_s: float | Literal["forever"] = Field(
+        980.0, description='run length in rig time [s], at most a year (bounds.YEAR_S), or '
+        '"forever": run until a stop command, a signal or a fault')
+
+    @field_validator("duration_s", mode="before")
+    @classmethod
+    def _duration(cls, v: Any) -> Any:
+        """One message for both spellings (a union would report each branch's complaint). A
+        run that should not end says so in words: the year bound does not apply to them."""
+        if v == FOREVER:
+            return v
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v <= YEAR_S:
+            raise ValueError(f"must be a finite number of seconds > 0 and <= {YEAR_S:.0f} (a "
+                             f'year), or "{FOREVER}" for a run without an end')
+        return float(v)
+
+    @property
+    def end_s(self) -> float:
+        """The rig time the run ends at: duration_s, or inf for "forever"."""
+        return math.inf if self.duration_s == FOREVER else self.duration_s
 
 
 class LoopConfig(Params):
@@ -216,6 +238,7 @@ class Config(Params):
     safety: SafetyConfig = SafetyConfig()
     log: LogConfig = Field(default_factory=LogConfig)  # reads $RIGD_LOG_DIR when loading
     rerun: RerunConfig = RerunConfig()
+    state: StateConfig = StateConfig()
     driver: AnyDriverConfig = SimDriverConfig()
     api: ApiConfig = ApiConfig()
     commands: list[ScheduledCommand] = Field(default_factory=list, description="[[commands]]: "

@@ -45,14 +45,21 @@ class CommandFilter:
         guard; the sensor checks own it)."""
         self.n, self.law = n, law
         self.fault: Fault | None = None  # why the last filter() returned None
-        self._umin, self._umax = cfg.pump_range(min(law.limits.u_min), max(law.limits.u_max))
-        self._slew, self._dry_s = cfg.slew_v_s, cfg.dry_s
-        self._dry_u, self._dry_rise = cfg.dry_u, cfg.dry_rise_cm
-        self._gmax, self._gains = cfg.gain_max, law.peak_gain  # every tank's gain group
+        self._gains = law.peak_gain  # every tank's gain group
+        self.retune(cfg)
         self.zero = [0.0] * n
         self._levels = levels
         self._dry_t: list[float | None] = [None] * n
         self._dry_y = [0.0] * n
+
+    def retune(self, cfg: SafetyConfig) -> None:
+        """The filter's limits, copied into C fields: at the start and for a live change (a
+        reload, between two ticks; the dry-run windows carry on)."""
+        law = self.law
+        self._umin, self._umax = cfg.pump_range(min(law.limits.u_min), max(law.limits.u_max))
+        self._slew, self._dry_s = cfg.slew_v_s, cfg.dry_s
+        self._dry_u, self._dry_rise = cfg.dry_u, cfg.dry_rise_cm
+        self._gmax = cfg.gain_max
 
     def filter(self, t: float, dt: float, u: Sequence[float],
                u_last: Sequence[float]) -> list[float] | None:

@@ -32,11 +32,8 @@ class SensorChecks:
                  "_moved_t", "_stuck_lo", "_stuck_hi", "_pending")
 
     def __init__(self, cfg: SafetyConfig, n: int) -> None:
-        self.cfg, self.n = cfg, n
-        self._ymin, self._ymax, self._high = cfg.y_min, cfg.y_max, cfg.level_high
-        self._rate = cfg.rate_cm_s if cfg.rate_cm_s else float("inf")
-        self._jump, self._bad_max, self._stale_s = cfg.jump_cm, cfg.bad_samples, cfg.stale_s
-        self._stuck_s, self._stuck_du = cfg.stuck_s, cfg.stuck_du
+        self.n = n
+        self.retune(cfg)
         self.y_good = [0.0] * n  # last plausible level per channel
         self._t_good = [None] * n  # its time (None: no good sample yet)
         self._bad = [0] * n
@@ -46,6 +43,15 @@ class SensorChecks:
         self._stuck_lo = [0.0] * n
         self._stuck_hi = [0.0] * n
         self._pending: Fault | None = None  # a stuck sensor found, reported next
+
+    def retune(self, cfg: SafetyConfig) -> None:
+        """The checks' limits, copied into C fields (the tick reads them, not cfg): at the
+        start and for a live change (a reload, between two ticks; the windows carry on)."""
+        self.cfg = cfg
+        self._ymin, self._ymax, self._high = cfg.y_min, cfg.y_max, cfg.level_high
+        self._rate = cfg.rate_cm_s if cfg.rate_cm_s else float("inf")
+        self._jump, self._bad_max, self._stale_s = cfg.jump_cm, cfg.bad_samples, cfg.stale_s
+        self._stuck_s, self._stuck_du = cfg.stuck_s, cfg.stuck_du
 
     def check(self, t: float, reading: Reading, u_last: Sequence[float], commanded: bool,
               fault: Fault | None) -> tuple | None:

@@ -65,6 +65,7 @@ class QueueSink:
         self._sign_ns = 0
         self._owner: int | None = None  # the control thread (the one that started the sink)
         self._closing = False
+        self._ending = False  # the worker is in close_worker: its own events are not written
         self._deadline = float("inf")  # closing: monotonic s by which the worker must be done
         self._abort: Callable[[], bool] | None = None
         self._abandoned = False
@@ -146,17 +147,31 @@ class QueueSink:
     def event(self, t: float, severity: str, code: str, message: str) -> None:
         """Thread-safe: the loop and the workers both report events. From the control thread
         the buffered samples go first, so the event follows them in the log."""
-        item = ("e", (t, severity, code, message))
-        if threading.current_thread() is self._thread:  # the worker never waits on its own
-            try:                                          # queue: that would be a deadlock
-                self._q.put_nowait(item)
-            except queue.Full:
+        if threading.current_thread() is self._thread:
+            # the worker's own event (its sink's trouble, the disk guard): written at once, in
+            # order with what it is writing, never queued behind itself (waiting on its own
+            # full queue would deadlock, dropping it would lose the one event that says why)
+            if self.failed is None and not self._ending:  # not after the log's end
+                try:
+                    self.write_event(t, severity, code, message)
+                except Exception as exc:  # noqa: BLE001
+                    self._fail(exc)
+            else:
                 self.dropped_events += 1
             return
+        item = ("e", (t, severity, code, message))
         if threading.get_ident() == self._owner:
             self._push()
         if not self._put(item):
             self.dropped_events += 1
+
+    def call(self, fn: Callable[[], None]) -> bool:
+        """Run fn on the worker thread, in order with the records before it (a live retune,
+        from the control thread: queued as a batch is, so on the wall clock it never waits);
+        False when the queue would not take it."""
+        if threading.get_ident() == self._owner:
+            self._push()
+        return self._put(("c", fn))
 
     # ---- lifecycle -----------------------------------------------------------------------
     def start(self, report: Report | None) -> None:
@@ -215,11 +230,14 @@ class QueueSink:
                 if kind == "s":
                     self.write_samples(item)
                     self.sent += len(item)
+                elif kind == "c":
+                    item()
                 else:
                     self.write_event(*item)
             except Exception as exc:  # noqa: BLE001
                 self._fail(exc)
             self._busy_ns = 0
+        self._ending = True
         if self._abandoned:
             return
         self._busy_ns = time.monotonic_ns()
