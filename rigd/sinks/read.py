@@ -662,18 +662,19 @@ def log_of(path: str | Path, sc: Scan, writing: bool) -> Log:
                listed, sc.listed_metadata, notes)
 
 
-END_COUNTS = ("samples", "dropped", "dropped_events")  # rigd_log_end's integer fields
+END_COUNTS = ("samples", "dropped", "dropped_events", "part")  # rigd_log_end's integer fields
+END_CLOSED = ("true", "false", "split")  # by the daemon, by the writer alone, at a split
 
 
 def implausible_end(end: dict[str, str] | None) -> str:
     """What is wrong with a rigd_log_end record ('' if nothing): counts must be decimal
-    integers and `closed` true or false, as the writer writes them."""
+    integers and `closed` one of END_CLOSED, as the writer writes them."""
     if end is None:
         return ""
     for k in END_COUNTS:
         v = end.get(k)
         if v is not None and not (v.isascii() and v.isdigit()):
             return f"{k} = {v!r}"
-    if end.get("closed", "true") not in ("true", "false"):
+    if end.get("closed", "true") not in END_CLOSED:
         return f"closed = {end['closed']!r}"
     return ""
