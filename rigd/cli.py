@@ -58,7 +58,10 @@ def parser() -> argparse.ArgumentParser:
 def register(sub) -> None:
     r = sub.add_parser("run", help="run the loop (the default command)", allow_abbrev=False)
     _config_args(r)
-    r.add_argument("--duration", type=float, metavar="S", help="rig time to run [s]")
+    r.add_argument("--duration", metavar="S", help='rig time to run [s], or "forever": until '
+                   "a stop command, a signal or a fault (rig.duration_s)")
+    r.add_argument("--resume", action="store_true", help="start from the state file ([state]): "
+                   "closed loop at once with the learnt adaptive state (docs/service.md)")
     r.add_argument("--json", action="store_true",
                    help="print the run summary as one JSON object on stdout, nothing else")
     r.add_argument("--debug", action="store_true",
@@ -87,19 +90,36 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK
 
 
-def _load(args):
-    """The config of a command: file, --set, then the command's flags (--duration, --log, ...),
-    all validated as one config before anything is touched; None after saying why."""
+def _config(args):
+    """The config of a command: file, --set, then the command's flags (--duration, --resume,
+    --log, ...), all validated as one config before anything is touched (ConfigError). SIGHUP
+    reads the config again through this too."""
     from .cli_log import run_overrides
-    from .config import ConfigError, load
+    from .config import load
     from .config.loader import Override
 
+    flags = run_overrides(args)
+    d = getattr(args, "duration", None)  # run's is text ("forever"), emulate's a number
+    if d is not None:
+        value = d
+        if isinstance(d, str):
+            d = value = d.strip()
+            try:
+                value = d if d == "forever" else float(d)
+            except ValueError:
+                pass  # refused by rig.duration_s with its own wording
+        flags.append(Override(f"--duration {d}", ("rig", "duration_s"), value))
+    if getattr(args, "resume", False):
+        flags.append(Override("--resume", ("state", "resume"), True))
+    return load(args.config, args.sets, overrides=flags, unsupervised_ok=args.unsupervised)
+
+
+def _load(args):
+    """_config, or None after saying why."""
+    from .config import ConfigError
+
     try:
-        flags = run_overrides(args)
-        if getattr(args, "duration", None) is not None:
-            flags.append(Override(f"--duration {args.duration:g}", ("rig", "duration_s"),
-                                  args.duration))
-        return load(args.config, args.sets, overrides=flags, unsupervised_ok=args.unsupervised)
+        return _config(args)
     except ConfigError as exc:
         print(f"rigd: config error:\n{exc}", file=sys.stderr)
         return None
@@ -120,24 +140,27 @@ def cmd_run(args) -> int:
     cfg = _load(args)
     if cfg is None:
         return EXIT_USAGE
+    from .console import say
     from .run import execute
     from .summary import render, summarise, to_json
 
     try:
-        _, res = execute(cfg, progress=not args.json or sys.stderr.isatty())
+        _, res = execute(cfg, progress=not args.json or sys.stderr.isatty(),
+                         reload=lambda: _config(args))  # SIGHUP reads the same sources
     except Exception as exc:  # last resort: say what happened, exit 1
-        print(f"rigd: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        say(f"rigd: internal error: {type(exc).__name__}: {exc}")
         if args.debug:
             import traceback
 
             traceback.print_exception(exc)
         return EXIT_ERROR
+    # after a run, a terminal may be gone (its window closed mid-run): rigd.console mutes it
     if args.json:
-        print(to_json(summarise(cfg, res)))
+        say(to_json(summarise(cfg, res)), out=True)
     elif res.started:  # a run that ended in start-up has no figures to show
-        print(render(summarise(cfg, res)))
+        say(render(summarise(cfg, res)), out=True)
     if res.exit_code or not res.started:
-        print(f"rigd: {res.stop_reason}", file=sys.stderr)
+        say(f"rigd: {res.stop_reason}")
     if args.debug and res.error is not None:
         import traceback
 
@@ -145,8 +168,6 @@ def cmd_run(args) -> int:
     if res.abandoned:  # a thread stuck in a driver or sink call must not hold the exit
         import os
 
-        print(f"rigd: abandoned on the way out: {', '.join(res.abandoned)}", file=sys.stderr)
-        sys.stdout.flush()
-        sys.stderr.flush()
+        say(f"rigd: abandoned on the way out: {', '.join(res.abandoned)}")
         os._exit(res.exit_code)
     return res.exit_code

@@ -46,7 +46,7 @@ def test_the_log_record_loads_back_equal(name, tmp_path):
         s.start(None)
     for s in sinks:
         s.close()
-    meta = read_log(path).meta
+    meta = read_log(sinks[0].path).meta  # a split log's (lab.toml's) first file
     assert from_log(meta["config"]) == cfg
     stored = tmp_path / "stored.toml"
     stored.write_text(meta["toml"])

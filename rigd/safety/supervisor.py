@@ -28,7 +28,7 @@ from .sensors import SensorChecks
 STARTING, RUNNING, TRIPPED, STOPPED = "starting", "running", "tripped", "stopped"
 # latched causes that no waiting cures (a broken law, a pump that cannot fill its tank):
 # every policy stops on them
-FATAL = frozenset({"u_nonfinite", "gain_bound", "dry_run", "log_failed"})
+FATAL = frozenset({"u_nonfinite", "gain_bound", "dry_run", "log_failed", "disk_low"})
 SINK_POLL = 63  # ticks between looks at the log sink (a mask: every 64th tick)
 
 Emit = Callable[[float, str, str, str], None]
@@ -82,14 +82,25 @@ class Supervisor:
                              f"{self.trips} trip(s), never healthy for {self.cfg.resume_s:g} s "
                              f"since the last)")
 
+    def retune(self, cfg: SafetyConfig) -> None:
+        """New thresholds for a running supervisor (a reload, between two ticks); its state
+        (tripped, held, the windows) carries on. `enabled` and `watchdog_s` are not retuned:
+        the loop's watchdog thread runs with the value it started with."""
+        self.cfg = cfg
+        self.sensors.retune(cfg)
+        self.commands.retune(cfg)
+
     def watch(self, sinks: Sequence[object]) -> None:
         """Watch the MCAP log sinks (attribute `failed` set by a dead or stalled writer)."""
         self._logs = [s for s in sinks if getattr(s, "name", "") == "mcap"]
 
     def _log_check(self, t: float) -> tuple[str, str] | None:
-        """A dead log: a fatal trip (stop policy) or one warning and on without it."""
+        """A dead log: a fatal trip (stop policy) or one warning and on without it. A disk
+        about to fill (the sink's free-space guard, `disk_low`) stops in either case."""
         for s in self._logs:
             s.check_stall()
+            if s.disk_low is not None:
+                return "disk_low", s.disk_low
             if s.failed is not None:
                 self._logs = [x for x in self._logs if x is not s]
                 why = f"MCAP log {getattr(s, 'path', '')} failed: {s.failed}"

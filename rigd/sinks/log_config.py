@@ -7,10 +7,13 @@ from typing import Literal
 
 from pydantic import Field, field_validator
 
-from rigd.control.bounds import RATE_HZ, WAIT_S
+from rigd.control.bounds import RATE_HZ, WAIT_S, YEAR_S
 from rigd.control.params import Params, Text
 
 from .rerun_mode import MODES, parse
+
+
+MB = 1e9  # any size in MB: a petabyte
 
 
 class LogConfig(Params):
@@ -31,6 +34,30 @@ class LogConfig(Params):
                            "progress (no CPU time) for this long [s] while data waits for it "
                            "has failed (stopped or hung): the loop stops waiting for it "
                            "([safety] on_log_failure decides)")
+    # split logs and retention (docs/service.md): a split log is a directory of files
+    split_s: float = Field(0.0, ge=0.0, le=YEAR_S, description="start a new file every this "
+                           "many seconds of rig time, 0 = no split by time")
+    split_mb: float = Field(0.0, ge=0.0, le=MB, description="start a new file when the open "
+                            "one reaches this size [MB], 0 = no split by size")
+    keep_files: int = Field(0, ge=0, le=1_000_000, description="split log: keep at most this "
+                            "many files, the open one included, deleting the oldest sealed "
+                            "ones; 0 = all")
+    keep_mb: float = Field(0.0, ge=0.0, le=MB, description="split log: keep at most this many "
+                           "MB of files in all; 0 = no limit")
+    keep_s: float = Field(0.0, ge=0.0, le=YEAR_S, description="split log: delete sealed files "
+                          "whose last sample is older than this [wall s]; 0 = no limit")
+    warn_free_mb: float = Field(1000.0, ge=0.0, le=MB, description="free space on the log's "
+                                "file system below this [MB]: a warning event")
+    stop_free_mb: float = Field(200.0, ge=0.0, le=MB, description="free space below this "
+                                "[MB]: a safe stop (exit 4) before the disk is full; 0 = no "
+                                "guard")
+
+    def split(self):
+        """The writer's split and retention settings (rigd.sinks.mcap.Split)."""
+        from .mcap import Split
+
+        return Split(self.split_s, int(self.split_mb * 1e6), self.keep_files,
+                     int(self.keep_mb * 1e6), self.keep_s)
 
 
 class RerunConfig(Params):

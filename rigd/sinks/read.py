@@ -9,7 +9,8 @@ each). This reader maps the file and walks its records in file order:
   skipped up to the next chunk or log-end record, which its own checks then vouch for;
 - runs of sample messages (fixed-size records back to back) are recognised with numpy and
   decoded at once. A sample is kept if its length is the schema's, its MCAP header repeats its
-  seq, t and wall_ns (the writer sets sequence, log_time and publish_time from them), its seq
+  seq, t and wall_ns (the writer sets sequence, log_time and publish_time from them: log_time
+  is rig time in older logs, wall_ns or the start epoch plus rig time since), its seq
   rises and its t is finite and never falls; otherwise it is skipped and counted. A chunk whose
   first sample is not newer than the last one read (a duplicated or reordered chunk) is skipped
   whole, events included;
@@ -37,6 +38,7 @@ from . import encoding
 MAGIC = b"\x89MCAP0\r\n"
 _REC = struct.Struct("<BQ")  # opcode, record length
 _MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+WALL_SLACK_NS = 86_400 * 10**9  # wall-clock log: how far t may stray from wall time - start
 _CHUNK = struct.Struct("<QQQII")  # start/end time, uncompressed size, its CRC, len(compression)
 _U32, _U64 = struct.Struct("<I"), struct.Struct("<Q")
 OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x02, 0x03, 0x04, 0x05, 0x06
@@ -116,7 +118,7 @@ class Log:
         out = self.damage.notes(self.first_damage)
         s = self.samples
         if len(s):
-            if int(s["seq"][0]):
+            if int(s["seq"][0]) and not self.meta.get("part"):  # a later part: in earlier ones
                 out.append(f"{int(s['seq'][0])} samples missing before the first readable one")
             gaps = int(s["seq"][-1] - s["seq"][0] + 1 - len(s))
             dropped = int((self.end or {}).get("dropped", 0) or 0)
@@ -247,6 +249,22 @@ class Scan:
         self._order: list[tuple[int, int, int]] = []  # (start, end, size) of chunks read
         self._max_seq: int | None = None  # of the newest sample kept
         self._max_t: float | None = None
+        self._start: int | None = None  # start_epoch_ns of the config record (-1: none)
+
+    def _epoch(self) -> int | None:
+        """The run's start_epoch_ns from its config record (written before any sample), once
+        read; None for a log from before the wall-clock timeline, or none read yet."""
+        if self._start is None:
+            for m in self.messages:
+                topic = self.channels.get(m[0], ("",))[0]
+                if topic == "/rig/config":
+                    try:
+                        v = json.loads(m[4]).get("start_epoch_ns")
+                    except (ValueError, AttributeError, UnicodeDecodeError, RecursionError):
+                        continue
+                    self._start = v if isinstance(v, int) and not isinstance(v, bool) else -1
+                    break
+        return self._start if self._start is not None and self._start >= 0 else None
 
     # ---- top level -----------------------------------------------------------------------
     def run(self) -> None:
@@ -437,9 +455,21 @@ class Scan:
         data = runs[0] if len(runs) == 1 else b"".join(runs)
         rows = np.frombuffer(data, dtype=self._rows)
         with np.errstate(invalid="ignore", over="ignore"):
+            t_ns = np.rint(rows["t"] * 1e9)
+            t_int = np.clip(np.nan_to_num(t_ns), -2.0**62, 2.0**62).astype(np.int64)
+            log = rows["_log"].view(np.int64)
+            # log_time is rig time (logs before the wall-clock timeline: it vouches for t), the
+            # run's start epoch plus rig time (virtual clock: so does it), or the tick's wall
+            # time (wall and device clocks): then t must be rig time >= 0 within a day of what
+            # the wall time says since the start (a stall, a clock step are far less)
+            on_time = rows["_log"].astype(np.float64) == t_ns
+            epoch = self._epoch()
+            if epoch is not None:
+                on_time |= np.isfinite(rows["t"]) & (((log - t_int) == epoch) | (
+                    (log == rows["wall_ns"]) & (rows["t"] >= 0.0)
+                    & (np.abs(rows["wall_ns"] - t_int - epoch) <= WALL_SLACK_NS)))
             ok = ((rows["_cdr"] == 0x100) & (rows["_seq"] == (rows["seq"] & 0xFFFFFFFF))
-                  & (rows["_log"].astype(np.float64) == np.rint(rows["t"] * 1e9))
-                  & (rows["_pub"] == rows["wall_ns"]))
+                  & on_time & (rows["_pub"] == rows["wall_ns"]))
         idx = np.flatnonzero(ok)
         if not len(idx):
             self.damage.samples += len(rows)
@@ -632,18 +662,19 @@ def log_of(path: str | Path, sc: Scan, writing: bool) -> Log:
                listed, sc.listed_metadata, notes)
 
 
-END_COUNTS = ("samples", "dropped", "dropped_events")  # rigd_log_end's integer fields
+END_COUNTS = ("samples", "dropped", "dropped_events", "part")  # rigd_log_end's integer fields
+END_CLOSED = ("true", "false", "split")  # by the daemon, by the writer alone, at a split
 
 
 def implausible_end(end: dict[str, str] | None) -> str:
     """What is wrong with a rigd_log_end record ('' if nothing): counts must be decimal
-    integers and `closed` true or false, as the writer writes them."""
+    integers and `closed` one of END_CLOSED, as the writer writes them."""
     if end is None:
         return ""
     for k in END_COUNTS:
         v = end.get(k)
         if v is not None and not (v.isascii() and v.isdigit()):
             return f"{k} = {v!r}"
-    if end.get("closed", "true") not in ("true", "false"):
+    if end.get("closed", "true") not in END_CLOSED:
         return f"closed = {end['closed']!r}"
     return ""
