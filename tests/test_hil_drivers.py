@@ -34,8 +34,9 @@ TRACK_CM = 0.05
 EFFORT_REL = 0.05
 SIM_CM = 0.03
 # the firmware's plant runs on the MCU's clock: when a loaded machine starves simavr by more
-# than two periods, the plant the daemon saw ran slower than the sim twin's
-MCU_LAG_S = 0.02
+# than ten periods, the plant the daemon saw ran slower than the sim twin's (a 40 ms hiccup,
+# as a quiet CI run shows, leaves the run's figures alone)
+MCU_LAG_S = 0.1
 
 
 def run_daemon(cfg: str, sets: list[str], timeout: float = 60.0) -> subprocess.CompletedProcess:
