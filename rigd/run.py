@@ -65,7 +65,7 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (),
     try:
         return run.execute(sinks, progress)
     finally:
-        run.close_endpoint(None, 0.0)  # a start-up that ended early
+        run.close_endpoint(None, 0.0)  # every way out: a start-up that ended early too
         if run.timer is not None:
             run.timer.cancel()
         if stopper is not None:
@@ -211,7 +211,6 @@ class _Run:
         self._shutting_down()
         res = self.res
         severity, ev_code, ev_message = res.end(kind, code, message)
-        self.close_endpoint(None, 0.0)
         if self.driver is not None:
             self._close_driver(None, 0.0, safe=True)
         res.events.append(Event(0.0, severity, ev_code, ev_message))
