@@ -122,6 +122,11 @@ class WallClock:
         self._last = now
         return tk
 
+    def slack_ns(self) -> int:
+        """For another thread (rigd.api.gate): ns until this clock's thread next wakes, at
+        the start of its spin window; negative while it spins, runs a tick or is late."""
+        return self._t0 + (self.tick.k + 1) * self.period_ns - self.spin_ns - self._time_ns()
+
 
 SampleWait = Callable[[float], int]  # (timeout_s) -> monotonic ns at which the sample was taken
 
@@ -179,3 +184,7 @@ class DeviceClock:
         tk.t = (ts - self._t0) * 1e-9
         tk.lateness_ns = now - ts
         return tk
+
+    def slack_ns(self) -> int:
+        """For another thread (rigd.api.gate): ns until the device's next sample is due."""
+        return self._last + self.period_ns - self._time_ns()

@@ -65,3 +65,15 @@ def test_virtual_clock_is_exact_and_paces_only_when_asked():
     paced.next()
     paced.next()
     assert ft.sleeps == [0.05]  # 0.1 s of rig time at 2x real time
+
+
+def test_wall_clock_says_how_long_its_thread_sleeps_yet():
+    """What the endpoint's gate reads from another thread: ns to the next spin window."""
+    ft = FakeTime()
+    c = WallClock(0.001, spin_s=0.0002, time_ns=ft.time_ns, sleep=ft.sleep)
+    c.start()
+    c.next()  # tick 0 at t0
+    ft.now += 30_000  # the tick's work
+    assert c.slack_ns() == 1_000_000 - 200_000 - 30_000
+    ft.now += 900_000  # past the spin window's start: the tick thread is awake
+    assert c.slack_ns() < 0

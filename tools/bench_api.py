@@ -15,7 +15,10 @@
    (the server thread listening, no client), log on and off, best of R rounds. Target: <= 0.3
    us.
 3. 1 kHz lateness p99 on the wall clock with no client, and with a client polling status at
-   50 Hz, S seconds each, alternating for R rounds. Target: within 1.2x.
+   50 Hz, S seconds each, alternating for R rounds (the order swapped each round): at normal
+   scheduling, where a shared machine's own noise may hide the client or swamp the figure,
+   and at the lab's 1 kHz settings (SCHED_FIFO 80 and mlock, where permitted), where what is
+   left is the daemon's own. Target: within 1.2x.
 """
 
 from __future__ import annotations
@@ -217,31 +220,37 @@ def native_us_per_tick(tmp: Path, rounds: int) -> float:
     return (long - short) / 10000.0 * 1e6
 
 
-def poller(sock: Path, hz: float, stop: threading.Event, count: list[int]) -> None:
+def poller(sock: Path, hz: float, stop: threading.Event, count: list[int],
+           waits: list[int] | None = None) -> None:
     try:
         with Client(sock) as c:
             nxt = time.monotonic()
             while not stop.is_set():
-                c.call("status")
+                st = c.call("status")
                 count[0] += 1
                 nxt += 1.0 / hz
                 time.sleep(max(0.0, nxt - time.monotonic()))
+            if waits is not None:
+                waits.append(st["endpoint"]["gate_waits"])
     except OSError:
         pass  # the run ended under it
 
 
-def lateness(tmp: Path, seconds: float, rounds: int) -> dict:
+def lateness(tmp: Path, seconds: float, rounds: int, sets: list[str]) -> dict:
+    """p99 lateness of 1 kHz wall-clock runs without and with a 50 Hz status poller, the two
+    alternating (which goes first swaps each round, so a drift in the machine's load does not
+    favour either)."""
     rows: dict[str, list[float]] = {"none": [], "status at 50 Hz": []}
-    polls = []
-    for _ in range(rounds):
-        for case in rows:
+    polls, waits, applied = [], [], set()
+    for r in range(rounds):
+        for case in (list(rows) if r % 2 == 0 else list(rows)[::-1]):
             d = Daemon(tmp, ["loop.clock=wall", "loop.rate_hz=1000", "open_loop.until_s=0",
-                             f"rig.duration_s={seconds}"], json_out=True)
+                             f"rig.duration_s={seconds}", *sets], json_out=True)
             d.ready()
             stop, count = threading.Event(), [0]
             th = None
             if case != "none":
-                th = threading.Thread(target=poller, args=(d.sock, 50.0, stop, count))
+                th = threading.Thread(target=poller, args=(d.sock, 50.0, stop, count, waits))
                 th.start()
             s = d.finish(timeout_s=seconds + 120, stop=False)
             stop.set()
@@ -249,7 +258,8 @@ def lateness(tmp: Path, seconds: float, rounds: int) -> dict:
                 th.join(5)
                 polls.append(count[0])
             rows[case].append(s["lateness_us"]["p99"])
-    return {"rows": rows, "polls": polls}
+            applied.add("priority" in s["rt"]["applied"])
+    return {"rows": rows, "polls": polls, "gate_waits": waits, "fifo": applied == {True}}
 
 
 def main() -> None:
@@ -291,16 +301,22 @@ def main() -> None:
         for k in ("update_us", "sink_us", "cpu_us"):
             print(f"| {'on' if logged == 'true' else 'off'} | {k} | {off[k]:.3f} | {on[k]:.3f} "
                   f"| {on[k] - off[k]:+.3f} |")
-    print(f"\n## 1 kHz lateness p99 [us], wall clock, {a.seconds:g} s per run, {a.rounds} rounds")
-    r = lateness(tmp, a.seconds, a.rounds)
-    base = statistics.median(r["rows"]["none"])
-    print("| client | runs | median | ratio to none |")
-    print("|---|---|---|---|")
-    for case, xs in r["rows"].items():
-        print(f"| {case} | {', '.join(f'{x:.0f}' for x in xs)} | {statistics.median(xs):.0f} "
-              f"| {statistics.median(xs) / base:.2f} |")
-    print(f"(status polls answered per run: {r['polls']})")
-
+    fifo = ["loop.priority=80", "loop.mlock=true"]  # the lab's 1 kHz settings (docs/realtime.md)
+    for name, sets in (("normal scheduling", []), ("SCHED_FIFO 80 + mlock", fifo)):
+        print(f"\n## 1 kHz lateness p99 [us], wall clock, {name}, {a.seconds:g} s per run, "
+              f"{a.rounds} rounds (load {os.getloadavg()[0]:.2f})")
+        r = lateness(tmp, a.seconds, a.rounds, sets)
+        if sets and not r["fifo"]:
+            print("(not permitted here: needs root or CAP_SYS_NICE and CAP_IPC_LOCK)")
+            continue
+        base = statistics.median(r["rows"]["none"])
+        print("| client | runs | median | ratio to none |")
+        print("|---|---|---|---|")
+        for case, xs in r["rows"].items():
+            print(f"| {case} | {', '.join(f'{x:.0f}' for x in xs)} | "
+                  f"{statistics.median(xs):.0f} | {statistics.median(xs) / max(base, 1.0):.2f} |")
+        print(f"(status polls answered per run: {r['polls']}; the endpoint stepped aside for the "
+              f"tick {r['gate_waits']} times)")
 
 if __name__ == "__main__":
     main()

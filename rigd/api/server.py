@@ -4,7 +4,8 @@ configured, loopback TCP with a token, and the operator page).
 The sockets are bound by open(), before the rig is touched (a bad socket directory is a config
 error, exit 2); serving starts with start(controls). Nothing here blocks the loop: commands go
 through Controls.submit (a deque append) and come back through call_soon_threadsafe; queries
-read what the loop publishes. Every client is bounded: a line over 64 KiB is refused and the
+read what the loop publishes, and a query's answer and a stream's samples are built in the
+tick's slack (gate.TickGate). Every client is bounded: a line over 64 KiB is refused and the
 connection cut, requests beyond api.rate_per_s get an error and a sustained flood is cut off, a
 client that does not read loses its stream samples and is cut off when even a reply cannot be
 buffered, and an unauthenticated TCP client has 10 s to say hello.
@@ -25,6 +26,7 @@ from typing import Any
 
 from . import protocol as rpc
 from .commands import Busy, Controls
+from .gate import TickGate
 from .methods import METHODS, Invalid, parse
 from .paths import EndpointError, clear_stale, default_socket, group_id, private_dir, read_token
 
@@ -97,6 +99,7 @@ class Endpoint:
         self.tcp_port = (self._socks[1][1].getsockname()[1] if api.tcp_port is not None
                          else None)
         self.controls: Controls | None = None
+        self.gate = TickGate(None)  # start() gives it the loop's clock
         self.clients = 0
         self.refused = 0  # requests refused here (malformed, invalid, busy, too large)
         self.cut = 0  # connections cut off (too large, flood, slow, no hello)
@@ -111,6 +114,7 @@ class Endpoint:
 
     def start(self, controls: Controls, timeout_s: float = 10.0) -> None:
         self.controls = controls
+        self.gate = TickGate(controls.loop.clock)
         controls.endpoint = {"socket": str(self.path), "tcp_port": self.tcp_port}
         self._thread = threading.Thread(target=self._run, name="rigd-api", daemon=True)
         self._thread.start()
@@ -377,8 +381,10 @@ class _Conn:
             raise rpc.RpcError(rpc.METHOD_NOT_FOUND, f"method not found: {method[:100]!r}; "
                                f"known: {', '.join(METHODS)}")
         c = self.ep.controls
-        if m.kind == "command":
+        if m.kind == "command":  # light (validated, queued): the spin window absorbs it
             return await self.command(method, params)
+        if m.kind == "query":  # build, encode and send the answer in the tick's slack
+            self.ep.gate()
         p = parse(method, params)
         if method == "hello":
             if not self.authed:
@@ -392,6 +398,7 @@ class _Conn:
         if method == "status":
             st = c.status()
             st["commands"]["rejected"] += self.ep.refused
+            st["endpoint"] = {**st["endpoint"], "gate_waits": self.ep.gate.waits}
             return st
         if method == "summary":
             return c.summary()
@@ -443,6 +450,7 @@ class _Conn:
         period = 1.0 / p.rate_hz
         while not self.closed:
             await asyncio.sleep(period)
+            self.ep.gate()
             if p.events and tap.events and tap.events[-1][0] >= seq:
                 for n, t, sev, code, msg in list(tap.events):
                     if n >= seq:
