@@ -24,6 +24,7 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import random
@@ -88,10 +89,10 @@ class Daemon:
         return json.loads(out) if out.strip().startswith("{") else None
 
 
-def latency(tmp: Path, rate_hz: float, n: int) -> dict:
+def latency(tmp: Path, rate_hz: float, n: int, sets: list[str]) -> dict:
     d = Daemon(tmp, ["loop.clock=wall", f"loop.rate_hz={rate_hz}", "open_loop.until_s=0",
                      "rig.duration_s=600", "api.rate_per_s=10000",
-                     "log.queue_batches=600"])  # a loaded machine's writer: no sample lost
+                     "log.queue_batches=600", *sets])  # a loaded machine's writer: no loss
     d.ready()
     period = 1.0 / rate_hz
     sent, rtt = [], []
@@ -222,18 +223,33 @@ def native_us_per_tick(tmp: Path, rounds: int) -> float:
 
 def poller(sock: Path, hz: float, stop: threading.Event, count: list[int],
            waits: list[int] | None = None) -> None:
+    """status at hz on average, at random phases: a period that is a whole number of ticks
+    would put every request at the same phase of the tick, all of them harmless or all
+    harmful, as the run's start falls."""
+    seen, rng = None, random.Random(len(waits or ()))
     try:
         with Client(sock) as c:
-            nxt = time.monotonic()
             while not stop.is_set():
-                st = c.call("status")
+                seen = c.call("status")["endpoint"].get("gate_waits")
                 count[0] += 1
-                nxt += 1.0 / hz
-                time.sleep(max(0.0, nxt - time.monotonic()))
-            if waits is not None:
-                waits.append(st["endpoint"]["gate_waits"])
+                time.sleep((0.5 + rng.random()) / hz)
     except OSError:
         pass  # the run ended under it
+    if waits is not None and seen is not None:
+        waits.append(seen)
+
+
+SCHEDULING = (("normal", []),  # and the lab's 1 kHz settings (docs/realtime.md):
+              ("SCHED_FIFO 80 + mlock", ["loop.priority=80", "loop.mlock=true"]))
+
+
+def fifo_permitted() -> bool:
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except OSError:
+        return False
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    return True
 
 
 def lateness(tmp: Path, seconds: float, rounds: int, sets: list[str]) -> dict:
@@ -241,7 +257,7 @@ def lateness(tmp: Path, seconds: float, rounds: int, sets: list[str]) -> dict:
     alternating (which goes first swaps each round, so a drift in the machine's load does not
     favour either)."""
     rows: dict[str, list[float]] = {"none": [], "status at 50 Hz": []}
-    polls, waits, applied = [], [], set()
+    polls, waits = [], []
     for r in range(rounds):
         for case in (list(rows) if r % 2 == 0 else list(rows)[::-1]):
             d = Daemon(tmp, ["loop.clock=wall", "loop.rate_hz=1000", "open_loop.until_s=0",
@@ -258,8 +274,7 @@ def lateness(tmp: Path, seconds: float, rounds: int, sets: list[str]) -> dict:
                 th.join(5)
                 polls.append(count[0])
             rows[case].append(s["lateness_us"]["p99"])
-            applied.add("priority" in s["rt"]["applied"])
-    return {"rows": rows, "polls": polls, "gate_waits": waits, "fifo": applied == {True}}
+    return {"rows": rows, "polls": polls, "gate_waits": waits}
 
 
 def main() -> None:
@@ -272,12 +287,14 @@ def main() -> None:
     os.chmod(tmp, 0o700)
     print(f"# bench_api: load {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     print("\n## command -> effect (set_reference; wall clock; sim driver)")
-    print("| rate | n | p50 [ms] | p99 [ms] | max [ms] | target [ms] | reply p50/p99 [ms] | "
-          "not in the log |")
-    print("|---|---|---|---|---|---|---|---|")
-    for hz in (100.0, 1000.0):
-        r = latency(tmp, hz, a.commands)
-        print(f"| {hz:g} Hz | {r['n']} | {r['p50_ms']:.2f} | {r['p99_ms']:.2f} | "
+    print("| rate | scheduling | n | p50 [ms] | p99 [ms] | max [ms] | target [ms] | "
+          "reply p50/p99 [ms] | not in the log |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for (name, sets), hz in itertools.product(SCHEDULING, (100.0, 1000.0)):
+        if sets and not fifo_permitted():
+            continue
+        r = latency(tmp, hz, a.commands, sets)
+        print(f"| {hz:g} Hz | {name} | {r['n']} | {r['p50_ms']:.2f} | {r['p99_ms']:.2f} | "
               f"{r['max_ms']:.2f} | {r['target_ms']:.2f} | {r['rtt_p50_ms']:.2f}/"
               f"{r['rtt_p99_ms']:.2f} | {r['lost']} |", flush=True)
     print("\n## the tick with the endpoint idle: instructions per tick (cachegrind)")
@@ -301,14 +318,13 @@ def main() -> None:
         for k in ("update_us", "sink_us", "cpu_us"):
             print(f"| {'on' if logged == 'true' else 'off'} | {k} | {off[k]:.3f} | {on[k]:.3f} "
                   f"| {on[k] - off[k]:+.3f} |")
-    fifo = ["loop.priority=80", "loop.mlock=true"]  # the lab's 1 kHz settings (docs/realtime.md)
-    for name, sets in (("normal scheduling", []), ("SCHED_FIFO 80 + mlock", fifo)):
-        print(f"\n## 1 kHz lateness p99 [us], wall clock, {name}, {a.seconds:g} s per run, "
-              f"{a.rounds} rounds (load {os.getloadavg()[0]:.2f})")
-        r = lateness(tmp, a.seconds, a.rounds, sets)
-        if sets and not r["fifo"]:
+    for name, sets in SCHEDULING:
+        print(f"\n## 1 kHz lateness p99 [us], wall clock, {name} scheduling, {a.seconds:g} s "
+              f"per run, {a.rounds} rounds (load {os.getloadavg()[0]:.2f})")
+        if sets and not fifo_permitted():
             print("(not permitted here: needs root or CAP_SYS_NICE and CAP_IPC_LOCK)")
             continue
+        r = lateness(tmp, a.seconds, a.rounds, sets)
         base = statistics.median(r["rows"]["none"])
         print("| client | runs | median | ratio to none |")
         print("|---|---|---|---|")
