@@ -136,6 +136,10 @@ def test_local_pool_and_dask_give_the_same_table_and_each_row_reruns_alone(tmp_p
             assert t[m] == row[f"tank{t['tank']}.{m}"]
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_sigint_stops_the_study_and_the_same_command_resumes_it(tmp_path):
     study = _study(tmp_path, """
         set = ["rig.duration_s=400"]
@@ -155,8 +159,10 @@ def test_sigint_stops_the_study_and_the_same_command_resumes_it(tmp_path):
     runs = tmp_path / "out" / "runs"
     args = [sys.executable, "-m", "rigd", "study", "--config", str(study), "--out", "out",
             "--jobs", "2", "--no-progress"]
+    # Ctrl-C as at a terminal: a suite started in the background (nohup, `&`) passes SIGINT
+    # down ignored, and Python keeps an ignored SIGINT ignored
     p = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)
+                         text=True, preexec_fn=_default_sigint)
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and len(list(runs.glob("*.json"))) < 2:
         time.sleep(0.02)
