@@ -4,3 +4,5 @@
 cdef class VirtualClock:
     cdef public object period_s, speed, tick, idle  # the loop reads tick; run.py sets idle
     cdef object _time_ns, _sleep, _w0
+    # a C call from the loop (loop.pxd cimports this type); Python callers alike
+    cpdef object next(self)

@@ -31,13 +31,14 @@ import cython
 from rigd.drivers.base import Driver, DriverError
 
 from . import boundary
+from .clock import VirtualClock
 from .control.law import ControlLaw
 from .control.metrics import TankStats
 from .control.signals import Signal
 from .errors import EXIT_OK, FAULTS, SafetyTrip, fault_ending
 from .events import EventLog
 from .record import saturation_mask
-from .safety import Supervisor
+from .safety.supervisor import Supervisor
 from .safety.command import finite
 from .safety.watchdog import INTERRUPT, LinkHung, Watchdog, interrupter, new_beat
 from .timing import PHASES, Histogram, TickTimes
@@ -187,6 +188,17 @@ class Loop:
         res = self.result
         res.started = True
         clock, driver, law, refs, stats = self.clock, self.driver, self.law, self.refs, res.tanks
+        if not (isinstance(law, ControlLaw) and isinstance(self.supervisor, (Supervisor, type(None)))
+                and all(isinstance(s, TankStats) for s in stats)):
+            raise TypeError("Loop: the law must be a ControlLaw, the supervisor a Supervisor or "
+                            "None and the tank statistics TankStats (compiled, the tick calls "
+                            "them as C methods)")
+        # compiled, the tick's own types are C locals (loop.pxd) and their methods C calls; a
+        # clock of another kind (wall, device) is called as Python
+        law_c: ControlLaw = law
+        sup_c: Supervisor = self.supervisor
+        vclock: VirtualClock = clock if isinstance(clock, VirtualClock) else None
+        tank: TankStats
         n = len(refs)
         last_k = (int(round(self.duration_s / self.period_s)) if self.duration_s < math.inf
                   else 1 << 62)  # a run without an end: a stop command, a signal or a fault
@@ -194,14 +206,18 @@ class Loop:
         every_k: cython.Py_ssize_t = max(1, int(0.1 / self.period_s))  # every 0.1 s rig time
         service_k: cython.Py_ssize_t = 0 if service is not None else 1 << 62
         sinks = self.sinks
-        late_ns = self.late_ns
+        late_ns: cython.longlong = self.late_ns
         times = TickTimes(res.histograms())
-        buf, buf_end, j = times.buf, times.size, 0  # raw ns per tick, folded a block at a time
+        buf: cython.longlong[::1] = times.buf  # raw ns per tick, folded a block at a time
+        buf_end: cython.Py_ssize_t = times.size
+        j: cython.Py_ssize_t = 0
         sink_us = 0.0  # the previous tick's sink time: a record cannot hold its own
         perf, wall_ns = time.perf_counter_ns, time.time_ns
         wall0, cpu0 = time.monotonic(), time.process_time()
         next_progress = wall0 + self.progress_s if self.progress and self.progress_s else None
-        t = 0.0
+        t: cython.double = 0.0
+        dt: cython.double
+        lat_ns: cython.longlong
         sup = self.supervisor
         beat, stop = self.beat, self._stop
         ticks: cython.Py_ssize_t = 0  # res.ticks, kept here and written back (it is read
@@ -216,7 +232,10 @@ class Loop:
         rt: cython.double
         t_read: cython.double = float("-inf")  # the last reading's time: it never runs back
         tick = reading = u = None
-        c0 = c1 = c2 = 0
+        c0: cython.longlong = 0
+        c1: cython.longlong = 0
+        c2: cython.longlong = 0
+        c3: cython.longlong
         ending = None
         self.mode = CONTROL
         old_handler = self._watch()
@@ -226,7 +245,7 @@ class Loop:
                 if mode == CONTROL and stop[0] is not None:
                     mode = self._wind_down(t)
                 phase = P_CLOCK
-                tick = clock.next()
+                tick = vclock.next() if vclock is not None else clock.next()
                 if mode == CONTROL and tick.k >= last_k:
                     mode = self.mode = SAFE  # the run's last tick: the pumps go to 0 V
                 c0 = perf()
@@ -253,13 +272,13 @@ class Loop:
                 if mode:  # ramp-down or the safe tick: the loop's own command
                     u = self._exit_command(mode, t, dt, lat_ns, reading, y, yr, yrd)
                 elif sup is None:
-                    u = law.step(t, dt, y, yr, yrd)
+                    u = law_c.step(t, dt, y, yr, yrd)
                     if not finite(u):  # whatever the safety setting: never to a driver
                         raise SafetyTrip("u_nonfinite", f"control law output {list(u)} "
                                          f"([safety] is disabled: the loop's own check)")
                 else:  # a sample that fails the checks never reaches the law
-                    u = sup.command(t, dt, law.step(t, dt, y, yr, yrd)
-                                    if sup.check(t, lat_ns, reading) else None)
+                    u = sup_c.command(t, dt, law_c.step(t, dt, y, yr, yrd)
+                                      if sup_c.check(t, lat_ns, reading) else None)
                 c2 = perf()
                 phase = P_WRITE
                 driver.write(t, u)
@@ -273,7 +292,8 @@ class Loop:
                     res.skipped_ticks += tick.skipped
                     self._skips(t, tick.skipped)
                 for i in range(n):
-                    stats[i].add(t, y[i], yr[i], u[i])
+                    tank = stats[i]
+                    tank.add(t, y[i], yr[i], u[i])
                 buf[j], buf[j + 1], buf[j + 2] = lat_ns, c3 - c0, c1 - c0
                 buf[j + 3], buf[j + 4] = c2 - c1, c3 - c2
                 if sinks:
@@ -290,8 +310,8 @@ class Loop:
                 if j == buf_end:
                     times.fold(j)
                     j = 0
-                if sup is not None and sup.trip is not None:
-                    raise sup.trip  # pumps got 0 V this tick and the tick is recorded
+                if sup is not None and sup_c.trip is not None:
+                    raise sup_c.trip  # pumps got 0 V this tick and the tick is recorded
                 if ticks >= service_k:  # housekeeping (rigd.service): notify, state file
                     service_k = ticks + every_k
                     service(t, ticks)
@@ -342,8 +362,8 @@ class Loop:
         self.mode = EXITING
         self._unwatch(old_handler)
         if P_READ <= phase <= P_WRITE or not self._zero(u):  # the last sample is not at 0 V
-            t, j = self._safe_sample(tick, phase, reading, t, c0, c1, c2, buf, j, sink_us,
-                                     times)
+            t, j = self._safe_sample(tick, phase, reading, t, c0, c1, c2, times.buf, j,
+                                     sink_us, times)
         else:  # the last sample is the pumps at 0 V: their safe state once more, to be sure
             boundary.bounded(driver.safe_state, self.call_s, "safe-state")
         times.fold(j)

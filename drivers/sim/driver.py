@@ -30,7 +30,8 @@ class SimDriver(Driver):
         self.plant.reset()
 
     def read(self, t: float) -> Reading:
-        plant, faults = self.plant, self.faults
+        plant: Plant = self.plant  # compiled: a C local, its methods C calls (driver.pxd)
+        faults = self.faults
         if faults.armed:
             faults.before_read(t, plant)
         plant.advance_to(t)
@@ -39,8 +40,10 @@ class SimDriver(Driver):
         return Reading(t, plant.measure(t))
 
     def write(self, t: float, u: Sequence[float]) -> None:
+        plant: Plant = self.plant
+        faults = self.faults
         self.commanded = u
-        self.plant.command(self.faults.actuate(t, u) if self.faults.armed else u)
+        plant.command(faults.actuate(t, u) if faults.armed else u)
 
     def safe_state(self) -> None:
         self.commanded = self._zero

@@ -9,3 +9,5 @@ cdef class ControlLaw:
     # public: the fast-path test's reference step (tests/test_rt_fastpath.py) steps a copy
     cdef public object _y
     cdef public double _t0
+    # a C call from the loop (loop.pxd cimports this type); Python callers alike
+    cpdef list step(self, double t, double dt, object y, object yr, object yr_dot)

@@ -15,10 +15,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from operator import itemgetter
-from typing import Callable
+from typing import Callable, Sequence
 
 import cython
-from cython.cimports.libc.math import sqrt  # math's in Python, C's when compiled (accel.py)
+from cython.cimports.libc.math import exp, sqrt  # math's in Python, C's when compiled (accel.py)
 
 from . import controllers
 from .controllers.base import Controller
@@ -132,29 +132,46 @@ class ControlLaw:
         """The active law's largest adaptive gain (NaN: none), for the safety supervisor."""
         return self.controller.peak_gain()
 
-    def step(self, t: float, dt: float, y: list[float], yr: list[float],
-             yr_dot: list[float]) -> list[float]:
+    def step(self, t: float, dt: float, y: Sequence[float], yr: Sequence[float],
+             yr_dot: Sequence[float]) -> list[float]:
         """Advance the estimators over dt, then compute and return the pump voltages for y.
 
-        The DO update, the DO rate, e (25) and F (74) are written out per channel here rather
-        than called from observer.py / model.py (the same arithmetic, so the same bits: a test
-        holds the two equal); the tick is the hot path, and calls and lists cost more than the
-        arithmetic."""
+        The DO update and rate, the model's RK4 step, e (25) and F (74) are written out per
+        channel here rather than called from observer.py / model.py (the same arithmetic, so
+        the same bits: a test holds the two equal); the tick is the hot path, and calls and
+        lists cost more than the arithmetic."""
         g: float; a: float; yi: float; xi: float; di: float; v: float; m: float  # C doubles
+        ko: float; ke: float; b: float; x2: float; x3: float; x4: float; xn: float
+        k1: float; k2: float; k3: float; k4: float
         i: cython.Py_ssize_t; n: cython.Py_ssize_t  # and a C index when compiled (accel.py)
         xhat, dhat, yp = self.xhat, self.dhat, self._y
         n = len(xhat)
-        obs = self.observer
+        obs, model = self.observer, self.model
+        k_odd = model.k_odd
         if yp is not None and dt > 0.0:
-            g = obs.gain(dt)
-            dhat = self.dhat = [dhat[i] + g * (yp[i] - xhat[i] - dhat[i])  # DO, exact ZOH
-                                for i in range(n)]  # (observer.step)
-            xhat = self.xhat = self.model.step(xhat, self.u, dt)  # (74) with the applied u
+            g = 1.0 - exp(-obs.alpha * dt)  # the DO's exact ZOH gain (observer.gain)
+            k_even, u0 = model.k_even, self.u
+            dn, xs = [0.0] * n, [0.0] * n
+            for i in range(n):
+                xi = xhat[i]
+                dn[i] = dhat[i] + g * (yp[i] - xi - dhat[i])  # DO, exact ZOH (observer.step)
+                ko, ke = k_odd[i], k_even[i]  # (74) by RK4 with the applied u (model.step)
+                b = ke * u0[i]
+                k1 = ko * sqrt(xi if xi > 0.0 else 0.0) + b
+                x2 = xi + 0.5 * dt * k1
+                k2 = ko * sqrt(x2 if x2 > 0.0 else 0.0) + b
+                x3 = xi + 0.5 * dt * k2
+                k3 = ko * sqrt(x3 if x3 > 0.0 else 0.0) + b
+                x4 = xi + dt * k3
+                k4 = ko * sqrt(x4 if x4 > 0.0 else 0.0) + b
+                xn = xi + dt * (k1 + 2.0 * (k2 + k3) + k4) / 6.0
+                xs[i] = xn if xn > 0.0 else 0.0
+            dhat = self.dhat = dn
+            xhat = self.xhat = xs
             if self.closed_loop:
                 self.held = self.controller.adapt(dt, self.u, self.saturated)
         self._y = y
         a = obs.alpha
-        k_odd = self.model.k_odd
         dd, e, F = [0.0] * n, [0.0] * n, [0.0] * n
         for i in range(n):
             yi, xi, di = y[i], xhat[i], dhat[i]

@@ -116,7 +116,7 @@ class Supervisor:
 
     # ---- per tick ------------------------------------------------------------------------
 
-    def check(self, t: float, lateness_ns: int, reading: Reading) -> bool:
+    def check(self, t: float, lateness_ns: cython.Py_ssize_t, reading: Reading) -> bool:
         """Judge one sample; True when it may reach the law. Trips or resumes as it finds."""
         self.beats += 1
         fault = None
@@ -157,7 +157,7 @@ class Supervisor:
             self._healthy_since = None
         return ok
 
-    def command(self, t: float, dt: float, u: list[float] | None) -> list[float]:
+    def command(self, t: float, dt: float, u: Sequence[float] | None) -> list[float]:
         """What the driver gets for the law's u (None: the sample failed check(), so the last
         command is held); the law is told what was applied."""
         if u is None:

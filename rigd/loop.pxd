@@ -1,0 +1,8 @@
+# The compiled loop's C view of the tick's types (Cython reads this beside loop.py; pure Python
+# ignores it): run() holds its clock, law, supervisor and tank statistics in locals of these
+# types, so its per-tick calls are C calls to their cpdef methods, not Python method calls.
+
+from rigd.clock cimport VirtualClock
+from rigd.control.law cimport ControlLaw
+from rigd.control.metrics cimport TankStats
+from rigd.safety.supervisor cimport Supervisor
