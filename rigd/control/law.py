@@ -142,7 +142,9 @@ class ControlLaw:
         lists cost more than the arithmetic."""
         g: float; a: float; yi: float; xi: float; di: float; v: float; m: float  # C doubles
         ko: float; ke: float; b: float; x2: float; x3: float; x4: float; xn: float
-        k1: float; k2: float; k3: float; k4: float
+        k1: float; k2: float; k3: float; k4: float; pi: float; ri: float; lo: float; hi: float
+        # (each list item is read into a C double first: arithmetic on an item would be
+        # Python float arithmetic, the same bits at the cost of a float object per operation)
         i: cython.Py_ssize_t; n: cython.Py_ssize_t  # and a C index when compiled (accel.py)
         xhat, dhat, yp = self.xhat, self.dhat, self._y
         n = len(xhat)
@@ -153,10 +155,10 @@ class ControlLaw:
             k_even, u0 = model.k_even, self.u
             dn, xs = [0.0] * n, [0.0] * n
             for i in range(n):
-                xi = xhat[i]
-                dn[i] = dhat[i] + g * (yp[i] - xi - dhat[i])  # DO, exact ZOH (observer.step)
+                xi, di, yi, pi = xhat[i], dhat[i], yp[i], u0[i]
+                dn[i] = di + g * (yi - xi - di)  # DO, exact ZOH (observer.step)
                 ko, ke = k_odd[i], k_even[i]  # (74) by RK4 with the applied u (model.step)
-                b = ke * u0[i]
+                b = ke * pi
                 k1 = ko * sqrt(xi if xi > 0.0 else 0.0) + b
                 x2 = xi + 0.5 * dt * k1
                 k2 = ko * sqrt(x2 if x2 > 0.0 else 0.0) + b
@@ -174,10 +176,10 @@ class ControlLaw:
         a = obs.alpha
         dd, e, F = [0.0] * n, [0.0] * n, [0.0] * n
         for i in range(n):
-            yi, xi, di = y[i], xhat[i], dhat[i]
+            yi, xi, di, ri, ko = y[i], xhat[i], dhat[i], yr[i], k_odd[i]
             dd[i] = a * (yi - xi - di)  # dhat_dot (observer.rate)
-            e[i] = yi - yr[i]  # (25)
-            F[i] = k_odd[i] * sqrt(xi if xi > 0.0 else 0.0)  # drift F(xhat) of (74) (model.F)
+            e[i] = yi - ri  # (25)
+            F[i] = ko * sqrt(xi if xi > 0.0 else 0.0)  # drift F(xhat) of (74) (model.F)
         self.dhat_dot = dd
         if t < self.open_loop_until_s:
             u_raw = self.open_loop.update(e, F, dd, yr_dot, t)
@@ -187,12 +189,12 @@ class ControlLaw:
                 self.controller.start(e, F, dd, yr_dot, self.u)
             u_raw = self.controller.update(e, F, dd, yr_dot, t - self._t0)
         self.u_raw = u_raw
-        lo, hi = self.limits.u_min, self.limits.u_max
+        u_min, u_max = self.limits.u_min, self.limits.u_max
         u, sat = [0.0] * n, [False] * n
         for i in range(n):
-            v = u_raw[i]
-            m = lo[i] if lo[i] > v else v  # = min(max(v, lo), hi), NaN passing through alike
-            m = hi[i] if hi[i] < m else m
+            v, lo, hi = u_raw[i], u_min[i], u_max[i]
+            m = lo if lo > v else v  # = min(max(v, lo), hi), NaN passing through alike
+            m = hi if hi < m else m
             u[i] = m
             sat[i] = m != v
         self.u, self.saturated = u, sat

@@ -63,7 +63,9 @@ class SensorChecks:
         n = self.n
         y = reading.levels
         v: float; ymin: float; ymax: float; rate: float; jump: float; high: float
-        age_r: float; i: cython.Py_ssize_t  # C doubles and a C index when compiled (accel.py)
+        age_r: float; prev: float; since: float; i: cython.Py_ssize_t  # C doubles and a C
+        plausible: cython.bint  # index when compiled (accel.py)
+        t_obj: object = t  # the stored times: one float object for every channel
         ok = True
         ymin, ymax, rate, jump = self._ymin, self._ymax, self._rate, self._jump
         yg, tg, stale, stale_s = self.y_good, self._t_good, reading.stale, self._stale_s
@@ -72,36 +74,45 @@ class SensorChecks:
         sy = self._stuck_y
         age_r = t - reading.t  # the sample's own age
         for i in range(n):
-            v = y[i]
+            yo = y[i]  # the level as given, stored as it is
+            v = yo
             tp = tg[i]
             # the common case in one test: finite (v - v == 0), in range, rate (jump) plausible
-            if not (v - v == 0.0 and ymin <= v <= ymax
-                    and (tp is None or abs(v - yg[i]) <= rate * (t - tp) + jump)):
+            plausible = v - v == 0.0 and ymin <= v <= ymax
+            if plausible and tp is not None:
+                prev, since = yg[i], tp
+                plausible = abs(v - prev) <= rate * (t - since) + jump
+            if not plausible:
                 ok = False
                 bad[i] += 1
                 if bad[i] >= self._bad_max and fault is None:
                     fault = self._implausible(t, i, v)
                 continue
             bad[i] = 0
-            yg[i], tg[i] = v, t
+            yg[i], tg[i] = yo, t_obj
             if v > high and fault is None:
                 fault = ("level_high", f"tank {i + 1} level {v:.2f} cm above {high:g} cm")
             if not (stale and stale[i]):
-                fresh[i] = t
+                fresh[i] = t_obj
                 if stuck:
-                    if v != sy[i]:  # a level that moves is not stuck: restart its window
-                        sy[i], self._moved_t[i] = v, None
+                    s = sy[i]
+                    if s is not None:
+                        prev = s
+                    if s is None or v != prev:  # a level that moves is not stuck: restart
+                        # its window
+                        sy[i], self._moved_t[i] = yo, None
                         self._stuck_lo[i] = self._stuck_hi[i] = u_last[i]
                     else:
                         self._stuck(t, i, v, u_last)
-            if stale_s and fault is None and (age_r > stale_s or t - fresh[i] > stale_s):
-                age = max(age_r, t - fresh[i])
-                fault = ("stale", f"tank {i + 1} sample {age:.3f} s old "
-                         f"(limit {stale_s:g} s)")
+            if stale_s and fault is None:
+                since = fresh[i]
+                if age_r > stale_s or t - since > stale_s:
+                    age = max(age_r, t - since)
+                    fault = ("stale", f"tank {i + 1} sample {age:.3f} s old "
+                             f"(limit {stale_s:g} s)")
         if self._pending is not None and fault is None:
             fault, self._pending = self._pending, None
         return None if ok and fault is None else (fault, ok)
-
     def _implausible(self, t: float, i: int, v: float) -> Fault:
         """Why sample v of tank i failed check(), after bad_samples of them in a row."""
         cfg, k = self.cfg, f", {self._bad[i]} sample(s) in a row"
