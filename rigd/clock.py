@@ -22,7 +22,6 @@ so work such as garbage collection (rigd.rt) runs between ticks, never inside on
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import cython
 from typing import Callable
@@ -30,13 +29,18 @@ from typing import Callable
 Idle = Callable[[int, int], None]  # (now_ns, budget_ns): slack the clock can give away
 
 
-@dataclass(slots=True)
+@cython.cclass  # compiled (rigd/accel.py): its fields C fields, read by the loop as C
 class Tick:
-    k: int = -1  # deadline index: t_sched = k period
-    t: float = 0.0  # rig time of this tick [s]
-    dt: float = 0.0  # measured time since the previous tick [s] (0 on the first)
-    lateness_ns: int = 0  # start - deadline
-    skipped: int = 0  # deadlines dropped just before this tick (skip policy)
+    """The clock's current tick: one object per clock, rewritten by each next()."""
+    # its fields, the same in pure Python and compiled (clock.pxd types them)
+    __slots__ = ("k", "t", "dt", "lateness_ns", "skipped")
+
+    def __init__(self) -> None:
+        self.k = -1  # deadline index: t_sched = k period
+        self.t = 0.0  # rig time of this tick [s]
+        self.dt = 0.0  # measured time since the previous tick [s] (0 on the first)
+        self.lateness_ns = 0  # start - deadline
+        self.skipped = 0  # deadlines dropped just before this tick (skip policy)
 
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
@@ -59,7 +63,8 @@ class VirtualClock:
         self.tick = Tick()
 
     def next(self) -> Tick:
-        tk = self.tick
+        t: float  # a C double when compiled
+        tk: Tick = self.tick
         tk.k += 1
         t = tk.k * self.period_s
         tk.dt = t - tk.t if tk.k else 0.0

@@ -31,7 +31,7 @@ import cython
 from rigd.drivers.base import Driver, DriverError
 
 from . import boundary
-from .clock import VirtualClock
+from .clock import Tick, VirtualClock
 from .control.law import ControlLaw
 from .control.metrics import TankStats
 from .control.signals import Signal
@@ -231,7 +231,8 @@ class Loop:
         i: cython.Py_ssize_t
         rt: cython.double
         t_read: cython.double = float("-inf")  # the last reading's time: it never runs back
-        tick = reading = u = None
+        tick: Tick = None
+        reading = u = None
         c0: cython.longlong = 0
         c1: cython.longlong = 0
         c2: cython.longlong = 0

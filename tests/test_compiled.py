@@ -31,6 +31,7 @@ objs = {
     ("rigd.safety.command", "CommandFilter"): sup.commands,
     ("rigd.control.metrics", "TankStats"): build.tank_stats(cfg)[0],
     ("rigd.clock", "VirtualClock"): build.clock(cfg, drv),
+    ("rigd.clock", "Tick"): build.clock(cfg, drv).tick,
     ("rigd.drivers.sim.plant", "Plant"): drv.plant,
 }
 out = {"status": accel.status(), "classes": {}}
@@ -53,7 +54,8 @@ print(json.dumps(out))
 CLASSES = (("rigd.control.law", "ControlLaw"), ("rigd.control.controllers.ablsmc", "ABLSMC"),
            ("rigd.safety.supervisor", "Supervisor"), ("rigd.safety.sensors", "SensorChecks"),
            ("rigd.safety.command", "CommandFilter"), ("rigd.control.metrics", "TankStats"),
-           ("rigd.clock", "VirtualClock"), ("rigd.drivers.sim.plant", "Plant"))
+           ("rigd.clock", "VirtualClock"), ("rigd.clock", "Tick"),
+           ("rigd.drivers.sim.plant", "Plant"))
 PXD_FIELD = re.compile(r"^\s+cdef\s+(public\s+|readonly\s+)?(\w+)\s+([\w, ]+?)\s*(#.*)?$", re.M)
 
 
@@ -64,7 +66,7 @@ def _run(pure: bool) -> dict:
 def _pxd(mod: str, name: str) -> dict[str, bool]:
     """The .pxd's fields of class `name`: {field: public (or readonly)}."""
     text = accel.source(mod).with_suffix(".pxd").read_text()
-    body = text.split(f"cdef class {name}:", 1)[1]
+    body = text.split(f"cdef class {name}:", 1)[1].split("\ncdef class ", 1)[0]  # to the next
     out = {}
     for m in PXD_FIELD.finditer(body):
         for field in m.group(3).split(","):
