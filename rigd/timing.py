@@ -23,6 +23,15 @@ PHASES = ("read", "update", "write", "sink")
 BLOCK = 1024  # ticks per fold of the raw timing buffer (replay folds alike: identical sums)
 
 
+def _buckets(us):
+    """The bucket of each duration of a numpy array [us], as add() computes it."""
+    import numpy as np
+
+    b = (np.log(np.maximum(us, _LO_US) / _LO_US) * _SCALE).astype(np.int64) + 1
+    b[us < _LO_US] = 0
+    return np.minimum(b, _NB - 1)
+
+
 class Histogram:
     """Counts of durations [us]; bucket 0 holds values below 0.1 us (e.g. exact zeros)."""
 
@@ -72,17 +81,21 @@ class Histogram:
         if len(ns) == 0:
             return
         us = np.maximum(ns, 0) * 1e-3
-        self.n += len(us)
-        self.total_us += float(us.sum())
-        top = float(us.max())
-        if top > self.max_us:
-            self.max_us = top
-        b = (np.log(np.maximum(us, _LO_US) / _LO_US) * _SCALE).astype(np.int64) + 1  # as add()
-        b[us < _LO_US] = 0
-        bc = np.bincount(np.minimum(b, _NB - 1), minlength=_NB)
+        self.merge(len(us), float(us.sum()), float(us.max()),
+                   np.bincount(_buckets(us), minlength=_NB))
+
+    def merge(self, n: int, total_us: float, max_us: float, bucket_counts) -> None:
+        """Fold in n durations given by their sum, their max and their counts per bucket."""
+        import numpy as np
+
+        self.n += n
+        self.total_us += total_us
+        if max_us > self.max_us:
+            self.max_us = max_us
         counts = self.counts
-        for i in np.flatnonzero(bc).tolist():
-            counts[i] += int(bc[i])
+        nz = np.flatnonzero(bucket_counts)
+        for i, c in zip(nz.tolist(), bucket_counts[nz].tolist()):  # Python ints, not numpy's
+            counts[i] += c
 
     def histogram(self) -> dict[str, list]:
         """Counts in coarse bins [previous edge, edge) [us], the last bin open-ended; each fine
@@ -119,11 +132,18 @@ class TickTimes:
         self.hist = hist if hist is not None else {name: Histogram() for name in self.NAMES}
 
     def fold(self, j: int) -> None:
-        """Fold the first j // COLS rows of the buffer into the histograms."""
+        """Fold the first j // COLS rows of the buffer into the histograms: every column at
+        once, in a contiguous copy per column, so each column's sum is numpy's pairwise sum
+        of that column alone, as Histogram.add_ns (replay) takes it: the same bits (a test
+        holds the two equal), in a dozen numpy calls a block instead of six times as many."""
         if j <= 0:
             return
         import numpy as np
 
-        rows = np.frombuffer(self.buf, dtype=np.int64, count=j).reshape(-1, self.COLS)
+        cols = np.frombuffer(self.buf, dtype=np.int64, count=j).reshape(-1, self.COLS).T.copy()
+        us = np.maximum(cols, 0) * 1e-3
+        total, top = us.sum(axis=1).tolist(), us.max(axis=1).tolist()
+        b = _buckets(us) + np.arange(0, self.COLS * _NB, _NB)[:, None]  # a bin range per column
+        bc = np.bincount(b.ravel(), minlength=self.COLS * _NB).reshape(self.COLS, _NB)
         for c, name in enumerate(self.NAMES):
-            self.hist[name].add_ns(rows[:, c])
+            self.hist[name].merge(cols.shape[1], total[c], top[c], bc[c])

@@ -47,6 +47,24 @@ def test_tick_times_fold_partial_blocks_and_keep_columns_apart():
     assert tt.hist["lateness"].max_us == 9.0 and tt.hist["sink"].max_us == 9.005
 
 
+def test_tick_times_fold_is_bit_identical_to_add_ns_per_column():
+    """The loop folds every column at once; replay takes each column with add_ns: the same
+    counts, maxima and sums to the last bit (numpy's pairwise sum of each column alone)."""
+    rng = np.random.default_rng(7)
+    for rows in (1, 7, 8, 9, 127, 128, 129, 513, 1024):
+        for scale in (10**3, 10**5, 10**9):
+            block = rng.integers(-50, scale, size=(rows, TickTimes.COLS), dtype=np.int64)
+            tt = TickTimes(block=1024)
+            tt.buf[:block.size] = tt.buf.__class__("q", block.ravel().tolist())
+            tt.fold(block.size)
+            for c, name in enumerate(TickTimes.NAMES):
+                h = Histogram()
+                h.add_ns(block[:, c].copy())
+                got = tt.hist[name]
+                assert (got.n, got.counts, got.max_us) == (h.n, h.counts, h.max_us), name
+                assert got.total_us.hex() == h.total_us.hex(), (rows, scale, name)
+
+
 def test_coarse_histogram_bins_sum_to_the_count():
     h = Histogram()
     for us in (0.0, 0.5, 1.0, 3.0, 80.0, 150.0, 4e4, 3e6):
