@@ -11,3 +11,4 @@ cdef class ControlLaw:
     cdef public double _t0
     # a C call from the loop (loop.pxd cimports this type); Python callers alike
     cpdef list step(self, double t, double dt, object y, object yr, object yr_dot)
+    cpdef double peak_gain(self)  # a C call from the supervisor's command filter

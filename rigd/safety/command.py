@@ -37,7 +37,7 @@ class CommandFilter:
     # its fields, the same in pure Python and compiled (command.pxd types them)
 
     __slots__ = ("n", "law", "fault", "_umin", "_umax", "_slew", "_dry_s", "_dry_u", "_dry_rise",
-                 "_gmax", "_gains", "zero", "_levels", "_dry_t", "_dry_y")
+                 "_gmax", "zero", "_levels", "_dry_t", "_dry_y")
 
     def __init__(self, cfg: SafetyConfig, n: int, law: ControlLaw,
                  levels: list[float]) -> None:
@@ -45,7 +45,6 @@ class CommandFilter:
         guard; the sensor checks own it)."""
         self.n, self.law = n, law
         self.fault: Fault | None = None  # why the last filter() returned None
-        self._gains = law.peak_gain  # every tank's gain group
         self.retune(cfg)
         self.zero = [0.0] * n
         self._levels = levels
@@ -65,7 +64,8 @@ class CommandFilter:
                u_last: Sequence[float]) -> list[float] | None:
         """The command to send for the law's u (`u_last`: the last one sent), or None (a
         fault, in `fault`): the caller trips and sends zeroed()."""
-        if self._gains() > self._gmax:  # NaN (no adaptive law) passes
+        if self.law.peak_gain() > self._gmax:  # every tank's gain group; NaN (no adaptive
+            # law) passes
             self.fault = self._gain_fault()
             return None
         v: float; lo: float; hi: float  # C doubles when compiled (rigd/accel.py)
