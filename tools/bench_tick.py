@@ -2,7 +2,7 @@
 with a baseline revision in one run (issue 15's "at least 250 k ticks/s per process").
 
     .venv/bin/python tools/bench_tick.py [--base REV] [--rounds 3] [--reps 3] [--pure-reps 1]
-                                         [--calls]
+                                         [--calls] [--instructions [KIND ...]]
 
 The default job is config/sim.toml (two tanks, the orifice coupling, 100 Hz on the virtual
 clock, 980 s of rig time) with the log off, as `rigd --config config/sim.toml --no-log` and a
@@ -14,6 +14,10 @@ then RIGD_PURE=1), the trees alternating which goes first; an interpreter runs e
 the process's CPU over the run: start-up and the summary excluded), as the median and the best
 over all runs; the ratio is this / base of each. The machine's load average is printed beside.
 --calls adds each part of the tick timed on its own (timeit in one interpreter per tree).
+--instructions adds the figure the machine's load does not move: instructions per tick
+(valgrind's cachegrind, compiled), from the default job run to 400 s and to 800 s of rig time
+(both after the valve opens at 179 s), their difference over the 40,000 ticks between, so
+start-up cancels out (loop.gc=normal: the gc by allocation counts, alike on both sides).
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import argparse
 import json
 import os
 import statistics
+import subprocess
 import sys
 from pathlib import Path
 
@@ -104,6 +109,34 @@ def calls(trees: dict[str, Path], rounds: int) -> None:
             print(f"| {part} | {b:.0f} | {t:.0f} | **{t / b:.2f}** |")
 
 
+# the default job to rig time argv[1], law argv[2], as a study's run takes it (execute())
+JOB = r"""
+import sys
+from rigd.config import load
+from rigd.run import execute
+cfg = load("config/sim.toml", [f"controller.kind={sys.argv[2]}", "log.enabled=false",
+                               f"rig.duration_s={sys.argv[1]}", "loop.gc=normal"])
+_, res = execute(cfg, progress=False, handle_signals=False)
+assert res.exit_code == 0 and not res.tick_modules["source"], (res.stop_reason, res.tick_modules)
+"""
+SHORT_S, LONG_S, RATE_HZ = 400.0, 800.0, 100.0
+
+
+def instructions(tree: Path, kind: str) -> float:
+    """Instructions per tick of the default job in `tree`, compiled (cachegrind)."""
+    counts = []
+    for dur in (SHORT_S, LONG_S):
+        env = {**os.environ, "PYTHONPATH": str(tree), "RIGD_PURE": "0", "PYTHONHASHSEED": "0"}
+        p = subprocess.run(["valgrind", "--tool=cachegrind", "--cache-sim=no",
+                            "--cachegrind-out-file=/dev/null", sys.executable, "-c", JOB,
+                            str(dur), kind], cwd=tree, env=env, capture_output=True, text=True)
+        refs = [ln for ln in p.stderr.splitlines() if "I   refs" in ln or "I refs" in ln]
+        if p.returncode != 0 or not refs:
+            raise SystemExit(f"bench_tick: {tree}: cachegrind failed: {p.stderr[-800:]}")
+        counts.append(int(refs[-1].split(":")[1].replace(",", "")))
+    return (counts[1] - counts[0]) / ((LONG_S - SHORT_S) * RATE_HZ)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--base", default=None, help="baseline revision (default: merge base "
@@ -116,6 +149,9 @@ def main(argv: list[str] | None = None) -> int:
                     "interpreter (RIGD_PURE=1, about 8 s each)")
     ap.add_argument("--calls", action="store_true", help="also time the tick's calls one at "
                     "a time (law step, safety, metrics, clock, coupled plant)")
+    ap.add_argument("--instructions", nargs="*", metavar="KIND", default=None,
+                    help="also count instructions per tick with cachegrind, for these laws "
+                    "(default: ablsmc; about 1 min per law and tree)")
     args = ap.parse_args(argv)
     rev = args.base or git("merge-base", "HEAD", "main")
     trees = {"base": baseline(rev), "this": ROOT}
@@ -154,6 +190,13 @@ def main(argv: list[str] | None = None) -> int:
                   f"**{tm / bm:.2f}**, {tb / bb:.2f} |")
     if args.calls:
         calls(trees, max(args.rounds, 3))
+    if args.instructions is not None:
+        print("\ninstructions per tick, compiled (cachegrind: the default job to 800 s minus to "
+              "400 s, over 40,000 ticks)\n")
+        print("| law | base | this | this / base |\n|---|---|---|---|")
+        for kind in args.instructions or ["ablsmc"]:
+            b, t = (instructions(trees[name], kind) for name in ("base", "this"))
+            print(f"| {kind} | {b:,.0f} | {t:,.0f} | **{t / b:.3f}** |", flush=True)
     return 0
 
 
