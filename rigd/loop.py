@@ -188,7 +188,8 @@ class Loop:
         res = self.result
         res.started = True
         clock, driver, law, refs, stats = self.clock, self.driver, self.law, self.refs, res.tanks
-        if not (isinstance(law, ControlLaw) and isinstance(self.supervisor, (Supervisor, type(None)))
+        if not (isinstance(law, ControlLaw)
+                and (self.supervisor is None or isinstance(self.supervisor, Supervisor))
                 and all(isinstance(s, TankStats) for s in stats)):
             raise TypeError("Loop: the law must be a ControlLaw, the supervisor a Supervisor or "
                             "None and the tank statistics TankStats (compiled, the tick calls "

@@ -189,3 +189,18 @@ def test_a_blocked_read_is_a_link_fault_on_the_virtual_clock(make_loop):
     assert "did not return within 0.3 s" in res.events[-1].message
     assert "in read()" in res.events[-1].message and "pumps zeroed" in res.events[-1].message
     assert res.ticks == 50 and sink.records[-1][fields(2).index("u1")] == 0.0
+
+
+def test_the_loop_refuses_a_law_that_is_not_a_control_law():
+    """Compiled, the tick calls its law, supervisor and tank statistics as C methods of their
+    types (loop.pxd): anything else is a TypeError naming the type, before any tick (compiled
+    at construction, by the argument's type; pure when run() starts)."""
+    from rigd.loop import Loop
+
+    cfg = load(None, ["log.enabled=false", "rig.duration_s=1"])
+    drv = build.driver(cfg)
+    drv.open()
+    with pytest.raises(TypeError, match="ControlLaw"):
+        Loop(drv, object(), build.references(cfg), build.clock(cfg), 1.0, 0.01,
+             build.tank_stats(cfg)).run()
+    assert drv.commanded == [0.0, 0.0]  # no tick reached the pumps
