@@ -136,6 +136,26 @@ def test_local_pool_and_dask_give_the_same_table_and_each_row_reruns_alone(tmp_p
             assert t[m] == row[f"tank{t['tank']}.{m}"]
 
 
+def test_a_dask_pool_run_again_on_the_same_row_keys_gives_the_new_results():
+    """rigd tune runs each trial batch on row keys 0..n: a batch never gets an earlier one's
+    results (the client hands back a released future whose key is submitted again)."""
+    from distributed import LocalCluster
+
+    from rigd.study import worker
+    from rigd.study.executors import DaskPool
+
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=True, host="127.0.0.1",
+                      dashboard_address=None, worker_dashboard_address=None) as cluster:
+        pool = DaskPool(cluster.scheduler_address)
+        try:
+            for call in range(10):
+                got = pool.run(worker.failed, [(k, (f"call {call} row {k}",)) for k in range(4)])
+                assert {k: r["error"] for k, r in got} == {k: f"call {call} row {k}"
+                                                           for k in range(4)}
+        finally:
+            pool.close()
+
+
 def test_sigint_stops_the_study_and_the_same_command_resumes_it(tmp_path):
     study = _study(tmp_path, """
         set = ["rig.duration_s=400"]

@@ -7,6 +7,7 @@ failed record instead of ending the study.
 
 from __future__ import annotations
 
+import itertools
 import os
 import uuid
 from collections import deque
@@ -115,6 +116,7 @@ class DaskPool:
 
         self.address = address
         self._tag = uuid.uuid4().hex[:12]  # task keys unique on a shared scheduler
+        self._calls = itertools.count()  # and across run() calls (see run)
         try:
             self.client = Client(address, timeout="30s", set_as_default=False)
         except OSError as exc:
@@ -129,10 +131,14 @@ class DaskPool:
     def run(self, fn: Callable[..., dict], tasks: Iterable[Task]) -> Iterator[tuple[int, dict]]:
         from distributed import as_completed
 
+        # a key submitted again while the client still holds its released future (the release
+        # is applied on the client's event loop, later) returns that future: the last call's
+        # result. rigd tune calls run() per trial batch with the same row keys, hence the call.
+        call = next(self._calls)
         futures = {}
         for key, args in tasks:
             futures[self.client.submit(fn, *args, pure=False,
-                                       key=f"rigd-study-{self._tag}-{key}")] = key
+                                       key=f"rigd-study-{self._tag}-{call}-{key}")] = key
         self._futures = list(futures)
         for f in as_completed(futures, loop=self.client.loop):
             key = futures.pop(f)
