@@ -2,10 +2,19 @@
 on the virtual clock, reduced to one flat record of the summary. A pure function of its
 arguments (the base config's text and the row's overrides), so any process on any machine
 gives the same record, timing fields aside. The worker keeps its imports between rows.
+
+The collector: the daemon's default (loop.gc = "freeze") makes a full collection as each run
+starts and another as it ends, each a scan of the whole heap: 20 ms in a pool worker, 80 ms in
+a Dask worker (Dask's own objects), twice a row, 7 % and 25 % of a 0.6 s run. A worker instead
+freezes what is alive after its first row (its imports, a Dask worker's own state: long-lived,
+never scanned again) once, and runs every row with loop.gc = "normal": the young generations
+take each run's garbage. The collector's schedule changes no figure of a run (the rerun command,
+which runs with the default, gives the row's figures exactly).
 """
 
 from __future__ import annotations
 
+import gc
 import time
 from typing import Any
 
@@ -16,6 +25,8 @@ from ..summary import summarise
 from .spec import METRICS
 
 TIMING = ("wall_s", "ticks_per_s", "cpu_s")  # differ from run to run; every other field is exact
+ROW_SETS = ("loop.gc=normal",)  # what a worker puts over every row (see above)
+_frozen = False  # this process's long-lived heap is frozen (after its first row)
 
 
 def init() -> None:
@@ -32,7 +43,14 @@ def run_row(text: str, source: str, sets: tuple[str, ...], log_path: str | None 
     log = (f'log.path={_quoted(log_path)}', "log.enabled=true") if log_path else (
         "log.enabled=false",)
     try:
-        cfg = loads(text, [*sets, *log], source)
+        return _run(text, source, [*sets, *ROW_SETS, *log], t0)
+    finally:
+        _freeze_once()
+
+
+def _run(text: str, source: str, sets: list[str], t0: float) -> dict[str, Any]:
+    try:
+        cfg = loads(text, sets, source)
         _, res = execute(cfg, progress=False, handle_signals=False)
         s = summarise(cfg, res)
     except ConfigError as exc:
@@ -42,6 +60,15 @@ def run_row(text: str, source: str, sets: tuple[str, ...], log_path: str | None 
     if res.exit_code == EXIT_ERROR:  # the loop caught a defect (a law that raised): no result
         return failed(res.stop_reason, t0)
     return record(s, time.perf_counter() - t0)
+
+
+def _freeze_once() -> None:
+    """After the process's first row: its garbage collected, everything alive frozen."""
+    global _frozen
+    if not _frozen:
+        gc.collect()
+        gc.freeze()
+        _frozen = True
 
 
 def _quoted(path: str) -> str:
