@@ -1,22 +1,31 @@
 """Benchmark of rigd study, every figure beside its target in one run:
 
     .venv/bin/python tools/bench_study.py [--runs 1000] [--scaling-runs 12] [--json OUT]
+    .venv/bin/python tools/bench_study.py --baseline DIR [--repeat 2] ...
 
 1. ticks/s of one worker process on summary-only runs of the default job (the run's own
    figure: ticks / wall of the loop), and what a row costs around the run (config from text,
-   summary, record);
+   summary, record), in this process after one warm row, as a worker runs them;
 2. pool scaling: the same runs on 1 process and on one per core (speed-up / cores);
 3. Dask's overhead: those runs on a LocalCluster on loopback (one single-threaded worker per
-   core) against the local pool (2 and 3 on warm workers, their start-up timed apart, the
-   pools alternating, best of --rounds);
+   core) against the local pool, with Dask's default worker settings and with the workers'
+   statistical profiler off (distributed.worker.profile.enabled = False: docs/studies.md
+   recommends it) (2 and 3 on warm workers, their start-up timed apart, the pools
+   alternating, best of --rounds; no task key is submitted twice);
 4. the wall time of a `rigd study` of --runs plants of the default job (the rig's k1..k4
    +-20 %), end to end: expansion, runs, table, report, plots.
+--baseline DIR: the same figures of the rigd checkout DIR (compiled: `python
+DIR/tools/compile.py`) and of this one, each in its own process (PYTHONPATH=DIR: its pools'
+workers and its `rigd study` import DIR's rigd; rigd.drivers stays the venv's, so DIR's
+drivers/ must equal this checkout's), the two alternating --repeat times; each figure's best
+over the repeats (its range beside it) and after / before.
 The machine's load average is printed with the figures: on a shared machine they move with it.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import logging
 import os
@@ -28,23 +37,27 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+sys.path.append(str(ROOT))  # after PYTHONPATH: a --baseline leg imports the baseline's rigd
 
 from rigd.study.executors import DaskPool, LocalPool, cores  # noqa: E402
 from rigd.study.worker import run_row  # noqa: E402
 
 SIM = ROOT / "config" / "sim.toml"
+_keys = itertools.count()  # every task its own key (a key submitted twice may be answered
+# with the first result by a Dask client that still holds it: rigd before 5e183f2)
 
 
 def _tasks(n: int, duration: float | None = None):
     text = SIM.read_text()
     extra = (f"rig.duration_s={duration}",) if duration else ()
-    return [(i, (text, str(SIM), (*extra, f"driver.tanks[0].k_odd={-0.1795 * (0.9 + 0.2 * i / n)}"),
-                 None)) for i in range(n)]
+    return [(next(_keys), (text, str(SIM), (*extra, f"driver.tanks[0].k_odd="
+                           f"{-0.1795 * (0.9 + 0.2 * i / n)}"), None)) for i in range(n)]
 
 
 def per_process(n: int) -> dict:
-    """n runs in this process, one after another (as a worker does)."""
+    """n runs in this process, one after another, after a warm row (as a worker does)."""
+    (_, warm_row), = _tasks(1, duration=1.0)
+    run_row(*warm_row)
     out = []
     for _, args in _tasks(n):
         t0 = time.perf_counter()
@@ -80,21 +93,129 @@ def compare(pools: dict, tasks, rounds: int) -> dict[str, float]:
     return best
 
 
-def study_wall(runs: int, jobs: int) -> float:
+def study_wall(runs: int, jobs: int) -> tuple[float, float]:
+    """The study's wall time and the CPU time of all its processes (the pool's workers are
+    joined by their parent, so RUSAGE_CHILDREN holds them): on a loaded machine the wall
+    moves with the load, the CPU time much less."""
     with tempfile.TemporaryDirectory() as d:
         s = Path(d) / "default.toml"
         s.write_text(f'[study]\nbase = "{SIM}"\n[random]\nsamples = {runs}\nseed = 1\n'
                      + "".join(f'[[random.vary]]\nkey = "driver.tanks[{i}].{k}"\n'
                                'dist = "uniform"\nlow = 0.8\nhigh = 1.2\nrelative = true\n'
                                for i in (0, 1) for k in ("k_odd", "k_even")))
+        import resource
+
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         p = subprocess.run([sys.executable, "-m", "rigd", "study", "--config", str(s),
                             "--out", str(Path(d) / "out"), "--jobs", str(jobs),
                             "--no-progress"], capture_output=True, text=True, cwd=d)
         wall = time.perf_counter() - t0
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
         if p.returncode:
             raise SystemExit(f"bench: the study failed: {p.stderr[-2000:]}")
-        return wall
+        return wall, (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)
+
+
+def figures(runs: int, m: int, rounds: int) -> dict:
+    """Every figure of this checkout (or PYTHONPATH's rigd), measured in this process."""
+    import dask
+    from distributed import LocalCluster
+
+    n = cores()
+    load0 = os.getloadavg()
+    pp = per_process(3)
+    one, s1 = warm(LocalPool(1), 1)
+    many, sn = warm(LocalPool(n), n)
+    kw = dict(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+              dashboard_address=None, worker_dashboard_address=None,
+              silence_logs=logging.CRITICAL)
+    t0 = time.perf_counter()
+    with LocalCluster(**kw) as c1:
+        with dask.config.set({"distributed.worker.profile.enabled": False}):
+            c2 = LocalCluster(**kw)  # the nanny hands the config to its worker process
+        with c2:
+            dask1, _ = warm(DaskPool(c1.scheduler_address), n)
+            dask2, _ = warm(DaskPool(c2.scheduler_address), n)
+            sd = time.perf_counter() - t0
+            best = compare({"one": one, "many": many, "dask": dask1, "dask_noprof": dask2},
+                           _tasks(m), rounds)
+            dask1.close()
+            dask2.close()
+    one.close()
+    many.close()
+    tw, tc = study_wall(runs, n)
+    return {"cores": n, "runs": runs, "m": m, "rounds": rounds, **pp, **best, "s1": s1,
+            "sn": sn, "sd": sd, "study_s": tw, "study_cpu_s": tc, "load": [load0[0], os.getloadavg()[0]],
+            "rigd": str(Path(sys.modules["rigd"].__file__).parents[1])}
+
+
+def table(f: dict) -> list[tuple[str, str, str, float, str]]:
+    """(figure, rigd's value, target, the value as a number: bigger is better if the target
+    says >=, ratio)."""
+    n, m, r = f["cores"], f["m"], f["rounds"]
+    run_s = f["ticks"] / f["ticks_per_s"]
+    t1, tn = f["one"], f["many"]
+    rows = [("ticks/s per process, summary-only default job (median of 3)",
+             f"{f['ticks_per_s']:,.0f}", ">= 250,000", f["ticks_per_s"],
+             f"{f['ticks_per_s'] / 250_000:.2f}x of target"),
+            ("cost of a row around its run (config from text, summary, record)",
+             f"{f['overhead_ms']:.1f} ms", "", f["overhead_ms"],
+             f"{f['overhead_ms'] / 1e3 / run_s * 100:.2f} % of the run"),
+            (f"pool scaling, {m} runs on 1 and {n} processes (best of {r})",
+             f"{t1 / tn:.2f}x", f">= {0.9 * n:.1f}x", t1 / tn, f"{t1 / tn / n:.2f} of the cores")]
+    for k, how in (("dask", "default workers"), ("dask_noprof", "workers' profiler off")):
+        rows.append((f"Dask LocalCluster ({n} single-threaded workers, {how}) against the "
+                     f"pool, {m} runs (best of {r})", f"{100 * (f[k] / tn - 1):+.1f} %",
+                     "<= +15 %", 100 * (f[k] / tn - 1), f"{f[k] / tn:.3f}x"))
+    rows.append((f"rigd study of {f['runs']} runs of the default job on {n} cores, end to end",
+                 f"{f['study_s']:.0f} s", "<= 300 s" if f["runs"] == 1000 else "",
+                 f["study_s"], f"{f['study_s'] / f['runs']:.3f} s a run"))
+    rows.append((f"the same study's CPU time, all its processes (/ {n}: its wall on {n} idle "
+                 "cores)", f"{f['study_cpu_s']:.0f} s", "", f["study_cpu_s"],
+                 f"{f['study_cpu_s'] / n:.0f} s / {n}"))
+    return rows
+
+
+def leg(root: Path, a) -> dict:
+    """The figures of checkout `root`, in a process of their own."""
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "f.json"
+        env = {**os.environ, "PYTHONPATH": str(root)}
+        subprocess.run([sys.executable, __file__, "--runs", str(a.runs), "--scaling-runs",
+                        str(a.scaling_runs), "--rounds", str(a.rounds), "--json", str(out)],
+                       env=env, check=True, stdout=subprocess.DEVNULL)
+        return json.loads(out.read_text())["figures"]
+
+
+def against(base: Path, a) -> None:
+    """Baseline and this checkout alternating; each figure's best and its range."""
+    legs: dict[str, list[dict]] = {"before": [], "after": []}
+    for i in range(a.repeat):
+        for name, root in (("before", base), ("after", ROOT)):
+            print(f"bench: {name} ({root}), {i + 1} of {a.repeat}", file=sys.stderr, flush=True)
+            legs[name].append(leg(root, a))
+    tabs = {k: [table(f) for f in v] for k, v in legs.items()}
+    print(f"rigd study benchmark: {legs['after'][0]['cores']} cores; before = {base}, after = "
+          f"{ROOT}; best of {a.repeat} alternating legs each (range in brackets); load "
+          "average at each leg's start and end: " + "; ".join(
+              f"{k} " + ", ".join(f"{f['load'][0]:.2f}-{f['load'][1]:.2f}" for f in v)
+              for k, v in legs.items()) + "\n")
+    print("| figure | before | after | target | after / before |\n|---|---|---|---|---|")
+    for j, row in enumerate(tabs["after"][0]):
+        cells = []
+        for k in ("before", "after"):
+            vals = [t[j][3] for t in tabs[k]]
+            up = row[2].startswith(">=")
+            i = max(range(len(vals)), key=lambda x: vals[x] if up else -vals[x])
+            span = f" ({tabs[k][vals.index(min(vals))][j][1]} .. " \
+                   f"{tabs[k][vals.index(max(vals))][j][1]})" if len(vals) > 1 else ""
+            cells.append((tabs[k][i][j][1] + span, vals[i]))
+        (b, vb), (c, vc) = cells
+        ratio = f"{vc / vb:.3f}" if "%" not in row[1] else f"{vc - vb:+.1f} points"
+        print(f"| {row[0]} | {b} | {c} | {row[2]} | {ratio} |")
+    if a.json:
+        Path(a.json).write_text(json.dumps(legs, indent=1))
 
 
 def main() -> None:
@@ -103,56 +224,24 @@ def main() -> None:
     ap.add_argument("--scaling-runs", type=int, default=0, help="runs of 2 and 3 (default: "
                     "8 per core)")
     ap.add_argument("--rounds", type=int, default=2, help="alternating rounds of 2 and 3")
+    ap.add_argument("--baseline", metavar="DIR", help="a compiled rigd checkout to compare "
+                    "against, figure by figure")
+    ap.add_argument("--repeat", type=int, default=2, help="legs of each with --baseline")
     ap.add_argument("--json", metavar="OUT", help="write the figures as JSON")
     a = ap.parse_args()
-    n = cores()
-    m = a.scaling_runs or 8 * n
-    load0 = os.getloadavg()
-    rows = []
-    pp = per_process(3)
-    rows.append(("ticks/s per process, summary-only default job (median of 3)",
-                 f"{pp['ticks_per_s']:,.0f}", ">= 250,000",
-                 f"{pp['ticks_per_s'] / 250_000:.2f}x of target"))
-    rows.append(("cost of a row around its run (config from text, summary, record)",
-                 f"{pp['overhead_ms']:.1f} ms", "",
-                 f"{pp['overhead_ms'] / 1e3 / (pp['ticks'] / pp['ticks_per_s']) * 100:.2f} % "
-                 "of the run"))
-    from distributed import LocalCluster
-
-    tasks = _tasks(m)
-    one, s1 = warm(LocalPool(1), 1)
-    many, sn = warm(LocalPool(n), n)
-    t0 = time.perf_counter()
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, worker_dashboard_address=None,
-                      silence_logs=logging.CRITICAL) as cluster:
-        dask, sd = warm(DaskPool(cluster.scheduler_address), n)
-        sd += time.perf_counter() - t0
-        best = compare({"one": one, "many": many, "dask": dask}, tasks, a.rounds)
-        dask.close()
-    one.close()
-    many.close()
-    t1, tn, td = best["one"], best["many"], best["dask"]
-    rows.append((f"pool scaling, {m} runs: 1 process {t1:.1f} s, {n} processes {tn:.1f} s "
-                 f"(best of {a.rounds}; start-up {s1:.1f} / {sn:.1f} s apart)",
-                 f"{t1 / tn:.2f}x on {n} cores", f">= {0.9 * n:.1f}x",
-                 f"{t1 / tn / n:.2f} of the cores"))
-    rows.append((f"Dask LocalCluster ({n} single-threaded workers) against the pool, {m} runs: "
-                 f"{td:.1f} s vs {tn:.1f} s (best of {a.rounds}; cluster start {sd:.1f} s apart)",
-                 f"{100 * (td / tn - 1):+.1f} %", "<= +15 %", f"{td / tn:.3f}x"))
-    tw = study_wall(a.runs, n)
-    rows.append((f"rigd study of {a.runs} runs of the default job on {n} cores, end to end",
-                 f"{tw:.0f} s", "<= 300 s" if a.runs == 1000 else "",
-                 f"{tw / a.runs:.3f} s a run"))
-    load1 = os.getloadavg()
-    print(f"rigd study benchmark: {n} cores, load average {load0[0]:.2f} at the start, "
-          f"{load1[0]:.2f} at the end\n")
+    a.scaling_runs = a.scaling_runs or 8 * cores()
+    if a.baseline:
+        return against(Path(a.baseline).resolve(), a)
+    f = figures(a.runs, a.scaling_runs, a.rounds)
+    print(f"rigd study benchmark: {f['cores']} cores, rigd from {f['rigd']}, load average "
+          f"{f['load'][0]:.2f} at the start, {f['load'][1]:.2f} at the end (pools started "
+          f"apart: 1 process {f['s1']:.1f} s, {f['cores']} {f['sn']:.1f} s, the two "
+          f"clusters {f['sd']:.1f} s)\n")
     print("| figure | rigd | target | ratio |\n|---|---|---|---|")
-    for r in rows:
-        print("| " + " | ".join(r) + " |")
+    for r in table(f):
+        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[4]} |")
     if a.json:
-        Path(a.json).write_text(json.dumps({"cores": n, "load": [load0, load1], "rows": rows},
-                                           indent=1))
+        Path(a.json).write_text(json.dumps({"figures": f, "rows": table(f)}, indent=1))
 
 
 if __name__ == "__main__":
