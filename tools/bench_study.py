@@ -6,7 +6,8 @@
 1. ticks/s of one worker process on summary-only runs of the default job (the run's own
    figure: ticks / wall of the loop), and what a row costs around the run (config from text,
    summary, record), in this process after one warm row, as a worker runs them;
-2. pool scaling: the same runs on 1 process and on one per core (speed-up / cores);
+2. pool scaling: the same runs on 1 process and on one per core (speed-up / cores), beside
+   what the machine's cores give a bare Python loop on 1 and n processes (its ceiling);
 3. Dask's overhead: those runs on a LocalCluster on loopback (one single-threaded worker per
    core) against the local pool, with Dask's default worker settings and with the workers'
    statistical profiler off (distributed.worker.profile.enabled = False: docs/studies.md
@@ -117,6 +118,31 @@ def study_wall(runs: int, jobs: int) -> tuple[float, float]:
         return wall, (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)
 
 
+SPIN = 20_000_000  # iterations of _spin: about a second of one core
+
+
+def _spin(n: int) -> float:
+    t0, x = time.perf_counter(), 0
+    for i in range(n):
+        x += i * i % 7
+    return time.perf_counter() - t0
+
+
+def machine_scaling(n: int, rounds: int) -> float:
+    """What n processes get from this machine's n cores on bare Python arithmetic, no rigd in
+    it: the ceiling to read the pool's scaling against (best of rounds)."""
+    import multiprocessing
+
+    best = 0.0
+    with multiprocessing.get_context("spawn").Pool(n) as pool:
+        for _ in range(rounds):
+            t1 = pool.apply(_spin, (SPIN,))
+            t0 = time.perf_counter()
+            pool.map(_spin, [SPIN] * n, chunksize=1)
+            best = max(best, n * t1 / (time.perf_counter() - t0))
+    return best
+
+
 def figures(runs: int, m: int, rounds: int) -> dict:
     """Every figure of this checkout (or PYTHONPATH's rigd), measured in this process."""
     import dask
@@ -145,7 +171,7 @@ def figures(runs: int, m: int, rounds: int) -> dict:
     one.close()
     many.close()
     tw, tc = study_wall(runs, n)
-    return {"cores": n, "runs": runs, "m": m, "rounds": rounds, **pp, **best, "s1": s1,
+    return {"machine": machine_scaling(n, rounds), "cores": n, "runs": runs, "m": m, "rounds": rounds, **pp, **best, "s1": s1,
             "sn": sn, "sd": sd, "study_s": tw, "study_cpu_s": tc, "load": [load0[0], os.getloadavg()[0]],
             "rigd": str(Path(sys.modules["rigd"].__file__).parents[1])}
 
@@ -163,7 +189,10 @@ def table(f: dict) -> list[tuple[str, str, str, float, str]]:
              f"{f['overhead_ms']:.1f} ms", "", f["overhead_ms"],
              f"{f['overhead_ms'] / 1e3 / run_s * 100:.2f} % of the run"),
             (f"pool scaling, {m} runs on 1 and {n} processes (best of {r})",
-             f"{t1 / tn:.2f}x", f">= {0.9 * n:.1f}x", t1 / tn, f"{t1 / tn / n:.2f} of the cores")]
+             f"{t1 / tn:.2f}x", f">= {0.9 * n:.1f}x", t1 / tn, f"{t1 / tn / n:.2f} of the cores"),
+            (f"the machine's own scaling: bare Python arithmetic, no rigd, on 1 and {n} "
+             f"processes (best of {r})", f"{f['machine']:.2f}x", "", f["machine"],
+             f"{f['machine'] / n:.2f} of the cores")]
     for k, how in (("dask", "default workers"), ("dask_noprof", "workers' profiler off")):
         rows.append((f"Dask LocalCluster ({n} single-threaded workers, {how}) against the "
                      f"pool, {m} runs (best of {r})", f"{100 * (f[k] / tn - 1):+.1f} %",
