@@ -99,7 +99,6 @@ class Endpoint:
         self.tcp_port = (self._socks[1][1].getsockname()[1] if api.tcp_port is not None
                          else None)
         self.controls: Controls | None = None
-        self.gate = TickGate(None)  # start() gives it the loop's clock
         self.clients = 0
         self.refused = 0  # requests refused here (malformed, invalid, busy, too large)
         self.cut = 0  # connections cut off (too large, flood, slow, no hello)
