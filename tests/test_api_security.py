@@ -235,7 +235,10 @@ def test_a_client_that_never_reads_blocks_nothing(daemon):
 def test_a_client_that_vanishes_mid_command_harms_nothing(daemon):
     for _ in range(20):
         s = _raw(daemon)
-        s.sendall(b'{"jsonrpc":"2.0","id":1,"method":"mark","params":{"note":"gone"}}\n')
+        try:
+            s.sendall(b'{"jsonrpc":"2.0","id":1,"method":"mark","params":{"note":"gone"}}\n')
+        except (BrokenPipeError, ConnectionResetError):
+            pass  # over api.max_clients while the earlier ones linger: told busy and closed
         s.close()
     end = time.monotonic() + 20  # the daemon lets go of them as it finds them gone
     while time.monotonic() < end:
