@@ -127,6 +127,9 @@ class TickTimes:
     COLS = len(NAMES)
 
     def __init__(self, hist: dict[str, Histogram] | None = None, block: int = BLOCK) -> None:
+        import numpy  # noqa: F401  now, before the first tick: else fold() pays the import
+        # (60-100 ms, a stall of as many ticks at the first block's end: tools/bench_api.py)
+
         self.size = block * self.COLS
         self.buf = array("q", bytes(8 * self.size))
         self.hist = hist if hist is not None else {name: Histogram() for name in self.NAMES}

@@ -2,6 +2,7 @@
 summary, and late ticks counted (never dropped) under a fake-time stall."""
 
 import random
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -118,3 +119,44 @@ def test_a_stall_is_counted_tick_by_tick_and_nothing_vanishes(overrun, make_loop
         assert res.late_ticks == 0
         assert any(e.code == "overrun_skip" for e in res.events)
     assert lat.n == res.ticks
+
+
+NO_IMPORT_WHILE_TICKING = r"""
+import json, sys
+from rigd.config import load
+from rigd.run import execute
+
+n, seen = [0], []
+sys.addaudithook(lambda ev, args: seen.append((args[0], n[0])) if ev == "import" else None)
+
+class Count:
+    def submit(self, rec):
+        n[0] += 1
+    def event(self, *a):
+        pass
+
+cfg = load("config/sim.toml", ["rig.duration_s=5", "loop.rate_hz=1000", "loop.progress_s=0",
+                               f"log.path='{sys.argv[1]}'"])
+_, res = execute(cfg, sinks=[Count()], progress=False, handle_signals=False)
+print(json.dumps({"ticks": n[0], "exit": res.exit_code,
+                  "late": sorted({m for m, k in seen if 0 < k < n[0]})}))
+"""
+
+
+def test_nothing_is_imported_while_the_loop_ticks(tmp_path):
+    """An import between two ticks holds the GIL for as long as it takes (numpy: 60-100 ms):
+    on the wall clock, a stall of as many ticks. The first timing fold (tick 1024) imported
+    numpy until TickTimes did it before the first tick. A run of 5,000 ticks with the log on
+    (its writer's thread, its batches, its rotation checks) and the timing folds, in a fresh
+    interpreter: no module is imported between the first tick and the last."""
+    import json
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-c", NO_IMPORT_WHILE_TICKING, str(tmp_path / "r.mcap")],
+                       capture_output=True, text=True, timeout=120,
+                       cwd=Path(__file__).resolve().parents[1])
+    assert p.returncode == 0, p.stderr[-2000:]
+    out = json.loads(p.stdout)
+    assert out["exit"] == 0 and out["ticks"] >= 5000
+    assert out["late"] == [], f"imported while ticking: {out['late']}"
