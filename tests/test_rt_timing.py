@@ -1,6 +1,7 @@
 """Timing as data: the block-folded histograms, the per-phase figures in the record and the
 summary, and late ticks counted (never dropped) under a fake-time stall."""
 
+import os
 import random
 from pathlib import Path
 
@@ -122,23 +123,38 @@ def test_a_stall_is_counted_tick_by_tick_and_nothing_vanishes(overrun, make_loop
 
 
 NO_IMPORT_WHILE_TICKING = r"""
-import json, sys
+import json, sys, threading
+from rigd.api.client import Client
+from rigd.api.paths import default_socket
 from rigd.config import load
 from rigd.run import execute
 
-n, seen = [0], []
+n, seen, replies = [0], [], []
 sys.addaudithook(lambda ev, args: seen.append((args[0], n[0])) if ev == "import" else None)
+
+def talk():  # what an operator asks mid-run, each method's first call while ticking
+    with Client(default_socket()) as c:
+        for method, params in (("status", None), ("summary", None), ("mark", {"note": "x"}),
+                               ("set_reference", {"tank": 1, "signal": 9.0}),
+                               ("set_gains", {"nope": 1.0}), ("mark", {"note": "y"})):
+            try:
+                c.call(method, params)
+                replies.append(method)
+            except Exception as exc:  # the refused one: its error path runs too
+                replies.append(type(exc).__name__)
 
 class Count:
     def submit(self, rec):
         n[0] += 1
+        if n[0] == 100:
+            threading.Thread(target=talk, daemon=True).start()
     def event(self, *a):
         pass
 
 cfg = load("config/sim.toml", ["rig.duration_s=5", "loop.rate_hz=1000", "loop.progress_s=0",
-                               f"log.path='{sys.argv[1]}'"])
+                               "api.enabled=true", f"log.path='{sys.argv[1]}'"])
 _, res = execute(cfg, sinks=[Count()], progress=False, handle_signals=False)
-print(json.dumps({"ticks": n[0], "exit": res.exit_code,
+print(json.dumps({"ticks": n[0], "exit": res.exit_code, "replies": replies,
                   "late": sorted({m for m, k in seen if 0 < k < n[0]})}))
 """
 
@@ -146,17 +162,23 @@ print(json.dumps({"ticks": n[0], "exit": res.exit_code,
 def test_nothing_is_imported_while_the_loop_ticks(tmp_path):
     """An import between two ticks holds the GIL for as long as it takes (numpy: 60-100 ms):
     on the wall clock, a stall of as many ticks. The first timing fold (tick 1024) imported
-    numpy until TickTimes did it before the first tick. A run of 5,000 ticks with the log on
-    (its writer's thread, its batches, its rotation checks) and the timing folds, in a fresh
+    numpy until TickTimes did it before the first tick, and the endpoint's first `summary`
+    imported rigd.summary. A run of 5,000 ticks with the log on (its writer's thread and
+    batches), the timing folds and a client asking the endpoint mid-run, in a fresh
     interpreter: no module is imported between the first tick and the last."""
     import json
     import subprocess
     import sys
 
+    xdg = tmp_path / "xdg"
+    xdg.mkdir(mode=0o700)
     p = subprocess.run([sys.executable, "-c", NO_IMPORT_WHILE_TICKING, str(tmp_path / "r.mcap")],
                        capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "XDG_RUNTIME_DIR": str(xdg)},
                        cwd=Path(__file__).resolve().parents[1])
     assert p.returncode == 0, p.stderr[-2000:]
     out = json.loads(p.stdout)
     assert out["exit"] == 0 and out["ticks"] >= 5000
+    assert out["replies"] == ["status", "summary", "mark", "set_reference", "RpcFailed",
+                              "mark"]  # the loop applied the last: all of it while ticking
     assert out["late"] == [], f"imported while ticking: {out['late']}"

@@ -31,6 +31,7 @@ from rigd.control.signals import Constant
 
 from .. import build
 from ..record import fields
+from ..summary import so_far  # here, not at the first `summary`: no import while ticking
 from .methods import METHODS, Invalid, invalid, parse
 from .transfer import Blend, ManualPumps, Ramp, shifted
 
@@ -336,8 +337,6 @@ class Controls:
 
     def summary(self) -> dict[str, Any]:
         """The run summary so far (issue 13: `summary` on the API, SIGUSR2 on stderr)."""
-        from ..summary import so_far
-
         rec = self.tap.last
         return so_far(self.cfg, self.loop.result, rec[2] if rec else 0.0, self.ticks(rec),
                       time.monotonic() - self.wall0)

@@ -21,7 +21,10 @@ import threading
 import time
 from typing import TYPE_CHECKING, Callable
 
+from ..console import say
+from ..summary import render
 from .notify import Notifier
+from .reload import reload
 from .state import Snapshot, StateWriter
 
 if TYPE_CHECKING:
@@ -105,16 +108,11 @@ class Service:
 
     def reload(self, load: Callable[[], Config], sinks: list) -> None:
         """SIGHUP (rigd.service.reload), on the helper thread."""
-        from .reload import reload
-
         reload(self, load, sinks)
 
     def print_summary(self) -> None:
         """SIGUSR2: the summary so far (the API's `summary`), on stderr (the journal, under
         systemd)."""
-        from ..console import say
-        from ..summary import render
-
         if self.controls is not None:
             say(render(self.controls.summary()))
 
