@@ -18,7 +18,7 @@
    50 Hz, S seconds each, alternating for R rounds (the order swapped each round): at normal
    scheduling, where a shared machine's own noise may hide the client or swamp the figure,
    and at the lab's 1 kHz settings (SCHED_FIFO 80 and mlock, where permitted), where what is
-   left is the daemon's own. Target: within 1.2x.
+   left is the daemon's own. Target: within 1.2x (a p99 under FLOOR_US read as FLOOR_US).
 """
 
 from __future__ import annotations
@@ -243,6 +243,10 @@ SCHEDULING = (("normal", []),  # and the lab's 1 kHz settings (docs/realtime.md)
               ("SCHED_FIFO 80 + mlock", ["loop.priority=80", "loop.mlock=true"]))
 
 
+FLOOR_US = 1.0  # a ratio of two p99s below a microsecond (the histogram's floor is 0.1 us) is
+# a ratio of clock reads, not of lateness
+
+
 def fifo_permitted() -> bool:
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
@@ -326,11 +330,13 @@ def main() -> None:
             continue
         r = lateness(tmp, a.seconds, a.rounds, sets)
         base = statistics.median(r["rows"]["none"])
-        print("| client | runs | median | ratio to none |")
+        print(f"| client | runs | median | ratio to none (p99s under {FLOOR_US:g} us read as "
+              f"{FLOOR_US:g}) |")
         print("|---|---|---|---|")
         for case, xs in r["rows"].items():
-            print(f"| {case} | {', '.join(f'{x:.0f}' for x in xs)} | "
-                  f"{statistics.median(xs):.0f} | {statistics.median(xs) / max(base, 1.0):.2f} |")
+            print(f"| {case} | {', '.join(f'{x:.1f}' for x in xs)} | "
+                  f"{statistics.median(xs):.1f} | "
+                  f"{max(statistics.median(xs), FLOOR_US) / max(base, FLOOR_US):.2f} |")
         print(f"(status polls answered per run: {r['polls']}; the endpoint stepped aside for the "
               f"tick {r['gate_waits']} times)")
 
