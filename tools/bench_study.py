@@ -7,7 +7,8 @@
    figure: ticks / wall of the loop), and what a row costs around the run (config from text,
    summary, record), in this process after one warm row, as a worker runs them;
 2. pool scaling: the same runs on 1 process and on one per core (speed-up / cores), beside
-   what the machine's cores give a bare Python loop on 1 and n processes (its ceiling);
+   what the machine's cores give a bare Python loop on 1 and n processes (its ceiling), and
+   rigd's runs on 1 and n processes with no pool between (the ceiling for this work);
 3. Dask's overhead: those runs on a LocalCluster on loopback (one single-threaded worker per
    core) against the local pool, with Dask's default worker settings and with the workers'
    statistical profiler off (distributed.worker.profile.enabled = False: docs/studies.md
@@ -128,18 +129,32 @@ def _spin(n: int) -> float:
     return time.perf_counter() - t0
 
 
-def machine_scaling(n: int, rounds: int) -> float:
-    """What n processes get from this machine's n cores on bare Python arithmetic, no rigd in
-    it: the ceiling to read the pool's scaling against (best of rounds)."""
+def _rows(k: int) -> float:
+    """k runs of the default job one after another in this process, as a worker runs them
+    (after a warm row, untimed): their wall time."""
+    (_, w), = _tasks(1, duration=1.0)
+    run_row(*w)
+    t0 = time.perf_counter()
+    for _, args in _tasks(k):
+        run_row(*args)
+    return time.perf_counter() - t0
+
+
+def machine_scaling(n: int, rounds: int, fn=_spin, arg: int = SPIN) -> float:
+    """What n processes get from this machine's n cores on fn(arg) each, against one alone,
+    no pool between (best of rounds): on bare Python arithmetic (_spin), the machine's
+    ceiling; on rigd's runs (_rows, timed in the process, so no dispatch in it), the ceiling
+    for this work, which the pool's scaling is read against."""
     import multiprocessing
 
     best = 0.0
     with multiprocessing.get_context("spawn").Pool(n) as pool:
         for _ in range(rounds):
-            t1 = pool.apply(_spin, (SPIN,))
+            t1 = pool.apply(fn, (arg,))
             t0 = time.perf_counter()
-            pool.map(_spin, [SPIN] * n, chunksize=1)
-            best = max(best, n * t1 / (time.perf_counter() - t0))
+            walls = pool.map(fn, [arg] * n, chunksize=1)
+            tn = time.perf_counter() - t0 if fn is _spin else max(walls)
+            best = max(best, n * t1 / tn)
     return best
 
 
@@ -171,7 +186,8 @@ def figures(runs: int, m: int, rounds: int) -> dict:
     one.close()
     many.close()
     tw, tc = study_wall(runs, n)
-    return {"machine": machine_scaling(n, rounds), "cores": n, "runs": runs, "m": m, "rounds": rounds, **pp, **best, "s1": s1,
+    return {"machine": machine_scaling(n, rounds),
+            "rows_apart": machine_scaling(n, rounds, _rows, max(1, m // n)), "cores": n, "runs": runs, "m": m, "rounds": rounds, **pp, **best, "s1": s1,
             "sn": sn, "sd": sd, "study_s": tw, "study_cpu_s": tc, "load": [load0[0], os.getloadavg()[0]],
             "rigd": str(Path(sys.modules["rigd"].__file__).parents[1])}
 
@@ -192,7 +208,12 @@ def table(f: dict) -> list[tuple[str, str, str, float, str]]:
              f"{t1 / tn:.2f}x", f">= {0.9 * n:.1f}x", t1 / tn, f"{t1 / tn / n:.2f} of the cores"),
             (f"the machine's own scaling: bare Python arithmetic, no rigd, on 1 and {n} "
              f"processes (best of {r})", f"{f['machine']:.2f}x", "", f["machine"],
-             f"{f['machine'] / n:.2f} of the cores")]
+             f"{f['machine'] / n:.2f} of the cores"),
+            (f"rigd's runs with no pool: {max(1, m // n)} runs in 1 process alone and in each "
+             f"of {n} at once, timed in the processes (best of {r})",
+             f"{f['rows_apart']:.2f}x", "", f["rows_apart"],
+             f"{f['rows_apart'] / n:.2f} of the cores; the pool {t1 / tn / f['rows_apart']:.2f}"
+             " of it")]
     for k, how in (("dask", "default workers"), ("dask_noprof", "workers' profiler off")):
         rows.append((f"Dask LocalCluster ({n} single-threaded workers, {how}) against the "
                      f"pool, {m} runs (best of {r})", f"{100 * (f[k] / tn - 1):+.1f} %",
