@@ -123,7 +123,7 @@ def test_a_stall_is_counted_tick_by_tick_and_nothing_vanishes(overrun, make_loop
 
 
 NO_IMPORT_WHILE_TICKING = r"""
-import json, sys, threading
+import json, sys, threading, time
 from rigd.api.client import Client
 from rigd.api.paths import default_socket
 from rigd.config import load
@@ -132,16 +132,20 @@ from rigd.run import execute
 n, seen, replies = [0], [], []
 sys.addaudithook(lambda ev, args: seen.append((args[0], n[0])) if ev == "import" else None)
 
-def talk():  # what an operator asks mid-run, each method's first call while ticking
+def talk():  # what an operator asks mid-run, each method's first call while ticking; then
+    # past the second timing fold, a stop (the run ends only so: however slow this thread is)
     with Client(default_socket()) as c:
         for method, params in (("status", None), ("summary", None), ("mark", {"note": "x"}),
                                ("set_reference", {"tank": 1, "signal": 9.0}),
-                               ("set_gains", {"nope": 1.0}), ("mark", {"note": "y"})):
+                               ("set_gains", {"nope": 1.0})):
             try:
                 c.call(method, params)
                 replies.append(method)
             except Exception as exc:  # the refused one: its error path runs too
                 replies.append(type(exc).__name__)
+        while n[0] < 3000:
+            time.sleep(0.01)
+        c.call("stop", None)
 
 class Count:
     def submit(self, rec):
@@ -151,7 +155,7 @@ class Count:
     def event(self, *a):
         pass
 
-cfg = load("config/sim.toml", ["rig.duration_s=5", "loop.rate_hz=1000", "loop.progress_s=0",
+cfg = load("config/sim.toml", ["rig.duration_s=600", "loop.rate_hz=1000", "loop.progress_s=0",
                                "api.enabled=true", f"log.path='{sys.argv[1]}'"])
 _, res = execute(cfg, sinks=[Count()], progress=False, handle_signals=False)
 print(json.dumps({"ticks": n[0], "exit": res.exit_code, "replies": replies,
@@ -163,9 +167,9 @@ def test_nothing_is_imported_while_the_loop_ticks(tmp_path):
     """An import between two ticks holds the GIL for as long as it takes (numpy: 60-100 ms):
     on the wall clock, a stall of as many ticks. The first timing fold (tick 1024) imported
     numpy until TickTimes did it before the first tick, and the endpoint's first `summary`
-    imported rigd.summary. A run of 5,000 ticks with the log on (its writer's thread and
-    batches), the timing folds and a client asking the endpoint mid-run, in a fresh
-    interpreter: no module is imported between the first tick and the last."""
+    imported rigd.summary. A run with the log on (its writer's thread and batches), the
+    timing folds and a client asking the endpoint mid-run, which stops it past tick 3000, in
+    a fresh interpreter: no module is imported between the first tick and the last."""
     import json
     import subprocess
     import sys
@@ -178,7 +182,6 @@ def test_nothing_is_imported_while_the_loop_ticks(tmp_path):
                        cwd=Path(__file__).resolve().parents[1])
     assert p.returncode == 0, p.stderr[-2000:]
     out = json.loads(p.stdout)
-    assert out["exit"] == 0 and out["ticks"] >= 5000
-    assert out["replies"] == ["status", "summary", "mark", "set_reference", "RpcFailed",
-                              "mark"]  # the loop applied the last: all of it while ticking
+    assert out["exit"] == 0 and 3000 <= out["ticks"] < 600_000  # ended by the stop
+    assert out["replies"] == ["status", "summary", "mark", "set_reference", "RpcFailed"]
     assert out["late"] == [], f"imported while ticking: {out['late']}"
