@@ -8,6 +8,11 @@ from __future__ import annotations
 from array import array
 from math import log
 
+import numpy as np  # with the module, so before rt's gc.freeze() (rigd/rt.py). Imported later,
+# by the first fold (tick 1024) it stalled the tick 60-100 ms; by TickTimes() (in Loop.run,
+# after the freeze) it left 14 k young objects for the first collection in the slack (2-5 ms).
+# `rigd --help` imports no loop.
+
 _LO_US = 0.1
 _PER_DECADE = 120
 _DECADES = 9
@@ -25,8 +30,6 @@ BLOCK = 1024  # ticks per fold of the raw timing buffer (replay folds alike: ide
 
 def _buckets(us):
     """The bucket of each duration of a numpy array [us], as add() computes it."""
-    import numpy as np
-
     b = (np.log(np.maximum(us, _LO_US) / _LO_US) * _SCALE).astype(np.int64) + 1
     b[us < _LO_US] = 0
     return np.minimum(b, _NB - 1)
@@ -76,8 +79,6 @@ class Histogram:
 
     def add_ns(self, ns) -> None:
         """Add an integer numpy array of durations [ns] at once (negative values count as 0)."""
-        import numpy as np
-
         if len(ns) == 0:
             return
         us = np.maximum(ns, 0) * 1e-3
@@ -86,8 +87,6 @@ class Histogram:
 
     def merge(self, n: int, total_us: float, max_us: float, bucket_counts) -> None:
         """Fold in n durations given by their sum, their max and their counts per bucket."""
-        import numpy as np
-
         self.n += n
         self.total_us += total_us
         if max_us > self.max_us:
@@ -127,9 +126,6 @@ class TickTimes:
     COLS = len(NAMES)
 
     def __init__(self, hist: dict[str, Histogram] | None = None, block: int = BLOCK) -> None:
-        import numpy  # noqa: F401  now, before the first tick: else fold() pays the import
-        # (60-100 ms, a stall of as many ticks at the first block's end: tools/bench_api.py)
-
         self.size = block * self.COLS
         self.buf = array("q", bytes(8 * self.size))
         self.hist = hist if hist is not None else {name: Histogram() for name in self.NAMES}
@@ -141,8 +137,6 @@ class TickTimes:
         holds the two equal), in a dozen numpy calls a block instead of six times as many."""
         if j <= 0:
             return
-        import numpy as np
-
         cols = np.frombuffer(self.buf, dtype=np.int64, count=j).reshape(-1, self.COLS).T.copy()
         us = np.maximum(cols, 0) * 1e-3
         total, top = us.sum(axis=1).tolist(), us.max(axis=1).tolist()

@@ -123,53 +123,82 @@ def test_a_stall_is_counted_tick_by_tick_and_nothing_vanishes(overrun, make_loop
 
 
 NO_IMPORT_WHILE_TICKING = r"""
-import json, sys, threading, time
+import http.cookiejar, json, os, sys, threading, time, urllib.request
 from rigd.api.client import Client
 from rigd.api.paths import default_socket
 from rigd.config import load
 from rigd.run import execute
 
-n, seen, replies = [0], [], []
-sys.addaudithook(lambda ev, args: seen.append((args[0], n[0])) if ev == "import" else None)
+n, seen, mine, replies, first = [0], [], set(), [], {}
 
-def talk():  # what an operator asks mid-run, each method's first call while ticking; then
-    # past the second timing fold, a stop (the run ends only so: however slow this thread is)
-    with Client(default_socket()) as c:
-        for method, params in (("status", None), ("summary", None), ("mark", {"note": "x"}),
-                               ("set_reference", {"tank": 1, "signal": 9.0}),
-                               ("set_gains", {"nope": 1.0})):
-            try:
-                c.call(method, params)
-                replies.append(method)
-            except Exception as exc:  # the refused one: its error path runs too
-                replies.append(type(exc).__name__)
-        while n[0] < 3000:
-            time.sleep(0.01)
-        c.call("stop", None)
+
+def hook(ev, args):  # the client below is not the daemon: its imports are its own
+    if ev == "import":
+        if threading.current_thread().name == "talk":
+            mine.add(args[0])
+        else:
+            seen.append((args[0], n[0]))
+
+
+sys.addaudithook(hook)
+
+def talk():  # what an operator asks mid-run, each method's first call while ticking, and the
+    # page; then past the second timing fold, a stop (the run ends only so)
+    try:
+        with Client(default_socket()) as c:
+            for method, params in (("status", None), ("summary", None), ("mark", {"note": "x"}),
+                                   ("set_reference", {"tank": 1, "signal": 9.0}),
+                                   ("set_gains", {"nope": 1.0})):
+                try:
+                    st = c.call(method, params)
+                    replies.append(method)
+                except Exception as exc:  # the refused one: its error path runs too
+                    replies.append(type(exc).__name__)
+                if method == "status":  # the page (its token, then its cookie)
+                    url = st["page"]
+                    web = urllib.request.build_opener(
+                        urllib.request.HTTPCookieProcessor(http.cookiejar.CookieJar()))
+                    for path in (url, url.split("?")[0] + "static/uPlot.iife.min.js"):
+                        with web.open(path, timeout=30) as r:
+                            replies.append(r.status)
+            while n[0] < 3000:
+                time.sleep(0.01)
+            c.call("stop", None)
+    except Exception as exc:  # the run would go on to its end: end here, and say why
+        print(json.dumps({"talk failed": repr(exc), "replies": replies, "ticks": n[0]}),
+              flush=True)
+        os._exit(3)
 
 class Count:
     def submit(self, rec):
         n[0] += 1
         if n[0] == 100:
-            threading.Thread(target=talk, daemon=True).start()
+            first["modules"] = set(sys.modules)
+            threading.Thread(target=talk, name="talk", daemon=True).start()
     def event(self, *a):
         pass
 
-cfg = load("config/sim.toml", ["rig.duration_s=600", "loop.rate_hz=1000", "loop.progress_s=0",
-                               "api.enabled=true", f"log.path='{sys.argv[1]}'"])
+cfg = load("config/sim.toml", ["rig.duration_s=60", "loop.rate_hz=1000", "loop.clock=wall",
+                               "loop.progress_s=0", "api.enabled=true", "api.web_port=0",
+                               f"log.path='{sys.argv[1]}'"])
 _, res = execute(cfg, sinks=[Count()], progress=False, handle_signals=False)
+after = {m for m, k in seen if k >= n[0]}  # on the way out, after the last tick
 print(json.dumps({"ticks": n[0], "exit": res.exit_code, "replies": replies,
-                  "late": sorted({m for m, k in seen if 0 < k < n[0]})}))
+                  "late": sorted({m for m, k in seen if 100 <= k < n[0]}),
+                  "appeared": sorted(set(sys.modules) - first["modules"] - after - mine)}))
 """
 
 
 def test_nothing_is_imported_while_the_loop_ticks(tmp_path):
     """An import between two ticks holds the GIL for as long as it takes (numpy: 60-100 ms):
     on the wall clock, a stall of as many ticks. The first timing fold (tick 1024) imported
-    numpy until TickTimes did it before the first tick, and the endpoint's first `summary`
-    imported rigd.summary. A run with the log on (its writer's thread and batches), the
-    timing folds and a client asking the endpoint mid-run, which stops it past tick 3000, in
-    a fresh interpreter: no module is imported between the first tick and the last."""
+    numpy, the endpoint's first `summary` imported rigd.summary, and the page's first static
+    file asyncio's default executor. A 1 kHz wall-clock run with the log on, the timing folds,
+    the gc in the slack, and a client asking the endpoint and the page mid-run, which stops it
+    past tick 3000, in a fresh interpreter: from tick 100 (the client's start) to the last, no
+    module is imported on any of the daemon's threads (the audit hook), and none appears in
+    sys.modules that was not there at tick 100 but for the way out (importlib.import_module
+    raises no audit event for the module it names)."""
     import json
     import subprocess
     import sys
@@ -177,11 +206,13 @@ def test_nothing_is_imported_while_the_loop_ticks(tmp_path):
     xdg = tmp_path / "xdg"
     xdg.mkdir(mode=0o700)
     p = subprocess.run([sys.executable, "-c", NO_IMPORT_WHILE_TICKING, str(tmp_path / "r.mcap")],
-                       capture_output=True, text=True, timeout=120,
+                       capture_output=True, text=True, timeout=150,
                        env={**os.environ, "XDG_RUNTIME_DIR": str(xdg)},
                        cwd=Path(__file__).resolve().parents[1])
-    assert p.returncode == 0, p.stderr[-2000:]
+    why = f"stdout: {p.stdout[-2000:]}\nstderr: {p.stderr[-2000:]}"
+    assert p.returncode == 0, why
     out = json.loads(p.stdout)
-    assert out["exit"] == 0 and 3000 <= out["ticks"] < 600_000  # ended by the stop
-    assert out["replies"] == ["status", "summary", "mark", "set_reference", "RpcFailed"]
-    assert out["late"] == [], f"imported while ticking: {out['late']}"
+    assert out["replies"] == ["status", 200, 200, "summary", "mark", "set_reference",
+                              "RpcFailed"], why
+    assert out["exit"] == 0 and 3000 <= out["ticks"] < 60_000, why  # ended by the stop
+    assert out["late"] == [] and out["appeared"] == [], why
