@@ -129,31 +129,40 @@ def _spin(n: int) -> float:
     return time.perf_counter() - t0
 
 
-def _rows(k: int) -> float:
+def _rows(k: int) -> tuple[float, float]:
     """k runs of the default job one after another in this process, as a worker runs them
-    (after a warm row, untimed): their wall time."""
+    (after a warm row, untimed): when they started and ended (time.monotonic: one clock for
+    every process on Linux)."""
     (_, w), = _tasks(1, duration=1.0)
     run_row(*w)
-    t0 = time.perf_counter()
+    t0 = time.monotonic()
     for _, args in _tasks(k):
         run_row(*args)
-    return time.perf_counter() - t0
+    return t0, time.monotonic()
 
 
 def machine_scaling(n: int, rounds: int, fn=_spin, arg: int = SPIN) -> float:
-    """What n processes get from this machine's n cores on fn(arg) each, against one alone,
-    no pool between (best of rounds): on bare Python arithmetic (_spin), the machine's
-    ceiling; on rigd's runs (_rows, timed in the process, so no dispatch in it), the ceiling
-    for this work, which the pool's scaling is read against."""
+    """What n processes get from this machine's n cores on fn(arg) each, against one alone
+    (best of rounds), each given its whole share at once (a multiprocessing pool, but neither
+    rigd's pool nor a task per run): on bare Python arithmetic (_spin), the machine's ceiling;
+    on rigd's runs (_rows, timed in the processes, so no dispatch in it), the ceiling for this
+    work, which the pool's scaling is read against."""
     import multiprocessing
+
+    def span(got) -> float:  # _spin returns its time; _rows its start and end
+        return got if isinstance(got, float) else got[1] - got[0]
 
     best = 0.0
     with multiprocessing.get_context("spawn").Pool(n) as pool:
+        pool.map(fn, [1] * n, chunksize=1)  # every worker started and warm
         for _ in range(rounds):
-            t1 = pool.apply(fn, (arg,))
+            t1 = span(pool.apply(fn, (arg,)))
             t0 = time.perf_counter()
-            walls = pool.map(fn, [arg] * n, chunksize=1)
-            tn = time.perf_counter() - t0 if fn is _spin else max(walls)
+            got = pool.map(fn, [arg] * n, chunksize=1)
+            # the n spans' union (from the first start to the last end: time that did not
+            # overlap counts too), or for _spin the map's own wall
+            tn = (time.perf_counter() - t0 if fn is _spin
+                  else max(e for _, e in got) - min(b for b, _ in got))
             best = max(best, n * t1 / tn)
     return best
 
@@ -187,8 +196,10 @@ def figures(runs: int, m: int, rounds: int) -> dict:
     many.close()
     tw, tc = study_wall(runs, n)
     return {"machine": machine_scaling(n, rounds),
-            "rows_apart": machine_scaling(n, rounds, _rows, max(1, m // n)), "cores": n, "runs": runs, "m": m, "rounds": rounds, **pp, **best, "s1": s1,
-            "sn": sn, "sd": sd, "study_s": tw, "study_cpu_s": tc, "load": [load0[0], os.getloadavg()[0]],
+            "rows_apart": machine_scaling(n, rounds, _rows, max(1, m // n)), "cores": n,
+            "runs": runs, "m": m, "rounds": rounds, **pp, **best, "s1": s1, "sn": sn,
+            "sd": sd, "study_s": tw, "study_cpu_s": tc,
+            "load": [load0[0], os.getloadavg()[0]],
             "rigd": str(Path(sys.modules["rigd"].__file__).parents[1])}
 
 
@@ -209,8 +220,8 @@ def table(f: dict) -> list[tuple[str, str, str, float, str]]:
             (f"the machine's own scaling: bare Python arithmetic, no rigd, on 1 and {n} "
              f"processes (best of {r})", f"{f['machine']:.2f}x", "", f["machine"],
              f"{f['machine'] / n:.2f} of the cores"),
-            (f"rigd's runs with no pool: {max(1, m // n)} runs in 1 process alone and in each "
-             f"of {n} at once, timed in the processes (best of {r})",
+            (f"rigd's runs without rigd's pool: {max(1, m // n)} runs in 1 process alone and "
+             f"in each of {n} at once, timed in the processes (best of {r})",
              f"{f['rows_apart']:.2f}x", "", f["rows_apart"],
              f"{f['rows_apart'] / n:.2f} of the cores; the pool {t1 / tn / f['rows_apart']:.2f}"
              " of it")]
@@ -256,7 +267,7 @@ def against(base: Path, a) -> None:
         cells = []
         for k in ("before", "after"):
             vals = [t[j][3] for t in tabs[k]]
-            up = row[2].startswith(">=")
+            up = row[2].startswith(">=") or row[1].endswith("x")  # a scaling: more is better
             i = max(range(len(vals)), key=lambda x: vals[x] if up else -vals[x])
             span = f" ({tabs[k][vals.index(min(vals))][j][1]} .. " \
                    f"{tabs[k][vals.index(max(vals))][j][1]})" if len(vals) > 1 else ""
