@@ -116,8 +116,7 @@ def latency(tmp: Path, rate_hz: float, n: int, sets: list[str]) -> dict:
         if len(idx):  # else its samples were dropped by a full log queue (counted below)
             lat.append((int(wall[idx[0]]) - t0) * 1e-6)
     return {"rate_hz": rate_hz, "n": len(lat), "lost": n - len(lat), "p50_ms": _pct(lat, 50),
-            "p99_ms": _pct(lat, 99),
-            "max_ms": max(lat), "target_ms": period * 1e3 + 1.0,
+            "p99_ms": _pct(lat, 99), "max_ms": max(lat), "target_ms": period * 1e3 + 1.0,
             "rtt_p50_ms": _pct(rtt, 50), "rtt_p99_ms": _pct(rtt, 99)}
 
 

@@ -56,10 +56,15 @@ def _tasks(n: int, duration: float | None = None):
                            f"{-0.1795 * (0.9 + 0.2 * i / n)}"), None)) for i in range(n)]
 
 
+def _warm_row() -> None:
+    """One short row first, untimed, as a worker's first row warms it."""
+    (_, args), = _tasks(1, duration=1.0)
+    run_row(*args)
+
+
 def per_process(n: int) -> dict:
     """n runs in this process, one after another, after a warm row (as a worker does)."""
-    (_, warm_row), = _tasks(1, duration=1.0)
-    run_row(*warm_row)
+    _warm_row()
     out = []
     for _, args in _tasks(n):
         t0 = time.perf_counter()
@@ -119,22 +124,22 @@ def study_wall(runs: int, jobs: int) -> tuple[float, float]:
         return wall, (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)
 
 
-SPIN = 20_000_000  # iterations of _spin: about a second of one core
+SPIN = 20_000_000  # iterations of _spin: a second or more of one core
 
 
-def _spin(n: int) -> float:
-    t0, x = time.perf_counter(), 0
+def _spin(n: int) -> tuple[float, float]:
+    """Bare Python arithmetic: when it started and ended (time.monotonic: one clock for every
+    process on Linux)."""
+    t0, x = time.monotonic(), 0
     for i in range(n):
         x += i * i % 7
-    return time.perf_counter() - t0
+    return t0, time.monotonic()
 
 
 def _rows(k: int) -> tuple[float, float]:
     """k runs of the default job one after another in this process, as a worker runs them
-    (after a warm row, untimed): when they started and ended (time.monotonic: one clock for
-    every process on Linux)."""
-    (_, w), = _tasks(1, duration=1.0)
-    run_row(*w)
+    (after a warm row, untimed): when they started and ended."""
+    _warm_row()
     t0 = time.monotonic()
     for _, args in _tasks(k):
         run_row(*args)
@@ -144,26 +149,20 @@ def _rows(k: int) -> tuple[float, float]:
 def machine_scaling(n: int, rounds: int, fn=_spin, arg: int = SPIN) -> float:
     """What n processes get from this machine's n cores on fn(arg) each, against one alone
     (best of rounds), each given its whole share at once (a multiprocessing pool, but neither
-    rigd's pool nor a task per run): on bare Python arithmetic (_spin), the machine's ceiling;
-    on rigd's runs (_rows, timed in the processes, so no dispatch in it), the ceiling for this
-    work, which the pool's scaling is read against."""
+    rigd's pool nor a task per run), timed in the processes (fn returns its start and end; n
+    at once span from the first start to the last end, so time that did not overlap counts
+    too): on bare Python arithmetic (_spin), the machine's ceiling; on rigd's runs (_rows),
+    the ceiling for this work, which the pool's scaling is read against."""
     import multiprocessing
-
-    def span(got) -> float:  # _spin returns its time; _rows its start and end
-        return got if isinstance(got, float) else got[1] - got[0]
 
     best = 0.0
     with multiprocessing.get_context("spawn").Pool(n) as pool:
         pool.map(fn, [1] * n, chunksize=1)  # every worker started and warm
         for _ in range(rounds):
-            t1 = span(pool.apply(fn, (arg,)))
-            t0 = time.perf_counter()
+            b, e = pool.apply(fn, (arg,))
             got = pool.map(fn, [arg] * n, chunksize=1)
-            # the n spans' union (from the first start to the last end: time that did not
-            # overlap counts too), or for _spin the map's own wall
-            tn = (time.perf_counter() - t0 if fn is _spin
-                  else max(e for _, e in got) - min(b for b, _ in got))
-            best = max(best, n * t1 / tn)
+            tn = max(e for _, e in got) - min(b for b, _ in got)
+            best = max(best, n * (e - b) / tn)
     return best
 
 
@@ -195,8 +194,9 @@ def figures(runs: int, m: int, rounds: int) -> dict:
     one.close()
     many.close()
     tw, tc = study_wall(runs, n)
+    k = max(1, m // n)
     return {"machine": machine_scaling(n, rounds),
-            "rows_apart": machine_scaling(n, rounds, _rows, max(1, m // n)), "cores": n,
+            "rows_apart": machine_scaling(n, rounds, _rows, k), "rows_k": k, "cores": n,
             "runs": runs, "m": m, "rounds": rounds, **pp, **best, "s1": s1, "sn": sn,
             "sd": sd, "study_s": tw, "study_cpu_s": tc,
             "load": [load0[0], os.getloadavg()[0]],
@@ -218,9 +218,9 @@ def table(f: dict) -> list[tuple[str, str, str, float, str]]:
             (f"pool scaling, {m} runs on 1 and {n} processes (best of {r})",
              f"{t1 / tn:.2f}x", f">= {0.9 * n:.1f}x", t1 / tn, f"{t1 / tn / n:.2f} of the cores"),
             (f"the machine's own scaling: bare Python arithmetic, no rigd, on 1 and {n} "
-             f"processes (best of {r})", f"{f['machine']:.2f}x", "", f["machine"],
+             f"processes, timed in the processes (best of {r})", f"{f['machine']:.2f}x", "", f["machine"],
              f"{f['machine'] / n:.2f} of the cores"),
-            (f"rigd's runs without rigd's pool: {max(1, m // n)} runs in 1 process alone and "
+            (f"rigd's runs without rigd's pool: {f['rows_k']} runs in 1 process alone and "
              f"in each of {n} at once, timed in the processes (best of {r})",
              f"{f['rows_apart']:.2f}x", "", f["rows_apart"],
              f"{f['rows_apart'] / n:.2f} of the cores; the pool {t1 / tn / f['rows_apart']:.2f}"
