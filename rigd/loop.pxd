@@ -5,4 +5,5 @@
 from rigd.clock cimport Tick, VirtualClock
 from rigd.control.law cimport ControlLaw
 from rigd.control.metrics cimport TankStats
+from rigd.control.signals cimport Profile
 from rigd.safety.supervisor cimport Supervisor

@@ -5,15 +5,20 @@ derivative as yr_dot; the simulated rig uses the same signals as external distur
 the open-loop law drives the pumps with them (step, staircase, PRBS, chirp: a step test or an
 identification run).
 Pure functions of t: no state, so replay and offline simulation see exactly what the daemon saw.
+
+Each profile is a `Profile`: a frozen dataclass, compiled (rigd/accel.py) an extension type whose
+`at(t)` the loop calls as C (loop.pxd cimports the type; signals.pxd declares it), its fields C
+doubles where its arithmetic reads them. Called, `signal(t)` is `at(t)` as a tuple: anything else
+that maps t to (value, derivative), such as the API's ramps and shifts, is a signal too.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import Protocol, Sequence
 
 import cython
+from cython.cimports.libc.math import cos, floor, sin  # math's in Python, C's when compiled
 
 
 class Signal(Protocol):
@@ -22,60 +27,84 @@ class Signal(Protocol):
         ...
 
 
-@dataclass(frozen=True, slots=True)
-class Constant:
-    value: float
+@cython.cclass
+class Profile:
+    """The base of rigd's own signals: `at(t)`, a C call from the loop when compiled."""
+
+    __slots__ = ()
+
+    @cython.ccall
+    def at(self, t: cython.double) -> tuple[cython.double, cython.double]:
+        """Value and time derivative at rig time t."""
+        raise NotImplementedError
 
     def __call__(self, t: float) -> tuple[float, float]:
+        return self.at(t)
+
+
+@cython.dataclasses.dataclass(frozen=True)
+@cython.cclass
+class Constant(Profile):
+    value: cython.double
+
+    @cython.ccall
+    def at(self, t: cython.double) -> tuple[cython.double, cython.double]:
         return self.value, 0.0
 
 
-@dataclass(frozen=True, slots=True)
-class Step:
-    before: float
-    after: float
-    at_s: float
+@cython.dataclasses.dataclass(frozen=True)
+@cython.cclass
+class Step(Profile):
+    before: cython.double
+    after: cython.double
+    at_s: cython.double
 
-    def __call__(self, t: float) -> tuple[float, float]:
+    @cython.ccall
+    def at(self, t: cython.double) -> tuple[cython.double, cython.double]:
         return (self.after if t >= self.at_s else self.before), 0.0
 
 
-@dataclass(frozen=True, slots=True)
-class Sine:
+@cython.dataclasses.dataclass(frozen=True)
+@cython.cclass
+class Sine(Profile):
     """offset + amplitude sin(omega t + phase), t absolute rig time as in (78)-(81)."""
 
-    offset: float
-    amplitude: float
-    omega: float
-    phase: float = 0.0
+    offset: cython.double
+    amplitude: cython.double
+    omega: cython.double
+    phase: cython.double = 0.0
 
-    def __call__(self, t: float) -> tuple[float, float]:
-        a = self.omega * t + self.phase
-        return (self.offset + self.amplitude * math.sin(a),
-                self.amplitude * self.omega * math.cos(a))
+    @cython.ccall
+    def at(self, t: cython.double) -> tuple[cython.double, cython.double]:
+        a: cython.double = self.omega * t + self.phase
+        return (self.offset + self.amplitude * sin(a),
+                self.amplitude * self.omega * cos(a))
 
 
-@dataclass(frozen=True, slots=True)
-class Square:
+@cython.dataclasses.dataclass(frozen=True)
+@cython.cclass
+class Square(Profile):
     """offset + amplitude square(omega t + phase), MATLAB's square(): +1 on the first half period."""
 
-    offset: float
-    amplitude: float
-    omega: float
-    phase: float = 0.0
+    offset: cython.double
+    amplitude: cython.double
+    omega: cython.double
+    phase: cython.double = 0.0
 
-    def __call__(self, t: float) -> tuple[float, float]:
-        frac = ((self.omega * t + self.phase) / (2.0 * math.pi)) % 1.0
+    @cython.ccall
+    def at(self, t: cython.double) -> tuple[cython.double, cython.double]:
+        frac: cython.double = ((self.omega * t + self.phase) / (2.0 * math.pi)) % 1.0  # floored
         return self.offset + (self.amplitude if frac < 0.5 else -self.amplitude), 0.0
 
 
-@dataclass(frozen=True, slots=True)
-class Piecewise:
+@cython.dataclasses.dataclass(frozen=True)
+@cython.cclass
+class Piecewise(Profile):
     """Segment i is active for starts[i] <= t < starts[i+1]; before the first start the first
     segment holds. The derivative is the active segment's (a switch is a jump, not an impulse)."""
 
-    starts: tuple[float, ...]
-    segments: tuple[Signal, ...]
+    starts: tuple
+    segments: tuple
 
     def __post_init__(self) -> None:
         if len(self.starts) != len(self.segments) or not self.starts:
@@ -83,10 +112,12 @@ class Piecewise:
         if any(b <= a for a, b in zip(self.starts, self.starts[1:])):
             raise ValueError("piecewise: segment starts must increase")
 
-    def __call__(self, t: float) -> tuple[float, float]:
+    @cython.ccall
+    def at(self, t: cython.double) -> tuple[cython.double, cython.double]:
         """The active segment is the last start <= t: bisect_right's bisection, written out
         (the same comparisons, so NaN alike) because a reference is called every tick."""
-        lo: cython.Py_ssize_t; hi: cython.Py_ssize_t; mid: cython.Py_ssize_t; s: float
+        lo: cython.Py_ssize_t; hi: cython.Py_ssize_t; mid: cython.Py_ssize_t; s: cython.double
+        seg: Profile
         starts = self.starts
         lo, hi = 0, len(starts)
         while lo < hi:  # bisect_right(starts, t)
@@ -96,22 +127,28 @@ class Piecewise:
                 hi = mid
             else:
                 lo = mid + 1
-        return self.segments[lo - 1 if lo > 1 else 0](t)
+        active = self.segments[lo - 1 if lo > 1 else 0]
+        if isinstance(active, Profile):  # rigd's own: a C call
+            seg = active
+            return seg.at(t)
+        return active(t)
 
 
-@dataclass(frozen=True, slots=True)
-class Staircase:
+@cython.dataclasses.dataclass(frozen=True)
+@cython.cclass
+class Staircase(Profile):
     """start, then `step` more at at_s and again every step_s, `steps` times in all, then held:
     a step test (steps = 1) or a staircase of operating points."""
 
-    start: float
-    step: float
-    step_s: float
-    steps: int = 1
-    at_s: float = 0.0
+    start: cython.double
+    step: cython.double
+    step_s: cython.double
+    steps: cython.long = 1
+    at_s: cython.double = 0.0
 
-    def __call__(self, t: float) -> tuple[float, float]:
-        k = math.floor((t - self.at_s) / self.step_s) + 1 if t >= self.at_s else 0
+    @cython.ccall
+    def at(self, t: cython.double) -> tuple[cython.double, cython.double]:
+        k: cython.double = floor((t - self.at_s) / self.step_s) + 1 if t >= self.at_s else 0
         return self.start + self.step * (k if k < self.steps else self.steps), 0.0
 
 
@@ -135,45 +172,54 @@ def m_sequence(order: int, seed: int) -> tuple[bool, ...]:
     return tuple(bits)
 
 
-@dataclass(frozen=True, slots=True)
-class Prbs:
+@cython.dataclasses.dataclass(frozen=True)
+@cython.cclass
+class Prbs(Profile):
     """A pseudo-random binary sequence between low and high, one bit every bit_s from at_s on
     (low before): the maximal-length LFSR sequence of `order`, seeded. A pure function of t
     (the period is computed once), so replay and offline runs see the daemon's bits."""
 
-    low: float
-    high: float
-    bit_s: float
-    order: int = 10
-    seed: int = 0
-    at_s: float = 0.0
-    bits: tuple[bool, ...] = field(init=False, repr=False, compare=False)
+    low: cython.double
+    high: cython.double
+    bit_s: cython.double
+    order: cython.long = 10
+    seed: cython.long = 0
+    at_s: cython.double = 0.0
+    bits: tuple = cython.dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "bits", m_sequence(self.order, self.seed))
+        if cython.compiled:  # a frozen extension type's field is read-only to Python only
+            self.bits = m_sequence(self.order, self.seed)
+        else:
+            object.__setattr__(self, "bits", m_sequence(self.order, self.seed))
 
-    def __call__(self, t: float) -> tuple[float, float]:
+    @cython.ccall
+    def at(self, t: cython.double) -> tuple[cython.double, cython.double]:
         if t < self.at_s:
             return self.low, 0.0
         bits = self.bits
-        k = math.floor((t - self.at_s) / self.bit_s) % len(bits)
+        k: cython.Py_ssize_t = int(floor((t - self.at_s) / self.bit_s)) % len(bits)
         return (self.high if bits[k] else self.low), 0.0
 
 
-@dataclass(frozen=True, slots=True)
-class Chirp:
+@cython.dataclasses.dataclass(frozen=True)
+@cython.cclass
+class Chirp(Profile):
     """offset + amplitude sin(phase), the frequency swept linearly from f0_hz at at_s to f1_hz
     at at_s + duration_s, then held at f1_hz; offset before at_s."""
 
-    offset: float
-    amplitude: float
-    f0_hz: float
-    f1_hz: float
-    duration_s: float
-    at_s: float = 0.0
+    offset: cython.double
+    amplitude: cython.double
+    f0_hz: cython.double
+    f1_hz: cython.double
+    duration_s: cython.double
+    at_s: cython.double = 0.0
 
-    def __call__(self, t: float) -> tuple[float, float]:
-        tau = t - self.at_s
+    @cython.ccall
+    def at(self, t: cython.double) -> tuple[cython.double, cython.double]:
+        f0: cython.double; f1: cython.double; T: cython.double; f: cython.double
+        cycles: cython.double; a: cython.double
+        tau: cython.double = t - self.at_s
         if tau < 0.0:
             return self.offset, 0.0
         f0, f1, T = self.f0_hz, self.f1_hz, self.duration_s
@@ -184,8 +230,8 @@ class Chirp:
             f = f1
             cycles = 0.5 * (f0 + f1) * T + f1 * (tau - T)
         a = 2.0 * math.pi * cycles
-        return (self.offset + self.amplitude * math.sin(a),
-                self.amplitude * 2.0 * math.pi * f * math.cos(a))
+        return (self.offset + self.amplitude * sin(a),
+                self.amplitude * 2.0 * math.pi * f * cos(a))
 
 
 def paper_preset(name: str) -> Signal:
