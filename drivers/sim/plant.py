@@ -15,7 +15,6 @@ Deterministic for a seed (one random.Random per plant).
 from __future__ import annotations
 
 import random
-from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import cython
@@ -44,32 +43,36 @@ def _orifice_deriv(h0: cython.double, h1: cython.double, ko0: cython.double,
     return dh0 - q, dh1 + q
 
 
-@dataclass(frozen=True, slots=True)
+@cython.dataclasses.dataclass(frozen=True)
+@cython.cclass  # compiled: an extension type, its numbers C doubles the Plant reads as C (plant.pxd)
 class PlantParams:
     k_odd: tuple[float, ...] = (-0.1795, -0.1795)
     k_even: tuple[float, ...] = (0.1944, 0.1944)
     h0: tuple[float, ...] = (0.0, 0.0)
-    h_max: float = 30.0
+    h_max: cython.double = 30.0
     coupling: str = "orifice"  # "paths" | "orifice" | "off" (config.py's SimCoupling)
-    coupling_open_s: float = 0.0
+    coupling_open_s: cython.double = 0.0
     path_a: tuple[float, float] = (-0.0255, -0.0202)  # (75), (76)
     path_b: tuple[float, float] = (0.0462, 0.0499)
-    orifice_k: float = 0.1269
-    u_min: float = 0.0
-    u_max: float = 12.0
-    deadband: float = 0.0
-    lag_s: float = 0.0
-    noise_std: float = 0.0
-    quant: float = 0.0
+    orifice_k: cython.double = 0.1269
+    u_min: cython.double = 0.0
+    u_max: cython.double = 12.0
+    deadband: cython.double = 0.0
+    lag_s: cython.double = 0.0
+    noise_std: cython.double = 0.0
+    quant: cython.double = 0.0
     offset: tuple[float, ...] = (0.0, 0.0)
     disturbance: tuple[Signal | None, ...] = (None, None)
-    max_step_s: float = 0.01
+    max_step_s: cython.double = 0.01
     seed: int = 0
-    ideal_sensor: bool = field(init=False, repr=False, compare=False)  # no noise/offset/quant
+    ideal_sensor: cython.bint = cython.dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "ideal_sensor", not (self.noise_std > 0.0 or any(self.offset)
-                                                      or self.quant > 0.0))
+        ideal = not (self.noise_std > 0.0 or any(self.offset) or self.quant > 0.0)  # no noise/offset/quant
+        if cython.compiled:  # a frozen extension type's field is read-only to Python only
+            self.ideal_sensor = ideal
+        else:
+            object.__setattr__(self, "ideal_sensor", ideal)
 
     @property
     def n(self) -> int:
@@ -98,7 +101,7 @@ class Plant:
 
     def command(self, u: Sequence[float]) -> None:
         """Pump command [V], after the pump's own range and deadband."""
-        pr = self.params
+        pr: PlantParams = self.params
         lo, hi, db = pr.u_min, pr.u_max, pr.deadband
         out = []
         for v in u:
@@ -109,7 +112,7 @@ class Plant:
         self.cmd = out
 
     def _deriv(self, h, c, p, coupled):
-        pr = self.params
+        pr: PlantParams = self.params
         n = len(h)
         lag = pr.lag_s
         dh = [0.0] * n
@@ -130,7 +133,7 @@ class Plant:
         return dh, dc, dp
 
     def _rk4(self, dt: float, coupled: bool) -> None:
-        pr = self.params
+        pr: PlantParams = self.params
         lag = pr.lag_s > 0.0
         h, c = self.h, self.c
         p = self.p if lag else self.cmd
@@ -161,7 +164,7 @@ class Plant:
         span = t - self.t
         if span <= 0.0:
             return
-        pr = self.params
+        pr: PlantParams = self.params
         steps = int(span / pr.max_step_s + 0.999999)
         if steps < 1:
             steps = 1
@@ -214,7 +217,7 @@ class Plant:
         p1: float; ok: float; half: float; w: float; hmax: float; s0: float; s1: float
         a0: float; a1: float; b0: float; b1: float; c0: float; c1: float; d0: float; d1: float
         j: cython.Py_ssize_t  # all C doubles and a C index when compiled
-        pr = self.params
+        pr: PlantParams = self.params
         half, w, hmax, ok = dt / 2, dt / 6.0, pr.h_max, pr.orifice_k
         ko0, ko1, ke0, ke1 = pr.k_odd[0], pr.k_odd[1], pr.k_even[0], pr.k_even[1]
         x0, x1 = self.h[0], self.h[1]
@@ -239,7 +242,8 @@ class Plant:
     def true_output(self, t: float) -> list[float]:
         """y = x + d (73) without sensor effects: levels plus coupling and external disturbance."""
         i: cython.Py_ssize_t; n: cython.Py_ssize_t; nd: cython.Py_ssize_t  # C indices
-        dist, c, h = self.params.disturbance, self.c, self.h
+        pr: PlantParams = self.params
+        dist, c, h = pr.disturbance, self.c, self.h
         n, nd = len(h), len(dist)
         out = [0.0] * n
         for i in range(n):
@@ -249,7 +253,7 @@ class Plant:
 
     def measure(self, t: float) -> list[float]:
         """What the level sensors read: true output + offset + noise, quantised."""
-        pr = self.params
+        pr: PlantParams = self.params
         y = self.true_output(t)
         if pr.ideal_sensor:
             return y
