@@ -8,8 +8,9 @@ raises. Errors are typed (after python-can's hierarchy) so the daemon maps them 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
 from typing import ClassVar, Sequence
+
+import cython
 
 
 class DriverError(Exception):
@@ -34,19 +35,17 @@ class DriverRangeError(DriverError):
     code = "range"
 
 
-@dataclass(slots=True, init=False)
+@cython.dataclasses.dataclass
+@cython.cclass  # compiled (rigd/accel.py): an extension type, made in C by the sim driver
 class Reading:
-    """One sample of the rig: calibrated levels [cm] at driver time t [s] (rig time for the sim)."""
+    """One sample of the rig: calibrated levels [cm] at driver time t [s] (rig time for the sim).
+    Its fields are objects (base.pxd): whatever a driver puts in reaches the loop's boundary
+    check, which names what is wrong."""
 
     t: float
     levels: list[float]
-    status: str
-    stale: Sequence[bool]  # per channel, True: no new sample since the last read
-
-    def __init__(self, t: float, levels: list[float], status: str = "ok",
-                 stale: Sequence[bool] = ()) -> None:
-        # written out, not generated: a compiled module's __init__ (rigd/accel.py) is compiled
-        self.t, self.levels, self.status, self.stale = t, levels, status, stale
+    status: str = "ok"
+    stale: Sequence[bool] = ()  # per channel, True: no new sample since the last read
 
 
 class Driver(ABC):
