@@ -64,7 +64,8 @@ def declarations(name: str) -> list[Path]:
     out = [pxd]
     for line in pxd.read_text().splitlines():
         words = line.split()
-        if len(words) >= 3 and words[0] == "from" and words[2] == "cimport":
+        if len(words) >= 3 and words[0] == "from" and words[2] == "cimport" \
+                and words[1].startswith("rigd."):  # not Cython's own (posix.time)
             out.append(source(words[1]).with_suffix(".pxd"))
     return out
 

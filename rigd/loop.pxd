@@ -7,3 +7,6 @@ from rigd.control.law cimport ControlLaw
 from rigd.control.metrics cimport TankStats
 from rigd.control.signals cimport Profile
 from rigd.safety.supervisor cimport Supervisor
+
+# the tick's clock reads, in C (loop.py's _now_ns)
+from posix.time cimport clock_gettime, timespec, CLOCK_MONOTONIC

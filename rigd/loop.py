@@ -114,6 +114,20 @@ class RunResult:
 
 
 @cython.cfunc
+@cython.inline
+@cython.exceptval(check=False)
+def _now_ns() -> cython.longlong:
+    """time.perf_counter_ns(), the watchdog's clock too: compiled, that clock (CLOCK_MONOTONIC on
+    Linux, where rigd runs; tests/test_loop.py holds the two equal) read in C, not through a
+    Python call."""
+    if cython.compiled:
+        ts = cython.declare(timespec)
+        clock_gettime(CLOCK_MONOTONIC, cython.address(ts))
+        return ts.tv_sec * 1_000_000_000 + ts.tv_nsec
+    return time.perf_counter_ns()
+
+
+@cython.cfunc
 def _record(seq, k, t, wall, lat_ns, c_ns, r_ns, u_ns, w_ns, sink_us, y, yr, yrd, u,
             law) -> tuple:
     """The tick's record, in rigd.record.fields order (the one place it is built)."""
@@ -214,7 +228,7 @@ class Loop:
         buf_end: cython.Py_ssize_t = times.size
         j: cython.Py_ssize_t = 0
         sink_us = 0.0  # the previous tick's sink time: a record cannot hold its own
-        perf, wall_ns = time.perf_counter_ns, time.time_ns
+        wall_ns = time.time_ns
         wall0, cpu0 = time.monotonic(), time.process_time()
         next_progress = wall0 + self.progress_s if self.progress and self.progress_s else None
         t: cython.double = 0.0
@@ -251,7 +265,7 @@ class Loop:
                 tick = vclock.next() if vclock is not None else clock.next()
                 if mode == CONTROL and tick.k >= last_k:
                     mode = self.mode = SAFE  # the run's last tick: the pumps go to 0 V
-                c0 = perf()
+                c0 = _now_ns()
                 beat[0] = c0
                 phase = P_READ
                 t, dt, lat_ns = tick.t, tick.dt, tick.lateness_ns
@@ -266,7 +280,7 @@ class Loop:
                     if not isinstance(y[i], float):
                         raise boundary.contract(driver, reading, n, t_read)
                 t_read = rt
-                c1 = perf()
+                c1 = _now_ns()
                 phase = P_UPDATE
                 if mode == CONTROL and (inbox or t >= next_at):  # commands: refs and law first
                     next_at = cmds.apply(t)
@@ -287,10 +301,10 @@ class Loop:
                 else:  # a sample that fails the checks never reaches the law
                     u = sup_c.command(t, dt, law_c.step(t, dt, y, yr, yrd)
                                       if sup_c.check(t, lat_ns, reading) else None)
-                c2 = perf()
+                c2 = _now_ns()
                 phase = P_WRITE
                 driver.write(t, u)
-                c3 = perf()
+                c3 = _now_ns()
                 beat[1] = c3
                 phase = P_RECORD
                 ticks += 1
@@ -305,12 +319,12 @@ class Loop:
                 buf[j], buf[j + 1], buf[j + 2] = lat_ns, c3 - c0, c1 - c0
                 buf[j + 3], buf[j + 4] = c2 - c1, c3 - c2
                 if sinks:
-                    c4 = perf()
+                    c4 = _now_ns()
                     rec = _record(ticks - 1, tick.k, t, wall_ns(), lat_ns, c3 - c0, c1 - c0,
                                   c2 - c1, c3 - c2, sink_us, y, yr, yrd, u, law)
                     for s in sinks:
                         s.submit(rec)
-                    buf[j + 5] = sink_ns = perf() - c4
+                    buf[j + 5] = sink_ns = _now_ns() - c4
                     sink_us = sink_ns * 1e-3
                 else:
                     buf[j + 5] = 0

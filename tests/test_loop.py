@@ -1,6 +1,7 @@
 """The loop's contract: a stop request or a driver fault leaves the pumps at 0 V."""
 
 import math
+import time
 
 import pytest
 
@@ -204,3 +205,34 @@ def test_the_loop_refuses_a_law_that_is_not_a_control_law():
         Loop(drv, object(), build.references(cfg), build.clock(cfg), 1.0, 0.01,
              build.tank_stats(cfg)).run()
     assert drv.commanded == [0.0, 0.0]  # no tick reached the pumps
+
+
+class BeatProbe(Wrapped):
+    """The sim driver, noting perf_counter_ns beside the loop's beat at each read and write."""
+
+    def __init__(self, inner):
+        super().__init__(inner)
+        self.loop, self.reads, self.writes = None, [], []
+
+    def read(self, t):
+        self.reads.append((self.loop.beat[0], time.perf_counter_ns()))
+        return self.inner.read(t)
+
+    def write(self, t, u):
+        self.writes.append(time.perf_counter_ns())
+        self.inner.write(t, u)
+
+
+def test_the_loop_reads_the_watchdogs_clock(make_loop):
+    """The tick's clock reads (compiled: C's clock_gettime) are time.perf_counter_ns, which the
+    watchdog compares them with: each stretch starts before its read, on the same clock."""
+    cfg = load(None, ["open_loop.until_s=0", "rig.duration_s=2"])
+    drv = build.driver(cfg)
+    drv.open()
+    probe = BeatProbe(drv)
+    loop = probe.loop = make_loop(cfg, probe)
+    res = loop.run()
+    assert res.ticks == 201 and len(probe.reads) == 201
+    for start, now in probe.reads:
+        assert 0 <= now - start < 10**9, (start, now)  # the same clock, and the beat came first
+    assert 0 <= loop.beat[1] - probe.writes[-1] < 10**9
