@@ -10,3 +10,4 @@ cdef class CommandFilter:
     cdef object _levels, _dry_t, _dry_y
     # a C call from the supervisor (supervisor.pxd cimports this type); Python callers alike
     cpdef list filter(self, double t, double dt, object u, object u_last)
+    cdef list _slew_limit(self, double dt, object out, object u_last)  # a C call from filter()

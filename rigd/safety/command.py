@@ -69,6 +69,7 @@ class CommandFilter:
             self.fault = self._gain_fault()
             return None
         v: float; lo: float; hi: float  # C doubles when compiled (rigd/accel.py)
+        i: cython.Py_ssize_t; n: cython.Py_ssize_t  # and C indices
         out, lo, hi = u, self._umin, self._umax
         for v in u:
             if not lo <= v <= hi:  # out of range, or NaN: the slow path sorts out which
@@ -80,8 +81,9 @@ class CommandFilter:
         if self._slew and dt > 0.0:
             out = self._slew_limit(dt, out, u_last)
         if self._dry_s:
+            n = self.n
             dry_u, dry_t = self._dry_u, self._dry_t
-            for i in range(self.n):
+            for i in range(n):
                 if out[i] >= dry_u or dry_t[i] is not None:  # a window is open or opens
                     if self._dry_run(t, out):
                         return None
@@ -99,12 +101,20 @@ class CommandFilter:
         """The pumps at 0 V instead of the law's u (a trip, or held tripped)."""
         return self._apply(u, self.zero)
 
-    def _slew_limit(self, dt: float, out: list[float], u_last: list[float]) -> list[float]:
-        """out with each channel's change since the last command held to slew_v_s dt."""
+    def _slew_limit(self, dt: float, out: Sequence[float], u_last: Sequence[float]) -> list[float]:
+        """out with each channel's change since the last command held to slew_v_s dt (out
+        itself when no channel changed). A C method when compiled (command.pxd)."""
+        d: float; w: float; p: float; m: float; i: cython.Py_ssize_t; n: cython.Py_ssize_t
+        changed: cython.bint = False  # C doubles, a C index and flag when compiled
         d = self._slew * dt
-        lim = [p - d if w < p - d else p + d if w > p + d else w
-               for w, p in zip(out, u_last)]
-        return out if lim == out else lim
+        n = min(len(out), len(u_last))  # zip's length
+        lim = [0.0] * n
+        for i in range(n):
+            w, p = out[i], u_last[i]
+            m = p - d if w < p - d else p + d if w > p + d else w
+            lim[i] = m
+            changed = changed or m != w
+        return lim if changed or n != len(out) else out
 
     def _apply(self, u: list[float], out: list[float]) -> list[float]:
         """The model (74) must see the voltage actually applied; a changed channel freezes

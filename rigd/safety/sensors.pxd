@@ -10,3 +10,4 @@ cdef class SensorChecks:
     # a C call from the supervisor (supervisor.pxd cimports this type); Python callers alike
     cpdef tuple check(self, double t, object reading, object u_last, bint commanded,
                       object fault)
+    cdef void _stuck(self, double t, Py_ssize_t i, double v, object u_last)  # a C call from check()

@@ -125,7 +125,7 @@ class SensorChecks:
         return "rate", (f"tank {i + 1} level jumped {v - self.y_good[i]:+.3g} cm from its last "
                         f"good sample (allowed {allow:.3g}){k}")
 
-    def _stuck(self, t: float, i: int, v: float, u_last: list[float]) -> None:
+    def _stuck(self, t: float, i: cython.Py_ssize_t, v: float, u_last: Sequence[float]) -> None:
         """Level v of tank i is bit-for-bit the last one (check() restarts the window when it
         moves): after its pump has moved by stuck_du, stuck_s of that is a stuck sensor (a
         noiseless level at rest with its pump at rest is not)."""
