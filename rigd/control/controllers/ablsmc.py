@@ -110,7 +110,8 @@ class ABLSMC:
     def update(self, e: list[float], F: list[float], dhat_dot: list[float],
                yr_dot: list[float], t_c: float) -> list[float]:
         c: float; w: float; cabs: float; s: float; p: float; ui: float; gi: float; bj: float
-        kj: float; i: cython.Py_ssize_t  # C doubles and a C index when compiled (accel.py)
+        kj: float; fi: float; di: float; ri: float  # C doubles when compiled (accel.py): each
+        i: cython.Py_ssize_t; j: cython.Py_ssize_t  # item read into one before its arithmetic
         c, g, w, beta, kappa, gid = self.c, self.g, self.w, self.beta, self.kappa, self._gid
         cabs = abs(c)
         sigma = self.sigma = [c * ei for ei in e]  # (27)
@@ -120,40 +121,45 @@ class ABLSMC:
             s, j = sigma[i], gid[i]
             kj, bj, gi = kappa[j], beta[j], g[i]
             phi[i] = p = tanh(0.5 * kj * s)  # (47), tanh form avoids exp overflow
-            ui = -(F[i] + dhat_dot[i] - yr_dot[i]) / gi  # equivalent part, base.equivalent
+            fi, di, ri = F[i], dhat_dot[i], yr_dot[i]
+            ui = -(fi + di - ri) / gi  # equivalent part, base.equivalent
             u[i] = ui - (w * s + bj * cabs * p) / (c * gi)  # (43)
         return u
 
     def adapt(self, dt: float, u: list[float], saturated: list[bool]) -> bool:
         s: float; p: float; S: float; psi: float; db: float; dk: float; b: float; k: float
         beta: float; rho1: float; rho2: float  # C doubles when compiled (rigd/accel.py)
+        i: cython.Py_ssize_t; j: cython.Py_ssize_t; m: cython.Py_ssize_t  # and C indices
         held = False
         sigma, phi, S_c, rho1, rho2 = self.sigma, self.phi, self._S, self.rho1, self.rho2
         s_all = 1.0 if self.dydu == "G" else dt if self.dydu == "G_Ts" else None
-        for j, grp in enumerate(self.groups):
+        groups, betas, kappas = self.groups, self.beta, self.kappa
+        for j in range(len(groups)):
+            grp = groups[j]
             frozen = False
-            for i in grp:
-                if saturated[i]:  # anti-windup: frozen while a pump saturates
+            for m in range(len(grp)):
+                if saturated[grp[m]]:  # anti-windup: frozen while a pump saturates
                     frozen = True
                     break
             if frozen:
                 held = True
                 continue
-            beta = self.beta[j]
+            beta = betas[j]
             db = dk = 0.0
-            for i in grp:
+            for m in range(len(grp)):
+                i = grp[m]
                 s, p = sigma[i], phi[i]
                 S = s_all if s_all is not None else S_c[i]  # S = C dy/du (CG)^-1
                 psi = 0.25 * s * (1.0 - p * p)  # (48): 1/cosh^2(a) = 1 - tanh^2(a)
                 db += s * S * p
                 dk += s * S * psi
             b = beta + dt * rho1 * db  # (44)
-            k = self.kappa[j] + dt * rho2 * beta * dk  # (45)
+            k = kappas[j] + dt * rho2 * beta * dk  # (45)
             if b > self.beta_max:
                 b, held = self.beta_max, True
             if k > self.kappa_max:
                 k, held = self.kappa_max, True
-            self.beta[j], self.kappa[j] = b, k
+            betas[j], kappas[j] = b, k
         return held
 
     def record(self) -> tuple[float, ...]:
