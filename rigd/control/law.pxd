@@ -1,8 +1,18 @@
 # The compiled ControlLaw's fields (Cython reads this beside law.py; pure Python ignores it).
 # The names are law.py's __slots__, held equal by tests/test_compiled.py.
 
+from rigd.control.model cimport TankModel
+from rigd.control.observer cimport OutputDO
+
+cdef class Limits:
+    cdef readonly object u_min, u_max  # frozen: read-only to Python
+
 cdef class ControlLaw:
-    cdef public object model, observer, controller, limits, open_loop, law_fields
+    # typed: step() reads their fields as C
+    cdef public TankModel model
+    cdef public OutputDO observer
+    cdef public Limits limits
+    cdef public object controller, open_loop, law_fields
     cdef public double open_loop_until_s
     # the results, read by the recorder, the supervisor and the loop
     cdef public object xhat, dhat, dhat_dot, u_raw, u, saturated, closed_loop, held

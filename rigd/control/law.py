@@ -13,7 +13,6 @@ Order within a tick k (measured dt = t_k - t_{k-1}):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from operator import itemgetter
 from typing import Callable, Sequence
 
@@ -45,7 +44,8 @@ def record_picker(controller: Controller, n: int) -> Callable[[], tuple]:
     return lambda: get(record() + _NAN1)
 
 
-@dataclass(frozen=True, slots=True)
+@cython.dataclasses.dataclass(frozen=True)
+@cython.cclass  # compiled (rigd/accel.py): an extension type the law reads as C (law.pxd)
 class Limits:
     """Pump range per channel [V]; the law's output is clamped to it."""
 
@@ -146,6 +146,7 @@ class ControlLaw:
         # (each list item is read into a C double first: arithmetic on an item would be
         # Python float arithmetic, the same bits at the cost of a float object per operation)
         i: cython.Py_ssize_t; n: cython.Py_ssize_t  # and a C index when compiled (accel.py)
+        obs: OutputDO; model: TankModel  # their fields read as C
         xhat, dhat, yp = self.xhat, self.dhat, self._y
         n = len(xhat)
         obs, model = self.observer, self.model

@@ -6,13 +6,12 @@ Levels are clamped at 0 under the root: an empty tank cannot go negative (docs/p
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import cython
 from cython.cimports.libc.math import sqrt  # math's in Python, C's when compiled (accel.py)
 
 
-@dataclass(frozen=True, slots=True)
+@cython.dataclasses.dataclass(frozen=True)
+@cython.cclass  # compiled (rigd/accel.py): an extension type the law reads as C (model.pxd)
 class TankModel:
     """k_odd = (k1, k3), k_even = (k2, k4): F(x) = k_odd sqrt(x), G = diag(k_even)  (74)."""
 

@@ -10,17 +10,20 @@ implemented as printed (it gives dhat_x' = alpha (d_x - dhat_x) exactly).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from math import exp
 
+import cython
 
-@dataclass(slots=True)
+
+@cython.dataclasses.dataclass
+@cython.cclass  # compiled (rigd/accel.py): an extension type the law reads as C (observer.pxd)
 class OutputDO:
     """First-order filter of y - x with bandwidth alpha [1/s] (decision on (3)-(4), proof (11))."""
 
-    alpha: float
-    _dt: float = field(default=-1.0, init=False, repr=False)
-    _gain: float = field(default=0.0, init=False, repr=False)
+    alpha: cython.double
+    _dt: cython.double = cython.dataclasses.field(default=-1.0, init=False, repr=False)
+    _gain: cython.double = cython.dataclasses.field(default=0.0, init=False, repr=False)
 
     def rate(self, y: list[float], x: list[float], dhat: list[float]) -> list[float]:
         """dhat_dot = alpha (y - x - dhat), the derivative the controllers use."""
