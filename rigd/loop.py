@@ -120,11 +120,11 @@ def _now_ns() -> cython.longlong:
     """time.perf_counter_ns(), the watchdog's clock too: compiled, that clock (CLOCK_MONOTONIC on
     Linux, where rigd runs; tests/test_loop.py holds the two equal) read in C, not through a
     Python call."""
-    if cython.compiled:
-        ts = cython.declare(timespec)
-        clock_gettime(CLOCK_MONOTONIC, cython.address(ts))
-        return ts.tv_sec * 1_000_000_000 + ts.tv_nsec
-    return time.perf_counter_ns()
+    if not cython.compiled:
+        return time.perf_counter_ns()
+    ts = cython.declare(timespec)
+    clock_gettime(CLOCK_MONOTONIC, cython.address(ts))
+    return ts.tv_sec * 1_000_000_000 + ts.tv_nsec
 
 
 @cython.cfunc
