@@ -26,6 +26,8 @@ drv = build.driver(cfg)
 objs = {
     ("rigd.control.law", "ControlLaw"): law,
     ("rigd.control.controllers.ablsmc", "ABLSMC"): law.controller,
+    ("rigd.control.controllers.asmc", "ASMC"): build.law(load("config/sim.toml", [
+        "log.enabled=false", "controller.kind=asmc"])).controller,
     ("rigd.safety.supervisor", "Supervisor"): sup,
     ("rigd.safety.sensors", "SensorChecks"): sup.sensors,
     ("rigd.safety.command", "CommandFilter"): sup.commands,
@@ -52,6 +54,7 @@ print(json.dumps(out))
 """
 
 CLASSES = (("rigd.control.law", "ControlLaw"), ("rigd.control.controllers.ablsmc", "ABLSMC"),
+           ("rigd.control.controllers.asmc", "ASMC"),
            ("rigd.safety.supervisor", "Supervisor"), ("rigd.safety.sensors", "SensorChecks"),
            ("rigd.safety.command", "CommandFilter"), ("rigd.control.metrics", "TankStats"),
            ("rigd.clock", "VirtualClock"), ("rigd.clock", "Tick"),
@@ -108,3 +111,62 @@ def test_private_fields_are_touched_only_by_their_own_class():
                 found += [f"{f.relative_to(ROOT)}: {m.group(0)} ({mod})"
                           for m in pat.finditer(f.read_text())]
     assert not found, found
+
+
+# the tick's dataclasses that are extension types compiled (Cython dataclasses): module, class,
+# the keyword arguments of a real one, and whether it is frozen
+DATACLASSES = (
+    ("rigd.drivers.base", "Reading", {"t": 1.0, "levels": [2.0, 3.0]}, False),
+    ("rigd.drivers.sim.plant", "PlantParams", {}, True),
+    ("rigd.control.model", "TankModel", {"k_odd": (-0.1795,), "k_even": (0.1944,)}, True),
+    ("rigd.control.observer", "OutputDO", {"alpha": 15.0}, False),
+    ("rigd.control.law", "Limits", {"u_min": (0.0,), "u_max": (12.0,)}, True),
+    ("rigd.control.signals", "Constant", {"value": 1.0}, True),
+    ("rigd.control.signals", "Step", {"before": 0.0, "after": 1.0, "at_s": 2.0}, True),
+    ("rigd.control.signals", "Sine", {"offset": 1.0, "amplitude": 2.0, "omega": 0.1}, True),
+    ("rigd.control.signals", "Square", {"offset": 1.0, "amplitude": 2.0, "omega": 0.1}, True),
+    ("rigd.control.signals", "Staircase", {"start": 1.0, "step": 0.5, "step_s": 10.0}, True),
+    ("rigd.control.signals", "Prbs", {"low": 1.0, "high": 4.0, "bit_s": 2.0, "order": 7}, True),
+    ("rigd.control.signals", "Chirp", {"offset": 0.0, "amplitude": 1.0, "f0_hz": 0.1,
+                                       "f1_hz": 1.0, "duration_s": 10.0}, True),
+    ("rigd.control.signals", "Piecewise", {"starts": (0.0, 5.0), "segments": "constants"}, True),
+)
+DATA_SCRIPT = r"""
+import dataclasses, importlib, json, sys
+from rigd.control.signals import Constant
+out = {}
+for mod, name, kw, frozen in json.loads(sys.argv[1]):
+    cls = getattr(importlib.import_module(mod), name)
+    if kw.get("segments") == "constants":
+        kw["segments"] = (Constant(1.0), Constant(2.0))
+    obj = cls(**kw)
+    first = dataclasses.fields(obj)[0].name
+    try:
+        setattr(obj, first, getattr(obj, first))
+        assigned = "set"
+    except AttributeError:  # a frozen one (dataclasses.FrozenInstanceError is one)
+        assigned = "AttributeError"
+    out[f"{mod}:{name}"] = {"fields": [f.name for f in dataclasses.fields(obj)  # compiled,
+                                       if not f.name.startswith("_")],  # a private one is none
+                            "repr": repr(obj), "equal": obj == cls(**kw),
+                            "replaced": repr(dataclasses.replace(obj)), "assigned": assigned}
+print(json.dumps(out))
+"""
+
+
+def test_compiled_and_pure_dataclasses_are_the_same_dataclasses(compiled_tick):
+    """Compiled, the .pxd orders a Cython dataclass's fields (its declarations), pure Python the
+    .py: the two must agree, or a positional argument or a repr would differ between builds.
+    Frozen ones refuse an assignment in both. (A private field, OutputDO's gain cache, is no
+    dataclass field to Python compiled, as it is no attribute: its name starts with "_".)"""
+    import json as _json
+
+    arg = _json.dumps(DATACLASSES)
+    fast, pure = (run_both_ways(DATA_SCRIPT.replace("sys.argv[1]", repr(arg)), p)
+                  for p in (False, True))
+    assert sorted(fast) == sorted(pure) == sorted(f"{m}:{c}" for m, c, _, _ in DATACLASSES)
+    for mod, name, _, frozen in DATACLASSES:
+        key = f"{mod}:{name}"
+        assert fast[key] == pure[key], key
+        assert fast[key]["equal"] and fast[key]["replaced"] == fast[key]["repr"], key
+        assert fast[key]["assigned"] == ("AttributeError" if frozen else "set"), key

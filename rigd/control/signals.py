@@ -103,8 +103,8 @@ class Piecewise(Profile):
     """Segment i is active for starts[i] <= t < starts[i+1]; before the first start the first
     segment holds. The derivative is the active segment's (a switch is a jump, not an impulse)."""
 
-    starts: tuple
-    segments: tuple
+    starts: Sequence[float]  # objects: a list works as in pure Python (a tuple is what
+    segments: Sequence[Signal]  # the config builds)
 
     def __post_init__(self) -> None:
         if len(self.starts) != len(self.segments) or not self.starts:

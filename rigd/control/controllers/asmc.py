@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-from math import sqrt
 from typing import Mapping, Sequence
 
+import cython
+from cython.cimports.libc.math import sqrt  # math's in Python, C's when compiled (accel.py)
 from pydantic import Field
 
 from ..bounds import GAIN
 from ..params import Params
-from .base import BETA, Law, checked_state, equivalent, groups_for, sign
+from .base import BETA, Law, checked_state, equivalent, groups_for
 
 
 class AsmcGains(Params):
@@ -25,17 +26,20 @@ class AsmcGains(Params):
                            "shared)")
 
 
+@cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
 class ASMC:
     """u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + w sigma + beta ||C|| ||sigma||^(1/2) sign(sigma)]
     (31), beta' = delta ||C|| ||sigma||^(3/2) (32). ||sigma|| is the 2-norm over the group,
     sign elementwise (docs/paper.md, ASMC (31)-(32))."""
+    # its fields, the same in pure Python and compiled (asmc.pxd types them)
+    __slots__ = ("g", "gains", "c", "w", "delta", "beta_max", "groups", "beta", "sigma", "_norm")
 
     kind = "asmc"
 
     def __init__(self, g: tuple[float, ...], gains: AsmcGains) -> None:
         self.g = g
         self.sigma = [0.0] * len(g)
-        self.groups: list[list[int]] = []
+        self.groups = []  # lists of channels (groups_for)
         self.set_gains(gains)
 
     def set_gains(self, gains: AsmcGains) -> None:
@@ -67,27 +71,49 @@ class ASMC:
 
     def update(self, e: list[float], F: list[float], dhat_dot: list[float],
                yr_dot: list[float], t_c: float) -> list[float]:
-        c, g = self.c, self.g
+        c: float; w: float; s: float; acc: float; norm: float; r: float; ui: float
+        i: cython.Py_ssize_t; j: cython.Py_ssize_t; m: cython.Py_ssize_t  # C doubles and C
+        # indices when compiled (accel.py): each list item read into a double first
+        c, g, w = self.c, self.g, self.w
         sigma = self.sigma = [c * ei for ei in e]  # (27)
         u = equivalent(g, F, dhat_dot, yr_dot)
-        for j, grp in enumerate(self.groups):
-            norm = sqrt(sum(sigma[i] * sigma[i] for i in grp))
-            self._norm[j] = norm
-            r = self.beta[j] * abs(c) * sqrt(norm)  # ||C|| = max|c_i| = |c|
-            for i in grp:
-                u[i] -= (self.w * sigma[i] + r * sign(sigma[i])) / (c * g[i])  # (31)
+        groups, beta, norms = self.groups, self.beta, self._norm
+        for j in range(len(groups)):
+            grp = groups[j]
+            acc = 0.0  # sum()'s float path: 0.0 + each square in turn
+            for m in range(len(grp)):
+                s = sigma[grp[m]]
+                acc += s * s
+            norm = sqrt(acc)
+            norms[j] = norm
+            r = beta[j] * abs(c) * sqrt(norm)  # ||C|| = max|c_i| = |c|
+            for m in range(len(grp)):
+                i = grp[m]
+                s, ui = sigma[i], u[i]
+                u[i] = ui - (w * s + r * ((s > 0.0) - (s < 0.0))) / (c * g[i])  # (31), sign()
         return u
 
+    @cython.cpow(True)  # compiled, x ** 1.5 of C doubles is C's pow(), as Python's float **
+    # (Cython's default takes it through complex pow: other last bits)
     def adapt(self, dt: float, u: list[float], saturated: list[bool]) -> bool:
+        b: float; nj: float; j: cython.Py_ssize_t; m: cython.Py_ssize_t  # C when compiled
         held = False
-        for j, grp in enumerate(self.groups):
-            if any(saturated[i] for i in grp):  # anti-windup: frozen while a pump saturates
+        groups, beta, norms = self.groups, self.beta, self._norm
+        for j in range(len(groups)):
+            grp = groups[j]
+            frozen = False
+            for m in range(len(grp)):
+                if saturated[grp[m]]:  # anti-windup: frozen while a pump saturates
+                    frozen = True
+                    break
+            if frozen:
                 held = True
                 continue
-            b = self.beta[j] + dt * self.delta * abs(self.c) * self._norm[j] ** 1.5  # (32)
+            nj = norms[j]
+            b = beta[j] + dt * self.delta * abs(self.c) * nj ** 1.5  # (32)
             if b > self.beta_max:
                 b, held = self.beta_max, True
-            self.beta[j] = b
+            beta[j] = b
         return held
 
     def record(self) -> tuple[float, ...]:
