@@ -12,8 +12,9 @@
 3. Dask's overhead: those runs on a LocalCluster on loopback (one single-threaded worker per
    core) against the local pool, with Dask's default worker settings and with the workers'
    statistical profiler off (distributed.worker.profile.enabled = False: docs/studies.md
-   recommends it) (2 and 3 on warm workers, their start-up timed apart, the pools
-   alternating, best of --rounds; no task key is submitted twice);
+   recommends it) (2 and 3 on warm workers, every worker having run a row, their start-up
+   timed apart, the pools alternating, best of --rounds; no task key is submitted twice; 2
+   with no cluster alive, 3 with both clusters alive for the pool and Dask alike);
 4. the wall time of a `rigd study` of --runs plants of the default job (the rig's k1..k4
    +-20 %), end to end: expansion, runs, table, report, plots.
 --baseline DIR: the same figures of the rigd checkout DIR (compiled: `python
@@ -75,12 +76,26 @@ def per_process(n: int) -> dict:
             "overhead_ms": 1e3 * statistics.median(x[1] for x in out), "ticks": out[0][2]}
 
 
+def _warm_pid(*args) -> int:
+    """One short row, then the pid of the worker that ran it."""
+    run_row(*args)
+    return os.getpid()
+
+
 def warm(pool, n: int):
-    """The pool with its n workers started and rigd imported in each (a study pays that once,
-    not per run: timed apart)."""
+    """The pool with its n workers started, rigd imported in each and a first row run by each
+    (a study pays that once per worker, not per run: timed apart). Rounds of n short rows until
+    every one of the n workers has run one: a worker that spawns late (a spawned process
+    imports for ~0.5 s) would otherwise leave the others all of a round's rows and pay its
+    start-up in the timed runs (a pool scaling of 1.3-1.5x instead of 1.95x on 2 cores)."""
     t0 = time.perf_counter()
-    assert sum(1 for _ in pool.run(run_row, _tasks(n, duration=1.0))) == n
-    return pool, time.perf_counter() - t0
+    seen: set[int] = set()
+    for _ in range(50):
+        seen |= {pid for _, pid in pool.run(_warm_pid, _tasks(n, duration=1.0))}
+        if len(seen) >= n:
+            return pool, time.perf_counter() - t0
+    raise SystemExit(f"bench_study: {pool.describe()}: only {len(seen)} of {n} workers ran a "
+                     f"row in 50 rounds")
 
 
 def timed(pool, tasks) -> float:
@@ -152,18 +167,20 @@ def machine_scaling(n: int, rounds: int, fn=_spin, arg: int = SPIN) -> float:
     rigd's pool nor a task per run), timed in the processes (fn returns its start and end; n
     at once span from the first start to the last end, so time that did not overlap counts
     too): on bare Python arithmetic (_spin), the machine's ceiling; on rigd's runs (_rows),
-    the ceiling for this work, which the pool's scaling is read against."""
+    the ceiling for this work, which the pool's scaling is read against). As the pool's: the
+    best time of each leg over the rounds, not the best of the rounds' ratios (a round whose
+    one-process leg was disturbed would give more than n)."""
     import multiprocessing
 
-    best = 0.0
+    t1 = tn = float("inf")
     with multiprocessing.get_context("spawn").Pool(n) as pool:
         pool.map(fn, [1] * n, chunksize=1)  # every worker started and warm
         for _ in range(rounds):
             b, e = pool.apply(fn, (arg,))
             got = pool.map(fn, [arg] * n, chunksize=1)
-            tn = max(e for _, e in got) - min(b for b, _ in got)
-            best = max(best, n * (e - b) / tn)
-    return best
+            t1 = min(t1, e - b)
+            tn = min(tn, max(e for _, e in got) - min(b for b, _ in got))
+    return n * t1 / tn
 
 
 def figures(runs: int, m: int, rounds: int) -> dict:
@@ -176,6 +193,11 @@ def figures(runs: int, m: int, rounds: int) -> dict:
     pp = per_process(3)
     one, s1 = warm(LocalPool(1), 1)
     many, sn = warm(LocalPool(n), n)
+    # the pool's scaling with nothing else alive: two idle Dask clusters (their schedulers,
+    # nannies and workers tick) took 1.80x down to 1.68x on 2 cores, as they take a share of
+    # the cores the n-process rounds need and not of the 1-process rounds
+    best = compare({"one": one, "many": many}, _tasks(m), rounds)
+    one.close()
     kw = dict(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
               dashboard_address=None, worker_dashboard_address=None,
               silence_logs=logging.CRITICAL)
@@ -187,11 +209,11 @@ def figures(runs: int, m: int, rounds: int) -> dict:
             dask1, _ = warm(DaskPool(c1.scheduler_address), n)
             dask2, _ = warm(DaskPool(c2.scheduler_address), n)
             sd = time.perf_counter() - t0
-            best = compare({"one": one, "many": many, "dask": dask1, "dask_noprof": dask2},
-                           _tasks(m), rounds)
+            # Dask against the pool with the same clusters alive for both
+            best.update(compare({"beside": many, "dask": dask1, "dask_noprof": dask2},
+                                _tasks(m), rounds))
             dask1.close()
             dask2.close()
-    one.close()
     many.close()
     tw, tc = study_wall(runs, n)
     k = max(1, m // n)
@@ -226,9 +248,10 @@ def table(f: dict) -> list[tuple[str, str, str, float, str]]:
              f"{f['rows_apart'] / n:.2f} of the cores; the pool {t1 / tn / f['rows_apart']:.2f}"
              " of it")]
     for k, how in (("dask", "default workers"), ("dask_noprof", "workers' profiler off")):
+        tb = f.get("beside", tn)  # the pool measured beside the clusters (before: with them)
         rows.append((f"Dask LocalCluster ({n} single-threaded workers, {how}) against the "
-                     f"pool, {m} runs (best of {r})", f"{100 * (f[k] / tn - 1):+.1f} %",
-                     "<= +15 %", 100 * (f[k] / tn - 1), f"{f[k] / tn:.3f}x"))
+                     f"pool, {m} runs (best of {r})", f"{100 * (f[k] / tb - 1):+.1f} %",
+                     "<= +15 %", 100 * (f[k] / tb - 1), f"{f[k] / tb:.3f}x"))
     rows.append((f"rigd study of {f['runs']} runs of the default job on {n} cores, end to end",
                  f"{f['study_s']:.0f} s", "<= 300 s" if f["runs"] == 1000 else "",
                  f["study_s"], f"{f['study_s'] / f['runs']:.3f} s a run"))

@@ -2,7 +2,7 @@
 with a baseline revision in one run (issue 15's "at least 250 k ticks/s per process").
 
     .venv/bin/python tools/bench_tick.py [--base REV] [--rounds 3] [--reps 3] [--pure-reps 1]
-                                         [--calls] [--instructions [KIND ...]]
+                                         [--calls] [--instructions [KIND ...]] [--same]
 
 The default job is config/sim.toml (two tanks, the orifice coupling, 100 Hz on the virtual
 clock, 980 s of rig time) with the log off, as `rigd --config config/sim.toml --no-log` and a
@@ -18,6 +18,9 @@ over all runs; the ratio is this / base of each. The machine's load average is p
 (valgrind's cachegrind, compiled), from the default job run to 400 s and to 800 s of rig time
 (both after the valve opens at 179 s), their difference over the 40,000 ticks between, so
 start-up cancels out (loop.gc=normal: the gc by allocation counts, alike on both sides).
+--same holds every law's run summary (the default job to 400 s, and with sensor noise and pump
+lag; every field but the timing ones) the same bits as the baseline's: a speed-up must not move
+a result (--rounds 0 for this check alone).
 """
 
 from __future__ import annotations
@@ -121,6 +124,47 @@ assert res.exit_code == 0 and not res.tick_modules["source"], (res.stop_reason, 
 """
 SHORT_S, LONG_S, RATE_HZ = 400.0, 800.0, 100.0
 
+# every law's summary on the default job to 400 s, and with sensor noise and pump lag: the run
+# summary (rigd run --json) without its timing, for --same
+SAME = r"""
+import json
+from rigd.config import load
+from rigd.control import controllers
+from rigd.run import execute
+from rigd.summary import summarise
+
+TIMING = ("compute_us", "lateness_us", "phases_us", "sink_us", "timing", "rt", "gc", "cpu_pct",
+          "wall_time_s", "cpu_s", "ticks_per_s", "late_ticks", "tick_modules")
+out = {}
+for kind in controllers.kinds():
+    for name, extra in (("default", []), ("noise+lag", ["driver.tanks[0].noise_std=0.05",
+                                                        "driver.pump.lag_s=0.2"])):
+        cfg = load("config/sim.toml", [f"controller.kind={kind}", "log.enabled=false",
+                                       "rig.duration_s=400", *extra])
+        _, res = execute(cfg, progress=False, handle_signals=False)
+        s = summarise(cfg, res)
+        out[f"{kind} {name}"] = {k: v for k, v in s.items() if k not in TIMING}
+print(json.dumps(out, sort_keys=True, default=repr))
+"""
+
+
+def same(trees: dict[str, Path]) -> bool:
+    """Every law's summary (--same) from this checkout, compiled and pure, against the
+    baseline's compiled: the same bits, or the runs that differ."""
+    got = {(name, pure): json.loads(run(trees[name], "-c", SAME, pure=pure))
+           for name, pure in (("base", False), ("this", False), ("this", True))}
+    ref, ok = got[("base", False)], True
+    print("\nsummaries (every law, the default job to 400 s and with noise and pump lag; all "
+          "but the timing fields) against the baseline's, compiled:\n")
+    for pure in (False, True):
+        mine = got[("this", pure)]
+        bad = sorted(k for k in ref if mine.get(k) != ref[k])
+        ok = ok and not bad
+        print(f"- this checkout {'pure' if pure else 'compiled'}: "
+              + (f"{len(ref)} of {len(ref)} the same bits" if not bad else
+                 f"DIFFERENT: {', '.join(bad)}"))
+    return ok
+
 
 def instructions(tree: Path, kind: str) -> float:
     """Instructions per tick of the default job in `tree`, compiled (cachegrind)."""
@@ -152,6 +196,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--instructions", nargs="*", metavar="KIND", default=None,
                     help="also count instructions per tick with cachegrind, for these laws "
                     "(default: ablsmc; about 1 min per law and tree)")
+    ap.add_argument("--same", action="store_true", help="also hold every law's summary "
+                    "the same bits as the baseline's, compiled and pure (exit 1 otherwise)")
     args = ap.parse_args(argv)
     rev = args.base or git("merge-base", "HEAD", "main")
     trees = {"base": baseline(rev), "this": ROOT}
@@ -197,6 +243,8 @@ def main(argv: list[str] | None = None) -> int:
         for kind in args.instructions or ["ablsmc"]:
             b, t = (instructions(trees[name], kind) for name in ("base", "this"))
             print(f"| {kind} | {b:,.0f} | {t:,.0f} | **{t / b:.3f}** |", flush=True)
+    if args.same and not same(trees):
+        return 1
     return 0
 
 
