@@ -125,8 +125,10 @@ DATACLASSES = (
     ("rigd.control.signals", "Step", {"before": 0.0, "after": 1.0, "at_s": 2.0}, True),
     ("rigd.control.signals", "Sine", {"offset": 1.0, "amplitude": 2.0, "omega": 0.1}, True),
     ("rigd.control.signals", "Square", {"offset": 1.0, "amplitude": 2.0, "omega": 0.1}, True),
-    ("rigd.control.signals", "Staircase", {"start": 1.0, "step": 0.5, "step_s": 10.0}, True),
-    ("rigd.control.signals", "Prbs", {"low": 1.0, "high": 4.0, "bit_s": 2.0, "order": 7}, True),
+    ("rigd.control.signals", "Staircase", {"start": 1.0, "step": 0.5, "step_s": 10.0,
+                                           "steps": 2**63}, True),  # the config's int: any size
+    ("rigd.control.signals", "Prbs", {"low": 1.0, "high": 4.0, "bit_s": 2.0, "order": 7,
+                                      "seed": 2**64 - 1}, True),
     ("rigd.control.signals", "Chirp", {"offset": 0.0, "amplitude": 1.0, "f0_hz": 0.1,
                                        "f1_hz": 1.0, "duration_s": 10.0}, True),
     ("rigd.control.signals", "Piecewise", {"starts": (0.0, 5.0), "segments": "constants"}, True),

@@ -29,7 +29,8 @@ class Signal(Protocol):
 
 @cython.cclass
 class Profile:
-    """The base of rigd's own signals: `at(t)`, a C call from the loop when compiled."""
+    """The base of rigd's own signals: `at(t)`, a C call from the loop when compiled (so a
+    subclass overrides at(), not __call__)."""
 
     __slots__ = ()
 
@@ -143,7 +144,7 @@ class Staircase(Profile):
     start: cython.double
     step: cython.double
     step_s: cython.double
-    steps: cython.long = 1
+    steps: int = 1  # a Python int (any size, as the config allows), not a C long
     at_s: cython.double = 0.0
 
     @cython.ccall
@@ -182,8 +183,8 @@ class Prbs(Profile):
     low: cython.double
     high: cython.double
     bit_s: cython.double
-    order: cython.long = 10
-    seed: cython.long = 0
+    order: int = 10
+    seed: int = 0  # Python ints (any size, as the config allows), not C longs
     at_s: cython.double = 0.0
     bits: tuple = cython.dataclasses.field(init=False, repr=False, compare=False)
 
