@@ -48,7 +48,21 @@ def _kind(v: Any) -> str:
 
 
 def contract(driver: Any, reading: Any, n: int, t_last: float) -> DriverContractError:
-    """What is wrong with `reading` (the loop's inline test failed on it, or raised)."""
+    """What is wrong with `reading` (the loop's inline test failed on it, or raised). Never
+    raises: a reading whose attributes raise when read (a property, a __getattr__) is one more
+    thing wrong with it, named as such."""
+    try:
+        return _contract(driver, reading, n, t_last)
+    except Exception as exc:  # noqa: BLE001 - the driver's object, whatever it does
+        try:
+            who = describe(driver)
+        except Exception:  # noqa: BLE001 - a `kind` that raises too
+            who = f"driver ({type(driver).__module__}.{type(driver).__qualname__})"
+        return DriverContractError(f"{who} read() returned a {type(reading).__name__} that "
+                                   f"raised {type(exc).__name__} when read: {exc}")
+
+
+def _contract(driver: Any, reading: Any, n: int, t_last: float) -> DriverContractError:
     head = f"{describe(driver)} read() returned "
     levels = getattr(reading, "levels", None)
     t = getattr(reading, "t", None)

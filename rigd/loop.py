@@ -471,9 +471,7 @@ class Loop:
         upd_ns = (c2 if phase > P_UPDATE else now) - c1 if phase > P_CHECK else 0
         wr_ns = now - c2 if phase == P_WRITE else 0
         y = list(reading.levels) if phase > P_CHECK and within else [float("nan")] * n
-        yr, yrd = [0.0] * n, [0.0] * n
-        for i in range(n):
-            yr[i], yrd[i] = self.refs[i](t)
+        yr, yrd = self._refs_at(t)
         u = [0.0] * n
         law.applied(u, [a != b for a, b in zip(u, law.u)])
         res.ticks += 1
@@ -505,9 +503,7 @@ class Loop:
         self.mode = EXITING
         t = tick.t
         if zeroed and self.sinks:
-            yr, yrd = [0.0] * n, [0.0] * n
-            for i in range(n):
-                yr[i], yrd[i] = self.refs[i](t)
+            yr, yrd = self._refs_at(t)
             busy = time.perf_counter_ns() - self.beat[0]
             seq = tick.k - res.skipped_ticks - tick.skipped  # k = seq + every deadline skipped
             rec = _record(seq, tick.k, t, time.time_ns(), tick.lateness_ns, busy, busy,
@@ -518,6 +514,19 @@ class Loop:
                 if hand_over is not None:
                     hand_over()  # before the event, from this thread too
         self.event(t, *res.end("driver", "timeout", why))
+
+    def _refs_at(self, t: float) -> tuple[list[float], list[float]]:
+        """Each reference's (value, derivative) at t for the way out's last sample, NaN for one
+        that raises or gives no pair of numbers: the fault being handled may be its own."""
+        n = len(self.refs)
+        yr, yrd = [math.nan] * n, [math.nan] * n
+        for i, ref in enumerate(self.refs):
+            try:
+                v, d = ref(t)
+                yr[i], yrd[i] = float(v), float(d)
+            except Exception:  # noqa: BLE001 - whatever it is, the pumps are already at 0 V
+                pass
+        return yr, yrd
 
     @staticmethod
     def _zero(u) -> bool:

@@ -114,6 +114,17 @@ def _raise(r):
     raise ValueError("a plugin's own bug")
 
 
+class _Booby:
+    """A read result whose levels raise when read (a plugin's property, a __getattr__)."""
+
+    def __init__(self, t):
+        self.t, self.stale = t, ()
+
+    @property
+    def levels(self):
+        raise RuntimeError("a property's own bug")
+
+
 @pytest.mark.parametrize("bad, code, says", [
     (lambda r: None, "contract", "NoneType None, not a Reading"),
     (lambda r: Reading(r.t, r.levels[:1]), "contract", "1 level(s), expected 2"),
@@ -122,6 +133,7 @@ def _raise(r):
     (lambda r: Reading(r.t - 1.0, r.levels), "contract", "earlier than the last one"),
     (lambda r: Reading(r.t, r.levels, stale=[False]), "contract", "1 stale flag(s)"),
     (_raise, "exception", "read() raised ValueError: a plugin's own bug"),
+    (lambda r: _Booby(r.t), "contract", "a _Booby that raised RuntimeError when read"),
 ])
 def test_what_a_driver_returns_or_raises_is_checked_at_the_boundary(make_loop, bad, code, says):
     """Anything but n floats at a finite, non-decreasing time (or any exception) is a driver
@@ -236,3 +248,32 @@ def test_the_loop_reads_the_watchdogs_clock(make_loop):
     for start, now in probe.reads:
         assert 0 <= now - start < 10**9, (start, now)  # the same clock, and the beat came first
     assert 0 <= loop.beat[1] - probe.writes[-1] < 10**9
+
+
+class BrokenReference:
+    """A reference that works for `n` calls, then raises (an API ramp's or a plugin's bug)."""
+
+    def __init__(self, inner, n):
+        self.inner, self.n = inner, n
+
+    def __call__(self, t):
+        self.n -= 1
+        if self.n < 0:
+            raise ZeroDivisionError("a reference's own bug")
+        return self.inner(t)
+
+
+def test_a_reference_that_raises_ends_the_run_with_the_pumps_at_0_v(make_loop):
+    """The loop's own error (exit 1, internal_*), not an exception out of run(): the last
+    sample is the pumps at 0 V, its reference NaN (asked again on the way out, it raises)."""
+    sink = StopAfter(10**9)
+    loop = make_loop(load(None, ["open_loop.until_s=0"]), sinks=[sink])
+    loop.refs[0] = BrokenReference(loop.refs[0], 300)
+    res = loop.run()
+    f = fields(2)
+    last = sink.records[-1]
+    assert res.exit_code == 1 and res.events[-1].code == "internal_ZeroDivisionError"
+    assert "a reference's own bug" in res.events[-1].message
+    assert res.ticks == 301 and last[f.index("u1")] == last[f.index("u2")] == 0.0
+    assert math.isnan(last[f.index("yr1")]) and last[f.index("yr2")] == 5.0
+    assert loop.driver.plant.cmd == [0.0, 0.0]
