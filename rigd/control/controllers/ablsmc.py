@@ -11,7 +11,7 @@ from pydantic import Field
 
 from ..bounds import GAIN
 from ..params import Params
-from .base import BETA, KAPPA, Law, checked_state, groups_for
+from .base import BETA, KAPPA, Law, any_saturated, checked_state, groups_for
 
 
 class AblsmcGains(Params):
@@ -136,12 +136,7 @@ class ABLSMC:
         groups, betas, kappas = self.groups, self.beta, self.kappa
         for j in range(len(groups)):
             grp = groups[j]
-            frozen = False
-            for m in range(len(grp)):
-                if saturated[grp[m]]:  # anti-windup: frozen while a pump saturates
-                    frozen = True
-                    break
-            if frozen:
+            if any_saturated(grp, saturated):  # anti-windup: frozen while a pump saturates
                 held = True
                 continue
             beta = betas[j]

@@ -10,7 +10,7 @@ from pydantic import Field
 
 from ..bounds import GAIN
 from ..params import Params
-from .base import BETA, Law, checked_state, equivalent, groups_for
+from .base import BETA, Law, any_saturated, checked_state, equivalent, groups_for
 
 
 class AsmcGains(Params):
@@ -96,17 +96,12 @@ class ASMC:
     @cython.cpow(True)  # compiled, x ** 1.5 of C doubles is C's pow(), as Python's float **
     # (Cython's default takes it through complex pow: other last bits)
     def adapt(self, dt: float, u: list[float], saturated: list[bool]) -> bool:
-        b: float; nj: float; j: cython.Py_ssize_t; m: cython.Py_ssize_t  # C when compiled
+        b: float; nj: float; j: cython.Py_ssize_t  # C when compiled
         held = False
         groups, beta, norms = self.groups, self.beta, self._norm
         for j in range(len(groups)):
             grp = groups[j]
-            frozen = False
-            for m in range(len(grp)):
-                if saturated[grp[m]]:  # anti-windup: frozen while a pump saturates
-                    frozen = True
-                    break
-            if frozen:
+            if any_saturated(grp, saturated):  # anti-windup: frozen while a pump saturates
                 held = True
                 continue
             nj = norms[j]

@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Protocol, Sequence
 
+import cython
+
 from ..model import TankModel
 from ..params import Params
 
@@ -182,6 +184,16 @@ class NoAdaptation:
 
     def peak_gain(self) -> float:
         return NAN
+
+
+def any_saturated(grp: Sequence[int], saturated: Sequence[bool]) -> cython.bint:
+    """A channel of gain group grp saturates: the group's adaptation is frozen this tick
+    (anti-windup). A C call from the adaptive laws when compiled (base.pxd)."""
+    m: cython.Py_ssize_t  # a C index when compiled
+    for m in range(len(grp)):
+        if saturated[grp[m]]:
+            return True
+    return False
 
 
 def groups_for(n: int, per_tank: bool) -> list[list[int]]:
