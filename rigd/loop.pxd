@@ -5,7 +5,7 @@
 from rigd.clock cimport Tick, VirtualClock
 from rigd.control.law cimport ControlLaw
 from rigd.control.metrics cimport TankStats
-from rigd.control.signals cimport Profile
+from rigd.control.signals cimport value_at
 from rigd.safety.supervisor cimport Supervisor
 
 # the tick's clock reads, in C (loop.py's _now_ns)

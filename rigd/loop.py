@@ -34,7 +34,7 @@ from . import boundary
 from .clock import Tick, VirtualClock
 from .control.law import ControlLaw
 from .control.metrics import TankStats
-from .control.signals import Profile, Signal
+from .control.signals import Signal, value_at
 from .errors import EXIT_OK, FAULTS, SafetyTrip, fault_ending
 from .events import EventLog
 from .record import saturation_mask
@@ -214,7 +214,6 @@ class Loop:
         sup_c: Supervisor = self.supervisor
         vclock: VirtualClock = clock if isinstance(clock, VirtualClock) else None
         tank: TankStats
-        prof: Profile
         n = len(refs)
         last_k = (int(round(self.duration_s / self.period_s)) if self.duration_s < math.inf
                   else 1 << 62)  # a run without an end: a stop command, a signal or a fault
@@ -285,12 +284,7 @@ class Loop:
                 if mode == CONTROL and (inbox or t >= next_at):  # commands: refs and law first
                     next_at = cmds.apply(t)
                 for i in range(n):
-                    ref = refs[i]
-                    if isinstance(ref, Profile):  # rigd's own signals: a C call
-                        prof = ref
-                        yr[i], yrd[i] = prof.at(t)
-                    else:  # an API ramp or shift, or another callable
-                        yr[i], yrd[i] = ref(t)
+                    yr[i], yrd[i] = value_at(refs[i], t)  # rigd's own signals: a C call
                 if mode:  # ramp-down or the safe tick: the loop's own command
                     u = self._exit_command(mode, t, dt, lat_ns, reading, y, yr, yrd)
                 elif sup is None:
@@ -522,7 +516,7 @@ class Loop:
         yr, yrd = [math.nan] * n, [math.nan] * n
         for i, ref in enumerate(self.refs):
             try:
-                v, d = ref(t)
+                v, d = value_at(ref, t)
                 yr[i], yrd[i] = float(v), float(d)
             except Exception:  # noqa: BLE001 - whatever it is, the pumps are already at 0 V
                 pass

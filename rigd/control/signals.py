@@ -43,6 +43,17 @@ class Profile:
         return self.at(t)
 
 
+@cython.ccall
+def value_at(sig, t: cython.double) -> tuple[cython.double, cython.double]:
+    """Any signal's (value, derivative) at t: rigd's own Profile as a C call (compiled: the loop
+    cimports this), anything else (the API's ramps and shifts, a user's callable) called."""
+    prof: Profile
+    if isinstance(sig, Profile):
+        prof = sig
+        return prof.at(t)
+    return sig(t)
+
+
 @cython.dataclasses.dataclass(frozen=True)
 @cython.cclass
 class Constant(Profile):
@@ -118,7 +129,6 @@ class Piecewise(Profile):
         """The active segment is the last start <= t: bisect_right's bisection, written out
         (the same comparisons, so NaN alike) because a reference is called every tick."""
         lo: cython.Py_ssize_t; hi: cython.Py_ssize_t; mid: cython.Py_ssize_t; s: cython.double
-        seg: Profile
         starts = self.starts
         lo, hi = 0, len(starts)
         while lo < hi:  # bisect_right(starts, t)
@@ -128,11 +138,7 @@ class Piecewise(Profile):
                 hi = mid
             else:
                 lo = mid + 1
-        active = self.segments[lo - 1 if lo > 1 else 0]
-        if isinstance(active, Profile):  # rigd's own: a C call
-            seg = active
-            return seg.at(t)
-        return active(t)
+        return value_at(self.segments[lo - 1 if lo > 1 else 0], t)
 
 
 @cython.dataclasses.dataclass(frozen=True)
