@@ -133,11 +133,11 @@ DATACLASSES = (
                                        "f1_hz": 1.0, "duration_s": 10.0}, True),
     ("rigd.control.signals", "Piecewise", {"starts": (0.0, 5.0), "segments": "constants"}, True),
 )
-DATA_SCRIPT = r"""
-import dataclasses, importlib, json, sys
+DATA_SCRIPT = f"DATACLASSES = {DATACLASSES!r}\n" + r"""
+import dataclasses, importlib, json
 from rigd.control.signals import Constant
 out = {}
-for mod, name, kw, frozen in json.loads(sys.argv[1]):
+for mod, name, kw, frozen in DATACLASSES:
     cls = getattr(importlib.import_module(mod), name)
     if kw.get("segments") == "constants":
         kw["segments"] = (Constant(1.0), Constant(2.0))
@@ -161,11 +161,7 @@ def test_compiled_and_pure_dataclasses_are_the_same_dataclasses(compiled_tick):
     .py: the two must agree, or a positional argument or a repr would differ between builds.
     Frozen ones refuse an assignment in both. (A private field, OutputDO's gain cache, is no
     dataclass field to Python compiled, as it is no attribute: its name starts with "_".)"""
-    import json as _json
-
-    arg = _json.dumps(DATACLASSES)
-    fast, pure = (run_both_ways(DATA_SCRIPT.replace("sys.argv[1]", repr(arg)), p)
-                  for p in (False, True))
+    fast, pure = (run_both_ways(DATA_SCRIPT, p) for p in (False, True))
     assert sorted(fast) == sorted(pure) == sorted(f"{m}:{c}" for m, c, _, _ in DATACLASSES)
     for mod, name, _, frozen in DATACLASSES:
         key = f"{mod}:{name}"

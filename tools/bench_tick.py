@@ -133,8 +133,8 @@ from rigd.control import controllers
 from rigd.run import execute
 from rigd.summary import summarise
 
-TIMING = ("compute_us", "lateness_us", "phases_us", "sink_us", "timing", "rt", "gc", "cpu_pct",
-          "wall_time_s", "cpu_s", "ticks_per_s", "late_ticks", "tick_modules")
+TIMING = ("compute_us", "lateness_us", "phases_us", "rt", "cpu_pct", "wall_time_s", "cpu_s",
+          "ticks_per_s", "late_ticks", "tick_modules")  # the summary's keys that are timing
 out = {}
 for kind in controllers.kinds():
     for name, extra in (("default", []), ("noise+lag", ["driver.tanks[0].noise_std=0.05",
