@@ -70,13 +70,47 @@ def declarations(name: str) -> list[Path]:
     return out
 
 
+def checkout() -> bool:
+    """rigd runs from a source checkout (an editable install), where a source can be edited
+    after its build; an installed wheel's extensions were built from the sources beside them
+    (and pip gives both the time of the install, in no set order, so mtimes say nothing)."""
+    return (ROOT / "pyproject.toml").is_file()
+
+
 def up_to_date(name: str) -> bool:
-    """Module `name` has a built extension no older than its source and its declarations."""
+    """Module `name` has a built extension no older than its source and its declarations (in
+    a checkout; an installed extension always is)."""
     ext = extension(name)
     if ext is None:
         return False
+    if not _CHECKOUT:
+        return True
     newest = max(p.stat().st_mtime for p in [source(name), *declarations(name)])
     return ext.stat().st_mtime >= newest
+
+
+_CHECKOUT = checkout()
+
+
+def extensions(names: tuple[str, ...] | list[str], build_dir: Path) -> list:
+    """The Cython extensions of tick modules `names`, for setuptools: the one build of the tick,
+    used by the package's build (setup.py) and by tools/compile.py's rebuild in place. Cython
+    finds a module's .pxd by its dotted name, but rigd.drivers is the folder drivers/
+    (pyproject's package-dir), so build_dir/pxd/rigd/drivers links to it."""
+    from Cython.Build import cythonize
+    from setuptools import Extension
+
+    tree = build_dir / "pxd"
+    for pkg, folder in PACKAGE_DIRS.items():
+        link = tree.joinpath(*pkg.split("."))
+        link.parent.mkdir(parents=True, exist_ok=True)
+        (link.parent / "__init__.py").touch()
+        if not link.is_symlink():
+            link.symlink_to(ROOT / folder, target_is_directory=True)
+    exts = [Extension(n, [str(source(n).relative_to(ROOT))]) for n in names]
+    return cythonize(exts, build_dir=str(build_dir / "cython"), quiet=True,
+                     nthreads=os.cpu_count() or 1, include_path=[str(tree)],
+                     compiler_directives={"language_level": 3})
 
 
 def pure() -> bool:

@@ -30,20 +30,6 @@ def clean() -> int:
     return 0
 
 
-def pxd_tree() -> Path:
-    """Where Cython finds the .pxd of a module by its dotted name: the checkout itself, but
-    rigd.drivers is the folder drivers/ (pyproject's package-dir), so build/pxd/rigd/drivers
-    links to it."""
-    tree = ROOT / "build" / "pxd"
-    for pkg, folder in accel.PACKAGE_DIRS.items():
-        link = tree.joinpath(*pkg.split("."))
-        link.parent.mkdir(parents=True, exist_ok=True)
-        (link.parent / "__init__.py").touch()
-        if not link.is_symlink():
-            link.symlink_to(ROOT / folder, target_is_directory=True)
-    return tree
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--force", action="store_true", help="rebuild every module")
@@ -56,18 +42,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"compile: all {len(accel.MODULES)} modules up to date")
         return 0
     try:
-        from Cython.Build import cythonize
-        from setuptools import Extension, setup
+        from setuptools import setup
+
+        exts = accel.extensions(todo, ROOT / "build")
     except ImportError as exc:
         print(f"compile: skipped ({exc.name} is not installed): rigd runs as plain Python",
               file=sys.stderr)
         return 0
-    exts = [Extension(n, [str(accel.source(n).relative_to(ROOT))]) for n in todo]
     os.chdir(ROOT)
-    setup(name="rigd-tick", package_dir=accel.PACKAGE_DIRS, ext_modules=cythonize(
-              exts, build_dir="build/cython", quiet=True, nthreads=os.cpu_count() or 1,
-              include_path=[str(pxd_tree())],
-              compiler_directives={"language_level": 3}),
+    setup(name="rigd-tick", package_dir=accel.PACKAGE_DIRS, ext_modules=exts,
           script_args=["-q", "build_ext", "--inplace", "--build-temp", "build/temp",
                        "-j", str(os.cpu_count() or 1)])
     print(f"compile: built {len(todo)} of {len(accel.MODULES)} modules")
