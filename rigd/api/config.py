@@ -17,10 +17,13 @@ class ApiConfig(Params):
     enabled: Literal["auto"] | bool = Field(
         "auto", description="auto: on for a run paced in real time (wall or device clock, or "
         "the virtual clock at a speed > 0), off for an as-fast-as-possible simulation")
-    socket: str = Field("", description="Unix socket path; empty = the per-run path "
-                        "$XDG_RUNTIME_DIR/rigd/<pid>.sock (else /tmp/rigd-<uid>/<pid>.sock)")
+    socket: str = Field("", description="Unix socket path; empty = $RUNTIME_DIRECTORY/"
+                        "rigd.sock under systemd (/run/rigd/rigd.sock, which rigd ctl finds), "
+                        "else the per-run path $XDG_RUNTIME_DIR/rigd/<pid>.sock (else "
+                        "/tmp/rigd-<uid>/<pid>.sock)")
     group: str = Field("", description="a group that may use the socket too (its directory "
-                       "0750 and the socket 0660, both of that group); empty = the owner only")
+                       "0750 and the socket 0660, both of that group); empty = the owner only "
+                       "(under systemd: the runtime directory's group, if its mode lets it in)")
     tcp_port: int | None = Field(None, ge=0, le=65535, description="also listen on "
                                  "127.0.0.1:PORT (0 = any free port), token required; none = no "
                                  "TCP")

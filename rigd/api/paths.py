@@ -1,8 +1,12 @@
 """Where a daemon's control socket lives, made safe to create, and found by a client.
 
-The per-run path is $XDG_RUNTIME_DIR/rigd/<pid>.sock, or /tmp/rigd-<uid>/<pid>.sock without a
-runtime dir. The directory is the owner's alone (0700; with [api] group, 0750 of that group):
-an existing one that is a symlink, someone else's, or open wider is refused, not repaired.
+Under systemd (the unit's RuntimeDirectory=rigd, which sets $RUNTIME_DIRECTORY) the socket is
+the fixed path $RUNTIME_DIRECTORY/rigd.sock, i.e. /run/rigd/rigd.sock, reachable by the
+directory's group (the unit's RuntimeDirectoryMode=0750: users of group rigd) or by [api] group.
+Otherwise it is the per-run path $XDG_RUNTIME_DIR/rigd/<pid>.sock, or /tmp/rigd-<uid>/<pid>.sock
+without a runtime dir. The directory is the owner's alone (0700; with [api] group, 0750 of that
+group): an existing one that is a symlink, someone else's, or open wider is refused, not
+repaired. A client looks for the service's socket first, then for its own user's daemons.
 """
 
 from __future__ import annotations
@@ -27,6 +31,40 @@ def runtime_dir() -> Path:
 
 def default_socket(pid: int | None = None) -> Path:
     return runtime_dir() / f"{pid or os.getpid()}.sock"
+
+
+SERVICE_SOCKET = Path("/run/rigd/rigd.sock")  # the unit's RuntimeDirectory=rigd
+
+
+def service_dir() -> Path | None:
+    """The runtime directory systemd made for this service ($RUNTIME_DIRECTORY), if any."""
+    first = os.environ.get("RUNTIME_DIRECTORY", "").split(":")[0]
+    return Path(first) if first else None
+
+
+def service_group(d: Path, gid: int | None) -> int | None:
+    """Check systemd's runtime directory d and give the group the socket is for: [api] group
+    (gid; the directory is handed to it, 0750), else the directory's own group where its mode
+    lets the group in (RuntimeDirectoryMode=0750), else the owner alone."""
+    try:
+        st = os.lstat(d)
+    except OSError as exc:
+        raise EndpointError(f"api: $RUNTIME_DIRECTORY {d}: {exc.strerror or exc}") from None
+    if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid():
+        raise EndpointError(f"api: $RUNTIME_DIRECTORY {d} is not a directory of this user")
+    if st.st_mode & 0o007:
+        raise EndpointError(f"api: $RUNTIME_DIRECTORY {d} has mode "
+                            f"{stat.S_IMODE(st.st_mode):04o}: others could reach the control "
+                            f"socket (RuntimeDirectoryMode=0750)")
+    if gid is not None:
+        try:
+            os.chown(d, -1, gid)
+            os.chmod(d, 0o750)
+        except OSError as exc:
+            raise EndpointError(f"api.group: cannot hand {d} to group {gid}: "
+                                f"{exc.strerror or exc}") from None
+        return gid
+    return st.st_gid if st.st_mode & 0o050 == 0o050 else None
 
 
 def group_id(name: str) -> int:
@@ -123,8 +161,34 @@ def running() -> list[Path]:
     return out
 
 
+def _service_socket() -> Path | None:
+    """The service's socket if it is there; EndpointError if it is there but not ours to use."""
+    try:
+        return SERVICE_SOCKET if stat.S_ISSOCK(os.stat(SERVICE_SOCKET).st_mode) else None
+    except FileNotFoundError:
+        return None
+    except PermissionError:
+        raise EndpointError(f"the rigd service's socket {SERVICE_SOCKET} is not open to this "
+                            f"user: ask to be added to its group (usermod -aG rigd "
+                            f"{_user()}), or give --socket") from None
+    except OSError:
+        return None
+
+
+def _user() -> str:
+    import pwd
+
+    try:
+        return pwd.getpwuid(os.getuid()).pw_name
+    except KeyError:
+        return str(os.getuid())
+
+
 def find(pid: int | None = None) -> Path:
-    """The socket of daemon `pid`, or of the only running daemon; EndpointError otherwise."""
+    """The socket of daemon `pid`, else the service's, else of this user's only running daemon;
+    EndpointError otherwise."""
+    if pid is None and (service := _service_socket()) is not None:
+        return service
     if pid is not None:
         p = default_socket(pid)
         if not p.exists():

@@ -28,7 +28,8 @@ from . import protocol as rpc
 from .commands import Busy, Controls
 from .gate import TickGate
 from .methods import METHODS, Invalid, parse
-from .paths import EndpointError, clear_stale, default_socket, group_id, private_dir, read_token
+from .paths import (EndpointError, clear_stale, default_socket, group_id, private_dir, read_token,
+                    service_dir, service_group)
 
 APPLY_TIMEOUT_S = 5.0  # a command the loop has not taken by then is dropped, and said so
 HELLO_TIMEOUT_S = 10.0
@@ -66,9 +67,13 @@ class Endpoint:
         self.cfg = api
         if api.web_port is not None:
             need_web()
-        self.path = Path(api.socket) if api.socket else default_socket()
         gid = group_id(api.group) if api.group else None
-        private_dir(self.path.parent, gid)
+        if api.socket or service_dir() is None:
+            self.path = Path(api.socket) if api.socket else default_socket()
+            private_dir(self.path.parent, gid)
+        else:  # under systemd: the fixed path rigd ctl finds (paths.SERVICE_SOCKET)
+            self.path = service_dir() / "rigd.sock"
+            gid = service_group(self.path.parent, gid)
         clear_stale(self.path)
         self.token = read_token(api.token_file) if api.token_file else None
         self._socks: list[tuple[str, socket.socket]] = []
