@@ -7,6 +7,7 @@ source as plain Python, and its start-up line and summary say so ("tick modules:
 """
 
 import importlib.util
+import os
 import sys
 from pathlib import Path
 
@@ -23,6 +24,11 @@ _spec.loader.exec_module(accel)
 
 class OptionalBuildExt(build_ext):
     """build_ext that falls back to plain Python where compiling fails (no C compiler)."""
+
+    def finalize_options(self) -> None:
+        super().finalize_options()
+        if self.parallel is None:  # one compiler per core: the tick is 25 modules
+            self.parallel = os.cpu_count() or 1
 
     def run(self) -> None:
         try:

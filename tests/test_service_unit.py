@@ -46,8 +46,9 @@ def test_systemd_analyze_verifies_the_unit(tmp_path):
     venv = Path(sys.executable).with_name("rigd")
     rigd = str(venv) if venv.exists() else shutil.which("rigd") or "/bin/true"
     # verify checks that ExecStart's program exists: this checkout's rigd stands in for /opt's
+    # (tests/test_install.py verifies the unit as shipped, against a real install in /opt)
     unit = tmp_path / "rigd.service"
-    unit.write_text(UNIT.read_text().replace("/opt/rigd/.venv/bin/rigd", rigd))
+    unit.write_text(UNIT.read_text().replace("/opt/rigd/bin/rigd", rigd))
     p = subprocess.run([tool, "verify", str(unit)], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0 and not p.stderr.strip() and not p.stdout.strip(), p.stderr
     bad = tmp_path / "bad.service"  # the check can fail: a misspelt key is reported
