@@ -26,7 +26,7 @@ import dataclasses
 from typing import Any
 
 from .config import Config, from_log
-from .config.loader import apply_sets
+from .config.loader import OFFLINE_SETS, apply_sets
 
 
 H_MAX = 1000.0  # cm: the model's level may pass the tank's top; the spill, if any, is in d
@@ -125,7 +125,7 @@ def plant_config(log, kind: str, k_odd: list[float], k_even: list[float],
     raw["log"] = {"enabled": False}
     raw["rerun"] = {"mode": "off"}
     raw["rig"]["duration_s"] = float(s["t"][-1]) if len(s) else cfg.rig.duration_s
-    apply_sets(raw, sets)
+    apply_sets(raw, [*sets, *OFFLINE_SETS])
     return from_log(raw, f"{log.path} --as {kind}")  # ConfigError: a --set gave a bad value
 
 

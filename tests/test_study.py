@@ -313,3 +313,16 @@ def test_tune_is_seeded_reports_both_sets_and_writes_a_snippet_that_loads(tmp_pa
     assert c.controller.kind == "asmc" and 0.02 <= c.controller.asmc.C <= 0.5
     bad = _rigd(["tune", "--config", str(study), "--controller", "dobsmc35"], tmp_path)
     assert bad.returncode == 2 and "no [tune.space.dobsmc35]" in bad.stderr
+
+
+def test_a_best_gain_at_its_search_bound_is_flagged_and_each_law_names_its_defaults():
+    from rigd.control import controllers
+    from rigd.study.tune import Range
+
+    r = Range(low=0.02, high=0.5)  # log-uniform
+    assert r.at_bound(0.5) == "high" and r.at_bound(0.0201) == "low" and r.at_bound(0.1) == ""
+    lin = Range(low=0.0, high=10.0, log=False)
+    assert lin.at_bound(9.95) == "high" and lin.at_bound(9.0) == "" and lin.at_bound(0.05) == "low"
+    assert Range(choices=[1, 2]).at_bound(2) == ""
+    assert controllers.law("asmc").defaults == "Table 2"
+    assert controllers.law("pi").defaults != "Table 2"  # PI is not the paper's: not Table 2

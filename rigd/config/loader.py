@@ -292,6 +292,13 @@ def format_validation(err: ValidationError, source: str, raw: dict,
     return "\n".join(lines)
 
 
+# What an offline run (replay --as, a study's or a tune's row) puts last over its config: no
+# state file read or written and no control endpoint, so a live daemon's state, socket and log
+# directory in the same working directory are never touched (each offline run logs, if at all,
+# into a directory of its own)
+OFFLINE_SETS = ("state.resume=false", "state.every_s=0", "api.enabled=false")
+
+
 def load(path: str | Path | None, sets: Sequence[str] | None = None, *,
          overrides: Sequence[Override] = (), unsupervised_ok: bool = False) -> Config:
     """Read, override and validate a config. path None means the embedded default; sets are

@@ -51,6 +51,16 @@ class Range(Params):
                 raise ValueError("a log-uniform range needs low > 0 (or log = false)")
         return self
 
+    def at_bound(self, v: Any) -> str:
+        """"low" or "high" where v lies within 1 % of the searched range's end (in log space
+        for a log range): the optimum may lie outside it; "" otherwise."""
+        if self.choices is not None or not isinstance(v, (int, float)):
+            return ""
+        f = math.log if self.log else float
+        lo, hi, x = f(self.low), f(self.high), f(max(self.low, min(self.high, v)))
+        return "low" if x - lo <= 0.01 * (hi - lo) else "high" if hi - x <= 0.01 * (hi - lo) \
+            else ""
+
     def holds(self, v: Any) -> bool:
         if self.choices is not None:
             return v in self.choices
@@ -192,8 +202,16 @@ def _render(r: dict[str, Any]) -> str:
              + (", ".join(f"{k} <= {v:g}" for k, v in sp.limits.items()) or "none")
              + ("" if sp.allow_trips else ", no safety trip") + f". {r['how']}.", "",
              f"| gain | {r['base_label']} | best (trial {r['best']['trial']}) |", "|---|---|---|"]
-    for g in r["space"]:
-        lines.append(f"| {g} | {_show(r['baseline'][g])} | {_show(r['best'][g])} |")
+    edge = []
+    for g, rng in r["space"].items():
+        end = rng.at_bound(r["best"][g])
+        mark = f" (at the {end} bound)" if end else ""
+        edge += [f"{g} = {_show(r['best'][g])} at the {end} bound of [{_show(rng.low)}, "
+                 f"{_show(rng.high)}]"] if end else []
+        lines.append(f"| {g} | {_show(r['baseline'][g])} | {_show(r['best'][g])}{mark} |")
+    if edge:
+        lines += ["", "**At a search bound**: " + "; ".join(edge) + ": the best value may "
+                  "lie outside the range searched; widen it in [tune.space] and tune again."]
     lines += ["", f"| plants | {r['base_label']} cost | best cost | change |",
               "|---|---|---|---|"]
     for label, key in (("tuning set", "tuning"), ("held-out set", "holdout")):
@@ -218,6 +236,16 @@ def snippet(kind: str, gains: dict[str, Any], note: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def without_law_grid(study: plan.Study) -> plan.Study:
+    """The study with its grid over controller.kind left out: --controller names the one law
+    tuned, on the plants the study's other axes and samples give."""
+    spec = study.spec.model_copy(update={"grid": [a for a in study.spec.grid
+                                                  if a.label != "controller.kind"]})
+    other = plan.Study(study.path, spec, study.base_path, study.base_text, study.base)
+    other.rows = plan._rows(other)
+    return other
+
+
 def holdout_rows(study: plan.Study, h: Holdout) -> list[plan.Row]:
     """The study's rows for other plants: the same variations, another seed and count."""
     spec = study.spec.model_copy(update={"random": study.spec.random.model_copy(
@@ -240,8 +268,9 @@ def main(args) -> int:
             raise plan.StudyError(f"--controller {kind}: not a closed-loop law; known: "
                                   f"{', '.join(controllers.tracking())}")
         if any(a.label == "controller.kind" for a in study.spec.grid):
-            raise plan.StudyError(f"{study.path}: a grid over controller.kind has no meaning "
-                                  f"for rigd tune (--controller names the law)")
+            study = without_law_grid(study)
+            print(f"rigd tune: {study.path}: its grid over controller.kind is left out: "
+                  f"{kind} is tuned on the same plants", file=sys.stderr)
         if study.spec.tune is None:
             raise plan.StudyError(f"{study.path}: no [tune] section (docs/studies.md)")
         try:
@@ -274,7 +303,7 @@ def main(args) -> int:
                               ).controller.gains().model_dump(by_alias=True)
     baseline = {g: base_gains[g] for g in spec.space[kind]}
     default = law.params().model_dump(by_alias=True)
-    base_label = "Table 2" if all(default[g] == v for g, v in baseline.items()) else \
+    base_label = law.defaults if all(default[g] == v for g, v in baseline.items()) else \
         "base config"
     hold = holdout_rows(study, spec.holdout) if spec.holdout else []
     m = len(study.rows)

@@ -19,13 +19,14 @@ import time
 from typing import Any
 
 from ..config import ConfigError, loads
+from ..config.loader import OFFLINE_SETS
 from ..errors import EXIT_ERROR
 from ..run import execute
 from ..summary import summarise
 from .spec import METRICS
 
 TIMING = ("wall_s", "ticks_per_s", "cpu_s")  # differ from run to run; every other field is exact
-ROW_SETS = ("loop.gc=normal",)  # what a worker puts over every row (see above)
+ROW_SETS = ("loop.gc=normal", *OFFLINE_SETS)  # what a worker puts over every row (see above)
 _frozen = False  # this process's long-lived heap is frozen (after its first row)
 
 

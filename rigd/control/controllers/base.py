@@ -104,8 +104,8 @@ KAPPA = LawField("kappa", "-", "adaptive boundary-layer gain kappa of ABLSMC (45
 @dataclass(frozen=True)
 class Law:
     """A control law as the registry (controllers/__init__.py) knows it: its kind, its gains
-    model (a Params subclass whose defaults are Table 2's), how to build it, and the record
-    fields it contributes. `make(gains, model, period_s)` gets the validated gains, the nominal
+    model (a Params subclass; `defaults` says where its default gains come from: Table 2 for
+    the paper's laws), how to build it, and the record fields it contributes. `make(gains, model, period_s)` gets the validated gains, the nominal
     model (74) and the loop period."""
 
     kind: str
@@ -117,6 +117,7 @@ class Law:
     # config validation: raise ValueError when the gains lack a value for one of n tanks (a
     # function, not a method of the gains model: pydantic refuses a compiled model's methods)
     check: Callable[[Any, int], None] | None = None
+    defaults: str = "Table 2"  # the source of the gains model's defaults, as reports name it
 
     def fields(self, n: int) -> tuple[str, ...]:
         """Names of the record fields this law fills, for n tanks, in record() order."""

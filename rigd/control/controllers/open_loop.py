@@ -58,4 +58,4 @@ class OpenLoop(NoAdaptation):
 
 LAW = Law("open_loop", "open loop: pump voltages from signals", OpenLoopGains,
           lambda gains, model, period_s: OpenLoop(model.n, gains), feedback=False,
-          check=check_tanks)
+          check=check_tanks, defaults="open-loop defaults")

@@ -177,4 +177,4 @@ INTEGRAL = LawField("integral", "V", "PI integrator: its share of u", per_tank=T
 
 LAW = Law("pi", "PI per tank, SIMC-tuned on the nominal model (74)", PiGains,
           lambda gains, model, period_s: PI(model, gains, period_s), (INTEGRAL,),
-          check=check_tanks)
+          check=check_tanks, defaults="SIMC defaults")
