@@ -102,3 +102,48 @@ def at(log, t: float) -> int:
 
 def command_events(path: Path, method: str) -> list[tuple[float, str, str, str]]:
     return [e for e in read_log(path).events if e[2] == f"cmd_{method}"]
+
+
+NOBODY = ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups"]
+HOSTILE = r"""
+import socket, sys, time
+port_tcp, port_web, n, churn = (int(a) for a in sys.argv[1:5])
+held = []
+for i in range(n):  # idle: never a hello, never a whole request; every other one a trickle
+    for port in (port_tcp, port_web):
+        s = socket.socket()
+        s.settimeout(1.0)
+        try:
+            s.connect(("127.0.0.1", port))
+            held.append(s)
+        except OSError:
+            s.close()
+end = time.monotonic() + churn / 1000.0
+k = 0
+while time.monotonic() < end:  # connect and close, as fast as it goes
+    s = socket.socket()
+    s.settimeout(1.0)
+    try:
+        s.connect(("127.0.0.1", (port_tcp, port_web)[k % 2]))
+    except OSError:
+        pass
+    s.close()
+    k += 1
+print(f"held {len(held)} churned {k}", flush=True)
+while not sys.stdin.read(1) == "":  # until the test closes our stdin
+    pass
+"""
+
+
+def hostile(tcp_port: int, web_port: int, n: int, churn_ms: int = 0) -> subprocess.Popen:
+    """uid 65534 (setpriv) holding n idle connections to each port, after churn_ms of
+    connect/close; it prints what it did, then holds them until its stdin closes."""
+    py = "/usr/bin/python3" if os.path.exists("/usr/bin/python3") else os.path.realpath(
+        sys.executable)
+    return subprocess.Popen([*NOBODY, py, "-I", "-c", HOSTILE, str(tcp_port), str(web_port),
+                             str(n), str(churn_ms)], stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def fds(pid: int) -> int:
+    return len(os.listdir(f"/proc/{pid}/fd"))

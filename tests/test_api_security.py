@@ -252,7 +252,9 @@ def test_a_client_that_vanishes_mid_command_harms_nothing(daemon):
 
 
 def test_more_clients_than_allowed_are_told(daemon):
-    held = [_raw(daemon) for _ in range(8)]
+    from rigd.api.server import OWNER_SLOTS
+
+    held = [_raw(daemon) for _ in range(8 + OWNER_SLOTS)]  # the owner's: its reserve too
     try:
         time.sleep(0.5)
         extra = _raw(daemon)

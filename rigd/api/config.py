@@ -34,7 +34,15 @@ class ApiConfig(Params):
                            "this long (0 = a hard switch)")
     rate_per_s: float = Field(100.0, gt=0.0, description="requests per second per client; "
                               "more get an error reply (a flood is cut off)")
-    max_clients: int = Field(16, ge=1, le=256)
+    max_clients: int = Field(16, ge=1, le=256, description="connections that may talk at "
+                             "once: the Unix socket's and TCP's after hello (the owner has 2 "
+                             "more on the Unix socket that no one else can take)")
+    max_pending: int = Field(8, ge=1, le=256, description="TCP connections that have not yet "
+                             "said hello (5 s each at most): a budget of their own, so that "
+                             "nobody without the token takes a slot of max_clients")
+    web_max_connections: int = Field(32, ge=1, le=256, description="HTTP and WebSocket "
+                                     "connections the operator page serves at once (more are "
+                                     "closed at once; an idle one after 10 s)")
 
     @model_validator(mode="after")
     def _token(self) -> "ApiConfig":

@@ -8,7 +8,15 @@ read what the loop publishes, and a query's answer and a stream's samples are bu
 tick's slack (gate.TickGate). Every client is bounded: a line over 64 KiB is refused and the
 connection cut, requests beyond api.rate_per_s get an error and a sustained flood is cut off, a
 client that does not read loses its stream samples and is cut off when even a reply cannot be
-buffered, and an unauthenticated TCP client has 10 s to say hello.
+buffered.
+
+What a client takes before it is authenticated has a budget of its own: a TCP connection that
+has not said hello holds one of api.max_pending slots, for HELLO_TIMEOUT_S at most from its
+connect, and only hello moves it to api.max_clients (the authenticated: the Unix socket's and
+TCP's after hello). The owner (the daemon's uid, or root, from another process) has OWNER_SLOTS
+more on the Unix socket that nobody else can take, so its status, hold and stop always find a
+slot. The page bounds its own connections (web.app). An error on the endpoint's event loop (an
+accept that finds no file descriptor: EMFILE) is counted and said once, never a traceback.
 """
 
 from __future__ import annotations
@@ -24,6 +32,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..console import say, shown
 from . import protocol as rpc
 from .commands import Busy, Controls
 from .gate import TickGate
@@ -31,7 +40,10 @@ from .methods import METHODS, Invalid, parse
 from .paths import EndpointError, clear_stale, default_socket, group_id, private_dir, read_token
 
 APPLY_TIMEOUT_S = 5.0  # a command the loop has not taken by then is dropped, and said so
-HELLO_TIMEOUT_S = 10.0
+HELLO_TIMEOUT_S = 5.0  # from connect, however the client spends it
+OWNER_SLOTS = 2
+FD_BASE = 128  # the daemon's file descriptors besides its clients' (log, driver, pipes, Python)
+NAME_CHARS = 100  # a client's name as the log and the terminals show it (hello)
 STREAM_BUFFER = 64 * 1024  # a subscriber with this much unsent loses samples (counted)
 MAX_BUFFER = 1024 * 1024  # a client with this much unsent is cut off
 FLOOD = 3.0  # over-rate requests in a row, in seconds of the allowed rate, before the cut
@@ -50,6 +62,30 @@ def listen_loopback(port: int) -> socket.socket:
     return s
 
 
+def fds_needed(api) -> int:
+    """File descriptors a daemon with these [api] budgets may hold: each budget full, and
+    the rest of the daemon (config/systemd/rigd.service's LimitNOFILE has room for the most)."""
+    # a page's connection, and its end of the daemon's socket for the live view
+    web = 2 * api.web_max_connections if api.web_port is not None else 0
+    return FD_BASE + api.max_clients + OWNER_SLOTS + api.max_pending + web
+
+
+def fd_room(api) -> None:
+    """RLIMIT_NOFILE raised to fds_needed() where the hard limit allows; EndpointError where
+    it does not: a daemon that runs out of fds with its budgets full could not accept the
+    owner's stop."""
+    import resource
+
+    need = fds_needed(api)
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if soft != resource.RLIM_INFINITY and soft < need:
+        if hard != resource.RLIM_INFINITY and hard < need:
+            raise EndpointError(f"api: the budgets (max_clients, max_pending, "
+                                f"web_max_connections) need {need} file descriptors; the "
+                                f"limit is {hard} (ulimit -n, systemd LimitNOFILE)")
+        resource.setrlimit(resource.RLIMIT_NOFILE, (need, hard))
+
+
 def need_web() -> None:
     """The page needs aiohttp (the `web` extra); without it, a config error before the rig."""
     import importlib.util
@@ -66,6 +102,7 @@ class Endpoint:
         self.cfg = api
         if api.web_port is not None:
             need_web()
+        fd_room(api)
         self.path = Path(api.socket) if api.socket else default_socket()
         gid = group_id(api.group) if api.group else None
         private_dir(self.path.parent, gid)
@@ -99,7 +136,10 @@ class Endpoint:
         self.tcp_port = (self._socks[1][1].getsockname()[1] if api.tcp_port is not None
                          else None)
         self.controls: Controls | None = None
-        self.clients = 0
+        self.clients = 0  # authenticated connections (api.max_clients, OWNER_SLOTS)
+        self.pending = 0  # TCP connections before hello (api.max_pending)
+        self.turned_away = 0  # connections closed at once: their budget was full
+        self.faults: dict[str, int] = {}  # the event loop's errors by kind (Faults)
         self.refused = 0  # requests refused here (malformed, invalid, busy, too large)
         self.cut = 0  # connections cut off (too large, flood, slow, no hello)
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -133,7 +173,8 @@ class Endpoint:
         c = self.controls
         applied, rejected = (c.applied, c.rejected) if c is not None else (0, 0)
         return (f"endpoint closed: {applied} command(s) applied, {rejected + self.refused} "
-                f"request(s) rejected, {self.cut} connection(s) cut off")
+                f"request(s) rejected, {self.cut} connection(s) cut off, {self.turned_away} "
+                f"turned away (budget full)")
 
     def close(self, timeout_s: float = 3.0) -> None:
         """Stop serving (clients are disconnected), remove the socket file."""
@@ -162,6 +203,7 @@ class Endpoint:
 
     def _run(self) -> None:
         loop = self._loop = asyncio.new_event_loop()
+        loop.set_exception_handler(Faults(self.faults))
         try:
             loop.run_until_complete(self._main())
         except BaseException as exc:  # noqa: BLE001 - start() reports it
@@ -186,7 +228,8 @@ class Endpoint:
         if self._web is not None:
             from .web.app import start_site
 
-            runner = await start_site(self._web, self.path, self.web_token)
+            runner = await start_site(self._web, self.path, self.web_token,
+                                      self.cfg.web_max_connections)
             port = self._web.getsockname()[1]
             self.controls.page_url = f"http://127.0.0.1:{port}/?token={self.web_token}"
         self._ready.set()
@@ -198,7 +241,7 @@ class Endpoint:
         if self._tasks:
             await asyncio.wait(self._tasks, timeout=1.0)
         if runner is not None:
-            await runner.cleanup()
+            await runner.close()
 
     async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter,
                       kind: str) -> None:
@@ -206,20 +249,59 @@ class Endpoint:
         self._tasks.add(task)
         conn = _Conn(self, reader, writer, kind)
         try:
-            if self.clients >= self.cfg.max_clients:
-                conn.send(rpc.error(None, rpc.BUSY, f"{self.clients} clients connected (api."
-                                    f"max_clients): try again later"))
-                return
-            self.clients += 1
-            try:
+            why = self.admit(conn)
+            if why is None:
                 await conn.serve()
-            finally:
-                self.clients -= 1
+            else:
+                conn.send(rpc.error(None, rpc.BUSY, why))
         except (asyncio.CancelledError, ConnectionError):
             pass
         finally:
             conn.close()
+            self.release(conn)
             self._tasks.discard(task)
+
+    def admit(self, conn: "_Conn") -> str | None:
+        """A slot for conn in its budget (module doc), or why there is none."""
+        if not conn.authed:
+            if self.pending >= self.cfg.max_pending:
+                self.turned_away += 1
+                return (f"{self.pending} connections waiting for hello (api.max_pending): "
+                        f"try again later")
+            self.pending += 1
+            conn.slot = "pending"
+            return None
+        cap = self.cfg.max_clients + (OWNER_SLOTS if conn.owner else 0)
+        if self.clients >= cap:
+            self.turned_away += 1
+            return f"{self.clients} clients connected (api.max_clients): try again later"
+        self.clients += 1
+        conn.slot = "client"
+        return None
+
+    def release(self, conn: "_Conn") -> None:
+        if conn.slot == "pending":
+            self.pending -= 1
+        elif conn.slot == "client":
+            self.clients -= 1
+        conn.slot = None
+
+
+class Faults:
+    """An event loop's exception handler: each kind of error (its message and exception type)
+    counted, the first of each said in one line on stderr. asyncio's own handler prints a
+    traceback each time, and an accept that fails for want of a file descriptor (EMFILE)
+    fails again each second while the fds stay taken."""
+
+    def __init__(self, counts: dict[str, int], who: str = "rigd: api") -> None:
+        self.counts, self.who = counts, who
+
+    def __call__(self, loop: asyncio.AbstractEventLoop, context: dict) -> None:
+        exc = context.get("exception")
+        kind = f"{context.get('message') or 'error'}: {type(exc).__name__ if exc else '-'}"
+        n = self.counts[kind] = self.counts.get(kind, 0) + 1
+        if n == 1:
+            say(shown(f"{self.who}: {kind}: {exc} (counted; said once)", 300))
 
 
 class _Conn:
@@ -228,6 +310,9 @@ class _Conn:
     def __init__(self, ep: Endpoint, reader, writer, kind: str) -> None:
         self.ep, self.reader, self.writer, self.kind = ep, reader, writer, kind
         self.authed = kind == "unix"  # the socket's mode is the check; TCP needs the token
+        self.owner = False  # the daemon's uid (or root) from another process (OWNER_SLOTS)
+        self.slot: str | None = None  # "pending" or "client": the budget it holds (admit)
+        self.deadline = time.monotonic() + HELLO_TIMEOUT_S  # for hello, before authed
         self.who = self._identify()
         self.name = ""
         rate = ep.cfg.rate_per_s
@@ -243,6 +328,7 @@ class _Conn:
             try:
                 pid, uid, _ = struct.unpack("3i", sock.getsockopt(
                     socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i")))
+                self.owner = uid in (os.getuid(), 0) and pid != os.getpid()
                 return f"uid {uid} pid {pid}"
             except (OSError, AttributeError):
                 return "unix client"
@@ -296,7 +382,7 @@ class _Conn:
                     data = await self.reader.readuntil(b"\n")
                 else:
                     data = await asyncio.wait_for(self.reader.readuntil(b"\n"),
-                                                  HELLO_TIMEOUT_S)
+                                                  max(self.deadline - time.monotonic(), 0.0))
             except asyncio.IncompleteReadError as exc:  # the client closed
                 if exc.partial.strip():
                     await self.handle(exc.partial)
@@ -391,13 +477,22 @@ class _Conn:
                 if tok is None or not hmac.compare_digest(p.token.encode(), tok.encode()):
                     asyncio.get_running_loop().call_soon(self.close)
                     raise rpc.RpcError(rpc.UNAUTHORIZED, "unauthorized: wrong token")
+                self.ep.release(self)
                 self.authed = True
-            self.name = p.client
+                why = self.ep.admit(self)
+                if why is not None:
+                    asyncio.get_running_loop().call_soon(self.close)
+                    raise rpc.RpcError(rpc.BUSY, why)
+            self.name = shown(p.client, NAME_CHARS)
             return {"server": "rigd", "pid": os.getpid(), "methods": list(METHODS)}
         if method == "status":
             st = c.status()
             st["commands"]["rejected"] += self.ep.refused
-            st["endpoint"] = {**st["endpoint"], "gate_waits": self.ep.gate.waits}
+            ep = self.ep
+            st["endpoint"] = {**st["endpoint"], "gate_waits": ep.gate.waits,
+                              "clients": ep.clients, "pending": ep.pending,
+                              "turned_away": ep.turned_away, "cut": ep.cut,
+                              "loop_errors": sum(ep.faults.values())}
             return st
         if method == "summary":
             return c.summary()

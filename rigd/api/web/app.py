@@ -5,6 +5,8 @@ either way every request goes through the socket as any client's, named "operato
 log. Access: the page's URL carries a token once (?token=...), which becomes an HttpOnly,
 SameSite=Strict cookie; every other request needs that cookie, a Host of 127.0.0.1 or localhost
 (against DNS rebinding) and, for the RPC and the live socket, an Origin of the page itself.
+Bounded: at most [api] web_max_connections connections at once (one more is answered 503 and
+closed before aiohttp sees it), and one that sends no request is closed after IDLE_S.
 Plots: uPlot (static/uPlot.iife.min.js, MIT, vendored: the machines reach no CDN).
 """
 
@@ -31,6 +33,9 @@ COOKIE = "rigd_token"
 CALL_TIMEOUT_S = 10.0
 LIVE_HZ = 10.0
 LOCAL = ("127.0.0.1", "localhost")
+IDLE_S = 10.0  # a connection with no request under way is closed after this long
+FULL = (b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain\r\nConnection: close"
+        b"\r\nContent-Length: 46\r\n\r\nrigd: the page has all the connections it takes")
 
 
 class Daemon:
@@ -190,13 +195,49 @@ async def _close(daemon: Daemon) -> None:
     daemon.close()
 
 
-async def start_site(sock: socket.socket, daemon_socket: Path, token: str) -> web.AppRunner:
+class _Full(asyncio.Protocol):
+    """A connection past the bound: told so and closed, nothing parsed."""
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        transport.write(FULL)  # type: ignore[attr-defined]
+        transport.close()
+
+
+class Page:
+    """The page served on a bound socket: aiohttp's request handling behind an accept of our
+    own that counts the connections (aiohttp's sites have no bound)."""
+
+    def __init__(self, runner: web.AppRunner, limit: int) -> None:
+        self.runner, self.limit = runner, limit
+        self.turned_away = 0
+        self._server: asyncio.AbstractServer | None = None
+
+    def _protocol(self) -> asyncio.Protocol:
+        handler = self.runner.server
+        if len(handler.connections) >= self.limit:
+            self.turned_away += 1
+            return _Full()
+        return handler()
+
+    async def start(self, sock: socket.socket) -> None:
+        self._server = await asyncio.get_running_loop().create_server(self._protocol, sock=sock)
+
+    async def close(self) -> None:
+        if self._server is not None:
+            self._server.close()
+        await self.runner.cleanup()
+
+
+async def start_site(sock: socket.socket, daemon_socket: Path, token: str,
+                     limit: int = 32) -> Page:
     """Serve the page on an already bound loopback socket, in the running event loop."""
     runner = web.AppRunner(make_app(daemon_socket, token), access_log=None,
-                           handle_signals=False)
+                           handle_signals=False, keepalive_timeout=IDLE_S,
+                           shutdown_timeout=2.0)
     await runner.setup()
-    await web.SockSite(runner, sock, shutdown_timeout=2.0).start()
-    return runner
+    page = Page(runner, limit)
+    await page.start(sock)
+    return page
 
 
 def serve(args) -> int:
@@ -210,7 +251,10 @@ def serve(args) -> int:
     port = sock.getsockname()[1]
 
     async def main() -> None:
-        runner = await start_site(sock, path, token)
+        from ..server import Faults
+
+        asyncio.get_running_loop().set_exception_handler(Faults({}, "rigd ctl serve"))
+        page = await start_site(sock, path, token)
         print(f"rigd ctl: operator page for {path} at http://127.0.0.1:{port}/?token={token}",
               flush=True)
         stop = asyncio.Event()
@@ -220,7 +264,7 @@ def serve(args) -> int:
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.add_signal_handler(sig, stop.set)
         await stop.wait()
-        await runner.cleanup()
+        await page.close()
 
     asyncio.run(main())
     print("rigd ctl: operator page closed", file=sys.stderr)
