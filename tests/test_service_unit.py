@@ -37,6 +37,18 @@ def test_the_unit_promises_notify_watchdog_and_no_restart_after_usage_or_safety(
     assert k["NoNewPrivileges"] == ["yes"] and k["ProtectSystem"] == ["strict"]
 
 
+def test_the_unit_has_file_descriptors_for_every_api_budget_at_its_most():
+    from rigd.api.config import ApiConfig
+    from rigd.api.server import fds_needed
+
+    most = {n: f.metadata for n, f in ApiConfig.model_fields.items()
+            if n in ("max_clients", "max_pending", "web_max_connections")}
+    cfg = ApiConfig(web_port=0, **{n: next(m.le for m in meta if hasattr(m, "le"))
+                                   for n, meta in most.items()})
+    limit = int(keys(UNIT.read_text())["LimitNOFILE"][0])
+    assert limit >= 2 * fds_needed(cfg), (limit, fds_needed(cfg))  # headroom: twice the most
+
+
 def test_systemd_analyze_verifies_the_unit(tmp_path):
     tool = shutil.which("systemd-analyze")
     if tool is None:
