@@ -81,13 +81,24 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help", "--version")):
         argv.insert(0, "run")  # `rigd --config F` is `rigd run --config F`; a word is a command
     try:
+        code = _dispatch(argv)
+        sys.stdout.flush()  # here, not at exit, where a reader gone is a message of its own
+        return code
+    except KeyboardInterrupt:
+        return EXIT_OK
+    except BrokenPipeError:  # `rigd replay LOG | head -1`: the reader has what it wanted
+        from .console import mute
+
+        mute(sys.stdout)  # the rest, and the flush at exit, to /dev/null
+        return EXIT_OK
+
+
+def _dispatch(argv: list[str]) -> int:
+    try:
         args = parser().parse_args(argv)
     except SystemExit as exc:  # argparse: usage errors exit 2, --help exits 0
         return int(exc.code or 0)
-    try:
-        return args.func(args)
-    except KeyboardInterrupt:
-        return EXIT_OK
+    return args.func(args)
 
 
 def _config(args):

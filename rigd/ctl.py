@@ -14,6 +14,7 @@ import time
 import tomllib
 from typing import Any
 
+from .console import shown, shown_lines
 from .errors import EXIT_DRIVER, EXIT_ERROR, EXIT_OK, EXIT_USAGE
 
 
@@ -146,21 +147,23 @@ def main(args) -> int:
                 return watch(client, args)
             result = client.call(method, params)
     except ValueError as exc:
-        print(f"rigd ctl: {exc}", file=sys.stderr)
+        print(shown(f"rigd ctl: {exc}"), file=sys.stderr)
         return EXIT_USAGE
     except RpcFailed as exc:
-        print(f"rigd ctl: {exc.message}", file=sys.stderr)
+        print(shown_lines(f"rigd ctl: {exc.message}"), file=sys.stderr)
         if args.json and exc.data is not None:
             print(json.dumps({"error": {"code": exc.code, "message": exc.message,
                                         "data": exc.data}}))
         return EXIT_USAGE if exc.code in (INVALID_PARAMS, REFUSED, METHOD_NOT_FOUND) \
             else EXIT_ERROR
+    except BrokenPipeError:
+        raise  # our stdout's reader left (`| head`), not the daemon: rigd.cli ends quietly
     except (EndpointError, OSError, ConnectionError) as exc:
-        print(f"rigd ctl: {exc}", file=sys.stderr)
+        print(shown(f"rigd ctl: {exc}"), file=sys.stderr)
         return EXIT_DRIVER
     except KeyboardInterrupt:
         return EXIT_OK
-    print(json.dumps(result) if args.json else render(args.ctl_command, result))
+    print(json.dumps(result) if args.json else shown_lines(render(args.ctl_command, result)))
     return EXIT_OK
 
 
@@ -230,26 +233,29 @@ def watch(client, args) -> int:
     n = len(st["references"])
     client.call("subscribe", {"rate_hz": args.rate})
     tty = sys.stdout.isatty()
-    shown, next_status = 0, time.monotonic() + 1.0
+    updates, next_status = 0, time.monotonic() + 1.0
     try:
         for msg in client.notifications():
             if msg["method"] == "event":
                 e = msg["params"]
-                print(("\r\033[K" if tty else "") + f"[{e['t']:8.2f} s] {e['severity']} "
-                      f"{e['code']}: {e['message']}", flush=True)
+                print(("\r\033[K" if tty else "") + shown(f"[{e['t']:8.2f} s] {e['severity']} "
+                                                         f"{e['code']}: {e['message']}"),
+                      flush=True)
                 continue
             if time.monotonic() >= next_status:
                 st, next_status = client.call("status"), time.monotonic() + 1.0
-            text = watch_line(msg["params"], st, n)
+            text = shown(watch_line(msg["params"], st, n))
             if args.json:
                 print(json.dumps(msg["params"]), flush=True)
             elif tty:
                 print("\r\033[K" + text, end="", flush=True)
             else:
                 print(text, flush=True)
-            shown += 1
-            if args.count and shown >= args.count:
+            updates += 1
+            if args.count and updates >= args.count:
                 break
+    except BrokenPipeError:
+        raise  # our stdout's reader left (`| head`): rigd.cli ends quietly
     except ConnectionError:
         if tty:
             print()

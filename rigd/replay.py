@@ -10,9 +10,9 @@ come from the span of the logged wall times; CPU use and real-time settings stay
 
 from __future__ import annotations
 
-import sys
 from typing import TYPE_CHECKING, Any
 
+from .console import say
 from .errors import CLEAN, EXIT_ERROR, EXIT_OK, EXIT_USAGE, FAULTS, fault_ending
 from .sinks.read import Log, LogError
 
@@ -197,7 +197,7 @@ def to_rerun(log: Log, mode_text: str) -> None:
     rrs.send_columns(rec, log.layout.names, {n: s[n] for n in log.layout.names}, cfg.rig.tanks)
     rec.flush(timeout_sec=30.0)
     if server is not None:
-        print(f"rigd replay: serving {log.path} at {url}; Ctrl-C to stop", file=sys.stderr)
+        say(f"rigd replay: serving {log.path} at {url}; Ctrl-C to stop")
         try:
             server.wait()
         except KeyboardInterrupt:
@@ -216,23 +216,22 @@ def _counterfactual(logs: list[Log], args) -> int:
     from .summary import to_json
 
     if len(logs) != 1 or args.csv or args.plot or args.rerun:
-        print("rigd replay: --as takes exactly one log, without --csv, --plot or --rerun",
-              file=sys.stderr)
+        say("rigd replay: --as takes exactly one log, without --csv, --plot or --rerun")
         return EXIT_USAGE
     if args.as_kind not in controllers.tracking():
-        print(f"rigd replay: --as {args.as_kind}: not a closed-loop law; known: "
-              f"{', '.join(controllers.tracking())}", file=sys.stderr)
+        say(f"rigd replay: --as {args.as_kind}: not a closed-loop law; known: "
+            f"{', '.join(controllers.tracking())}")
         return EXIT_USAGE
     window = tuple(args.fit_window) if args.fit_window else None
     if window is not None and not window[0] < window[1]:
-        print("rigd replay: --fit-window T0 T1 needs T0 < T1", file=sys.stderr)
+        say("rigd replay: --fit-window T0 T1 needs T0 < T1")
         return EXIT_USAGE
     try:
         r = replay_as(logs[0], args.as_kind, args.plant, args.disturbance, window, args.sets)
     except (ConfigError, LogError, ValueError) as exc:
-        print(f"rigd replay: {exc}", file=sys.stderr)
+        say(f"rigd replay: {exc}")
         return EXIT_USAGE
-    print(to_json(r) if args.json else render(r))
+    say(to_json(r) if args.json else render(r), out=True)
     return EXIT_OK
 
 
@@ -244,32 +243,32 @@ def main(args) -> int:
     try:
         logs = read_logs(args.logs)
     except LogError as exc:
-        print(f"rigd replay: {exc}", file=sys.stderr)
+        say(f"rigd replay: {exc}")
         return EXIT_USAGE
     if args.csv and len(logs) != 1:
-        print("rigd replay: --csv takes exactly one log", file=sys.stderr)
+        say("rigd replay: --csv takes exactly one log")
         return EXIT_USAGE
     if args.rerun and args.rerun.startswith("save:") and len(logs) != 1:
-        print("rigd replay: --rerun save:PATH takes exactly one log", file=sys.stderr)
+        say("rigd replay: --rerun save:PATH takes exactly one log")
         return EXIT_USAGE
     sums = []
     for lg in logs:
         for loss in lg.losses():
-            print(f"rigd replay: {lg.path}: {loss}", file=sys.stderr)
+            say(f"rigd replay: {lg.path}: {loss}")
     if args.as_kind:
         return _counterfactual(logs, args)
     for lg in logs:
         try:
             sums.append(summary_of(lg))
         except LogError as exc:  # its config does not load (names the log and the field)
-            print(f"rigd replay: {exc}", file=sys.stderr)
+            say(f"rigd replay: {exc}")
             return EXIT_USAGE
     if args.json:
-        print(to_json(sums[0] if len(sums) == 1 else sums))
+        say(to_json(sums[0] if len(sums) == 1 else sums), out=True)
     elif len(sums) == 1:
-        print(render(sums[0]))
+        say(render(sums[0]), out=True)
     else:
-        print(comparison(logs, sums))
+        say(comparison(logs, sums), out=True)
     try:
         if args.csv:
             write_csv(logs[0], args.csv)
@@ -279,10 +278,10 @@ def main(args) -> int:
             for lg in logs:
                 to_rerun(lg, args.rerun)
     except ImportError as exc:
-        print(f"rigd replay: {exc.name} is not installed (--plot needs the tools extra: "
-              f"pip install 'rigd[tools]')", file=sys.stderr)
+        say(f"rigd replay: {exc.name} is not installed (--plot needs the tools extra: "
+            f"pip install 'rigd[tools]')")
         return EXIT_ERROR
     except (OSError, ValueError, RuntimeError, LogError) as exc:
-        print(f"rigd replay: {exc}", file=sys.stderr)
+        say(f"rigd replay: {exc}")
         return EXIT_ERROR
     return EXIT_OK

@@ -90,7 +90,9 @@ def render(s: dict[str, Any]) -> str:
     if warn:
         lines.append(f"events: {len(s['events'])} ({len(warn)} warnings/errors), last: "
                      f"[{warn[-1]['severity']}] {warn[-1]['code']}: {warn[-1]['message']}")
-    return "\n".join(lines)
+    from .console import shown_lines
+
+    return shown_lines("\n".join(lines))  # event texts and the stop reason came from outside
 
 
 def _bins(h: dict) -> str:

@@ -61,7 +61,10 @@ class Client:
         req: dict[str, Any] = {"jsonrpc": "2.0", "id": rid, "method": method}
         if params is not None:
             req["params"] = params
-        self.sock.sendall(json.dumps(req).encode() + b"\n")
+        try:
+            self.sock.sendall(json.dumps(req).encode() + b"\n")
+        except BrokenPipeError:  # not ours to raise: that one means our stdout's reader left
+            raise ConnectionError("the daemon closed the connection") from None
         return rid
 
     def call(self, method: str, params: dict | None = None) -> Any:

@@ -25,6 +25,7 @@ from pydantic import ValidationError
 from rigd.control import controllers
 from rigd.control.params import At
 
+from ..console import shown
 from ..errors import ConfigError
 from .schema import DRIVER_KINDS, UNSUPERVISED, Config
 
@@ -127,13 +128,6 @@ def _show_path(path: Sequence[str | int]) -> str:
     return out.removeprefix(".")
 
 
-def _shown(text: str, n: int = 80) -> str:
-    """text for an error line: one line (control characters escaped), at most n characters."""
-    if not text.isprintable():
-        text = repr(text)[1:-1]
-    return text if len(text) <= n else text[:n - 3] + "..."
-
-
 def _parse_value(text: str, label: str) -> Any:
     """A --set value is one TOML value (number, bool, string, array, inline table), else the
     text itself as a string (a bare word: loop.clock=wall)."""
@@ -151,7 +145,7 @@ def _parse_value(text: str, label: str) -> Any:
 
 def parse_set(assignment: str) -> Override:
     """`--set KEY.PATH=VALUE` (KEY.PATH may index arrays: driver.levels[0].gain)."""
-    label = f"--set {_shown(assignment)}"
+    label = f"--set {shown(assignment, 80)}"
     key, sep, value = assignment.partition("=")
     path = key_path(key.strip())
     if not sep or path is None:

@@ -34,15 +34,20 @@ function redraw() {
 }
 setInterval(redraw, 250);
 
+// rigd.console.shown's rule: a control or format character (bidi overrides too) is shown as
+// its escape, never obeyed; the text goes in as textContent, never as HTML
+const shown = (text) => String(text).replace(/[\p{Cc}\p{Cf}\p{Zl}\p{Zp}]/gu,
+  (c) => "\\u" + c.codePointAt(0).toString(16).padStart(4, "0"));
+
 function say(text, err) {
   const m = $("msg");
-  m.textContent = text;
+  m.textContent = shown(text);
   m.className = err ? "err" : "";
 }
 
 function event(e) {
   const li = document.createElement("li");
-  li.textContent = `[${e.t.toFixed(2)} s] ${e.code}: ${e.message}`;
+  li.textContent = shown(`[${e.t.toFixed(2)} s] ${e.code}: ${e.message}`);
   const list = $("events");
   list.prepend(li);
   while (list.children.length > 200) list.lastChild.remove();
