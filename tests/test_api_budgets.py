@@ -15,7 +15,7 @@ import pytest
 
 from rigd.api.client import Client
 
-from api_daemon import Daemon, fds, hostile
+from api_daemon import NOBODY, Daemon, fds, hostile
 
 TOKEN = "s3cret-token-for-budgets-0123456789"
 BUDGETS = ("api.max_clients=4", "api.max_pending=4", "api.web_max_connections=8")
@@ -120,3 +120,34 @@ def test_out_of_file_descriptors_is_said_once_and_the_owner_stops_it(tmp_path):
         _ended_clean(d)
         said = [ln for ln in d.err.splitlines() if "accept" in ln]
         assert 1 <= len(said) <= 3, d.err[-3000:]  # once per listening socket at most
+
+
+UNIX = r"""
+import socket, sys
+s = socket.socket(socket.AF_UNIX)
+try:
+    s.connect(sys.argv[1])
+except OSError as exc:
+    print("refused", exc.errno, flush=True)
+else:
+    print("connected", flush=True)
+"""
+
+
+@pytest.mark.skipif(os.getuid() != 0, reason="setpriv to uid 65534 needs root")
+def test_a_second_local_user_cannot_reach_the_owners_socket(tmp_path):
+    with _daemon(tmp_path) as d:
+        tcp, web = _ports(d)
+        nobody = hostile(tcp, web, 20, churn_ms=1000)
+        try:
+            _held(nobody)
+            r = subprocess.run([*NOBODY, "/usr/bin/python3", "-I", "-c", UNIX, str(d.socket)],
+                               capture_output=True, text=True, timeout=30)
+            assert r.stdout.startswith("refused 13"), (r.stdout, r.stderr)  # EACCES
+            with d.client() as c:
+                assert c.call("hold", {"reason": "owner"})["mode"] == "hold"
+                assert c.call("status")["mode"] == "hold"
+            assert d.ctl("stop", "--reason", "owner's stop").returncode == 0
+            _ended_clean(d)
+        finally:
+            _release(nobody)

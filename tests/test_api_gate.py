@@ -1,6 +1,9 @@
 """The endpoint's gate keeps a request's work out of the tick's wake-up (rigd.api.gate)."""
 
-from rigd.api.gate import AFTER_NS, BUDGET_NS, TickGate
+import selectors
+import socket
+
+from rigd.api.gate import AFTER_NS, BUDGET_NS, MAX_EVENTS, GatedSelector, TickGate
 from rigd.clock import VirtualClock
 
 from api_daemon import Daemon
@@ -64,3 +67,28 @@ def test_a_live_daemon_answers_every_status_and_steps_aside_for_the_tick(tmp_pat
             sts = [c.call("status") for _ in range(100)]
         assert all(st["state"] == "running" for st in sts)
         assert sts[-1]["endpoint"]["gate_waits"] > 0
+
+
+def test_the_loops_selector_asks_the_gate_each_round_and_takes_a_few_sockets_at_a_time():
+    """A churn of ready sockets is taken MAX_EVENTS a round, each round behind the gate; the
+    rest stay ready (level-triggered) and every one is served within a few rounds."""
+    asked: list[int] = []
+    sel = GatedSelector(lambda: asked.append(1))
+    pairs = [socket.socketpair() for _ in range(3 * MAX_EVENTS)]
+    try:
+        for a, b in pairs:
+            sel.register(a, selectors.EVENT_READ)
+            b.send(b"x")
+        seen: set = set()
+        for n in range(1, 4):
+            ready = sel.select(0)
+            assert len(ready) == MAX_EVENTS and len(asked) == n
+            for key, _ in ready:
+                key.fileobj.recv(1)
+                seen.add(key.fileobj)
+        assert len(seen) == 3 * MAX_EVENTS and sel.select(0) == []
+    finally:
+        sel.close()
+        for a, b in pairs:
+            a.close()
+            b.close()

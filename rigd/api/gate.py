@@ -10,10 +10,19 @@ the clock how long the tick sleeps yet, and with less than BUDGET_NS left it sle
 is not held back: it is validated and queued in tens of us, which the spin window absorbs,
 and waiting would make it miss its tick. The endpoint's thread waits at most a period and
 AFTER_NS; the tick pays nothing.
+
+Connections cost Python too (accept, a transport, a task, a close), and a churn of them, the
+owner's or a stranger's, keeps the endpoint's event loop busy without a request: GatedSelector
+puts the gate in the loop itself, before each round of callbacks, and takes at most
+MAX_EVENTS ready sockets a round (epoll is level-triggered: the rest are there the next round),
+so no round of a busy loop runs into the tick's spin window.
 """
 
 from __future__ import annotations
 
+import math
+import select
+import selectors
 import time
 from typing import Callable
 
@@ -39,3 +48,31 @@ class TickGate:
             return
         self.waits += 1
         self._sleep(min(max(s + self._spin, 0) + AFTER_NS, self._cap) * 1e-9)
+
+
+MAX_EVENTS = 4  # ready sockets per round of the endpoint's loop: each 10-100 us of callbacks
+
+
+class GatedSelector(selectors.EpollSelector):
+    """The endpoint's event loop selector: at most MAX_EVENTS a round, each round begun with
+    room before the tick (module doc)."""
+
+    def __init__(self, gate: Callable[[], None]) -> None:
+        super().__init__()
+        self._gate = gate
+
+    def select(self, timeout: float | None = None) -> list:
+        wait = -1 if timeout is None else (0 if timeout <= 0 else math.ceil(timeout * 1e3) * 1e-3)
+        try:
+            got = self._selector.poll(wait, MAX_EVENTS)
+        except InterruptedError:
+            got = []
+        self._gate()
+        ready = []
+        for fd, ev in got:
+            key = self.get_map().get(fd)
+            if key is not None:
+                mask = ((selectors.EVENT_WRITE if ev & ~select.EPOLLIN else 0)
+                        | (selectors.EVENT_READ if ev & ~select.EPOLLOUT else 0))
+                ready.append((key, mask & key.events))
+        return ready

@@ -16,7 +16,9 @@ connect, and only hello moves it to api.max_clients (the authenticated: the Unix
 TCP's after hello). The owner (the daemon's uid, or root, from another process) has OWNER_SLOTS
 more on the Unix socket that nobody else can take, so its status, hold and stop always find a
 slot. The page bounds its own connections (web.app). An error on the endpoint's event loop (an
-accept that finds no file descriptor: EMFILE) is counted and said once, never a traceback.
+accept that finds no file descriptor: EMFILE) is counted and said once, never a traceback. A churn of connections keeps the tick's
+slack too: the event loop's selector is gated (gate.GatedSelector) and a listener accepts
+ACCEPTS connections a round.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from typing import Any
 from ..console import say, shown
 from . import protocol as rpc
 from .commands import Busy, Controls
-from .gate import TickGate
+from .gate import GatedSelector, TickGate
 from .methods import METHODS, Invalid, parse
 from .paths import EndpointError, clear_stale, default_socket, group_id, private_dir, read_token
 
@@ -47,6 +49,10 @@ NAME_CHARS = 100  # a client's name as the log and the terminals show it (hello)
 STREAM_BUFFER = 64 * 1024  # a subscriber with this much unsent loses samples (counted)
 MAX_BUFFER = 1024 * 1024  # a client with this much unsent is cut off
 FLOOD = 3.0  # over-rate requests in a row, in seconds of the allowed rate, before the cut
+ACCEPTS = 2  # connections a listener accepts per round of the loop (asyncio's: its backlog,
+# 100): a churn of connects is taken a few at a time, between the ticks (gate.GatedSelector)
+QUEUE = 64  # the kernel's listen queue (asyncio sets it to ACCEPTS: set again): a burst of
+# connects waits there, not refused (a Unix connect past it is EAGAIN)
 
 
 def listen_loopback(port: int) -> socket.socket:
@@ -57,7 +63,7 @@ def listen_loopback(port: int) -> socket.socket:
     except OSError as exc:
         s.close()
         raise EndpointError(f"api: cannot listen on 127.0.0.1:{port}: {exc.strerror}") from None
-    s.listen(16)
+    s.listen(QUEUE)
     s.setblocking(False)
     return s
 
@@ -116,7 +122,7 @@ class Endpoint:
             if gid is not None:
                 os.chown(self.path, -1, gid)
             self._inode = os.stat(self.path).st_ino
-            us.listen(16)
+            us.listen(QUEUE)
         except OSError as exc:
             us.close()
             raise EndpointError(f"api: cannot listen on {self.path}: "
@@ -202,7 +208,7 @@ class Endpoint:
     # ---- the endpoint's thread -----------------------------------------------------------
 
     def _run(self) -> None:
-        loop = self._loop = asyncio.new_event_loop()
+        loop = self._loop = asyncio.SelectorEventLoop(GatedSelector(self.gate))
         loop.set_exception_handler(Faults(self.faults))
         try:
             loop.run_until_complete(self._main())
@@ -219,17 +225,19 @@ class Endpoint:
             def handler(r, w, kind=kind):
                 return self._client(r, w, kind)
             if kind == "unix":
-                servers.append(await asyncio.start_unix_server(handler, sock=s,
-                                                               limit=rpc.MAX_LINE + 1))
+                servers.append(await asyncio.start_unix_server(
+                    handler, sock=s, limit=rpc.MAX_LINE + 1, backlog=ACCEPTS))
             else:
-                servers.append(await asyncio.start_server(handler, sock=s,
-                                                          limit=rpc.MAX_LINE + 1))
+                servers.append(await asyncio.start_server(
+                    handler, sock=s, limit=rpc.MAX_LINE + 1, backlog=ACCEPTS))
+            s.listen(QUEUE)
         runner = None
         if self._web is not None:
             from .web.app import start_site
 
             runner = await start_site(self._web, self.path, self.web_token,
-                                      self.cfg.web_max_connections)
+                                      self.cfg.web_max_connections, ACCEPTS)
+            self._web.listen(QUEUE)
             port = self._web.getsockname()[1]
             self.controls.page_url = f"http://127.0.0.1:{port}/?token={self.web_token}"
         self._ready.set()
@@ -317,7 +325,7 @@ class _Conn:
         self.name = ""
         rate = ep.cfg.rate_per_s
         self.rate, self.tokens, self.t_fill = rate, rate, time.monotonic()
-        self.over = 0
+        self.over = 0  # refusals since the bucket was last full (FLOOD)
         self.stream: asyncio.Task | None = None
         self.dropped = 0
         self.closed = False
@@ -364,13 +372,17 @@ class _Conn:
             self.writer.transport.abort()
 
     def _allow(self) -> bool:
-        """The token bucket: rate per second, a burst of one second's worth."""
+        """The token bucket: rate per second, a burst of one second's worth. Refusals count
+        towards the cut (FLOOD) until the bucket is full again: a flood the endpoint reads
+        slower than it comes (a loaded machine) still lets a request through now and then,
+        and that must not forgive it."""
         now = time.monotonic()
         self.tokens = min(self.rate, self.tokens + (now - self.t_fill) * self.rate)
         self.t_fill = now
+        if self.tokens >= self.rate:
+            self.over = 0
         if self.tokens >= 1.0:
             self.tokens -= 1.0
-            self.over = 0
             return True
         self.over += 1
         return False

@@ -207,8 +207,8 @@ class Page:
     """The page served on a bound socket: aiohttp's request handling behind an accept of our
     own that counts the connections (aiohttp's sites have no bound)."""
 
-    def __init__(self, runner: web.AppRunner, limit: int) -> None:
-        self.runner, self.limit = runner, limit
+    def __init__(self, runner: web.AppRunner, limit: int, accepts: int) -> None:
+        self.runner, self.limit, self.accepts = runner, limit, accepts
         self.turned_away = 0
         self._server: asyncio.AbstractServer | None = None
 
@@ -220,7 +220,8 @@ class Page:
         return handler()
 
     async def start(self, sock: socket.socket) -> None:
-        self._server = await asyncio.get_running_loop().create_server(self._protocol, sock=sock)
+        self._server = await asyncio.get_running_loop().create_server(
+            self._protocol, sock=sock, backlog=self.accepts)
 
     async def close(self) -> None:
         if self._server is not None:
@@ -229,13 +230,14 @@ class Page:
 
 
 async def start_site(sock: socket.socket, daemon_socket: Path, token: str,
-                     limit: int = 32) -> Page:
-    """Serve the page on an already bound loopback socket, in the running event loop."""
+                     limit: int = 32, accepts: int = 100) -> Page:
+    """Serve the page on an already bound loopback socket, in the running event loop;
+    accepts: connections taken per round of the loop (the daemon's own: a few, between ticks)."""
     runner = web.AppRunner(make_app(daemon_socket, token), access_log=None,
                            handle_signals=False, keepalive_timeout=IDLE_S,
                            shutdown_timeout=2.0)
     await runner.setup()
-    page = Page(runner, limit)
+    page = Page(runner, limit, accepts)
     await page.start(sock)
     return page
 
