@@ -1,6 +1,6 @@
 """The control endpoint's costs, side by side in one run (docs/operation.md, "Costs"):
 
-    .venv/bin/python tools/bench_api.py [--commands N] [--seconds S] [--rounds R]
+    .venv/bin/python tools/bench_api.py [--commands N] [--seconds S] [--rounds R] [--churn-only]
 
 1. Command to effect: a client sends set_reference N times at random phases against a daemon on
    the wall clock (100 Hz and 1 kHz); the latency of each is from just before its send
@@ -19,6 +19,13 @@
    scheduling, where a shared machine's own noise may hide the client or swamp the figure,
    and at the lab's 1 kHz settings (SCHED_FIFO 80 and mlock, where permitted), where what is
    left is the daemon's own. Target: within 1.2x (a p99 under FLOOR_US read as FLOOR_US).
+4. Connection churn: 1 kHz lateness p99 with no client, with the owner polling status at 50
+   Hz, with the owner connecting, saying hello and closing in a loop, and with 50
+   unauthenticated connections churning the TCP port and the page's (each closed and opened
+   again in turn, never a hello or a request; as uid 65534 where this runs as root), side by
+   side in one run, the same endpoint (Unix, TCP and page) in each, the cases alternating over
+   R rounds; each client process at nice 19, as in the report that found the cost. Target:
+   within 1.2x of no client.
 """
 
 from __future__ import annotations
@@ -281,15 +288,124 @@ def lateness(tmp: Path, seconds: float, rounds: int, sets: list[str]) -> dict:
     return {"rows": rows, "polls": polls, "gate_waits": waits}
 
 
+CHURN = r"""
+import json, os, socket, sys, time
+os.nice(19)
+kind, a, b = sys.argv[1], sys.argv[2], sys.argv[3]
+n = done = 0
+if kind == "owner":  # connect, hello, close, again
+    hello = json.dumps({"jsonrpc": "2.0", "id": 1, "method": "hello",
+                        "params": {"client": "churn"}}).encode() + b"\n"
+    while True:
+        s = socket.socket(socket.AF_UNIX)
+        s.settimeout(5)
+        try:
+            s.connect(a)
+            s.sendall(hello)
+            s.recv(65536)
+            done += 1
+        except OSError:
+            pass
+        s.close()
+else:  # 50 connections to the TCP port and the page's, each in turn closed and opened again
+    ports, held = (int(a), int(b)), [None] * 50
+    while True:
+        i = n % 50
+        if held[i] is not None:
+            held[i].close()
+        s = socket.socket()
+        s.settimeout(1)
+        try:
+            s.connect(("127.0.0.1", ports[i % 2]))
+            held[i] = s
+        except OSError:
+            s.close()
+            held[i] = None
+        n += 1
+"""
+
+
+def churner(kind: str, a: str, b: str = "0") -> subprocess.Popen:
+    """CHURN's client: the owner's on the Unix socket, or uid 65534's (when root) on TCP."""
+    who = (["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups"]
+           if kind != "owner" and os.getuid() == 0 else [])
+    py = os.path.realpath(sys.executable)
+    return subprocess.Popen([*who, py, "-I", "-c", CHURN, kind, a, b],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+CHURN_CASES = ("none", "owner polling status at 50 Hz", "owner connect/hello/close loop",
+               "50 unauthenticated churning TCP + page")
+
+
+def churn(tmp: Path, seconds: float, rounds: int, sets: list[str]) -> dict:
+    """p99 lateness of 1 kHz wall-clock runs in each CHURN_CASES case, the order rotating each
+    round (a drift in the machine's load favours none)."""
+    tok = tmp / "churn-token"
+    tok.write_text("churn-token-for-the-benchmark-0123\n")
+    tok.chmod(0o600)
+    rows: dict[str, list[float]] = {c: [] for c in CHURN_CASES}
+    for r in range(rounds):
+        order = CHURN_CASES[r % 4:] + CHURN_CASES[:r % 4]
+        for case in order:
+            d = Daemon(tmp, ["loop.clock=wall", "loop.rate_hz=1000", "open_loop.until_s=0",
+                             f"rig.duration_s={seconds}", "api.tcp_port=0", "api.web_port=0",
+                             f"api.token_file='{tok}'", *sets], json_out=True)
+            d.ready()
+            with Client(d.sock) as c:
+                st = c.call("status")
+            tcp, web = st["endpoint"]["tcp_port"], st["page"].split(":")[2].split("/")[0]
+            stop, count, th, procs = threading.Event(), [0], None, []
+            if case.startswith("owner polling"):
+                th = threading.Thread(target=poller, args=(d.sock, 50.0, stop, count))
+                th.start()
+            elif case.startswith("owner connect"):
+                procs.append(churner("owner", str(d.sock)))
+            elif case != "none":
+                procs.append(churner("tcp", str(tcp), web))
+            s = d.finish(timeout_s=seconds + 120, stop=False)
+            stop.set()
+            for p in procs:
+                p.kill()
+                p.wait(10)
+            if th is not None:
+                th.join(5)
+            rows[case].append(s["lateness_us"]["p99"])
+    return rows
+
+
+def print_churn(tmp: Path, seconds: float, rounds: int) -> None:
+    for name, sets in SCHEDULING:
+        print(f"\n## connection churn: 1 kHz lateness p99 [us], wall clock, {name} scheduling, "
+              f"{seconds:g} s per run, {rounds} rounds (load {os.getloadavg()[0]:.2f})")
+        if sets and not fifo_permitted():
+            print("(not permitted here: needs root or CAP_SYS_NICE and CAP_IPC_LOCK)")
+            continue
+        rows = churn(tmp, seconds, rounds, sets)
+        base = statistics.median(rows["none"])
+        print(f"| client | runs | median | ratio to none (p99s under {FLOOR_US:g} us read as "
+              f"{FLOOR_US:g}) |")
+        print("|---|---|---|---|")
+        for case, xs in rows.items():
+            print(f"| {case} | {', '.join(f'{x:.1f}' for x in xs)} | "
+                  f"{statistics.median(xs):.1f} | "
+                  f"{max(statistics.median(xs), FLOOR_US) / max(base, FLOOR_US):.2f} |",
+                  flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--commands", type=int, default=200)
     ap.add_argument("--seconds", type=float, default=20.0, help="per lateness run")
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--churn-only", action="store_true", help="only 4. (connection churn)")
     a = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="rigd-bench-api-"))
     os.chmod(tmp, 0o700)
     print(f"# bench_api: load {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    if a.churn_only:
+        print_churn(tmp, a.seconds, a.rounds)
+        return
     print("\n## command -> effect (set_reference; wall clock; sim driver)")
     print("| rate | scheduling | n | p50 [ms] | p99 [ms] | max [ms] | target [ms] | "
           "reply p50/p99 [ms] | not in the log |")
@@ -339,6 +455,7 @@ def main() -> None:
                   f"{max(statistics.median(xs), FLOOR_US) / max(base, FLOOR_US):.2f} |")
         print(f"(status polls answered per run: {r['polls']}; the endpoint stepped aside for the "
               f"tick {r['gate_waits']} times)")
+    print_churn(tmp, a.seconds, a.rounds)
 
 if __name__ == "__main__":
     main()
