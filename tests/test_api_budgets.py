@@ -14,6 +14,7 @@ import time
 import pytest
 
 from rigd.api.client import Client
+from rigd.sinks.read import read_log
 
 from api_daemon import NOBODY, Daemon, fds, hostile
 
@@ -105,7 +106,10 @@ def test_out_of_file_descriptors_is_said_once_and_the_owner_stops_it(tmp_path):
         nobody = hostile(tcp, web, 30, churn_ms=2000)
         try:
             _held(nobody)
-            time.sleep(2.0)  # asyncio retries a failed accept each second
+            end = time.monotonic() + 30  # a loaded machine: the daemon takes them a few a round
+            while fds(d.proc.pid) < n and time.monotonic() < end:
+                time.sleep(0.1)
+            time.sleep(2.0)  # at the limit: asyncio retries a failed accept each second
         finally:
             _release(nobody)
         end = time.monotonic() + 60  # the daemon lets go of what it held (hello, idle bound)
@@ -151,3 +155,57 @@ def test_a_second_local_user_cannot_reach_the_owners_socket(tmp_path):
             _ended_clean(d)
         finally:
             _release(nobody)
+
+
+FLOOD = r"""
+import socket, sys, time
+tcp, web, ms = (int(a) for a in sys.argv[1:4])
+stop = b'{"jsonrpc":"2.0","id":1,"method":"stop","params":{"reason":"nobody"}}\n'
+http = (b'POST /rpc HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n'
+        b'Content-Length: 30\r\n\r\n{"method":"stop","params":{}}\n')
+end, n, answers = time.monotonic() + ms / 1000.0, 0, set()
+while time.monotonic() < end:  # each a new connection: a stop without the token, then gone
+    for port, req in ((tcp, stop), (web, http)):
+        s = socket.socket()
+        s.settimeout(1.0)
+        try:
+            s.connect(("127.0.0.1", port))
+            s.sendall(req)
+            answers.add(s.recv(200)[:12])
+        except OSError:
+            pass
+        s.close()
+        n += 1
+print(f"sent {n}", sorted(answers), flush=True)
+"""
+
+
+@pytest.mark.skipif(os.getuid() != 0, reason="setpriv to uid 65534 needs root")
+def test_a_second_users_flood_of_stops_without_the_token_stops_nothing(tmp_path):
+    """uid 65534 sends stop over new TCP and page connections as fast as it can, never with
+    the token: none is applied, and the owner's status, hold and stop work throughout."""
+    with _daemon(tmp_path) as d:
+        tcp, web = _ports(d)
+        nobody = subprocess.Popen([*NOBODY, "/usr/bin/python3", "-I", "-c", FLOOD, str(tcp),
+                                   str(web), "6000"], stdout=subprocess.PIPE, text=True)
+        try:
+            for _ in range(3):
+                with d.client() as c:
+                    assert c.call("status")["state"] == "running"
+                    assert c.call("hold", {"reason": "owner"})["mode"] == "hold"
+                    c.call("resume")
+                time.sleep(1.0)
+            out = nobody.communicate(timeout=60)[0]
+        finally:
+            if nobody.poll() is None:
+                nobody.kill()
+                nobody.wait(10)
+        assert out.startswith("sent "), out
+        assert "HTTP/1.1 401" in out or "HTTP/1.1 503" in out, out  # the page refused them
+        with d.client() as c:
+            st = c.call("status")
+        assert st["state"] == "running" and st["commands"]["rejected"] > 0, st["commands"]
+        assert d.ctl("stop", "--reason", "owner's stop").returncode == 0
+        _ended_clean(d)
+    stops = [e for e in read_log(d.log).events if e[2] == "cmd_stop"]
+    assert len(stops) == 1 and "owner's stop" in stops[0][3], stops
