@@ -2,7 +2,8 @@
 
 - timer slack (prctl PR_SET_TIMERSLACK): the kernel may fire a sleep up to 50 us late by
   default, which eats the spin window; 1 ns makes sleeps as punctual as the kernel can;
-- SCHED_FIFO priority (every thread of the process), CPU affinity and mlockall: optional,
+- SCHED_FIFO priority (every thread of the process; the endpoint's then steps one below,
+  rigd.api.server.below_the_tick), CPU affinity and mlockall: optional,
   each applied where the process is permitted and otherwise reported as a warning event (the
   run goes on without it);
 - the interpreter's switch interval: a sink thread holding the GIL keeps the tick waiting up

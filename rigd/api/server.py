@@ -208,6 +208,7 @@ class Endpoint:
     # ---- the endpoint's thread -----------------------------------------------------------
 
     def _run(self) -> None:
+        below_the_tick()
         loop = self._loop = asyncio.SelectorEventLoop(GatedSelector(self.gate))
         loop.set_exception_handler(Faults(self.faults))
         try:
@@ -293,6 +294,16 @@ class Endpoint:
         elif conn.slot == "client":
             self.clients -= 1
         conn.slot = None
+
+
+def below_the_tick() -> None:
+    """Under SCHED_FIFO (rigd.rt: every thread at the tick's priority) this thread goes one
+    below: a tick that wakes on the CPU where a busy endpoint runs takes the CPU at once, where
+    an equal FIFO priority would make it wait for the endpoint to block."""
+    if os.sched_getscheduler(0) == os.SCHED_FIFO:
+        prio = os.sched_getparam(0).sched_priority
+        if prio > 1:
+            os.sched_setparam(0, os.sched_param(prio - 1))
 
 
 class Faults:
