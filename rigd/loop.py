@@ -32,6 +32,7 @@ from rigd.drivers.base import Driver, DriverError
 
 from . import boundary
 from .clock import Tick, VirtualClock
+from .control.controllers.base import LawOutputError
 from .control.law import ControlLaw
 from .control.metrics import TankStats
 from .control.signals import Signal, value_at
@@ -363,6 +364,8 @@ class Loop:
             res.error = exc
         except SafetyTrip as exc:
             ending = ("safety", exc.code, str(exc))
+        except LawOutputError as exc:  # the law's output is checked like a driver's reading
+            ending = ("safety", "law_output", str(exc))
         except Exception as exc:  # noqa: BLE001 - a driver's (by phase) or rigd's own
             res.error = exc
             if phase == P_CHECK:

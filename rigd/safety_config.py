@@ -86,6 +86,12 @@ class SafetyConfig(Params):
         return (self.u_min if self.u_min is not None else u_min,
                 self.u_max if self.u_max is not None else u_max)
 
+    def level_range(self) -> tuple[float, float]:
+        """The levels a reference may ask for [cm]: from y_min (the lowest plausible reading)
+        to level_high (the trip); a reference outside asks for a level the supervisor trips on
+        or never sees."""
+        return self.y_min, self.level_high
+
     @model_validator(mode="after")
     def _order(self) -> "SafetyConfig":
         ordered(self, "u_min", "u_max")

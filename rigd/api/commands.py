@@ -26,7 +26,8 @@ from collections import deque
 from typing import Any, Callable
 
 from rigd.control import controllers
-from rigd.control.signal_spec import build as build_signal
+from rigd.control.params import At
+from rigd.control.signal_spec import build as build_signal, within
 from rigd.control.signals import Constant
 
 from .. import build
@@ -349,6 +350,12 @@ def _set_reference(c: Controls, p, t: float, by: str) -> dict:
     if i >= c.n:
         raise Invalid(f"set_reference: tank: the rig runs {c.n} tank(s), got {p.tank}",
                       [{"field": "tank", "message": f"at most {c.n}"}])
+    lo, hi = c.cfg.safety.level_range()
+    try:
+        within(p.signal, lo, hi, "the levels a reference may ask for (safety y_min to "
+               "level_high)")
+    except At as exc:
+        raise invalid("set_reference", exc, {}, ("signal",)) from None
     if p.at_s is not None and p.at_s > t:
         c._at(p.at_s, lambda tt: (c.reference(i, p, tt), c.loop.event(
             tt, "info", "reference_set", f"tank {p.tank}: the change asked at {t:.3f} s")))

@@ -6,6 +6,7 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import Field, create_model, model_validator
 
+from rigd.control.bounds import YEAR_S
 from rigd.control.params import Params
 
 from . import methods
@@ -29,9 +30,9 @@ class ApiConfig(Params):
     web_port: int | None = Field(None, ge=0, le=65535, description="serve the operator page on "
                                  "127.0.0.1:PORT (0 = any free port); none = no page (`rigd ctl "
                                  "serve` serves one from outside)")
-    blend_s: float = Field(2.0, ge=0.0, description="switch_controller, auto, resume: the "
-                           "offset between the applied u and the new law's fades out over "
-                           "this long (0 = a hard switch)")
+    blend_s: float = Field(2.0, ge=0.0, le=methods.BLEND_S, description="switch_controller, "
+                           "auto, resume: the offset between the applied u and the new law's "
+                           "fades out over this long (0 = a hard switch; at most an hour)")
     rate_per_s: float = Field(100.0, gt=0.0, description="requests per second per client; "
                               "more get an error reply (a flood is cut off)")
     max_clients: int = Field(16, ge=1, le=256)
@@ -56,7 +57,8 @@ def _entry(name: str, model: type[Params]) -> type[Params]:
     except Exception:  # noqa: BLE001 - the method has required params
         params = (model, ...)
     return create_model(f"Scheduled_{name}", __base__=Params,
-                        at_s=(float, Field(ge=0.0, description="rig time it is applied [s]")),
+                        at_s=(float, Field(ge=0.0, le=YEAR_S, description="rig time it is "
+                                           "applied [s]")),
                         method=(Literal[name], ...), params=params)
 
 

@@ -15,11 +15,13 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, ValidationError, field_validator
 
 from rigd.control import controllers
+from rigd.control.bounds import LEVEL_CM, YEAR_S
 from rigd.control.controllers.open_loop import PumpSignal
 from rigd.control.params import ExactInt, Params
 from rigd.control.signal_spec import SignalSpec
 
 Tank = Annotated[Literal[1, 2], ExactInt]  # not True, not 1.0
+BLEND_S = 3600.0  # the longest fade of a switch [s]
 
 
 class NoParams(Params):
@@ -29,10 +31,12 @@ class NoParams(Params):
 class SetReference(Params):
     tank: Tank
     signal: SignalSpec = Field(description="a number (a constant) or any signal spec")
-    at_s: float | None = Field(None, ge=0.0, description="rig time it takes effect; none: now")
-    rate_cm_s: float | None = Field(None, gt=0.0, description="move the reference to the new "
-                                    "signal at most this fast, from its value at the change; "
-                                    "none: at once")
+    at_s: float | None = Field(None, ge=0.0, le=YEAR_S, description="rig time it takes "
+                               "effect; none: now")
+    rate_cm_s: float | None = Field(None, gt=0.0, le=LEVEL_CM, description="move the reference "
+                                    "to the new signal at most this fast, from its value at "
+                                    "the change (yr_dot is this rate meanwhile); at most 1000 "
+                                    "cm/s; none: at once")
     relative: bool = Field(False, description="the signal's time starts at 0 when it takes "
                            "effect (false: the [reference] timeline: rig time, or on a "
                            "resumed run the time the resumed references run on)")
@@ -56,8 +60,8 @@ class SwitchController(Params):
     kind: Literal[controllers.tracking()]  # type: ignore[valid-type]
     gains: dict[str, Any] = Field(default_factory=dict, description="changes to that law's "
                                   "gains, as set_gains")
-    blend_s: float | None = Field(None, ge=0.0, description="fade-out of the offset at the "
-                                  "switch; none: [api] blend_s")
+    blend_s: float | None = Field(None, ge=0.0, le=BLEND_S, description="fade-out of the "
+                                  "offset at the switch, at most an hour; none: [api] blend_s")
     reset: bool = Field(False, description="its adaptive state from the initial values, even "
                         "if it ran earlier in this run")
 

@@ -16,11 +16,11 @@ from pydantic import (ConfigDict, Discriminator, Field, Tag, ValidationInfo, cre
                       field_validator, model_validator)
 
 from rigd.control import controllers
-from rigd.control.bounds import (CHANNELS, LEVEL_CM, MIN_RATE_HZ, MODEL_K, RATE_HZ, VOLTS, WAIT_S,
-                                 YEAR_S)
+from rigd.control.bounds import (CHANNELS, LEVEL_CM, MIN_RATE_HZ, MODEL_K, PUMP_K_MIN, RATE_HZ,
+                                 VOLTS, WAIT_S, YEAR_S)
 from rigd.control.controllers.open_loop import OpenLoopGains, PumpSignal
 from rigd.control.params import At, ExactInt, Params, ordered
-from rigd.control.signal_spec import PaperSpec, SignalSpec
+from rigd.control.signal_spec import PaperSpec, SignalSpec, within
 from rigd.drivers.can.config import CanDriverConfig
 from rigd.drivers.modbus.config import ModbusDriverConfig
 from rigd.drivers.plugin_config import PluginDriverConfig
@@ -115,9 +115,11 @@ class ModelConfig(Params):
     at most bounds.MODEL_K, 50 times the 33-230's."""
 
     k1: float = Field(-0.1795, ge=-MODEL_K, le=MODEL_K, description="tank 1 outflow [cm^0.5/s]")
-    k2: float = Field(0.1944, gt=0.0, le=MODEL_K, description="pump 1 gain [cm/s per V]")
+    k2: float = Field(0.1944, ge=PUMP_K_MIN, le=MODEL_K, description="pump 1 gain [cm/s per "
+                      "V]")
     k3: float = Field(-0.1795, ge=-MODEL_K, le=MODEL_K, description="tank 2 outflow [cm^0.5/s]")
-    k4: float = Field(0.1944, gt=0.0, le=MODEL_K, description="pump 2 gain [cm/s per V]")
+    k4: float = Field(0.1944, ge=PUMP_K_MIN, le=MODEL_K, description="pump 2 gain [cm/s per "
+                      "V]")
     x0: list[Annotated[float, Field(ge=-LEVEL_CM, le=LEVEL_CM)]] = Field(
         default_factory=lambda: [0.0, 0.0], max_length=CHANNELS,
         description="initial xhat [cm], one per tank")
@@ -266,6 +268,7 @@ class Config(Params):
                 except At as exc:
                     raise At(".".join((where, *exc.path)), str(exc)) from None
         check_schedule(self.commands, kind, self.controller, n)
+        self._references_reachable(n)
         a, b = self.metrics.window_s
         if b <= a:
             raise At("metrics.window_s", f"must be [start, end] with end > start, got [{a}, {b}]")
@@ -280,6 +283,22 @@ class Config(Params):
                      f"reaches the pumps. Only the sim driver runs without it, unless the "
                      f"command line says --allow-unsupervised-hardware")
         return self
+
+    def _references_reachable(self, n: int) -> None:
+        """Each reference, configured or scheduled, stays within the levels the rig can have
+        (safety.level_range): At names the spec's field."""
+        lo, hi = self.safety.level_range()
+        what = "the levels a reference may ask for (safety y_min to level_high)"
+        specs = [(("reference", f"tank{i + 1}"), s)
+                 for i, s in enumerate((self.reference.tank1, self.reference.tank2)[:n])]
+        specs += [(("commands", i, "params", "signal"), e.params.signal)
+                  for i, e in enumerate(self.commands) if e.method == "set_reference"]
+        for where, spec in specs:
+            try:
+                within(spec, lo, hi, what)
+            except At as exc:
+                exc.path = (*where, *exc.path)
+                raise
 
 
 UNSUPERVISED = "unsupervised_hardware"

@@ -18,8 +18,17 @@ more (the 33-230's give 12 V)."""
 GAIN = 1e6
 """Any control-law gain or bound (Table 2's are 0.05-30.5, the adaptive bounds 1000)."""
 
+GAIN_MIN = 1e-6
+"""Any positive control-law gain, time or filter constant at least this: the laws divide by
+them (C g, ti, tt, n_filter), and with every value in [GAIN_MIN, GAIN] and the model's pump
+gains at least PUMP_K_MIN a law's output stays finite over every input the loop can give it."""
+
 MODEL_K = 10.0
 """|k1..k4| of the model (74) and of the sim's tanks: 50 times the 33-230's ~0.2."""
+
+PUMP_K_MIN = 1e-3
+"""The model's pump gains k2, k4 at least this [cm/s per V], 1/200 of the 33-230's: the laws
+divide by them (the equivalent control -(F + dhat_dot - yr_dot) / g)."""
 
 RATE_HZ = 20_000.0
 """The loop's top rate: a tick takes microseconds, the tanks' time constants tens of seconds."""

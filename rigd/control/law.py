@@ -20,7 +20,7 @@ import cython
 from cython.cimports.libc.math import exp, sqrt  # math's in Python, C's when compiled (accel.py)
 
 from . import controllers
-from .controllers.base import Controller
+from .controllers.base import Controller, LawOutputError, checked_output
 from .controllers.open_loop import OpenLoop, OpenLoopGains
 from .model import TankModel
 from .observer import OutputDO
@@ -183,20 +183,40 @@ class ControlLaw:
             F[i] = ko * sqrt(xi if xi > 0.0 else 0.0)  # drift F(xhat) of (74) (model.F)
         self.dhat_dot = dd
         if t < self.open_loop_until_s:
-            u_raw = self.open_loop.update(e, F, dd, yr_dot, t)
+            src = self.open_loop
+            u_raw = src.update(e, F, dd, yr_dot, t)
         else:
             if not self.closed_loop:  # the law takes over from what the pumps have now
                 self.closed_loop, self._t0 = True, t
                 self.controller.start(e, F, dd, yr_dot, self.u)
-            u_raw = self.controller.update(e, F, dd, yr_dot, t - self._t0)
-        self.u_raw = u_raw
+            src = self.controller
+            u_raw = src.update(e, F, dd, yr_dot, t - self._t0)
+        # the law's output is a boundary (a plugin's above all): n floats, else law_output
+        if type(u_raw) is not list or len(u_raw) != n:
+            u_raw = self._checked(src, u_raw)
         u_min, u_max = self.limits.u_min, self.limits.u_max
         u, sat = [0.0] * n, [False] * n
         for i in range(n):
-            v, lo, hi = u_raw[i], u_min[i], u_max[i]
-            m = lo if lo > v else v  # = min(max(v, lo), hi), NaN passing through alike
-            m = hi if hi < m else m
+            w = u_raw[i]
+            if not isinstance(w, float):
+                u_raw = self._checked(src, u_raw)  # raises: names the item
+            v, lo, hi = w, u_min[i], u_max[i]
+            if v - v == 0.0:  # finite: = min(max(v, lo), hi)
+                m = lo if lo > v else v
+                m = hi if hi < m else m
+            else:  # NaN or inf is not clamped away: the command check trips u_nonfinite
+                m = v
             u[i] = m
             sat[i] = m != v
+        self.u_raw = u_raw
         self.u, self.saturated = u, sat
         return u
+
+    def _checked(self, src: Controller, u_raw: object) -> list[float]:
+        """u_raw as n floats (controllers.base.checked_output), or LawOutputError; the record's
+        u_raw is NaN then (what the law gave cannot be logged)."""
+        try:
+            return checked_output(src, u_raw, len(self.u))
+        except LawOutputError:
+            self.u_raw = [math.nan] * len(self.u)
+            raise

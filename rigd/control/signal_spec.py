@@ -16,23 +16,51 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal, Union
 
-from pydantic import ConfigDict, Field
+from pydantic import ConfigDict, Field, model_validator
 
 from . import signals
-from .bounds import ITEMS, LEVEL_CM, YEAR_S
-from .params import Params
+from .bounds import ITEMS, LEVEL_CM, RATE_HZ, YEAR_S
+from .params import At, Params
 
-# signal values are levels [cm] (references, output disturbances): at most bounds.LEVEL_CM;
-# times at most bounds.YEAR_S; frequencies at most OMEGA, so that omega t stays finite
+# Every field is bounded, and so is every value a signal reaches (span()): a signal's values
+# are levels [cm] (references, output disturbances) or voltages [V] (open-loop pumps), at most
+# bounds.LEVEL_CM (= bounds.VOLTS) either way; times at most bounds.YEAR_S; a time step (a
+# stair, a bit, a sweep) at least one tick at the top rate (SHORT_S), so that t / step stays
+# finite; frequencies at most OMEGA rad/s (HZ), so that omega t stays finite. A reference's
+# span is then held to the levels the rig can have (Config, rigd.api).
 Level = Annotated[float, Field(ge=-LEVEL_CM, le=LEVEL_CM)]
 Time = Annotated[float, Field(ge=0.0, le=YEAR_S)]
 OMEGA = 1e5
+HZ = OMEGA / (2.0 * math.pi)
+SHORT_S = 1.0 / RATE_HZ
+Span = Annotated[float, Field(ge=SHORT_S, le=YEAR_S)]
+Hz = Annotated[float, Field(ge=0.0, le=HZ, description="Hz, at most 1e5 rad/s")]
+STEPS = 1_000_000  # a staircase's steps: more is no table of operating points
+SEED = 2**32 - 1
 
 
 class _Spec(Params):
     model_config = ConfigDict(frozen=True)  # merged with Params' strict settings
+
+    def span(self) -> tuple[float, float]:
+        """The lowest and highest value the signal reaches."""
+        raise NotImplementedError
+
+
+def _about(offset: float, amplitude: float) -> tuple[float, float]:
+    return offset - abs(amplitude), offset + abs(amplitude)
+
+
+def within(spec: "SignalSpec", lo: float, hi: float, what: str) -> None:
+    """At naming the spec's field when the signal reaches outside [lo, hi] (`what` says why
+    that range)."""
+    a, b = spec.span()
+    if not (lo <= a and b <= hi):
+        raise At(spec.reach_field(), f"the signal reaches [{a:g}, {b:g}], outside {what} "
+                 f"[{lo:g}, {hi:g}]")
 
 
 class ConstantSpec(_Spec):
@@ -41,6 +69,12 @@ class ConstantSpec(_Spec):
 
     def build(self) -> signals.Signal:
         return signals.Constant(self.value)
+
+    def span(self) -> tuple[float, float]:
+        return self.value, self.value
+
+    def reach_field(self) -> str:
+        return "value"
 
 
 class StepSpec(_Spec):
@@ -51,6 +85,12 @@ class StepSpec(_Spec):
 
     def build(self) -> signals.Signal:
         return signals.Step(self.before, self.after, self.at_s)
+
+    def span(self) -> tuple[float, float]:
+        return min(self.before, self.after), max(self.before, self.after)
+
+    def reach_field(self) -> str:
+        return "after"
 
 
 class SineSpec(_Spec):
@@ -63,6 +103,12 @@ class SineSpec(_Spec):
     def build(self) -> signals.Signal:
         return signals.Sine(self.offset, self.amplitude, self.omega, self.phase)
 
+    def span(self) -> tuple[float, float]:
+        return _about(self.offset, self.amplitude)
+
+    def reach_field(self) -> str:
+        return "amplitude"
+
 
 class SquareSpec(_Spec):
     kind: Literal["square"]
@@ -74,46 +120,81 @@ class SquareSpec(_Spec):
     def build(self) -> signals.Signal:
         return signals.Square(self.offset, self.amplitude, self.omega, self.phase)
 
+    def span(self) -> tuple[float, float]:
+        return _about(self.offset, self.amplitude)
+
+    def reach_field(self) -> str:
+        return "amplitude"
+
 
 class StaircaseSpec(_Spec):
     kind: Literal["staircase"]
-    start: float = 0.0
-    step: float
-    step_s: float = Field(gt=0.0)
-    steps: int = Field(1, ge=1)
-    at_s: float = Field(0.0, ge=0.0)
+    start: Level = 0.0
+    step: Level
+    step_s: Span
+    steps: int = Field(1, ge=1, le=STEPS)
+    at_s: Time = 0.0
+
+    @model_validator(mode="after")
+    def _reach(self) -> "StaircaseSpec":
+        """The last stair, start + steps x step, is a value too (each field alone is bounded,
+        their product need not be)."""
+        last = self.start + self.steps * self.step
+        if not -LEVEL_CM <= last <= LEVEL_CM:
+            raise At("step", f"start + steps x step = {last:g} is beyond +-{LEVEL_CM:g}: "
+                     f"the staircase reaches no such value")
+        return self
 
     def build(self) -> signals.Signal:
         return signals.Staircase(self.start, self.step, self.step_s, self.steps, self.at_s)
 
+    def span(self) -> tuple[float, float]:
+        last = self.start + self.steps * self.step
+        return min(self.start, last), max(self.start, last)
+
+    def reach_field(self) -> str:
+        return "step"
+
 
 class PrbsSpec(_Spec):
     kind: Literal["prbs"]
-    low: float
-    high: float
-    bit_s: float = Field(gt=0.0, description="bit time (the shortest pulse)")
+    low: Level
+    high: Level
+    bit_s: Span = Field(description="bit time (the shortest pulse)")
     order: int = Field(10, ge=min(signals.PRBS_TAPS), le=max(signals.PRBS_TAPS),
                        description="LFSR register length: the sequence repeats after "
                        "2^order - 1 bits")
-    seed: int = Field(0, ge=0)
-    at_s: float = Field(0.0, ge=0.0)
+    seed: int = Field(0, ge=0, le=SEED)
+    at_s: Time = 0.0
 
     def build(self) -> signals.Signal:
         return signals.Prbs(self.low, self.high, self.bit_s, self.order, self.seed, self.at_s)
 
+    def span(self) -> tuple[float, float]:
+        return min(self.low, self.high), max(self.low, self.high)
+
+    def reach_field(self) -> str:
+        return "high"
+
 
 class ChirpSpec(_Spec):
     kind: Literal["chirp"]
-    offset: float = 0.0
-    amplitude: float
-    f0_hz: float = Field(ge=0.0)
-    f1_hz: float = Field(ge=0.0)
-    duration_s: float = Field(gt=0.0, description="sweep time from f0_hz to f1_hz")
-    at_s: float = Field(0.0, ge=0.0)
+    offset: Level = 0.0
+    amplitude: Level
+    f0_hz: Hz
+    f1_hz: Hz
+    duration_s: Span = Field(description="sweep time from f0_hz to f1_hz")
+    at_s: Time = 0.0
 
     def build(self) -> signals.Signal:
         return signals.Chirp(self.offset, self.amplitude, self.f0_hz, self.f1_hz,
                              self.duration_s, self.at_s)
+
+    def span(self) -> tuple[float, float]:
+        return _about(self.offset, self.amplitude)
+
+    def reach_field(self) -> str:
+        return "amplitude"
 
 
 class PaperSpec(_Spec):
@@ -122,6 +203,12 @@ class PaperSpec(_Spec):
 
     def build(self) -> signals.Signal:
         return signals.paper_preset(self.name)
+
+    def span(self) -> tuple[float, float]:
+        return _reached(self.build())
+
+    def reach_field(self) -> str:
+        return "name"
 
 
 class _Segment(_Spec):
@@ -149,6 +236,23 @@ class PiecewiseSpec(_Spec):
     def build(self) -> signals.Signal:
         segs = sorted(self.segments, key=lambda s: s.start_s)
         return signals.Piecewise(tuple(s.start_s for s in segs), tuple(s.build() for s in segs))
+
+    def span(self) -> tuple[float, float]:
+        spans = [s.span() for s in self.segments]
+        return min(a for a, _ in spans), max(b for _, b in spans)
+
+    def reach_field(self) -> str:
+        return "segments"
+
+
+def _reached(sig: signals.Signal) -> tuple[float, float]:
+    """The span of the paper's presets (constants, sines and squares, piecewise)."""
+    if isinstance(sig, signals.Constant):
+        return sig.value, sig.value
+    if isinstance(sig, (signals.Sine, signals.Square)):
+        return _about(sig.offset, sig.amplitude)
+    spans = [_reached(s) for s in sig.segments]
+    return min(a for a, _ in spans), max(b for _, b in spans)
 
 
 SignalSpec = Annotated[Union[ConstantSpec, StepSpec, SineSpec, SquareSpec, PaperSpec,

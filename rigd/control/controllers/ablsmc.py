@@ -9,7 +9,7 @@ from typing import Literal, Mapping, Sequence
 
 from pydantic import Field
 
-from ..bounds import GAIN
+from ..bounds import GAIN, GAIN_MIN
 from ..params import Params
 from .base import BETA, KAPPA, Law, any_saturated, checked_state, groups_for
 
@@ -18,18 +18,18 @@ class AblsmcGains(Params):
     """[controller.ablsmc]: Table 2's gains, plus the bounds and choices the paper leaves open;
     every gain at most bounds.GAIN."""
 
-    C: float = Field(30.5, gt=0.0, le=GAIN)
-    w: float = Field(0.15, gt=0.0, le=GAIN)
-    rho1: float = Field(0.05, gt=0.0, le=GAIN)
-    rho2: float = Field(0.12, gt=0.0, le=GAIN)
+    C: float = Field(30.5, ge=GAIN_MIN, le=GAIN)
+    w: float = Field(0.15, ge=GAIN_MIN, le=GAIN)
+    rho1: float = Field(0.05, ge=GAIN_MIN, le=GAIN)
+    rho2: float = Field(0.12, ge=GAIN_MIN, le=GAIN)
     beta0: float = Field(0.5, ge=0.0, le=GAIN)
-    kappa0: float = Field(0.5, gt=0.0, le=GAIN)
-    beta_max: float = Field(1000.0, gt=0.0, le=GAIN, description="adaptive gain bound")
-    kappa_max: float = Field(1000.0, gt=0.0, le=GAIN, description="adaptive gain bound")
+    kappa0: float = Field(0.5, ge=GAIN_MIN, le=GAIN)
+    beta_max: float = Field(1000.0, ge=GAIN_MIN, le=GAIN, description="adaptive gain bound")
+    kappa_max: float = Field(1000.0, ge=GAIN_MIN, le=GAIN, description="adaptive gain bound")
     dydu: Literal["G", "G_Ts", "constant"] = Field(
         "G", description="dy/du in S = C (dy/du) (CG)^-1 of (44)-(45): G gives S = I, G_Ts gives "
         "S = Ts I, constant gives S = dydu_value / g")
-    dydu_value: float = Field(1.0, gt=0.0, le=GAIN)
+    dydu_value: float = Field(1.0, ge=GAIN_MIN, le=GAIN)
     per_tank: bool = Field(False, description="one set of adaptive gains per tank "
                            "(printed form: shared)")
 

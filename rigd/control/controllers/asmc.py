@@ -8,7 +8,7 @@ import cython
 from cython.cimports.libc.math import sqrt  # math's in Python, C's when compiled (accel.py)
 from pydantic import Field
 
-from ..bounds import GAIN
+from ..bounds import GAIN, GAIN_MIN
 from ..params import Params
 from .base import BETA, Law, any_saturated, checked_state, equivalent, groups_for
 
@@ -17,11 +17,11 @@ class AsmcGains(Params):
     """[controller.asmc]: Table 2's gains, plus the adaptive gain's bound; every gain at most
     bounds.GAIN."""
 
-    C: float = Field(0.1, gt=0.0, le=GAIN)
-    w: float = Field(1.1, gt=0.0, le=GAIN)
-    delta: float = Field(10.15, gt=0.0, le=GAIN)
+    C: float = Field(0.1, ge=GAIN_MIN, le=GAIN)
+    w: float = Field(1.1, ge=GAIN_MIN, le=GAIN)
+    delta: float = Field(10.15, ge=GAIN_MIN, le=GAIN)
     beta0: float = Field(0.5, ge=0.0, le=GAIN)
-    beta_max: float = Field(1000.0, gt=0.0, le=GAIN, description="adaptive gain bound")
+    beta_max: float = Field(1000.0, ge=GAIN_MIN, le=GAIN, description="adaptive gain bound")
     per_tank: bool = Field(False, description="one adaptive gain per tank (printed form: "
                            "shared)")
 

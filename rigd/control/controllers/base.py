@@ -82,6 +82,40 @@ class Controller(Protocol):
         ...
 
 
+class LawOutputError(ValueError):
+    """A law's update() returned what cannot go to the pumps: not n floats. The loop ends the
+    run on it as the safety trip `law_output` (the pumps at 0 V, exit 4)."""
+
+
+def _shown(v: Any) -> str:
+    try:
+        text = repr(v)
+    except Exception:  # noqa: BLE001 - a plugin's object, whatever its repr does
+        text = "?"
+    return f"{type(v).__name__} {text[:40] + '...' if len(text) > 40 else text}"
+
+
+def checked_output(law: Any, u: Any, n: int) -> list[float]:
+    """`u`, a law's update() output, as the list of n floats it must be (a tuple or another
+    sequence of floats is copied into one), or LawOutputError naming the law and what it
+    returned: the law is a boundary, as the driver is (rigd/boundary.py)."""
+    cls = type(law)
+    who = f"control law {getattr(law, 'kind', '?')!r} ({cls.__module__}.{cls.__qualname__})"
+    try:
+        if isinstance(u, (str, bytes)) or not hasattr(u, "__len__"):
+            why = f"{_shown(u)}, not a list of {n} floats [V]"
+        elif len(u) != n:
+            why = f"{len(u)} value(s) {_shown(u)}, expected {n} (one per tank)"
+        else:
+            bad = [i for i in range(n) if not isinstance(u[i], float)]
+            if not bad:
+                return [u[i] for i in range(n)]
+            why = f"pump {bad[0] + 1} as {_shown(u[bad[0]])}, expected a float [V]"
+    except Exception as exc:  # noqa: BLE001 - a sequence whose len or items raise
+        why = f"a {type(u).__name__} that raised {type(exc).__name__} when read: {exc}"
+    raise LawOutputError(f"{who} update() returned {why}")
+
+
 @dataclass(frozen=True)
 class LawField:
     """A record field a law contributes: float64, NaN while another law is active."""

@@ -7,7 +7,7 @@ from math import exp
 
 from pydantic import ConfigDict, Field
 
-from ..bounds import GAIN
+from ..bounds import GAIN, GAIN_MIN
 from ..params import Params
 from .base import Law, NoAdaptation, equivalent, sign
 
@@ -15,8 +15,8 @@ from .base import Law, NoAdaptation, equivalent, sign
 class Dobsmc35Gains(Params):
     """[controller.dobsmc35]: Table 2's gains, each at most bounds.GAIN."""
 
-    C: float = Field(5.0, gt=0.0, le=GAIN)
-    omega: float = Field(10.5, gt=0.0, le=GAIN)
+    C: float = Field(5.0, ge=GAIN_MIN, le=GAIN)
+    omega: float = Field(10.5, ge=GAIN_MIN, le=GAIN)
 
 
 class Dobsmc36Gains(Params):
@@ -25,17 +25,17 @@ class Dobsmc36Gains(Params):
 
     model_config = ConfigDict(populate_by_name=True)  # merged with Params' strict settings
 
-    C: float = Field(10.5, gt=0.0, le=GAIN)
-    omega1: float = Field(0.5, gt=0.0, le=GAIN)
-    omega2: float = Field(5.5, gt=0.0, le=GAIN)
-    lambda_: float = Field(0.9, gt=0.0, le=GAIN, alias="lambda")
+    C: float = Field(10.5, ge=GAIN_MIN, le=GAIN)
+    omega1: float = Field(0.5, ge=GAIN_MIN, le=GAIN)
+    omega2: float = Field(5.5, ge=GAIN_MIN, le=GAIN)
+    lambda_: float = Field(0.9, ge=GAIN_MIN, le=GAIN, alias="lambda")
 
 
 class NdosmcGains(Params):
     """[controller.ndosmc]: Table 2's gains, each at most bounds.GAIN."""
 
-    C: float = Field(2.5, gt=0.0, le=GAIN)
-    omega: float = Field(10.25, gt=0.0, le=GAIN)
+    C: float = Field(2.5, ge=GAIN_MIN, le=GAIN)
+    omega: float = Field(10.25, ge=GAIN_MIN, le=GAIN)
 
 
 class _Switching(NoAdaptation):

@@ -31,20 +31,20 @@ from typing import Annotated, Mapping, Sequence
 import cython
 from pydantic import Field
 
-from ..bounds import CHANNELS, GAIN, WAIT_S, YEAR_S
+from ..bounds import CHANNELS, GAIN, GAIN_MIN, WAIT_S, YEAR_S
 from ..model import TankModel
 from ..params import At, Params
 from .base import Law, LawField, checked_state
 
 NAN = math.nan
-Positive = Annotated[float, Field(gt=0.0, le=GAIN)]
-Seconds = Annotated[float, Field(gt=0.0, le=YEAR_S)]
+Positive = Annotated[float, Field(ge=GAIN_MIN, le=GAIN)]
+Seconds = Annotated[float, Field(ge=GAIN_MIN, le=YEAR_S)]
 
 
 class PiGains(Params):
     """[controller.pi]: kp and ti_s default to SIMC on the nominal model (module docstring)."""
 
-    tau_c_s: float = Field(1.0, gt=0.0, le=WAIT_S, description="SIMC closed-loop time constant "
+    tau_c_s: float = Field(1.0, ge=GAIN_MIN, le=WAIT_S, description="SIMC closed-loop time constant "
                            "[s]")
     x_op: list[Positive] = Field(default_factory=lambda: [10.0, 5.0], min_length=1,
                                  max_length=CHANNELS, description="operating levels of the "
@@ -55,9 +55,9 @@ class PiGains(Params):
                                         "per tank [s]; none: SIMC")
     td_s: float = Field(0.0, ge=0.0, le=YEAR_S, description="derivative time [s]; > 0 makes it "
                         "a PID")
-    n_filter: float = Field(10.0, gt=0.0, le=GAIN, description="derivative filter: time "
+    n_filter: float = Field(10.0, ge=GAIN_MIN, le=GAIN, description="derivative filter: time "
                             "constant td_s / n_filter")
-    tt_s: float | None = Field(None, gt=0.0, le=YEAR_S, description="back-calculation tracking "
+    tt_s: float | None = Field(None, ge=GAIN_MIN, le=YEAR_S, description="back-calculation tracking "
                                "time [s]; none: ti (PI), sqrt(ti td) (PID), Astrom & Hagglund's "
                                "choice")
 
@@ -145,13 +145,21 @@ class PI:
 
     def adapt(self, dt: float, u: list[float], saturated: list[bool]) -> bool:
         """I over the interval just ended (forward Euler), with back-calculation from what the
-        pumps got; True while a pump is clamped (the integrator tracks it)."""
+        pumps got; True while a pump is clamped (the integrator tracks it). A tracking time
+        shorter than the interval (dt / tt > 1: Euler would overshoot, and past 2 diverge)
+        tracks in one step instead: I then meets the applied u at once, which is where the
+        continuous back-calculation tends that fast, so any accepted tt_s (ti_s) runs."""
+        a: float  # a C double when compiled
         i: cython.Py_ssize_t  # a C index when compiled
         self._dt = dt
         ki, aw, rp, v, integral = self.ki, self._aw, self._r, self._v, self.integral
         held = False
         for i in range(len(integral)):
-            integral[i] += dt * (ki[i] * rp[i] + aw[i] * (u[i] - v[i]))
+            a = aw[i]
+            if dt * a <= 1.0:
+                integral[i] += dt * (ki[i] * rp[i] + a * (u[i] - v[i]))
+            else:
+                integral[i] += dt * ki[i] * rp[i] + (u[i] - v[i])
             if saturated[i]:
                 held = True
         return held
