@@ -49,7 +49,7 @@ def test_every_command_through_rigd_ctl_on_the_wall_clock(tmp_path):
         assert all(" auto " in x and "ablsmc" in x and " y2 " in x and "late" in x for x in lines)
         r = []
         _refused(d, "ref", "3", "12", field="tank")
-        _refused(d, "gains", "C=-1", field="gains.C: Input should be greater than 0")
+        _refused(d, "gains", "C=-1", field="gains.C: Input should be greater than or equal to 0.000001")
         _refused(d, "gains", "Cx=1", field="gains.Cx: unknown key")
         _refused(d, "switch", "pid", field="kind: Input should be")
         _refused(d, "manual", "1", field="u: needs 2 value(s)")

@@ -161,8 +161,8 @@ def test_replay_lists_every_command_applied(run):
      "commands[0].params.signal.amplitude: Field required"),
     ('method = "launch"', "commands[0]: unknown method 'launch'"),
     ('method = "set_gains"\nparams = { gains = { C = -1 } }',
-     "commands[0].params.gains.C: Input should be greater than 0 (got -1) (the law then: "
-     "ablsmc)"),
+     "commands[0].params.gains.C: Input should be greater than or equal to 0.000001 (got -1) "
+     "(the law then: ablsmc)"),
     ('method = "switch_controller"\nparams = { kind = "pid" }',
      "commands[0].params.kind: Input should be 'ablsmc'"),
     ('method = "mark"\nparams = { note = "" }', "commands[0].params.note: String should have"),

@@ -35,7 +35,7 @@ def test_wrong_type_and_range(tmp_path):
     msg = _err(tmp_path, '[loop]\nrate_hz = "fast"\n')
     assert "loop.rate_hz" in msg and "'fast'" in msg
     msg = _err(tmp_path, "[controller]\nkind = \"asmc\"\n[controller.asmc]\nC = -1\n")
-    assert "controller.asmc.C" in msg and "greater than 0" in msg
+    assert "controller.asmc.C" in msg and "greater than or equal to 0.000001" in msg
 
 
 def test_a_flat_gain_says_where_gains_go(tmp_path):

@@ -33,8 +33,9 @@ class ApiConfig(Params):
     blend_s: float = Field(2.0, ge=0.0, le=methods.BLEND_S, description="switch_controller, "
                            "auto, resume: the offset between the applied u and the new law's "
                            "fades out over this long (0 = a hard switch; at most an hour)")
-    rate_per_s: float = Field(100.0, gt=0.0, description="requests per second per client; "
-                              "more get an error reply (a flood is cut off)")
+    rate_per_s: float = Field(100.0, gt=0.0, le=1e6, description="requests per second per "
+                              "client, at most a million; more get an error reply (a flood is "
+                              "cut off)")
     max_clients: int = Field(16, ge=1, le=256)
 
     @model_validator(mode="after")

@@ -312,9 +312,28 @@ def loads(text: str, sets: Sequence[str] | None = None, source: str = "(text)", 
     for o in applied:
         _apply(raw, o, context)
     try:
-        return _validate(raw, context)
+        cfg = _validate(raw, context)
     except ValidationError as exc:
         raise ConfigError(format_validation(exc, source, raw, applied)) from None
+    _refuse_nonfinite(raw, source, applied)
+    return cfg
+
+
+def _refuse_nonfinite(raw: dict, source: str, overrides: Sequence[Override]) -> None:
+    """ConfigError for a nan or inf anywhere, also where no rigd model looks (a third-party
+    driver's keys, which its own model may let through): no number that is not finite reaches
+    a driver, a law or the log's TOML copy of the config."""
+    stack: list[tuple[Any, tuple]] = [(raw, ())]
+    while stack:
+        v, path = stack.pop()
+        if isinstance(v, dict):
+            stack += [(x, (*path, k)) for k, x in v.items()]
+        elif isinstance(v, list):
+            stack += [(x, (*path, i)) for i, x in enumerate(v)]
+        elif isinstance(v, float) and not math.isfinite(v):
+            where = next((o.label for o in reversed(overrides)
+                          if tuple(path[:len(o.path)]) == o.path), source)
+            raise ConfigError(f"{where}: {_show_path(path)}: must be a finite number (got {v})")
 
 
 def apply_sets(raw: dict, sets: Sequence[str]) -> None:

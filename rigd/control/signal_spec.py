@@ -49,18 +49,24 @@ class _Spec(Params):
         """The lowest and highest value the signal reaches."""
         raise NotImplementedError
 
+    def reach(self) -> str:
+        """The fields span() comes from, for an error that names them."""
+        raise NotImplementedError
+
 
 def _about(offset: float, amplitude: float) -> tuple[float, float]:
     return offset - abs(amplitude), offset + abs(amplitude)
 
 
 def within(spec: "SignalSpec", lo: float, hi: float, what: str) -> None:
-    """At naming the spec's field when the signal reaches outside [lo, hi] (`what` says why
-    that range)."""
+    """At (at the spec; the message names its fields) when the signal reaches outside
+    [lo, hi] (`what` says why that range)."""
     a, b = spec.span()
     if not (lo <= a and b <= hi):
-        raise At(spec.reach_field(), f"the signal reaches [{a:g}, {b:g}], outside {what} "
+        exc = At("spec", f"its {spec.reach()} reach [{a:g}, {b:g}], outside {what} "
                  f"[{lo:g}, {hi:g}]")
+        exc.path = ()
+        raise exc
 
 
 class ConstantSpec(_Spec):
@@ -73,7 +79,7 @@ class ConstantSpec(_Spec):
     def span(self) -> tuple[float, float]:
         return self.value, self.value
 
-    def reach_field(self) -> str:
+    def reach(self) -> str:
         return "value"
 
 
@@ -89,8 +95,8 @@ class StepSpec(_Spec):
     def span(self) -> tuple[float, float]:
         return min(self.before, self.after), max(self.before, self.after)
 
-    def reach_field(self) -> str:
-        return "after"
+    def reach(self) -> str:
+        return "before/after"
 
 
 class SineSpec(_Spec):
@@ -106,8 +112,8 @@ class SineSpec(_Spec):
     def span(self) -> tuple[float, float]:
         return _about(self.offset, self.amplitude)
 
-    def reach_field(self) -> str:
-        return "amplitude"
+    def reach(self) -> str:
+        return "offset +- amplitude"
 
 
 class SquareSpec(_Spec):
@@ -123,8 +129,8 @@ class SquareSpec(_Spec):
     def span(self) -> tuple[float, float]:
         return _about(self.offset, self.amplitude)
 
-    def reach_field(self) -> str:
-        return "amplitude"
+    def reach(self) -> str:
+        return "offset +- amplitude"
 
 
 class StaircaseSpec(_Spec):
@@ -152,8 +158,8 @@ class StaircaseSpec(_Spec):
         last = self.start + self.steps * self.step
         return min(self.start, last), max(self.start, last)
 
-    def reach_field(self) -> str:
-        return "step"
+    def reach(self) -> str:
+        return "start + steps x step"
 
 
 class PrbsSpec(_Spec):
@@ -173,8 +179,8 @@ class PrbsSpec(_Spec):
     def span(self) -> tuple[float, float]:
         return min(self.low, self.high), max(self.low, self.high)
 
-    def reach_field(self) -> str:
-        return "high"
+    def reach(self) -> str:
+        return "low/high"
 
 
 class ChirpSpec(_Spec):
@@ -193,8 +199,8 @@ class ChirpSpec(_Spec):
     def span(self) -> tuple[float, float]:
         return _about(self.offset, self.amplitude)
 
-    def reach_field(self) -> str:
-        return "amplitude"
+    def reach(self) -> str:
+        return "offset +- amplitude"
 
 
 class PaperSpec(_Spec):
@@ -207,8 +213,8 @@ class PaperSpec(_Spec):
     def span(self) -> tuple[float, float]:
         return _reached(self.build())
 
-    def reach_field(self) -> str:
-        return "name"
+    def reach(self) -> str:
+        return "the preset"
 
 
 class _Segment(_Spec):
@@ -241,8 +247,8 @@ class PiecewiseSpec(_Spec):
         spans = [s.span() for s in self.segments]
         return min(a for a, _ in spans), max(b for _, b in spans)
 
-    def reach_field(self) -> str:
-        return "segments"
+    def reach(self) -> str:
+        return "a segment"
 
 
 def _reached(sig: signals.Signal) -> tuple[float, float]:
