@@ -365,6 +365,21 @@ def test_gains_that_validation_accepts_run_as_a_process(tmp_path):
     assert results[0][0] == 0  # the PI of the defect completes
 
 
+def test_initial_adaptive_gains_above_gain_max_are_a_config_error(tmp_path):
+    """Before: beta0 = 2e4 (accepted: at most 1e6) tripped gain_bound at t = 0, exit 4, a run
+    that could not run; now refused before the rig is touched, naming both ends."""
+    starts = [functools.partial(_run, args, tmp_path) for args in (
+        ["check", "--set", "controller.ablsmc.beta0=2e4"],
+        ["--duration", "5", "--no-log", "--set", "controller.kind=asmc", "--set",
+         "controller.asmc.beta0=1e5"],
+        ["check", "--set", "controller.ablsmc.kappa0=2e4", "--set", "safety.gain_max=1e5"])]
+    (rc1, _, err1), (rc2, _, err2), (rc3, _, err3) = _in_turns(starts)
+    for rc, err, kind in ((rc1, err1, "ablsmc"), (rc2, err2, "asmc")):
+        assert rc == 2 and f"controller.{kind}: its initial adaptive gains" in err, err
+        assert "exceed safety.gain_max (10000)" in err, err
+    assert rc3 == 0 and "config OK" in err3, err3
+
+
 HOSTILE_DRIVER = (ROOT / "tests" / "hostile_driver.py").read_text()
 
 

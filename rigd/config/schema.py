@@ -19,6 +19,7 @@ from rigd.control import controllers
 from rigd.control.bounds import (CHANNELS, LEVEL_CM, MIN_RATE_HZ, MODEL_K, PUMP_K_MIN, RATE_HZ,
                                  VOLTS, WAIT_S, YEAR_S)
 from rigd.control.controllers.open_loop import OpenLoopGains, PumpSignal
+from rigd.control.model import TankModel
 from rigd.control.params import At, ExactInt, Params, ordered
 from rigd.control.signal_spec import PaperSpec, SignalSpec, within
 from rigd.drivers.can.config import CanDriverConfig
@@ -269,6 +270,7 @@ class Config(Params):
                     raise At(".".join((where, *exc.path)), str(exc)) from None
         check_schedule(self.commands, kind, self.controller, n)
         self._references_reachable(n)
+        self._gains_start_below_gain_max(n)
         a, b = self.metrics.window_s
         if b <= a:
             raise At("metrics.window_s", f"must be [start, end] with end > start, got [{a}, {b}]")
@@ -299,6 +301,22 @@ class Config(Params):
             except At as exc:
                 exc.path = (*where, *exc.path)
                 raise
+
+    def _gains_start_below_gain_max(self, n: int) -> None:
+        """A built-in adaptive law whose initial gains (beta0, kappa0) lie above safety.gain_max
+        would trip gain_bound on the first tick: gains validation accepts but that cannot run.
+        At names the law's table; a plugin law is left to the supervisor."""
+        kind = self.controller.kind
+        if not self.safety.enabled or kind not in controllers.BUILTIN:
+            return
+        m = self.model
+        model = TankModel((m.k1, m.k3)[:n], (m.k2, m.k4)[:n])
+        law = controllers.law(kind).make(self.controller.gains(), model, 1.0 / self.loop.rate_hz)
+        peak = law.peak_gain()
+        if peak > self.safety.gain_max:
+            raise At(f"controller.{kind}", f"its initial adaptive gains ({law.state()}) exceed "
+                     f"safety.gain_max ({self.safety.gain_max:g}): the gain bound would trip on "
+                     f"the first tick; lower beta0 / kappa0 or raise safety.gain_max")
 
 
 UNSUPERVISED = "unsupervised_hardware"
