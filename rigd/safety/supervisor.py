@@ -75,8 +75,13 @@ class Supervisor:
 
     def finish(self, stop_requested: str | None) -> None:
         """The run reached its end: one that is still tripped (hold policy, never healthy
-        again) raises SafetyTrip, so it exits 4 like a stop-policy trip; a user's stop stays
-        a clean stop."""
+        again) raises SafetyTrip, so it exits 4 like a stop-policy trip, and so does one whose
+        log's free-space guard spoke after the last look at it (a disk about to fill is no
+        completed run); a user's stop stays a clean stop."""
+        if stop_requested is None:
+            for s in self._logs:
+                if s.disk_low is not None:
+                    raise SafetyTrip("disk_low", s.disk_low)
         if stop_requested is None and self.state == TRIPPED:
             raise SafetyTrip(self.cause, f"run ended still tripped ({self.cause}, hold policy: "
                              f"{self.trips} trip(s), never healthy for {self.cfg.resume_s:g} s "

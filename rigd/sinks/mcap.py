@@ -21,7 +21,13 @@ from typing import Any
 
 from . import encoding
 from .base import QueueSink, SinkError
-from .mcap_writer import EV_HEAD, FRAME, frame, part_name
+from .mcap_writer import EV_HEAD, FRAME, PART_B, chunk_bytes, frame, part_name
+
+# what the free-space guard counts on its way to the disk besides the packed samples
+MSG_B = 64  # per sample: its MCAP message record and message index entry
+END_B = 256 << 10  # the log's end: the last events, the summary (the schemas again), the index
+READ_B = (1 << 20) + (64 << 10)  # in the pipe and the writer's read buffer, not yet in a chunk
+NO_LIMIT = 1 << 62
 
 
 def default_path(controller: str, directory: str = "runs") -> Path:
@@ -58,7 +64,11 @@ class Split:
 
 
 class DiskGuard:
-    """Free space on the log's file system, looked at once per `every_s` of wall time."""
+    """Free space on the log's file system, looked at once per `every_s` of wall time or
+    sooner, once `every_bytes` went to the writer (a fast virtual-clock run fills a disk faster
+    than once a second). Between two looks the sink's control side counts what it hands over
+    against the room the last look left (McapSink.disk_limit), so the guard acts on what was
+    written, however far the loop runs ahead of the writer."""
 
     def __init__(self, warn_mb: float, stop_mb: float, every_s: float = 1.0,
                  every_bytes: int = 1 << 20) -> None:
@@ -67,32 +77,37 @@ class DiskGuard:
         self._next = 0.0
         self._sent = 0
         self._warned = False
+        self.free: int | None = None  # bytes free at the last look (None: never looked)
 
-    def check(self, directory: Path, sent: int) -> tuple[str, str] | None:
-        """After `sent` more bytes went to the writer: None, or (severity, message) once per
-        crossing, a warning and then an error. Looks every every_s, or sooner once every_bytes
-        went out (a fast virtual-clock run fills a disk faster than once a second)."""
-        now = time.monotonic()
+    def due(self, sent: int) -> bool:
+        """After `sent` more bytes went to the writer: is it time to look again?"""
         self._sent += sent
-        if now < self._next and self._sent < self.every_bytes:
-            return None
-        self._next, self._sent = now + self.every_s, 0
+        return time.monotonic() >= self._next or self._sent >= self.every_bytes
+
+    def look(self, directory: Path) -> tuple[str, str] | None:
+        """Look now: None, or (severity, message) once per crossing, a warning and then an
+        error; `free` is what the file system has left (unchanged if it cannot be asked)."""
+        self._next, self._sent = time.monotonic() + self.every_s, 0
         try:
             st = os.statvfs(directory)
         except OSError:
             return None
-        free = st.f_bavail * st.f_frsize
+        self.free = free = st.f_bavail * st.f_frsize
         where = f"{free / 1e6:.0f} MB free on the log's file system ({directory})"
         if free < self.stop_b:
-            self._next, self.every_bytes = float("inf"), 1 << 62  # said once; stopping
-            return "error", f"{where}, below log.stop_free_mb = {self.stop_b / 1e6:g}: " \
-                            f"stopping safely before the disk is full"
+            return "error", self.low(where)
         if free < self.warn_b and not self._warned:
             self._warned = True
             return "warning", f"{where}, below log.warn_free_mb = {self.warn_b / 1e6:g}"
         if free >= self.warn_b:
             self._warned = False
         return None
+
+    def low(self, where: str) -> str:
+        """The stop's message."""
+        self._next, self.every_bytes = float("inf"), 1 << 62  # said once; stopping
+        return f"{where}, below log.stop_free_mb = {self.stop_b / 1e6:g}: stopping safely " \
+               f"before the disk is full"
 
 
 class McapSink(QueueSink):
@@ -117,6 +132,7 @@ class McapSink(QueueSink):
         self.directory = self.path.parent
         self.split_on = split.on
         self._args = (compression, str(flush_s), str(chunk_size), json.dumps(opts))
+        self._split, self._chunk = split, chunk_size
         try:
             self.path.parent.mkdir(parents=True, exist_ok=not split.on)
             self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
@@ -127,6 +143,7 @@ class McapSink(QueueSink):
         self._proc: subprocess.Popen | None = None
         self.disk = disk
         self.disk_low: str | None = None  # set when free space falls below the stop mark
+        self.disk_limit = NO_LIMIT  # self.records past which the disk would go below it
 
     def start(self, report) -> None:
         try:
@@ -140,6 +157,8 @@ class McapSink(QueueSink):
         finally:
             os.close(self._fd)  # the writer holds its own copy
         super().start(report)
+        if self.disk is not None:  # before the first tick: the room the run starts with
+            self._check_disk(0, 0)
 
     def submit(self, record: tuple) -> None:
         """Pack here, a record at a time (~0.6 us): packing a whole batch on the feeder thread
@@ -148,6 +167,8 @@ class McapSink(QueueSink):
         buf.append(self._pack(*record))
         if len(buf) >= self._batch or record[self._wall] >= self._due:
             self._push(record)
+            if self.records > self.disk_limit:
+                self._over_limit()
 
     def _fail(self, exc: BaseException) -> None:
         """A broken pipe means the writer died: say why it did (e.g. the disk is full)."""
@@ -189,7 +210,7 @@ class McapSink(QueueSink):
         # header and records in one join: frame() would copy the joined batch once more
         self._send(b"".join([FRAME.pack(b"S", len(batch) * self._size), *batch]))
         if self.disk is not None:
-            self._check_disk(len(batch) * self._size)
+            self._check_disk(len(batch) * self._size, self.sent + len(batch))
 
     def retune(self, split: Split, disk: DiskGuard | None) -> None:
         """New split, retention and free-space settings while running (a reload); a log begun
@@ -199,17 +220,53 @@ class McapSink(QueueSink):
             raise SinkError("log queue full: the new split and retention settings were not "
                             "taken (the run goes on with the old ones)")
         self.disk = disk
+        if disk is None:
+            self.disk_limit = NO_LIMIT
 
-    def _check_disk(self, sent: int) -> None:
-        """The free-space guard, on the feeder thread: a warning below warn_mb, and below
-        stop_mb `disk_low`, which the supervisor turns into a safe stop (exit 4) while the
-        disk can still take the rest of the log."""
-        verdict = self.disk.check(self.directory, sent)
-        if verdict is None:
+    def _check_disk(self, sent: int, handed: int) -> None:
+        """The free-space guard, on the feeder thread (and once at the start): a warning below
+        warn_mb, and below stop_mb `disk_low`, which the supervisor turns into a safe stop
+        (exit 4) while the disk can still take the rest of the log. `handed`: samples given
+        to the writer so far; each look sets the limit the control side counts against."""
+        disk = self.disk
+        if not disk.due(sent):
             return
-        severity, message = verdict
-        if severity == "error" and self.disk_low is None:
-            self.disk_low = message
+        verdict = disk.look(self.directory)
+        if disk.free is not None and self.disk_low is None:
+            self.disk_limit = self._limit(disk.free, handed)
+        if verdict is not None:
+            self._disk_low(*verdict)
+
+    def _limit(self, free: int, handed: int) -> int:
+        """The sample count (self.records) the run may reach with stop_mb still free: what the
+        writer has not yet put on disk counts as written, at its uncompressed size plus what
+        MCAP and split parts add (pessimistic: compression only adds room)."""
+        sp, size = self._split, self._size
+        per = size + MSG_B
+        room = free - self.disk.stop_b - END_B
+        if sp.split_bytes:
+            per *= 1 + PART_B / sp.split_bytes
+        if sp.on:
+            room -= 2 * PART_B  # the part open now may roll at once
+        if sp.split_s and self.last_t > 0 and self.records:  # parts per sample, by rig time
+            per += PART_B * self.last_t / (self.records * sp.split_s)
+        unwritten = min(handed, (chunk_bytes(self._chunk, sp.split_bytes) + READ_B) // size)
+        return handed - unwritten + int(room / per)
+
+    def _over_limit(self) -> None:
+        """The control side handed over more than the last look left room for: disk_low now,
+        not when the writer, behind the loop, gets there (the disk would be full by then)."""
+        d = self.disk
+        free = d.free or 0
+        self._disk_low("error", d.low(f"{free / 1e6:.1f} MB free on the log's file system "
+                                      f"({self.directory}) at its last look, with "
+                                      f"{self.records - self.sent} samples queued for it since"))
+
+    def _disk_low(self, severity: str, message: str) -> None:
+        if severity == "error":
+            if self.disk_low is not None:
+                return
+            self.disk_low, self.disk_limit = message, NO_LIMIT
         self.say(severity, "disk_low", message)
 
     def write_event(self, t: float, severity: str, code: str, message: str) -> None:

@@ -45,12 +45,20 @@ INDEX = "index.json"  # a split run's list of files, in its directory
 INDEX_FORMAT = "rigd-split-log/1"
 # the writer's options (argv[4], JSON); dir is set for a split log: its directory. Without a
 # start epoch (the daemon always gives one) log_time is rig time, as in logs before the epoch.
+PART_B = 160 << 10  # what a part costs beyond its samples: its head and summary (the schemas)
+ROLL_EVERY = 64  # samples between looks at the open part's size (a split by size)
 DEFAULTS = {"virtual": True, "epoch_ns": 0, "dir": "", "stem": "", "first": "",
             "split_s": 0.0, "split_bytes": 0, "keep_files": 0, "keep_bytes": 0, "keep_s": 0.0}
 
 
 def frame(kind: bytes, payload: bytes) -> bytes:
     return FRAME.pack(kind, len(payload)) + payload
+
+
+def chunk_bytes(chunk_size: int, split_bytes: int) -> int:
+    """The chunk size of a part: at most an eighth of split_bytes, so that the part's size,
+    which grows a chunk at a time, can roll close to it (at least 16 KiB)."""
+    return max(16 << 10, min(chunk_size, split_bytes // 8)) if split_bytes > 0 else chunk_size
 
 
 class Part:
@@ -65,6 +73,7 @@ class Part:
         self.w = Writer(out, chunk_size=chunk_size, compression=comp)
         self.w.start(profile="", library="rigd")
         self.samples = 0
+        self.head = 0  # bytes of its schemas, channels and config record
         self.first_seq = self.last_seq = -1
         self.start_t = self.end_t = 0.0
         self.start_ns = self.end_ns = 0  # log_time of its first and last sample
@@ -98,11 +107,14 @@ class LogWriter:
         self.meta: dict | None = None
         self.closed: list[dict] = []  # index entries of the parts already sealed
         self.deleted: list[dict] = []
-        self.part = Part(out, o["first"], 0, compression, chunk_size)
+        self.part = Part(out, o["first"], 0, compression, self._chunk())
 
     @property
     def w(self):
         return self.part.w
+
+    def _chunk(self) -> int:
+        return chunk_bytes(self.chunk_size, self.opts["split_bytes"] if self.split else 0)
 
     def log_time(self, t: float, wall_ns: int) -> int:
         """MCAP log_time on the wall-clock timeline: the wall time of a wall or device clock's
@@ -135,6 +147,7 @@ class LogWriter:
         body = {**meta, "part": self.part.index} if self.split else meta
         w.add_message(self.config_ch, log_time, json.dumps(body).encode(), time.time_ns(), 0)
         w.flush()
+        self.part.head = self.part.out.tell()
 
     def samples_frame(self, data: bytes) -> None:
         ch, size = self.sample_ch, self.size
@@ -142,11 +155,13 @@ class LogWriter:
         virtual, epoch, split_t = self.virtual, self.epoch_ns, self.next_split_t
         pt, plt, pseq = self.last_t, self.last_ns, -1  # the previous sample's
         part, add = self.part, self.w.add_message
+        by_size = self.split and self.opts["split_bytes"] > 0
         for off in range(0, len(data) - size + 1, size):
             (t,) = F64.unpack_from(data, off + o_t)
             (wall,) = I64.unpack_from(data, off + o_wall)
             (seq,) = U64.unpack_from(data, off + o_seq)
-            if t >= split_t:  # the first sample at or after the boundary opens the next part
+            if t >= split_t or (by_size and not part.samples % ROLL_EVERY and part.samples
+                                and self.full()):  # the next part opens before this sample
                 if pseq >= 0:
                     part.last_seq, part.end_t, part.end_ns = pseq, pt, plt
                 self.last_t, self.last_ns = pt, plt
@@ -163,9 +178,12 @@ class LogWriter:
             part.last_seq, part.end_t, part.end_ns = pseq, pt, plt
         self.last_t, self.last_ns = pt, plt
         self.dirty = True
-        if self.split and self.opts["split_bytes"] > 0 and \
-                part.out.tell() >= self.opts["split_bytes"]:
-            self.roll(pt)
+
+    def full(self) -> bool:
+        """The open part has reached split_bytes: what its chunks put in the file so far, and
+        its summary to come (about its head: the schemas again)."""
+        part = self.part
+        return part.out.tell() + part.head >= self.opts["split_bytes"]
 
     def event_frame(self, data: bytes) -> None:
         log_time, wall = EV_HEAD.unpack_from(data)
@@ -213,7 +231,7 @@ class LogWriter:
         fd = os.open(self._path(name), os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         lock(fd)  # the open part is locked while written; a sealed one was unlocked on close
         self.part = Part(os.fdopen(fd, "wb", buffering=1 << 16), name, old.index + 1,
-                         self.compression, self.chunk_size)
+                         self.compression, self._chunk())
         self._register(self.last_ns)
         self._retain(t)
         self.write_index()
@@ -230,10 +248,12 @@ class LogWriter:
 
     def _retain(self, t: float) -> None:
         """Delete the oldest sealed parts while the run keeps more files, bytes or age than
-        [log] keep_files / keep_mb / keep_s allow; the open part is never touched."""
+        [log] keep_files / keep_mb / keep_s allow. The open part and the newest sealed one are
+        never touched: just after a roll the open part holds next to nothing, and the run's
+        recent history is in the part before it."""
         o = self.opts
         now = time.time_ns()
-        while self.closed:
+        while len(self.closed) > 1:
             oldest = self.closed[0]
             total = sum(e["bytes"] for e in self.closed) + self.part.out.tell()
             why = ("keep_files" if o["keep_files"] and len(self.closed) + 1 > o["keep_files"]
