@@ -77,3 +77,42 @@ def test_disk_guard_stops_before_the_disk_is_full(tmpfs, clock, sets):
     assert log.end is not None and log.end["closed"] == "true" and not log.losses()
     assert log.samples["u1"][-1] == 0.0 and log.samples["u2"][-1] == 0.0
     assert "safety_disk_low" in [e[2] for e in log.events]
+
+
+# ---- split logs and retention -------------------------------------------------------------
+
+@pytest.mark.parametrize("compression", ["zstd", "none"])
+def test_split_by_size_rolls_near_split_mb_and_retention_keeps_history(tmp_path, compression):
+    """split_mb = 0.3: each sealed part within an eighth of it (a chunk) however it compresses;
+    keep_mb = 1: retention deletes the oldest parts but never the newest sealed one, so the
+    retained log holds the run's recent history, its samples contiguous, 0 V last."""
+    path = tmp_path / "s.mcap"
+    r = rigd(["run", "--log", str(path), "--duration", "30", "--set", "loop.rate_hz=1000",
+              "--set", "log.split_mb=0.3", "--set", "log.keep_mb=1", "--set",
+              f"log.compression={compression}", "--set", "loop.progress_s=0"])
+    clean(r)
+    assert r.returncode == 0, r.stderr[-2000:]
+    index = json.loads((tmp_path / "s" / "index.json").read_text())
+    assert index["complete"] and index["deleted"]  # retention did delete
+    sealed = [e["bytes"] for e in index["files"][:-1] + index["deleted"]]
+    assert sealed and all(0.2e6 <= b <= 0.3e6 * 1.15 for b in sealed), sealed
+    assert len(index["files"]) >= 2  # the newest sealed part survived the last roll
+    (log,) = read_logs([str(tmp_path / "s")])
+    seq = log.samples["seq"]
+    assert len(seq) >= sum(e["samples"] for e in index["files"]) > index["files"][-1]["samples"]
+    assert (seq[1:] - seq[:-1] == 1).all() and seq[-1] == 30_000
+    assert log.samples["u1"][-1] == 0.0 and log.samples["u2"][-1] == 0.0
+
+
+@pytest.mark.parametrize("sets, what", [
+    (["log.split_mb=0.3", "log.keep_mb=0.5"], "keep_mb"),
+    (["log.split_s=10", "log.keep_files=1"], "keep_files"),
+    (["log.split_mb=0.05"], "split_mb"),
+])
+def test_retention_that_would_keep_nothing_is_refused(tmp_path, sets, what):
+    args = ["check"]
+    for s in sets:
+        args += ["--set", s]
+    r = rigd(args, timeout=60)
+    clean(r)
+    assert r.returncode == 2 and what in r.stderr, r.stderr

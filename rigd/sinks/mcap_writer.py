@@ -46,7 +46,9 @@ INDEX_FORMAT = "rigd-split-log/1"
 # the writer's options (argv[4], JSON); dir is set for a split log: its directory. Without a
 # start epoch (the daemon always gives one) log_time is rig time, as in logs before the epoch.
 PART_B = 160 << 10  # what a part costs beyond its samples: its head and summary (the schemas)
-ROLL_EVERY = 64  # samples between looks at the open part's size (a split by size)
+ROLL_EVERY = 8  # samples between looks at the open part's size (a split by size)
+SEAL_B = 8 << 10  # a part's summary beyond its config schema: the other schemas, channels, ...
+CHUNK_INDEX_B = 128  # and per chunk, its index record
 DEFAULTS = {"virtual": True, "epoch_ns": 0, "dir": "", "stem": "", "first": "",
             "split_s": 0.0, "split_bytes": 0, "keep_files": 0, "keep_bytes": 0, "keep_s": 0.0}
 
@@ -73,7 +75,7 @@ class Part:
         self.w = Writer(out, chunk_size=chunk_size, compression=comp)
         self.w.start(profile="", library="rigd")
         self.samples = 0
-        self.head = 0  # bytes of its schemas, channels and config record
+        self.seal_b = 0  # what sealing it adds beyond its chunks: the summary (its schemas)
         self.first_seq = self.last_seq = -1
         self.start_t = self.end_t = 0.0
         self.start_ns = self.end_ns = 0  # log_time of its first and last sample
@@ -129,6 +131,7 @@ class LogWriter:
         self.o_seq = lay.offsets[lay.names.index("seq")]
         self.schema = meta.pop("config_schema", None) or {"type": "object",
                                                            "title": "rigd config"}
+        self.schema_b = json.dumps(self.schema).encode()
         self.meta = meta
         self._register(self.epoch_ns if self.virtual else time.time_ns())
         self.write_index()
@@ -137,7 +140,7 @@ class LogWriter:
         """Schemas, channels and the config record: every part carries them, so each file is
         readable on its own."""
         w, meta = self.w, self.meta
-        cs = w.register_schema("rigd/Config", "jsonschema", json.dumps(self.schema).encode())
+        cs = w.register_schema("rigd/Config", "jsonschema", self.schema_b)
         self.config_ch = w.register_channel("/rig/config", "json", cs)
         lay = encoding.layout(meta["fields"])
         ss = w.register_schema(encoding.SAMPLE_SCHEMA, "ros2msg", lay.schema_text().encode())
@@ -147,7 +150,7 @@ class LogWriter:
         body = {**meta, "part": self.part.index} if self.split else meta
         w.add_message(self.config_ch, log_time, json.dumps(body).encode(), time.time_ns(), 0)
         w.flush()
-        self.part.head = self.part.out.tell()
+        self.part.seal_b = len(self.schema_b) + SEAL_B  # the summary repeats them, uncompressed
 
     def samples_frame(self, data: bytes) -> None:
         ch, size = self.sample_ch, self.size
@@ -181,9 +184,11 @@ class LogWriter:
 
     def full(self) -> bool:
         """The open part has reached split_bytes: what its chunks put in the file so far, and
-        its summary to come (about its head: the schemas again)."""
+        its summary to come (its schemas again, an index entry per chunk)."""
         part = self.part
-        return part.out.tell() + part.head >= self.opts["split_bytes"]
+        chunks = part.samples * self.size // self._chunk() + 1
+        return part.out.tell() + part.seal_b + CHUNK_INDEX_B * chunks >= \
+            self.opts["split_bytes"]
 
     def event_frame(self, data: bytes) -> None:
         log_time, wall = EV_HEAD.unpack_from(data)
