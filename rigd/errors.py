@@ -5,6 +5,7 @@ EXIT_ERROR = 1  # anything else
 EXIT_USAGE = 2  # usage or config error (no hardware touched)
 EXIT_DRIVER = 3  # driver or link fault
 EXIT_SAFETY = 4  # safety trip
+EXIT_INTERRUPTED = 130  # a study or tune stopped by SIGINT/SIGTERM before its end (128 + SIGINT)
 
 
 # a fault that ends the loop: its event code prefix -> (stop-reason wording, exit code); the

@@ -1,9 +1,9 @@
 """Chaos, the rig's resources: a disk that fills (a real small tmpfs) on the virtual clock as on
-the wall clock, split logs and their retention, a read-only log directory, foreign files in
-it, low file-descriptor limits, and studies too large or pointed at a scheduler that never
-answers. Each case is a real rigd process with a wall-time bound (a safety net, never a timing
-claim): the exit code, no traceback, and the log readable with its last sample at 0 V wherever
-the pumps could be reached."""
+the wall clock, split logs and their retention, and studies too large, pointed at a scheduler
+that is none or never answers, or interrupted while their rows are checked. Each case is a
+real rigd process with a wall-time bound (a safety net, never a timing claim): the exit code,
+no traceback, and the log readable with its last sample at 0 V wherever the pumps could be
+reached."""
 
 import json
 import os
@@ -116,3 +116,98 @@ def test_retention_that_would_keep_nothing_is_refused(tmp_path, sets, what):
     r = rigd(args, timeout=60)
     clean(r)
     assert r.returncode == 2 and what in r.stderr, r.stderr
+
+
+# ---- studies: too large, a scheduler that is none or never answers, interrupted ------------
+
+TUNE = """
+[tune]
+trials = 2
+cost = { ss_erms = 1.0 }
+[tune.space.ablsmc]
+C = { low = 3.05, high = 305.0 }
+"""
+
+
+def study_file(tmp_path: Path, body: str) -> Path:
+    p = tmp_path / "s.toml"
+    p.write_text(f'[study]\nbase = "{ROOT / "config" / "sim.toml"}"\n'
+                 'set = ["rig.duration_s=5"]\n' + body)
+    return p
+
+
+@pytest.mark.parametrize("cmd", ["study", "tune"])
+@pytest.mark.parametrize("body", [
+    "[random]\nsamples = 1000000000\n",
+    "[random]\nsamples = 200000\n",
+    '[[grid]]\nkey = "driver.seed"\nvalues = [' + ", ".join(map(str, range(400))) + "]\n"
+    "[random]\nsamples = 300\n",
+], ids=["1e9-samples", "2e5-samples", "grid-x-samples"])
+def test_a_study_too_large_is_refused_before_it_is_expanded(tmp_path, cmd, body):
+    extra = ["--controller", "ablsmc"] if cmd == "tune" else []
+    r = rigd([cmd, "--config", str(study_file(tmp_path, body + TUNE)), "--no-progress", *extra],
+             timeout=60)
+    clean(r)
+    assert r.returncode == 2 and "more than 100000 in one study" in r.stderr, r.stderr[-2000:]
+
+
+@pytest.mark.parametrize("address", ["nonsense://x", "inproc://x", "tcp://", "udp://h:1"])
+def test_a_scheduler_address_dask_cannot_have_is_bad_input(tmp_path, address):
+    r = rigd(["study", "--config", str(study_file(tmp_path, "")), "--scheduler", address,
+              "--no-progress"], timeout=60)
+    clean(r)
+    assert r.returncode == 2 and "not a Dask scheduler address" in r.stderr, r.stderr[-2000:]
+
+
+@pytest.fixture
+def mute_port():
+    """A TCP port that accepts connections and never says a byte."""
+    srv = socket.create_server(("127.0.0.1", 0))
+    held: list[socket.socket] = []
+
+    def accept() -> None:
+        try:
+            while True:
+                held.append(srv.accept()[0])
+        except OSError:
+            return
+    threading.Thread(target=accept, daemon=True).start()
+    yield srv.getsockname()[1]
+    srv.close()
+    for c in held:
+        c.close()
+
+
+@pytest.mark.parametrize("cmd", ["study", "tune"])
+def test_a_scheduler_that_accepts_and_never_speaks_is_a_link_fault(tmp_path, mute_port, cmd):
+    extra = ["--controller", "ablsmc"] if cmd == "tune" else []
+    r = rigd([cmd, "--config", str(study_file(tmp_path, TUNE)), "--scheduler",
+              f"tcp://127.0.0.1:{mute_port}", "--no-progress", *extra])
+    clean(r)
+    assert r.returncode == 3 and "no Dask scheduler answered within 30 s" in r.stderr, \
+        r.stderr[-2000:]
+
+
+def test_sigint_while_a_large_study_is_checked_exits_130_and_says_so(tmp_path):
+    """20,000 rows take long to check: the study says so first, and Ctrl-C there is an
+    interrupted study (exit 130, said), not a KeyboardInterrupt traceback."""
+    study = study_file(tmp_path, "[random]\nsamples = 20000\n")
+    p = subprocess.Popen([*RIGD, "study", "--config", str(study), "--no-progress"], cwd=tmp_path,
+                         stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(p.stderr), daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + BOUND_S
+        while time.monotonic() < deadline and not lines and p.poll() is None:
+            time.sleep(0.05)
+        assert lines and "checking the configs of its 20000 runs" in lines[0], lines
+        p.send_signal(signal.SIGINT)
+        code = p.wait(timeout=BOUND_S)
+        reader.join(timeout=10)
+    finally:
+        p.kill()
+        p.wait()
+    err = "".join(lines)
+    assert code == 130 and "interrupted" in err and "Traceback" not in err, err

@@ -188,7 +188,7 @@ def test_sigint_stops_the_study_and_the_same_command_resumes_it(tmp_path):
         time.sleep(0.02)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=120)
-    assert p.returncode == 0 and "interrupted" in err and "resumes" in err, err
+    assert p.returncode == 130 and "interrupted" in err and "resumes" in err, err
     assert "Traceback" not in err
     kept = {f.name: (f.stat().st_ino, f.stat().st_mtime_ns) for f in runs.glob("*.json")}
     assert 2 <= len(kept) < 12, "the study should have stopped before its end"

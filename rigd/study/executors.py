@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import threading
 import uuid
 from collections import deque
 from typing import Any, Callable, Iterable, Iterator
@@ -16,6 +17,16 @@ from typing import Any, Callable, Iterable, Iterator
 from . import worker
 
 Task = tuple[int, tuple[Any, ...]]  # (key, arguments of fn)
+SCHEMES = ("tcp", "tls", "ws", "wss")  # Dask's schemes that reach a scheduler in another process
+CONNECT_S = 30.0  # the bound on reaching the scheduler and its first answer (Dask's default)
+
+
+class SchedulerError(ConnectionError):
+    """No Dask scheduler answers at --scheduler (a link fault, exit 3)."""
+
+
+class AddressError(ValueError):
+    """--scheduler is not an address a Dask scheduler can have (bad input, exit 2)."""
 
 
 def cores() -> int:
@@ -112,16 +123,10 @@ class DaskPool:
     kind = "dask"
 
     def __init__(self, address: str) -> None:
-        from distributed import Client
-
-        self.address = address
+        self.address = check_address(address)
         self._tag = uuid.uuid4().hex[:12]  # task keys unique on a shared scheduler
         self._calls = itertools.count()  # and across run() calls (see run)
-        try:
-            self.client = Client(address, timeout="30s", set_as_default=False)
-        except OSError as exc:
-            raise ConnectionError(f"--scheduler {address}: no Dask scheduler answers "
-                                  f"({exc})") from None
+        self.client = _connect(address, CONNECT_S)
         self.workers = max(1, sum(w.get("nthreads", 1) for w in
                                   self.client.scheduler_info(n_workers=-1)["workers"].values()))
 
@@ -152,6 +157,45 @@ class DaskPool:
         if cancel and getattr(self, "_futures", None):
             self.client.cancel(self._futures)
         self.client.close()
+
+
+def check_address(address: str) -> str:
+    """address, if it can name a Dask scheduler: tcp://HOST:PORT (HOST:PORT alone is tcp),
+    tls://, ws:// or wss://; AddressError otherwise."""
+    from distributed.comm import parse_address
+
+    scheme, where = parse_address(address)
+    if scheme not in SCHEMES or not where:
+        raise AddressError(f"--scheduler {address!r}: not a Dask scheduler address "
+                         f"(tcp://HOST:PORT, or {', '.join(s + '://' for s in SCHEMES[1:])})")
+    return address
+
+
+def _connect(address: str, timeout_s: float) -> Any:
+    """A Client of the scheduler at address, within timeout_s. Dask bounds its connect, not
+    the handshake after it: a port that accepts and never speaks would hang Client() for
+    ever, so it is made on a daemon thread and abandoned (SchedulerError) past the bound."""
+    from distributed import Client
+
+    box: dict[str, Any] = {}
+
+    def make() -> None:
+        try:
+            box["client"] = Client(address, timeout=f"{timeout_s:g}s", set_as_default=False)
+        except Exception as exc:  # OSError, TimeoutError, a refused handshake, ...
+            box["error"] = exc
+
+    t = threading.Thread(target=make, name="rigd-dask-connect", daemon=True)
+    t.start()
+    t.join(timeout_s)
+    if t.is_alive():
+        raise SchedulerError(f"--scheduler {address}: connected, but no Dask scheduler "
+                             f"answered within {timeout_s:g} s")
+    if "error" in box:
+        exc = box["error"]
+        raise SchedulerError(f"--scheduler {address}: no Dask scheduler answers "
+                             f"({type(exc).__name__}: {exc})")
+    return box["client"]
 
 
 def executor(scheduler: str | None, jobs: int | None) -> LocalPool | DaskPool:

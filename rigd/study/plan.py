@@ -9,17 +9,22 @@ samples keeps the first ones.
 from __future__ import annotations
 
 import itertools
+import math
 import shlex
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from pydantic import ValidationError
 
 from ..config import Config, ConfigError, key_path, loads, resolved
 from ..config.loader import format_validation
 from .spec import StudyFile, toml_value
+
+
+MAX_RUNS = 100_000  # rows in one study: its plan, store and table are held in memory
+SAY_ROWS = 1_000  # a study of more rows says so before checking them (about 5 ms a row)
 
 
 class StudyError(Exception):
@@ -92,9 +97,11 @@ def _read(path: Path, what: str) -> str:
         raise StudyError(f"{path}: cannot read the {what}: {exc}") from None
 
 
-def load(path: str | Path, check_rows: bool = True) -> Study:
+def load(path: str | Path, check_rows: bool = True,
+         say: Callable[[str], None] | None = None) -> Study:
     """Read and expand a study file. check_rows: validate every row's config now, so a sampled
-    value out of its bounds stops the study before any run (naming the row)."""
+    value out of its bounds stops the study before any run (naming the row); say: told so
+    first when that takes a while."""
     path = Path(path)
     try:
         raw = tomllib.loads(_read(path, "study file"))
@@ -113,6 +120,8 @@ def load(path: str | Path, check_rows: bool = True) -> Study:
     study = Study(path, spec, base_path, text, base)
     study.rows = _rows(study)
     if check_rows:
+        if say is not None and len(study.rows) > SAY_ROWS:
+            say(f"{path}: checking the configs of its {len(study.rows)} runs")
         bad = []
         for row in study.rows:
             try:
@@ -142,13 +151,23 @@ def _base_value(study: Study, key: str) -> Any:
     return node
 
 
+def _check_size(study: Study, cells: int, samples: int) -> None:
+    """Refuse, before expanding it, a study of more than MAX_RUNS rows."""
+    runs = cells * max(1, samples)
+    if runs > MAX_RUNS:
+        raise StudyError(f"{study.path}: {cells} grid cells x {max(1, samples)} random plants "
+                         f"= {runs} runs, more than {MAX_RUNS} in one study (random.samples "
+                         f"and the [[grid]] axes)")
+
+
 def _rows(study: Study) -> list[Row]:
     import numpy as np
 
     spec = study.spec
     axes = [(a.label, a.level_sets()) for a in spec.grid]
-    cells = list(itertools.product(*(levels for _, levels in axes)))
     rnd = spec.random
+    _check_size(study, math.prod(len(levels) for _, levels in axes), rnd.samples)
+    cells = list(itertools.product(*(levels for _, levels in axes)))
     bases = {k: _base_value(study, k) for v in rnd.vary if v.relative for k in v.targets}
     samples: list[int | None] = list(range(rnd.samples)) if rnd.samples else [None]
     rows: list[Row] = []

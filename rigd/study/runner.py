@@ -5,6 +5,7 @@ finished: the same command resumes."""
 
 from __future__ import annotations
 
+import signal
 import sys
 import time
 from pathlib import Path
@@ -87,21 +88,30 @@ def finish(study: plan.Study, out: Path, records: dict[int, dict[str, Any]], how
 def on_sigterm_interrupt():
     """SIGTERM as Ctrl-C (KeyboardInterrupt), so the pool is stopped and its runs kept; the
     handler it replaces, to put back."""
-    import signal
-
     def term(signum, frame):
         raise KeyboardInterrupt
     return signal.signal(signal.SIGTERM, term)
 
 
 def main(args) -> int:
-    import signal
+    from ..errors import EXIT_INTERRUPTED
 
-    from ..errors import EXIT_ERROR, EXIT_OK, EXIT_USAGE
-    from .executors import executor
+    old = on_sigterm_interrupt()
+    try:
+        return _main(args)
+    except KeyboardInterrupt:  # outside the runs (checking a large study's rows, the table)
+        print("rigd study: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _main(args) -> int:
+    from ..errors import EXIT_DRIVER, EXIT_ERROR, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE
+    from .executors import AddressError, SchedulerError, executor
 
     try:
-        study = plan.load(args.config)
+        study = plan.load(args.config, say=_say)
     except plan.StudyError as exc:
         print(f"rigd study: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -111,18 +121,17 @@ def main(args) -> int:
         return EXIT_USAGE
     try:
         pool = executor(args.scheduler, args.jobs)
-    except ConnectionError as exc:
+    except (AddressError, SchedulerError) as exc:
         print(f"rigd study: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return EXIT_USAGE if isinstance(exc, AddressError) else EXIT_DRIVER
 
-    old = on_sigterm_interrupt()
     t0 = time.perf_counter()
     try:
         records = execute(study, out, pool, fresh=args.fresh, progress=not args.no_progress)
     except KeyboardInterrupt:
         print(f"rigd study: interrupted; the finished runs are kept in {out}: the same command "
               f"resumes", file=sys.stderr)
-        return EXIT_OK
+        return EXIT_INTERRUPTED
     except plan.StudyError as exc:
         pool.close()
         print(f"rigd study: {exc}", file=sys.stderr)
@@ -130,8 +139,6 @@ def main(args) -> int:
     except OSError as exc:
         print(f"rigd study: {exc}", file=sys.stderr)
         return EXIT_ERROR
-    finally:
-        signal.signal(signal.SIGTERM, old)
     wall = time.perf_counter() - t0
     how = f"{pool.describe()}"
     paths = finish(study, out, records, how)
@@ -141,3 +148,7 @@ def main(args) -> int:
           + ", ".join(p.name for p in paths), file=sys.stderr)
     print((out / "REPORT.md").read_text(encoding="utf-8"))
     return EXIT_OK
+
+
+def _say(message: str) -> None:
+    print(f"rigd study: {message}", file=sys.stderr, flush=True)

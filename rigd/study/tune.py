@@ -227,9 +227,19 @@ def holdout_rows(study: plan.Study, h: Holdout) -> list[plan.Row]:
 
 
 def main(args) -> int:
+    from ..errors import EXIT_INTERRUPTED
+
+    try:
+        return _main(args)
+    except KeyboardInterrupt:  # before the search began (e.g. checking the study's rows)
+        print("rigd tune: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _main(args) -> int:
     from ..control import controllers
-    from ..errors import EXIT_OK, EXIT_USAGE
-    from .executors import executor
+    from ..errors import EXIT_DRIVER, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE
+    from .executors import AddressError, SchedulerError, executor
     from .runner import on_sigterm_interrupt, progress_bar
     from .store import write_atomic
 
@@ -265,9 +275,9 @@ def main(args) -> int:
             raise plan.StudyError(f"{study.path}: tune.space.{kind}: {unknown[0]!r} is not a "
                                   f"gain of {kind} ({', '.join(law.params.model_fields)})")
         pool = executor(args.scheduler, args.jobs)
-    except (plan.StudyError, ConnectionError) as exc:
+    except (plan.StudyError, AddressError, SchedulerError) as exc:
         print(f"rigd tune: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return EXIT_DRIVER if isinstance(exc, SchedulerError) else EXIT_USAGE
     out = Path(args.out) if args.out else Path("studies") / f"{study.name}-tune-{kind}"
     out.mkdir(parents=True, exist_ok=True)
     base_gains = study.config(study.rows[0], (f"controller.kind={toml_value(kind)}",)
@@ -308,7 +318,7 @@ def main(args) -> int:
         pool.close(cancel=True)
         bar.close()
         print("rigd tune: interrupted", file=sys.stderr)
-        return EXIT_OK
+        return EXIT_INTERRUPTED
     finally:
         signal.signal(signal.SIGTERM, old)
     bar.close()
