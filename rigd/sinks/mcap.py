@@ -125,21 +125,52 @@ class McapSink(QueueSink):
                 else self.path
             raise SinkError(f"log: cannot create {where}: {exc.strerror or exc}") from None
         self._proc: subprocess.Popen | None = None
+        self._pipe = -1  # the write end of the writer's stdin
+        self._first = b""
         self.disk = disk
         self.disk_low: str | None = None  # set when free space falls below the stop mark
 
     def start(self, report) -> None:
+        """Spawn the writer with the config frame already in its pipe: from its first byte on,
+        whenever either process dies, the writer has the config and can seal a readable log
+        (a daemon killed while the writer was still starting left it a header and nothing)."""
+        r, w = os.pipe()
         try:
+            first = self._config_frame(w)
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "rigd.sinks.mcap_writer", str(self._fd), *self._args],
-                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, pass_fds=(self._fd,),
+                stdin=r, stdout=subprocess.DEVNULL, pass_fds=(self._fd,),
                 close_fds=True,  # not the daemon's stdout: it carries the --json summary
                 # its own process group: a Ctrl-C or SIGTERM to the daemon's group must not
                 # reach it while it is still importing, before it ignores them (it died there)
                 process_group=0)
+        except BaseException:
+            os.close(w)
+            raise
         finally:
+            os.close(r)
             os.close(self._fd)  # the writer holds its own copy
+        self._pipe, self._first = w, first
         super().start(report)
+
+    def _config_frame(self, fd: int) -> bytes:
+        """Put the config frame in the empty pipe (made large enough for it, where the kernel
+        allows); returns what did not fit, for the feeder to send."""
+        data = frame(b"C", json.dumps(self._meta).encode())
+        try:
+            import fcntl
+
+            fcntl.fcntl(fd, fcntl.F_SETPIPE_SZ, min(len(data), 1 << 20))
+        except OSError:  # a lower pipe-max-size: the default 64 KiB
+            pass
+        os.set_blocking(fd, False)
+        try:
+            n = os.write(fd, data)
+        except BlockingIOError:
+            n = 0
+        finally:
+            os.set_blocking(fd, True)
+        return data[n:]
 
     def submit(self, record: tuple) -> None:
         """Pack here, a record at a time (~0.6 us): packing a whole batch on the feeder thread
@@ -179,7 +210,7 @@ class McapSink(QueueSink):
         """Write to the pipe's raw fd: no Python lock is held while a stopped writer keeps the
         pipe full, so an abandoned feeder never blocks the daemon's exit (the fd stays open
         until then: closed while a write waits, its number could be reused)."""
-        fd, view = self._proc.stdin.fileno(), memoryview(data)
+        fd, view = self._pipe, memoryview(data)
         while view:
             if self._abandoned:
                 raise SinkError("abandoned")
@@ -217,7 +248,8 @@ class McapSink(QueueSink):
         self._send(frame(b"E", body + encoding.encode_event(t, severity, code, message)))
 
     def open_worker(self) -> None:
-        self._send(frame(b"C", json.dumps(self._meta).encode()))  # the config frame goes first
+        if self._first:  # the config frame's rest, where the pipe could not hold it whole
+            self._send(self._first)
 
     def close_worker(self) -> None:
         """The end frame, then the writer seals the file; waited for until close()'s deadline
@@ -227,7 +259,7 @@ class McapSink(QueueSink):
             end = {"closed": "true", "samples": self.records, "dropped": self.dropped,
                    "dropped_events": self.dropped_events}
             self._send(frame(b"Z", json.dumps(end).encode()))
-            proc.stdin.close()
+            os.close(self._pipe)
         finally:
             try:
                 rc = proc.wait(timeout=max(1.0, self._deadline - time.monotonic()))

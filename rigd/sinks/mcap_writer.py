@@ -98,7 +98,8 @@ class LogWriter:
         self.meta: dict | None = None
         self.closed: list[dict] = []  # index entries of the parts already sealed
         self.deleted: list[dict] = []
-        self.part = Part(out, o["first"], 0, compression, chunk_size)
+        self.out = out
+        self.part: Part | None = None  # begun with the config: no header without it
 
     @property
     def w(self):
@@ -118,6 +119,9 @@ class LogWriter:
         self.schema = meta.pop("config_schema", None) or {"type": "object",
                                                            "title": "rigd config"}
         self.meta = meta
+        if self.part is not None:
+            return  # one config per log: a second frame (a damaged stream) changes nothing
+        self.part = Part(self.out, self.opts["first"], 0, self.compression, self.chunk_size)
         self._register(self.epoch_ns if self.virtual else time.time_ns())
         self.write_index()
 
@@ -269,6 +273,10 @@ class LogWriter:
         os.replace(tmp, path)
 
     def finish(self, end: dict | None) -> None:
+        """Seal the log. Without a config (the daemon died before the writer read it) no byte
+        was written, and none is: an empty file says plainly that nothing was logged."""
+        if self.part is None:
+            return
         if end is None:
             self.event(self.last_t, "error", "log_unclosed",
                        "the daemon ended without closing the log (killed?); this file was "
@@ -299,13 +307,21 @@ def _size(path: str) -> int:
 def main(argv: list[str]) -> int:
     """Exit code 0, or the errno of the OSError that stopped the writer (28: disk full), with one
     line on stderr instead of a traceback; the daemon turns the code into its event."""
+    from ..console import say
+
     try:
         return _serve(argv)
     except OSError as exc:
-        from ..console import say
-
         say(f"rigd log writer: {exc.strerror or exc}")  # a dead terminal must not hide the code
         return exc.errno if exc.errno and 0 < exc.errno < 126 else 1
+    except KeyboardInterrupt:  # a SIGINT sent to this pid before it ignored them
+        say("rigd log writer: interrupted before it could seal the log (`rigd recover` "
+            "repairs it)")
+        return 130
+    except Exception as exc:  # noqa: BLE001 - rigd's own defect: one line, never a traceback
+        say(f"rigd log writer: internal error {type(exc).__name__}: {exc} (`rigd recover` "
+            f"repairs the log)")
+        return 1
 
 
 def lock(fd: int) -> None:
@@ -353,12 +369,14 @@ def _serve(argv: list[str]) -> int:
                 break
             body = bytes(memoryview(buf)[pos + FRAME.size:pos + FRAME.size + n])  # one copy
             pos += FRAME.size + n
-            if kind == b"S":
+            if kind == b"C":
+                lw.config(json.loads(body))
+            elif lw.part is None:
+                continue  # nothing can be logged before the config (never sent so)
+            elif kind == b"S":
                 lw.samples_frame(body)
             elif kind == b"E":
                 lw.event_frame(body)
-            elif kind == b"C":
-                lw.config(json.loads(body))
             elif kind == b"O":
                 lw.retune(json.loads(body))
             elif kind == b"Z":
