@@ -111,8 +111,8 @@ def sinks(cfg: Config) -> list[QueueSink]:
         disk = DiskGuard(lg.warn_free_mb, lg.stop_free_mb) if lg.stop_free_mb > 0 else None
         out.append(McapSink(lg.path or default_path(cfg.controller.kind, lg.dir), cfg.rig.tanks,
                             virtual, log_meta(cfg), lg.flush_s, lg.compression,
-                            queue_batches=lg.queue_batches, stall_s=lg.stall_s,
-                            split=lg.split(), disk=disk))
+                            queue_bytes=int(lg.queue_mb * 1e6), stall_s=lg.stall_s,
+                            split=lg.split(), disk=disk, way_out_s=cfg.safety.shutdown_s))
     if cfg.rerun.mode != "off":
         from .sinks.rerun import RerunSink, decimation
         from .sinks.rerun_mode import parse

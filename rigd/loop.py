@@ -37,7 +37,7 @@ from .control.metrics import TankStats
 from .control.signals import Signal, value_at
 from .errors import EXIT_OK, FAULTS, SafetyTrip, fault_ending
 from .events import EventLog
-from .record import saturation_mask
+from .record import fields, saturation_mask
 from .safety.supervisor import Supervisor
 from .safety.command import finite
 from .safety.watchdog import INTERRUPT, LinkHung, Watchdog, interrupter, new_beat
@@ -98,6 +98,8 @@ class RunResult:
     error: BaseException | None = None  # the exception that ended it (for --debug), if any
     started: bool = False  # the loop ran (False: the run ended during start-up)
     abandoned: list[str] = field(default_factory=list)  # threads given up on the way out
+    # what the MCAP log's queue dropped, counted where it dropped them (rigd.sinks.base)
+    log_dropped: dict = field(default_factory=lambda: {"samples": 0, "events": 0})
 
     def histograms(self) -> dict[str, Histogram]:
         """The timing histograms by TickTimes.NAMES: what a tick's timing row folds into."""
@@ -377,6 +379,7 @@ class Loop:
         res.ticks = ticks
         self.mode = EXITING
         self._unwatch(old_handler)
+        self._way_out_sinks()
         if P_READ <= phase <= P_WRITE or not self._zero(u):  # the last sample is not at 0 V
             t, j = self._safe_sample(tick, phase, reading, t, c0, c1, c2, times.buf, j,
                                      sink_us, times)
@@ -395,11 +398,27 @@ class Loop:
 
     # ---- the way out ---------------------------------------------------------------------
 
+    def _way_out_sinks(self) -> None:
+        """The way out begins on this thread: the sinks keep room for its last sample and
+        events, or wait for it until a second signal (rigd.sinks.base.QueueSink.way_out),
+        whatever a burst did to their queues."""
+        for s in self.sinks:
+            way_out = getattr(s, "way_out", None)
+            if way_out is not None:
+                way_out(self._forced)
+
+    def _forced(self) -> bool:
+        return self.forced is not None
+
     def _wind_down(self, t: float) -> int:
         """A stop was requested: ramp from the last command to 0 V over ramp_down_s, or go to
         the safe tick at once (no ramp asked for, pumps already off, or the supervisor has
         them at 0 V)."""
         sup, u0 = self.supervisor, list(self.law.u)
+        for s in self.sinks:  # the stop's events and the ramp may use the sinks' reserve
+            stopping = getattr(s, "stopping", None)
+            if stopping is not None:
+                stopping()
         steps = int(round(self.ramp_down_s / self.period_s))
         if (steps > 1 and any(u0) and not self.forced
                 and (sup is None or sup.state != "tripped")):
@@ -480,8 +499,8 @@ class Loop:
             times.fold(j)
             j = 0
         if self.sinks:
-            rec = _record(res.ticks - 1, k, t, time.time_ns(), lat_ns, now - c0, read_ns, upd_ns,
-                          wr_ns, sink_us, y, yr, yrd, u, law)
+            rec = self._exit_record(res.ticks - 1, k, t, time.time_ns(), lat_ns, now - c0,
+                                    read_ns, upd_ns, wr_ns, sink_us, y, yr, yrd)
             for s in self.sinks:
                 try:
                     s.submit(rec)
@@ -496,18 +515,43 @@ class Loop:
         res, n, law, tick = self.result, len(self.refs), self.law, self.clock.tick
         self.mode = EXITING
         t = tick.t
+        self._way_out_sinks()
         if zeroed and self.sinks:
             yr, yrd = self._refs_at(t)
             busy = time.perf_counter_ns() - self.beat[0]
             seq = tick.k - res.skipped_ticks - tick.skipped  # k = seq + every deadline skipped
-            rec = _record(seq, tick.k, t, time.time_ns(), tick.lateness_ns, busy, busy,
-                          0, 0, 0.0, [float("nan")] * n, yr, yrd, [0.0] * n, law)
+            rec = self._exit_record(seq, tick.k, t, time.time_ns(), tick.lateness_ns, busy,
+                                    busy, 0, 0, 0.0, [float("nan")] * n, yr, yrd)
             for s in self.sinks:
                 s.submit(rec)
                 hand_over = getattr(s, "hand_over", None)
                 if hand_over is not None:
                     hand_over()  # before the event, from this thread too
         self.event(t, *res.end("driver", "timeout", why))
+
+    def _exit_record(self, seq: int, k: int, t: float, wall: int, lat_ns: int, c_ns: int,
+                     r_ns: int, u_ns: int, w_ns: int, sink_us: float, y, yr, yrd) -> tuple:
+        """The way out's 0 V record: the law's fields as the law left them, or NaN where they
+        would not make a record (a law that returned a string or the wrong count: the fault
+        being handled may be its own), so the safe sample is logged whatever the law's state."""
+        n = len(self.refs)
+        names = fields(n)
+        try:
+            rec = _record(seq, k, t, wall, lat_ns, c_ns, r_ns, u_ns, w_ns, sink_us, y, yr, yrd,
+                          [0.0] * n, self.law)
+            if len(rec) == len(names) and all(isinstance(v, (int, float)) for v in rec):
+                return rec
+        except Exception:  # noqa: BLE001 - whatever the law left, the record is built below
+            pass
+        closed = self.law.closed_loop is True
+        known = {"seq": seq, "k": k, "t": t, "wall_ns": wall, "lateness_us": lat_ns * 1e-3,
+                 "compute_us": c_ns * 1e-3, "read_us": r_ns * 1e-3, "update_us": u_ns * 1e-3,
+                 "write_us": w_ns * 1e-3, "sink_us": sink_us, "saturated": 0, "held": False,
+                 "closed_loop": closed}
+        for i in range(n):
+            known[f"y{i + 1}"], known[f"yr{i + 1}"] = float(y[i]), float(yr[i])
+            known[f"yr_dot{i + 1}"], known[f"u{i + 1}"] = float(yrd[i]), 0.0
+        return tuple(known.get(name, math.nan) for name in names)
 
     def _refs_at(self, t: float) -> tuple[list[float], list[float]]:
         """Each reference's (value, derivative) at t for the way out's last sample, NaN for one

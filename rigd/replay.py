@@ -10,6 +10,7 @@ come from the span of the logged wall times; CPU use and real-time settings stay
 
 from __future__ import annotations
 
+import re
 import sys
 from typing import TYPE_CHECKING, Any
 
@@ -55,6 +56,29 @@ def _ns(us):
     return np.clip(ns, -2.0**62, 2.0**62).astype(np.int64)
 
 
+_TOTALS = re.compile(r"\((\d+) samples and (\d+) events in all")  # an mcap_dropped event's
+
+
+def dropped_of(log: Log) -> dict[str, int]:
+    """What the log's queue dropped, as the live run counted it: the log-end record's totals,
+    or for a log that was never closed, the last `mcap_dropped` event's (the totals so far)."""
+    if log.end is not None and "dropped" in log.end:
+        return {"samples": _int(log.end.get("dropped")),
+                "events": _int(log.end.get("dropped_events"))}
+    for _, _, code, msg in reversed(log.events):
+        m = _TOTALS.search(msg) if code == "mcap_dropped" else None
+        if m:
+            return {"samples": int(m[1]), "events": int(m[2])}
+    return {"samples": 0, "events": 0}
+
+
+def _int(v) -> int:
+    try:
+        return max(0, int(v or 0))
+    except (TypeError, ValueError):
+        return 0
+
+
 def result_of(log: Log, cfg) -> Any:
     """A RunResult rebuilt from the samples, as the loop would have accumulated it."""
     import numpy as np
@@ -91,6 +115,7 @@ def result_of(log: Log, cfg) -> Any:
         res.rig_time_s = t[-1]
         res.wall_time_s = float(s["wall_ns"][-1] - s["wall_ns"][0]) * 1e-9
     res.events = EventLog(Event(*e) for e in log.events)  # bounded as the live run's
+    res.log_dropped = dropped_of(log)
     res.stop_reason, res.exit_code = _ending(log.events)
     if log.end is None or log.end.get("closed") == "false":
         why = "still being written" if log.writing else "daemon killed?"

@@ -263,6 +263,8 @@ class _Run:
         lost = sinks_mod.close_all(self.own, self.cfg.safety.shutdown_s, self.abort)
         res.abandoned += lost
         log = next((s for s in self.own if s.name == "mcap"), None)
+        if log is not None:
+            res.log_dropped = {"samples": log.dropped, "events": log.dropped_events}
         if (log is None or res.exit_code != EXIT_OK or not res.started or self.abort()
                 or not (log.name in lost or log.failed is not None)
                 or any(e.code == "log_lost" for e in res.events)):

@@ -34,6 +34,8 @@ def summarise(cfg: Config, res: RunResult) -> dict[str, Any]:
         "events": [{"t": e.t, "severity": e.severity, "code": e.code, "message": e.message}
                    for e in list(res.events)],
         "events_omitted": getattr(res.events, "omitted", 0),  # past rigd.events' bound
+        "commands_omitted": getattr(res.events, "omitted_commands", 0),  # of those, cmd_*
+        "log_dropped": dict(res.log_dropped),  # lost to the log's full queue, counted
     }
 
 
@@ -79,14 +81,21 @@ def render(s: dict[str, Any]) -> str:
         _build(s.get("tick_modules")),
     ]
     cmds = [e for e in s["events"] if e["code"].startswith("cmd_")]
-    if cmds:  # live and scheduled commands (rigd.api), as applied
-        lines.append(f"commands: {len(cmds)} applied")
+    applied = len(cmds) + s.get("commands_omitted", 0)
+    if applied:  # live and scheduled commands (rigd.api), as applied
+        lines.append(f"commands: {applied} applied")
         lines += [f"  {e['t']:10.3f} s {e['code'][4:]} {e['message']}" for e in cmds[:50]]
-        if len(cmds) > 50:
-            lines.append(f"  ... {len(cmds) - 50} more (rigd replay --json lists every event)")
+        if applied > 50:
+            lines.append(f"  ... {applied - 50} more (rigd replay --json lists every event)")
     warn = [e for e in s["events"] if e["severity"] != "info"]
+    lost = s.get("log_dropped") or {}
+    if lost.get("samples") or lost.get("events"):
+        lines.append(f"log: {lost['samples']} samples and {lost['events']} events dropped to "
+                     f"a full queue (counted; the log says where)")
     if s.get("events_omitted"):
-        lines.append(f"events: {s['events_omitted']} not kept in memory (the log has them all)")
+        where = ("the log has them all" if not lost.get("events") else
+                 f"the log has all but the {lost['events']} dropped")
+        lines.append(f"events: {s['events_omitted']} not kept in memory ({where})")
     if warn:
         lines.append(f"events: {len(s['events'])} ({len(warn)} warnings/errors), last: "
                      f"[{warn[-1]['severity']}] {warn[-1]['code']}: {warn[-1]['message']}")

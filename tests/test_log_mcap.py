@@ -25,7 +25,8 @@ TABLE3 = ROOT / "config" / "paper-table3.toml"
 # CPU, real-time settings), which replay takes from the log's clock or leaves empty
 RECOMPUTED = {"controller", "ticks", "late_ticks", "skipped_ticks", "lateness_us", "compute_us",
               "phases_us", "tanks", "rate_hz", "clock", "rig_time_s", "ss_window_s",
-              "norm_sample_s", "stop_reason", "exit_code", "events", "events_omitted"}
+              "norm_sample_s", "stop_reason", "exit_code", "events", "events_omitted",
+              "commands_omitted", "log_dropped"}
 
 
 def run(tmp_path, sets, name="run.mcap", config=None):

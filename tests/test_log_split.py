@@ -150,7 +150,7 @@ def test_free_space_guard_stops_safely_before_the_disk_is_full(tmp_path):
     st = os.statvfs(tmp_path)
     free_mb = st.f_bavail * st.f_frsize / 1e6
     path = tmp_path / "guard.mcap"
-    cfg, res = run(path, ["rig.duration_s=300", "log.queue_batches=2",
+    cfg, res = run(path, ["rig.duration_s=300", "log.queue_mb=0.5",
                           f"log.warn_free_mb={free_mb * 4:.0f}",
                           f"log.stop_free_mb={free_mb * 2:.0f}"])
     assert res.exit_code == 4 and "disk_low" in res.stop_reason
@@ -229,7 +229,7 @@ def test_free_space_guard_on_a_small_file_system_stops_before_it_is_full(tmp_pat
         pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
     try:
         path = d / "run.mcap"
-        cfg, res = run(path, ["rig.duration_s=20000", "log.queue_batches=2",
+        cfg, res = run(path, ["rig.duration_s=20000", "log.queue_mb=0.5",
                               "log.warn_free_mb=6", "log.stop_free_mb=4"])
         assert res.exit_code == 4 and "disk_low" in res.stop_reason, res.stop_reason
         codes = [e.code for e in res.events]

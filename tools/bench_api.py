@@ -92,7 +92,7 @@ class Daemon:
 def latency(tmp: Path, rate_hz: float, n: int, sets: list[str]) -> dict:
     d = Daemon(tmp, ["loop.clock=wall", f"loop.rate_hz={rate_hz}", "open_loop.until_s=0",
                      "rig.duration_s=600", "api.rate_per_s=10000",
-                     "log.queue_batches=600", *sets])  # a loaded machine's writer: no loss
+                     "log.queue_mb=200", *sets])  # a loaded machine's writer: no loss
     d.ready()
     period = 1.0 / rate_hz
     sent, rtt = [], []

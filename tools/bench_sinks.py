@@ -40,7 +40,7 @@ class ThreadMcap(QueueSink):
     name = "mcap_thread"
 
     def __init__(self, path: Path, n: int, encoding_: str) -> None:
-        super().__init__(n, True, batch=1024, batch_s=0.1, queue_batches=64)
+        super().__init__(n, True, batch=1024, batch_s=0.1)
         self.path, self.enc = path, encoding_
 
     def open_worker(self) -> None:

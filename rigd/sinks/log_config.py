@@ -27,9 +27,10 @@ class LogConfig(Params):
     flush_s: float = Field(0.5, gt=0.0, le=0.9, description="wall seconds between chunk flushes: "
                            "at most this plus 0.1 s of samples is lost if the daemon is killed")
     compression: Literal["zstd", "lz4", "none"] = "zstd"
-    queue_batches: int = Field(64, ge=2, le=600, description="bounded sink queue, in batches "
-                               "of 0.1 s (wall clock; a full queue drops and counts, never "
-                               "waits); at most 600, a minute of samples")
+    queue_mb: float = Field(16.0, ge=0.1, le=1024.0, description="the log's queue between "
+                            "the tick and the writer, bounded by bytes [MB] (wall clock: a "
+                            "full queue drops and counts, never waits; the way out's last "
+                            "sample and events have room reserved beyond it)")
     stall_s: float = Field(2.0, gt=0.0, le=WAIT_S, description="a log writer that makes no "
                            "progress (no CPU time) for this long [s] while data waits for it "
                            "has failed (stopped or hung): the loop stops waiting for it "

@@ -19,6 +19,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from ..record import fields
 from . import encoding
 from .base import QueueSink, SinkError
 from .mcap_writer import EV_HEAD, FRAME, frame, part_name
@@ -100,11 +101,12 @@ class McapSink(QueueSink):
 
     def __init__(self, path: str | Path, n_tanks: int, virtual: bool, meta: dict[str, Any],
                  flush_s: float = 0.5, compression: str = "zstd",
-                 chunk_size: int = 1 << 20, queue_batches: int = 64,
+                 chunk_size: int = 1 << 20, queue_bytes: int = 16 << 20,
                  stall_s: float = 2.0, split: Split = Split(),
-                 disk: DiskGuard | None = None) -> None:
-        super().__init__(n_tanks, virtual, queue_batches=queue_batches, stall_s=stall_s)
-        st = encoding.layout(self.fields).struct
+                 disk: DiskGuard | None = None, way_out_s: float = 10.0) -> None:
+        st = encoding.layout(fields(n_tanks)).struct
+        super().__init__(n_tanks, virtual, queue_bytes=queue_bytes, stall_s=stall_s,
+                         rec_bytes=st.size, way_out_s=way_out_s)
         self._pack, self._size = st.pack, st.size
         epoch_ns = time.time_ns()  # the run's start on the wall-clock timeline (log_time)
         self._meta = {**meta, "fields": list(self.fields), "start_epoch_ns": epoch_ns}
@@ -160,7 +162,8 @@ class McapSink(QueueSink):
         try:
             import fcntl
 
-            fcntl.fcntl(fd, fcntl.F_SETPIPE_SZ, min(len(data), 1 << 20))
+            if len(data) > 1 << 16:  # never below the default 64 KiB
+                fcntl.fcntl(fd, fcntl.F_SETPIPE_SZ, min(len(data), 1 << 20))
         except OSError:  # a lower pipe-max-size: the default 64 KiB
             pass
         os.set_blocking(fd, False)
@@ -222,6 +225,23 @@ class McapSink(QueueSink):
         if self.disk is not None:
             self._check_disk(len(batch) * self._size)
 
+    def write_batch(self, samples: list[bytes], events: list[tuple[int, tuple]]) -> None:
+        """Samples and events in their order, as frames down the pipe in one write."""
+        if not events:
+            return self.write_samples(samples)
+        parts, i, size = [], 0, self._size
+        for at, ev in events:
+            if at > i:
+                parts += [FRAME.pack(b"S", (at - i) * size), *samples[i:at]]
+                i = at
+            parts.append(self._event_frame(*ev))
+        if i < len(samples):
+            parts += [FRAME.pack(b"S", (len(samples) - i) * size), *samples[i:]]
+        data = b"".join(parts)
+        self._send(data)
+        if self.disk is not None:
+            self._check_disk(len(data))
+
     def retune(self, split: Split, disk: DiskGuard | None) -> None:
         """New split, retention and free-space settings while running (a reload); a log begun
         as one file stays one (the caller refuses turning splitting on)."""
@@ -244,8 +264,12 @@ class McapSink(QueueSink):
         self.say(severity, "disk_low", message)
 
     def write_event(self, t: float, severity: str, code: str, message: str) -> None:
+        self._send(self._event_frame(t, severity, code, message))
+
+    @staticmethod
+    def _event_frame(t: float, severity: str, code: str, message: str) -> bytes:
         body = EV_HEAD.pack(encoding.log_time_ns(t), time.time_ns())
-        self._send(frame(b"E", body + encoding.encode_event(t, severity, code, message)))
+        return frame(b"E", body + encoding.encode_event(t, severity, code, message))
 
     def open_worker(self) -> None:
         if self._first:  # the config frame's rest, where the pipe could not hold it whole
