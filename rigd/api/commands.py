@@ -36,7 +36,9 @@ from .methods import METHODS, Invalid, invalid, parse
 from .transfer import Blend, ManualPumps, Ramp, shifted
 
 Reply = Callable[[Any, Exception | None], None]  # (result, error), called on the loop thread
-MAX_QUEUE = 64  # commands waiting for a tick; more are refused (busy)
+# commands waiting for a tick, more are refused (busy); and scheduled entries applied in one
+# tick, the rest due at the next (10,000 at one instant took a tick past the watchdog's 1 s)
+MAX_QUEUE = 64
 POLL_S = 0.1  # how often a pending resume or an unfinished ramp or blend is looked at
 
 
@@ -165,9 +167,10 @@ class Controls:
             p = inbox.popleft()
             if p.take():
                 self._run(p.method, p.params, p.by, t, p.reply)
-        timers = self._timers
-        while timers and timers[0][0] <= t + 1e-9:
+        timers, n = self._timers, 0
+        while timers and timers[0][0] <= t + 1e-9 and n < MAX_QUEUE:
             heapq.heappop(timers)[2](t)
+            n += 1
         self.next_at = timers[0][0] if timers else math.inf
         return self.next_at
 
