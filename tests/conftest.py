@@ -35,9 +35,21 @@ def _checkout_files() -> set[str]:
 _BEFORE = _checkout_files()
 
 
+def _worker(config) -> bool:
+    """This process is a pytest-xdist worker (the suite runs on every core: tools/test.sh)."""
+    return hasattr(config, "workerinput")
+
+
 def pytest_sessionfinish(session, exitstatus):
-    """Fail the run if the tests left files in the checkout (a log in runs/, a stray output)."""
+    """Fail the run if the tests left files in the checkout (a log in runs/, a stray output).
+    Checked once, by the controller after every worker is done (a worker would see another's
+    test mid-run); a worker hands the config fuzz's tally to it."""
     shutil.rmtree(_RUNS, ignore_errors=True)
+    if _worker(session.config):
+        fuzz = sys.modules.get("test_config_fuzz")
+        if fuzz is not None:
+            session.config.workeroutput["config_fuzz"] = dict(fuzz.TALLY)
+        return
     left = sorted(_checkout_files() - _BEFORE)
     if left:
         shown = ", ".join(left[:10]) + (f" and {len(left) - 10} more" if len(left) > 10 else "")
@@ -48,10 +60,27 @@ def pytest_sessionfinish(session, exitstatus):
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
+_FUZZ_TALLIES: list[dict] = []  # the workers' config fuzz tallies (pytest_testnodedown)
+
+
+def pytest_testnodedown(node, error):
+    """xdist, in the controller: a worker is done; keep its config fuzz tally."""
+    tally = getattr(node, "workeroutput", {}).get("config_fuzz")
+    if tally:
+        _FUZZ_TALLIES.append(tally)
+
+
 def pytest_terminal_summary(terminalreporter):
-    """The config fuzz's figure (tests/test_config_fuzz.py), when it ran."""
+    """The config fuzz's figure (tests/test_config_fuzz.py), when it ran, summed over the
+    workers."""
     fuzz = sys.modules.get("test_config_fuzz")
-    if fuzz is not None and fuzz.TALLY["cases"]:
+    if fuzz is None and _FUZZ_TALLIES:  # tests/ is on sys.path: its conftest.py is there
+        import test_config_fuzz as fuzz
+    if fuzz is None:
+        return
+    for tally in _FUZZ_TALLIES:
+        fuzz.TALLY.update(tally)
+    if fuzz.TALLY["cases"]:
         terminalreporter.write_line(fuzz.report())
 
 

@@ -4,7 +4,6 @@ churning them, leaves the owner's status, hold and stop on the Unix socket worki
 daemon's file descriptors bounded, and its stderr without a traceback. Outcomes are asserted,
 never timings."""
 
-import json
 import os
 import re
 import socket

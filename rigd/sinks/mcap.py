@@ -19,6 +19,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from ..record import fields
 from . import encoding
 from .base import QueueSink, SinkError
 from .mcap_writer import EV_HEAD, FRAME, PART_B, chunk_bytes, frame, part_name
@@ -115,11 +116,12 @@ class McapSink(QueueSink):
 
     def __init__(self, path: str | Path, n_tanks: int, virtual: bool, meta: dict[str, Any],
                  flush_s: float = 0.5, compression: str = "zstd",
-                 chunk_size: int = 1 << 20, queue_batches: int = 64,
+                 chunk_size: int = 1 << 20, queue_bytes: int = 16 << 20,
                  stall_s: float = 2.0, split: Split = Split(),
-                 disk: DiskGuard | None = None) -> None:
-        super().__init__(n_tanks, virtual, queue_batches=queue_batches, stall_s=stall_s)
-        st = encoding.layout(self.fields).struct
+                 disk: DiskGuard | None = None, way_out_s: float = 10.0) -> None:
+        st = encoding.layout(fields(n_tanks)).struct
+        super().__init__(n_tanks, virtual, queue_bytes=queue_bytes, stall_s=stall_s,
+                         rec_bytes=st.size, way_out_s=way_out_s)
         self._pack, self._size = st.pack, st.size
         epoch_ns = time.time_ns()  # the run's start on the wall-clock timeline (log_time)
         self._meta = {**meta, "fields": list(self.fields), "start_epoch_ns": epoch_ns}
@@ -141,24 +143,56 @@ class McapSink(QueueSink):
                 else self.path
             raise SinkError(f"log: cannot create {where}: {exc.strerror or exc}") from None
         self._proc: subprocess.Popen | None = None
+        self._pipe = -1  # the write end of the writer's stdin
+        self._first = b""
         self.disk = disk
         self.disk_low: str | None = None  # set when free space falls below the stop mark
         self.disk_limit = NO_LIMIT  # self.records past which the disk would go below it
 
     def start(self, report) -> None:
+        """Spawn the writer with the config frame already in its pipe: from its first byte on,
+        whenever either process dies, the writer has the config and can seal a readable log
+        (a daemon killed while the writer was still starting left it a header and nothing)."""
+        r, w = os.pipe()
         try:
+            first = self._config_frame(w)
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "rigd.sinks.mcap_writer", str(self._fd), *self._args],
-                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, pass_fds=(self._fd,),
+                stdin=r, stdout=subprocess.DEVNULL, pass_fds=(self._fd,),
                 close_fds=True,  # not the daemon's stdout: it carries the --json summary
                 # its own process group: a Ctrl-C or SIGTERM to the daemon's group must not
                 # reach it while it is still importing, before it ignores them (it died there)
                 process_group=0)
+        except BaseException:
+            os.close(w)
+            raise
         finally:
+            os.close(r)
             os.close(self._fd)  # the writer holds its own copy
+        self._pipe, self._first = w, first
         super().start(report)
         if self.disk is not None:  # before the first tick: the room the run starts with
             self._check_disk(0, 0)
+
+    def _config_frame(self, fd: int) -> bytes:
+        """Put the config frame in the empty pipe (made large enough for it, where the kernel
+        allows); returns what did not fit, for the feeder to send."""
+        data = frame(b"C", json.dumps(self._meta).encode())
+        try:
+            import fcntl
+
+            if len(data) > 1 << 16:  # never below the default 64 KiB
+                fcntl.fcntl(fd, fcntl.F_SETPIPE_SZ, min(len(data), 1 << 20))
+        except OSError:  # a lower pipe-max-size: the default 64 KiB
+            pass
+        os.set_blocking(fd, False)
+        try:
+            n = os.write(fd, data)
+        except BlockingIOError:
+            n = 0
+        finally:
+            os.set_blocking(fd, True)
+        return data[n:]
 
     def submit(self, record: tuple) -> None:
         """Pack here, a record at a time (~0.6 us): packing a whole batch on the feeder thread
@@ -200,7 +234,7 @@ class McapSink(QueueSink):
         """Write to the pipe's raw fd: no Python lock is held while a stopped writer keeps the
         pipe full, so an abandoned feeder never blocks the daemon's exit (the fd stays open
         until then: closed while a write waits, its number could be reused)."""
-        fd, view = self._proc.stdin.fileno(), memoryview(data)
+        fd, view = self._pipe, memoryview(data)
         while view:
             if self._abandoned:
                 raise SinkError("abandoned")
@@ -211,6 +245,23 @@ class McapSink(QueueSink):
         self._send(b"".join([FRAME.pack(b"S", len(batch) * self._size), *batch]))
         if self.disk is not None:
             self._check_disk(len(batch) * self._size, self.sent + len(batch))
+
+    def write_batch(self, samples: list[bytes], events: list[tuple[int, tuple]]) -> None:
+        """Samples and events in their order, as frames down the pipe in one write."""
+        if not events:
+            return self.write_samples(samples)
+        parts, i, size = [], 0, self._size
+        for at, ev in events:
+            if at > i:
+                parts += [FRAME.pack(b"S", (at - i) * size), *samples[i:at]]
+                i = at
+            parts.append(self._event_frame(*ev))
+        if i < len(samples):
+            parts += [FRAME.pack(b"S", (len(samples) - i) * size), *samples[i:]]
+        data = b"".join(parts)
+        self._send(data)
+        if self.disk is not None:
+            self._check_disk(len(data))
 
     def retune(self, split: Split, disk: DiskGuard | None) -> None:
         """New split, retention and free-space settings while running (a reload); a log begun
@@ -270,11 +321,16 @@ class McapSink(QueueSink):
         self.say(severity, "disk_low", message)
 
     def write_event(self, t: float, severity: str, code: str, message: str) -> None:
+        self._send(self._event_frame(t, severity, code, message))
+
+    @staticmethod
+    def _event_frame(t: float, severity: str, code: str, message: str) -> bytes:
         body = EV_HEAD.pack(encoding.log_time_ns(t), time.time_ns())
-        self._send(frame(b"E", body + encoding.encode_event(t, severity, code, message)))
+        return frame(b"E", body + encoding.encode_event(t, severity, code, message))
 
     def open_worker(self) -> None:
-        self._send(frame(b"C", json.dumps(self._meta).encode()))  # the config frame goes first
+        if self._first:  # the config frame's rest, where the pipe could not hold it whole
+            self._send(self._first)
 
     def close_worker(self) -> None:
         """The end frame, then the writer seals the file; waited for until close()'s deadline
@@ -284,7 +340,7 @@ class McapSink(QueueSink):
             end = {"closed": "true", "samples": self.records, "dropped": self.dropped,
                    "dropped_events": self.dropped_events}
             self._send(frame(b"Z", json.dumps(end).encode()))
-            proc.stdin.close()
+            os.close(self._pipe)
         finally:
             try:
                 rc = proc.wait(timeout=max(1.0, self._deadline - time.monotonic()))
