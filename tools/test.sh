@@ -3,4 +3,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/setup.sh
-exec .venv/bin/python -m pytest -q "$@"
+# on every core (pytest-xdist); a module's tests stay on one worker, with its fixtures
+exec .venv/bin/python -m pytest -q -n "${RIGD_TEST_JOBS:-auto}" --dist loadscope "$@"

@@ -261,7 +261,7 @@ class McapSink(QueueSink):
         data = b"".join(parts)
         self._send(data)
         if self.disk is not None:
-            self._check_disk(len(data))
+            self._check_disk(len(data), self.sent + len(samples))
 
     def retune(self, split: Split, disk: DiskGuard | None) -> None:
         """New split, retention and free-space settings while running (a reload); a log begun
@@ -284,11 +284,11 @@ class McapSink(QueueSink):
             return
         verdict = disk.look(self.directory)
         if disk.free is not None and self.disk_low is None:
-            self.disk_limit = self._limit(disk.free, handed)
+            self.disk_limit = self._room_limit(disk.free, handed)
         if verdict is not None:
             self._disk_low(*verdict)
 
-    def _limit(self, free: int, handed: int) -> int:
+    def _room_limit(self, free: int, handed: int) -> int:
         """The sample count (self.records) the run may reach with stop_mb still free: what the
         writer has not yet put on disk counts as written, at its uncompressed size plus what
         MCAP and split parts add (pessimistic: compression only adds room)."""
