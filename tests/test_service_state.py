@@ -105,7 +105,7 @@ def test_resume_in_process_restores_the_law_state(saved):
 
 
 @pytest.mark.parametrize("case, expect", [
-    ("garbage", "corrupt (not JSON"),
+    ("garbage", "corrupt (not valid JSON"),
     ("checksum", "corrupt (its checksum does not match)"),
     ("bounds", "out of bounds or malformed: ablsmc state: 'beta'"),
     ("other_config", "from another config (controller.kind: state has 'ablsmc', config has "

@@ -12,9 +12,7 @@ from __future__ import annotations
 import copy
 import json
 import math
-import os
 import re
-import stat
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +23,7 @@ from pydantic import ValidationError
 from rigd.control import controllers
 from rigd.control.params import At
 
+from .. import files
 from ..errors import ConfigError
 from .schema import DRIVER_KINDS, UNSUPERVISED, Config
 
@@ -32,9 +31,6 @@ MAX_BYTES = 1 << 20  # 1 MiB; the longest shipped config is 5 kB
 MAX_DEPTH = 16  # tables and arrays; the deepest key of the schema is 9 levels down
 _BARE = re.compile(r"[A-Za-z0-9_-]+")
 _PART = re.compile(r"([A-Za-z0-9_-]+)((?:\[\d+\])*)")
-_FILE_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
-               (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
-               (stat.S_ISSOCK, "a socket"))
 
 
 @dataclass(frozen=True)
@@ -48,64 +44,27 @@ class Override:
 
 
 def _read_text(path: str | Path) -> str:
-    """A config file's text; ConfigError unless it is a regular UTF-8 file of at most MAX_BYTES.
-    Checked before opening (opening a tty can reset a board) and again on the open file."""
-    source = str(path)
+    """A config file's text; ConfigError unless it is a regular UTF-8 file of at most MAX_BYTES
+    (rigd.files: checked before opening, as opening a tty can reset a board, and again on the
+    open file)."""
     try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise ConfigError(f"{source}: no such file") from None
-    except (OSError, ValueError) as exc:  # ValueError: a NUL in the path
-        raise ConfigError(f"{source}: cannot read: {exc}") from None
-    _check_file(source, st)
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | os.O_CLOEXEC)
-    except OSError as exc:
-        raise ConfigError(f"{source}: cannot read: {exc.strerror}") from None
-    with os.fdopen(fd, "rb") as f:
-        _check_file(source, os.fstat(fd))  # the path may have changed since the stat
-        try:
-            data = f.read(MAX_BYTES + 1)
-        except OSError as exc:
-            raise ConfigError(f"{source}: cannot read: {exc.strerror}") from None
-    if len(data) > MAX_BYTES:
-        raise ConfigError(f"{source}: larger than {MAX_BYTES} bytes: not a config")
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{source}: cannot read: not UTF-8 text ({exc.reason} at byte "
-                          f"{exc.start})") from None
-
-
-def _check_file(source: str, st: os.stat_result) -> None:
-    for test, kind in _FILE_KINDS:
-        if test(st.st_mode):
-            raise ConfigError(f"{source}: is {kind}, not a config file")
-    if st.st_size > MAX_BYTES:
-        raise ConfigError(f"{source}: {st.st_size} bytes, larger than {MAX_BYTES}: not a config")
+        return files.read_text(path, "config file", MAX_BYTES)
+    except files.FileError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def _parse_toml(text: str, source: str) -> dict:
     try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: not valid TOML: {exc}") from None
-    except RecursionError:
-        raise ConfigError(f"{source}: not valid TOML: nested too deeply") from None
-    _check_depth(raw, source)
-    return raw
+        return files.parse_toml(text, source, MAX_DEPTH)
+    except files.FileError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def _check_depth(value: Any, source: str) -> None:
-    stack = [(value, 0)]
-    while stack:
-        v, depth = stack.pop()
-        if depth > MAX_DEPTH:
-            raise ConfigError(f"{source}: nested deeper than {MAX_DEPTH} tables or arrays")
-        if isinstance(v, dict):
-            stack += [(x, depth + 1) for x in v.values()]
-        elif isinstance(v, list):
-            stack += [(x, depth + 1) for x in v]
+    try:
+        files.check_depth(value, source, MAX_DEPTH)
+    except files.FileError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def key_path(key: str) -> tuple[str | int, ...] | None:

@@ -34,6 +34,8 @@ FORMAT = "rigd-state/1"
 LIVE = ("reference", "safety", "log", "rerun", "state", "metrics", "open_loop", "api",
         "commands")
 NOT_IDENTITY = {("rig", "duration_s"), ("loop", "progress_s")}
+MAX_BYTES = 1 << 20  # a state file is a few kB (the config's identity is most of it)
+MAX_DEPTH = 24  # the body and its identity: the config's 16, and the file's own levels
 
 
 class StateError(Exception):
@@ -109,28 +111,80 @@ def write(path: str, doc: dict[str, Any]) -> None:
 
 
 def load(path: str, cfg: Config) -> dict[str, Any]:
-    """The body of a state file this config may resume from; StateError otherwise."""
+    """The body of a state file this config may resume from; StateError otherwise: not a
+    regular file of at most MAX_BYTES (a FIFO, /dev/zero), not JSON, nested deeper than
+    MAX_DEPTH, a checksum that does not match, a field of the wrong type (the checksum vouches
+    for the bytes, not for who wrote them), or another config's."""
+    from .. import files
+
+    if not os.path.lexists(path):
+        raise NoState(f"state file {path}: no such file (nothing to resume from)")
     try:
-        with open(path) as f:
-            doc = json.load(f)
-    except FileNotFoundError:
-        raise NoState(f"state file {path}: no such file (nothing to resume from)") from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise StateError(f"state file {path}: corrupt (not JSON: {exc})") from None
+        data = files.read_bytes(path, "state file", MAX_BYTES)
+    except files.FileError as exc:
+        raise StateError(f"state file {exc}") from None
+    try:
+        doc = files.parse_json(data, path, MAX_DEPTH)
+    except files.FileError as exc:
+        raise StateError(f"state file {path}: corrupt ({str(exc).removeprefix(path + ': ')})"
+                         ) from None
     body = doc.get("body") if isinstance(doc, dict) else None
     if not isinstance(body, dict) or doc.get("sha256") != _digest(body):
         raise StateError(f"state file {path}: corrupt (its checksum does not match)")
     if body.get("format") != FORMAT:
-        raise StateError(f"state file {path}: format {body.get('format')!r}, expected {FORMAT}")
-    diff = _differences(body.get("identity"), identity(cfg))
+        raise StateError(f"state file {path}: format {_short(body.get('format'))}, expected "
+                         f"{FORMAT}")
+    wrong = _schema_errors(body)
+    if wrong:
+        raise StateError(f"state file {path}: malformed ({'; '.join(wrong[:4])}"
+                         f"{'; ...' if len(wrong) > 4 else ''})")
+    diff = _differences(body["identity"], identity(cfg))
     if diff:
         raise StateError(f"state file {path}: from another config ({'; '.join(diff[:4])}"
                          f"{'; ...' if len(diff) > 4 else ''})")
-    ref_t = body.get("ref_time_s")
-    if not (isinstance(ref_t, (int, float)) and math.isfinite(ref_t) and ref_t >= 0.0):
-        raise StateError(f"state file {path}: ref_time_s must be a finite time >= 0, got "
-                         f"{ref_t!r}")
     return body
+
+
+def _time(v: Any) -> bool:
+    return _number(v) and v >= 0.0
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _numbers(v: Any) -> bool:
+    return isinstance(v, list) and all(_number(x) for x in v)
+
+
+# every field of a body and what it must be (restore() checks the values against the law)
+_FIELDS: dict[str, tuple[str, Any]] = {
+    "run": ("a string", lambda v: isinstance(v, str)),
+    "written_ns": ("an integer >= 0", lambda v: isinstance(v, int) and not isinstance(v, bool)
+                   and 0 <= v < 1 << 63),
+    "rig_time_s": ("a finite time >= 0", _time),
+    "ref_time_s": ("a finite time >= 0", _time),
+    "controller": ("{kind: a string, state: {name: [numbers]}}", lambda v: isinstance(
+        v, dict) and isinstance(v.get("kind"), str) and isinstance(v.get("state"), dict)
+        and all(isinstance(k, str) and _numbers(x) for k, x in v["state"].items())),
+    "xhat": ("a list of finite numbers", _numbers),
+    "dhat": ("a list of finite numbers", _numbers),
+    "model": ("{k1..k4: finite numbers}", lambda v: isinstance(v, dict) and all(
+        _number(v.get(k)) for k in ("k1", "k2", "k3", "k4"))),
+    "references": ("a table", lambda v: isinstance(v, dict)),
+    "identity": ("a table", lambda v: isinstance(v, dict)),
+}
+
+
+def _schema_errors(body: dict[str, Any]) -> list[str]:
+    """`field must be X, got Y` for each field of the wrong type or missing."""
+    return [f"{k} must be {what}, got " + (_short(body[k]) if k in body else "nothing")
+            for k, (what, ok) in _FIELDS.items() if k not in body or not ok(body[k])]
+
+
+def _short(v: Any, n: int = 60) -> str:
+    r = repr(v)
+    return r if len(r) <= n else r[:n - 3] + "..."
 
 
 def _differences(old: Any, new: Any, where: str = "") -> list[str]:
