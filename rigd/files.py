@@ -73,13 +73,18 @@ def opened(path: str | Path, what: str = "file", max_bytes: int | None = MAX_BYT
 
 
 def read_bytes(path: str | Path, what: str = "file", max_bytes: int = MAX_BYTES) -> bytes:
-    """The content of a regular file of at most max_bytes; FileError otherwise (the size is
-    checked again on what was read: a file may grow while it is read)."""
+    """The content of a regular file of at most max_bytes; FileError otherwise."""
     with opened(path, what, max_bytes) as (f, _):
-        try:
-            data = f.read(max_bytes + 1)
-        except OSError as exc:
-            raise FileError(f"{shown(path)}: cannot read: {exc.strerror or exc}") from None
+        return read_open(f, path, what, max_bytes)
+
+
+def read_open(f: BinaryIO, path: str | Path, what: str, max_bytes: int) -> bytes:
+    """At most max_bytes of a file opened(); FileError if it holds more (it may have grown
+    since its fstat) or the read fails."""
+    try:
+        data = f.read(max_bytes + 1)
+    except OSError as exc:
+        raise FileError(f"{shown(path)}: cannot read: {exc.strerror or exc}") from None
     if len(data) > max_bytes:
         raise FileError(f"{shown(path)}: larger than {max_bytes} bytes: not a {what}")
     return data

@@ -94,7 +94,7 @@ def test_foreign_and_broken_files_give_clear_errors(tmp_path, capsys):
         read_log(foreign)
     assert main(["replay", str(junk)]) == 2
     assert main(["replay", str(tmp_path / "missing.mcap")]) == 2
-    assert "cannot open" in capsys.readouterr().err
+    assert "missing.mcap: no such file" in capsys.readouterr().err
     assert main(["recover", str(junk), "-o", str(tmp_path / "x.mcap")]) == 2
 
 

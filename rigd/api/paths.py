@@ -14,6 +14,9 @@ import stat
 from pathlib import Path
 
 
+TOKEN_BYTES = 4096  # a token is 16 characters or more; the hello's token field takes 4096
+
+
 class EndpointError(Exception):
     """The endpoint cannot be set up; the message is for the user (a config problem)."""
 
@@ -83,13 +86,16 @@ def clear_stale(path: Path) -> None:
 
 
 def read_token(path: str) -> str:
-    """The token in `path`: a file of the owner's alone, at least 16 characters."""
+    """The token in `path`: a regular file of the owner's alone (not a FIFO, which would block
+    the start, nor a device), at least 16 characters, at most TOKEN_BYTES."""
+    from .. import files
+
     try:
-        st = os.stat(path)
-        text = Path(path).read_text(encoding="utf-8").strip()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise EndpointError(f"api.token_file: cannot read {path}: "
-                            f"{getattr(exc, 'strerror', None) or exc}") from None
+        with files.opened(path, "token file", TOKEN_BYTES) as (f, st):
+            data = files.read_open(f, path, "token file", TOKEN_BYTES)
+        text = files.decode(data, files.shown(path)).strip()
+    except files.FileError as exc:
+        raise EndpointError(f"api.token_file: {exc}") from None
     if st.st_mode & 0o077:
         raise EndpointError(f"api.token_file: {path} has mode {stat.S_IMODE(st.st_mode):04o}: "
                             f"others can read the token (chmod 600 {path})")

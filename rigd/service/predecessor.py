@@ -7,8 +7,11 @@ end: the footer and the summary's metadata (a seek, not a read of a day of sampl
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
+
+from ..files import shown
+from ..sinks.parts import read_index
+from ..sinks.read import LogError
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -28,41 +31,46 @@ def check(log_dir: str | Path, current: Path | None) -> str | None:
     last = older[-1]
     if last.is_dir():
         try:
-            index = json.loads((last / "index.json").read_text())
-        except (OSError, ValueError):
-            return f"the previous run's split log {last} has an unreadable index.json"
-        files = index.get("files") or [{}]
-        if index.get("complete"):
+            index = read_index(last)
+        except LogError as exc:
+            return f"the previous run's split log {shown(last)} has an unreadable index: {exc}"
+        if index is None or index.get("complete"):
             return None
-        tail = last / str(files[-1].get("file", ""))
-        why = _file_end(tail)
-        return f"the previous run ended without closing its split log {last}: " + (
+        files = index.get("files", [])
+        why = _file_end(last / files[-1]["file"]) if files else "its index lists no part"
+        return f"the previous run ended without closing its split log {shown(last)}: " + (
             why or "its index was not completed")
     why = _file_end(last)
     return f"the previous run ended without closing its log: {why}" if why else None
 
 
 def _file_end(path: Path) -> str | None:
-    """Why the file's end shows a crash, or None for a log the daemon closed."""
-    try:
-        with open(path, "rb") as f:
-            f.seek(0, 2)
-            size = f.tell()
-            if size < 2 * len(MAGIC):
-                return f"{path} is empty or cut short ({size} bytes); `rigd recover` salvages it"
-            f.seek(size - len(MAGIC))
-            if f.read() != MAGIC:
-                return (f"{path} has no MCAP footer (daemon and writer killed); `rigd recover` "
-                        f"writes a readable copy")
-            f.seek(0)
-            from mcap.reader import make_reader
+    """Why the file's end shows a crash, or None for a log the daemon closed (a FIFO or a
+    device in its place is refused, not opened: it would block the start)."""
+    from ..files import FileError, opened
 
-            for m in make_reader(f).iter_metadata():
-                if m.name == "rigd_log_end":
-                    if m.metadata.get("closed") == "false":
-                        return (f"{path} was sealed by its writer process after the daemon "
-                                f"died (killed?)")
-                    return None
+    try:
+        with opened(path, "log file", None) as (f, st):
+            return _end_of(f, st.st_size, shown(path))
+    except FileError as exc:
+        return f"{exc}"
     except Exception as exc:  # noqa: BLE001 - a damaged file is itself the finding
-        return f"{path} is unreadable ({type(exc).__name__}: {exc})"
-    return f"{path} has no rigd_log_end record"
+        return f"{shown(path)} is unreadable ({type(exc).__name__}: {exc})"
+
+
+def _end_of(f, size: int, name: str) -> str | None:
+    if size < 2 * len(MAGIC):
+        return f"{name} is empty or cut short ({size} bytes); `rigd recover` salvages it"
+    f.seek(size - len(MAGIC))
+    if f.read() != MAGIC:
+        return (f"{name} has no MCAP footer (daemon and writer killed); `rigd recover` writes "
+                f"a readable copy")
+    f.seek(0)
+    from mcap.reader import make_reader
+
+    for m in make_reader(f).iter_metadata():
+        if m.name == "rigd_log_end":
+            if m.metadata.get("closed") == "false":
+                return f"{name} was sealed by its writer process after the daemon died (killed?)"
+            return None
+    return f"{name} has no rigd_log_end record"

@@ -9,30 +9,101 @@ carries the same record, plus its `part` number); files of different runs stay s
 
 from __future__ import annotations
 
-import json
+import os
 from pathlib import Path
+from typing import Any
 
-from .mcap_writer import INDEX
+from ..files import FileError, load_json, shown
+from .mcap_writer import INDEX, INDEX_FORMAT
 from .read import Damage, Log, LogError, read_log
+
+
+INDEX_BYTES = 64 << 20  # an entry is ~250 bytes: a day of 1 s parts is 22 MB
+INDEX_DEPTH = 3  # the index, its lists, their entries
+
+
+def _count(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+def _seq(v: Any) -> bool:  # -1: a part that holds no sample yet
+    return isinstance(v, int) and not isinstance(v, bool) and v >= -1
+
+
+def _real(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+# an index entry's fields (as rigd.sinks.mcap_writer.Part.entry writes them) and their checks
+_ENTRY = {"file": ("a file name in the directory", lambda v: isinstance(v, str) and v not in (
+              "", ".", "..") and "/" not in v and "\x00" not in v),
+          "part": ("a part number >= 0", _count), "closed": ("true or false", lambda v:
+                                                              isinstance(v, bool)),
+          "samples": ("a count >= 0", _count), "first_seq": ("a seq >= -1", _seq),
+          "last_seq": ("a seq >= -1", _seq), "start_t": ("a number", _real),
+          "end_t": ("a number", _real), "start_ns": ("an integer", _count),
+          "end_ns": ("an integer", _count), "bytes": ("a count >= 0", _count)}
+_NEEDED = ("file", "part", "samples")  # what reading uses; the others are checked if there
+
+
+def check_index(doc: Any, source: str) -> dict:
+    """A split directory's index.json as the writer writes it; LogError naming the file and
+    the first field that is not (`files[2].samples: must be a count >= 0, got 'lots'`)."""
+    def bad(where: str, what: str, got: Any) -> LogError:
+        r = repr(got)
+        return LogError(f"{source}: {where}: must be {what}, got "
+                        f"{r if len(r) <= 60 else r[:57] + '...'}")
+
+    if not isinstance(doc, dict):
+        raise bad("(top level)", "a JSON object", doc)
+    if doc.get("format", INDEX_FORMAT) != INDEX_FORMAT:
+        raise bad("format", repr(INDEX_FORMAT), doc["format"])
+    if not isinstance(doc.get("complete", False), bool):
+        raise bad("complete", "true or false", doc["complete"])
+    for key in ("files", "deleted"):
+        entries = doc.get(key, [])
+        if not isinstance(entries, list):
+            raise bad(key, "a list of entries", entries)
+        for i, e in enumerate(entries):
+            if not isinstance(e, dict):
+                raise bad(f"{key}[{i}]", "an entry {file, part, samples, ...}", e)
+            for name, (what, ok) in _ENTRY.items():
+                if (name in e or name in _NEEDED) and not ok(e.get(name)):
+                    raise bad(f"{key}[{i}].{name}", what, e.get(name, "nothing"))
+    return doc
+
+
+def read_index(d: Path) -> dict | None:
+    """A split directory's index, checked (check_index); None if it has none; LogError for
+    one that is not a readable index (a FIFO, too large, not JSON, nested, wrong types)."""
+    path = d / INDEX
+    if not os.path.lexists(path):
+        return None
+    try:
+        doc = load_json(path, "split log index", INDEX_BYTES, INDEX_DEPTH)
+    except FileError as exc:
+        raise LogError(str(exc)) from None
+    return check_index(doc, shown(path))
 
 
 def files_of(arg: str | Path) -> tuple[list[Path], dict | None]:
     """The log files an argument names: itself, or a split run's directory's parts in index
-    order (and any .mcap the index does not list, by name); and the index, if any."""
+    order (and any .mcap the index does not list, by name); and the index, if any. LogError
+    for a directory whose index is not readable (`rigd replay DIR/*.mcap` reads the parts
+    without it)."""
     p = Path(arg)
     if not p.is_dir():
         return [p], None
-    index = None
     try:
-        index = json.loads((p / INDEX).read_text())
-    except (OSError, ValueError):
-        pass
-    listed = [p / e["file"] for e in (index or {}).get("files", []) if isinstance(e, dict)
-              and isinstance(e.get("file"), str)]
+        index = read_index(p)
+    except LogError as exc:
+        raise LogError(f"{exc} (name the parts to read them without it: {shown(p)}/"
+                       f"*.mcap)") from None
+    listed = [p / e["file"] for e in (index or {}).get("files", [])]
     rest = sorted(f for f in p.glob("*.mcap") if f not in listed)
-    files = [f for f in listed if f.exists()] + rest
+    files = [f for f in listed if os.path.lexists(f)] + rest
     if not files:
-        raise LogError(f"{p}: a directory without .mcap files")
+        raise LogError(f"{shown(p)}: a directory without .mcap files")
     return files, index
 
 
@@ -87,13 +158,15 @@ def join(parts: list[Log], indexes: dict[str, dict] | None = None) -> Log:
                      f"is here from t = {t0:.3f} s")
     index = (indexes or {}).get(first.path)
     end = dict(last.end) if last.end is not None else None
-    if end is not None and "run_samples" in end:  # the daemon's count, less the parts before
-        if index is not None:  # ... as the index counted them
-            before = sum(int(e.get("samples", 0)) for e in index.get("deleted", [])
-                         if isinstance(e, dict) and e.get("part", -1) < have[0])
-        else:  # ... or as their seq numbers say
-            before = int(head["seq"][0]) if len(head) else 0
-        end["samples"] = str(int(end["run_samples"]) - before)
+    run_samples = (end or {}).get("run_samples")  # decimal or "" (read.implausible_end)
+    if run_samples:
+        # the daemon's count, less the parts before: as the index counted them, or as their
+        # seq numbers say
+        before = sum(e["samples"] for e in index.get("deleted", []) if e["part"] < have[0]
+                     ) if index is not None else int(head["seq"][0]) if len(head) else 0
+        end["samples"] = str(int(run_samples) - before)
+    elif end is not None and "run_samples" in end:  # "": a daemon killed gave no count
+        del end["samples"]  # the last part's own count is not the run's
     meta = {k: v for k, v in first.meta.items() if k != "part"}
     samples = np.concatenate([lg.samples for lg in parts])
     path = str(Path(first.path).parent) if index is not None else "+".join(

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import json
 import mmap
-import os
 import re
 import struct
 import zlib
@@ -612,26 +611,31 @@ class Scan:
 
 def scan(path: str | Path) -> tuple[Scan, bool]:
     """Scan a file's records; (scan, still being written). LogError if it is not MCAP."""
+    from ..files import FileError, opened, shown
+
     p = Path(path)
     try:
-        f = open(p, "rb")
-    except OSError as exc:
-        raise LogError(f"{p}: cannot open: {exc.strerror or exc}") from None
-    with f:
-        writing = being_written(f)
-        size = os.fstat(f.fileno()).st_size
-        head = f.read(len(MAGIC))
-        if head != MAGIC[:len(head)]:
-            raise LogError(f"{p}: not an MCAP file (bad magic)")
-        if size <= len(MAGIC):
-            what = ("is empty" if not size else "holds only the MCAP magic"
-                    if size == len(MAGIC) else "ends inside the MCAP magic")
-            raise LogError(f"{p}: not a rigd log (the file {what}"
-                           + (": its writer is just starting)" if writing else ")"))
-        with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
-            sc = Scan(mm)
-            sc.run()
-            sc.mm = None
+        with opened(p, "log file", None) as (f, st):  # a FIFO would block, /dev/zero map
+            return _scan_open(f, st.st_size, shown(p))
+    except FileError as exc:
+        raise LogError(str(exc)) from None
+
+
+def _scan_open(f, size: int, p: str) -> tuple[Scan, bool]:
+    """scan() of an opened regular file of `size` bytes, named p in errors."""
+    writing = being_written(f)
+    head = f.read(len(MAGIC))
+    if head != MAGIC[:len(head)]:
+        raise LogError(f"{p}: not an MCAP file (bad magic)")
+    if size <= len(MAGIC):
+        what = ("is empty" if not size else "holds only the MCAP magic"
+                if size == len(MAGIC) else "ends inside the MCAP magic")
+        raise LogError(f"{p}: not a rigd log (the file {what}"
+                       + (": its writer is just starting)" if writing else ")"))
+    with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+        sc = Scan(mm)
+        sc.run()
+        sc.mm = None
     return sc, writing
 
 
@@ -675,6 +679,9 @@ def implausible_end(end: dict[str, str] | None) -> str:
         v = end.get(k)
         if v is not None and not (v.isascii() and v.isdigit()):
             return f"{k} = {v!r}"
+    v = end.get("run_samples")  # a split run's total; "" when the daemon was killed
+    if v and not (v.isascii() and v.isdigit()):
+        return f"run_samples = {v!r}"
     if end.get("closed", "true") not in END_CLOSED:
         return f"closed = {end['closed']!r}"
     return ""
