@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import itertools
 import shlex
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
 
+from .. import files
 from ..config import Config, ConfigError, key_path, loads, resolved
 from ..config.loader import format_validation
 from .spec import StudyFile, toml_value
@@ -84,12 +84,12 @@ def _shown(p: Path) -> str:
 
 
 def _read(path: Path, what: str) -> str:
+    """A study's file (the study file, its base config): a regular UTF-8 file of at most
+    rigd.files.MAX_BYTES; StudyError naming it otherwise (a FIFO, /dev/zero, a NUL)."""
     try:
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise StudyError(f"{path}: no such {what}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise StudyError(f"{path}: cannot read the {what}: {exc}") from None
+        return files.read_text(path, what, files.MAX_BYTES)
+    except files.FileError as exc:
+        raise StudyError(str(exc)) from None
 
 
 def load(path: str | Path, check_rows: bool = True) -> Study:
@@ -97,9 +97,9 @@ def load(path: str | Path, check_rows: bool = True) -> Study:
     value out of its bounds stops the study before any run (naming the row)."""
     path = Path(path)
     try:
-        raw = tomllib.loads(_read(path, "study file"))
-    except tomllib.TOMLDecodeError as exc:
-        raise StudyError(f"{path}: not valid TOML: {exc}") from None
+        raw = files.parse_toml(_read(path, "study file"), files.shown(path))
+    except files.FileError as exc:
+        raise StudyError(str(exc)) from None
     try:
         spec = StudyFile.model_validate(raw)
     except ValidationError as exc:

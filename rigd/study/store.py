@@ -14,7 +14,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .. import files
 from .plan import Study, StudyError
+
+MANIFEST_BYTES = 64 << 20  # the rows' --set lists: ~100 bytes a row, 10**5 rows and more
+RESULT_BYTES = 1 << 20  # one run's summary is a few kB
+MAX_DEPTH = 16  # the records are run summaries: a few levels
 
 
 def _manifest(study: Study) -> dict[str, Any]:
@@ -47,14 +52,14 @@ class Store:
         if fresh and self.runs.is_dir():
             for p in self.runs.glob("*.json"):
                 p.unlink()
-        if mpath.exists() and not fresh:
+        if os.path.lexists(mpath) and not fresh:
             try:
-                have = json.loads(mpath.read_text(encoding="utf-8"))
-            except (OSError, ValueError) as exc:
-                raise StudyError(f"{mpath}: unreadable ({exc}); use another --out, or --fresh "
-                                 f"to start over") from None
-            if have.get("rows") != want["rows"] or have.get("base_sha256") != want[
-                    "base_sha256"]:
+                have = files.load_json(mpath, "study manifest", MANIFEST_BYTES, MAX_DEPTH)
+            except files.FileError as exc:
+                raise StudyError(f"{exc}; use another --out, or --fresh to start over"
+                                 ) from None
+            if not isinstance(have, dict) or have.get("rows") != want["rows"] or have.get(
+                    "base_sha256") != want["base_sha256"]:
                 raise StudyError(f"{self.out} holds the results of a different study (its rows "
                                  f"or base config differ from {self.study.path}'s); use "
                                  f"another --out, or --fresh to discard them")
@@ -67,10 +72,11 @@ class Store:
         sets = {r.id: list(r.sets) for r in self.study.rows}
         for p in sorted(self.runs.glob("*.json")):
             try:
-                d = json.loads(p.read_text(encoding="utf-8"))
-                rid = int(d["id"])
-                ok = d["sets"] == sets.get(rid) and isinstance(d["record"], dict)
-            except (OSError, ValueError, KeyError, TypeError):
+                d = files.load_json(p, "study result", RESULT_BYTES, MAX_DEPTH)
+                rid = d["id"]
+                ok = type(rid) is int and d["sets"] == sets.get(rid) and isinstance(
+                    d["record"], dict)
+            except (files.FileError, KeyError, TypeError):
                 ok = False
             if not ok:  # cannot happen through write_atomic; a hand-edited or foreign file
                 print(f"rigd study: {p}: not a result of this study's rows; it is run again",
