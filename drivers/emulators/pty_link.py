@@ -162,6 +162,6 @@ def _record(fd: int) -> dict:
     """What the lock file says: the holder's pid, command and published target."""
     try:
         data = json.loads(os.pread(fd, 4096, 0) or b"{}")
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):  # 4 kB of `[` nest past the parser's stack
         return {}
     return data if isinstance(data, dict) else {}
