@@ -83,21 +83,12 @@ def _shown(p: Path) -> str:
         return str(p.resolve())
 
 
-def _read(path: Path, what: str) -> str:
-    """A study's file (the study file, its base config): a regular UTF-8 file of at most
-    rigd.files.MAX_BYTES; StudyError naming it otherwise (a FIFO, /dev/zero, a NUL)."""
-    try:
-        return files.read_text(path, what, files.MAX_BYTES)
-    except files.FileError as exc:
-        raise StudyError(str(exc)) from None
-
-
 def load(path: str | Path, check_rows: bool = True) -> Study:
     """Read and expand a study file. check_rows: validate every row's config now, so a sampled
     value out of its bounds stops the study before any run (naming the row)."""
     path = Path(path)
     try:
-        raw = files.parse_toml(_read(path, "study file"), files.shown(path))
+        raw = files.load_toml(path, "study file")
     except files.FileError as exc:
         raise StudyError(str(exc)) from None
     try:
@@ -105,7 +96,10 @@ def load(path: str | Path, check_rows: bool = True) -> Study:
     except ValidationError as exc:
         raise StudyError(format_validation(exc, str(path), raw)) from None
     base_path = (path.parent / spec.study.base)
-    text = _read(base_path, "base config (study.base)")
+    try:  # a regular UTF-8 file of at most files.MAX_BYTES (not a FIFO, /dev/zero, a NUL)
+        text = files.read_text(base_path, "base config")
+    except files.FileError as exc:
+        raise StudyError(f"{files.shown(path)}: study.base: {exc}") from None
     try:
         base = loads(text, spec.study.set, str(base_path))
     except ConfigError as exc:
