@@ -156,3 +156,23 @@ def load_toml(path: str | Path, what: str = "file", max_bytes: int = MAX_BYTES,
               max_depth: int = MAX_DEPTH) -> dict[str, Any]:
     """A regular file's TOML, bounded in bytes and depth; FileError otherwise."""
     return parse_toml(read_text(path, what, max_bytes), shown(path), max_depth)
+
+
+def write_atomic(path: str | Path, data: str | bytes, tmp: str | Path | None = None) -> None:
+    """path holds data, or what it held before, whatever kills the writer: data goes to tmp
+    (default: path + ".tmp"), is fsynced and renamed over path. Whatever is at tmp (a killed
+    writer's leftover, a FIFO that would block the open, a symlink) is removed and tmp created
+    anew (O_EXCL | O_NOFOLLOW), so the open never blocks nor writes elsewhere; OSError if tmp
+    or path cannot be (a directory there)."""
+    tmp = os.fspath(tmp if tmp is not None else f"{os.fspath(path)}.tmp")
+    try:
+        os.unlink(tmp)
+    except FileNotFoundError:
+        pass
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC,
+                 0o666)
+    with os.fdopen(fd, "wb") as f:
+        f.write(data.encode("utf-8") if isinstance(data, str) else data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)

@@ -23,6 +23,8 @@ import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from .. import files
+
 if TYPE_CHECKING:
     from ..config import Config
     from ..control.law import ControlLaw
@@ -97,12 +99,7 @@ def write(path: str, doc: dict[str, Any]) -> None:
     """Atomically: the old file or the new one survives any kill, never a mix."""
     d = os.path.dirname(os.path.abspath(path))
     os.makedirs(d, exist_ok=True)
-    tmp = f"{path}.tmp"
-    with open(tmp, "w") as f:
-        json.dump(doc, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    files.write_atomic(path, json.dumps(doc))
     fd = os.open(d, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -115,7 +112,6 @@ def load(path: str, cfg: Config) -> dict[str, Any]:
     regular file of at most MAX_BYTES (a FIFO, /dev/zero), not JSON, nested deeper than
     MAX_DEPTH, a checksum that does not match, a field of the wrong type (the checksum vouches
     for the bytes, not for who wrote them), or another config's."""
-    from .. import files
 
     if not os.path.lexists(path):
         raise NoState(f"state file {path}: no such file (nothing to resume from)")

@@ -35,6 +35,7 @@ import struct
 import sys
 import time
 
+from ..files import write_atomic
 from . import encoding
 from .encoding import CDR_LE, encode_event
 
@@ -260,13 +261,7 @@ class LogWriter:
         files = self.closed + ([] if final else [self.part.entry(False)])
         doc = {"format": INDEX_FORMAT, "stem": self.opts["stem"], "files": files,
                "deleted": self.deleted, "complete": final}
-        path = self._path(INDEX)
-        tmp = path + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(doc, f, indent=1)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
+        write_atomic(self._path(INDEX), json.dumps(doc, indent=1))
 
     def finish(self, end: dict | None) -> None:
         if end is None:

@@ -31,13 +31,9 @@ def _manifest(study: Study) -> dict[str, Any]:
             "rows": [{"id": r.id, "sets": list(r.sets)} for r in study.rows]}
 
 
-def write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+def write_atomic(path: Path, data: str | bytes) -> None:
+    """rigd.files.write_atomic through a temporary name of this process's own."""
+    files.write_atomic(path, data, path.with_name(f".{path.name}.{os.getpid()}.tmp"))
 
 
 class Store:

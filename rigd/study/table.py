@@ -62,9 +62,9 @@ def write(cols: dict[str, list[Any]], out: Path, stem: str = "results") -> tuple
     from .store import write_atomic
 
     pq_path, csv_path = out / f"{stem}.parquet", out / f"{stem}.csv"
-    tmp = pq_path.with_name(f".{stem}.parquet.tmp")
-    pq.write_table(to_arrow(cols), tmp)
-    tmp.replace(pq_path)
+    sink = io.BytesIO()
+    pq.write_table(to_arrow(cols), sink)
+    write_atomic(pq_path, sink.getvalue())
     sink = io.BytesIO()
     pcsv.write_csv(to_arrow(cols, nan_null=True), sink)
     write_atomic(csv_path, sink.getvalue().decode("utf-8"))
