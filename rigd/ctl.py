@@ -116,13 +116,16 @@ def request(args) -> tuple[str, dict]:
 
 def connect(args):
     from .api.client import Client
-    from .api.paths import find, read_token
+    from .api.paths import EndpointError, find, read_token
 
     if args.tcp is not None:
         if not args.token_file:
             raise ValueError("--tcp needs --token-file")
-        return Client(tcp=("127.0.0.1", args.tcp), token=read_token(args.token_file),
-                      timeout_s=args.timeout)
+        try:  # a token file that is not one is bad input, not a link fault
+            token = read_token(args.token_file, "--token-file")
+        except EndpointError as exc:
+            raise ValueError(str(exc)) from None
+        return Client(tcp=("127.0.0.1", args.tcp), token=token, timeout_s=args.timeout)
     path = args.socket or find(args.pid)
     return Client(path, timeout_s=args.timeout)
 

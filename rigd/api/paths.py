@@ -85,9 +85,11 @@ def clear_stale(path: Path) -> None:
     raise EndpointError(f"api: another daemon listens on {path}")
 
 
-def read_token(path: str) -> str:
+def read_token(path: str, key: str = "api.token_file") -> str:
     """The token in `path`: a regular file of the owner's alone (not a FIFO, which would block
-    the start, nor a device), at least 16 characters, at most TOKEN_BYTES."""
+    the start, nor a device), at least 16 printable characters (it goes into a header and a
+    page), at most TOKEN_BYTES. key: what named the file, for the error (rigd ctl's
+    --token-file)."""
     from .. import files
 
     try:
@@ -95,12 +97,16 @@ def read_token(path: str) -> str:
             data = files.read_open(f, path, "token file", TOKEN_BYTES)
         text = files.decode(data, files.shown(path)).strip()
     except files.FileError as exc:
-        raise EndpointError(f"api.token_file: {exc}") from None
+        raise EndpointError(f"{key}: {exc}") from None
+    name = files.shown(path)
     if st.st_mode & 0o077:
-        raise EndpointError(f"api.token_file: {path} has mode {stat.S_IMODE(st.st_mode):04o}: "
-                            f"others can read the token (chmod 600 {path})")
+        raise EndpointError(f"{key}: {name} has mode {stat.S_IMODE(st.st_mode):04o}: "
+                            f"others can read the token (chmod 600 {name})")
+    if not text.isprintable():
+        raise EndpointError(f"{key}: {name} holds a control character (a NUL, a newline "
+                            f"inside, ...); a token is one line of printable text")
     if len(text) < 16:
-        raise EndpointError(f"api.token_file: {path} holds {len(text)} character(s); a token "
+        raise EndpointError(f"{key}: {name} holds {len(text)} character(s); a token "
                             f"needs at least 16")
     return text
 
