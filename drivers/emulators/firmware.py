@@ -19,12 +19,14 @@ import random
 import threading
 from pathlib import Path
 
+from rigd import files
 from rigd.drivers.serial.config import SerialDriverConfig
 
 from . import avr as avr_mod
 from .pty_link import PublishedPty
 from .rig import EmulatedRig, Log, stdout_log
 
+ELF_BYTES = 16 << 20  # the MCU's flash is 32 kB; an ELF with its debug sections a few MB
 LINE_FAULTS = {"silent": "mute", "garbage": "noise", "bad_checksum": "flip"}  # the wire's
 LINE_SAYS = {"mute": "drops the device's bytes", "noise": "turns the device's bytes to noise",
              "flip": "flips a bit in each of the device's frames"}
@@ -92,10 +94,13 @@ class FirmwareEmulator:
         OSError when the firmware or the harness is not built, or simavr refuses the ELF."""
         fw = self.fw
         why = avr_mod.missing() if self.elf == avr_mod.ELF else None
-        if why is None and not self.elf.exists():
-            why = f"firmware ELF {self.elf} does not exist"
         if why is not None:
             raise OSError(why)
+        try:  # simavr would wait on a FIFO there, or read /dev/zero without end
+            with files.opened(self.elf, "firmware ELF", ELF_BYTES):
+                pass
+        except files.FileError as exc:
+            raise OSError(str(exc)) from None
         try:
             self.mcu = avr_mod.Avr(self.elf, fw.mcu, fw.f_cpu_hz, fw.vcc_v, fw.avcc_v, fw.aref_v)
         except avr_mod.AvrError as exc:
