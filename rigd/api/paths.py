@@ -18,6 +18,9 @@ import stat
 from pathlib import Path
 
 
+TOKEN_BYTES = 4096  # a token is 16 characters or more; the hello's token field takes 4096
+
+
 class EndpointError(Exception):
     """The endpoint cannot be set up; the message is for the user (a config problem)."""
 
@@ -120,19 +123,28 @@ def clear_stale(path: Path) -> None:
     raise EndpointError(f"api: another daemon listens on {path}")
 
 
-def read_token(path: str) -> str:
-    """The token in `path`: a file of the owner's alone, at least 16 characters."""
+def read_token(path: str, key: str = "api.token_file") -> str:
+    """The token in `path`: a regular file of the owner's alone (not a FIFO, which would block
+    the start, nor a device), at least 16 printable characters (it goes into a header and a
+    page), at most TOKEN_BYTES. key: what named the file, for the error (rigd ctl's
+    --token-file)."""
+    from .. import files
+
     try:
-        st = os.stat(path)
-        text = Path(path).read_text(encoding="utf-8").strip()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise EndpointError(f"api.token_file: cannot read {path}: "
-                            f"{getattr(exc, 'strerror', None) or exc}") from None
+        with files.opened(path, "token file", TOKEN_BYTES) as (f, st):
+            data = files.read_open(f, path, "token file", TOKEN_BYTES)
+        text = files.decode(data, files.shown(path)).strip()
+    except files.FileError as exc:
+        raise EndpointError(f"{key}: {exc}") from None
+    name = files.shown(path)
     if st.st_mode & 0o077:
-        raise EndpointError(f"api.token_file: {path} has mode {stat.S_IMODE(st.st_mode):04o}: "
-                            f"others can read the token (chmod 600 {path})")
+        raise EndpointError(f"{key}: {name} has mode {stat.S_IMODE(st.st_mode):04o}: "
+                            f"others can read the token (chmod 600 {name})")
+    if not text.isprintable():
+        raise EndpointError(f"{key}: {name} holds a control character (a NUL, a newline "
+                            f"inside, ...); a token is one line of printable text")
     if len(text) < 16:
-        raise EndpointError(f"api.token_file: {path} holds {len(text)} character(s); a token "
+        raise EndpointError(f"{key}: {name} holds {len(text)} character(s); a token "
                             f"needs at least 16")
     return text
 

@@ -11,13 +11,13 @@ from __future__ import annotations
 import itertools
 import math
 import shlex
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
 from pydantic import ValidationError
 
+from .. import files
 from ..config import Config, ConfigError, key_path, loads, resolved
 from ..config.loader import format_validation
 from .spec import StudyFile, toml_value
@@ -88,15 +88,6 @@ def _shown(p: Path) -> str:
         return str(p.resolve())
 
 
-def _read(path: Path, what: str) -> str:
-    try:
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise StudyError(f"{path}: no such {what}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise StudyError(f"{path}: cannot read the {what}: {exc}") from None
-
-
 def load(path: str | Path, check_rows: bool = True,
          say: Callable[[str], None] | None = None) -> Study:
     """Read and expand a study file. check_rows: validate every row's config now, so a sampled
@@ -104,15 +95,18 @@ def load(path: str | Path, check_rows: bool = True,
     first when that takes a while."""
     path = Path(path)
     try:
-        raw = tomllib.loads(_read(path, "study file"))
-    except tomllib.TOMLDecodeError as exc:
-        raise StudyError(f"{path}: not valid TOML: {exc}") from None
+        raw = files.load_toml(path, "study file")
+    except files.FileError as exc:
+        raise StudyError(str(exc)) from None
     try:
         spec = StudyFile.model_validate(raw)
     except ValidationError as exc:
         raise StudyError(format_validation(exc, str(path), raw)) from None
     base_path = (path.parent / spec.study.base)
-    text = _read(base_path, "base config (study.base)")
+    try:  # a regular UTF-8 file of at most files.MAX_BYTES (not a FIFO, /dev/zero, a NUL)
+        text = files.read_text(base_path, "base config")
+    except files.FileError as exc:
+        raise StudyError(f"{files.shown(path)}: study.base: {exc}") from None
     try:
         base = loads(text, spec.study.set, str(base_path))
     except ConfigError as exc:
