@@ -73,8 +73,9 @@ def test_sighup_applies_live_keys_refuses_the_rest_and_survives_a_bad_file(tmp_p
         cfg.write_text(text.replace("C = 1.3", "C = -5"))  # invalid: C > 0
         p.send_signal(signal.SIGHUP)
         time.sleep(2.0)
-        # a safety threshold, live: the tanks have filled above the new level_high
-        cfg.write_text(text + "[safety]\nlevel_high = 0.5\n")
+        # a safety threshold, live: the tanks have filled above the new level_high (the
+        # reference lowered with it: a reference beyond level_high is refused)
+        cfg.write_text(text.replace("value = 8.0", "value = 0.4") + "[safety]\nlevel_high = 0.5\n")
         p.send_signal(signal.SIGHUP)
         out, err = p.communicate(timeout=60)
     finally:

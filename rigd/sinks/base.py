@@ -40,6 +40,10 @@ from ..record import fields
 Report = Callable[[float, str, str, str], None]  # (t, severity, code, message): Loop.event
 QUEUE_BYTES = 8 << 20  # a sink's queue, unless it is given another bound
 RESERVE_BYTES = 1 << 20  # beyond it, for the way out: the safe sample and the ending events
+# On the virtual clock the loop waits for the worker anyway (back-pressure), so a long queue
+# gains nothing and only lengthens the drain at the way out: on a CPU-starved machine the
+# writer could not empty 16 MB within safety.shutdown_s and the log was abandoned
+VIRTUAL_QUEUE_BYTES = 1 << 20
 EVENT_BYTES = 64  # an event's bytes besides its strings (times, lengths, framing)
 REPORT_S = 1.0  # at most one <name>_dropped event a second while batches are dropped
 
@@ -75,6 +79,8 @@ class QueueSink:
         self._t = self.fields.index("t")
         self.virtual = virtual
         self._rec_bytes = rec_bytes or 8 * len(self.fields)
+        if virtual:
+            queue_bytes = min(queue_bytes, VIRTUAL_QUEUE_BYTES)
         self._limit, self._reserve = max(1, queue_bytes), reserve_bytes
         self._push_bytes = max(1, self._limit // 4)  # a batch is handed over at this size
         self._batch = max(1, min(batch, self._push_bytes // self._rec_bytes))

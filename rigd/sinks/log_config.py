@@ -31,7 +31,8 @@ class LogConfig(Params):
     queue_mb: float = Field(16.0, ge=0.1, le=1024.0, description="the log's queue between "
                             "the tick and the writer, bounded by bytes [MB] (wall clock: a "
                             "full queue drops and counts, never waits; the way out's last "
-                            "sample and events have room reserved beyond it)")
+                            "sample and events have room reserved beyond it; virtual clock: "
+                            "at most 1 MB, the loop waits for the writer)")
     stall_s: float = Field(2.0, gt=0.0, le=WAIT_S, description="a log writer that makes no "
                            "progress (no CPU time) for this long [s] while data waits for it "
                            "has failed (stopped or hung): the loop stops waiting for it "
