@@ -140,5 +140,5 @@ def controls(cfg: Config, loop: Loop, sinks: list[QueueSink],
         return None
     from .api.commands import Controls
 
-    logs = [str(s.path) for s in sinks if getattr(s, "name", "") == "mcap"]
+    logs = [s.location for s in sinks if getattr(s, "name", "") == "mcap"]
     return Controls(cfg, loop, logs[0] if logs else None)

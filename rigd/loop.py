@@ -101,6 +101,7 @@ class RunResult:
     abandoned: list[str] = field(default_factory=list)  # threads given up on the way out
     # what the MCAP log's queue dropped, counted where it dropped them (rigd.sinks.base)
     log_dropped: dict = field(default_factory=lambda: {"samples": 0, "events": 0})
+    log: str | None = None  # where the MCAP log is: its file, or a split log's directory
 
     def histograms(self) -> dict[str, Histogram]:
         """The timing histograms by TickTimes.NAMES: what a tick's timing row folds into."""

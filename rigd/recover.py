@@ -78,11 +78,28 @@ def recover(src: str | Path, dst: str | Path) -> dict[str, object]:
             "stopped": log.truncated, "losses": losses, "skipped": log.damage.counts()}
 
 
+def split_refusal(src: Path) -> str:
+    """What to do with a split run's name: recover works on one file, and a crash leaves at
+    most the last part unsealed (replay and identify read the parts as they are)."""
+    from .files import shown
+    from .sinks.parts import files_of
+
+    files, _ = files_of(src)
+    return (f"{shown(src)}/ is a split log of {len(files)} part(s); recover one part at a time "
+            f"(a crash leaves the last one unsealed): rigd recover {shown(files[-1])} -o "
+            f"{files[-1].stem}-recovered.mcap")
+
+
 def main(args) -> int:
+    from .sinks.parts import resolve
     from .sinks.read import LogError
 
     try:
-        r = recover(args.log, args.output)
+        src = resolve(args.log)  # runs/x.mcap logged split is the directory runs/x/
+        if src.is_dir():
+            print(f"rigd recover: {split_refusal(src)}", file=sys.stderr)
+            return EXIT_USAGE
+        r = recover(src, args.output)
     except FileExistsError:
         print(f"rigd recover: {args.output} exists; choose a new output file", file=sys.stderr)
         return EXIT_USAGE

@@ -11,6 +11,7 @@ come from the span of the logged wall times; CPU use and real-time settings stay
 from __future__ import annotations
 
 import re
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .console import say
@@ -116,6 +117,7 @@ def result_of(log: Log, cfg) -> Any:
         res.wall_time_s = float(s["wall_ns"][-1] - s["wall_ns"][0]) * 1e-9
     res.events = EventLog(Event(*e) for e in log.events)  # bounded as the live run's
     res.log_dropped = dropped_of(log)
+    res.log = log.path + ("/" if Path(log.path).is_dir() else "")
     res.stop_reason, res.exit_code = _ending(log.events)
     if log.end is None or log.end.get("closed") == "false":
         why = "still being written" if log.writing else "daemon killed?"

@@ -141,8 +141,12 @@ class _Run:
                 for s in self.own:
                     s.start(loop.event)
                     self.started.append(s)
-            log = next((s.path for s in self.own if s.name == "mcap"), None)
-            self.service = daemon.attach(cfg, loop, resume, log, self.controls)
+            log = next((s for s in self.own if s.name == "mcap"), None)
+            if log is not None:
+                res.log = log.location
+                if self.stopper is not None:  # the daemon: say where its log goes, at once
+                    say(f"rigd: logging to {log.location}")
+            self.service = daemon.attach(cfg, loop, resume, log and log.path, self.controls)
             if loop.supervisor is not None:
                 loop.supervisor.watch(self.own)  # on_log_failure: a dead MCAP log stops or not
             rt = Realtime(RtSettings.from_loop(cfg.loop), wall=cfg.loop.clock != "virtual")

@@ -36,6 +36,7 @@ def summarise(cfg: Config, res: RunResult) -> dict[str, Any]:
         "events_omitted": getattr(res.events, "omitted", 0),  # past rigd.events' bound
         "commands_omitted": getattr(res.events, "omitted_commands", 0),  # of those, cmd_*
         "log_dropped": dict(res.log_dropped),  # lost to the log's full queue, counted
+        "log": res.log,  # where the MCAP log is (a file, or a split log's directory), or None
     }
 
 
@@ -88,6 +89,8 @@ def render(s: dict[str, Any]) -> str:
         if applied > 50:
             lines.append(f"  ... {applied - 50} more (rigd replay --json lists every event)")
     warn = [e for e in s["events"] if e["severity"] != "info"]
+    if s.get("log"):
+        lines.append(f"log: {s['log']}")
     lost = s.get("log_dropped") or {}
     if lost.get("samples") or lost.get("events"):
         lines.append(f"log: {lost['samples']} samples and {lost['events']} events dropped to "

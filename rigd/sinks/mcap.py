@@ -133,6 +133,8 @@ class McapSink(QueueSink):
             opts.update(asdict(split), dir=str(d), stem=d.name, first=self.path.name)
         self.directory = self.path.parent
         self.split_on = split.on
+        # where the log is, as the start line and the summary say: the file, or the directory
+        self.location = f"{self.directory}/" if split.on else str(self.path)
         self._args = (compression, str(flush_s), str(chunk_size), json.dumps(opts))
         self._split, self._chunk = split, chunk_size
         try:

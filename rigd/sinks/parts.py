@@ -86,12 +86,23 @@ def read_index(d: Path) -> dict | None:
     return check_index(doc, shown(path))
 
 
-def files_of(arg: str | Path) -> tuple[list[Path], dict | None]:
-    """The log files an argument names: itself, or a split run's directory's parts in index
-    order (and any .mcap the index does not list, by name); and the index, if any. LogError
-    for a directory whose index is not readable (`rigd replay DIR/*.mcap` reads the parts
-    without it)."""
+def resolve(arg: str | Path) -> Path:
+    """The log a user's name means: the name itself if it exists, else, for X.mcap, the split
+    log directory X/ the daemon wrote for `--log X.mcap` (so every command opens a run by the
+    name it was logged under, split or not)."""
     p = Path(arg)
+    if os.path.lexists(p) or p.suffix != ".mcap":
+        return p
+    d = p.with_suffix("")
+    return d if d.is_dir() and (os.path.lexists(d / INDEX) or any(d.glob("*.mcap"))) else p
+
+
+def files_of(arg: str | Path) -> tuple[list[Path], dict | None]:
+    """The log files an argument names (resolve): itself, or a split run's directory's parts in
+    index order (and any .mcap the index does not list, by name); and the index, if any.
+    LogError for a directory whose index is not readable (`rigd replay DIR/*.mcap` reads the
+    parts without it)."""
+    p = resolve(arg)
     if not p.is_dir():
         return [p], None
     try:

@@ -640,8 +640,17 @@ def _scan_open(f, size: int, p: str) -> tuple[Scan, bool]:
 
 
 def read_log(path: str | Path) -> Log:
-    """Every record of a rigd log that checks out; raises LogError for a file that is not one."""
-    return log_of(path, *scan(path))
+    """Every record of a rigd log that checks out; raises LogError for a file that is not one.
+    A split run is read by its directory or by the name it was logged under (`--log X.mcap`
+    wrote X/), its parts joined (rigd.sinks.parts)."""
+    from .parts import read_logs, resolve
+
+    if not resolve(path).is_dir():
+        return log_of(path, *scan(path))
+    (log, *more) = read_logs([str(path)])
+    if more:
+        raise LogError(f"{path}: holds {1 + len(more)} runs; name one of its files")
+    return log
 
 
 def log_of(path: str | Path, sc: Scan, writing: bool) -> Log:
