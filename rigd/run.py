@@ -66,6 +66,8 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (),
         return run.execute(sinks, progress)
     finally:
         run.close_endpoint(None, 0.0)  # every way out: a start-up that ended early too
+        if run.dirlock is not None:  # after the log is sealed: the directory is free again
+            run.dirlock.release()
         if run.timer is not None:
             run.timer.cancel()
         if stopper is not None:
@@ -87,6 +89,7 @@ class _Run:
         self.endpoint = None  # rigd.api.server.Endpoint: the control socket ([api])
         self.controls = None  # rigd.api.commands.Controls: the command path it feeds
         self.service = None  # rigd.service.daemon.Service: notify, state, reload
+        self.dirlock = None  # rigd.service.dirlock.DirLock: the daemon's claim on its log dir
         self.call_s = cfg.safety.watchdog_s or 1.0
         self.timer: threading.Timer | None = None  # the way out's hard deadline (daemon)
         self._exiting = threading.Lock()
@@ -103,13 +106,17 @@ class _Run:
         cfg, res, stage = self.cfg, self.res, "start-up (log)"
         from .api.paths import EndpointError
         from .service import daemon
+        from .service.dirlock import DirLockError
         from .service.state import StateError
 
+        live: list = []
         try:
             try:
                 resume = daemon.prepare(cfg)  # a state file refused: before the rig is touched
+                if self.stopper is not None:  # the daemon: its log directory is claimed
+                    self.dirlock, live = daemon.claim(cfg)
                 self.endpoint = build.endpoint(cfg)  # [api]: bound before the rig is touched
-            except (StateError, EndpointError) as exc:
+            except (StateError, EndpointError, DirLockError) as exc:
                 res.exit_code, res.stop_reason = EXIT_USAGE, str(exc)
                 return None, res
             try:
@@ -146,7 +153,10 @@ class _Run:
                 res.log = log.location
                 if self.stopper is not None:  # the daemon: say where its log goes, at once
                     say(f"rigd: logging to {log.location}")
-            self.service = daemon.attach(cfg, loop, resume, log and log.path, self.controls)
+            if self.dirlock is not None and log is not None:
+                self.dirlock.write(log.location)
+            self.service = daemon.attach(cfg, loop, resume, log and log.path, self.controls,
+                                         live)
             if loop.supervisor is not None:
                 loop.supervisor.watch(self.own)  # on_log_failure: a dead MCAP log stops or not
             rt = Realtime(RtSettings.from_loop(cfg.loop), wall=cfg.loop.clock != "virtual")

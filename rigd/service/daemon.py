@@ -19,9 +19,11 @@ from __future__ import annotations
 import queue
 import threading
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
 from ..console import say
+from ..files import shown
 from ..summary import render
 from .notify import Notifier
 from .reload import reload
@@ -176,11 +178,29 @@ def prepare(cfg: Config) -> Resume:
     return Resume(body, path)
 
 
+def log_dir(cfg: Config) -> Path:
+    """The directory that holds the run's log (its file, or a split log's directory)."""
+    return Path(cfg.log.path).parent if cfg.log.path else Path(cfg.log.dir)
+
+
+def claim(cfg: Config):
+    """The daemon's lock on its log directory (rigd.service.dirlock) and the live daemons
+    already logging there; (None, []) without a log. DirLockError if one of them writes this
+    run's log file or state file."""
+    from .dirlock import claim as claim_dir
+
+    if not cfg.log.enabled:
+        return None, []
+    state = cfg.state.file(cfg.log.dir) if cfg.state.every_s > 0 else ""
+    return claim_dir(log_dir(cfg), cfg.log.path, state)
+
+
 def attach(cfg: Config, loop: Loop, resume: Resume, log_path=None,
-           controls: Controls | None = None) -> Service:
+           controls: Controls | None = None, live: list | None = None) -> Service:
     """The service part of a run: the resumed state put in place, the predecessor's log looked
-    at, the notifier and the state writer, and Loop.service set. `controls`: the loop's
-    command path (the daemon's reload and summary take it)."""
+    at (and `live`, the other daemons logging beside this one, said), the notifier and the
+    state writer, and Loop.service set. `controls`: the loop's command path (the daemon's
+    reload and summary take it)."""
     from ..api.transfer import shifted
     from . import predecessor
     from .state import restore
@@ -198,8 +218,14 @@ def attach(cfg: Config, loop: Loop, resume: Resume, log_path=None,
                    f"time {b['rig_time_s']:.3f} s of run {b['run']}): {b['controller']['kind']} "
                    f"state {b['controller']['state']}, references from t = {offset:.3f} s; "
                    f"closed loop from the first reading that passes the checks")
+    from .dirlock import who
+
+    for h in live or ():
+        loop.event(0.0, "warning", "log_dir_shared", f"another daemon, {who(h)}, is logging "
+                   f"in {shown(log_dir(cfg))} too (to {shown(h.get('log') or '?')}): a live "
+                   f"run, not a crashed one")
     if cfg.log.enabled:
-        crash = predecessor.check(cfg.log.dir, log_path)
+        crash = predecessor.check(log_dir(cfg), log_path)
         if crash:
             loop.event(0.0, "warning", "predecessor_crashed", crash)
     writer = None

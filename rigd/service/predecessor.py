@@ -1,8 +1,10 @@
 """At start: was the previous run in the log directory ended by a crash? Its log says so, and
 the new run reports it (an event), so a restart after a SIGKILL or a power cut is never silent.
 
-Only the newest other entry of log.dir is looked at (names sort by start time), and only its
-end: the footer and the summary's metadata (a seek, not a read of a day of samples).
+Only the newest other entry of the log's directory is looked at (names sort by start time), and
+only its end: the footer and the summary's metadata (a seek, not a read of a day of samples).
+An entry a writer still holds its lock on is a live run (another daemon logging beside this
+one, rigd.service.dirlock), not a predecessor, and is passed over.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ def check(log_dir: str | Path, current: Path | None) -> str | None:
     except OSError:
         return None
     mine = {current, current.parent} if current is not None else set()
-    older = [p for p in entries if p not in mine]
+    older = [p for p in entries if p not in mine and not live(p)]
     if not older:
         return None
     last = older[-1]
@@ -42,6 +44,23 @@ def check(log_dir: str | Path, current: Path | None) -> str | None:
             why or "its index was not completed")
     why = _file_end(last)
     return f"the previous run ended without closing its log: {why}" if why else None
+
+
+def live(entry: Path) -> bool:
+    """Whether a log writer holds its lock on the entry (a file, or a split log's newest part):
+    a run still being written, by a live daemon or by a writer sealing after it, never a
+    crashed one to recover."""
+    from ..files import FileError, opened
+    from ..sinks.read import being_written
+
+    part = max(entry.glob("*.mcap"), default=None) if entry.is_dir() else entry
+    if part is None:
+        return False
+    try:
+        with opened(part, "log file", None) as (f, _):
+            return being_written(f)
+    except FileError:
+        return False
 
 
 def _file_end(path: Path) -> str | None:
