@@ -1,0 +1,98 @@
+"""The README's lab quick start runs as written, with its log paths: every `rigd` command of
+its steps, taken from README.md itself (its sh blocks and inline commands, in order), on the
+simulated rig: the test stands in for the user at step 2 (filling in `lab.toml`'s [driver])
+with the simulated rig and the virtual clock, and keeps the rest of the template, split logs
+(`split_s = 3600`) included. A run the README leaves without an end gets `--duration`; the
+live-only commands (`rigd emulate`, `rigd ctl`) are left to the tests of those. Real
+processes, each bounded; no network, no hardware."""
+
+import os
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+LIVE_ONLY = ("rigd emulate", "rigd ctl")  # a rehearsal on the emulated module; live commands
+UNBOUNDED_S = "120"  # the --duration given to a README run that runs until stopped
+
+
+def section(text: str, title: str) -> str:
+    start = text.index(f"## {title}")
+    end = text.find("\n## ", start + 1)
+    return text[start:end if end > 0 else None]
+
+
+def commands(text: str) -> list[str]:
+    """The shell commands of a README section, in order: each line of a ```sh block
+    (backslash continuations joined, comments dropped) and each inline `rigd ...` or `cp ...`;
+    an inline `--option` right after a `rigd replay` command is that command with it."""
+    out: list[str] = []
+    for m in re.finditer(r"```sh\n(.*?)```|`([^`\n]+)`", text, re.S):
+        if m.group(1) is not None:
+            joined = re.sub(r"\\\n\s*", " ", m.group(1))
+            out += [shlex.join(shlex.split(line, comments=True)) for line in joined.splitlines()
+                    if line.strip()]
+        elif m.group(2).startswith(("rigd ", "cp ")):
+            out.append(m.group(2))
+        elif m.group(2).startswith("--") and out and out[-1].startswith("rigd replay "):
+            out.append(f"{out[-1].split(' --')[0]} {m.group(2)}")
+    return [c for c in out if c and not c.startswith(LIVE_ONLY)]
+
+
+def simulated(lab: Path) -> None:
+    """Step 2 done for the simulated rig: [driver] is the simulated rig with the valve shut
+    (step 4 says so), the loop on the virtual clock; every other key as the template has it."""
+    text = lab.read_text()
+    text = text[:text.index("\n[driver]\n")] + '\n[driver]\nkind = "sim"\n\n' \
+        '[driver.coupling]\nmode = "off"\n'
+    lab.write_text(text.replace('clock = "wall"', 'clock = "virtual"', 1))
+
+
+def argv(cmd: str) -> list[str]:
+    words = shlex.split(cmd)
+    if words[0] == "rigd":
+        words = [sys.executable, "-m", "rigd", *words[1:]]
+        runs = "--log" in words  # a run: the README's steps all name their log
+        if runs and "--duration" not in words:
+            words += ["--duration", UNBOUNDED_S]
+    return words
+
+
+def test_the_readme_names_its_log_path_commands():
+    cmds = commands(section(README.read_text(), "Lab quick start"))
+    want = ["rigd check --config lab.toml", "rigd identify runs/id.mcap",
+            "rigd replay runs/pi.mcap", "rigd replay runs/pi.mcap --plot runs/pi.png"]
+    assert all(w in cmds for w in want), cmds
+    assert [c for c in cmds if "--log runs/" in c] and cmds[0].startswith("cp "), cmds
+
+
+@pytest.mark.skipif(shutil.which("cp") is None, reason="needs cp")
+def test_the_lab_quick_start_runs_as_written(tmp_path):
+    shutil.copytree(ROOT / "config", tmp_path / "config")
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "RIGD_LOG_DIR": "runs"}
+    done = []
+    for cmd in commands(section(README.read_text(), "Lab quick start")):
+        r = subprocess.run(argv(cmd), cwd=tmp_path, env=env, capture_output=True, text=True,
+                           timeout=300)
+        assert r.returncode == 0 and "Traceback" not in r.stderr, f"{cmd}\n{r.stderr[-2000:]}"
+        if cmd.startswith("cp "):
+            simulated(tmp_path / "lab.toml")
+        m = re.search(r"--log (runs/(\w+))\.mcap", cmd)
+        if m:  # a split log, said where it is at the start and in the summary
+            where = f"{m.group(1)}/"
+            assert f"rigd: logging to {where}" in r.stderr.splitlines(), r.stderr
+            assert f"log: {where}" in r.stdout.splitlines(), r.stdout
+            assert (tmp_path / where / f"{m.group(2)}-00000.mcap").is_file()
+        if cmd.startswith("rigd identify"):
+            assert "[model]" in r.stdout, r.stdout
+        if cmd == "rigd replay runs/pi.mcap":
+            assert "rigd run: pi," in r.stdout and "log: runs/pi/" in r.stdout, r.stdout
+        done.append(cmd)
+    outputs = ("runs/pi.png", "runs/pi.csv", "runs/pi.rrd")
+    assert all((tmp_path / f).stat().st_size > 0 for f in outputs), done
