@@ -199,7 +199,8 @@ def test_logs_written_before_the_wall_clock_timeline_still_replay(runs, tmp_path
         for rec in make_reader(open(src, "rb")).iter_metadata():
             w.add_metadata(rec.name, dict(rec.metadata))
         w.finish()
-    a, b = summary_of(read_log(src)), summary_of(read_log(old))
+    a, b = ({k: v for k, v in summary_of(read_log(f)).items() if k != "log"}  # its name
+            for f in (src, old))
     assert json.loads(json.dumps(a)) == json.loads(json.dumps(b))
     counts = recover(old, tmp_path / "copy.mcap")
     assert counts["stopped"] is None and counts["messages"] > len(read_log(old).samples)
