@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     from ..api.commands import Controls
     from ..config import Config
     from ..loop import Loop
+    from .dirlock import DirLock
 
 STATUS_S = 2.0
 CLOSE_S = 2.0  # the service's share of the way out: the helper thread, then the last state
@@ -183,7 +184,7 @@ def log_dir(cfg: Config) -> Path:
     return Path(cfg.log.path).parent if cfg.log.path else Path(cfg.log.dir)
 
 
-def claim(cfg: Config):
+def claim(cfg: Config) -> tuple[DirLock | None, list[dict]]:
     """The daemon's lock on its log directory (rigd.service.dirlock) and the live daemons
     already logging there; (None, []) without a log. DirLockError if one of them writes this
     run's log file or state file."""
@@ -203,6 +204,7 @@ def attach(cfg: Config, loop: Loop, resume: Resume, log_path=None,
     reload and summary take it)."""
     from ..api.transfer import shifted
     from . import predecessor
+    from .dirlock import who
     from .state import restore
 
     offset = 0.0
@@ -218,8 +220,6 @@ def attach(cfg: Config, loop: Loop, resume: Resume, log_path=None,
                    f"time {b['rig_time_s']:.3f} s of run {b['run']}): {b['controller']['kind']} "
                    f"state {b['controller']['state']}, references from t = {offset:.3f} s; "
                    f"closed loop from the first reading that passes the checks")
-    from .dirlock import who
-
     for h in live or ():
         loop.event(0.0, "warning", "log_dir_shared", f"another daemon, {who(h)}, is logging "
                    f"in {shown(log_dir(cfg))} too (to {shown(h.get('log') or '?')}): a live "
