@@ -87,7 +87,7 @@ def _live(d: Path, name: str) -> subprocess.Popen:
     """A wall-clock daemon logging to runs/<name>.mcap, writing its state file; returned once it
     has said where it logs (so its lock is held)."""
     p = subprocess.Popen([*RIGD, "--set", "loop.clock=wall", "--set", "state.every_s=1",
-                          "--set", "api.enabled=false", "--duration", "90",
+                          "--set", "api.enabled=false", "--duration", "300",
                           "--log", f"runs/{name}.mcap"], cwd=d, env=ENV,
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     sel = selectors.DefaultSelector()

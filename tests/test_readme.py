@@ -47,10 +47,14 @@ def commands(text: str) -> list[str]:
 
 def simulated(lab: Path) -> None:
     """Step 2 done for the simulated rig: [driver] is the simulated rig with the valve shut
-    (step 4 says so), the loop on the virtual clock; every other key as the template has it."""
+    (step 4 says so), the loop on the virtual clock; every other key as the template has it,
+    but the way out's deadline: on the virtual clock the loop runs far ahead of the log writer
+    (nice 10), which a loaded machine can starve for longer than the 10 s default."""
     text = lab.read_text()
     text = text[:text.index("\n[driver]\n")] + '\n[driver]\nkind = "sim"\n\n' \
         '[driver.coupling]\nmode = "off"\n'
+    text = text.replace("ramp_down_s = 1.0", "ramp_down_s = 1.0\nshutdown_s = 60.0", 1)
+    assert "shutdown_s = 60.0" in text and 'clock = "wall"' in text
     lab.write_text(text.replace('clock = "wall"', 'clock = "virtual"', 1))
 
 
