@@ -31,9 +31,9 @@ def register(sub) -> None:
     c.add_argument("--timeout", type=float, default=10.0, metavar="S",
                    help="give up on a reply after S seconds (default 10)")
     s = c.add_subparsers(dest="ctl_command", metavar="COMMAND", required=True)
-    s.add_parser("status", help="state, mode, law, gains, references, last sample, loop")
+    s.add_parser("status", help="state, phase, law, gains, references, last sample, loop")
     s.add_parser("summary", help="the run summary so far")
-    w = s.add_parser("watch", help="a live one-line view: levels, commands, mode, lateness")
+    w = s.add_parser("watch", help="a live one-line view: phase, levels, commands, lateness")
     w.add_argument("--rate", type=float, default=5.0, metavar="HZ", help="updates per second")
     w.add_argument("--count", type=int, default=0, metavar="N", help="stop after N updates "
                    "(default: until the daemon stops or Ctrl-C)")
@@ -187,16 +187,34 @@ def _f(v: Any, fmt: str = ".2f") -> str:
     return "-" if v is None else format(v, fmt)
 
 
+def phase_words(st: dict) -> str:
+    """What acts on the pumps: "open loop until 40 s, then ablsmc", "closed loop, pi",
+    "manual (ablsmc on auto)", "hold (ablsmc on resume)"."""
+    p = st.get("phase") or {"name": "closed_loop" if st["mode"] == "auto" else st["mode"],
+                            "until_s": None, "law": st["controller"]["kind"]}
+    law = p["law"]
+    if p["name"] == "open_loop":
+        return (f"open loop until {p['until_s']:g} s, then {law}" if p["until_s"] is not None
+                else f"open loop ({law} once closed)")
+    if p["name"] == "closed_loop":
+        return f"closed loop, {law}"
+    return f"{p['name']} ({law} on {'auto' if p['name'] == 'manual' else 'resume'})"
+
+
 def render_status(s: dict) -> str:
     c, lp, sup = s["controller"], s["loop"], s["supervisor"]
-    lines = [f"rigd {s['state']}, mode {s['mode']}, t = {s['t']:.2f} s, "
-             f"{lp['rate_hz']:g} Hz {lp['clock']} clock",
-             f"controller {c['kind']}{' (blending)' if c['blending'] else ''}"
-             f"{'' if c['active'] else ' (after auto/resume)'}: "
+    lines = [f"rigd {s['state']}, t = {s['t']:.2f} s, {lp['rate_hz']:g} Hz {lp['clock']} clock",
+             f"phase: {phase_words(s)}",
+             f"law {c['kind']}{' (blending)' if c['blending'] else ''}"
+             f"{'' if c['active'] else ' (not acting yet)'}: "
              + ", ".join(f"{k}={v}" for k, v in c["gains"].items() if v is not None),
              "  state: " + (", ".join(f"{k}={v}" for k, v in c["state"].items()) or "none")]
     for r in s["references"]:
-        lines.append(f"reference tank {r['tank']}: {json.dumps(r['signal'])}")
+        ramp = ""
+        if r.get("rate_cm_s") is not None:
+            ramp = (f" at <= {r['rate_cm_s']:g} cm/s" + (" (held: the ramp starts when the "
+                    "loop closes)" if "ramp_from_s" in r and r["ramp_from_s"] is None else ""))
+        lines.append(f"reference tank {r['tank']}: {json.dumps(r['signal'])}{ramp}")
     smp = s["sample"]
     if smp:
         n = len(s["references"])
@@ -217,8 +235,11 @@ def render_status(s: dict) -> str:
 
 
 def watch_line(smp: dict, st: dict, n: int) -> str:
-    """The watch view: levels against references, pump commands, mode, lateness."""
-    parts = [f"t {smp['t']:8.2f} s", f"{st['mode']:6s} {st['controller']['kind']:9s}"]
+    """The watch view: the phase, levels against references, pump commands, lateness."""
+    p = st.get("phase") or {}
+    if p.get("name") == "open_loop" and smp.get("closed_loop"):  # closed since that status
+        st = {**st, "phase": {**p, "name": "closed_loop"}}
+    parts = [f"t {smp['t']:8.2f} s", f"{phase_words(st):34s}"]
     for i in range(1, n + 1):
         parts.append(f"y{i} {_f(smp.get(f'y{i}')):>6}/{_f(smp.get(f'yr{i}')):<6}"
                      f" u{i} {_f(smp.get(f'u{i}')):>5} V")

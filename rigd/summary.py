@@ -2,15 +2,48 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 from .config import Config
 from .loop import RunResult
 
 
+PHASES = {"open loop": "open_loop", "closed loop": "closed_loop", "manual": "manual",
+          "hold": "hold"}
+
+
+def timeline(cfg: Config, events, t_end: float) -> list[dict[str, Any]]:
+    """The phases of the run and the law of each, from its `phase` events (rigd.api.commands
+    .phase_text); a run without any (no command path) from its config: [open_loop] until
+    until_s, then the configured law."""
+    out: list[dict[str, Any]] = []
+    for e in events:
+        if e.code != "phase":
+            continue
+        name = next((v for k, v in PHASES.items() if e.message.startswith(k)), None)
+        law = re.search(r"\blaw (\S+)", e.message)
+        if name is None or law is None:
+            continue
+        if out and out[-1]["from_s"] == e.t:
+            out.pop()  # a change within one tick: the tick's last word
+        out.append({"phase": name, "law": law.group(1), "from_s": e.t})
+    if out:
+        out[0]["from_s"] = 0.0  # the first tick's phase is the run's from its start
+    else:
+        until, kind = cfg.open_loop.until_s, cfg.controller.kind
+        out = [{"phase": "open_loop", "law": kind, "from_s": 0.0}] if until > 0.0 else []
+        if until < t_end:
+            out.append({"phase": "closed_loop", "law": kind, "from_s": until})
+    for a, b in zip(out, out[1:] + [{"from_s": max(t_end, out[-1]["from_s"])}]):
+        a["to_s"] = b["from_s"]
+    return out
+
+
 def summarise(cfg: Config, res: RunResult) -> dict[str, Any]:
     return {
         "controller": cfg.controller.kind,
+        "laws": timeline(cfg, res.events, res.rig_time_s),
         "ticks": res.ticks,
         "late_ticks": res.late_ticks,
         "skipped_ticks": res.skipped_ticks,
@@ -54,7 +87,7 @@ def so_far(cfg: Config, res: RunResult, t: float, ticks: int, wall_s: float) -> 
 def render(s: dict[str, Any]) -> str:
     w0, w1 = s["ss_window_s"]
     lines = [
-        f"rigd run: {s['controller']}, {s['rate_hz']:g} Hz {s['clock']} clock, "
+        f"rigd run: {_laws(s)}, {s['rate_hz']:g} Hz {s['clock']} clock, "
         f"{s['rig_time_s']:.2f} s rig time in {s['wall_time_s']:.2f} s wall "
         f"({s['ticks_per_s']:,.0f} ticks/s): {s['stop_reason']}",
         "",
@@ -102,6 +135,21 @@ def render(s: dict[str, Any]) -> str:
     from .console import shown_lines
 
     return shown_lines("\n".join(lines))  # event texts and the stop reason came from outside
+
+
+def _laws(s: dict[str, Any]) -> str:
+    """The laws that ran and when ("open loop 0-40 s, ablsmc 40-120 s, pi 120-600 s"); one
+    law that ran the whole run is its name alone."""
+    laws = s.get("laws") or []
+    if len(laws) == 1 and laws[0]["phase"] == "closed_loop":
+        return laws[0]["law"]
+    if not laws:
+        return s["controller"]
+    parts = []
+    for p in laws:
+        what = p["law"] if p["phase"] == "closed_loop" else p["phase"].replace("_", " ")
+        parts.append(f"{what} {p['from_s']:.1f}-{p['to_s']:.1f} s")
+    return ", ".join(parts)
 
 
 def _bins(h: dict) -> str:

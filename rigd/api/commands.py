@@ -23,6 +23,7 @@ import math
 import threading
 import time
 from collections import deque
+from operator import itemgetter
 from typing import Any, Callable
 
 from rigd.control import controllers
@@ -36,11 +37,28 @@ from ..summary import so_far  # here, not at the first `summary`: no import whil
 from .methods import METHODS, Invalid, invalid, parse
 from .transfer import Blend, ManualPumps, Ramp, shifted
 
+PHASE_WORDS = {"open_loop": "open loop", "closed_loop": "closed loop", "manual": "manual",
+               "hold": "hold"}
+
+
+def phase_text(p: dict[str, Any]) -> str:
+    """A phase (Controls.phase) in words; summary.timeline reads the first words and `law X`."""
+    law = p["law"]
+    if p["name"] == "open_loop":
+        until = p.get("until_s")
+        return (f"open loop until {until:g} s, then law {law}" if until is not None
+                else f"open loop, law {law} (the loop does not close by itself)")
+    if p["name"] == "closed_loop":
+        return f"closed loop, law {law}"
+    return f"{PHASE_WORDS[p['name']]}, law {law} after " + (
+        "auto" if p["name"] == "manual" else "resume")
+
 Reply = Callable[[Any, Exception | None], None]  # (result, error), called on the loop thread
 # commands waiting for a tick, more are refused (busy); and scheduled entries applied in one
 # tick, the rest due at the next (10,000 at one instant took a tick past the watchdog's 1 s)
 MAX_QUEUE = 64
 POLL_S = 0.1  # how often a pending resume or an unfinished ramp or blend is looked at
+HISTORY_HZ, HISTORY_S = 10.0, 300.0  # the recent samples a page starts its plots from
 
 
 class Busy(Exception):
@@ -112,6 +130,10 @@ class Controls:
         self.fields = fields(self.n)
         self.inbox: deque[Pending] = deque()
         self.tap = Tap()
+        self.plotted = ["t", *(f"{k}{i}" for k in ("y", "yr", "u") for i in range(1, self.n + 1))]
+        self._pick = itemgetter(*(self.fields.index(k) for k in self.plotted))
+        self.history: deque[tuple] = deque(maxlen=int(HISTORY_HZ * HISTORY_S))
+        self._kept: tuple | None = None
         self.next_at = math.inf
         self._timers: list[tuple[float, int, Callable[[float], None]]] = []
         self._seq = itertools.count()
@@ -129,6 +151,9 @@ class Controls:
         self.page_url: str | None = None  # set by the endpoint when it serves the page
         self.wall0 = time.monotonic()
         self.ref_offset_s = 0.0  # a resumed run's reference time at t = 0 (rigd.service)
+        self.said_phase: tuple[str, str] | None = None  # the last phase event's (name, law)
+        self._deferred: dict[int, tuple] = {}  # tank -> (signal, y0, rate): ramps due at closing
+        self._at(0.0, self._first_tick)  # a resumed run's law is closed by then (rigd.service)
         for e in cfg.commands:
             self._at(e.at_s, lambda t, e=e: self._run(e.method, e.params, "schedule", t, None))
         loop.commands = self
@@ -198,8 +223,47 @@ class Controls:
             return
         self.applied += 1
         self.loop.event(t, "info", f"cmd_{method}", f"by {by}: {_dump(params)}")
+        self.note_phase(t)
         if reply is not None:
             reply({"t": t, **result}, None)
+
+    # ---- the phase: what acts on the pumps (status, watch, the page, the summary) ---------
+
+    def phase(self, t: float) -> dict[str, Any]:
+        """The phase at rig time t: open_loop (until_s: when the loop closes, None: not in
+        this run), closed_loop, manual or hold; `law`: the closed-loop law, acting or next."""
+        name, until = self.mode, None
+        if self.mode == "auto":
+            until = self.law.open_loop_until_s
+            feedback = controllers.law(self.kind).feedback
+            name = "closed_loop" if t >= until and feedback else "open_loop"
+            until = until if name == "open_loop" and feedback and until < math.inf else None
+        return {"name": name, "until_s": until, "law": self.kind}
+
+    def note_phase(self, t: float) -> None:
+        """An event `phase` when the phase or the law changed at this tick (the summary's
+        timeline); the loop closing starts the ramps asked for while it was open."""
+        p = self.phase(t)
+        key = (p["name"], p["law"])
+        if key == self.said_phase:
+            return
+        self.said_phase = key
+        self.loop.event(t, "info", "phase", phase_text(p))
+        if p["name"] == "closed_loop":
+            self._start_ramps(t)
+
+    def _first_tick(self, t: float) -> None:
+        self.note_phase(t)
+        until = self.law.open_loop_until_s
+        if t < until < math.inf:
+            self._at(until, self._closing)
+
+    def _closing(self, t: float) -> None:
+        """The [open_loop] phase's end: the law steps from this tick (ControlLaw.step)."""
+        if t < self.law.open_loop_until_s < math.inf:  # a tick short of it (float time)
+            self._at(t + 0.5 * self.period_s, self._closing)
+            return
+        self.note_phase(t)
 
     # ---- what commands change (loop thread) ----------------------------------------------
 
@@ -209,14 +273,34 @@ class Controls:
             sig = shifted(sig, t)
         elif self.ref_offset_s:  # a resumed run: the [reference] timeline, picked up there
             sig = shifted(sig, -self.ref_offset_s)
+        self._deferred.pop(i, None)
         if p.rate_cm_s is not None:
             y0 = self.refs[i](t)[0]
-            sig = ramp = Ramp(sig, y0, p.rate_cm_s, t)
-            eta = abs(ramp.target(t)[0] - y0) / p.rate_cm_s
-            self._at(t + max(eta, self.period_s), lambda tt: self._unramp(i, ramp, tt))
+            if self.phase(t)["name"] != "closed_loop":  # held at y0 until the loop closes
+                self._deferred[i] = (sig, y0, p.rate_cm_s)
+                sig = Constant(y0)
+            else:
+                sig = self._ramp(i, sig, y0, p.rate_cm_s, t)
         self.refs[i] = sig
         self.references[i] = {"signal": p.model_dump(mode="json")["signal"],
                               "since_s": t, "rate_cm_s": p.rate_cm_s, "relative": p.relative}
+        if i in self._deferred:
+            self.references[i]["ramp_from_s"] = None  # when the loop closes
+
+    def _ramp(self, i: int, sig, y0: float, rate: float, t: float) -> Ramp:
+        ramp = Ramp(sig, y0, rate, t)
+        eta = abs(ramp.target(t)[0] - y0) / rate
+        self._at(t + max(eta, self.period_s), lambda tt: self._unramp(i, ramp, tt))
+        return ramp
+
+    def _start_ramps(self, t: float) -> None:
+        """The ramps asked for while the loop was open start now, from where they were held."""
+        for i, (sig, y0, rate) in self._deferred.items():
+            self.refs[i] = self._ramp(i, sig, y0, rate, t)
+            self.references[i]["ramp_from_s"] = t
+            self.loop.event(t, "info", "ramp_started", f"tank {i + 1}: from {y0:.2f} cm at "
+                            f"{rate:g} cm/s, the loop closed")
+        self._deferred.clear()
 
     def _unramp(self, i: int, ramp: Ramp, t: float) -> None:
         """A ramp that has met its signal gives way to it (no wrapper left on the tick)."""
@@ -296,6 +380,7 @@ class Controls:
             self.resume_now(t)
             self.loop.event(t, "info", "resumed", f"back to {self.mode} after hold: the "
                             f"supervisor runs")
+            self.note_phase(t)
         else:
             self._at(t + self.period_s, self._resume_poll)
 
@@ -307,11 +392,14 @@ class Controls:
         ctrl = self.laws[self.kind]
         sup = self.sup
         lat = res.lateness
+        t = rec[2] if rec else 0.0
+        phase = self.phase(t)
         return {
             "state": ("stopping" if loop.stop_requested else "running" if rec else "starting"),
             "mode": self.mode,
-            "t": rec[2] if rec else 0.0,
-            "controller": {"kind": self.kind, "active": self.mode == "auto",
+            "phase": phase,
+            "t": t,
+            "controller": {"kind": self.kind, "active": phase["name"] == "closed_loop",
                            "kinds": list(controllers.tracking()),
                            "blending": isinstance(self.law.controller, Blend),
                            "gains": ctrl.gains.model_dump(mode="json"), "state": ctrl.state()},
@@ -329,6 +417,25 @@ class Controls:
             "endpoint": self.endpoint,
             "page": self.page_url,
         }
+
+    def keep_recent(self) -> None:
+        """The newest record's plotted fields into the history (the endpoint's thread, at
+        HISTORY_HZ: nothing on the tick)."""
+        rec = self.tap.last
+        if rec is not None and rec is not self._kept:
+            self._kept = rec
+            self.history.append(self._pick(rec))
+
+    def recent(self, seconds: float) -> dict[str, Any]:
+        """The history's last `seconds` of rig time, a column per plotted field (NaN: None)."""
+        rows = list(self.history)
+        if rows:
+            t_end = rows[-1][0]
+            rows = [r for r in rows if r[0] >= t_end - seconds]
+        cols = zip(*rows) if rows else [()] * len(self.plotted)
+        return {"fields": self.plotted, "hz": HISTORY_HZ,
+                "columns": {k: [v if v - v == 0.0 else None for v in col]
+                            for k, col in zip(self.plotted, cols)}}
 
     def ticks(self, rec: tuple | None) -> int:
         """Ticks so far: the last record's seq + 1 (the loop counts in a local until the end)."""
@@ -364,7 +471,14 @@ def _set_reference(c: Controls, p, t: float, by: str) -> dict:
             tt, "info", "reference_set", f"tank {p.tank}: the change asked at {t:.3f} s")))
         return {"tank": p.tank, "effective_s": p.at_s}
     c.reference(i, p, t)
-    return {"tank": p.tank, "effective_s": t}
+    out: dict[str, Any] = {"tank": p.tank, "effective_s": t}
+    if i in c._deferred:  # the loop is open: a ramp now would close it on a step
+        ph = c.phase(t)
+        when = (f"at {ph['until_s']:g} s" if ph["until_s"] is not None else
+                {"manual": "on auto", "hold": "on resume"}.get(ph["name"], "if it does"))
+        out["ramp"] = (f"held at {c._deferred[i][1]:.2f} cm, the ramp starts when the loop "
+                       f"closes ({when})")
+    return out
 
 
 def _set_gains(c: Controls, p, t: float, by: str) -> dict:

@@ -86,6 +86,11 @@ class Subscribe(Params):
     events: bool = True
 
 
+class Recent(Params):
+    seconds: float = Field(120.0, gt=0.0, le=300.0, description="rig time back from the newest "
+                           "sample [s]")
+
+
 class Hello(Params):
     client: str = Field("", max_length=100, description="the client's name, for the log")
     token: str = Field("", max_length=4096, description="TCP and web: the endpoint's token")
@@ -107,6 +112,8 @@ METHODS = {m.name: m for m in (
     Method("status", NoParams, "query", "state, rig time, law, gains, adaptive state, "
            "references, last sample, supervisor, loop statistics, log path"),
     Method("summary", NoParams, "query", "the run summary so far (rigd run --json's object)"),
+    Method("recent", Recent, "query", "the recent samples of t, y, yr, u (10 per second of "
+           "wall time, at most 300 s): where a page's plots start"),
     Method("set_reference", SetReference, "command", "one tank's reference, now or at at_s"),
     Method("set_gains", SetGains, "command", "gains of the active law"),
     Method("switch_controller", SwitchController, "command", "another law, blended"),

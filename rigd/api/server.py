@@ -246,8 +246,10 @@ class Endpoint:
             self._web.listen(QUEUE)
             port = self._web.getsockname()[1]
             self.controls.page_url = f"http://127.0.0.1:{port}/?token={self.web_token}"
+        keeper = asyncio.get_running_loop().create_task(self._keep_recent())
         self._ready.set()
         await self._stop.wait()
+        keeper.cancel()
         for srv in servers:
             srv.close()
         for t in list(self._tasks):
@@ -274,6 +276,14 @@ class Endpoint:
             conn.close()
             self.release(conn)
             self._tasks.discard(task)
+
+    async def _keep_recent(self) -> None:
+        """The recent samples for `recent` (Controls.keep_recent), off the tick's thread."""
+        from .commands import HISTORY_HZ
+
+        while True:
+            await asyncio.sleep(1.0 / HISTORY_HZ)
+            self.controls.keep_recent()
 
     def admit(self, conn: "_Conn") -> str | None:
         """A slot for conn in its budget (module doc), or why there is none."""
@@ -524,6 +534,8 @@ class _Conn:
             return st
         if method == "summary":
             return c.summary()
+        if method == "recent":
+            return c.recent(p.seconds)
         if self.stream is not None:  # subscribe: one stream per connection, the latest asked
             self.stream.cancel()
         self.stream = asyncio.get_running_loop().create_task(self.run_stream(p))
