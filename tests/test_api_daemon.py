@@ -46,7 +46,7 @@ def test_every_command_through_rigd_ctl_on_the_wall_clock(tmp_path):
         w = d.ctl("watch", "--rate", "20", "--count", "3")  # not a tty: a line per update
         lines = w.stdout.splitlines()
         assert w.returncode == 0 and len(lines) == 3, w
-        assert all(" auto " in x and "ablsmc" in x and " y2 " in x and "late" in x for x in lines)
+        assert all("closed loop, ablsmc" in x and " y2 " in x and "late" in x for x in lines)
         r = []
         _refused(d, "ref", "3", "12", field="tank")
         _refused(d, "gains", "C=-1", field="gains.C: Input should be greater than or equal to 0.000001")

@@ -9,6 +9,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import time
 import urllib.error
 import urllib.request
 
@@ -127,3 +128,57 @@ def test_the_daemons_own_page_keeps_its_gate(tmp_path):
         assert d.stop() == 0, d.err[-6000:]
     marks = [e for e in read_log(d.log).events if e[2] == "cmd_mark"]
     assert len(marks) == 1 and "(operator page)" in marks[0][3]
+
+
+def test_the_page_shows_history_the_phase_the_law_and_when_no_daemon_runs(tmp_path, browser):
+    """Loaded a few seconds into a run: the plots start from the daemon's recent samples and the
+    legends show the newest values; the header names the open-loop phase, then the closed loop
+    and, after a switch from the page, PI with PI's gains; every control is labelled; when the
+    daemon stops, the page says no daemon runs."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import Select, WebDriverWait
+
+    with Daemon(tmp_path, "loop.progress_s=0", "open_loop.until_s=600",
+                duration=900.0) as d:
+        d.wait_ready()
+        page, url = _serve(d)
+        try:
+            with d.client() as c:
+                while (t_load := c.call("status")["t"]) < 3.0:
+                    time.sleep(0.2)
+            browser.get(url)
+            wait = WebDriverWait(browser, 60)
+            text = lambda i: browser.find_element(By.ID, i).text  # noqa: E731
+            wait.until(lambda b: text("link") == "live")
+            first = browser.execute_script("return data.t[0]")
+            assert first is not None and first < t_load - 2.0, (first, t_load)  # history
+            wait.until(lambda b: text("phase") == "open loop until 600 s, then ablsmc")
+            assert text("kind") == "ablsmc (not acting)"
+            values = lambda: browser.execute_script(  # noqa: E731
+                "return [...document.querySelectorAll('#levels .u-value, #pumps .u-value')]"
+                ".map(e => e.textContent)")
+            wait.until(lambda b: len(values()) == 8 and "--" not in values())
+            unlabelled = browser.execute_script(
+                "return [...document.querySelectorAll('#controls input, #controls select')]"
+                ".filter(e => !e.closest('label')).map(e => e.id)")
+            assert unlabelled == []
+            assert browser.execute_script(
+                "const l = document.getElementById('events');"
+                "return document.getElementById(l.getAttribute('aria-labelledby')).textContent"
+            ) == "Events, newest first"
+            assert d.ctl("manual", "1", "1").returncode == 0
+            assert d.ctl("auto").returncode == 0  # closes the loop before 600 s
+            wait.until(lambda b: text("phase") == "closed loop, ablsmc")
+            Select(browser.find_element(By.ID, "switch-kind")).select_by_visible_text("pi")
+            browser.find_element(By.ID, "switch").click()
+            wait.until(lambda b: text("phase") == "closed loop, pi")
+            wait.until(lambda b: text("kind").startswith("pi") and text("gains-law") == "pi")
+            assert "tau_c_s=" in text("gains-now") and "C=" not in text("gains-now")
+            placeholder = browser.find_element(By.ID, "gains").get_attribute("placeholder")
+            assert placeholder.startswith("tau_c_s="), placeholder
+            assert d.ctl("stop").returncode == 0
+            assert d.wait() == 0, d.err[-2000:]
+            wait.until(lambda b: text("link").startswith("no daemon running"))
+        finally:
+            page.terminate()
+            page.wait(timeout=30)

@@ -294,12 +294,16 @@ class Controls:
         return ramp
 
     def _start_ramps(self, t: float) -> None:
-        """The ramps asked for while the loop was open start now, from where they were held."""
+        """The ramps asked for while the loop was open start now, from the level the tank has
+        (the last sample's): the loop closes on no step of its own making."""
+        rec = self.tap.last
         for i, (sig, y0, rate) in self._deferred.items():
-            self.refs[i] = self._ramp(i, sig, y0, rate, t)
+            y = rec[self.fields.index(f"y{i + 1}")] if rec is not None else y0
+            y = y if y - y == 0.0 else y0
+            self.refs[i] = self._ramp(i, sig, y, rate, t)
             self.references[i]["ramp_from_s"] = t
-            self.loop.event(t, "info", "ramp_started", f"tank {i + 1}: from {y0:.2f} cm at "
-                            f"{rate:g} cm/s, the loop closed")
+            self.loop.event(t, "info", "ramp_started", f"tank {i + 1}: from the level "
+                            f"{y:.2f} cm at {rate:g} cm/s, the loop closed")
         self._deferred.clear()
 
     def _unramp(self, i: int, ramp: Ramp, t: float) -> None:
@@ -476,8 +480,8 @@ def _set_reference(c: Controls, p, t: float, by: str) -> dict:
         ph = c.phase(t)
         when = (f"at {ph['until_s']:g} s" if ph["until_s"] is not None else
                 {"manual": "on auto", "hold": "on resume"}.get(ph["name"], "if it does"))
-        out["ramp"] = (f"held at {c._deferred[i][1]:.2f} cm, the ramp starts when the loop "
-                       f"closes ({when})")
+        out["ramp"] = (f"held at {c._deferred[i][1]:.2f} cm; the ramp starts from the tank's "
+                       f"level when the loop closes ({when})")
     return out
 
 
