@@ -79,8 +79,9 @@ def test_status_watch_and_summary_name_the_phase_and_the_law(tmp_path):
     assert abs(s["yr1"][j] - s["y1"][j - 1]) < 0.5 * 0.01 + 1e-9  # from the level, one step
     closed = (s["t"] >= UNTIL_S) & (s["t"] < UNTIL_S + 4.0)
     assert s["u1"][closed].max() < 6.0  # no closing on a step: pump 1 far from its 12 V
-    r = subprocess.run([*RIGD, "replay", "--json", str(d.log)], cwd=ROOT, capture_output=True, text=True,
-            timeout=120)
+    r = subprocess.run([*RIGD, "replay", "--json", str(d.log)], cwd=ROOT, capture_output=True,
+                       text=True, timeout=120, check=False)
+    assert r.returncode == 0, r.stderr
     laws = [(p["phase"], p["law"]) for p in json.loads(r.stdout)["laws"]]
     assert laws == [("open_loop", "ablsmc"), ("closed_loop", "ablsmc"), ("closed_loop", "pi"),
                     ("manual", "pi"), ("hold", "pi"), ("manual", "pi"), ("closed_loop", "pi")]

@@ -148,13 +148,13 @@ def test_the_page_shows_history_the_phase_the_law_and_when_no_daemon_runs(tmp_pa
                     time.sleep(0.2)
             browser.get(url)
             wait = WebDriverWait(browser, 60)
-            text = lambda i: browser.find_element(By.ID, i).text  # noqa: E731
+            text = lambda i: browser.find_element(By.ID, i).text
             wait.until(lambda b: text("link") == "live")
             first = browser.execute_script("return data.t[0]")
             assert first is not None and first < t_load - 2.0, (first, t_load)  # history
             wait.until(lambda b: text("phase") == "open loop until 600 s, then ablsmc")
             assert text("kind") == "ablsmc (not acting)"
-            values = lambda: browser.execute_script(  # noqa: E731
+            values = lambda: browser.execute_script(
                 "return [...document.querySelectorAll('#levels .u-value, #pumps .u-value')]"
                 ".map(e => e.textContent)")
             wait.until(lambda b: len(values()) == 8 and "--" not in values())

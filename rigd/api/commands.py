@@ -501,7 +501,7 @@ def _switch_controller(c: Controls, p, t: float, by: str) -> dict:
     blend = c.cfg.api.blend_s if p.blend_s is None else p.blend_s
     if c.mode == "auto":
         c.take_over(ctrl, t, blend)
-    return {"kind": p.kind, "active": c.mode == "auto", "blend_s": blend,
+    return {"kind": p.kind, "active": c.phase(t)["name"] == "closed_loop", "blend_s": blend,
             "state": ctrl.state()}
 
 
