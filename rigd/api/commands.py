@@ -59,6 +59,7 @@ Reply = Callable[[Any, Exception | None], None]  # (result, error), called on th
 MAX_QUEUE = 64
 POLL_S = 0.1  # how often a pending resume or an unfinished ramp or blend is looked at
 HISTORY_HZ, HISTORY_S = 10.0, 300.0  # the recent samples a page starts its plots from
+RECENT_ROWS = 600  # at most this many in a reply (about a plot's width in pixels)
 
 
 class Busy(Exception):
@@ -431,14 +432,18 @@ class Controls:
             self.history.append(self._pick(rec))
 
     def recent(self, seconds: float) -> dict[str, Any]:
-        """The history's last `seconds` of rig time, a column per plotted field (NaN: None)."""
+        """The history's last `seconds` of rig time, a column per plotted field (NaN: None),
+        to 4 decimals and thinned to RECENT_ROWS: its encoding holds the GIL (in the tick's
+        slack, gate.TickGate), and short numbers encode fast."""
         rows = list(self.history)
         if rows:
             t_end = rows[-1][0]
             rows = [r for r in rows if r[0] >= t_end - seconds]
+            step = -(-len(rows) // RECENT_ROWS)  # the reply is encoded holding the GIL
+            rows = rows[::-1][::step][::-1]  # every step-th, the newest kept
         cols = zip(*rows) if rows else [()] * len(self.plotted)
         return {"fields": self.plotted, "hz": HISTORY_HZ,
-                "columns": {k: [v if v - v == 0.0 else None for v in col]
+                "columns": {k: [round(v, 4) if v - v == 0.0 else None for v in col]
                             for k, col in zip(self.plotted, cols)}}
 
     def ticks(self, rec: tuple | None) -> int:
