@@ -172,7 +172,7 @@ def render(r: dict[str, Any]) -> str:
     p = r["plant"]
     n = len(r["logged"]["tanks"])
     head = "| run | controller | " + " | ".join(
-        f"\\|\\|u{i}\\|\\|2 | max\\|u{i}\\| | ss_eRMS{i} | TV(u{i})" for i in range(1, n + 1)) + " |"
+        f"‖u{i}‖2 | max abs(u{i}) | ss_eRMS{i} | TV(u{i})" for i in range(1, n + 1)) + " |"
     lines = [f"rigd replay {r['log']} --as {r['counterfactual']['controller']}", "", head,
              "|" + "---|" * (2 + 4 * n)]
     for label, key in (("logged run", "logged"),

@@ -7,6 +7,7 @@ says which field or why) or a usage error; 3 no daemon reachable (no socket, con
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -21,23 +22,15 @@ from .errors import EXIT_DRIVER, EXIT_ERROR, EXIT_OK, EXIT_USAGE
 def register(sub) -> None:
     c = sub.add_parser("ctl", help="control a running daemon (status, watch, ref, gains, "
                        "switch, manual, auto, hold, resume, stop, mark, serve)")
-    c.add_argument("--socket", metavar="PATH", help="the daemon's control socket (default: "
-                   "the only running daemon's)")
-    c.add_argument("--pid", type=int, help="the daemon with this pid (its per-run socket)")
-    c.add_argument("--tcp", type=int, metavar="PORT", help="connect to 127.0.0.1:PORT instead "
-                   "([api] tcp_port); needs --token-file")
-    c.add_argument("--token-file", metavar="FILE", help="the token for --tcp")
-    c.add_argument("--json", action="store_true", help="print the daemon's reply as JSON")
-    c.add_argument("--timeout", type=float, default=10.0, metavar="S",
-                   help="give up on a reply after S seconds (default 10)")
-    s = c.add_subparsers(dest="ctl_command", metavar="COMMAND", required=True)
-    s.add_parser("status", help="state, mode, law, gains, references, last sample, loop")
-    s.add_parser("summary", help="the run summary so far")
-    w = s.add_parser("watch", help="a live one-line view: levels, commands, mode, lateness")
+    _common(c, True)
+    add = _with_common(c.add_subparsers(dest="ctl_command", metavar="COMMAND", required=True))
+    add("status", help="state, mode, law, gains, references, last sample, loop")
+    add("summary", help="the run summary so far")
+    w = add("watch", help="a live one-line view: levels, commands, mode, lateness")
     w.add_argument("--rate", type=float, default=5.0, metavar="HZ", help="updates per second")
     w.add_argument("--count", type=int, default=0, metavar="N", help="stop after N updates "
                    "(default: until the daemon stops or Ctrl-C)")
-    r = s.add_parser("ref", help="set a tank's reference: a number or a signal spec")
+    r = add("ref", help="set a tank's reference: a number or a signal spec")
     r.add_argument("tank", type=int)
     r.add_argument("signal", help='a number, or a TOML inline table, e.g. '
                    '\'{kind="sine", offset=10, amplitude=2, omega=0.1}\'')
@@ -45,28 +38,63 @@ def register(sub) -> None:
     r.add_argument("--rate", type=float, metavar="CM_S", help="move there at most this fast")
     r.add_argument("--relative", action="store_true", help="the signal's time starts at the "
                    "change")
-    g = s.add_parser("gains", help="set gains of the active law: KEY=VALUE ...")
+    g = add("gains", help="set gains of the active law: KEY=VALUE ...")
     g.add_argument("assign", nargs="*", metavar="KEY=VALUE")
     g.add_argument("--reset", action="store_true", help="reset its adaptive state too")
-    sw = s.add_parser("switch", help="switch to another law, bumpless (blended)")
+    sw = add("switch", help="switch to another law, bumpless (blended)")
     sw.add_argument("kind")
     sw.add_argument("assign", nargs="*", metavar="KEY=VALUE", help="gains of the new law")
     sw.add_argument("--blend", type=float, metavar="S", help="blend time (default [api] "
                     "blend_s)")
     sw.add_argument("--reset", action="store_true", help="its adaptive state afresh")
-    m = s.add_parser("manual", help="operator pump voltages (the supervisor stays on)")
-    m.add_argument("u", nargs="+", metavar="V", help="a voltage (or signal spec) per tank")
-    s.add_parser("auto", help="back to closed loop from manual")
+    m = add("manual", help="operator pump voltages (the supervisor stays on)")
+    m.add_argument("u", nargs="+", metavar="V", help="a voltage (or signal spec) for every "
+                   "pump, or one per pump; outside the pump range it is clamped, and said")
+    add("auto", help="back to closed loop from manual")
     for name, text in (("hold", "pumps to 0 V, the law paused, until resume"),
                        ("stop", "stop the daemon cleanly (as SIGTERM)")):
-        h = s.add_parser(name, help=text)
+        h = add(name, help=text)
         h.add_argument("--reason", default="", help="said in the log")
-    s.add_parser("resume", help="back from hold once the supervisor runs")
-    mk = s.add_parser("mark", help="write a note into the log")
+    add("resume", help="back from hold once the supervisor runs")
+    mk = add("mark", help="write a note into the log")
     mk.add_argument("note", nargs="+")
-    sv = s.add_parser("serve", help="serve the operator page on 127.0.0.1")
+    sv = add("serve", help="serve the operator page on 127.0.0.1")
     sv.add_argument("--port", type=int, default=8765, help="TCP port (0: any free one)")
     c.set_defaults(func=main)
+
+
+COMMON_DEFAULTS: dict[str, Any] = {"socket": None, "pid": None, "tcp": None,
+                                   "token_file": None, "json": False, "timeout": 10.0}
+
+
+def _common(p, defaults: bool) -> None:
+    """The options every `rigd ctl` command takes, before or after the command's name: on
+    `ctl` itself with their defaults, on each command with none (argparse.SUPPRESS), so a
+    command's parser sets only what was given after it."""
+    def d(key: str) -> Any:
+        return COMMON_DEFAULTS[key] if defaults else argparse.SUPPRESS
+
+    p.add_argument("--socket", metavar="PATH", default=d("socket"), help="the daemon's "
+                   "control socket (default: the service's, else the only running daemon's)")
+    p.add_argument("--pid", type=int, default=d("pid"), help="the daemon with this pid (its "
+                   "per-run socket)")
+    p.add_argument("--tcp", type=int, metavar="PORT", default=d("tcp"), help="connect to "
+                   "127.0.0.1:PORT instead ([api] tcp_port); needs --token-file")
+    p.add_argument("--token-file", metavar="FILE", default=d("token_file"),
+                   help="the token for --tcp")
+    p.add_argument("--json", action="store_true", default=d("json"),
+                   help="print the daemon's reply as JSON")
+    p.add_argument("--timeout", type=float, metavar="S", default=d("timeout"),
+                   help="give up on a reply after S seconds (default 10)")
+
+
+def _with_common(subparsers):
+    """subparsers.add_parser, giving each command the common options too (_common)."""
+    def add(*args, **kw):
+        p = subparsers.add_parser(*args, **kw)
+        _common(p, False)
+        return p
+    return add
 
 
 def _value(text: str) -> Any:
@@ -162,7 +190,7 @@ def main(args) -> int:
     except BrokenPipeError:
         raise  # our stdout's reader left (`| head`), not the daemon: rigd.cli ends quietly
     except (EndpointError, OSError, ConnectionError) as exc:
-        print(shown(f"rigd ctl: {exc}"), file=sys.stderr)
+        print(shown_lines(f"rigd ctl: {exc}"), file=sys.stderr)
         return EXIT_DRIVER
     except KeyboardInterrupt:
         return EXIT_OK
@@ -179,8 +207,37 @@ def render(cmd: str, r: Any) -> str:
         for t in r["tanks"]:  # JSON's null is the summary's NaN (a window not yet reached)
             t.update({k: math.nan for k, v in t.items() if v is None})
         return table(r)
+    if cmd == "manual":
+        return render_manual(r)
     return f"ok at t = {r.get('t', 0.0):.3f} s: " + ", ".join(
-        f"{k} {json.dumps(v)}" for k, v in r.items() if k != "t")
+        f"{k} {_figure(v, k)}" for k, v in r.items() if k != "t")
+
+
+def _figure(v: Any, key: str = "") -> str:
+    """A reply's value for a reader: times (t, *_s) to the millisecond, other floats to 6
+    significant digits (the JSON reply, --json, keeps every digit)."""
+    if isinstance(v, float):
+        return f"{v:.3f}" if key == "t" or key.endswith("_s") else f"{v:.6g}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_figure(x, key) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k}: {_figure(x, k)}" for k, x in v.items()) + "}"
+    return v if isinstance(v, str) else json.dumps(v)
+
+
+def render_manual(r: dict) -> str:
+    """manual's reply: the mode, what each pump gets, and each value clamped to the range."""
+    u = ", ".join(f"u{i} {_figure(v)}{' V' if isinstance(v, float) else ''}"
+                  for i, v in enumerate(r["u"], 1))
+    line = f"ok at t = {r['t']:.3f} s: mode {r['mode']}"
+    if r.get("after_resume"):
+        line += " (manual after resume)"
+    line += f", {u}"
+    for k in r.get("clamped", []):
+        lo, hi = k["range"]
+        line += (f"; pump {k['pump']} clamped: asked {_figure(k['asked'])} V, gets "
+                 f"{_figure(k['applied'])} V (the pump range {lo:g} to {hi:g} V)")
+    return line
 
 
 def _f(v: Any, fmt: str = ".2f") -> str:
@@ -193,8 +250,10 @@ def render_status(s: dict) -> str:
              f"{lp['rate_hz']:g} Hz {lp['clock']} clock",
              f"controller {c['kind']}{' (blending)' if c['blending'] else ''}"
              f"{'' if c['active'] else ' (after auto/resume)'}: "
-             + ", ".join(f"{k}={v}" for k, v in c["gains"].items() if v is not None),
-             "  state: " + (", ".join(f"{k}={v}" for k, v in c["state"].items()) or "none")]
+             + ", ".join(f"{k}={_figure(v, k)}" for k, v in c["gains"].items()
+                         if v is not None),
+             "  state: " + (", ".join(f"{k}={_figure(v, k)}" for k, v in c["state"].items())
+                            or "none")]
     for r in s["references"]:
         lines.append(f"reference tank {r['tank']}: {json.dumps(r['signal'])}")
     smp = s["sample"]

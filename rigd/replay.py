@@ -138,7 +138,7 @@ def comparison(logs: list[Log], sums: list[dict[str, Any]]) -> str:
     """Several logs side by side, per tank ||u||2 / max|u| / ss_eRMS (Tables 3 and 4)."""
     n = max(len(s["tanks"]) for s in sums)
     head = "| log | controller | " + " | ".join(
-        f"\\|\\|u{i}\\|\\|2 | max\\|u{i}\\| | ss_eRMS{i}" for i in range(1, n + 1)) + " |"
+        f"‖u{i}‖2 | max abs(u{i}) | ss_eRMS{i}" for i in range(1, n + 1)) + " |"
     lines = [head, "|" + "---|" * (2 + 3 * n)]
     for log, s in zip(logs, sums):
         cells = []
@@ -147,7 +147,7 @@ def comparison(logs: list[Log], sums: list[dict[str, Any]]) -> str:
         cells += [""] * (3 * n - len(cells))
         lines.append(f"| {log.path} | {s['controller']} | " + " | ".join(cells) + " |")
     w0, w1 = sums[0]["ss_window_s"]
-    lines.append(f"\n||u||2 sampled every {sums[0]['norm_sample_s']:g} s; ss_eRMS over "
+    lines.append(f"\n‖u‖2 sampled every {sums[0]['norm_sample_s']:g} s; ss_eRMS over "
                  f"{w0:g}-{w1:g} s (each log's own config)")
     return "\n".join(lines)
 

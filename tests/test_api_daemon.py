@@ -52,7 +52,7 @@ def test_every_command_through_rigd_ctl_on_the_wall_clock(tmp_path):
         _refused(d, "gains", "C=-1", field="gains.C: Input should be greater than or equal to 0.000001")
         _refused(d, "gains", "Cx=1", field="gains.Cx: unknown key")
         _refused(d, "switch", "pid", field="kind: Input should be")
-        _refused(d, "manual", "1", field="u: needs 2 value(s)")
+        _refused(d, "manual", "1", "2", "3", field="u: List should have at most 2 items")
         _refused(d, "resume", field="not held")
         _refused(d, "ref", "1", '{kind="sine", offset=10}', field="signal.amplitude: Field "
                  "required")

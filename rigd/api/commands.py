@@ -388,16 +388,49 @@ def _switch_controller(c: Controls, p, t: float, by: str) -> dict:
 
 
 def _manual(c: Controls, p, t: float, by: str) -> dict:
-    if len(p.u) < c.n:
-        raise Invalid(f"manual: u: needs {c.n} value(s), has {len(p.u)}",
-                      [{"field": "u", "message": f"needs {c.n} value(s)"}])
-    c._manual = ManualPumps([shifted(build_signal(s), t) for s in p.u[:c.n]])
+    u = list(p.u) * c.n if len(p.u) == 1 else list(p.u)  # one value: every pump
+    if len(u) != c.n:
+        raise Invalid(f"manual: u: the rig runs {c.n} pump(s): give one value for all, or "
+                      f"one per pump; got {len(u)}",
+                      [{"field": "u", "message": f"1 or {c.n} value(s)"}])
+    applied, clamped = _pump_range(c, u)
+    c._manual = ManualPumps([shifted(build_signal(s), t) for s in u])
+    if clamped:
+        c.loop.event(t, "warning", "manual_clamped", f"by {by}: " + "; ".join(
+            f"pump {k['pump']} asked {_volts(k['asked'])}, gets {_volts(k['applied'])} "
+            f"(the pump range {k['range'][0]:g} to {k['range'][1]:g} V)" for k in clamped))
+    out = {"u": applied, **({"clamped": clamped} if clamped else {})}
     if c.mode == "hold":
         c._held_from = "manual"  # resume returns to these voltages
-        return {"mode": "hold", "after_resume": "manual"}
+        return {"mode": "hold", "after_resume": "manual", **out}
     c.open_loop(c._manual)
     c.mode = "manual"
-    return {"mode": "manual"}
+    return {"mode": "manual", **out}
+
+
+def _pump_range(c: Controls, u: list) -> tuple[list, list[dict]]:
+    """What each pump gets of u: a number within the range the pumps are driven in (the law's
+    limits, narrowed by the supervisor's u_min/u_max), else clamped to it (ControlLaw.step and
+    the supervisor's filter do so on the tick); a signal as given, its reach outside the range
+    said. Returns (applied, [{pump, asked, applied, range}] for each one clamped)."""
+    lim = c.law.limits
+    applied, clamped = [], []
+    for i, s in enumerate(u):
+        lo, hi = lim.u_min[i], lim.u_max[i]
+        if c.sup is not None:
+            slo, shi = c.cfg.safety.pump_range(lo, hi)
+            lo, hi = max(lo, slo), min(hi, shi)
+        a, b = (s, s) if isinstance(s, float) else s.span()
+        got = (min(max(a, lo), hi), min(max(b, lo), hi))
+        applied.append(got[0] if isinstance(s, float) else s.model_dump(mode="json"))
+        if got != (a, b):
+            clamped.append({"pump": i + 1, "asked": a if a == b else [a, b],
+                            "applied": got[0] if a == b else list(got), "range": [lo, hi]})
+    return applied, clamped
+
+
+def _volts(v: float | list) -> str:
+    return f"{v:g} V" if isinstance(v, float) else f"{v[0]:g} to {v[1]:g} V"
 
 
 def _auto(c: Controls, p, t: float, by: str) -> dict:

@@ -18,7 +18,7 @@ from rigd.control import controllers
 from rigd.control.bounds import LEVEL_CM, YEAR_S
 from rigd.control.controllers.open_loop import PumpSignal
 from rigd.control.params import ExactInt, Params
-from rigd.control.signal_spec import SignalSpec
+from rigd.control.signal_spec import SignalSpec, constant_if_number
 
 Tank = Annotated[Literal[1, 2], ExactInt]  # not True, not 1.0
 BLEND_S = 3600.0  # the longest fade of a switch [s]
@@ -44,10 +44,7 @@ class SetReference(Params):
     @field_validator("signal", mode="before")
     @classmethod
     def _number(cls, v: Any) -> Any:
-        """A bare number is a constant (so a bad spec's errors name only the spec's fields)."""
-        if isinstance(v, (int, float)) and not isinstance(v, bool):
-            return {"kind": "constant", "value": v}
-        return v
+        return constant_if_number(v)
 
 
 class SetGains(Params):

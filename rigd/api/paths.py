@@ -211,6 +211,49 @@ def find(pid: int | None = None) -> Path:
         raise EndpointError(f"no running rigd daemon found (no live socket in {runtime_dir()}); "
                             f"start one, or give --socket")
     if len(found) > 1:
-        raise EndpointError("several rigd daemons are running; pick one with --pid: "
-                            + ", ".join(p.stem for p in found))
+        raise EndpointError("several rigd daemons are running; pick one with --pid:\n"
+                            + "\n".join(describe(int(p.stem), p) for p in found))
     return found[0]
+
+
+def describe(pid: int, sock: Path) -> str:
+    """One line naming a daemon so a user can tell it from the others: its pid, config, log
+    and start time (from /proc, and the log from its own status: a daemon that does not
+    answer within 2 s is said to be so)."""
+    from .client import Client
+
+    try:
+        with Client(sock, timeout_s=2.0) as c:
+            log = c.call("status")["log"] or "(none)"
+    except Exception:  # noqa: BLE001 - a listing line, not the command: any failure is said
+        log = "(not answering)"
+    return f"  --pid {pid}: config {_config_of(pid)}, log {log}, started {_started(pid)}"
+
+
+def _config_of(pid: int) -> str:
+    """The --config a process was started with, resolved against its working directory."""
+    try:
+        argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
+        cwd = os.readlink(f"/proc/{pid}/cwd")
+    except OSError:
+        return "?"
+    for i, a in enumerate(argv):
+        if a == "--config" and i + 1 < len(argv):
+            return str(Path(cwd, argv[i + 1]))
+        if a.startswith("--config="):
+            return str(Path(cwd, a.split("=", 1)[1]))
+    return "(default config)"
+
+
+def _started(pid: int) -> str:
+    """When the process started, local time (/proc/<pid>/stat's starttime after boot)."""
+    import time
+
+    try:
+        ticks = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19])
+        boot = next(int(x.split()[1]) for x in Path("/proc/stat").read_text().splitlines()
+                    if x.startswith("btime "))
+    except (OSError, ValueError, IndexError, StopIteration):
+        return "?"
+    return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(boot + ticks /
+                                                             os.sysconf("SC_CLK_TCK")))

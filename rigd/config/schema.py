@@ -21,7 +21,7 @@ from rigd.control.bounds import (CHANNELS, LEVEL_CM, MIN_RATE_HZ, MODEL_K, PUMP_
 from rigd.control.controllers.open_loop import OpenLoopGains, PumpSignal
 from rigd.control.model import TankModel
 from rigd.control.params import At, ExactInt, Params, ordered
-from rigd.control.signal_spec import PaperSpec, SignalSpec, within
+from rigd.control.signal_spec import PaperSpec, SignalSpec, constant_if_number, within
 from rigd.drivers.can.config import CanDriverConfig
 from rigd.drivers.modbus.config import ModbusDriverConfig
 from rigd.drivers.plugin_config import PluginDriverConfig
@@ -207,6 +207,11 @@ AnyDriverConfig = Annotated[Union[Annotated[DriverConfig, Tag("builtin")],
 class ReferenceConfig(Params):
     tank1: SignalSpec = PaperSpec(kind="paper", name="eq80")
     tank2: SignalSpec = PaperSpec(kind="paper", name="eq81")
+
+    @field_validator("tank1", "tank2", mode="before")
+    @classmethod
+    def _number(cls, v: Any) -> Any:
+        return constant_if_number(v)
 
 
 class OpenLoopConfig(OpenLoopGains):

@@ -17,7 +17,7 @@
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal, Union
+from typing import Annotated, Any, Literal, Union
 
 from pydantic import ConfigDict, Field, model_validator
 
@@ -264,6 +264,14 @@ def _reached(sig: signals.Signal) -> tuple[float, float]:
 SignalSpec = Annotated[Union[ConstantSpec, StepSpec, SineSpec, SquareSpec, PaperSpec,
                              StaircaseSpec, PrbsSpec, ChirpSpec, PiecewiseSpec],
                        Field(discriminator="kind")]
+
+
+def constant_if_number(v: Any) -> Any:
+    """A bare number as the constant spec it means (a reference: `tank1 = 8.0` in the config,
+    `rigd ctl ref 1 8` on the API), so a bad spec's errors name only the spec's fields."""
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return {"kind": "constant", "value": v}
+    return v
 
 
 def build(spec: float | SignalSpec) -> signals.Signal:

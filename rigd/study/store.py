@@ -31,6 +31,16 @@ def _manifest(study: Study) -> dict[str, Any]:
             "rows": [{"id": r.id, "sets": list(r.sets)} for r in study.rows]}
 
 
+def _continued(have: Any, want: dict[str, Any]) -> bool:
+    """Whether the directory's manifest `have` is this study's, or this study with fewer
+    plants: rows are plant-major and plant j's draws depend on (seed, j) alone, so raising
+    `samples` appends rows and leaves the first ones as they were, their results kept."""
+    if not isinstance(have, dict) or have.get("base_sha256") != want["base_sha256"]:
+        return False
+    rows = have.get("rows")
+    return isinstance(rows, list) and rows == want["rows"][:len(rows)]
+
+
 def write_atomic(path: Path, data: str | bytes) -> None:
     """rigd.files.write_atomic through a temporary name of this process's own."""
     files.write_atomic(path, data, path.with_name(f".{path.name}.{os.getpid()}.tmp"))
@@ -54,8 +64,7 @@ class Store:
             except files.FileError as exc:
                 raise StudyError(f"{exc}; use another --out, or --fresh to start over"
                                  ) from None
-            if not isinstance(have, dict) or have.get("rows") != want["rows"] or have.get(
-                    "base_sha256") != want["base_sha256"]:
+            if not _continued(have, want):
                 raise StudyError(f"{self.out} holds the results of a different study (its rows "
                                  f"or base config differ from {self.study.path}'s); use "
                                  f"another --out, or --fresh to discard them")
