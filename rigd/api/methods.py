@@ -65,7 +65,8 @@ class SwitchController(Params):
 
 class Manual(Params):
     u: list[PumpSignal] = Field(min_length=1, max_length=2, description="pump voltages [V], a "
-                                "number or a signal per tank (signal time from the command)")
+                                "number or a signal for every pump, or one per pump (signal "
+                                "time from the command); clamped to the pump range, and said")
 
 
 class Note(Params):
