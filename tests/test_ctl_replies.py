@@ -8,10 +8,9 @@ import json
 import os
 import pty
 import re
+import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 from rigd.sinks.read import read_log
 
@@ -82,8 +81,8 @@ def test_several_daemons_are_listed_with_config_log_and_start(tmp_path):
         r = subprocess.run([*RIGD, "ctl", "status"], cwd=ROOT, env=env, capture_output=True,
                            text=True, timeout=60)
     finally:
-        for p in procs:
-            p.kill()
+        for p in procs:  # each in its own session: its group, whatever it started
+            os.killpg(p.pid, signal.SIGKILL)
             p.communicate(timeout=30)
     assert r.returncode == 3 and "several rigd daemons are running" in r.stderr, r.stderr
     lines = {int(m[1]): m[0] for m in re.finditer(r"--pid (\d+): [^\n]*", r.stderr)}

@@ -219,11 +219,11 @@ def find(pid: int | None = None) -> Path:
 def describe(pid: int, sock: Path) -> str:
     """One line naming a daemon so a user can tell it from the others: its pid, config, log
     and start time (from /proc, and the log from its own status: a daemon that does not
-    answer within 2 s is said to be so)."""
+    answer within 5 s is said to be so)."""
     from .client import Client
 
     try:
-        with Client(sock, timeout_s=2.0) as c:
+        with Client(sock, timeout_s=5.0) as c:
             log = c.call("status")["log"] or "(none)"
     except Exception:  # noqa: BLE001 - a listing line, not the command: any failure is said
         log = "(not answering)"
