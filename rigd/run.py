@@ -34,6 +34,11 @@ from .errors import EXIT_DRIVER, EXIT_OK, EXIT_SAFETY, EXIT_USAGE
 from .loop import Event, Loop, RunResult, Sink
 from .rt import Realtime, RtSettings
 from .stop import StartupStop, Stopper
+# imported with the module, not on the way in: a Ctrl-C during an import there was a traceback
+from .api.paths import EndpointError
+from .service import daemon
+from .service.dirlock import DirLockError
+from .service.state import StateError
 
 
 def _progress(t: float, total: float, res: RunResult) -> None:
@@ -104,11 +109,6 @@ class _Run:
 
     def execute(self, sinks: Sequence[Sink], progress) -> tuple[Loop | None, RunResult]:
         cfg, res, stage = self.cfg, self.res, "start-up (log)"
-        from .api.paths import EndpointError
-        from .service import daemon
-        from .service.dirlock import DirLockError
-        from .service.state import StateError
-
         live: list = []
         try:
             try:

@@ -35,6 +35,8 @@ def timeline(cfg: Config, events, t_end: float) -> list[dict[str, Any]]:
         out = [{"phase": "open_loop", "law": kind, "from_s": 0.0}] if until > 0.0 else []
         if until < t_end:
             out.append({"phase": "closed_loop", "law": kind, "from_s": until})
+    if not out:  # no tick ran (a start-up that failed)
+        return out
     for a, b in zip(out, out[1:] + [{"from_s": max(t_end, out[-1]["from_s"])}]):
         a["to_s"] = b["from_s"]
     return out

@@ -199,8 +199,12 @@ def test_batches_and_notifications(daemon):
 
 
 def test_a_flood_gets_errors_then_is_cut_off(daemon):
+    """Never served faster than api.rate_per_s (100/s, with a burst of a few seconds' worth);
+    past it refused, then cut. (The endpoint takes requests as fast as it can: on a loaded
+    machine it may take them slower than the rate, and then nothing is over it.)"""
     s = _raw(daemon)
     line = b'{"jsonrpc":"2.0","id":1,"method":"status"}\n'
+    t0 = time.monotonic()
     try:
         for _ in range(2000):
             s.sendall(line)
@@ -215,8 +219,12 @@ def test_a_flood_gets_errors_then_is_cut_off(daemon):
             data += chunk
     except (ConnectionResetError, socket.timeout):
         pass
+    elapsed = time.monotonic() - t0
     codes = [json.loads(x).get("error", {}).get("code") for x in data.splitlines() if x]
-    assert -32001 in codes and len(codes) < 2000  # refused, then cut
+    served = codes.count(None)
+    assert served <= 100.0 * (elapsed + 5.0), (served, elapsed)  # the rate, and its burst
+    if served < 2000:  # what was not served was refused, then the connection cut
+        assert -32001 in codes and len(codes) < 2000, (served, len(codes))
     _alive(daemon)
 
 

@@ -96,7 +96,7 @@ def test_the_lab_quick_start_runs_as_written(tmp_path):
         if cmd.startswith("rigd identify"):
             assert "[model]" in r.stdout, r.stdout
         if cmd == "rigd replay runs/pi.mcap":
-            assert "rigd run: pi," in r.stdout and "log: runs/pi/" in r.stdout, r.stdout
+            assert re.search(r"^rigd run: .*\bpi \d", r.stdout, re.M) and "log: runs/pi/" in r.stdout, r.stdout
         done.append(cmd)
     outputs = ("runs/pi.png", "runs/pi.csv", "runs/pi.rrd")
     assert all((tmp_path / f).stat().st_size > 0 for f in outputs), done

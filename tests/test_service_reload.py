@@ -77,7 +77,12 @@ def test_sighup_applies_live_keys_refuses_the_rest_and_survives_a_bad_file(tmp_p
         # reference lowered with it: a reference beyond level_high is refused)
         cfg.write_text(text.replace("value = 8.0", "value = 0.4") + "[safety]\nlevel_high = 0.5\n")
         p.send_signal(signal.SIGHUP)
-        out, err = p.communicate(timeout=60)
+        try:
+            out, err = p.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            out, err = p.communicate()
+            raise AssertionError(f"no trip within 60 s of the last reload:\n{err[-3000:]}")
     finally:
         if p.poll() is None:
             p.kill()

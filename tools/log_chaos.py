@@ -390,8 +390,8 @@ def run_proc(argv: list[str]) -> tuple[int, str, str]:
 
 
 def same(a: dict, b: dict, *keys: str) -> bool:
-    """Equal but for keys (by default what replay says about the log itself)."""
-    keys = keys or ("log_losses", "log_skipped")
+    """Equal but for keys (by default what replay says about the log itself and its path)."""
+    keys = keys or ("log_losses", "log_skipped", "log")  # "log": where it is
     return {k: v for k, v in a.items() if k not in keys} == {
         k: v for k, v in b.items() if k not in keys}
 
