@@ -42,9 +42,14 @@ def wheel(tmp_path_factory) -> Path:
         pytest.skip("the install into a private /opt needs root (a mount namespace)")
     src = tmp_path_factory.mktemp("src")
     _tracked_tree(src)
+    if (ROOT / "build" / "cython").is_dir():  # the checkout's Cython output, newer than its
+        shutil.copytree(ROOT / "build" / "cython", src / "build" / "cython")  # sources: reused
     out = tmp_path_factory.mktemp("wheel")
+    # -O0: what is tested is that the build compiles and installs the tick, not how fast the
+    # compiler's output runs (25 modules at -O3 took 3 min of the suite's 2 cores)
+    env = {**os.environ, "CFLAGS": "-O0 -g0"}
     p = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(out),
-                        str(src)], capture_output=True, text=True, timeout=1800)
+                        str(src)], capture_output=True, text=True, timeout=1800, env=env)
     assert p.returncode == 0, p.stderr[-3000:]
     (whl,) = out.glob("rigd-*.whl")
     return whl

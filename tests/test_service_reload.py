@@ -74,8 +74,9 @@ def test_sighup_applies_live_keys_refuses_the_rest_and_survives_a_bad_file(tmp_p
         p.send_signal(signal.SIGHUP)
         time.sleep(2.0)
         # a safety threshold, live: the tanks have filled above the new level_high (the
-        # reference lowered with it: a reference beyond level_high is refused)
-        cfg.write_text(text.replace("value = 8.0", "value = 0.4") + "[safety]\nlevel_high = 0.5\n")
+        # references lowered with it: a reference beyond level_high is refused)
+        low = text.replace("value = 8.0 }", "value = 0.4 }\ntank2 = 0.4")
+        cfg.write_text(low + "[safety]\nlevel_high = 0.5\n")
         p.send_signal(signal.SIGHUP)
         try:
             out, err = p.communicate(timeout=60)
@@ -101,7 +102,7 @@ def test_sighup_applies_live_keys_refuses_the_rest_and_survives_a_bad_file(tmp_p
     assert len(ev["reload_refused"]) == 2  # each reload that saw it
     assert "controller.ablsmc.C" in ev["reload_failed"][0][1]
     # each change took the live command path, by SIGHUP, at the tick that applied it
-    ((t_ref, m_ref),) = ev["cmd_set_reference"]
+    (t_ref, m_ref), (t_low, _) = ev["cmd_set_reference"][:2]  # the first reload's, the last's
     assert m_ref.startswith("by SIGHUP: ") and '"tank":1' in m_ref and '"value":8.0' in m_ref
     ((t_gains, m_gains),) = ev["cmd_set_gains"]
     assert m_gains == 'by SIGHUP: {"gains":{"C":1.3},"reset":false}'
@@ -113,7 +114,7 @@ def test_sighup_applies_live_keys_refuses_the_rest_and_survives_a_bad_file(tmp_p
     (log,) = read_logs([str(d)])  # what retention kept: the last 3 files, after the reload
     assert len(sorted(d.glob("*.mcap"))) == 3  # keep_files = 3, applied live
     s = log.samples
-    after = s[s["t"] >= t_ref]
+    after = s[(s["t"] >= t_ref) & (s["t"] < t_low)]
     assert len(after) > 100 and np.all(after["yr1"] == 8.0)  # was 6.0 in the file at start
     e = after["y1"] - after["yr1"]
     closed = after[(np.abs(e) > 0.1) & after["closed_loop"]]

@@ -3,5 +3,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tools/setup.sh
-# on every core (pytest-xdist); a module's tests stay on one worker, with its fixtures
-exec .venv/bin/python -m pytest -q -n "${RIGD_TEST_JOBS:-auto}" --dist loadscope "$@"
+# on every core and one more (pytest-xdist: many tests wait on daemons paced by the wall
+# clock); a module's tests stay on one worker, with its fixtures. RIGD_TEST_JOBS=0: one process
+exec .venv/bin/python -m pytest -q -n "${RIGD_TEST_JOBS:-$(($(nproc) + 1))}" --dist loadscope "$@"
