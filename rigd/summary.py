@@ -150,10 +150,14 @@ def _laws(s: dict[str, Any]) -> str:
         return laws[0]["law"]
     if not laws:
         return s["controller"]
-    parts = []
+    parts, prev = [], None
     for p in laws:
         what = p["law"] if p["phase"] == "closed_loop" else p["phase"].replace("_", " ")
+        if prev is not None and p["phase"] == prev["phase"] != "closed_loop" \
+                and p["law"] != prev["law"]:  # a switch while the law does not act yet
+            what += f" ({p['law']} next)"
         parts.append(f"{what} {p['from_s']:.1f}-{p['to_s']:.1f} s")
+        prev = p
     return ", ".join(parts)
 
 

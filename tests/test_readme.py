@@ -12,6 +12,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -100,3 +101,43 @@ def test_the_lab_quick_start_runs_as_written(tmp_path):
         done.append(cmd)
     outputs = ("runs/pi.png", "runs/pi.csv", "runs/pi.rrd")
     assert all((tmp_path / f).stat().st_size > 0 for f in outputs), done
+
+
+def test_the_live_session_runs_as_written(tmp_path):
+    """The README's live session, its sh block line by line: the daemon (terminal 1) on the
+    simulated rig, then each `rigd ctl` command (terminal 2) against it, finding its socket by
+    itself; what the README says of them: the open-loop phase, the held ramp, the switch, the
+    stop's summary naming the laws that ran."""
+    block = re.search(r"```sh\n(.*?)```", section(README.read_text(), "A live session"), re.S)
+    cmds = [shlex.split(line, comments=True) for line in block.group(1).splitlines()]
+    daemon, *ctl = [c for c in cmds if c]
+    assert daemon[:2] == ["rigd", "run"] and all(c[:2] == ["rigd", "ctl"] for c in ctl)
+    xdg, work = tmp_path / "xdg", tmp_path / "work"
+    xdg.mkdir(mode=0o700)
+    work.mkdir()
+    env = {**os.environ, "XDG_RUNTIME_DIR": str(xdg)}  # this test's daemon alone
+    p = subprocess.Popen([sys.executable, "-m", "rigd", *daemon[1:]], cwd=work, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        sock = xdg / "rigd" / f"{p.pid}.sock"
+        for _ in range(600):
+            if sock.exists() or p.poll() is not None:
+                break
+            time.sleep(0.05)
+        assert sock.exists(), p.communicate(timeout=30)[1][-2000:]
+        said = {}
+        for c in ctl:
+            r = subprocess.run([sys.executable, "-m", "rigd", *c[1:]], cwd=work, env=env,
+                               capture_output=True, text=True, timeout=60)
+            assert r.returncode == 0 and "Traceback" not in r.stderr, (c, r.stderr)
+            said[c[2]] = r.stdout
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    assert p.returncode == 0, err[-2000:]
+    assert "phase: open loop until 40 s, then ablsmc" in said["status"], said["status"]
+    assert "held at" in said["ref"] and "when the loop closes" in said["ref"], said["ref"]
+    assert re.search(r"^rigd run: open loop 0\.0-\d", out, re.M), out[-2000:]
+    assert "open loop (pi next) " in out.splitlines()[0], out.splitlines()[0]  # switched early
