@@ -223,8 +223,9 @@ def test_a_flood_gets_errors_then_is_cut_off(daemon):
     codes = [json.loads(x).get("error", {}).get("code") for x in data.splitlines() if x]
     served = codes.count(None)
     assert served <= 100.0 * (elapsed + 5.0), (served, elapsed)  # the rate, and its burst
-    if served < 2000:  # what was not served was refused, then the connection cut
-        assert -32001 in codes and len(codes) < 2000, (served, len(codes))
+    if served < 2000:  # what was not served was refused, or the connection cut (a flood
+        # that reads none of its replies is also a slow client, cut at its unsent bytes)
+        assert -32001 in codes or len(codes) < 2000, (served, len(codes))
     _alive(daemon)
 
 

@@ -96,8 +96,9 @@ class DirLock:
         """The holder's description, rewritten in place (once the log's name is known)."""
         if log is not None:
             self.info["log"] = os.path.abspath(log) + ("/" if log.endswith("/") else "")
-        os.ftruncate(self.fd, 0)
-        os.pwrite(self.fd, json.dumps(self.info).encode(), 0)
+        data = json.dumps(self.info).encode()
+        size = os.fstat(self.fd).st_size  # never an empty file to a reader: the new text over
+        os.pwrite(self.fd, data.ljust(size), 0)  # the old, blank-padded (JSON allows it)
 
     def release(self) -> None:
         try:
