@@ -11,8 +11,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .control import controllers
-
 
 @dataclass(frozen=True)
 class Field:
@@ -68,6 +66,8 @@ MODE = (
 def declared() -> tuple[Field, ...]:
     """Every field in record order, per-tank fields unexpanded; the law fields (float64) from
     the registry sit between the per-tank fields and the mode flags."""
+    from .control import controllers  # here: the log writer's process needs no law
+
     law = tuple(Field(f.name, "float64", f.unit, f.meaning, f.per_tank)
                 for f in controllers.record_fields())
     return SCALARS + PER_TANK + law + MODE

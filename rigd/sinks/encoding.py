@@ -19,8 +19,10 @@ from .. import record
 
 CDR_LE = b"\x00\x01\x00\x00"  # CDR encapsulation: plain CDR, little endian
 
-# Fields that are not float64, by name (all scalars, so one tank's schema has them all)
-INT_TYPES = {name: t for name, t in record.schema(1) if t != "float64"}
+# Fields that are not float64, by name (all scalars, so one tank's schema has them all; the
+# law fields are float64 by declaration, record.declared)
+INT_TYPES = {n: f.type for f in (*record.SCALARS, *record.PER_TANK, *record.MODE)
+             for n in f.names(1) if f.type != "float64"}
 _CODES = {"float64": "d", "uint64": "Q", "int64": "q", "uint8": "B", "bool": "?",
           "uint32": "I", "int32": "i", "float32": "f"}
 _NP = {"float64": "<f8", "uint64": "<u8", "int64": "<i8", "uint8": "u1", "bool": "?",
