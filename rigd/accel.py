@@ -21,7 +21,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-MODULES = (  # everything a simulated tick runs, from the clock to the sink hand-off
+MODULES = (  # everything a simulated tick runs, from the clock to the sink hand-off, and the
+    # estimator (70) that `rigd identify` runs over a log
     "rigd.loop", "rigd.safety.supervisor", "rigd.safety.sensors", "rigd.safety.command",
     "rigd.clock", "rigd.timing", "rigd.record",
     "rigd.control.law", "rigd.control.model", "rigd.control.observer", "rigd.control.signals",
@@ -30,6 +31,7 @@ MODULES = (  # everything a simulated tick runs, from the clock to the sink hand
     "rigd.control.controllers.pi", "rigd.control.controllers.open_loop",
     "rigd.sinks.base", "rigd.sinks.mcap", "rigd.sinks.encoding",
     "rigd.drivers.base", "rigd.drivers.sim.plant", "rigd.drivers.sim.driver", "rigd.drivers.sim.faults",
+    "rigd.control.estimator",
 )
 
 
@@ -107,10 +109,18 @@ def extensions(names: tuple[str, ...] | list[str], build_dir: Path) -> list:
         (link.parent / "__init__.py").touch()
         if not link.is_symlink():
             link.symlink_to(ROOT / folder, target_is_directory=True)
-    exts = [Extension(n, [str(source(n).relative_to(ROOT))]) for n in names]
+    exts = [Extension(n, [str(source(n).relative_to(ROOT))], extra_compile_args=flags())
+            for n in names]
     return cythonize(exts, build_dir=str(build_dir / "cython"), quiet=True,
                      nthreads=os.cpu_count() or 1, include_path=[str(tree)],
                      compiler_directives={"language_level": 3})
+
+
+def flags() -> list[str]:
+    """The C compiler's flags after Python's own (`-g -O3`): no debug information and -O2, which
+    build the tick in 60% of the time and run it as fast (tools/bench_tick.py); an -O level
+    in $CFLAGS is kept (a test's quick -O0 build)."""
+    return ["-g0"] + ([] if "-O" in os.environ.get("CFLAGS", "") else ["-O2"])
 
 
 def pure() -> bool:

@@ -30,40 +30,33 @@ def estimate(x, u, dt: float, a: float = A_DEFAULT, p: float = P_DEFAULT) -> dic
     MAX_RETRIES times; the gain used is reported."""
     import numpy as np
 
-    from .control.estimator import ParamEstimator
-
     top = float(np.max(np.abs(x)) + np.max(u * u))  # max |phi|^2 = max x + max u^2 (69)
     if p * top * dt > 1.0:  # forward Euler of (70) is unstable beyond this
         p = 1.0 / (top * dt)
     xs, us = x.tolist(), u.tolist()
     for _ in range(MAX_RETRIES + 1):
         try:
-            return _passes(ParamEstimator(a=a, p=p), xs, us, dt) | {"a": a, "p": p}
+            return _passes(xs, us, dt, a, p) | {"a": a, "p": p}
         except ArithmeticError:
             p /= 4.0
     raise ValueError(f"the estimator (70) diverged on this log even with p = {p * 4:g}; "
                      f"choose a smaller gain with --p")
 
 
-def _passes(est, xs: list[float], us: list[float], dt: float) -> dict[str, Any]:
-    """Repeated passes of (70) over the data; ArithmeticError when a pass runs away."""
-    prev, passes, converged, sq = list(est.k), 0, False, 0.0
+def _passes(xs: list[float], us: list[float], dt: float, a: float, p: float) -> dict[str, Any]:
+    """Repeated passes of (70) over the data, each from the last one's khat; ArithmeticError
+    when a pass runs away."""
+    from .control.estimator import euler_pass
+
+    k, passes, converged, sq = [0.0, 0.0], 0, False, 0.0
     for passes in range(1, MAX_PASSES + 1):
-        est.xhat = None  # each pass starts on the data; khat carries over
-        sq = 0.0
-        for xi, ui in zip(xs, us):
-            est.step(xi, ui, dt)
-            err = est.xhat - xi
-            if not -DIVERGED_CM < err < DIVERGED_CM:  # also catches NaN
-                raise ArithmeticError("estimator ran away")
-            sq += err * err
-        k = est.k
+        prev = k
+        k, sq = euler_pass(prev, xs, us, dt, a, p, DIVERGED_CM)
         change = max(abs(k[j] - prev[j]) / max(abs(k[j]), 1e-12) for j in range(2))
-        prev = list(k)
         if change < TOL:
             converged = True
             break
-    return {"k": list(est.k), "passes": passes, "converged": converged,
+    return {"k": k, "passes": passes, "converged": converged,
             "xhat_rms": (sq / len(xs)) ** 0.5}
 
 

@@ -2,6 +2,7 @@
 
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -104,6 +105,27 @@ def no_driver(monkeypatch):
     def refuse(cfg):
         raise AssertionError("a driver was built for input that should have been refused")
     monkeypatch.setattr(build, "driver", refuse)
+
+
+@pytest.fixture
+def small_fs(tmp_path):
+    """small_fs("3m"): a real tmpfs of that size, mounted for the test, so a writer meets
+    ENOSPC (or the free-space guard) for real; skips where nothing can be mounted."""
+    mounted: list[Path] = []
+
+    def mount(size: str) -> Path:
+        d = tmp_path / f"fs{len(mounted)}-{size}"
+        d.mkdir()
+        r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(d)],
+                           capture_output=True, text=True)
+        if r.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
+        mounted.append(d)
+        return d
+
+    yield mount
+    for d in mounted:
+        subprocess.run(["umount", "-l", str(d)], check=False)
 
 
 @pytest.fixture(scope="session")

@@ -1,5 +1,6 @@
 """The compiled tick (tools/compile.py, rigd/accel.py) runs the same arithmetic as the source:
-every controller's Table 3 summary is bit-for-bit the same, and a stale build is never run."""
+every controller's Table 3 summary, and a pass of identify's estimator (70), is bit-for-bit the
+same, and a stale build is never run."""
 
 from __future__ import annotations
 
@@ -39,6 +40,11 @@ for path, sets in runs:
                      handle_signals=False)
     out.append([res.ticks, res.exit_code, [t.result() for t in res.tanks],
                 [(e.t, e.code) for e in res.events]])
+import random
+from rigd.control.estimator import euler_pass
+rng = random.Random(1)  # the estimator (70) `rigd identify` runs, over levels and voltages
+xs, us = [rng.uniform(0.0, 30.0) for _ in range(5000)], [rng.uniform(0.0, 12.0) for _ in range(5000)]
+out.append(euler_pass([0.1, 0.1], xs, us, 0.01, -2.0, 0.5))
 print(json.dumps({"status": accel.status(), "runs": out}))
 """
 

@@ -282,11 +282,12 @@ def test_a_kill_at_a_seeded_moment_leaves_a_readable_or_recoverable_log(tmp_path
         d.kill()
     no_traceback(d.stderr())
     if what == "sigint":
-        assert rc == 0, d.stderr()[-2000:]
         d.out.seek(0)
-        if not d.out.read().strip():  # before rigd's handlers (its imports): nothing began
-            assert not d.log.exists(), d.stderr()
+        if not d.out.read().strip():  # before rigd's handlers: nothing began; one in the
+            # interpreter's own start-up ends it by the signal, as it would any program
+            assert rc in (0, -signal.SIGINT) and not d.log.exists(), d.stderr()
             return
+        assert rc == 0, d.stderr()[-2000:]
         live = d.summary()
         if live["ticks"]:  # the loop ran: the log closed, ending at 0 V
             assert_losses_alike(d, live, replayed(d))

@@ -34,19 +34,6 @@ def clean(r: subprocess.CompletedProcess) -> None:
     assert "Traceback" not in r.stderr, r.stderr[-3000:]
 
 
-@pytest.fixture
-def tmpfs(tmp_path):
-    """A real 3 MB file system: the writer would meet ENOSPC for real."""
-    d = tmp_path / "small"
-    d.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(d)],
-                       capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
-    yield d
-    subprocess.run(["umount", "-l", str(d)], check=False)
-
-
 def free_b(d: Path) -> int:
     st = os.statvfs(d)
     return st.f_bavail * st.f_frsize
@@ -59,7 +46,8 @@ def free_b(d: Path) -> int:
     ("virtual", ["--duration", "100"]),  # the default 200 MB: below it from the start
     ("wall", ["log.stop_free_mb=2", "loop.rate_hz=1000", "--duration", "60"]),
 ], ids=["virtual-1MB", "virtual-default", "wall-2MB"])
-def test_disk_guard_stops_before_the_disk_is_full(tmpfs, clock, sets):
+def test_disk_guard_stops_before_the_disk_is_full(small_fs, clock, sets):
+    tmpfs = small_fs("3m")  # a writer would meet ENOSPC for real
     """The guard counts what the loop hands to the log, not only what the writer, far behind
     on the virtual clock, has written: the run ends on disk_low (exit 4, never "completed"),
     the disk never filled, and the log is whole with the pumps at 0 V last."""

@@ -8,7 +8,7 @@ from rigd.control.controllers.ablsmc import ABLSMC, AblsmcGains
 from rigd.control.controllers.asmc import ASMC, AsmcGains
 from rigd.control.controllers.dobsmc import (DOBSMC35, DOBSMC36, NDOSMC, Dobsmc35Gains,
                                              Dobsmc36Gains, NdosmcGains)
-from rigd.control.estimator import ParamEstimator, least_squares
+from rigd.control.estimator import euler_pass, least_squares
 from rigd.control.model import TankModel
 from rigd.control.observer import OutputDO, StateDO
 from rigd.control import signals
@@ -165,8 +165,7 @@ def test_parameter_estimator_68_70_converges_on_exact_data():
         x = m.step(x, [u], dt)
     import numpy as np
 
-    est = ParamEstimator(a=-2.0, p=0.5)
-    k = est.run(np.array(xs), np.array(us), dt)
+    k, _ = euler_pass([0.0, 0.0], xs, us, dt, a=-2.0, p=0.5)
     assert k[0] == pytest.approx(k1, rel=0.01) and k[1] == pytest.approx(k2, rel=0.01)
     kl, r2 = least_squares(np.array(xs), np.array(us), dt)
     assert kl[0] == pytest.approx(k1, rel=1e-3) and kl[1] == pytest.approx(k2, rel=1e-3)

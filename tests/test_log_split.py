@@ -217,32 +217,22 @@ def meta_epoch(path) -> int:
     raise AssertionError("no config record")
 
 
-def test_free_space_guard_on_a_small_file_system_stops_before_it_is_full(tmp_path):
+def test_free_space_guard_on_a_small_file_system_stops_before_it_is_full(small_fs):
     """A real 8 MB file system (tmpfs): the run stops on the guard (stop at 4 MB free), the log
     is sealed and whole, and the writer never met ENOSPC."""
-    import subprocess
-
-    d = tmp_path / "small"
-    d.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=8m", "tmpfs", str(d)],
-                       capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
-    try:
-        path = d / "run.mcap"
-        cfg, res = run(path, ["rig.duration_s=20000", "log.queue_mb=0.5",
-                              "log.warn_free_mb=6", "log.stop_free_mb=4"])
-        assert res.exit_code == 4 and "disk_low" in res.stop_reason, res.stop_reason
-        codes = [e.code for e in res.events]
-        assert "mcap_failed" not in codes  # stopped before the disk was full
-        assert codes.index("disk_low") < codes.index("safety_disk_low")
-        log = read_log(path)
-        assert log.end is not None and log.end["closed"] == "true" and not log.losses()
-        assert len(log.samples) == res.ticks < 2_000_001
-        st = os.statvfs(d)
-        assert st.f_bavail * st.f_frsize > 1e6  # room was left
-    finally:
-        subprocess.run(["umount", "-l", str(d)], check=False)
+    d = small_fs("8m")
+    path = d / "run.mcap"
+    cfg, res = run(path, ["rig.duration_s=20000", "log.queue_mb=0.5",
+                          "log.warn_free_mb=6", "log.stop_free_mb=4"])
+    assert res.exit_code == 4 and "disk_low" in res.stop_reason, res.stop_reason
+    codes = [e.code for e in res.events]
+    assert "mcap_failed" not in codes  # stopped before the disk was full
+    assert codes.index("disk_low") < codes.index("safety_disk_low")
+    log = read_log(path)
+    assert log.end is not None and log.end["closed"] == "true" and not log.losses()
+    assert len(log.samples) == res.ticks < 2_000_001
+    st = os.statvfs(d)
+    assert st.f_bavail * st.f_frsize > 1e6  # room was left
 
 
 def test_recover_keeps_the_wall_clock_timeline(runs, tmp_path):

@@ -19,21 +19,9 @@ from rigd.run import execute
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture
-def tiny_disk(tmp_path):
-    """A real 128 KiB file system (tmpfs), so the writer meets ENOSPC for real."""
-    d = tmp_path / "tiny"
-    d.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=128k", "tmpfs", str(d)],
-                       capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
-    yield d
-    subprocess.run(["umount", "-l", str(d)], check=False)
-
-
 @pytest.mark.parametrize("policy", ["stop", "continue"])
-def test_disk_full_mid_run(policy, tiny_disk):
+def test_disk_full_mid_run(policy, small_fs):
+    tiny_disk = small_fs("128k")
     # paced at 100x real time (3 s of wall time): the writer meets the full disk at one of its
     # 0.5 s flushes, well inside the run, however fast the machine is; the free-space guard
     # is off (it would stop the run before the disk is full, as it should)

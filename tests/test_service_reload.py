@@ -109,7 +109,8 @@ def test_sighup_applies_live_keys_refuses_the_rest_and_survives_a_bad_file(tmp_p
     (t_rt, m_rt), (_, m_rt2) = ev["cmd_retune"]
     assert m_rt.startswith("by SIGHUP: ") and '"log.keep_files":3' in m_rt and "rerun.mode" in m_rt
     assert '"safety.level_high":0.5' in m_rt2 and "keep_files" not in m_rt2
-    assert t_reload <= t_ref == t_gains == t_rt < t_reload + 1.0  # one tick, the next one
+    assert t_reload < t_ref == t_gains == t_rt  # one tick, after the queue (a loaded machine
+    # may take a while between the signal and the queue, and the loop skips late ticks)
     assert "command_rejected" not in ev
     (log,) = read_logs([str(d)])  # what retention kept: the last 3 files, after the reload
     assert len(sorted(d.glob("*.mcap"))) == 3  # keep_files = 3, applied live

@@ -24,6 +24,8 @@ if ! .venv/bin/python tools/compile.py > .venv/compile.log 2>&1; then
        "rigd runs as plain Python" >&2
   .venv/bin/python tools/compile.py --clean > /dev/null
 fi
+# rigd's bytecode, written once (where PYTHONDONTWRITEBYTECODE is set, every start compiled it)
+.venv/bin/python -m compileall -q -j 0 rigd drivers > /dev/null || true
 # the serial DAQ firmware and its simavr harness (optional: skipped, and said, without the AVR
 # toolchain; RIGD_REQUIRE_FIRMWARE=1 makes that an error)
 bash tools/build_firmware.sh

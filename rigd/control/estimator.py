@@ -1,38 +1,39 @@
 """Parameter estimation for the tank model: the Section 6.1 estimator (68)-(70) and a
-least-squares cross-check. Used on logged or live data to find k1..k4 for the model (74)."""
+least-squares cross-check. Used on logged data (`rigd identify`) to find k1..k4 for the model
+(74). Compiled with the tick (rigd/accel.py): a pass over a long log is a C loop, with the same
+arithmetic in the same order as the source, so the same bits."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from math import sqrt
-
+import cython
 import numpy as np
+from cython.cimports.libc.math import sqrt  # math's in Python, C's when compiled (accel.py)
 
 
-@dataclass(slots=True)
-class ParamEstimator:
-    """Per tank: xhat' = a (xhat - x) + phi khat, khat' = -phi^T p (xhat - x) (70),
-    phi = [sqrt(x), u] (69), a < 0, p > 0. Forward Euler over the sample interval."""
-
-    a: float = -2.0
-    p: float = 0.05
-    k: list[float] = field(default_factory=lambda: [0.0, 0.0])
-    xhat: float | None = None
-
-    def step(self, x: float, u: float, dt: float) -> list[float]:
-        if self.xhat is None:
-            self.xhat = x
-        r = sqrt(x if x > 0.0 else 0.0)
-        err = self.xhat - x
-        k0, k1 = self.k
-        self.xhat += dt * (self.a * err + r * k0 + u * k1)  # (70), first row
-        self.k = [k0 - dt * self.p * r * err, k1 - dt * self.p * u * err]  # (70), second row
-        return self.k
-
-    def run(self, x: np.ndarray, u: np.ndarray, dt: float) -> list[float]:
-        for xi, ui in zip(x.tolist(), u.tolist()):
-            self.step(xi, ui, dt)
-        return self.k
+def euler_pass(k: list[float], xs: list[float], us: list[float], dt: float, a: float = -2.0,
+               p: float = 0.05, bound: float = float("inf")) -> tuple[list[float], float]:
+    """One pass of (70) over one tank's samples by forward Euler, xhat starting on the first
+    level: xhat' = a (xhat - x) + phi khat, khat' = -phi^T p (xhat - x), phi = [sqrt(x), u]
+    (69), a < 0, p > 0. Returns the new khat and the sum of (xhat - x)^2 after each step;
+    ArithmeticError when |xhat - x| reaches `bound` (or is NaN): the pass ran away."""
+    k0: float = k[0]
+    k1: float = k[1]
+    i: cython.Py_ssize_t
+    n: cython.Py_ssize_t = len(xs)
+    xhat: float = xs[0] if n else 0.0
+    sq: float = 0.0
+    for i in range(n):
+        x: float = xs[i]
+        u: float = us[i]
+        r: float = sqrt(x if x > 0.0 else 0.0)
+        err: float = xhat - x
+        xhat += dt * (a * err + r * k0 + u * k1)  # (70), first row
+        k0, k1 = k0 - dt * p * r * err, k1 - dt * p * u * err  # (70), second row
+        err = xhat - x
+        if not -bound < err < bound:  # also catches NaN
+            raise ArithmeticError("estimator ran away")
+        sq += err * err
+    return [k0, k1], sq
 
 
 def least_squares(x: np.ndarray, u: np.ndarray, dt: float) -> tuple[list[float], float]:

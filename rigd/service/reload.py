@@ -20,7 +20,6 @@ from typing import TYPE_CHECKING, Any, Callable
 
 if TYPE_CHECKING:
     from ..config import Config
-    from ..loop import Loop
     from .daemon import Service
 
 LOG_LIVE = {"split_s", "split_mb", "keep_files", "keep_mb", "keep_s", "warn_free_mb",
@@ -110,7 +109,7 @@ def reload(svc: Service, load: Callable[[], Config], sinks: list) -> None:
         return
     cfg = merged(old, new, ok)
     cmds, retune = _commands(svc, old, cfg, ok), Retune.of(svc, cfg, ok, sinks)
-    c = svc.controls
+    c, t = svc.controls, svc.t  # the last tick before the queue: the next one applies them
     try:
         for method, params in cmds:
             c.submit(method, params, BY)
