@@ -60,8 +60,11 @@ def test_several_logs_side_by_side_and_plot(logs, tmp_path, capsys):
 def test_cut_off_log_replays_and_recovers(logs, tmp_path, capsys):
     (path, res), _ = logs
     data = path.read_bytes()
+    with open(path, "rb") as f:  # the end record's place: how the writer chunked the run moves it
+        end_at = next(m.offset for m in make_reader(f).get_summary().metadata_indexes
+                      if m.name == "rigd_log_end")
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[: len(data) * 2 // 3])
+    cut.write_bytes(data[: end_at * 2 // 3])  # inside the samples, the end record cut away
     log = read_log(cut)
     assert 0 < len(log.samples) < res.ticks
     assert list(log.samples["seq"]) == list(range(len(log.samples)))
