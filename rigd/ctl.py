@@ -98,11 +98,19 @@ def _with_common(subparsers):
 
 
 def _value(text: str) -> Any:
-    """A TOML value (number, string, array, inline table), else the text as a string."""
+    """A TOML value (number, string, array, inline table), else the text as a string;
+    ValueError for one nested deeper than a request may be (rigd.files.MAX_DEPTH)."""
+    from .files import MAX_DEPTH, FileError, check_depth
+
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        value = tomllib.loads(f"v = {text}")["v"]
+        check_depth(value, "the value")
     except tomllib.TOMLDecodeError:
         return text
+    except (RecursionError, FileError):  # deeper than Python's stack, or than a request may be
+        raise ValueError(f"{text[:20]}...: nested deeper than {MAX_DEPTH} arrays or "
+                         f"tables") from None
+    return value
 
 
 def _assign(items: list[str]) -> dict[str, Any]:

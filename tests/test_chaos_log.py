@@ -22,7 +22,7 @@ import pytest
 
 from rigd.api.client import Client
 from rigd.api.protocol import MAX_BATCH
-from rigd.sinks.read import read_log
+from rigd.sinks.read import Log, read_log
 
 ROOT = Path(__file__).resolve().parents[1]
 RIGD = [sys.executable, "-m", "rigd"]
@@ -181,14 +181,8 @@ def test_a_scheduled_burst_against_a_held_writer_counts_every_loss_alike(tmp_pat
         rc = d.wait()
     finally:
         d.kill()
-    no_traceback(d.stderr())
-    assert rc == 0, d.stderr()[-2000:]
-    live = d.summary()
-    lost = live["log_dropped"]
-    assert lost["samples"] > 0, lost  # the held writer made it drop (events too, unless the
-    # burst got through before the queue filled: a matter of the machine's load)
-    log = read_log(d.log)
-    codes = [e[2] for e in log.events]
+    live, log, codes = ended_dropping(d, rc)  # events too, unless the burst got through
+    lost = live["log_dropped"]  # before the queue filled: a matter of the machine's load
     assert "completed" in codes and "api_closed" in codes[-2:]  # then at most the last report
     said = log.events[[i for i, c in enumerate(codes) if c == "mcap_dropped"][-1]][3]
     assert f"({lost['samples']} samples and {lost['events']} events in all" in said
@@ -228,15 +222,21 @@ def test_an_api_burst_and_a_stop_against_a_held_writer_end_at_0_v(tmp_path):
         rc = d.wait()
     finally:
         d.kill()
+    live, log, codes = ended_dropping(d, rc)
+    assert "stopped" in live["stop_reason"]
+    assert {"cmd_stop", "stopped"} <= set(codes) and "api_closed" in codes[-2:]  # reserved
+    assert_losses_alike(d, live, replayed(d))
+
+
+def ended_dropping(d: Daemon, rc: int) -> tuple[dict, Log, list[str]]:
+    """A run against a held writer that ended by itself: no traceback, exit 0, samples dropped
+    (the held writer filled the queue). Its summary, its log and the log's event codes."""
     no_traceback(d.stderr())
     assert rc == 0, d.stderr()[-2000:]
     live = d.summary()
-    assert "stopped" in live["stop_reason"]
+    assert live["log_dropped"]["samples"] > 0, live["log_dropped"]
     log = read_log(d.log)
-    codes = [e[2] for e in log.events]
-    assert live["log_dropped"]["samples"] > 0  # the held writer made the queue drop
-    assert {"cmd_stop", "stopped"} <= set(codes) and "api_closed" in codes[-2:]  # reserved
-    assert_losses_alike(d, live, replayed(d))
+    return live, log, [e[2] for e in log.events]
 
 
 def kill_at(d: Daemon, what: str, at_s: float | None) -> None:

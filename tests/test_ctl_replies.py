@@ -109,6 +109,16 @@ def test_a_reference_is_a_number_in_the_config_as_on_the_api(tmp_path):
     assert bad.returncode == 2 and "reference.tank1: its value reach [80, 80]" in bad.stderr
 
 
+def test_a_value_nested_too_deep_is_a_usage_error_before_any_daemon_is_asked():
+    """100,000 nested [ (Python's TOML parser recurses) and 20 (past the request bound): one
+    line, exit 2, no traceback (the value is parsed before any daemon is looked for)."""
+    for text in ("[" * 100_000, "[" * 20 + "]" * 20):
+        r = _rigd("ctl", "ref", "1", text, timeout=60)
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr[-2000:]
+        assert r.stderr.strip() == "rigd ctl: [[[[[[[[[[[[[[[[[[[[...: nested deeper than 16 " \
+            "arrays or tables"
+
+
 def _on_a_terminal(argv: list[str], timeout_s: float = 180.0) -> str:
     """What argv prints with its stdout on a pseudo-terminal."""
     master, slave = pty.openpty()

@@ -381,16 +381,18 @@ def print_churn(tmp: Path, seconds: float, rounds: int) -> None:
         if sets and not fifo_permitted():
             print("(not permitted here: needs root or CAP_SYS_NICE and CAP_IPC_LOCK)")
             continue
-        rows = churn(tmp, seconds, rounds, sets)
-        base = statistics.median(rows["none"])
-        print(f"| client | runs | median | ratio to none (p99s under {FLOOR_US:g} us read as "
-              f"{FLOOR_US:g}) |")
-        print("|---|---|---|---|")
-        for case, xs in rows.items():
-            print(f"| {case} | {', '.join(f'{x:.1f}' for x in xs)} | "
-                  f"{statistics.median(xs):.1f} | "
-                  f"{max(statistics.median(xs), FLOOR_US) / max(base, FLOOR_US):.2f} |",
-                  flush=True)
+        print_p99s(churn(tmp, seconds, rounds, sets))
+
+
+def print_p99s(rows: dict[str, list[float]]) -> None:
+    """Each client's p99s, their median and its ratio to the run with no client."""
+    base = statistics.median(rows["none"])
+    print(f"| client | runs | median | ratio to none (p99s under {FLOOR_US:g} us read as "
+          f"{FLOOR_US:g}) |")
+    print("|---|---|---|---|")
+    for case, xs in rows.items():
+        print(f"| {case} | {', '.join(f'{x:.1f}' for x in xs)} | {statistics.median(xs):.1f} | "
+              f"{max(statistics.median(xs), FLOOR_US) / max(base, FLOOR_US):.2f} |", flush=True)
 
 
 def main() -> None:
@@ -445,17 +447,11 @@ def main() -> None:
             print("(not permitted here: needs root or CAP_SYS_NICE and CAP_IPC_LOCK)")
             continue
         r = lateness(tmp, a.seconds, a.rounds, sets)
-        base = statistics.median(r["rows"]["none"])
-        print(f"| client | runs | median | ratio to none (p99s under {FLOOR_US:g} us read as "
-              f"{FLOOR_US:g}) |")
-        print("|---|---|---|---|")
-        for case, xs in r["rows"].items():
-            print(f"| {case} | {', '.join(f'{x:.1f}' for x in xs)} | "
-                  f"{statistics.median(xs):.1f} | "
-                  f"{max(statistics.median(xs), FLOOR_US) / max(base, FLOOR_US):.2f} |")
+        print_p99s(r["rows"])
         print(f"(status polls answered per run: {r['polls']}; the endpoint stepped aside for the "
               f"tick {r['gate_waits']} times)")
     print_churn(tmp, a.seconds, a.rounds)
+
 
 if __name__ == "__main__":
     main()
