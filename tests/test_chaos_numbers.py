@@ -380,6 +380,36 @@ def test_initial_adaptive_gains_above_gain_max_are_a_config_error(tmp_path):
     assert rc3 == 0 and "config OK" in err3, err3
 
 
+def test_a_live_start_above_gain_max_is_refused_and_the_running_law_goes_on():
+    """The config's check, live: set_gains with a reset, and a switch to a law not yet run,
+    whose initial adaptive gains exceed safety.gain_max are refused (command_rejected, naming
+    both), not applied to trip gain_bound on the next tick; without a reset the gains apply."""
+    cmds = """
+[[commands]]
+at_s = 1.0
+method = "set_gains"
+params = { gains = { beta0 = 2e4 }, reset = true }
+[[commands]]
+at_s = 2.0
+method = "switch_controller"
+params = { kind = "asmc", gains = { beta0 = 1e5 } }
+[[commands]]
+at_s = 3.0
+method = "set_gains"
+params = { gains = { beta0 = 2e4 } }
+"""
+    _, res = execute(loads(cmds, ["rig.duration_s=5", "log.enabled=false"]), progress=False,
+                     handle_signals=False)
+    assert res.exit_code == 0, res.stop_reason
+    rejected = [e.message for e in res.events if e.code == "command_rejected"]
+    assert len(rejected) == 2, rejected
+    assert rejected[0].startswith("set_gains by ") and "ablsmc's initial adaptive gains (peak " \
+        "20000) exceed safety.gain_max (10000)" in rejected[0]
+    assert "switch_controller: asmc's initial adaptive gains (peak 100000)" in rejected[1]
+    assert [e.code for e in res.events].count("cmd_set_gains") == 1  # the one without a reset
+    assert "cmd_switch_controller" not in [e.code for e in res.events]  # ablsmc went on
+
+
 HOSTILE_DRIVER = (ROOT / "tests" / "hostile_driver.py").read_text()
 
 

@@ -355,6 +355,20 @@ class Controls:
             ctrl.reset()
         return ctrl
 
+    def starts_below_gain_max(self, method: str, kind: str, gains) -> None:
+        """Invalid where law `kind` started afresh with `gains` (a new one, or a reset) would
+        hold an adaptive gain above the live safety.gain_max: the gain bound would trip it on
+        its first tick, as the config's own check refuses at start."""
+        if self.sup is None:
+            return
+        peak, gmax = controllers.law(kind).make(gains, self.model, self.period_s).peak_gain(), \
+            self.sup.cfg.gain_max
+        if peak > gmax:  # NaN (no adaptive gains) passes
+            raise Invalid(f"{method}: {kind}'s initial adaptive gains (peak {peak:g}) exceed "
+                          f"safety.gain_max ({gmax:g}): the gain bound would trip on the first "
+                          f"tick; lower beta0 / kappa0",
+                          [{"field": "gains", "message": f"initial gains above {gmax:g}"}])
+
     def gains_for(self, method: str, kind: str, changes: dict):
         """The gains law `kind` would run with after `changes`, validated by its model."""
         law = controllers.law(kind)
@@ -492,6 +506,8 @@ def _set_reference(c: Controls, p, t: float, by: str) -> dict:
 
 def _set_gains(c: Controls, p, t: float, by: str) -> dict:
     g = c.gains_for("set_gains", c.kind, p.gains)
+    if p.reset:
+        c.starts_below_gain_max("set_gains", c.kind, g)
     ctrl = c.laws[c.kind]
     ctrl.set_gains(g)
     if p.reset:
@@ -501,6 +517,8 @@ def _set_gains(c: Controls, p, t: float, by: str) -> dict:
 
 def _switch_controller(c: Controls, p, t: float, by: str) -> dict:
     g = c.gains_for("switch_controller", p.kind, p.gains)
+    if p.reset or p.kind not in c.laws:
+        c.starts_below_gain_max("switch_controller", p.kind, g)
     ctrl = c.instance(p.kind, g, p.reset)
     c.laws[p.kind], c.kind = ctrl, p.kind
     blend = c.cfg.api.blend_s if p.blend_s is None else p.blend_s
