@@ -165,6 +165,9 @@ class _Run:
             loop.clock.idle = rt.gc_policy.idle if rt.gc_policy is not None else None
         except StartupStop as exc:
             return None, self._startup_end("stopped", "", f"stopped by {exc} during {stage}")
+        except sinks_mod.SinkError as exc:  # a sink that cannot start: the driver is open
+            res.error = exc
+            return None, self._startup_end("safety", "log_failed", f"at start: {exc}")
         except DriverError as exc:
             res.error = exc
             return None, self._startup_end("driver", exc.code, f"at start: {exc}")
@@ -228,9 +231,13 @@ class _Run:
         if self.driver is not None:
             self._close_driver(None, 0.0, safe=True)
         res.events.append(Event(0.0, severity, ev_code, ev_message))
-        for s in self.own:
+        for s in list(self.own):
             if s not in self.started:
-                s.start(None)
+                try:
+                    s.start(None)
+                except Exception:  # noqa: BLE001 - the one whose start ended the run
+                    self.own.remove(s)
+                    continue
             s.event(0.0, severity, ev_code, ev_message)
         self._close_sinks()
         return res

@@ -149,3 +149,22 @@ def test_cli_log_flags(tmp_path):
     p = subprocess.run(base + ["--rerun", "bogus"], capture_output=True, text=True,
                        cwd=tmp_path, env=env)
     assert p.returncode == 2 and "--rerun" in p.stderr and "serve[:PORT]" in p.stderr
+
+
+@pytest.mark.parametrize("split", [False, True])
+def test_a_log_writer_that_cannot_start_ends_the_run_at_start_and_leaves_nothing(
+        split, tmp_path, monkeypatch):
+    """The writer's interpreter cannot be run (EACCES, as for a user who may not run it):
+    before, the start-up's way out started the failed sink again and ended in an internal
+    error (EBADF). Now one safety stop (log_failed, exit 4) that names the cause, the pumps
+    never driven, and no empty file or split directory left in the way of the next run."""
+    fake = tmp_path / "python"
+    fake.write_text("not an interpreter")  # mode 0644: exec is refused
+    monkeypatch.setattr(sys, "executable", str(fake))
+    path = tmp_path / "run.mcap"
+    sets = ["rig.duration_s=2", f"log.path='{path}'"] + (["log.split_s=1"] if split else [])
+    loop, res = execute(load(None, sets), progress=False, handle_signals=False)
+    assert loop is None and res.exit_code == 4 and res.ticks == 0, res.stop_reason
+    assert res.stop_reason == (f"safety trip (log_failed): at start: log: cannot start the log "
+                               f"writer ({fake}): Permission denied")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["python"]

@@ -165,6 +165,11 @@ class McapSink(QueueSink):
                 # its own process group: a Ctrl-C or SIGTERM to the daemon's group must not
                 # reach it while it is still importing, before it ignores them (it died there)
                 process_group=0)
+        except OSError as exc:  # the interpreter cannot be run (EACCES, ENOMEM, EAGAIN)
+            os.close(w)
+            self._discard()
+            raise SinkError(f"log: cannot start the log writer ({sys.executable}): "
+                            f"{exc.strerror or exc}") from None
         except BaseException:
             os.close(w)
             raise
@@ -175,6 +180,16 @@ class McapSink(QueueSink):
         super().start(report)
         if self.disk is not None:  # before the first tick: the room the run starts with
             self._check_disk(0, 0)
+
+    def _discard(self) -> None:
+        """The empty file created for a writer that never started, and a split log's new
+        directory with it: the same --log works again once the cause is fixed."""
+        try:
+            self.path.unlink()
+            if self.split_on:
+                self.directory.rmdir()
+        except OSError:
+            pass
 
     def _config_frame(self, fd: int) -> bytes:
         """Put the config frame in the empty pipe (made large enough for it, where the kernel
