@@ -2,11 +2,18 @@
 and undone; a setting the kernel refuses becomes a warning, not a failure."""
 
 import gc
+import json
 import os
+import shutil
+import subprocess
 import sys
+import tempfile
 import threading
+import tomllib
+from pathlib import Path
 
 import pytest
+import tomli_w
 
 from rigd.config import load
 from rigd.rt import PR_GET_TIMERSLACK, GcPolicy, Realtime, RtSettings, _libc
@@ -130,3 +137,51 @@ def test_a_wall_run_reports_what_it_applied_and_leaves_the_process_as_it_was(clo
     assert res.rt["applied"]["gc"] == "freeze" and "collections" in res.rt["gc"]
     assert res.rt["applied"]["switch_interval_us"] == 500.0
     assert (_slack(), os.sched_getaffinity(0), gc.isenabled(), sys.getswitchinterval()) == before
+
+
+LAB = Path(__file__).resolve().parents[1] / "config" / "lab.toml"
+
+
+def _lab_as_nobody(tmp: Path, caps: str | None, name: str) -> dict:
+    """config/lab.toml as shipped, on the simulated rig (its [driver] table left out), run by
+    user nobody for 1 s of wall time; `caps`: what the user is granted (ambient capabilities,
+    where the unit grants the limits: this machine's root may not raise them). No log: its
+    writer is a process of its own, and this image's interpreter path is root's alone."""
+    raw = tomllib.loads(LAB.read_text())
+    raw.pop("driver")
+    cfg = tmp / f"{name}.toml"
+    cfg.write_text(tomli_w.dumps(raw))
+    grant = [f"--inh-caps=+{caps}", f"--ambient-caps=+{caps}"] if caps else []
+    p = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", *grant,
+                        sys.executable, "-m", "rigd", "--config", str(cfg), "--json",
+                        "--duration", "1", "--no-log"],
+                       cwd=tmp, capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "PYTHONPATH": str(LAB.parents[1])})
+    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr[-2000:]
+    return json.loads(p.stdout)
+
+
+@pytest.fixture
+def shared_tmp():
+    """A directory user nobody can enter and write (pytest's own are 0700, root's)."""
+    d = Path(tempfile.mkdtemp(prefix="rigd-rt-"))
+    os.chmod(d, 0o777)
+    yield d
+    shutil.rmtree(d, ignore_errors=True)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="runs the daemon as user nobody: needs root")
+def test_the_lab_config_runs_sched_fifo_where_granted_and_warns_and_runs_on_where_not(
+        shared_tmp):
+    """The shipped lab config asks for SCHED_FIFO 80 and mlock: a user without the right gets
+    one rt_priority and one rt_mlock warning and a whole run at normal scheduling; a user with
+    it (CAP_SYS_NICE and CAP_IPC_LOCK here, the unit's LimitRTPRIO / LimitMEMLOCK on the lab
+    PC: the kernel's one check) runs with both applied and no warning."""
+    plain = _lab_as_nobody(shared_tmp, None, "plain")
+    codes = [e["code"] for e in plain["events"]]
+    assert codes.count("rt_priority") == 1 and codes.count("rt_mlock") == 1, codes
+    assert "priority" not in plain["rt"]["applied"] and "mlock" not in plain["rt"]["applied"]
+    assert plain["exit_code"] == 0 and plain["ticks"] == 101
+    granted = _lab_as_nobody(shared_tmp, "sys_nice,+ipc_lock", "granted")
+    assert not [e for e in granted["events"] if e["code"].startswith("rt_")], granted["events"]
+    assert granted["rt"]["applied"]["priority"] == 80 and granted["rt"]["applied"]["mlock"]
