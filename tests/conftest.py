@@ -36,6 +36,19 @@ def _checkout_files() -> set[str]:
 _BEFORE = _checkout_files()
 
 
+# the modules that take longest (each a minute or more of a worker: --durations=0), handed out
+# first: loadscope gives whole modules to workers in collection order, so the long ones start
+# on every core at once and the short ones fill the end, instead of one long module last
+LONG_FIRST = ("test_service_unattended", "test_config_fuzz", "test_chaos_files",
+              "test_log_corrupt", "test_chaos_resources", "test_chaos", "test_hil_faults",
+              "test_study", "test_hil_drivers", "test_install", "test_chaos_numbers")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(LONG_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.stem, len(rank)))  # stable: else as found
+
+
 def _worker(config) -> bool:
     """This process is a pytest-xdist worker (the suite runs on every core: tools/test.sh)."""
     return hasattr(config, "workerinput")

@@ -168,11 +168,14 @@ def mute_port():
 
 @pytest.mark.parametrize("cmd", ["study", "tune"])
 def test_a_scheduler_that_accepts_and_never_speaks_is_a_link_fault(tmp_path, mute_port, cmd):
+    """Past Dask's own connect timeout (30 s by default; 4 s here, set as a lab would, in
+    Dask's config by its environment variable): exit 3, said, no hang."""
     extra = ["--controller", "ablsmc"] if cmd == "tune" else []
     r = rigd([cmd, "--config", str(study_file(tmp_path, TUNE)), "--scheduler",
-              f"tcp://127.0.0.1:{mute_port}", "--no-progress", *extra])
+              f"tcp://127.0.0.1:{mute_port}", "--no-progress", *extra],
+             env={**os.environ, "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "4s"})
     clean(r)
-    assert r.returncode == 3 and "no Dask scheduler answered within 30 s" in r.stderr, \
+    assert r.returncode == 3 and "no Dask scheduler answered within 4 s" in r.stderr, \
         r.stderr[-2000:]
 
 

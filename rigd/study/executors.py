@@ -18,7 +18,6 @@ from . import worker
 
 Task = tuple[int, tuple[Any, ...]]  # (key, arguments of fn)
 SCHEMES = ("tcp", "tls", "ws", "wss")  # Dask's schemes that reach a scheduler in another process
-CONNECT_S = 30.0  # the bound on reaching the scheduler and its first answer (Dask's default)
 
 
 class SchedulerError(ConnectionError):
@@ -126,7 +125,7 @@ class DaskPool:
         self.address = check_address(address)
         self._tag = uuid.uuid4().hex[:12]  # task keys unique on a shared scheduler
         self._calls = itertools.count()  # and across run() calls (see run)
-        self.client = _connect(address, CONNECT_S)
+        self.client = _connect(address, connect_s())
         self.workers = max(1, sum(w.get("nthreads", 1) for w in
                                   self.client.scheduler_info(n_workers=-1)["workers"].values()))
 
@@ -169,6 +168,17 @@ def check_address(address: str) -> str:
         raise AddressError(f"--scheduler {address!r}: not a Dask scheduler address "
                          f"(tcp://HOST:PORT, or {', '.join(s + '://' for s in SCHEMES[1:])})")
     return address
+
+
+def connect_s() -> float:
+    """The bound on reaching the scheduler and its first answer: Dask's own connect timeout
+    (`distributed.comm.timeouts.connect`, 30 s unless a Dask config file or
+    $DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT says otherwise)."""
+    import dask
+    import distributed  # noqa: F401 - its defaults into dask.config
+    from dask.utils import parse_timedelta
+
+    return float(parse_timedelta(dask.config.get("distributed.comm.timeouts.connect"), "s"))
 
 
 def _connect(address: str, timeout_s: float) -> Any:
