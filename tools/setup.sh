@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Create .venv (once) and install rigd with its test and tool extras. Idempotent: re-installs
 # only when pyproject.toml changed, then compiles the tick's modules that changed (tools/
-# compile.py). Quiet on success; prints pip's or the compiler's log if it fails.
+# compile.py). Quiet on success; prints the installer's or the compiler's log if it fails.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
@@ -9,10 +9,15 @@ PY=${PYTHON:-python3}
 stamp=.venv/.rigd-installed
 want=$(sha256sum pyproject.toml | cut -d' ' -f1)
 if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ] || ! .venv/bin/rigd --version >/dev/null 2>&1; then
-  .venv/bin/python -m pip install -q --disable-pip-version-check --upgrade pip > .venv/pip.log 2>&1 || true
-  if ! .venv/bin/python -m pip install -q --disable-pip-version-check -e ".[all]" >> .venv/pip.log 2>&1; then
+  # uv installs the same packages as pip from the same index, several times faster (2 min of
+  # a fresh set-up's 5 here); pip does it where uv cannot be had
+  pip=(.venv/bin/python -m pip install -q --disable-pip-version-check)
+  if "${pip[@]}" --upgrade pip uv > .venv/pip.log 2>&1; then
+    pip=(.venv/bin/uv pip install -q --python .venv/bin/python)
+  fi
+  if ! "${pip[@]}" -e ".[all]" >> .venv/pip.log 2>&1; then
     cat .venv/pip.log >&2
-    echo "setup failed: pip could not install rigd (log above, also in .venv/pip.log)" >&2
+    echo "setup failed: could not install rigd (log above, also in .venv/pip.log)" >&2
     exit 1
   fi
   echo "$want" > "$stamp"
