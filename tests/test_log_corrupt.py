@@ -141,7 +141,8 @@ def test_a_damaged_record_length_loses_one_chunk_not_the_rest(cleans, tmp_path):
     """A flipped length field made everything after it unreadable; the reader now finds the
     next chunk and goes on."""
     c = cleans[ZSTD]
-    i, _ = c.chunks[chaos._sample_chunks(c)[10]]
+    mid = chaos._sample_chunks(c)  # a chunk in the middle: neither the start's events nor the
+    i, _ = c.chunks[mid[len(mid) // 2]]  # ending's, however the writer chunked the run
     _, start, _ = c.records[i]
     b = bytearray(c.data)
     b[start + 2] ^= 0x40  # the record length, +16 KiB
