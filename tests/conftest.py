@@ -44,6 +44,11 @@ LONG_FIRST = ("test_service_unattended", "test_config_fuzz", "test_chaos_files",
               "test_study", "test_hil_drivers", "test_install", "test_chaos_numbers")
 
 
+def pytest_configure(config):
+    config.addinivalue_line("markers", "quiet: needs the machine to itself (an emulator that "
+                            "keeps real time); tools/test.sh runs these alone, after the rest")
+
+
 def pytest_collection_modifyitems(config, items):
     rank = {name: i for i, name in enumerate(LONG_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.stem, len(rank)))  # stable: else as found

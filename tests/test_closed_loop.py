@@ -18,7 +18,7 @@ KINDS = controllers.tracking()
 def test_each_controller_tracks_the_table3_scenario(kind):
     """Stated bound: ss_eRMS over 10-150 s below 0.15 cm (the paper reports 0.069-0.077 cm);
     0.3 cm for PI, which has no disturbance feed-forward to meet (79)'s steps with."""
-    cfg = load(TABLE3, [f"controller.kind={kind}", "loop.rate_hz=200"])
+    cfg = load(TABLE3, [f"controller.kind={kind}", "loop.rate_hz=200", "log.enabled=false"])
     _, res = execute(cfg, progress=False, handle_signals=False)
     s = summarise(cfg, res)
     assert s["ticks"] == 150 * 200 + 1 and res.exit_code == 0
@@ -28,7 +28,9 @@ def test_each_controller_tracks_the_table3_scenario(kind):
 
 
 def _summary(sets):
-    cfg = load(None, sets)
+    """The run's live summary; no log (what is tested here is the loop, not its log, and on a
+    loaded machine the log's writer process would set the pace of a virtual-clock run)."""
+    cfg = load(None, [*sets, "log.enabled=false"])
     return summarise(cfg, execute(cfg, progress=False, handle_signals=False)[1])
 
 

@@ -63,7 +63,8 @@ def mcu_lag_s(emu_log: str) -> float:
     return float(m.group(1)) / 1e3
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.quiet) if n == "firmware"
+                                  else n for n in NAMES])  # simavr keeps the MCU's time: alone
 def test_hil_run_tracks_and_matches_sim(name: str, tmp_path: Path, request) -> None:
     if name == "firmware":  # the compiled tools/rigdaq on simavr (config/hil-firmware.toml)
         request.getfixturevalue("firmware_build")
