@@ -3,22 +3,22 @@ the real-time settings config/lab.toml ships (SCHED_FIFO 80, mlock) against the 
 normal scheduling, side by side in one run.
 
     .venv/bin/python tools/bench_rt.py [--seconds 60] [--rates 100 1000] [--rounds 1]
-                                       [--as-unit]
 
 Each run is `rigd --config LAB --json` on the wall clock, where LAB is config/lab.toml without
 its [driver] table (so the embedded simulated rig) and with its log, state and every other
 setting as shipped, for `seconds` at each rate. Two processes spin beside it for the whole run,
 one per core, at normal priority: the Rerun viewer and a browser of a busy lab PC, at their
 worst. Within a round the shipped and the normal-scheduling run alternate which goes first.
---as-unit runs the daemon as the systemd unit does: not root but user nobody, with the unit's
-LimitRTPRIO=80 and LimitMEMLOCK=infinity (prlimit); without it the daemon runs as the caller.
-The figures are each run's lateness p99 and max [us], late and skipped ticks, and the
-rt settings the run says it applied (`rt` in the summary; a refused one is an rt_* warning).
+The daemon runs as the caller (tests/test_rt_rt.py runs the shipped config as another user,
+with and without the right to SCHED_FIFO). The figures are each run's lateness p99 and max
+[us], late and skipped ticks, and the rt settings the run says it applied (`rt` in the
+summary; a refused one is an rt_* warning).
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import subprocess
@@ -32,6 +32,7 @@ import tomli_w
 ROOT = Path(__file__).resolve().parents[1]
 SPIN = "while True: pass"
 NORMAL = ["loop.priority=0", "loop.mlock=false"]
+RUNS = itertools.count()
 
 
 def lab_on_sim(tmp: Path) -> Path:
@@ -43,16 +44,12 @@ def lab_on_sim(tmp: Path) -> Path:
     return path
 
 
-def run(cfg: Path, tmp: Path, rate: float, seconds: float, sets: list[str],
-        as_unit: bool) -> dict:
+def run(cfg: Path, tmp: Path, rate: float, seconds: float, sets: list[str]) -> dict:
     """One daemon run beside two spinning processes: its --json summary."""
-    n = len(list(tmp.glob("*.mcap"))) + len(list(tmp.glob("run-*")))
     cmd = [sys.executable, "-m", "rigd", "--config", str(cfg), "--json", "--duration",
-           str(seconds), "--log", str(tmp / f"run-{n}.mcap"), "--set", f"loop.rate_hz={rate}",
-           "--set", "open_loop.until_s=0", *[a for s in sets for a in ("--set", s)]]
-    if as_unit:
-        cmd = ["prlimit", "--rtprio=80", "--memlock=unlimited", "setpriv", "--reuid=65534",
-               "--regid=65534", "--clear-groups", *cmd]
+           str(seconds), "--log", str(tmp / f"run-{next(RUNS)}.mcap"),
+           "--set", f"loop.rate_hz={rate}", "--set", "open_loop.until_s=0",
+           *[a for s in sets for a in ("--set", s)]]
     spin = [subprocess.Popen([sys.executable, "-c", SPIN]) for _ in range(2)]
     try:
         p = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True,
@@ -71,14 +68,11 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=60.0, help="wall time per run [s]")
     ap.add_argument("--rates", type=float, nargs="+", default=[100.0, 1000.0])
     ap.add_argument("--rounds", type=int, default=1)
-    ap.add_argument("--as-unit", action="store_true", help="the daemon as user nobody with the "
-                    "unit's limits (needs root to start)")
     a = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="rigd-bench-rt-") as d:
         tmp = Path(d)
-        os.chmod(tmp, 0o777)  # --as-unit: nobody writes its log and state here
         cfg = lab_on_sim(tmp)
-        who = "user nobody with the unit's limits" if a.as_unit else f"uid {os.getuid()}"
+        who = f"uid {os.getuid()}"
         print(f"## lateness beside two spinning processes, {a.seconds:g} s per run, wall clock, "
               f"config/lab.toml on the simulated rig, the daemon as {who}, "
               f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}\n")
@@ -88,7 +82,7 @@ def main() -> None:
             for r in range(a.rounds):
                 cases = [("as shipped", []), ("normal (priority 0, no mlock)", NORMAL)]
                 for name, sets in (cases if r % 2 == 0 else cases[::-1]):
-                    s = run(cfg, tmp, rate, a.seconds, sets, a.as_unit)
+                    s = run(cfg, tmp, rate, a.seconds, sets)
                     lat = s["lateness_us"]
                     warned = [e["code"] for e in s["events"] if e["code"].startswith("rt_")]
                     applied = ", ".join(f"{k} {v}" for k, v in s["rt"]["applied"].items()
