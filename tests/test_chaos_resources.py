@@ -179,6 +179,20 @@ def test_a_scheduler_that_accepts_and_never_speaks_is_a_link_fault(tmp_path, mut
         r.stderr[-2000:]
 
 
+@pytest.mark.parametrize("cmd,value", [("study", "abc"), ("study", "-5s"), ("study", "1e400s"),
+                                       ("study", "0"), ("tune", "nan")])
+def test_a_connect_timeout_that_is_no_time_is_a_usage_error(tmp_path, cmd, value):
+    """Dask's connect timeout, read from its config (here its environment variable), that is
+    not a time in (0, a day]: one line naming the setting, exit 2, before any connection."""
+    extra = ["--controller", "ablsmc"] if cmd == "tune" else []
+    r = rigd([cmd, "--config", str(study_file(tmp_path, TUNE)), "--scheduler",
+              "tcp://127.0.0.1:9", "--no-progress", *extra],
+             env={**os.environ, "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": value})
+    clean(r)
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert f"Dask's distributed.comm.timeouts.connect ({value}, from a Dask config" in r.stderr
+
+
 def test_sigint_while_a_large_study_is_checked_exits_130_and_says_so(tmp_path):
     """20,000 rows take long to check: the study says so first, and Ctrl-C there is an
     interrupted study (exit 130, said), not a KeyboardInterrupt traceback."""

@@ -8,15 +8,18 @@ failed record instead of ending the study.
 from __future__ import annotations
 
 import itertools
+import math
 import os
 import threading
 import uuid
 from collections import deque
 from typing import Any, Callable, Iterable, Iterator
 
+from ..console import shown
 from . import worker
 
 Task = tuple[int, tuple[Any, ...]]  # (key, arguments of fn)
+DAY_S = 86400.0
 SCHEMES = ("tcp", "tls", "ws", "wss")  # Dask's schemes that reach a scheduler in another process
 
 
@@ -25,7 +28,8 @@ class SchedulerError(ConnectionError):
 
 
 class AddressError(ValueError):
-    """--scheduler is not an address a Dask scheduler can have (bad input, exit 2)."""
+    """--scheduler is not an address a Dask scheduler can have, or Dask's connect timeout is
+    not a time (bad input, exit 2)."""
 
 
 def cores() -> int:
@@ -178,7 +182,16 @@ def connect_s() -> float:
     import distributed  # noqa: F401 - its defaults into dask.config
     from dask.utils import parse_timedelta
 
-    return float(parse_timedelta(dask.config.get("distributed.comm.timeouts.connect"), "s"))
+    raw = dask.config.get("distributed.comm.timeouts.connect")
+    try:
+        s = float(parse_timedelta(raw, "s"))
+    except (ValueError, KeyError, TypeError, OverflowError):
+        s = math.nan
+    if not 0.0 < s <= DAY_S:  # also NaN
+        raise AddressError(f"Dask's distributed.comm.timeouts.connect ({shown(str(raw)[:40])}, "
+                           f"from a Dask config file or $DASK_DISTRIBUTED__COMM__TIMEOUTS__"
+                           f"CONNECT): not a time between 0 and a day, e.g. 30s")
+    return s
 
 
 def _connect(address: str, timeout_s: float) -> Any:
