@@ -142,7 +142,7 @@ def test_a_wall_run_reports_what_it_applied_and_leaves_the_process_as_it_was(clo
 LAB = Path(__file__).resolve().parents[1] / "config" / "lab.toml"
 
 
-def _lab_as_nobody(tmp: Path, caps: str | None, name: str) -> dict:
+def _lab_as_nobody(tmp: Path, caps: tuple[str, ...], name: str) -> dict:
     """config/lab.toml as shipped, on the simulated rig (its [driver] table left out), run by
     user nobody for 1 s of wall time; `caps`: what the user is granted (ambient capabilities,
     where the unit grants the limits: this machine's root may not raise them). No log: its
@@ -151,7 +151,8 @@ def _lab_as_nobody(tmp: Path, caps: str | None, name: str) -> dict:
     raw.pop("driver")
     cfg = tmp / f"{name}.toml"
     cfg.write_text(tomli_w.dumps(raw))
-    grant = [f"--inh-caps=+{caps}", f"--ambient-caps=+{caps}"] if caps else []
+    plus = ",".join(f"+{c}" for c in caps)
+    grant = [f"--inh-caps={plus}", f"--ambient-caps={plus}"] if caps else []
     p = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", *grant,
                         sys.executable, "-m", "rigd", "--config", str(cfg), "--json",
                         "--duration", "1", "--no-log"],
@@ -177,11 +178,11 @@ def test_the_lab_config_runs_sched_fifo_where_granted_and_warns_and_runs_on_wher
     one rt_priority and one rt_mlock warning and a whole run at normal scheduling; a user with
     it (CAP_SYS_NICE and CAP_IPC_LOCK here, the unit's LimitRTPRIO / LimitMEMLOCK on the lab
     PC: the kernel's one check) runs with both applied and no warning."""
-    plain = _lab_as_nobody(shared_tmp, None, "plain")
+    plain = _lab_as_nobody(shared_tmp, (), "plain")
     codes = [e["code"] for e in plain["events"]]
     assert codes.count("rt_priority") == 1 and codes.count("rt_mlock") == 1, codes
     assert "priority" not in plain["rt"]["applied"] and "mlock" not in plain["rt"]["applied"]
     assert plain["exit_code"] == 0 and plain["ticks"] == 101
-    granted = _lab_as_nobody(shared_tmp, "sys_nice,+ipc_lock", "granted")
+    granted = _lab_as_nobody(shared_tmp, ("sys_nice", "ipc_lock"), "granted")
     assert not [e for e in granted["events"] if e["code"].startswith("rt_")], granted["events"]
     assert granted["rt"]["applied"]["priority"] == 80 and granted["rt"]["applied"]["mlock"]
