@@ -76,10 +76,14 @@ class Daemon:
         """Until the loop's rig time reaches t, asked over the API on one connection (the log
         may be held, and connection churn is not what this tests)."""
         end = time.monotonic() + timeout_s
-        while not self.socket.exists():
-            assert self.proc.poll() is None and time.monotonic() < end, self.stderr()
-            time.sleep(0.02)
-        with Client(self.socket, timeout_s=timeout_s) as c:
+        while True:  # the socket's file appears at bind, before it listens
+            try:
+                c = Client(self.socket, timeout_s=timeout_s)
+                break
+            except (FileNotFoundError, ConnectionRefusedError):
+                assert self.proc.poll() is None and time.monotonic() < end, self.stderr()
+                time.sleep(0.02)
+        with c:
             while c.call("status")["t"] < t:
                 assert self.proc.poll() is None and time.monotonic() < end, self.stderr()
                 time.sleep(0.05)
