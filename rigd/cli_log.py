@@ -48,6 +48,9 @@ def register(sub) -> None:
                    "directory; the parts of one split run are joined into that run")
     r.add_argument("--json", action="store_true", help="the summary as JSON on stdout (the "
                    "run's keys; a list for several logs)")
+    r.add_argument("--window", nargs=2, type=float, metavar=("T0", "T1"),
+                   help="the metrics over rig time T0-T1 s alone, as if the run began at T0 "
+                        "(ss_eRMS over the whole window)")
     r.add_argument("--csv", metavar="OUT.csv", help="every sample of one log as CSV")
     r.add_argument("--plot", metavar="OUT.png", help="levels vs references, pumps, dhat "
                    "(the paper's figure layout; several logs are overlaid)")

@@ -10,6 +10,7 @@ come from the span of the logged wall times; CPU use and real-time settings stay
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -80,17 +81,26 @@ def _int(v) -> int:
         return 0
 
 
-def result_of(log: Log, cfg) -> Any:
-    """A RunResult rebuilt from the samples, as the loop would have accumulated it."""
+def result_of(log: Log, cfg, window: tuple[float, float] | None = None) -> Any:
+    """A RunResult rebuilt from the samples, as the loop would have accumulated it; with a
+    window (t0, t1), from the samples of rig time t0..t1 alone, the tank metrics as if the run
+    began at t0 (rigd.logs.Run.summary)."""
     import numpy as np
 
     from . import build
+    from .control.metrics import TankStats
     from .events import EventLog
     from .loop import Event, RunResult, default_late_ns
     from .timing import BLOCK
 
-    s = log.samples
-    res = RunResult(tanks=build.tank_stats(cfg))
+    s, t0 = log.samples, 0.0
+    if window is None:
+        res = RunResult(tanks=build.tank_stats(cfg))
+    else:
+        t0, t1 = window
+        s = s[(s["t"] >= t0) & (s["t"] <= t1)]
+        res = RunResult(tanks=[TankStats((0.0, t1 - t0), cfg.metrics.sample_s)
+                               for _ in range(cfg.rig.tanks)])
     n = res.ticks = len(s)
     names = log.layout.names
     if n:
@@ -107,13 +117,13 @@ def result_of(log: Log, cfg) -> Any:
             ns = col if col.dtype == np.int64 else _ns(col)
             for a in range(0, len(ns), BLOCK):  # the loop's fold blocks: identical sums
                 hists[name].add_ns(ns[a:a + BLOCK])
-        t = s["t"].tolist()
+        t = (s["t"] - t0).tolist() if t0 else s["t"].tolist()
         for i, st in enumerate(res.tanks, 1):
             add = st.add
             for ti, yi, ri, ui in zip(t, s[f"y{i}"].tolist(), s[f"yr{i}"].tolist(),
                                       s[f"u{i}"].tolist()):
                 add(ti, yi, ri, ui)
-        res.rig_time_s = t[-1]
+        res.rig_time_s = float(s["t"][-1])
         res.wall_time_s = float(s["wall_ns"][-1] - s["wall_ns"][0]) * 1e-9
     res.events = EventLog(Event(*e) for e in log.events)  # bounded as the live run's
     res.log_dropped = dropped_of(log)
@@ -126,14 +136,19 @@ def result_of(log: Log, cfg) -> Any:
     return res
 
 
-def summary_of(log: Log) -> dict[str, Any]:
+def summary_of(log: Log, window: tuple[float, float] | None = None) -> dict[str, Any]:
     """The run's summary, plus what the log lost or could not vouch for: `log_losses` (one
-    line each, empty for a whole log) and `log_skipped` (counts of what failed a check)."""
+    line each, empty for a whole log) and `log_skipped` (counts of what failed a check). With
+    a window, the metrics over it (result_of); `ss_window_s` is then the window."""
     from .summary import summarise
 
     cfg = config_of(log)
-    return summarise(cfg, result_of(log, cfg)) | {"log_losses": log.losses(),
-                                                  "log_skipped": log.damage.counts()}
+    out = summarise(cfg, result_of(log, cfg, window)) | {"log_losses": log.losses(),
+                                                         "log_skipped": log.damage.counts()}
+    if window is not None:
+        out["ss_window_s"] = list(window)
+        out["window_s"] = list(window)
+    return out
 
 
 def comparison(logs: list[Log], sums: list[dict[str, Any]]) -> str:
@@ -278,6 +293,11 @@ def main(args) -> int:
     if args.rerun and args.rerun.startswith("save:") and len(logs) != 1:
         say("rigd replay: --rerun save:PATH takes exactly one log")
         return EXIT_USAGE
+    window = tuple(args.window) if getattr(args, "window", None) else None
+    if window is not None and not (math.isfinite(window[0]) and math.isfinite(window[1])
+                                   and window[0] < window[1]):
+        say("rigd replay: --window T0 T1 needs finite T0 < T1")
+        return EXIT_USAGE
     sums = []
     for lg in logs:
         for loss in lg.losses():
@@ -286,7 +306,7 @@ def main(args) -> int:
         return _counterfactual(logs, args)
     for lg in logs:
         try:
-            sums.append(summary_of(lg))
+            sums.append(summary_of(lg, window))
         except LogError as exc:  # its config does not load (names the log and the field)
             say(f"rigd replay: {exc}")
             return EXIT_USAGE

@@ -93,6 +93,8 @@ def render(s: dict[str, Any]) -> str:
         f"rigd run: {_laws(s)}, {s['rate_hz']:g} Hz {s['clock']} clock, "
         f"{s['rig_time_s']:.2f} s rig time in {s['wall_time_s']:.2f} s wall "
         f"({s['ticks_per_s']:,.0f} ticks/s): {s['stop_reason']}",
+        *([f"every metric below over rig time {w0:g}-{w1:g} s alone (--window)"]
+          if s.get("window_s") else []),
         "",
         f"| tank | ss_eRMS [cm] ({w0:g}-{w1:g} s) | ‖u‖2 @{s['norm_sample_s']:g} s | "
         f"max abs(u) [V] | TV(u) @{s['norm_sample_s']:g} s | TV(u) @loop | sqrt(int u^2 dt) |",

@@ -27,6 +27,7 @@ from .. import files
 from ..console import shown
 from ..errors import ConfigError
 from .schema import DRIVER_KINDS, UNSUPERVISED, Config
+from rigd.drivers.plugin_config import STORED
 
 MAX_BYTES = 1 << 20  # 1 MiB; the longest shipped config is 5 kB
 MAX_DEPTH = 16  # tables and arrays; the deepest key of the schema is 9 levels down
@@ -341,7 +342,7 @@ def from_log(stored: dict[str, Any], source: str = "the log's config") -> Config
         if flat and isinstance(kind, str):
             c.setdefault(kind, {}).update(flat)
     try:
-        return Config.model_validate(raw, context={UNSUPERVISED: True})
+        return Config.model_validate(raw, context={UNSUPERVISED: True, STORED: True})
     except ValidationError as exc:
         raise ConfigError(format_validation(exc, source, raw)) from None
 
