@@ -11,10 +11,12 @@ from abc import ABC, abstractmethod
 from typing import ClassVar, Sequence
 
 import cython
+from rigd.errors import EXIT_DRIVER, RigdError
 
-
-class DriverError(Exception):
+class DriverError(RigdError):
     """A driver or link fault: the daemon zeroes the pumps, logs it and exits with code 3."""
+
+    exit_code = EXIT_DRIVER
 
     code = "driver"
 

@@ -6,7 +6,7 @@ import argparse
 import sys
 from functools import cache
 
-from .errors import EXIT_ERROR, EXIT_OK, EXIT_USAGE
+from .errors import EXIT_ERROR, EXIT_OK, EXIT_USAGE, RigdError
 
 # Subcommands: name -> module with register(subparsers). Each module keeps its heavy imports
 # inside its command function, so building the parser (and --help) stays instant.
@@ -98,7 +98,13 @@ def _dispatch(argv: list[str]) -> int:
         args = parser().parse_args(argv)
     except SystemExit as exc:  # argparse: usage errors exit 2, --help exits 0
         return int(exc.code or 0)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except RigdError as exc:  # not handled nearer: one line, the kind's exit code
+        from .console import say
+
+        say(f"rigd {argv[0]}: {exc}")
+        return exc.exit_code
 
 
 def _config(args):

@@ -1,4 +1,6 @@
-"""Exit codes of rigd, one per kind of ending, so scripts can tell faults apart."""
+"""Exit codes of rigd, one per kind of ending, so scripts can tell faults apart, and the roots
+of rigd's exceptions: every error rigd raises is a RigdError that carries its exit code; the
+three interrupts a signal or the watchdog raise into the control thread are RigdInterrupts."""
 
 EXIT_OK = 0  # completed, or stopped cleanly by SIGINT/SIGTERM
 EXIT_ERROR = 1  # anything else
@@ -25,13 +27,32 @@ def fault_ending(kind: str, code: str, message: str) -> tuple[str, int]:
     return f"{wording} ({code}): {message}", exit_code
 
 
-class SafetyTrip(Exception):
+class RigdError(Exception):
+    """The root of rigd's own errors. `exit_code` is what a command ends with when nothing
+    nearer handles the error (rigd.cli says it in one line): the kinds' codes are set here and
+    beside each kind, so the map stays in one place to read."""
+
+    exit_code = EXIT_ERROR
+
+
+class RigdInterrupt(BaseException):
+    """The root of rigd's asynchronous interrupts (a stop signal in start-up or in a blocked
+    tick, the watchdog's on a hung link): raised into the control thread from a signal handler
+    or another thread, they must get past a driver's `except Exception` around its I/O, as
+    KeyboardInterrupt does. Nothing else in rigd is a BaseException."""
+
+
+class SafetyTrip(RigdError):
     """The supervisor stopped the run; pumps are already at 0 V."""
+
+    exit_code = EXIT_SAFETY
 
     def __init__(self, code: str, message: str) -> None:
         super().__init__(message)
         self.code = code
 
 
-class ConfigError(Exception):
+class ConfigError(RigdError):
     """A config that cannot run; the message is ready for the user (no traceback)."""
+
+    exit_code = EXIT_USAGE

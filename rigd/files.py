@@ -17,6 +17,7 @@ import stat
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, BinaryIO, Iterator
+from .errors import RigdError
 
 MAX_BYTES = 1 << 20  # 1 MiB: rigd's own files of this kind are a few kB
 MAX_DEPTH = 16  # tables and arrays, for a file without a bound of its own
@@ -25,7 +26,7 @@ _KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
           (stat.S_ISSOCK, "a socket"))
 
 
-class FileError(Exception):
+class FileError(RigdError):
     """A file that cannot be read as asked; the message names it and says why (one line)."""
 
 

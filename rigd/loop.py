@@ -36,7 +36,7 @@ from .control.controllers.base import LawOutputError
 from .control.law import ControlLaw
 from .control.metrics import TankStats
 from .control.signals import Signal, value_at
-from .errors import EXIT_OK, FAULTS, SafetyTrip, fault_ending
+from .errors import EXIT_OK, FAULTS, RigdInterrupt, SafetyTrip, fault_ending
 from .events import EventLog
 from .record import fields, saturation_mask
 from .safety.supervisor import Supervisor
@@ -66,7 +66,7 @@ class Sink(Protocol):
     def event(self, t: float, severity: str, code: str, message: str) -> None: ...
 
 
-class ForcedStop(BaseException):
+class ForcedStop(RigdInterrupt):
     """A second stop signal while the loop had not yet taken the first (it is blocked)."""
 
 

@@ -28,13 +28,14 @@ from contextlib import contextmanager
 from typing import Any, Callable, Iterator
 
 from .loop import CONTROL, ForcedStop, Loop
+from .errors import RigdInterrupt
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGQUIT)  # stops
 REQUESTS = (signal.SIGHUP, signal.SIGUSR2)  # reload, summary so far: never a stop
 STARTUP, RUNNING, SHUTDOWN = "start-up", "running", "shutdown"
 
 
-class StartupStop(BaseException):
+class StartupStop(RigdInterrupt):
     """A stop signal during start-up (a BaseException: a driver's `except Exception` around
     its open cannot swallow it)."""
 

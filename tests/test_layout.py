@@ -25,3 +25,31 @@ def test_no_top_level_drivers_import():
     offenders = [str(p.relative_to(ROOT)) for d in ("rigd", "drivers", "tests", "tools")
                  for p in (ROOT / d).rglob("*.py") if pat.search(p.read_text())]
     assert offenders == []
+
+
+def test_one_error_tree():
+    """Every exception class rigd and its drivers define is a RigdError (carrying its exit
+    code) or one of the RigdInterrupts a signal or the watchdog raise into the control thread."""
+    import ast
+    import importlib
+
+    from rigd.errors import RigdError, RigdInterrupt
+
+    found = []
+    for p in [*(ROOT / "rigd").rglob("*.py"), *(ROOT / "drivers").rglob("*.py")]:
+        classes = [n.name for n in ast.walk(ast.parse(p.read_text())) if
+                   isinstance(n, ast.ClassDef) and n.bases and n.col_offset == 0]
+        if not classes:
+            continue
+        rel = p.relative_to(ROOT).with_suffix("").parts
+        rel = ("rigd", *rel) if rel[0] == "drivers" else rel
+        mod = importlib.import_module(".".join(rel).removesuffix(".__init__"))
+        for name in classes:
+            cls = getattr(mod, name, None)
+            if isinstance(cls, type) and issubclass(cls, BaseException):
+                found.append(cls)
+                assert issubclass(cls, (RigdError, RigdInterrupt)), f"{p}: {name}"
+                assert issubclass(cls, Exception) or issubclass(cls, RigdInterrupt), name
+    assert len(found) >= 30  # the walk found the tree (sinks, API, files, drivers, studies)
+    assert {c.__name__ for c in found if issubclass(c, RigdInterrupt)} == {
+        "RigdInterrupt", "ForcedStop", "LinkHung", "StartupStop"}

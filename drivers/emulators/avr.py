@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import ctypes
 from pathlib import Path
-
+from rigd.errors import RigdError
 ROOT = Path(__file__).resolve().parents[2]
 BUILD = ROOT / "build" / "firmware"
 LIBRARY = BUILD / "libavr_hil.so"
@@ -23,7 +23,7 @@ STOPPED = {6: "done (the firmware stopped)", 7: "crashed"}  # simavr's cpu_Done,
 PORTB, TCCR1A, TCCR1B, ICR1L, OCR1AL, OCR1BL = 0x25, 0x80, 0x81, 0x86, 0x88, 0x8A
 
 
-class AvrError(RuntimeError):
+class AvrError(RigdError, RuntimeError):
     pass
 
 

@@ -18,9 +18,10 @@ import os
 import sys
 import tty
 from pathlib import Path
+from rigd.errors import RigdError
 
 
-class LinkError(Exception):
+class LinkError(RigdError):
     """The emulator may not publish its device at this path (the message says why)."""
 
 

@@ -6,12 +6,14 @@ Pure functions on bytes: no I/O, so the firmware contract is tested without a po
 
 from __future__ import annotations
 
+from rigd.errors import RigdError
+
 MAX_LINE = 128  # longest valid frame, bytes, "\n" included
 FIRMWARE = "RIGDAQ"  # what the I (identify) answer names
 RAW_MAX = 65535  # channel values are 16-bit counts
 
 
-class FrameError(ValueError):
+class FrameError(RigdError, ValueError):
     """A line that is not a valid frame; `kind` is "garbage" or "checksum"."""
 
     def __init__(self, kind: str, message: str) -> None:

@@ -9,9 +9,10 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from .protocol import MAX_LINE
+from ..errors import RigdError
 
 
-class RpcFailed(Exception):
+class RpcFailed(RigdError):
     """The daemon answered with an error."""
 
     def __init__(self, code: int, message: str, data: Any = None) -> None:

@@ -36,6 +36,7 @@ from ..record import fields
 from ..summary import so_far  # here, not at the first `summary`: no import while ticking
 from .methods import METHODS, Invalid, invalid, parse
 from .transfer import Blend, ManualPumps, Ramp, shifted
+from ..errors import RigdError
 
 PHASE_WORDS = {"open_loop": "open loop", "closed_loop": "closed loop", "manual": "manual",
                "hold": "hold"}
@@ -62,7 +63,7 @@ HISTORY_HZ, HISTORY_S = 10.0, 300.0  # the recent samples a page starts its plot
 RECENT_ROWS = 600  # at most this many in a reply (about a plot's width in pixels)
 
 
-class Busy(Exception):
+class Busy(RigdError):
     """The command queue is full."""
 
 

@@ -19,6 +19,7 @@ from rigd.control.bounds import LEVEL_CM, YEAR_S
 from rigd.control.controllers.open_loop import PumpSignal
 from rigd.control.params import ExactInt, Params
 from rigd.control.signal_spec import SignalSpec, constant_if_number
+from ..errors import RigdError
 
 Tank = Annotated[Literal[1, 2], ExactInt]  # not True, not 1.0
 BLEND_S = 3600.0  # the longest fade of a switch [s]
@@ -126,7 +127,7 @@ METHODS = {m.name: m for m in (
 )}
 
 
-class Invalid(Exception):
+class Invalid(RigdError):
     """A request that is refused: the message names the method and the field."""
 
     def __init__(self, message: str, fields: list[dict] | None = None) -> None:

@@ -16,13 +16,16 @@ import os
 import socket
 import stat
 from pathlib import Path
+from ..errors import EXIT_DRIVER, RigdError
 
 
 TOKEN_BYTES = 4096  # a token is 16 characters or more; the hello's token field takes 4096
 
 
-class EndpointError(Exception):
+class EndpointError(RigdError):
     """The endpoint cannot be set up; the message is for the user (a config problem)."""
+
+    exit_code = EXIT_DRIVER
 
 
 def runtime_dir() -> Path:

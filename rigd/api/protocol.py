@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 from typing import Any
+from ..errors import RigdError
 
 MAX_LINE = 64 * 1024  # bytes of one request line, its newline excluded
 MAX_BATCH = 32
@@ -24,7 +25,7 @@ UNAUTHORIZED = -32003  # TCP or web without the token (hello first)
 TIMEOUT = -32004  # the loop did not take the command in time; it is dropped, not applied
 
 
-class RpcError(Exception):
+class RpcError(RigdError):
     def __init__(self, code: int, message: str, data: Any = None, id: Any = None) -> None:
         super().__init__(message)
         self.code, self.message, self.data, self.id = code, message, data, id

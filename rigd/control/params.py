@@ -17,6 +17,7 @@ from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict
 from pydantic_core import PydanticCustomError
 
 from .bounds import TEXT
+from ..errors import RigdError
 
 
 class Params(BaseModel):
@@ -45,7 +46,7 @@ Text = Annotated[str, AfterValidator(_text)]
 """A path, host or name handed to the OS: no control characters (a NUL would fail the open)."""
 
 
-class At(ValueError):
+class At(RigdError, ValueError):
     """A model validator's error about one of its fields: `path` (dotted, relative to the model)
     is where the config loader reports it, instead of at the model itself."""
 

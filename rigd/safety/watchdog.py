@@ -33,6 +33,7 @@ from typing import Callable
 from rigd.drivers.base import Driver
 
 from ..boundary import bounded, describe
+from ..errors import RigdInterrupt
 
 INTERRUPT = signal.SIGUSR1  # the watchdog -> control thread interrupt (its handler: the loop)
 LATE_NS = 50_000_000  # woken this much later than asked: the process was stopped or starved,
@@ -40,7 +41,7 @@ CONFIRM_S = 0.01  # so a stale stretch is looked at once more after this (after 
 # both threads wake at once, and the loop may just be finishing its stretch)
 
 
-class LinkHung(BaseException):
+class LinkHung(RigdInterrupt):
     """Raised in the control thread by the watchdog's interrupt (a BaseException, so a driver's
     `except Exception` around its I/O cannot swallow it)."""
 

@@ -17,11 +17,12 @@ from pathlib import Path
 from typing import Any
 
 from ..files import shown
+from ..errors import RigdError
 
 PREFIX, SUFFIX = ".rigd-", ".lock"
 
 
-class DirLockError(Exception):
+class DirLockError(RigdError):
     """Another live daemon would write the same file; the message names it and the way out."""
 
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from .. import files
+from ..errors import RigdError
 
 if TYPE_CHECKING:
     from ..config import Config
@@ -40,7 +41,7 @@ MAX_BYTES = 1 << 20  # a state file is a few kB (the config's identity is most o
 MAX_DEPTH = 24  # the body and its identity: the config's 16, and the file's own levels
 
 
-class StateError(Exception):
+class StateError(RigdError):
     """A state file that cannot be resumed from; the message says which file and why."""
 
 

@@ -36,6 +36,7 @@ from collections import deque
 from typing import Callable
 
 from ..record import fields
+from ..errors import RigdError
 
 Report = Callable[[float, str, str, str], None]  # (t, severity, code, message): Loop.event
 QUEUE_BYTES = 8 << 20  # a sink's queue, unless it is given another bound
@@ -48,7 +49,7 @@ EVENT_BYTES = 64  # an event's bytes besides its strings (times, lengths, framin
 REPORT_S = 1.0  # at most one <name>_dropped event a second while batches are dropped
 
 
-class SinkError(Exception):
+class SinkError(RigdError):
     """A sink that cannot start (e.g. an unwritable log path); the message is for the user."""
 
 

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from . import encoding
+from ..errors import EXIT_USAGE, RigdError
 
 MAGIC = b"\x89MCAP0\r\n"
 _REC = struct.Struct("<BQ")  # opcode, record length
@@ -52,8 +53,10 @@ _RESYNC = re.compile(rb"\x06.{36}(?:\x04\x00\x00\x00zstd|\x03\x00\x00\x00lz4|\x0
                      rb"|\x0c.{8}\x0c\x00\x00\x00rigd_log_end|\x0f\x04\x00{7}", re.S)
 
 
-class LogError(Exception):
+class LogError(RigdError):
     """Not a readable rigd log; the message names the file and the reason."""
+
+    exit_code = EXIT_USAGE
 
 
 @dataclass

@@ -17,19 +17,24 @@ from typing import Any, Callable, Iterable, Iterator
 
 from ..console import shown
 from . import worker
+from ..errors import EXIT_DRIVER, EXIT_USAGE, RigdError
 
 Task = tuple[int, tuple[Any, ...]]  # (key, arguments of fn)
 DAY_S = 86400.0
 SCHEMES = ("tcp", "tls", "ws", "wss")  # Dask's schemes that reach a scheduler in another process
 
 
-class SchedulerError(ConnectionError):
+class SchedulerError(RigdError, ConnectionError):
     """No Dask scheduler answers at --scheduler (a link fault, exit 3)."""
 
+    exit_code = EXIT_DRIVER
 
-class AddressError(ValueError):
+
+class AddressError(RigdError, ValueError):
     """--scheduler is not an address a Dask scheduler can have, or Dask's connect timeout is
     not a time (bad input, exit 2)."""
+
+    exit_code = EXIT_USAGE
 
 
 def cores() -> int:

@@ -21,14 +21,17 @@ from .. import files
 from ..config import Config, ConfigError, key_path, loads, resolved
 from ..config.loader import format_validation
 from .spec import StudyFile, toml_value
+from ..errors import EXIT_USAGE, RigdError
 
 
 MAX_RUNS = 100_000  # rows in one study: its plan, store and table are held in memory
 SAY_ROWS = 1_000  # a study of more rows says so before checking them (about 5 ms a row)
 
 
-class StudyError(Exception):
+class StudyError(RigdError):
     """A study that cannot run; the message names the file (and the row) and what is wrong."""
+
+    exit_code = EXIT_USAGE
 
 
 @dataclass(frozen=True)

@@ -107,7 +107,7 @@ def main(args) -> int:
 
 
 def _main(args) -> int:
-    from ..errors import EXIT_DRIVER, EXIT_ERROR, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE
+    from ..errors import EXIT_ERROR, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE
     from .executors import AddressError, SchedulerError, executor
 
     try:
@@ -123,7 +123,7 @@ def _main(args) -> int:
         pool = executor(args.scheduler, args.jobs)
     except (AddressError, SchedulerError) as exc:
         print(f"rigd study: {exc}", file=sys.stderr)
-        return EXIT_USAGE if isinstance(exc, AddressError) else EXIT_DRIVER
+        return exc.exit_code
 
     t0 = time.perf_counter()
     try:

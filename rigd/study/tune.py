@@ -266,7 +266,7 @@ def main(args) -> int:
 
 def _main(args) -> int:
     from ..control import controllers
-    from ..errors import EXIT_DRIVER, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE
+    from ..errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE
     from .executors import AddressError, SchedulerError, executor
     from .runner import on_sigterm_interrupt, progress_bar
     from .store import write_atomic
@@ -306,7 +306,7 @@ def _main(args) -> int:
         pool = executor(args.scheduler, args.jobs)
     except (plan.StudyError, AddressError, SchedulerError) as exc:
         print(f"rigd tune: {exc}", file=sys.stderr)
-        return EXIT_DRIVER if isinstance(exc, SchedulerError) else EXIT_USAGE
+        return exc.exit_code
     out = Path(args.out) if args.out else Path("studies") / f"{study.name}-tune-{kind}"
     out.mkdir(parents=True, exist_ok=True)
     base_gains = study.config(study.rows[0], (f"controller.kind={toml_value(kind)}",)

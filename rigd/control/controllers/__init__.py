@@ -12,6 +12,7 @@ from functools import cache
 from importlib.metadata import entry_points
 
 from .base import Controller, Law, LawField
+from ...errors import RigdError
 
 BUILTIN = {
     "ablsmc": "rigd.control.controllers.ablsmc:LAW",
@@ -25,7 +26,7 @@ BUILTIN = {
 GROUP = "rigd.controllers"
 
 
-class UnknownLaw(LookupError):
+class UnknownLaw(RigdError, LookupError):
     """No built-in law and no installed entry point has this kind."""
 
 

@@ -16,6 +16,7 @@ import cython
 
 from ..model import TankModel
 from ..params import Params
+from ...errors import RigdError
 
 NAN = math.nan
 
@@ -82,7 +83,7 @@ class Controller(Protocol):
         ...
 
 
-class LawOutputError(ValueError):
+class LawOutputError(RigdError, ValueError):
     """A law's update() returned what cannot go to the pumps: not n floats. The loop ends the
     run on it as the safety trip `law_output` (the pumps at 0 V, exit 4)."""
 
