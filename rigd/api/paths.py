@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import grp
 import os
+import secrets
 import socket
 import stat
 from pathlib import Path
 
 
 TOKEN_BYTES = 4096  # a token is 16 characters or more; the hello's token field takes 4096
+SUN_PATH = 108  # the bytes of a Unix socket's path (struct sockaddr_un's sun_path)
 
 
 class EndpointError(Exception):
@@ -121,6 +123,54 @@ def clear_stale(path: Path) -> None:
     finally:
         s.close()
     raise EndpointError(f"api: another daemon listens on {path}")
+
+
+def listen_unix(path: Path, mode: int, gid: int | None, backlog: int) -> tuple[socket.socket, int]:
+    """A socket listening at path (with mode, and group gid), and its inode. The path appears
+    only once the socket listens, so a client that finds the file can connect (bind alone makes
+    the file, and until listen a connect is refused). It is bound to an unpredictable hidden
+    name in the same directory (reached through the directory's descriptor, so a long
+    directory still fits sun_path), given its mode and group, made to listen, then linked into
+    place: link, unlike rename, never replaces a socket another daemon put there meanwhile.
+    The hidden name is removed whatever happens."""
+    if len(os.fsencode(path)) > SUN_PATH:
+        raise EndpointError(f"api: cannot listen on {path}: AF_UNIX path too long")
+    clear_stale(path)
+    try:
+        dfd = os.open(path.parent, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError as exc:
+        raise EndpointError(f"api: cannot listen on {path}: {exc.strerror or exc}") from None
+    tmp = f".rigd-{secrets.token_hex(8)}.tmp"
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    try:
+        s.bind(f"/proc/self/fd/{dfd}/{tmp}")
+        try:
+            os.chmod(tmp, mode, dir_fd=dfd)
+            if gid is not None:
+                os.chown(tmp, -1, gid, dir_fd=dfd)
+            s.listen(backlog)
+            inode = os.stat(tmp, dir_fd=dfd, follow_symlinks=False).st_ino
+            _link(tmp, path, dfd)
+        finally:
+            os.unlink(tmp, dir_fd=dfd)
+    except OSError as exc:
+        s.close()
+        raise EndpointError(f"api: cannot listen on {path}: {exc.strerror or exc}") from None
+    except BaseException:
+        s.close()
+        raise
+    finally:
+        os.close(dfd)
+    return s, inode
+
+
+def _link(tmp: str, path: Path, dfd: int) -> None:
+    """tmp linked as path; a file that appeared there since clear_stale is judged as it was."""
+    try:
+        os.link(tmp, path.name, src_dir_fd=dfd, dst_dir_fd=dfd, follow_symlinks=False)
+    except FileExistsError:
+        clear_stale(path)  # refuses a live daemon's socket or a non-socket, removes a stale one
+        os.link(tmp, path.name, src_dir_fd=dfd, dst_dir_fd=dfd, follow_symlinks=False)
 
 
 def read_token(path: str, key: str = "api.token_file") -> str:

@@ -39,8 +39,8 @@ from . import protocol as rpc
 from .commands import Busy, Controls
 from .gate import GatedSelector, TickGate
 from .methods import METHODS, Invalid, parse
-from .paths import (EndpointError, clear_stale, default_socket, group_id, private_dir, read_token,
-                    service_dir, service_group)
+from .paths import (EndpointError, default_socket, group_id, listen_unix, private_dir,
+                    read_token, service_dir, service_group)
 
 APPLY_TIMEOUT_S = 5.0  # a command the loop has not taken by then is dropped, and said so
 HELLO_TIMEOUT_S = 5.0  # from connect, however the client spends it
@@ -117,21 +117,9 @@ class Endpoint:
         else:  # under systemd: the fixed path rigd ctl finds (paths.SERVICE_SOCKET)
             self.path = service_dir() / "rigd.sock"
             gid = service_group(self.path.parent, gid)
-        clear_stale(self.path)
         self.token = read_token(api.token_file) if api.token_file else None
         self._socks: list[tuple[str, socket.socket]] = []
-        us = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        try:
-            us.bind(str(self.path))
-            os.chmod(self.path, 0o660 if gid is not None else 0o600)
-            if gid is not None:
-                os.chown(self.path, -1, gid)
-            self._inode = os.stat(self.path).st_ino
-            us.listen(QUEUE)
-        except OSError as exc:
-            us.close()
-            raise EndpointError(f"api: cannot listen on {self.path}: "
-                                f"{exc.strerror or exc}") from None
+        us, self._inode = listen_unix(self.path, 0o660 if gid is not None else 0o600, gid, QUEUE)
         us.setblocking(False)
         self._socks.append(("unix", us))
         try:
@@ -188,7 +176,9 @@ class Endpoint:
                 f"turned away (budget full)")
 
     def close(self, timeout_s: float = 3.0) -> None:
-        """Stop serving (clients are disconnected), remove the socket file."""
+        """Remove the socket file, then stop serving (clients are disconnected): while the
+        file is there a connect succeeds."""
+        self._unlink()
         loop, stop = self._loop, self._stop
         if loop is not None and stop is not None:
             try:
@@ -201,7 +191,6 @@ class Endpoint:
             s.close()
         if self._web is not None:
             self._web.close()
-        self._unlink()
 
     def _unlink(self) -> None:
         try:
