@@ -76,14 +76,10 @@ class Daemon:
         """Until the loop's rig time reaches t, asked over the API on one connection (the log
         may be held, and connection churn is not what this tests)."""
         end = time.monotonic() + timeout_s
-        while True:  # the socket's file appears at bind, before it listens
-            try:
-                c = Client(self.socket, timeout_s=timeout_s)
-                break
-            except (FileNotFoundError, ConnectionRefusedError):
-                assert self.proc.poll() is None and time.monotonic() < end, self.stderr()
-                time.sleep(0.02)
-        with c:
+        while not self.socket.exists():  # the file appears once the socket listens
+            assert self.proc.poll() is None and time.monotonic() < end, self.stderr()
+            time.sleep(0.02)
+        with Client(self.socket, timeout_s=timeout_s) as c:
             while c.call("status")["t"] < t:
                 assert self.proc.poll() is None and time.monotonic() < end, self.stderr()
                 time.sleep(0.05)
