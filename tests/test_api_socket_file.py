@@ -54,33 +54,41 @@ runpy.run_module("rigd", run_name="__main__", alter_sys=True)
 
 
 class Watch:
-    """Every 20 ms while the daemon lives: if the socket's file is there, connect. The first
-    connection asks status (a connect queued before the daemon serves is served)."""
+    """Every 20 ms while the daemon lives: if the socket's file is there, connect (the first
+    time at once, then at most every EVERY_S: connects queued while the daemon does not yet
+    serve must not fill its listen queue of 64). The first connection asks status (a connect
+    queued before the daemon serves is served)."""
+
+    EVERY_S = 0.2
 
     def __init__(self, path: Path, proc: subprocess.Popen) -> None:
         self.path, self.proc = path, proc
-        self.outcomes: list[str] = []  # "ok" or the connect's error, in order
+        self.t0 = time.monotonic()
+        self.outcomes: list[tuple[float, str]] = []  # (s from start, "ok" or the error)
         self.first: dict | None = None
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
 
     def _run(self) -> None:
-        end = time.monotonic() + BOUND_S
+        end, last = time.monotonic() + BOUND_S, -1.0
         while self.proc.poll() is None and time.monotonic() < end:
-            if os.path.lexists(self.path):
+            now = time.monotonic()
+            if os.path.lexists(self.path) and (last < 0 or now - last >= self.EVERY_S):
+                last = now
                 self._connect()
             time.sleep(0.02)
 
     def _connect(self) -> None:
+        t = round(time.monotonic() - self.t0, 3)
         try:
             c = Client(self.path, timeout_s=60.0)
         except FileNotFoundError:
             return  # gone between the look and the connect: the daemon has ended
         except OSError as exc:
-            self.outcomes.append(type(exc).__name__)
+            self.outcomes.append((t, type(exc).__name__))
             return
         with c:
-            self.outcomes.append("ok")
+            self.outcomes.append((t, "ok"))
             if self.first is None:
                 self.first = c.call("status")
 
@@ -110,12 +118,12 @@ def watched(tmp_path_factory):
 
 def test_a_client_that_finds_the_socket_file_connects_and_is_served(watched):
     assert watched.outcomes, "the watcher never saw the socket's file"
-    assert watched.outcomes[0] == "ok", watched.outcomes[:5]
+    assert watched.outcomes[0][1] == "ok", watched.outcomes[:5]
     assert watched.first is not None and watched.first["endpoint"]["socket"] == str(watched.path)
 
 
 def test_whenever_the_file_is_there_a_connect_succeeds_to_the_end(watched):
-    refused = [o for o in watched.outcomes if o != "ok"]
+    refused = [o for o in watched.outcomes if o[1] != "ok"]
     assert not refused, f"{len(refused)} of {len(watched.outcomes)} refused: {refused[:5]}"
     assert not os.path.lexists(watched.path)
 
