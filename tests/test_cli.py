@@ -67,3 +67,15 @@ def test_sigint_stops_cleanly_with_pumps_zeroed_and_a_summary(tmp_path):
     s = json.loads(out)
     assert s["stop_reason"] == "stopped by SIGINT" and 0 < s["ticks"] < 6001
     assert any(e["code"] == "stopped" for e in s["events"])
+
+
+def test_a_config_error_names_each_flag_once(tmp_path):
+    """--log X is two overrides (log.enabled, log.path): the error's source says it once."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[[commands]]\nat_s = 1\nmethod = "mark"\nparams = { text = "x" }\n')
+    p = subprocess.run([sys.executable, "-m", "rigd", "--config", str(bad), "--log",
+                        str(tmp_path / "x.mcap"), "--duration", "3"],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "commands[0].params" in p.stderr, p.stderr
+    assert p.stderr.count(f"--log {tmp_path / 'x.mcap'}") == p.stderr.count("commands[0]")
+    assert not (tmp_path / "x.mcap").exists()

@@ -240,8 +240,8 @@ def format_validation(err: ValidationError, source: str, raw: dict,
             tuple(path[:len(o.path)]) == o.path or (table and o.path[:len(table)] == table))),
             None)
         if where is None:
-            where = source + (f" (with {', '.join(o.label for o in overrides)})"
-                              if overrides else "")
+            labels = dict.fromkeys(o.label for o in overrides)  # --log X is two overrides
+            where = source + (f" (with {', '.join(labels)})" if labels else "")
         lines.append(f"{where}: {_show_path(path) or '(top level)'}: {_message(e, raw)}")
     return "\n".join(lines)
 
