@@ -72,7 +72,7 @@ def register(sub) -> None:
     cf.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                     help="override the counterfactual run's config (its gains: "
                          "--set controller.asmc.C=0.2)")
-    r.set_defaults(func=_cmd("replay"))
+    r.set_defaults(func=_replay)
     c = sub.add_parser("recover", help="write a valid, indexed copy of a truncated MCAP log")
     c.add_argument("log", metavar="BAD.mcap")
     c.add_argument("-o", "--output", required=True, metavar="GOOD.mcap")
@@ -86,6 +86,11 @@ def register(sub) -> None:
                    "(70) (default 0.5)")
     i.add_argument("--json", action="store_true", help="results as JSON on stdout")
     i.set_defaults(func=_cmd("identify"))
+
+
+def _replay(args: argparse.Namespace) -> int:
+    """`rigd replay`, or with --as KIND its counterfactual (rigd.counterfactual)."""
+    return _cmd("counterfactual" if args.as_kind else "replay")(args)
 
 
 def _cmd(name: str):

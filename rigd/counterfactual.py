@@ -26,6 +26,9 @@ import dataclasses
 from typing import Any
 
 from .config import Config, from_log
+from .console import say
+from .errors import EXIT_OK, EXIT_USAGE
+from .sinks.read import LogError
 from .config.loader import OFFLINE_SETS, apply_sets
 
 
@@ -195,3 +198,34 @@ def render(r: dict[str, Any]) -> str:
               f"stop: logged {r['logged']['stop_reason']}; counterfactual "
               f"{r['counterfactual']['stop_reason']}"]
     return "\n".join(lines)
+
+
+def main(args) -> int:
+    """`rigd replay LOG --as KIND`: the logged run and KIND's beside it (rigd.cli_log sends
+    replay's --as here)."""
+    from .config import ConfigError
+    from .control import controllers
+    from .replay import read_or_say
+    from .summary import to_json
+
+    logs = read_or_say(args.logs)
+    if logs is None:
+        return EXIT_USAGE
+    if len(logs) != 1 or args.csv or args.plot or args.rerun:
+        say("rigd replay: --as takes exactly one log, without --csv, --plot or --rerun")
+        return EXIT_USAGE
+    if args.as_kind not in controllers.tracking():
+        say(f"rigd replay: --as {args.as_kind}: not a closed-loop law; known: "
+            f"{', '.join(controllers.tracking())}")
+        return EXIT_USAGE
+    window = tuple(args.fit_window) if args.fit_window else None
+    if window is not None and not window[0] < window[1]:
+        say("rigd replay: --fit-window T0 T1 needs T0 < T1")
+        return EXIT_USAGE
+    try:
+        r = replay_as(logs[0], args.as_kind, args.plant, args.disturbance, window, args.sets)
+    except (ConfigError, LogError, ValueError) as exc:
+        say(f"rigd replay: {exc}")
+        return EXIT_USAGE
+    say(to_json(r) if args.json else render(r), out=True)
+    return EXIT_OK

@@ -250,42 +250,27 @@ def to_rerun(log: Log, mode_text: str) -> None:
     rec.disconnect()
 
 
-def _counterfactual(logs: list[Log], args) -> int:
-    """`--as KIND`: rigd.counterfactual, the two runs side by side."""
-    from .config import ConfigError
-    from .control import controllers
-    from .counterfactual import render, replay_as
-    from .summary import to_json
+def read_or_say(paths: list[str]) -> list[Log] | None:
+    """The logs the arguments name (split runs joined), each one's losses said; None after
+    saying why they cannot be read."""
+    from .sinks.parts import read_logs
 
-    if len(logs) != 1 or args.csv or args.plot or args.rerun:
-        say("rigd replay: --as takes exactly one log, without --csv, --plot or --rerun")
-        return EXIT_USAGE
-    if args.as_kind not in controllers.tracking():
-        say(f"rigd replay: --as {args.as_kind}: not a closed-loop law; known: "
-            f"{', '.join(controllers.tracking())}")
-        return EXIT_USAGE
-    window = tuple(args.fit_window) if args.fit_window else None
-    if window is not None and not window[0] < window[1]:
-        say("rigd replay: --fit-window T0 T1 needs T0 < T1")
-        return EXIT_USAGE
     try:
-        r = replay_as(logs[0], args.as_kind, args.plant, args.disturbance, window, args.sets)
-    except (ConfigError, LogError, ValueError) as exc:
+        logs = read_logs(paths)
+    except LogError as exc:
         say(f"rigd replay: {exc}")
-        return EXIT_USAGE
-    say(to_json(r) if args.json else render(r), out=True)
-    return EXIT_OK
+        return None
+    for lg in logs:
+        for loss in lg.losses():
+            say(f"rigd replay: {lg.path}: {loss}")
+    return logs
 
 
 def main(args) -> int:
     from .summary import render, to_json
 
-    from .sinks.parts import read_logs
-
-    try:
-        logs = read_logs(args.logs)
-    except LogError as exc:
-        say(f"rigd replay: {exc}")
+    logs = read_or_say(args.logs)
+    if logs is None:
         return EXIT_USAGE
     if args.csv and len(logs) != 1:
         say("rigd replay: --csv takes exactly one log")
@@ -299,11 +284,6 @@ def main(args) -> int:
         say("rigd replay: --window T0 T1 needs finite T0 < T1")
         return EXIT_USAGE
     sums = []
-    for lg in logs:
-        for loss in lg.losses():
-            say(f"rigd replay: {lg.path}: {loss}")
-    if args.as_kind:
-        return _counterfactual(logs, args)
     for lg in logs:
         try:
             sums.append(summary_of(lg, window))
