@@ -20,6 +20,9 @@ from pathlib import Path
 from ..errors import EXIT_DRIVER, RigdError
 
 
+QUEUE = 64  # the kernel's listen queue (asyncio sets it to ACCEPTS: set again): a burst of
+# connects waits there, not refused (a Unix connect past it is EAGAIN)
+
 TOKEN_BYTES = 4096  # a token is 16 characters or more; the hello's token field takes 4096
 SUN_PATH = 108  # the bytes of a Unix socket's path (struct sockaddr_un's sun_path)
 
@@ -310,3 +313,17 @@ def _started(pid: int) -> str:
         return "?"
     return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(boot + ticks /
                                                              os.sysconf("SC_CLK_TCK")))
+
+
+def listen_loopback(port: int) -> socket.socket:
+    """A TCP listener on 127.0.0.1:port (0: any free port); EndpointError if it cannot be."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        s.bind(("127.0.0.1", port))  # loopback only: no setting widens it
+    except OSError as exc:
+        s.close()
+        raise EndpointError(f"api: cannot listen on 127.0.0.1:{port}: {exc.strerror}") from None
+    s.listen(QUEUE)
+    s.setblocking(False)
+    return s

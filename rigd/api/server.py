@@ -34,13 +34,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..console import say, shown
+from ..console import shown
 from . import protocol as rpc
 from .commands import Busy, Controls
 from .gate import GatedSelector, TickGate
+from .faults import Faults
 from .methods import METHODS, Invalid, parse
-from .paths import (EndpointError, default_socket, group_id, listen_unix, private_dir,
-                    read_token, service_dir, service_group)
+from .paths import (QUEUE, EndpointError, default_socket, group_id, listen_loopback,
+                    listen_unix, private_dir, read_token, service_dir, service_group)
 
 APPLY_TIMEOUT_S = 5.0  # a command the loop has not taken by then is dropped, and said so
 HELLO_TIMEOUT_S = 5.0  # from connect, however the client spends it
@@ -52,21 +53,6 @@ MAX_BUFFER = 1024 * 1024  # a client with this much unsent is cut off
 FLOOD = 3.0  # over-rate requests in a row, in seconds of the allowed rate, before the cut
 ACCEPTS = 2  # connections a listener accepts per round of the loop (asyncio's: its backlog,
 # 100): a churn of connects is taken a few at a time, between the ticks (gate.GatedSelector)
-QUEUE = 64  # the kernel's listen queue (asyncio sets it to ACCEPTS: set again): a burst of
-# connects waits there, not refused (a Unix connect past it is EAGAIN)
-
-
-def listen_loopback(port: int) -> socket.socket:
-    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    try:
-        s.bind(("127.0.0.1", port))  # loopback only: no setting widens it
-    except OSError as exc:
-        s.close()
-        raise EndpointError(f"api: cannot listen on 127.0.0.1:{port}: {exc.strerror}") from None
-    s.listen(QUEUE)
-    s.setblocking(False)
-    return s
 
 
 def fds_needed(api) -> int:
@@ -308,23 +294,6 @@ def below_the_tick() -> None:
         prio = os.sched_getparam(0).sched_priority
         if prio > 1:
             os.sched_setparam(0, os.sched_param(prio - 1))
-
-
-class Faults:
-    """An event loop's exception handler: each kind of error (its message and exception type)
-    counted, the first of each said in one line on stderr. asyncio's own handler prints a
-    traceback each time, and an accept that fails for want of a file descriptor (EMFILE)
-    fails again each second while the fds stay taken."""
-
-    def __init__(self, counts: dict[str, int], who: str = "rigd: api") -> None:
-        self.counts, self.who = counts, who
-
-    def __call__(self, loop: asyncio.AbstractEventLoop, context: dict) -> None:
-        exc = context.get("exception")
-        kind = f"{context.get('message') or 'error'}: {type(exc).__name__ if exc else '-'}"
-        n = self.counts[kind] = self.counts.get(kind, 0) + 1
-        if n == 1:
-            say(shown(f"{self.who}: {kind}: {exc} (counted; said once)", 300))
 
 
 class _Conn:

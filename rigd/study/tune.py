@@ -266,7 +266,7 @@ def main(args) -> int:
 
 def _main(args) -> int:
     from ..control import controllers
-    from ..errors import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE
+    from ..errors import EXIT_INTERRUPTED, EXIT_OK
     from .executors import AddressError, SchedulerError, executor
     from .runner import on_sigterm_interrupt, progress_bar
     from .store import write_atomic

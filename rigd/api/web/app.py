@@ -245,7 +245,7 @@ async def start_site(sock: socket.socket, daemon_socket: Path, token: str,
 def serve(args) -> int:
     """`rigd ctl serve`: the page for the daemon `args` names, until Ctrl-C or SIGTERM."""
     from ..paths import find
-    from ..server import listen_loopback
+    from ..paths import listen_loopback
 
     path = Path(args.socket) if args.socket else find(args.pid)
     sock = listen_loopback(args.port)
@@ -253,7 +253,7 @@ def serve(args) -> int:
     port = sock.getsockname()[1]
 
     async def main() -> None:
-        from ..server import Faults
+        from ..faults import Faults
 
         asyncio.get_running_loop().set_exception_handler(Faults({}, "rigd ctl serve"))
         page = await start_site(sock, path, token)
