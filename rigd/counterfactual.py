@@ -28,7 +28,7 @@ from typing import Any
 from .config import Config, from_log
 from .console import say
 from .errors import EXIT_OK, EXIT_USAGE
-from .sinks.read import LogError
+from .logs.read import LogError
 from .config.loader import OFFLINE_SETS, apply_sets
 
 

@@ -161,8 +161,8 @@ def render(r: dict[str, Any]) -> str:
 
 
 def main(args) -> int:
-    from .sinks.parts import read_logs
-    from .sinks.read import LogError
+    from .logs.parts import read_logs
+    from .logs.read import LogError
 
     try:
         (log, *more) = read_logs([args.log])  # a file, or a split log's directory

@@ -1,6 +1,6 @@
 """`rigd recover BAD.mcap -o GOOD.mcap`: a valid, indexed copy of a cut-off or damaged log.
 
-The input is read as replay reads it (rigd.sinks.read: chunk CRCs, plausible records, what
+The input is read as replay reads it (rigd.logs.read: chunk CRCs, plausible records, what
 fails skipped and counted), and everything that checks out is written to a new file with
 chunk and message indexes and a summary, so the mcap indexed reader, Foxglove and Rerun open
 it: schemas, channels, the config and events as they were, samples with the MCAP header they
@@ -35,7 +35,7 @@ def recover(src: str | Path, dst: str | Path) -> dict[str, object]:
     from mcap.writer import Writer
 
     from .sinks.encoding import CDR_LE
-    from .sinks.read import log_of, scan
+    from .logs.read import log_of, scan
 
     src, dst = Path(src), Path(dst)
     if src.resolve() == dst.resolve():
@@ -82,7 +82,7 @@ def split_refusal(src: Path) -> str:
     """What to do with a split run's name: recover works on one file, and a crash leaves at
     most the last part unsealed (replay and identify read the parts as they are)."""
     from .files import shown
-    from .sinks.parts import files_of
+    from .logs.parts import files_of
 
     files, _ = files_of(src)
     return (f"{shown(src)}/ is a split log of {len(files)} part(s); recover one part at a time "
@@ -91,8 +91,8 @@ def split_refusal(src: Path) -> str:
 
 
 def main(args) -> int:
-    from .sinks.parts import resolve
-    from .sinks.read import LogError
+    from .logs.parts import resolve
+    from .logs.read import LogError
 
     try:
         src = resolve(args.log)  # runs/x.mcap logged split is the directory runs/x/

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from .console import say
 from .errors import CLEAN, EXIT_ERROR, EXIT_OK, EXIT_USAGE, FAULTS, fault_ending
-from .sinks.read import Log, LogError
+from .logs.read import Log, LogError
 
 if TYPE_CHECKING:
     from .config import Config
@@ -253,7 +253,7 @@ def to_rerun(log: Log, mode_text: str) -> None:
 def read_or_say(paths: list[str]) -> list[Log] | None:
     """The logs the arguments name (split runs joined), each one's losses said; None after
     saying why they cannot be read."""
-    from .sinks.parts import read_logs
+    from .logs.parts import read_logs
 
     try:
         logs = read_logs(paths)

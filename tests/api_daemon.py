@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from rigd.api.client import Client
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 
 ROOT = Path(__file__).resolve().parents[1]
 RIGD = [sys.executable, "-m", "rigd"]

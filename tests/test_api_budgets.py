@@ -13,7 +13,7 @@ import time
 import pytest
 
 from rigd.api.client import Client
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 
 from api_daemon import NOBODY, Daemon, fds, hostile
 

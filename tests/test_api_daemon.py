@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from rigd.api.client import RpcFailed
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 
 from api_daemon import Daemon, at
 

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 
 from api_daemon import RIGD, ROOT, Daemon, at
 

@@ -11,7 +11,7 @@ import pytest
 
 from rigd.config import ConfigError, load
 from rigd.run import execute
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 
 from api_daemon import ROOT, at
 

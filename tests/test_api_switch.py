@@ -13,7 +13,7 @@ import pytest
 
 from rigd.config import load
 from rigd.run import execute
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 
 from api_daemon import at
 

@@ -15,7 +15,7 @@ import urllib.request
 
 import pytest
 
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 
 from api_daemon import RIGD, ROOT, Daemon, at
 

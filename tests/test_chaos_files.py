@@ -22,7 +22,7 @@ from rigd.files import shown
 from rigd.run import execute
 from rigd.service.state import _FIELDS, StateError, _digest
 from rigd.service.state import load as load_state
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}

@@ -22,7 +22,8 @@ import pytest
 
 from rigd.api.client import Client
 from rigd.api.protocol import MAX_BATCH
-from rigd.sinks.read import Log, read_log
+from rigd.logs.read import Log
+from rigd.logs.parts import read_log
 
 ROOT = Path(__file__).resolve().parents[1]
 RIGD = [sys.executable, "-m", "rigd"]

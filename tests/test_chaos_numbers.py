@@ -28,7 +28,7 @@ from rigd.config.schema import Config
 from rigd.control import controllers
 from rigd.drivers.sim.config import SimDriverConfig
 from rigd.run import execute
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 from rigd.summary import summarise
 
 from api_daemon import Daemon

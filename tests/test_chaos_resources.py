@@ -17,8 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from rigd.sinks.parts import read_logs
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_logs
+from rigd.logs.parts import read_log
 
 ROOT = Path(__file__).resolve().parents[1]
 RIGD = [sys.executable, "-m", "rigd"]

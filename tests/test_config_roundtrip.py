@@ -12,7 +12,7 @@ import pytest
 
 from rigd import build, cli
 from rigd.config import from_log, load
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted(p.name for p in (ROOT / "config").glob("*.toml"))

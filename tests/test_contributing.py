@@ -10,7 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 
 from fakes import plugin_dist
 

@@ -12,7 +12,7 @@ import signal
 import subprocess
 import time
 
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 
 from api_daemon import RIGD, ROOT, Daemon, at
 

@@ -17,7 +17,7 @@ import pytest
 from mcap.reader import make_reader
 
 from rigd import cli
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 
 ROOT = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("log_chaos", ROOT / "tools" / "log_chaos.py")

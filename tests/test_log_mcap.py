@@ -15,7 +15,7 @@ from rigd.record import fields
 from rigd.replay import summary_of
 from rigd.run import execute
 from rigd.sinks import encoding
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 from rigd.sinks.rerun import rerun_binary
 from rigd.summary import summarise
 

@@ -1,6 +1,6 @@
 """Logs are found by the name the user gave: a run logged with `--log runs/x.mcap` under a
 split config (runs/x/x-00000.mcap, ...) is opened by that name by replay, identify, replay
---as, recover and rigd.sinks.read.read_log, and the daemon says where its log is at the start
+--as, recover and rigd.logs.read.read_log, and the daemon says where its log is at the start
 and in its summary. A live daemon holds a lock on its log directory: a second one beside it
 is told of a live neighbour, not a crashed predecessor, and refused where both would write the
 same file; once the first is SIGKILLed, the next start reports the crash. Real processes, each
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 
 ROOT = Path(__file__).resolve().parents[1]
 RIGD = [sys.executable, "-m", "rigd"]

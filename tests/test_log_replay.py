@@ -14,7 +14,8 @@ from rigd.config import load
 from rigd.identify import identify
 from rigd.recover import recover
 from rigd.run import execute
-from rigd.sinks.read import LogError, read_log
+from rigd.logs.read import LogError
+from rigd.logs.parts import read_log
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLE3 = ROOT / "config" / "paper-table3.toml"

@@ -14,7 +14,7 @@ from rigd.drivers.emulators.process import free_port
 from rigd.config import load
 from rigd.replay import to_rerun
 from rigd.run import execute
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 from rigd.sinks.rerun import probe, rerun_binary, series, start_server
 from rigd.sinks.rerun_mode import parse
 

@@ -16,8 +16,8 @@ from rigd.replay import summary_of
 from rigd.run import execute
 from rigd.record import fields
 from rigd.sinks.encoding import layout
-from rigd.sinks.parts import read_logs
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_logs
+from rigd.logs.parts import read_log
 from rigd.summary import summarise
 
 # what two runs of one scenario share (timings describe each run's process)

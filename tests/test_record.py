@@ -16,7 +16,7 @@ from rigd.identify import identify
 from rigd.replay import summary_of
 from rigd.run import execute
 from rigd.sinks import encoding
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 
 from fakes import Keep
 

@@ -104,7 +104,7 @@ def test_a_stop_to_the_daemons_group_at_once_leaves_a_whole_log(tmp_path):
             p.communicate()
     assert p.returncode == 0, err
     assert "Traceback" not in err
-    from rigd.sinks.read import read_log
+    from rigd.logs.parts import read_log
 
     lg = read_log(log)
     assert lg.end is not None and lg.end["closed"] == "true" and not lg.losses()

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rigd.sinks.parts import read_logs
+from rigd.logs.parts import read_logs
 
 ROOT = Path(__file__).resolve().parents[1]
 

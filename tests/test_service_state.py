@@ -17,7 +17,7 @@ from rigd import build
 from rigd.config import load
 from rigd.run import execute
 from rigd.service.state import _digest
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_log
 
 ROOT = Path(__file__).resolve().parents[1]
 

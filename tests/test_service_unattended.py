@@ -26,8 +26,8 @@ from rigd.run import execute
 from rigd.sinks import close_all
 from rigd.sinks.encoding import parse_schema
 from rigd.sinks.mcap import McapSink, Split
-from rigd.sinks.parts import read_logs
-from rigd.sinks.read import read_log
+from rigd.logs.parts import read_logs
+from rigd.logs.parts import read_log
 from rigd.summary import summarise
 
 RUN_S = float(os.environ.get("RIGD_UNATTENDED_S", "125"))

@@ -48,7 +48,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from rigd.api.client import Client  # noqa: E402
-from rigd.sinks.read import read_log  # noqa: E402
+from rigd.logs.parts import read_log  # noqa: E402
 
 RIGD = [sys.executable, "-m", "rigd"]
 

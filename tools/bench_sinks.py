@@ -193,7 +193,7 @@ def hour_log(tmp: Path, seconds: float) -> dict[str, float]:
 
     from rigd.replay import summary_of, to_rerun
     from rigd.run import execute
-    from rigd.sinks.read import read_log
+    from rigd.logs.parts import read_log
 
     path = tmp / "hour.mcap"
     cfg = load(None, [f"rig.duration_s={seconds}", f"log.path='{path}'",

@@ -29,7 +29,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rigd.sinks.parts import read_logs  # noqa: E402
+from rigd.logs.parts import read_logs  # noqa: E402
 
 SPLIT_S, WINDOW_S = 2.0, 1.0
 COLS = (("compute_us", "tick compute"), ("sink_us", "sink phase"), ("lateness_us", "lateness"))

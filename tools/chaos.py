@@ -109,7 +109,7 @@ class Daemon:
         return any(n["what"] == what for n in self.notes())
 
     def samples(self) -> int:
-        from rigd.sinks.read import read_log
+        from rigd.logs.parts import read_log
 
         try:
             return len(read_log(self.log).samples)
@@ -326,7 +326,7 @@ def install_plugin(where: Path) -> None:
 
 def run_case(case: Case, work: Path) -> Outcome:
     """Run one case in `work` (a fresh directory) and judge it."""
-    from rigd.sinks.read import read_log
+    from rigd.logs.parts import read_log
 
     work.mkdir(parents=True, exist_ok=True)
     install_plugin(work)

@@ -44,7 +44,7 @@ def run_case(name: str, action: str, tmp: Path) -> dict:
     """One run: the emulator signalled with the pumps on; returns what was measured."""
     from rigd.drivers.emulators.process import EmulatorProcess, hil_config, private_sets, \
         rigd_args
-    from rigd.sinks.read import read_log
+    from rigd.logs.parts import read_log
 
     log_path = tmp / f"{name}-{action}.mcap"
     sets = private_sets(name, str(tmp)) + ["rig.duration_s=60", f'log.path="{log_path}"']

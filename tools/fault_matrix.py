@@ -119,7 +119,7 @@ def run_case(case: Case, policy: str, log_path: Path) -> dict:
     """Run one cell and judge it from its MCAP log; returns the measured figures."""
     from rigd.config import load
     from rigd.run import execute
-    from rigd.sinks.read import read_log
+    from rigd.logs.parts import read_log
 
     from rigd.replay import summary_of
     from rigd.summary import summarise, to_json

@@ -425,7 +425,9 @@ def judge_reader(c: Clean, path: Path) -> str | None:
     """A wrong sample or event the reader let through (unless it says it is unverified)."""
     import numpy as np
 
-    from rigd.sinks.read import LogError, read_log
+    from rigd.logs.read import LogError
+
+    from rigd.logs.parts import read_log
 
     try:
         log = read_log(path)

@@ -86,7 +86,7 @@ def run(hours: float, log: Path, faults: bool, samples: list) -> tuple:
 def completeness(log: Path) -> tuple[int, bool, dict]:
     """(samples, seq contiguous, channel counts) read back from the MCAP file."""
     from fault_matrix import mcap_view  # tools/ is sys.path[0] when run as a script
-    from rigd.sinks.read import read_log
+    from rigd.logs.parts import read_log
 
     v = mcap_view(log)
     counts = {"/rig/sample": v["mcap_samples"], "/rig/event": len(v["mcap_events"])}

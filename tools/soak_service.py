@@ -28,7 +28,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rigd.sinks.parts import read_logs  # noqa: E402
+from rigd.logs.parts import read_logs  # noqa: E402
 
 
 def rss_mb(pid: int) -> float:

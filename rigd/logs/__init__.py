@@ -7,14 +7,14 @@
     run.summary(window=(179, 300))            # the run summary's metrics over any window
     df = run.to_pandas()                      # a DataFrame indexed by rig time [s]
 
-A log is read whole, cut off or damaged (rigd.sinks.read): `run.losses()` says what it lacks.
+A log is read whole, cut off or damaged (rigd.logs.read): `run.losses()` says what it lacks.
 Nothing here needs the driver that wrote the log: a third-party driver's log loads, summarises
 and exports where that driver is not installed.
 """
 
 from __future__ import annotations
 
-from ..sinks.read import LogError
+from ..logs.read import LogError
 from .run import Command, Event, Mark, Run, load, load_all
 
 __all__ = ["Command", "Event", "LogError", "Mark", "Run", "load", "load_all"]

@@ -10,7 +10,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
-from ..sinks.read import Log, LogError
+from ..logs.read import Log, LogError
 
 if TYPE_CHECKING:
     import numpy as np
@@ -226,7 +226,7 @@ def load(path: str | Path) -> Run:
     """The run a path names: a log file, a split run's directory, or the name given to
     `--log` (X.mcap for the directory X/ a split run wrote). LogError if it is none, or if a
     directory holds several runs (load_all reads them all)."""
-    from ..sinks.read import read_log
+    from .parts import read_log
 
     return Run(read_log(path))
 
@@ -234,6 +234,6 @@ def load(path: str | Path) -> Run:
 def load_all(paths: Iterable[str | Path]) -> list[Run]:
     """Every run the paths name, in order; the parts of a split run named one by one are
     joined into that run."""
-    from ..sinks.parts import read_logs
+    from .parts import read_logs
 
     return [Run(lg) for lg in read_logs([str(p) for p in paths])]

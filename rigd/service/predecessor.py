@@ -12,8 +12,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..files import shown
-from ..sinks.parts import read_index
-from ..sinks.read import LogError
+from ..logs.parts import read_index
+from ..logs.read import LogError
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -51,7 +51,7 @@ def live(entry: Path) -> bool:
     a run still being written, by a live daemon or by a writer sealing after it, never a
     crashed one to recover."""
     from ..files import FileError, opened
-    from ..sinks.read import being_written
+    from ..logs.read import being_written
 
     part = max(entry.glob("*.mcap"), default=None) if entry.is_dir() else entry
     if part is None:

@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from ..files import FileError, load_json, shown
-from .mcap_writer import INDEX, INDEX_FORMAT
-from .read import Damage, Log, LogError, read_log
+from ..sinks.mcap_writer import INDEX, INDEX_FORMAT
+from .read import Damage, Log, LogError, read_file
 
 
 INDEX_BYTES = 64 << 20  # an entry is ~250 bytes: a day of 1 s parts is 22 MB
@@ -118,6 +118,18 @@ def files_of(arg: str | Path) -> tuple[list[Path], dict | None]:
     return files, index
 
 
+def read_log(path: str | Path) -> Log:
+    """The run a path names: a log file, or a split run's directory or the name it was logged
+    under (`--log X.mcap` wrote X/), its parts joined; LogError if a directory holds several
+    runs."""
+    if not resolve(path).is_dir():
+        return read_file(path)
+    (log, *more) = read_logs([str(path)])
+    if more:
+        raise LogError(f"{path}: holds {1 + len(more)} runs; name one of its files")
+    return log
+
+
 def read_logs(args: list[str]) -> list[Log]:
     """Every argument read, the parts of each split run joined into one Log."""
     out: list[Log] = []
@@ -126,7 +138,7 @@ def read_logs(args: list[str]) -> list[Log]:
     for arg in args:
         files, index = files_of(arg)
         for f in files:
-            lg = read_log(f)
+            lg = read_file(f)
             if index is not None:
                 indexes[lg.path] = index
             if run and not _same_run(run[-1], lg):

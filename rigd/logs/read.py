@@ -32,7 +32,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from . import encoding
+from ..sinks import encoding
 from ..errors import EXIT_USAGE, RigdError
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -642,18 +642,13 @@ def _scan_open(f, size: int, p: str) -> tuple[Scan, bool]:
     return sc, writing
 
 
-def read_log(path: str | Path) -> Log:
-    """Every record of a rigd log that checks out; raises LogError for a file that is not one.
-    A split run is read by its directory or by the name it was logged under (`--log X.mcap`
-    wrote X/), its parts joined (rigd.sinks.parts)."""
-    from .parts import read_logs, resolve
-
-    if not resolve(path).is_dir():
-        return log_of(path, *scan(path))
-    (log, *more) = read_logs([str(path)])
-    if more:
-        raise LogError(f"{path}: holds {1 + len(more)} runs; name one of its files")
-    return log
+def read_file(path: str | Path) -> Log:
+    """Every record of one rigd log file that checks out; raises LogError for a file that is
+    not one. A split run's directory is read by rigd.logs.parts.read_log (rigd.logs.load)."""
+    if Path(path).is_dir():
+        raise LogError(f"{path}: a directory, not a log file (a split run's directory opens "
+                       f"with rigd.logs.load)")
+    return log_of(path, *scan(path))
 
 
 def log_of(path: str | Path, sc: Scan, writing: bool) -> Log:
