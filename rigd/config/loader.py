@@ -1,4 +1,4 @@
-"""Loading a config: TOML file -> overrides (`--set`, and the run's flags) -> validation, with
+"""Loading a config: TOML file (composed with the files it extends: compose.py) -> overrides (`--set`, and the run's flags) -> validation, with
 errors that say "where: field.path: what was wrong (got X)" (ConfigError), where is the file or
 the `--set` that gave the value; and the resolved config back out as TOML (`rigd check`, the
 log's /rig/config record), which loads again to an equal config.
@@ -16,7 +16,7 @@ import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from pydantic import ValidationError
 
@@ -26,6 +26,7 @@ from rigd.control.params import At
 from .. import files
 from ..console import shown
 from ..errors import ConfigError
+from . import compose
 from .schema import DRIVER_KINDS, UNSUPERVISED, Config
 
 MAX_BYTES = 1 << 20  # 1 MiB; the longest shipped config is 5 kB
@@ -42,16 +43,6 @@ class Override:
     label: str
     path: tuple[str | int, ...]
     value: Any
-
-
-def _read_text(path: str | Path) -> str:
-    """A config file's text; ConfigError unless it is a regular UTF-8 file of at most MAX_BYTES
-    (rigd.files: checked before opening, as opening a tty can reset a board, and again on the
-    open file)."""
-    try:
-        return files.read_text(path, "config file", MAX_BYTES)
-    except files.FileError as exc:
-        raise ConfigError(str(exc)) from None
 
 
 def _parse_toml(text: str, source: str) -> dict:
@@ -224,10 +215,12 @@ def _message(e: dict, raw: dict) -> str:
 
 
 def format_validation(err: ValidationError, source: str, raw: dict,
-                      overrides: Sequence[Override] = ()) -> str:
+                      overrides: Sequence[Override] = (),
+                      origin: Callable[[Sequence[str | int]], str] | None = None) -> str:
     """One line per error: "where: field.path: what was wrong (got X)"; where is the last
     override that set the field, a table above it or a key inside it (a missing key's or a
-    model check's table), else the file."""
+    model check's table), else the file: origin(path), the file of a composed config that gave
+    the key, or source."""
     lines = []
     for e in err.errors():
         path = _loc(tuple(e["loc"]), raw)
@@ -239,7 +232,7 @@ def format_validation(err: ValidationError, source: str, raw: dict,
             tuple(path[:len(o.path)]) == o.path or (table and o.path[:len(table)] == table))),
             None)
         if where is None:
-            where = source + (f" (with {', '.join(o.label for o in overrides)})"
+            where = (origin(path) if origin else source) + (f" (with {', '.join(o.label for o in overrides)})"
                               if overrides else "")
         lines.append(f"{where}: {_show_path(path) or '(top level)'}: {_message(e, raw)}")
     return "\n".join(lines)
@@ -256,17 +249,42 @@ def load(path: str | Path | None, sets: Sequence[str] | None = None, *,
          overrides: Sequence[Override] = (), unsupervised_ok: bool = False) -> Config:
     """Read, override and validate a config. path None means the embedded default; sets are
     `--set` assignments, applied in order, then overrides (the run's flags);
-    unsupervised_ok lets safety.enabled = false pass with a hardware driver."""
-    source = str(path) if path is not None else "(default config)"
-    return loads(_read_text(path) if path is not None else "", sets, source,
-                 overrides=overrides, unsupervised_ok=unsupervised_ok)
+    unsupervised_ok lets safety.enabled = false pass with a hardware driver. A file that
+    extends another is read over it (compose.py), each key's errors naming its file."""
+    if path is None:
+        return loads("", sets, "(default config)", overrides=overrides,
+                     unsupervised_ok=unsupervised_ok)
+    return _finish(compose.read(path, MAX_BYTES, MAX_DEPTH), sets, overrides, unsupervised_ok)
 
 
 def loads(text: str, sets: Sequence[str] | None = None, source: str = "(text)", *,
           overrides: Sequence[Override] = (), unsupervised_ok: bool = False) -> Config:
     """load() of a config's text, named `source` in errors (a study ships its base config's
-    text to its workers, which may not share the file)."""
+    text to its workers, which may not share the file). A text that extends a file names it
+    relative to source's directory (flatten() gives a text that extends nothing)."""
     raw = _parse_toml(text, source)
+    composed = compose.compose(raw, Path(source), source, MAX_BYTES, MAX_DEPTH)
+    return _finish(composed, sets, overrides, unsupervised_ok)
+
+
+def flatten(path: str | Path) -> str:
+    """The text of the config at path, composed with the files it extends into one file that
+    extends nothing (a study's base, shipped to workers that may not share the files); the
+    file's own text when it extends nothing. ConfigError as load()."""
+    name = files.shown(path)
+    text = compose.read_text(path, None, MAX_BYTES)
+    raw = _parse_toml(text, name)
+    if compose.KEY not in raw:
+        return text
+    composed = compose.compose(raw, Path(path), name, MAX_BYTES, MAX_DEPTH)
+    import tomli_w
+
+    return f"# {' over '.join(composed.chain)}, composed\n" + tomli_w.dumps(composed.raw)
+
+
+def _finish(composed: compose.Composed, sets: Sequence[str] | None,
+            overrides: Sequence[Override], unsupervised_ok: bool) -> Config:
+    raw = composed.raw
     context = {UNSUPERVISED: unsupervised_ok}
     applied = [*(parse_set(s) for s in sets or ()), *overrides]
     for o in applied:
@@ -274,12 +292,14 @@ def loads(text: str, sets: Sequence[str] | None = None, source: str = "(text)", 
     try:
         cfg = _validate(raw, context)
     except ValidationError as exc:
-        raise ConfigError(format_validation(exc, source, raw, applied)) from None
-    _refuse_nonfinite(raw, source, applied)
+        raise ConfigError(format_validation(exc, composed.top, raw, applied,
+                                            composed.origin)) from None
+    _refuse_nonfinite(raw, composed.origin, applied)
     return cfg
 
 
-def _refuse_nonfinite(raw: dict, source: str, overrides: Sequence[Override]) -> None:
+def _refuse_nonfinite(raw: dict, origin: Callable[[Sequence[str | int]], str],
+                      overrides: Sequence[Override]) -> None:
     """ConfigError for a nan or inf anywhere, also where no rigd model looks (a third-party
     driver's keys, which its own model may let through): no number that is not finite reaches
     a driver, a law or the log's TOML copy of the config."""
@@ -292,7 +312,7 @@ def _refuse_nonfinite(raw: dict, source: str, overrides: Sequence[Override]) -> 
             stack += [(x, (*path, i)) for i, x in enumerate(v)]
         elif isinstance(v, float) and not math.isfinite(v):
             where = next((o.label for o in reversed(overrides)
-                          if tuple(path[:len(o.path)]) == o.path), source)
+                          if tuple(path[:len(o.path)]) == o.path), None) or origin(path)
             raise ConfigError(f"{where}: {_show_path(path)}: must be a finite number (got {v})")
 
 

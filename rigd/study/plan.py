@@ -19,7 +19,7 @@ from pydantic import ValidationError
 
 from .. import files
 from ..config import Config, ConfigError, key_path, loads, resolved
-from ..config.loader import format_validation
+from ..config.loader import flatten, format_validation
 from .spec import StudyFile, toml_value
 
 
@@ -103,9 +103,9 @@ def load(path: str | Path, check_rows: bool = True,
     except ValidationError as exc:
         raise StudyError(format_validation(exc, str(path), raw)) from None
     base_path = (path.parent / spec.study.base)
-    try:  # a regular UTF-8 file of at most files.MAX_BYTES (not a FIFO, /dev/zero, a NUL)
-        text = files.read_text(base_path, "base config")
-    except files.FileError as exc:
+    try:  # regular UTF-8 files of at most 1 MiB (not a FIFO, /dev/zero, a NUL), composed
+        text = flatten(base_path)  # with those they extend: workers may not share the files
+    except ConfigError as exc:
         raise StudyError(f"{files.shown(path)}: study.base: {exc}") from None
     try:
         base = loads(text, spec.study.set, str(base_path))
