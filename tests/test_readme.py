@@ -2,12 +2,17 @@
 its steps, taken from README.md itself (its sh blocks and inline commands, in order), on the
 simulated rig: the test stands in for the user at step 2 (filling in `lab.toml`'s [driver])
 with the simulated rig and the virtual clock, and keeps the rest of the template, split logs
-(`split_s = 3600`) included. A run the README leaves without an end gets `--duration`; the
-live-only commands (`rigd emulate`, `rigd ctl`) are left to the tests of those. Real
-processes, each bounded; no network, no hardware."""
+(`split_s = 3600`) included; `lab-step.toml` and `lab-identify.toml` extend it as shipped. A
+run the README leaves without an end gets `--duration`; the live-only commands (`rigd
+emulate`, `rigd ctl`) are left to the tests of those. Then step 3's rehearsal: the same
+commands against `rigd emulate` on the template's own register map, the one edit being the
+two `--set`s of the driver's address. Real processes, each bounded; no hardware."""
 
+import glob
+import json
 import os
 import re
+import tomllib
 import shlex
 import shutil
 import subprocess
@@ -21,6 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 LIVE_ONLY = ("rigd emulate", "rigd ctl")  # a rehearsal on the emulated module; live commands
 UNBOUNDED_S = "120"  # the --duration given to a README run that runs until stopped
+LAB_FILES = ("lab.toml", "lab-step.toml", "lab-identify.toml")
 
 
 def section(text: str, title: str) -> str:
@@ -59,22 +65,39 @@ def simulated(lab: Path) -> None:
     lab.write_text(text.replace('clock = "wall"', 'clock = "virtual"', 1))
 
 
-def argv(cmd: str) -> list[str]:
+def argv(cmd: str, cwd: Path) -> list[str]:
     words = shlex.split(cmd)
+    if words[0] == "cp":  # the shell's glob, as the user's shell expands it
+        return ["cp", *(w for a in words[1:] for w in sorted(
+            glob.glob(a, root_dir=cwd)) or [a])]
     if words[0] == "rigd":
         words = [sys.executable, "-m", "rigd", *words[1:]]
-        runs = "--log" in words  # a run: the README's steps all name their log
+        runs = "--log" in words  # a run without an end names its log (lab.toml runs forever)
         if runs and "--duration" not in words:
             words += ["--duration", UNBOUNDED_S]
     return words
 
 
+def log_of(cmd: str, cwd: Path) -> str | None:
+    """The log a README run names (`--log runs/x.mcap`, else its config's log.path), without
+    .mcap; None for a command that is not a run."""
+    words = shlex.split(cmd)
+    if words[0] != "rigd" or not words[1].startswith("-"):
+        return None
+    if "--log" in words:
+        return words[words.index("--log") + 1].removesuffix(".mcap")
+    raw = tomllib.loads((cwd / words[words.index("--config") + 1]).read_text())
+    return raw["log"]["path"].removesuffix(".mcap")
+
+
 def test_the_readme_names_its_log_path_commands():
     cmds = commands(section(README.read_text(), "Lab quick start"))
-    want = ["rigd check --config lab.toml", "rigd identify runs/id.mcap",
-            "rigd replay runs/pi.mcap", "rigd replay runs/pi.mcap --plot runs/pi.png"]
-    assert all(w in cmds for w in want), cmds
-    assert [c for c in cmds if "--log runs/" in c] and cmds[0].startswith("cp "), cmds
+    want = ["cp config/lab*.toml .", "rigd check --config lab.toml",
+            "rigd --config lab-step.toml", "rigd --config lab-identify.toml",
+            "rigd identify runs/id.mcap", "rigd replay runs/pi.mcap",
+            "rigd replay runs/pi.mcap --plot runs/pi.png"]
+    assert all(w in cmds for w in want) and cmds[0] == want[0], cmds
+    assert [log_of(c, ROOT / "config") for c in want[2:4]] == ["runs/step", "runs/id"]
 
 
 @pytest.mark.skipif(shutil.which("cp") is None, reason="needs cp")
@@ -83,17 +106,18 @@ def test_the_lab_quick_start_runs_as_written(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT), "RIGD_LOG_DIR": "runs"}
     done = []
     for cmd in commands(section(README.read_text(), "Lab quick start")):
-        r = subprocess.run(argv(cmd), cwd=tmp_path, env=env, capture_output=True, text=True,
-                           timeout=300)
+        r = subprocess.run(argv(cmd, tmp_path), cwd=tmp_path, env=env, capture_output=True,
+                           text=True, timeout=300)
         assert r.returncode == 0 and "Traceback" not in r.stderr, f"{cmd}\n{r.stderr[-2000:]}"
         if cmd.startswith("cp "):
+            assert all((tmp_path / f).is_file() for f in LAB_FILES), cmd
             simulated(tmp_path / "lab.toml")
-        m = re.search(r"--log (runs/(\w+))\.mcap", cmd)
-        if m:  # a split log, said where it is at the start and in the summary
-            where = f"{m.group(1)}/"
+        log = log_of(cmd, tmp_path)
+        if log:  # a split log, said where it is at the start and in the summary
+            where = f"{log}/"
             assert f"rigd: logging to {where}" in r.stderr.splitlines(), r.stderr
             assert f"log: {where}" in r.stdout.splitlines(), r.stdout
-            assert (tmp_path / where / f"{m.group(2)}-00000.mcap").is_file()
+            assert (tmp_path / where / f"{Path(log).name}-00000.mcap").is_file()
         if cmd.startswith("rigd identify"):
             assert "[model]" in r.stdout, r.stdout
         if cmd == "rigd replay runs/pi.mcap":
@@ -141,3 +165,46 @@ def test_the_live_session_runs_as_written(tmp_path):
     assert "held at" in said["ref"] and "when the loop closes" in said["ref"], said["ref"]
     assert re.search(r"^rigd run: open loop 0\.0-\d", out, re.M), out[-2000:]
     assert "open loop (pi next) " in out.splitlines()[0], out.splitlines()[0]  # switched early
+
+
+REHEARSAL_S = "6"  # each rehearsed run's --duration: wall clock, on the emulator's own time
+ALLOWANCE = ("driver.timeout_s=0.25",)  # the template's 50 ms per request, on a loaded 2-core VM
+
+
+def test_the_rehearsal_runs_the_steps_against_the_emulated_module(tmp_path):
+    """Step 3 as the README says it: `rigd emulate` on lab.toml with the driver's address set
+    to 127.0.0.1 (a free port: tests run side by side), then the check and the step and
+    identification runs with the same two `--set`s, on the wall clock against the emulated
+    ADAM-6024 map: each completes, with the template's law and voltages on the pumps."""
+    from rigd.drivers.emulators.process import EmulatorProcess, free_port
+
+    text = section(README.read_text(), "Lab quick start")
+    emulate = shlex.split(re.search(r"`(rigd emulate [^`]*?) &`", text).group(1))
+    port = str(free_port())
+    sets = [w.replace("15020", port) for w in emulate[emulate.index("--set"):]]
+    assert sets == ["--set", "driver.host=127.0.0.1", "--set", f"driver.port={port}"], emulate
+    for f in LAB_FILES:
+        shutil.copy(ROOT / "config" / f, tmp_path / f)
+    runs = [c for c in commands(text) if log_of(c, tmp_path) and "lab-" in c]
+    assert len(runs) == 2, runs
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "RIGD_LOG_DIR": "runs"}
+    with EmulatorProcess(str(tmp_path / emulate[3]), sets[1::2]) as emu:
+        for cmd in ["rigd check --config lab.toml", *runs]:
+            extra = [] if "check" in cmd else ["--duration", REHEARSAL_S, "--json", *(
+                a for s in ALLOWANCE for a in ("--set", s))]
+            r = subprocess.run([*argv(cmd, tmp_path), *sets, *extra], cwd=tmp_path, env=env,
+                               capture_output=True, text=True, timeout=120)
+            assert r.returncode == 0 and "Traceback" not in r.stderr, f"{cmd}\n{r.stderr[-2000:]}"
+            if "check" in cmd:
+                assert 'host = "127.0.0.1"' in r.stdout, r.stdout
+                continue
+            s = json.loads(r.stdout)
+            assert s["stop_reason"] == "completed" and s["controller"] == "open_loop", s
+            peaks = [t["u_max"] for t in s["tanks"]]
+            if "step" in cmd:  # both pumps stepped to 3 V at 5 s
+                assert peaks == [3.0, 3.0], peaks
+            else:  # PRBS between 1 and 4 V from the start
+                assert all(1.0 <= p <= 4.0 for p in peaks) and s["tanks"][0]["u_tv"] > 0, s
+            assert (tmp_path / log_of(cmd, tmp_path) / (
+                Path(log_of(cmd, tmp_path)).name + "-00000.mcap")).is_file()
+    assert "pumps [0.000, 0.000] V (zeroed by host)" in emu.output, emu.output
