@@ -17,6 +17,7 @@ COMMAND_MODULES = {
     "recover": "rigd.cli_log",
     "identify": "rigd.cli_log",
     "emulate": "rigd.cli_emulate",
+    "calibrate": "rigd.cli_calibrate",
     "ctl": "rigd.ctl",
     "study": "rigd.cli_study",
     "tune": "rigd.cli_study",

@@ -44,6 +44,11 @@ def cmd_emulate(args) -> int:
     done = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: done.set())
+    rig = getattr(emu, "rig", None)
+    if rig is not None:  # the rehearsal's ruler and voltmeter (rigd calibrate)
+        from rigd.drivers.emulators.rig import stdout_log
+
+        signal.signal(signal.SIGUSR1, lambda *_: stdout_log(rig.meter()))
     try:
         emu.start()
     except LinkError as exc:  # the path or port to serve at is not ours to take: usage

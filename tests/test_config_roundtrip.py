@@ -16,7 +16,8 @@ from rigd.sinks.read import read_log
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted(p.name for p in (ROOT / "config").glob("*.toml"))
-FILL = {"lab.toml": ['driver.host="127.0.0.1"']}  # the template's address, filled in
+FILL = {name: ['driver.host="127.0.0.1"']  # the template's address, filled in
+        for name in ("lab.toml", "lab-step.toml", "lab-identify.toml")}
 
 
 def test_every_shipped_config_is_covered():

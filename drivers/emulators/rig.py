@@ -102,6 +102,17 @@ class EmulatedRig:
                  f"{self._fmt(self.pumps)}")
         return True
 
+    def meter(self) -> str:
+        """What a ruler on each tank and a voltmeter across each pump read now (the plant's
+        levels and pump voltages): a rehearsal's stand-in for them, for `rigd calibrate`
+        (`rigd emulate` says it on SIGUSR1)."""
+        with self._lock:
+            t = self.now()
+            self.plant.advance_to(t)
+            h, u = list(self.plant.h), list(self.plant.cmd)
+        return (f"t={t:.3f} meter: levels [{', '.join(f'{v:.5f}' for v in h)}] cm, pumps "
+                f"[{', '.join(f'{v:.5f}' for v in u)}] V")
+
     @property
     def pumps(self) -> list[float]:
         return list(self.plant.cmd)
