@@ -24,7 +24,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
-LIVE_ONLY = ("rigd emulate", "rigd ctl")  # a rehearsal on the emulated module; live commands
+LIVE = ("rigd emulate", "rigd ctl")  # a rehearsal on the emulated module; live commands
+LIVE_ONLY = (*LIVE, "rigd calibrate")  # and what asks an operator: no simulated rig for those
 UNBOUNDED_S = "120"  # the --duration given to a README run that runs until stopped
 LAB_FILES = ("lab.toml", "lab-step.toml", "lab-identify.toml")
 
@@ -35,7 +36,7 @@ def section(text: str, title: str) -> str:
     return text[start:end if end > 0 else None]
 
 
-def commands(text: str) -> list[str]:
+def commands(text: str, left_out: tuple[str, ...] = LIVE_ONLY) -> list[str]:
     """The shell commands of a README section, in order: each line of a ```sh block
     (backslash continuations joined, comments dropped) and each inline `rigd ...` or `cp ...`;
     an inline `--option` right after a `rigd replay` command is that command with it."""
@@ -49,7 +50,7 @@ def commands(text: str) -> list[str]:
             out.append(m.group(2))
         elif m.group(2).startswith("--") and out and out[-1].startswith("rigd replay "):
             out.append(f"{out[-1].split(' --')[0]} {m.group(2)}")
-    return [c for c in out if c and not c.startswith(LIVE_ONLY)]
+    return [c for c in out if c and not c.startswith(left_out)]
 
 
 def simulated(lab: Path) -> None:
@@ -173,9 +174,13 @@ ALLOWANCE = ("driver.timeout_s=0.25",)  # the template's 50 ms per request, on a
 
 def test_the_rehearsal_runs_the_steps_against_the_emulated_module(tmp_path):
     """Step 3 as the README says it: `rigd emulate` on lab.toml with the driver's address set
-    to 127.0.0.1 (a free port: tests run side by side), then the check and the step and
-    identification runs with the same two `--set`s, on the wall clock against the emulated
-    ADAM-6024 map: each completes, with the template's law and voltages on the pumps."""
+    to 127.0.0.1 (a free port: tests run side by side), then the check, the calibration
+    (answered from the emulator's ruler and voltmeter, as tests/test_calibrate.py does) and
+    the step and identification runs with the same two `--set`s, on the wall clock against
+    the emulated ADAM-6024 map: each completes, the calibration written into lab.toml, the
+    runs with the template's law and voltages on the pumps."""
+    from test_calibrate import Session, operate
+
     from rigd.drivers.emulators.process import EmulatorProcess, free_port
 
     text = section(README.read_text(), "Lab quick start")
@@ -185,13 +190,24 @@ def test_the_rehearsal_runs_the_steps_against_the_emulated_module(tmp_path):
     assert sets == ["--set", "driver.host=127.0.0.1", "--set", f"driver.port={port}"], emulate
     for f in LAB_FILES:
         shutil.copy(ROOT / "config" / f, tmp_path / f)
-    runs = [c for c in commands(text) if log_of(c, tmp_path) and "lab-" in c]
-    assert len(runs) == 2, runs
+    before = (tmp_path / "lab.toml").read_text()
+    steps = [c for c in commands(text, LIVE) if c.startswith(("rigd check", "rigd calibrate"))
+             or (log_of(c, tmp_path) and "lab-" in c)]
+    assert [c.split()[1] for c in steps] == ["check", "calibrate", "--config", "--config"], steps
     env = {**os.environ, "PYTHONPATH": str(ROOT), "RIGD_LOG_DIR": "runs"}
+    allowance = [a for s in ALLOWANCE for a in ("--set", s)]
     with EmulatorProcess(str(tmp_path / emulate[3]), sets[1::2]) as emu:
-        for cmd in ["rigd check --config lab.toml", *runs]:
-            extra = [] if "check" in cmd else ["--duration", REHEARSAL_S, "--json", *(
-                a for s in ALLOWANCE for a in ("--set", s))]
+        for cmd in steps:
+            if cmd.startswith("rigd calibrate"):
+                words = shlex.split(cmd)[1:]
+                s = Session(str(tmp_path / "lab.toml"), [*sets[1::2], *ALLOWANCE],
+                            *words[3:])
+                operate(s, emu)
+                rc, out = s.finish()
+                assert rc == 0 and "[[driver.levels]]" in out, "".join(s.err)
+                assert "wrote the tables into" in s.err[-1], s.err
+                continue
+            extra = [] if "check" in cmd else ["--duration", REHEARSAL_S, "--json", *allowance]
             r = subprocess.run([*argv(cmd, tmp_path), *sets, *extra], cwd=tmp_path, env=env,
                                capture_output=True, text=True, timeout=120)
             assert r.returncode == 0 and "Traceback" not in r.stderr, f"{cmd}\n{r.stderr[-2000:]}"
@@ -208,3 +224,5 @@ def test_the_rehearsal_runs_the_steps_against_the_emulated_module(tmp_path):
             assert (tmp_path / log_of(cmd, tmp_path) / (
                 Path(log_of(cmd, tmp_path)).name + "-00000.mcap")).is_file()
     assert "pumps [0.000, 0.000] V (zeroed by host)" in emu.output, emu.output
+    after = (tmp_path / "lab.toml").read_text()
+    assert after != before and after.count("# rigd calibrate ") == 8, after
