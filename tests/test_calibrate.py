@@ -173,25 +173,40 @@ def calibrate_once(cfg, sets, *extra, stdin="", timeout=60):
                           capture_output=True, text=True, timeout=timeout)
 
 
-@pytest.mark.parametrize("extra, stdin, said", [
-    ([], "abc\n", "stdin line 1 ('abc'): not a number of cm"),
-    ([], "4\n", "stdin ended before the answer to: tank 1, level 2 of 2"),
-    ([], "pump 99 1\n", "volts must be in [0, 12]"),
-    ([], "4\n4.5\n", "the two points are 0.5 apart, less than 1"),
-    (["--samples", "0"], "", "--samples '0': must be a whole number in [1, 10000]"),
-    (["--pump-v", "2"], "", "--pump-v '2': expected two voltages"),
-    (["--pump-v", "2,40"], "", "within the pumps' [lo, hi] ([0, 12] V)"),
-])
-def test_bad_input_is_one_line_exit_2_pumps_at_0_v(lab, extra, stdin, said):
+BAD_ANSWERS = [
+    ("abc\n", "stdin line 1 ('abc'): not a number of cm"),
+    ("4\n", "stdin ended before the answer to: tank 1, level 2 of 2"),
+    ("pump 99 1\n", "volts must be in [0, 12]"),
+    ("nan\n", "cm must be in [-10, 100]"),
+    ("1e400\n", "cm must be in [-10, 100]"),
+    ("pump 5 inf\n", "seconds must be in [0, 600]"),
+    ("\x1b[2J" + "9" * 5000 + "\n", "('\\x1b[2J" + "9" * 30 + "...'): not a number"),
+    ("4\n4.5\n", "the two points are 0.5 apart, less than 1"),
+]
+
+
+def test_bad_answers_are_one_line_exit_2_pumps_at_0_v(lab):
     cfg, sets = lab
     before = cfg.read_text()
-    with EmulatorProcess(str(cfg), [*sets, SHUT]) as emu:
-        r = calibrate_once(cfg, sets, "--samples", "3", *extra, "--write", stdin=stdin)
-    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
-    assert said in r.stderr.splitlines()[-1] and r.stdout == "", r.stderr
+    with EmulatorProcess(str(cfg), [*sets, SHUT]) as emu:  # one device for every script
+        for stdin, said in BAD_ANSWERS:
+            r = calibrate_once(cfg, sets, "--samples", "3", "--write", stdin=stdin)
+            assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+            assert said in r.stderr.splitlines()[-1] and r.stdout == "", r.stderr
     assert cfg.read_text() == before
-    if "--samples" not in extra and "--pump-v" not in extra:  # it talked to the device
-        assert "(zeroed by host)" in emu.output or "never on" in emu.output, emu.output
+    assert "pumps on" not in emu.output, emu.output  # no bad answer ran a pump
+
+
+@pytest.mark.parametrize("extra, said", [
+    (["--samples", "0"], "--samples '0': must be a whole number in [1, 10000]"),
+    (["--pump-v", "2"], "--pump-v '2': expected two voltages"),
+    (["--pump-v", "2,nan"], "within the pumps' [lo, hi] ([0, 12] V)"),
+    (["--pump-v", "2,2.1"], "at least 0.5 V apart"),
+])
+def test_bad_options_are_refused_before_the_device(lab, extra, said):
+    cfg, sets = lab  # no emulator: nothing is opened
+    r = calibrate_once(cfg, sets, *extra)
+    assert r.returncode == 2 and said in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
 def test_a_link_fault_exits_3_and_a_high_level_4(lab):
@@ -210,7 +225,8 @@ def test_a_link_fault_exits_3_and_a_high_level_4(lab):
     assert "(zeroed by host)" in emu.output, emu.output
 
 
-@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 130)])
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 130),
+                                       (signal.SIGKILL, -9)])
 def test_a_signal_mid_fill_stops_the_pump_and_writes_nothing(lab, sig, code):
     cfg, sets = lab
     before = cfg.read_text()
@@ -223,10 +239,16 @@ def test_a_signal_mid_fill_stops_the_pump_and_writes_nothing(lab, sig, code):
         assert emu.wait_for("pumps on", 30), emu.output
         s.proc.send_signal(sig)
         rc, out = s.finish()
+        if sig == signal.SIGKILL:
+            assert emu.wait_for("watchdog:", 30), emu.output
         meter_after = meter(emu)
-    assert rc == code and out == "" and "nothing written" in s.err[-1], s.err
-    assert "Traceback" not in "".join(s.err)
-    assert meter_after[1] == [0.0, 0.0] and "(zeroed by host)" in emu.output, emu.output
+    assert rc == code and out == "" and "Traceback" not in "".join(s.err), s.err
+    if sig == signal.SIGKILL:  # no way out of its own: the device's watchdog zeroes the pump
+        assert emu.wait_for("(zeroed by watchdog)", 0) or emu.wait_for("watchdog:", 30), \
+            emu.output
+    else:
+        assert "nothing written" in s.err[-1] and "(zeroed by host)" in emu.output, emu.output
+    assert meter_after[1] == [0.0, 0.0], emu.output
     assert cfg.read_text() == before
 
 

@@ -20,7 +20,7 @@ import threading
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence, TextIO
 
-from ..console import shown
+from ..console import shown, shown_lines
 from ..errors import SafetyTrip
 from .fit import Point, channel_table, line, noise
 
@@ -29,6 +29,7 @@ SETTLE_S = 1.0  # a pump's command before its voltage is asked (the amplifier se
 MAX_PUMP_S = 600.0  # the longest `pump V S` fill
 LEVEL_SPAN_CM = 1.0  # two level marks at least this far apart
 PUMP_SPAN_V = 0.5  # two pump voltages at least this far apart
+MAX_LINE = 1024  # characters of one answer
 
 
 class Stopped(Exception):
@@ -146,15 +147,15 @@ class Operator:
                          daemon=True).start()
 
     def _read(self, inp: TextIO) -> None:
-        try:
-            for line in inp:
+        try:  # a line longer than MAX_LINE comes as several (each a bad answer), not unbounded
+            for line in iter(lambda: inp.readline(MAX_LINE), ""):
                 self._lines.put(line)
         except (OSError, ValueError):
             pass
         self._lines.put(None)
 
     def say(self, text: str) -> None:
-        print(text, file=self.out, flush=True)
+        print(shown_lines(text), file=self.out, flush=True)
 
     def ask(self, question: str, parse: Callable[[str], Any], rig: Rig) -> Any:
         while True:
@@ -173,7 +174,7 @@ class Operator:
                 return parse(line.strip())
             except ValueError as exc:
                 if not self.interactive:
-                    raise AnswerError(f"stdin line {self.line_no} ({shown(line.strip(), 40)!r}"
+                    raise AnswerError(f"stdin line {self.line_no} ('{shown(line.strip(), 40)}'"
                                       f"): {exc}") from None
                 self.say(f"  {exc}; again:")
 
