@@ -73,6 +73,7 @@ def register(sub) -> None:
                     help="override the counterfactual run's config (its gains: "
                          "--set controller.asmc.C=0.2)")
     r.set_defaults(func=_cmd("replay"))
+    register_export(sub)
     c = sub.add_parser("recover", help="write a valid, indexed copy of a truncated MCAP log")
     c.add_argument("log", metavar="BAD.mcap")
     c.add_argument("-o", "--output", required=True, metavar="GOOD.mcap")
@@ -86,6 +87,22 @@ def register(sub) -> None:
                    "(70) (default 0.5)")
     i.add_argument("--json", action="store_true", help="results as JSON on stdout")
     i.set_defaults(func=_cmd("identify"))
+
+
+def register_export(sub) -> None:
+    """`rigd export LOG --to mat|parquet|csv` (rigd.logs.export; the names are its FORMATS)."""
+    e = sub.add_parser("export", help="a log as MATLAB .mat, Parquet or CSV (samples, events, "
+                       "commands, marks, units, config)")
+    e.add_argument("log", metavar="LOG", help="an MCAP log, a split run's directory, or the "
+                   "name given to --log")
+    e.add_argument("--to", required=True, choices=("mat", "parquet", "csv"),
+                   help="mat: a struct per signal group (MATLAB, scipy); parquet: one table, "
+                        "the events in its metadata (pyarrow); csv: the samples, and the "
+                        "events in X-events.csv")
+    e.add_argument("-o", "--output", metavar="OUT", help="the file to write, or a directory "
+                   "to write it into (default: beside the log, X.mcap -> X.mat)")
+    e.add_argument("--force", action="store_true", help="replace an existing output file")
+    e.set_defaults(func=_cmd("logs.export"))
 
 
 def _cmd(name: str):

@@ -169,21 +169,6 @@ def comparison(logs: list[Log], sums: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def write_csv(log: Log, path: str) -> None:
-    """Every sample, one row per tick, the log's field names as the header."""
-    import csv
-
-    import numpy as np
-
-    s = log.samples
-    names = log.layout.names
-    cols = [(s[n].astype(np.uint8) if s[n].dtype == np.bool_ else s[n]).tolist() for n in names]
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(names)
-        w.writerows(zip(*cols))
-
-
 def plot(logs: list[Log], path: str) -> None:
     """Levels vs references, pump voltages, dhat: one column per tank (the paper's figures)."""
     import matplotlib
@@ -318,7 +303,10 @@ def main(args) -> int:
         say(comparison(logs, sums), out=True)
     try:
         if args.csv:
-            write_csv(logs[0], args.csv)
+            from .logs.export import samples_csv
+            from .logs.run import Run
+
+            samples_csv(Run(logs[0]), args.csv)
         if args.plot:
             plot(logs, args.plot)
         if args.rerun:
