@@ -291,6 +291,18 @@ def test_output_paths_refused(logged, tmp_path, out, says):
     assert sorted(x.name for x in tmp_path.iterdir()) == ["dangling.csv"]
 
 
+def test_force_replaces_only_a_file_and_never_the_log(logged, tmp_path):
+    log = tmp_path / "x.mcap"
+    log.write_bytes((logged / "run.mcap").read_bytes())
+    os.mkfifo(tmp_path / "fifo.csv")
+    for out, says in ((tmp_path / "fifo.csv", "is not a file"),
+                      (log, "is the log being exported")):
+        p = rigd("export", log, "--to", "csv", "-o", out, "--force", check=False)
+        assert p.returncode == 2 and says in p.stderr, p.stderr
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["fifo.csv", "x.mcap"]
+    assert log.read_bytes() == (logged / "run.mcap").read_bytes()
+
+
 def _small_files():
     """A child whose files may not exceed 200 kB: a write past that fails (EFBIG)."""
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)

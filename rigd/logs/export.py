@@ -14,6 +14,7 @@ import errno
 import importlib
 import json
 import os
+import stat
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -197,11 +198,21 @@ def export(run: Run, to: str, output: str | Path | None = None,
     for mod in fmt.needs:
         importlib.import_module(mod)
     paths = targets(run, fmt, output)
+    logs = _log_files(run)
     for p in paths:
-        if (p.exists() or p.is_symlink()) and not force:
+        try:
+            st = os.lstat(p)
+        except FileNotFoundError:
+            continue
+        except OSError as exc:
+            raise ExportError(f"{p}: {exc.strerror}") from None
+        if not (stat.S_ISREG(st.st_mode) or stat.S_ISLNK(st.st_mode)):
+            raise ExportError(f"{p}: exists and is not a file (a directory, FIFO or device): "
+                              f"--force replaces only a file")
+        if (st.st_dev, st.st_ino) in logs or (p.exists() and _identity(p) in logs):
+            raise ExportError(f"{p}: is the log being exported")
+        if not force:
             raise ExportError(f"{p}: exists (--force replaces it)")
-        if p.is_dir():
-            raise ExportError(f"{p}: is a directory")
     temps: list[Path] = []
     try:
         for p in paths:
@@ -222,6 +233,25 @@ def export(run: Run, to: str, output: str | Path | None = None,
         for tmp in temps:
             tmp.unlink(missing_ok=True)
     return paths
+
+
+def _identity(p: Path) -> tuple[int, int]:
+    st = os.stat(p)
+    return st.st_dev, st.st_ino
+
+
+def _log_files(run: Run) -> set[tuple[int, int]]:
+    """The files the run was read from (a split run: its directory's parts), so that no
+    --force replaces the log with its own export."""
+    where = Path(run.path)
+    files = sorted(where.glob("*.mcap")) if where.is_dir() else [where]
+    out = set()
+    for f in files:
+        try:
+            out.add(_identity(f))
+        except OSError:
+            pass
+    return out
 
 
 def _umask() -> int:
