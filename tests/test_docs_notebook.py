@@ -1,20 +1,19 @@
 """docs/examples/analysis.ipynb runs: executed by nbclient in a real kernel (a child process),
 every cell without an error, its outputs holding the metrics table of both runs; it writes
-nothing into the repo; and the committed notebook carries no outputs."""
+nothing beside itself or into its working directory (its runs go to a temporary directory it
+removes); and the committed notebook carries no outputs."""
 
-import subprocess
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK = ROOT / "docs" / "examples" / "analysis.ipynb"
 
 
-def _tree() -> set[str]:
-    """The repo's files as git sees them, tracked or not (not ignored): what a stray write
-    would change."""
-    out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all"], cwd=ROOT,
-                         capture_output=True, text=True, timeout=60)
-    return set(out.stdout.splitlines()) if out.returncode == 0 else set()
+def _docs() -> list[tuple[str, int]]:
+    """docs/ as it stands (each file and its size): where a notebook run from Jupyter sits."""
+    return sorted((str(p.relative_to(ROOT)), p.stat().st_size)
+                  for p in (ROOT / "docs").rglob("*") if p.is_file())
 
 
 def test_the_committed_notebook_has_no_outputs():
@@ -30,9 +29,11 @@ def test_the_notebook_runs(tmp_path):
     import nbformat
     from nbclient import NotebookClient
 
-    before = _tree()
+    before = _docs()
+    temp = set(Path(tempfile.gettempdir()).glob("rigd-analysis-*"))
     nb = nbformat.read(NOTEBOOK, as_version=4)
-    # the kernel's working directory is the test's: anything relative lands there
+    # the kernel's working directory is the test's (Jupyter's would be docs/examples/): a file
+    # written relative to it would land there
     NotebookClient(nb, timeout=300, kernel_name="python3",
                    resources={"metadata": {"path": str(tmp_path)}}).execute()
     outs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
@@ -43,4 +44,5 @@ def test_the_notebook_runs(tmp_path):
     text = "".join(o.get("text", "") for o in outs)
     assert "metrics over rig time 179-250 s" in text and "lost: nothing" in text
     assert any("image/png" in o.get("data", {}) for o in outs)  # the figure
-    assert _tree() == before  # nothing written into the repo
+    assert list(tmp_path.iterdir()) == [] and _docs() == before  # nothing written
+    assert set(Path(tempfile.gettempdir()).glob("rigd-analysis-*")) == temp  # its runs removed
