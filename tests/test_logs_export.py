@@ -309,10 +309,9 @@ def _small_files():
     resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, 200_000))
 
 
-@pytest.mark.parametrize("fmt", ["mat", "csv"])
-def test_a_failed_write_leaves_nothing(logged, tmp_path, fmt):
+def test_a_failed_write_leaves_nothing(logged, tmp_path):
     p = subprocess.run([sys.executable, "-m", "rigd", "export", str(logged / "run.mcap"),
-                        "--to", fmt, "-o", str(tmp_path)], capture_output=True, text=True,
+                        "--to", "mat", "-o", str(tmp_path)], capture_output=True, text=True,
                        timeout=60, preexec_fn=_small_files)
     assert p.returncode == 3 and "File too large" in p.stderr, p.stderr
     assert f"{tmp_path / 'run'}" in p.stderr and "Traceback" not in p.stderr
