@@ -282,12 +282,13 @@ def test_input_that_is_no_log(tmp_path, make):
 
 @pytest.mark.parametrize("out, says", [
     ("missing/x.csv", "its directory"),
+    ("miss\ning\x1b[2J/x.csv", "miss\\ning\\x1b[2J/x.csv: its directory"),  # one printable line
     ("dangling.csv", "exists (--force replaces it)"),
 ])
 def test_output_paths_refused(logged, tmp_path, out, says):
     os.symlink(tmp_path / "nowhere", tmp_path / "dangling.csv")
     p = rigd("export", logged / "run.mcap", "--to", "csv", "-o", tmp_path / out, check=False)
-    assert p.returncode == 2 and says in p.stderr, p.stderr
+    assert p.returncode == 2 and says in p.stderr and len(p.stderr.splitlines()) == 1, p.stderr
     assert sorted(x.name for x in tmp_path.iterdir()) == ["dangling.csv"]
 
 

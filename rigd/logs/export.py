@@ -35,6 +35,7 @@ GROUPS: dict[str, tuple[str, ...]] = {
     "law": ("sigma",),
     "mode": ("saturated", "held", "closed_loop"),
 }
+FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO)  # a resource fault (exit 3)
 EXTRA = "analysis"  # the pyproject extra that brings scipy, pandas, pyarrow and matplotlib
 
 
@@ -185,7 +186,7 @@ def targets(run: Run, fmt: Format, output: str | Path | None) -> list[Path]:
         base = Path(run.path).parent if out is None else out
         out = base / (run.name + fmt.suffix)
     if not out.parent.is_dir():
-        raise ExportError(f"{out}: its directory {out.parent} does not exist")
+        raise ExportError(f"{_shown(out)}: its directory {_shown(out.parent)} does not exist")
     return fmt.outputs(out)
 
 
@@ -205,14 +206,14 @@ def export(run: Run, to: str, output: str | Path | None = None,
         except FileNotFoundError:
             continue
         except OSError as exc:
-            raise ExportError(f"{p}: {exc.strerror}") from None
+            raise ExportError(f"{_shown(p)}: {exc.strerror}") from None
         if not (stat.S_ISREG(st.st_mode) or stat.S_ISLNK(st.st_mode)):
-            raise ExportError(f"{p}: exists and is not a file (a directory, FIFO or device): "
-                              f"--force replaces only a file")
+            raise ExportError(f"{_shown(p)}: exists and is not a file (a directory, FIFO or "
+                              f"device): --force replaces only a file")
         if (st.st_dev, st.st_ino) in logs or (p.exists() and _identity(p) in logs):
-            raise ExportError(f"{p}: is the log being exported")
+            raise ExportError(f"{_shown(p)}: is the log being exported")
         if not force:
-            raise ExportError(f"{p}: exists (--force replaces it)")
+            raise ExportError(f"{_shown(p)}: exists (--force replaces it)")
     temps: list[Path] = []
     try:
         for p in paths:
@@ -225,7 +226,7 @@ def export(run: Run, to: str, output: str | Path | None = None,
             os.chmod(tmp, mode)
             os.replace(tmp, p)
     except ValueError as exc:  # e.g. a field name the format cannot hold
-        raise ExportError(f"{paths[0]}: cannot be written as {to}: {exc}") from None
+        raise ExportError(f"{_shown(paths[0])}: cannot be written as {to}: {exc}") from None
     except OSError as exc:  # name the target, not its temporary file
         where = dict(zip(map(str, temps), map(str, paths))).get(str(exc.filename), paths[0])
         raise OSError(exc.errno, exc.strerror or str(exc), str(where)) from None
@@ -233,6 +234,13 @@ def export(run: Run, to: str, output: str | Path | None = None,
         for tmp in temps:
             tmp.unlink(missing_ok=True)
     return paths
+
+
+def _shown(p: object) -> str:
+    """A path in a message: one printable line, whatever its name holds (a newline, ESC)."""
+    from ..console import shown
+
+    return shown(str(p))
 
 
 def _identity(p: Path) -> tuple[int, int]:
@@ -273,7 +281,7 @@ def main(args) -> int:
         say(f"rigd export: {exc}")
         return EXIT_USAGE
     for loss in run.losses():
-        say(f"rigd export: {run.path}: {loss}")
+        say(f"rigd export: {_shown(run.path)}: {loss}")
     try:
         written = export(run, args.to, args.output, args.force)
     except ImportError as exc:
@@ -284,8 +292,8 @@ def main(args) -> int:
         say(f"rigd export: {exc}")
         return EXIT_USAGE
     except OSError as exc:
-        say(f"rigd export: {exc.filename}: {exc.strerror}")
-        return EXIT_DRIVER if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO) else EXIT_USAGE
+        say(f"rigd export: {_shown(exc.filename)}: {exc.strerror}")
+        return EXIT_DRIVER if exc.errno in FULL else EXIT_USAGE
     for p in written:
-        say(str(p), out=True)
+        say(_shown(p), out=True)
     return EXIT_OK
