@@ -1,5 +1,5 @@
-"""CLI of logging and viewing: run's --log/--no-log/--rerun, and `replay`, `recover`,
-`identify`. Command bodies import their modules lazily, so `rigd --help` stays instant."""
+"""CLI of logging and viewing: run's --log/--no-log/--rerun, and `replay`, `compare`,
+`recover`, `identify`. Command bodies import their modules lazily, so `rigd --help` stays instant."""
 
 from __future__ import annotations
 
@@ -52,8 +52,9 @@ def register(sub) -> None:
                    help="the metrics over rig time T0-T1 s alone, as if the run began at T0 "
                         "(ss_eRMS over the whole window)")
     r.add_argument("--csv", metavar="OUT.csv", help="every sample of one log as CSV")
-    r.add_argument("--plot", metavar="OUT.png", help="levels vs references, pumps, dhat "
-                   "(the paper's figure layout; several logs are overlaid)")
+    r.add_argument("--plot", metavar="OUT.png|.svg|.pdf", help="levels vs references, "
+                   "pumps, dhat (the paper's figure layout; several logs are overlaid), with "
+                   "commands, marks, mode changes and trips marked, the metrics window shaded")
     r.add_argument("--rerun", metavar="MODE", help=RERUN_HELP)
     cf = r.add_argument_group("counterfactual (--as KIND): another law on the logged run's "
                               "plant and disturbance")
@@ -73,6 +74,23 @@ def register(sub) -> None:
                     help="override the counterfactual run's config (its gains: "
                          "--set controller.asmc.C=0.2)")
     r.set_defaults(func=_cmd("replay"))
+    cp = sub.add_parser("compare", help="runs side by side over one common window: every "
+                        "metric, the differences, warnings where they differ, an overlaid plot")
+    cp.add_argument("logs", nargs="+", metavar="LOG", help="two or more MCAP logs (files, "
+                    "split runs' directories or the names given to --log); the first is the "
+                    "one the others are compared against")
+    cp.add_argument("--window", nargs=2, type=float, metavar=("T0", "T1"),
+                    help="compare over T0-T1 s (with --align: relative to the moment); "
+                         "default: the span every run covers (with --align: from the moment "
+                         "to the shortest run's end)")
+    cp.add_argument("--align", metavar="MOMENT", help="shift each run so MOMENT is t = 0: "
+                    "valve (the simulated coupling opening), mark:TEXT, cmd:METHOD, or an "
+                    "event code")
+    cp.add_argument("--json", action="store_true", help="the comparison as JSON on stdout "
+                    "(runs, their windows, metrics, differences, warnings)")
+    cp.add_argument("--plot", metavar="OUT.png|.svg|.pdf", help="the runs overlaid on the "
+                    "aligned time axis, the window shaded (format from the suffix)")
+    cp.set_defaults(func=_cmd("logs.compare"))
     c = sub.add_parser("recover", help="write a valid, indexed copy of a truncated MCAP log")
     c.add_argument("log", metavar="BAD.mcap")
     c.add_argument("-o", "--output", required=True, metavar="GOOD.mcap")

@@ -184,36 +184,6 @@ def write_csv(log: Log, path: str) -> None:
         w.writerows(zip(*cols))
 
 
-def plot(logs: list[Log], path: str) -> None:
-    """Levels vs references, pump voltages, dhat: one column per tank (the paper's figures)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    cfgs = [config_of(lg) for lg in logs]
-    n = max(c.rig.tanks for c in cfgs)
-    fig, ax = plt.subplots(3, n, figsize=(6.5 * n, 8), sharex=True, squeeze=False)
-    for lg, cfg in zip(logs, cfgs):
-        s, label = lg.samples, f"{cfg.controller.kind} ({lg.path.rsplit('/', 1)[-1]})"
-        for i in range(1, cfg.rig.tanks + 1):
-            ax[0][i - 1].plot(s["t"], s[f"y{i}"], lw=0.8, label=f"y{i} {label}")
-            ax[1][i - 1].plot(s["t"], s[f"u{i}"], lw=0.6, label=label)
-            ax[2][i - 1].plot(s["t"], s[f"dhat{i}"], lw=0.8, label=label)
-    first = logs[0].samples
-    for i in range(1, n + 1):
-        ax[0][i - 1].plot(first["t"], first[f"yr{i}"], "k--", lw=0.8, label=f"yr{i}")
-        ax[0][i - 1].set_title(f"Tank {i}")
-        for row, lab in zip(ax, ("level [cm]", f"pump {i} u [V]", f"dhat{i} [cm]")):
-            row[i - 1].set_ylabel(lab)
-            row[i - 1].grid(alpha=0.3)
-            row[i - 1].legend(fontsize=7)
-        ax[2][i - 1].set_xlabel("time [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def to_rerun(log: Log, mode_text: str) -> None:
     """Send a log to the viewer as columns, decimated to the log's [rerun] rate."""
     from .sinks import rerun as rrs
@@ -280,11 +250,14 @@ def _counterfactual(logs: list[Log], args) -> int:
 def main(args) -> int:
     from .summary import render, to_json
 
+    from .logs.plot import PlotError, check_out
     from .sinks.parts import read_logs
 
     try:
+        if args.plot:
+            check_out(args.plot)  # the format and place refused before any work
         logs = read_logs(args.logs)
-    except LogError as exc:
+    except (LogError, PlotError) as exc:
         say(f"rigd replay: {exc}")
         return EXIT_USAGE
     if args.csv and len(logs) != 1:
@@ -320,7 +293,10 @@ def main(args) -> int:
         if args.csv:
             write_csv(logs[0], args.csv)
         if args.plot:
-            plot(logs, args.plot)
+            from .logs import Run
+            from .logs.plot import plot
+
+            plot([Run(lg) for lg in logs], args.plot, window=sums[0]["ss_window_s"])
         if args.rerun:
             for lg in logs:
                 to_rerun(lg, args.rerun)
