@@ -248,16 +248,20 @@ def _counterfactual(logs: list[Log], args) -> int:
 
 
 def main(args) -> int:
-    from .summary import render, to_json
-
     from .logs.plot import PlotError, check_out
-    from .sinks.parts import read_logs
 
     try:
         if args.plot:
             check_out(args.plot)  # the format and place refused before any work
+    except PlotError as exc:
+        say(f"rigd replay: {exc}")
+        return EXIT_USAGE
+    from .sinks.parts import read_logs
+    from .summary import render, to_json
+
+    try:
         logs = read_logs(args.logs)
-    except (LogError, PlotError) as exc:
+    except LogError as exc:
         say(f"rigd replay: {exc}")
         return EXIT_USAGE
     if args.csv and len(logs) != 1:

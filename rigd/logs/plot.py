@@ -48,16 +48,16 @@ def check_out(path: str) -> str:
     if fmt is None:
         raise PlotError(f"{where}: the format is taken from the file's suffix: "
                         f"{', '.join(FORMATS)}")
+    if "\0" in path:
+        raise PlotError(f"{where}: a NUL character in the path")
     try:
         p = Path(path)
         if (p.exists() or p.is_symlink()) and not p.is_file():
             raise PlotError(f"{where}: exists and is not a regular file")
         if not p.parent.is_dir():
             raise PlotError(f"{where}: no directory {shown(str(p.parent), 80)}")
-    except (OSError, ValueError) as exc:  # a NUL in the path, a name too long
-        if isinstance(exc, PlotError):
-            raise
-        raise PlotError(f"{where}: {exc}") from None
+    except OSError as exc:  # a name too long, a directory it may not look into
+        raise PlotError(f"{where}: {exc.strerror or exc}") from None
     if importlib.util.find_spec("matplotlib") is None:
         raise PlotError(f"{where}: needs matplotlib, the tools extra "
                         f"(pip install 'rigd[tools]')")
@@ -78,7 +78,7 @@ KINDS = {"cmd": ("tab:blue", "--"), "mark": ("tab:green", ":"), "phase": ("tab:p
 
 def markers(run: Run) -> list[Marker]:
     """The moments worth a line: applied commands, marks, mode changes after the first sample,
-    error events (trips, faults), in order."""
+    error events (trips, faults; not the `state_` change each brings), in order."""
     start = float(run.t[0]) if len(run) else 0.0
     out = []
     for e in run.events:
@@ -90,8 +90,8 @@ def markers(run: Run) -> list[Marker]:
             out.append(Marker(e.t, "cmd", " ".join([c.method, *brief])))
         elif e.code == "phase" and e.t > start:
             out.append(Marker(e.t, "phase", e.message))
-        elif e.severity == "error":
-            out.append(Marker(e.t, "trip", e.code))
+        elif e.severity == "error" and not e.code.startswith("state_"):  # the state
+            out.append(Marker(e.t, "trip", e.code))  # change repeats the fault's own event
     return out
 
 
