@@ -225,7 +225,7 @@ def _label(ax, group: list[tuple[float, Marker, str]], one: bool) -> None:
     colour = colours.pop() if len(colours) == 1 else "0.2"
     for a in ax[0]:
         a.text(group[0][0], 1.01, text, transform=a.get_xaxis_transform(), rotation=90,
-               ha="center", va="bottom", fontsize=6.5, linespacing=1.1,
+               ha="center", va="bottom", fontsize=7, linespacing=1.1,
                color=colour, gid="+".join(kinds),
                parse_math=False, clip_on=False)
 
