@@ -24,7 +24,7 @@ params = { note = "pumps primed" }
 
 def rigd(*args, cwd=None):
     p = subprocess.run([sys.executable, "-m", "rigd", *args], capture_output=True, text=True,
-                       timeout=120, cwd=cwd)
+                       check=False, timeout=120, cwd=cwd)
     assert "Traceback" not in p.stderr, p.stderr
     return p
 

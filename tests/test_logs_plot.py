@@ -13,34 +13,33 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("matplotlib")
+from rigd import logs as rlogs
+from rigd.logs.plot import LABEL_CHARS, MAX_MARKERS, PlotError, check_out, figure, plot, title_of
 
-from rigd import logs as rlogs  # noqa: E402
-from rigd.logs.plot import (LABEL_CHARS, MAX_MARKERS, PlotError, check_out, figure,  # noqa: E402
-                            plot, title_of)
+pytest.importorskip("matplotlib")
 
 ROOT = Path(__file__).resolve().parents[1]
 SIM = str(ROOT / "config/sim.toml")
 HOSTILE = "$\\frac{x} \u001b[31m red"  # unbalanced mathtext and an escape sequence
-SCHEDULE = f"""
+SCHEDULE = r"""
 [safety]
 policy = "hold"
 [[commands]]
 at_s = 10.0
 method = "mark"
-params = {{ note = "pumps primed" }}
+params = { note = "pumps primed" }
 [[commands]]
 at_s = 15.0
 method = "mark"
-params = {{ note = "$\\\\frac{{x}} \\u001b[31m red" }}
+params = { note = "$\\frac{x} \u001b[31m red" }
 [[commands]]
 at_s = 30.0
 method = "set_reference"
-params = {{ tank = 1, signal = 12.0 }}
+params = { tank = 1, signal = 12.0 }
 [[commands]]
 at_s = 45.0
 method = "switch_controller"
-params = {{ kind = "pi" }}
+params = { kind = "pi" }
 [[driver.faults]]
 target = "sensor1"
 kind = "off"
@@ -51,7 +50,7 @@ for_s = 1.0
 
 def rigd(*args, cwd=None):
     p = subprocess.run([sys.executable, "-m", "rigd", *args], capture_output=True, text=True,
-                       timeout=120, cwd=cwd)
+                       check=False, timeout=120, cwd=cwd)
     assert "Traceback" not in p.stderr, p.stderr
     return p
 
@@ -104,7 +103,7 @@ def test_a_labelled_line_per_command_mark_mode_change_and_trip(run):
             assert all(len(ln) <= LABEL_CHARS for ln in lines)
             assert [w[:LABEL_CHARS] for w in want[x]] == [ln[:LABEL_CHARS] for ln in lines] \
                 or x == 15.0
-        assert dict((x, g) for x, _, g in column)[45.0] == "cmd+phase"
+        assert {x: g for x, _, g in column}[45.0] == "cmd+phase"
     hostile = next(t for x, t, _ in _texts(fig)[0] if x == 15.0)
     assert hostile.startswith("mark: $\\frac{x} \\x1b") and "\x1b" not in hostile
     fig.canvas.draw()  # drawn literally: mathtext would refuse the unbalanced brace

@@ -287,8 +287,8 @@ def render(c: Comparison) -> str:
                      f"| {s.rate_hz:g} Hz |")
     diffs = differences(c)
     first = c.sides[0]
-    lines += ["", f"Each run's metrics over its window; Δ against {_cell(first.label)}, "
-              f"the first (run - first, and % of the first)."]
+    lines += ["", (f"Each run's metrics over its window; Δ against {_cell(first.label)}, "
+                   f"the first (run - first, and % of the first).")]
     for ti, tank in enumerate(first.summary["tanks"]):
         head = f"| tank {tank['tank']} | {_cell(first.label)} |"
         for s in c.sides[1:]:

@@ -40,7 +40,8 @@ class PlotError(ValueError):
 def check_out(path: str) -> str:
     """The format of output `path` (png, svg, pdf, from its suffix), checked before any work:
     PlotError for another suffix, a path that exists as anything but a regular file (a FIFO
-    would block the write, a directory cannot take it), a missing directory, or no matplotlib."""
+    would block the write, a directory cannot take it), a directory that is missing or not
+    writable, or no matplotlib."""
     import importlib.util
 
     where = f"--plot {shown(path, 80)}"
@@ -56,6 +57,8 @@ def check_out(path: str) -> str:
             raise PlotError(f"{where}: exists and is not a regular file")
         if not p.parent.is_dir():
             raise PlotError(f"{where}: no directory {shown(str(p.parent), 80)}")
+        if not os.access(p.parent, os.W_OK):
+            raise PlotError(f"{where}: cannot write into {shown(str(p.parent), 80)}")
     except OSError as exc:  # a name too long, a directory it may not look into
         raise PlotError(f"{where}: {exc.strerror or exc}") from None
     if importlib.util.find_spec("matplotlib") is None:
@@ -149,30 +152,16 @@ def figure(runs: Sequence[Run], *, offsets: Sequence[float] | None = None,
     drawn: list[tuple[float, Marker, str]] = []  # (x, marker, its run's colour)
     for j, (run, off) in enumerate(zip(runs, offsets)):
         colour = "C0" if one else f"C{j % 10}"
-        t = run.t - off
-        if len(t):
-            lo, hi = min(lo, float(t[0])), max(hi, float(t[-1]))
-        units = run.units()
-        for i in range(1, run.tanks + 1):
-            col = ax[:, i - 1]
-            for row, name in zip(col, (f"y{i}", f"u{i}", f"dhat{i}")):
-                if name in run.fields:
-                    row.plot(t, run[name], color=colour, lw=0.8 if row is col[0] else 0.6)
-            if f"yr{i}" in run.fields:
-                col[0].plot(t, run[f"yr{i}"], color="k" if one else colour, ls="--", lw=0.8,
-                            alpha=1.0 if one else 0.7)
-            for row, name, what in zip(col, (f"y{i}", f"u{i}", f"dhat{i}"),
-                                       (f"tank {i} level y{i}, reference yr{i}",
-                                        f"pump {i} voltage u{i}", f"disturbance estimate dhat{i}")):
-                row.set_ylabel(f"{what} [{units.get(name) or '-'}]", fontsize=8)
+        if len(run):
+            lo, hi = min(lo, float(run.t[0]) - off), max(hi, float(run.t[-1]) - off)
+        _panels(ax, run, off, colour, "k" if one else colour)
         handles.append((Line2D([], [], color=colour), _plain(title_of(run), 90)))
         marks = markers(run)
         left_out += max(0, len(marks) - MAX_MARKERS)
         drawn += [(m.t - off, m, colour) for m in marks[:MAX_MARKERS]]
     handles.append((Line2D([], [], color="k", ls="--", lw=0.8), "reference yr (dashed)"))
     if window is None:
-        window = ((runs[0].config.get("metrics") or {}).get("window_s")
-                  if runs[0].config else None)
+        window = (runs[0].config.get("metrics") or {}).get("window_s")
     if window is not None and lo < hi:
         w0, w1 = max(float(window[0]), lo), min(float(window[1]), hi)
         if w0 < w1:
@@ -183,21 +172,40 @@ def figure(runs: Sequence[Run], *, offsets: Sequence[float] | None = None,
     if lo < hi:
         ax[0, 0].set_xlim(lo, hi)
         _markers(ax, [d for d in drawn if lo <= d[0] <= hi], one, 0.004 * (hi - lo))
-    xunit = f"time from {_plain(align, 40)} [s]" if align else "rig time [s]"
     for a in ax.flat:
         a.grid(alpha=0.3)
         a.tick_params(labelsize=7)
     for a in ax[-1]:
-        a.set_xlabel(xunit, fontsize=8)
+        a.set_xlabel(f"time from {_plain(align, 40)} [s]" if align else "rig time [s]",
+                     fontsize=8)
     fig.legend([h for h, _ in handles], [lab for _, lab in handles], loc="outside lower center",
                ncols=min(len(handles), 2 if n == 1 else 3), fontsize=8, frameon=False)
-    lines = [heading] if heading else []
-    lines += [lab for _, lab in handles[:len(runs)]] if one or len(runs) <= 3 else [
-        f"{len(runs)} runs (legend below)"]
+    lines = [_plain(heading)] if heading else []
+    lines += ([lab for _, lab in handles[:len(runs)]] if len(runs) <= 3
+              else [f"{len(runs)} runs (legend below)"])
     if left_out:
         lines.append(f"({left_out} more commands and events not drawn)")
     fig.suptitle("\n".join(lines), fontsize=10)
     return fig
+
+
+ROWS = (("y", "tank {i} level y{i}, reference yr{i}"), ("u", "pump {i} voltage u{i}"),
+        ("dhat", "disturbance estimate dhat{i}"))  # the paper's rows: field, axis label
+
+
+def _panels(ax, run: Run, off: float, colour: str, ref_colour: str) -> None:
+    """One run's levels and references, pump voltages and dhat, a column per tank, each axis
+    labelled with its unit."""
+    t, units = run.t - off, run.units()
+    for i in range(1, run.tanks + 1):
+        for a, (field, what) in zip(ax[:, i - 1], ROWS):
+            name = f"{field}{i}"
+            if name in run.fields:  # a field an older log lacks is left out
+                a.plot(t, run[name], color=colour, lw=0.8 if field == "y" else 0.6)
+            a.set_ylabel(f"{what.format(i=i)} [{units.get(name) or '-'}]", fontsize=8)
+        if f"yr{i}" in run.fields:
+            ax[0, i - 1].plot(t, run[f"yr{i}"], color=ref_colour, ls="--", lw=0.8,
+                              alpha=1.0 if ref_colour == "k" else 0.7)
 
 
 def _markers(ax, drawn: list[tuple[float, Marker, str]], one: bool, near: float) -> None:
