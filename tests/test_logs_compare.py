@@ -58,6 +58,7 @@ def test_aligned_on_the_valve_the_metrics_are_replays_over_each_window(runs):
     assert c["warnings"] == [] and out.stderr == ""
     assert c["align"] == "valve" and c["window_s"] == [0.0, 81.0]  # the valve to the end
     assert [r["controller"] for r in c["runs"]] == ["ablsmc", "pi"]
+    assert [r["laws"] for r in c["runs"]] == [["ablsmc"], ["pi"]]  # the loop closed at 40 s
     for r, log in zip(c["runs"], (a, p)):
         assert r["offset_s"] == 179.0 and r["window_s"] == [179.0, 260.0]
         w0, w1 = map(repr, r["window_s"])
@@ -81,6 +82,9 @@ def test_on_rig_time_the_common_span(runs):
                       "--window", "50", "120", "--json").stdout)
     assert c["align"] is None and c["window_s"] == [50.0, 120.0] and c["warnings"] == []
     assert all(r["window_s"] == [50.0, 120.0] and r["offset_s"] == 0.0 for r in c["runs"])
+    c = json.loads(ok("compare", str(runs / "ablsmc.mcap"), str(runs / "pi.mcap"),
+                      "--window", "0", "50", "--json").stdout)
+    assert [r["laws"] for r in c["runs"]] == [["open loop", "ablsmc"], ["open loop", "pi"]]
 
 
 def test_every_difference_is_a_warning(runs):

@@ -235,8 +235,8 @@ def differences(c: Comparison) -> list[list[dict[str, Any]]]:
     return out
 
 
-def laws(s: Side) -> str:
-    """The laws that acted over the side's window, in order ("open loop, ablsmc")."""
+def laws(s: Side) -> list[str]:
+    """What acted over the side's window, in order (["open loop", "ablsmc"])."""
     w0, w1 = s.window_s
     names = []
     for p in s.summary.get("laws") or []:
@@ -244,7 +244,7 @@ def laws(s: Side) -> str:
             name = p["law"] if p["phase"] == "closed_loop" else p["phase"].replace("_", " ")
             if not names or names[-1] != name:
                 names.append(name)
-    return ", ".join(names) or s.run.controller
+    return names or [s.run.controller]
 
 
 def to_dict(c: Comparison) -> dict[str, Any]:
@@ -282,7 +282,7 @@ def render(c: Comparison) -> str:
              "| run | law | started (UTC) | metrics over (its rig time) | duration | rate |",
              "|---|---|---|---|---|---|"]
     for s in c.sides:
-        lines.append(f"| {_cell(s.label)} | {_cell(laws(s))} | {_cell(s.run.created_utc[:19])}"
+        lines.append(f"| {_cell(s.label)} | {_cell(', '.join(laws(s)))} | {_cell(s.run.created_utc[:19])}"
                      f" | {_s(s.window_s[0])}-{_s(s.window_s[1])} s | {_s(s.duration_s)} s "
                      f"| {s.rate_hz:g} Hz |")
     diffs = differences(c)
