@@ -6,11 +6,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from typing import Any, Sequence
+from ..errors import RigdError
 
 MIN_GAIN = 1e-9  # drivers.calibration.Channel's bound on |gain|
 
 
-class FitError(ValueError):
+class FitError(RigdError, ValueError):
     """Two points that give no usable line; the message says which channel and why."""
 
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Sequence, TextIO
 
 from ..console import shown, shown_lines
-from ..errors import SafetyTrip
+from ..errors import EXIT_USAGE, RigdError, SafetyTrip
 from .fit import Point, channel_table, line, noise
 
 PERIOD_S = 0.05  # one write and one read of the device
@@ -32,13 +32,15 @@ PUMP_SPAN_V = 0.5  # two pump voltages at least this far apart
 MAX_LINE = 1024  # characters of one answer
 
 
-class Stopped(Exception):
+class Stopped(RigdError):
     """A signal stopped the calibration (SIGTERM; Ctrl-C is KeyboardInterrupt)."""
 
 
-class AnswerError(ValueError):
+class AnswerError(RigdError, ValueError):
     """An answer from a script (stdin not a terminal) that is not what was asked, or stdin
     ended before it."""
+
+    exit_code = EXIT_USAGE
 
 
 @dataclass(frozen=True)
@@ -148,8 +150,8 @@ class Operator:
 
     def _read(self, inp: TextIO) -> None:
         try:  # a line longer than MAX_LINE comes as several (each a bad answer), not unbounded
-            for line in iter(lambda: inp.readline(MAX_LINE), ""):
-                self._lines.put(line)
+            for text in iter(lambda: inp.readline(MAX_LINE), ""):
+                self._lines.put(text)
         except (OSError, ValueError):
             pass
         self._lines.put(None)

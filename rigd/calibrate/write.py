@@ -16,6 +16,7 @@ import tomllib
 from typing import Any, Sequence
 
 from .. import files
+from ..errors import RigdError
 
 _HEADER = re.compile(r"^\s*\[")  # any table header ends the block above it
 _TABLES = {"levels": re.compile(r"^\s*\[\[\s*driver\s*\.\s*levels\s*\]\]\s*(#.*)?$"),
@@ -24,7 +25,7 @@ _KEY = re.compile(r"^(?P<lead>\s*)(?P<key>gain|offset)(?P<eq>\s*=\s*)(?P<value>[
                   r"(?P<pad>[ \t]*)(?:#\s?(?P<comment>[^\r\n]*))?(?P<end>\r?\n?)$")
 
 
-class WriteError(Exception):
+class WriteError(RigdError):
     """The file could not be edited as asked; the message names it and says why."""
 
 

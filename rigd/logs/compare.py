@@ -16,15 +16,18 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from ..sinks.read import LogError
+from .read import LogError
 from .run import Run
+from ..errors import EXIT_USAGE, RigdError
 
 if TYPE_CHECKING:
     import numpy as np
 
 
-class CompareError(ValueError):
+class CompareError(RigdError, ValueError):
     """Runs that cannot be compared as asked; the message is ready for the user (exit 2)."""
+
+    exit_code = EXIT_USAGE
 
 
 # summary()["tanks"] keys -> (table label, number format); a key not listed (a log from

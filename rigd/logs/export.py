@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from .run import Run
+from ..errors import EXIT_USAGE, RigdError
 
 # The .mat's signal groups, by the record's declared field names (rigd/record.py; per-tank ones
 # unexpanded). `t` is every group's time base; every other field is in exactly one group: the
@@ -39,9 +40,11 @@ FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO)  # a resource fault 
 EXTRA = "analysis"  # the pyproject extra that brings scipy, pandas, pyarrow and matplotlib
 
 
-class ExportError(Exception):
+class ExportError(RigdError):
     """An export that cannot be made as asked (bad output path, a file in the way); the
     message names the path and the reason."""
+
+    exit_code = EXIT_USAGE
 
 
 def groups(run: Run) -> dict[str, list[str]]:

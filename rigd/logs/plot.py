@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 
 from ..console import shown
 from .run import Run, command_of
+from ..errors import EXIT_USAGE, RigdError
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -33,8 +34,10 @@ MAX_MARKERS = 200  # per run; past it the figure says how many were left out
 DPI = 120
 
 
-class PlotError(ValueError):
+class PlotError(RigdError, ValueError):
     """An output the plot cannot be written to; the message is ready for the user (exit 2)."""
+
+    exit_code = EXIT_USAGE
 
 
 def check_out(path: str) -> str:
