@@ -14,6 +14,7 @@ COMMAND_MODULES = {
     "run": "rigd.cli",
     "check": "rigd.cli",
     "replay": "rigd.cli_log",
+    "runs": "rigd.cli_log",
     "recover": "rigd.cli_log",
     "identify": "rigd.cli_log",
     "emulate": "rigd.cli_emulate",

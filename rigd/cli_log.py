@@ -18,6 +18,8 @@ def add_run_args(p: argparse.ArgumentParser) -> None:
                    "runs/<UTC timestamp>-<controller>.mcap)")
     g.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
     p.add_argument("--rerun", metavar="MODE", help=RERUN_HELP)
+    p.add_argument("--note", metavar="TEXT", help="a note on this run, stored in its log "
+                   "(run.note; [run] holds operator, rig, purpose, tags)")
 
 
 def run_overrides(args: argparse.Namespace) -> list[Any]:
@@ -39,6 +41,8 @@ def run_overrides(args: argparse.Namespace) -> list[Any]:
         except ValueError as exc:
             raise ConfigError(f"--rerun: {exc}") from None
         out.append(Override(f"--rerun {args.rerun}", ("rerun", "mode"), args.rerun))
+    if getattr(args, "note", None) is not None:
+        out.append(Override("--note", ("run", "note"), args.note))
     return out
 
 
@@ -73,6 +77,7 @@ def register(sub) -> None:
                     help="override the counterfactual run's config (its gains: "
                          "--set controller.asmc.C=0.2)")
     r.set_defaults(func=_cmd("replay"))
+    _register_runs(sub)
     c = sub.add_parser("recover", help="write a valid, indexed copy of a truncated MCAP log")
     c.add_argument("log", metavar="BAD.mcap")
     c.add_argument("-o", "--output", required=True, metavar="GOOD.mcap")
@@ -86,6 +91,28 @@ def register(sub) -> None:
                    "(70) (default 0.5)")
     i.add_argument("--json", action="store_true", help="results as JSON on stdout")
     i.set_defaults(func=_cmd("identify"))
+
+
+def _register_runs(sub) -> None:
+    """`rigd runs`: the runs of a log directory (rigd.logs.index)."""
+    r = sub.add_parser("runs", help="list the runs in a log directory: start, metadata, law, "
+                       "duration, ending, metrics")
+    r.add_argument("dir", nargs="?", metavar="DIR", help="the log directory (default: [log] "
+                   "dir's default, $RIGD_LOG_DIR or runs/)")
+    r.add_argument("--json", action="store_true", help="a JSON list, one object a run")
+    r.add_argument("--sort", default="start", choices=("start", "name", "duration", "ticks",
+                   "law", "ending", "operator", "erms1", "erms2", "unorm1", "unorm2"),
+                   help="order of the runs (default: start); unreadable logs come last")
+    r.add_argument("--reverse", action="store_true", help="the other way round")
+    r.add_argument("--law", metavar="KIND", help="only runs in which law KIND closed the loop")
+    r.add_argument("--tag", metavar="TAG", help="only runs whose [run] tags hold TAG")
+    r.add_argument("--since", metavar="ISO-DATE", help="only runs started at or after this "
+                   "(UTC unless it says otherwise)")
+    r.add_argument("--ending", choices=("completed", "stopped", "fault", "driver", "safety",
+                                        "internal", "cut"),
+                   help="only runs that ended so (fault: driver, safety or internal; cut: a "
+                        "log never closed)")
+    r.set_defaults(func=_cmd("logs.index"))
 
 
 def _cmd(name: str):

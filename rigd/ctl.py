@@ -267,8 +267,11 @@ def phase_words(st: dict) -> str:
 
 
 def render_status(s: dict) -> str:
+    from .run_meta import line as run_line
+
     c, lp, sup = s["controller"], s["loop"], s["supervisor"]
     lines = [f"rigd {s['state']}, t = {s['t']:.2f} s, {lp['rate_hz']:g} Hz {lp['clock']} clock",
+             *filter(None, [run_line(s.get("run") or {})]),  # [run], when any is set
              f"phase: {phase_words(s)}",
              f"law {c['kind']}{' (blending)' if c['blending'] else ''}"
              f"{'' if c['active'] else ' (not acting yet)'}: "

@@ -7,6 +7,7 @@ from typing import Any
 
 from .config import Config
 from .loop import RunResult
+from .run_meta import line as run_line
 
 
 PHASES = {"open loop": "open_loop", "closed loop": "closed_loop", "manual": "manual",
@@ -44,6 +45,7 @@ def timeline(cfg: Config, events, t_end: float) -> list[dict[str, Any]]:
 
 def summarise(cfg: Config, res: RunResult) -> dict[str, Any]:
     return {
+        "run": cfg.run.shown(),  # [run]: operator, rig, purpose, tags, note (the set ones)
         "controller": cfg.controller.kind,
         "laws": timeline(cfg, res.events, res.rig_time_s),
         "ticks": res.ticks,
@@ -95,6 +97,7 @@ def render(s: dict[str, Any]) -> str:
         f"({s['ticks_per_s']:,.0f} ticks/s): {s['stop_reason']}",
         *([f"every metric below over rig time {w0:g}-{w1:g} s alone (--window)"]
           if s.get("window_s") else []),
+        *filter(None, [run_line(s.get("run") or {})]),  # [run], when any of it is set
         "",
         f"| tank | ss_eRMS [cm] ({w0:g}-{w1:g} s) | ‖u‖2 @{s['norm_sample_s']:g} s | "
         f"max abs(u) [V] | TV(u) @{s['norm_sample_s']:g} s | TV(u) @loop | sqrt(int u^2 dt) |",

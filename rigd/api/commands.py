@@ -433,6 +433,7 @@ class Controls:
             "commands": {"applied": self.applied, "rejected": self.rejected,
                          "queued": len(self.inbox)},
             "log": self.log_path,
+            "run": self.cfg.run.shown(),  # [run]: operator, rig, purpose, tags, note if set
             "endpoint": self.endpoint,
             "page": self.page_url,
         }

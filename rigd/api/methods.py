@@ -108,7 +108,7 @@ class Method:
 
 METHODS = {m.name: m for m in (
     Method("status", NoParams, "query", "state, rig time, law, gains, adaptive state, "
-           "references, last sample, supervisor, loop statistics, log path"),
+           "references, last sample, supervisor, loop statistics, log path, run metadata"),
     Method("summary", NoParams, "query", "the run summary so far (rigd run --json's object)"),
     Method("recent", Recent, "query", "the recent samples of t, y, yr, u (10 per second of "
            "wall time, at most 300 s): where a page's plots start"),

@@ -29,6 +29,7 @@ from rigd.drivers.serial.config import SerialDriverConfig
 from rigd.drivers.sim.config import SimDriverConfig
 
 from ..api.config import ApiConfig, ScheduledCommand, check_schedule
+from ..run_meta import RunMeta
 from ..safety_config import SafetyConfig
 from ..service.state_config import StateConfig
 from ..sinks.log_config import LogConfig, RerunConfig
@@ -234,6 +235,7 @@ class MetricsConfig(Params):
 
 
 class Config(Params):
+    run: RunMeta = RunMeta()  # experiment metadata: stored in the log, shown, never acted on
     rig: RigConfig = RigConfig()
     loop: LoopConfig = LoopConfig()
     model: ModelConfig = ModelConfig()

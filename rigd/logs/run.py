@@ -97,6 +97,13 @@ class Run:
         return str((self.config.get("controller") or {}).get("kind", "ablsmc"))
 
     @property
+    def metadata(self) -> dict[str, Any]:
+        """The run's [run] table (operator, rig, purpose, tags, note) as stored; {} for a log
+        written before rigd had one. Text from the log: show it through rigd.console.shown."""
+        meta = self.config.get("run")
+        return dict(meta) if isinstance(meta, dict) else {}
+
+    @property
     def tanks(self) -> int:
         return int((self.config.get("rig") or {}).get("tanks", 2))
 

@@ -141,6 +141,13 @@ function phaseWords(p) {  // rigd.ctl.phase_words
   return `${p.name} (${p.law} on ${p.name === "manual" ? "auto" : "resume"})`;
 }
 
+function runLine(r) {  // rigd.run_meta.line: the [run] fields that are set, as text
+  const head = ["operator", "rig", "purpose", "tags"].filter((k) => r[k] && r[k].length)
+    .map((k) => `${k} ${Array.isArray(r[k]) ? r[k].join(",") : r[k]}`).join(", ");
+  const parts = [head, r.note ? `note ${r.note}` : ""].filter(Boolean);
+  return parts.length ? "run: " + parts.join("; ") : "";
+}
+
 async function refresh() {
   const s = await rpc("status");
   if (!s) return;
@@ -152,6 +159,7 @@ async function refresh() {
     + (c.active ? "" : " (not acting)");
   $("sup").textContent = s.supervisor ? s.supervisor.state : "off";
   $("late").textContent = s.loop.lateness_us.p99.toFixed(0);
+  $("run").textContent = $("run").title = shown(runLine(s.run || {}));
   const gains = Object.entries(c.gains).filter(([, v]) => v !== null && typeof v !== "object")
     .map(([k, v]) => `${k}=${JSON.stringify(v)}`);
   $("gains-law").textContent = c.kind;
