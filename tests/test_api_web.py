@@ -182,3 +182,30 @@ def test_the_page_shows_history_the_phase_the_law_and_when_no_daemon_runs(tmp_pa
         finally:
             page.terminate()
             page.wait(timeout=30)
+
+
+def test_the_page_shows_the_runs_metadata_as_text(tmp_path, browser):
+    """[run] in the header, as text: HTML in a note is shown, never parsed or run."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    cfg = tmp_path / "meta.toml"
+    cfg.write_text('[run]\noperator = "Ana"\ntags = ["step", "<b>x</b>"]\n'
+                   'note = "<img src=x onerror=\\"document.title=\'pwned\'\\">"\n')
+    with Daemon(tmp_path, "loop.progress_s=0", "loop.speed=1", clock="virtual",
+                duration=600.0, config=str(cfg)) as d:
+        d.wait_ready()
+        page, url = _serve(d)
+        try:
+            browser.get(url)
+            want = ("run: operator Ana, tags step,<b>x</b>; note <img src=x "
+                    "onerror=\"document.title='pwned'\">")
+            run = lambda: browser.execute_script("return document.getElementById('run')"
+                                                 ".textContent")
+            WebDriverWait(browser, 60).until(lambda b: run() == want)
+            assert browser.execute_script(
+                "return document.querySelectorAll('#run *, img').length") == 0
+            assert browser.title == "rigd operator"
+        finally:
+            page.terminate()
+            page.wait(timeout=30)

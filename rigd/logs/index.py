@@ -129,10 +129,11 @@ def _kind(mode: int) -> str:
             "device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "not a regular file")
 
 
-def entry(p: Path) -> Entry:
-    """One run read: its header, then its summary (the numbers `rigd replay` prints). A log
-    that does not read is an Entry with the error; one whose config does not load here (a law
-    not installed) keeps its header with the error."""
+def entry(p: Path, header: Callable[[Entry], bool] = lambda e: True) -> Entry | None:
+    """One run read: its header, then its summary (the numbers `rigd replay` prints); None if
+    `header` refuses the header (start, metadata: no summary computed). A log that does not
+    read is an Entry with the error; one whose config does not load here (a law not
+    installed) keeps its header with the error."""
     from .run import load
 
     name = shown(p.name.removesuffix(".mcap"))
@@ -144,6 +145,8 @@ def entry(p: Path) -> Entry:
         return Entry(name, shown(p), error=f"{shown(p)}: cannot read: {exc.strerror or exc}")
     e = Entry(name, shown(run.path), start_utc=run.created_utc, run=run.metadata,
               losses=run.losses())
+    if not header(e):
+        return None
     try:
         s = run.summary()
     except LogError as exc:
@@ -159,11 +162,14 @@ def entry(p: Path) -> Entry:
     return e
 
 
-def listing(d: Path, keep: Callable[[Entry], bool] = lambda e: True) -> Listing:
-    """Every run of directory d read (entry), those `keep` refuses dropped; unreadable logs
-    are always kept (no filter can tell what they held)."""
+def listing(d: Path, header: Callable[[Entry], bool] = lambda e: True,
+            keep: Callable[[Entry], bool] = lambda e: True) -> Listing:
+    """Every run of directory d read (entry), those whose header `header` refuses or whose
+    entry `keep` refuses dropped; unreadable logs are always kept (no filter can tell what
+    they held)."""
     paths, skipped = candidates(d)
-    entries = [e for e in map(entry, paths) if e.error is not None or keep(e)]
+    entries = [e for e in (entry(p, header) for p in paths)
+               if e is not None and (e.error is not None or keep(e))]
     return Listing(entries, skipped)
 
 
@@ -182,13 +188,16 @@ def started(e: Entry) -> datetime | None:
         return None
 
 
-def matches(e: Entry, law: str | None = None, tag: str | None = None,
-            after: datetime | None = None, ending: str | None = None) -> bool:
-    if law is not None and law not in e.laws:
-        return False
+def header_matches(e: Entry, tag: str | None = None, after: datetime | None = None) -> bool:
+    """The filters the log's header decides (before its summary is computed)."""
     if tag is not None and tag not in (e.run.get("tags") or []):
         return False
-    if after is not None and ((t := started(e)) is None or t < after):
+    return after is None or ((t := started(e)) is not None and t >= after)
+
+
+def matches(e: Entry, law: str | None = None, ending: str | None = None) -> bool:
+    """The filters its summary decides."""
+    if law is not None and law not in e.laws:
         return False
     if ending is not None and e.ending != ending and not (
             ending == "fault" and e.ending in FAULTS):
@@ -290,7 +299,8 @@ def main(args) -> int:
             f"(2026-12-23 or 2026-12-23T14:00)")
         return EXIT_USAGE
     try:
-        found = listing(d, lambda e: matches(e, args.law, args.tag, after, args.ending))
+        found = listing(d, lambda e: header_matches(e, args.tag, after),
+                        lambda e: matches(e, args.law, args.ending))
     except OSError as exc:  # the directory itself unreadable
         say(f"rigd runs: {shown(d)}: cannot list: {exc.strerror or exc}")
         return EXIT_USAGE
