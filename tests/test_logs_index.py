@@ -67,6 +67,10 @@ def logdir(tmp_path_factory):
     os.mkfifo(d / "fifo.mcap")
     os.symlink("/etc/passwd", d / "outside.mcap")
     (d / "notes").mkdir()
+    (d / "zero.mcap").touch()
+    (d / "e\x1b[2Jvil\n.mcap").touch()  # a hostile name: shown escaped
+    os.symlink("nowhere", d / "dangling.mcap")
+    os.symlink("a.mcap", d / "alias.mcap")  # inside: the run it names is listed once
     sock = socket.socket(socket.AF_UNIX)
     sock.bind(str(d / "s.mcap"))
     yield d
@@ -95,15 +99,18 @@ def test_the_runs_of_a_directory_with_their_metadata(logdir):
     assert "| pi | 45.0 | completed | 4501 |" in b and "PI, valve 3 half open" in b
     assert "| stopped |" in rows[3]
     bad = [x for x in p.stdout.splitlines() if x.startswith("unreadable: ")]
-    assert len(bad) == 2 and bad[0].startswith("unreadable: bad: ") and "junk" in bad[1], bad
-    assert "skipped 4 entries" in p.stderr and "FIFO (1)" in p.stderr and "socket (1)" in \
+    assert [x.split(": ")[1] for x in bad] == ["bad", "e\\x1b[2Jvil\\n", "junk", "zero"], bad
+    assert "\x1b" not in p.stdout and len(p.stdout.splitlines()) == 2 + 4 + 4
+    assert "(the file is empty)" in bad[3]
+    assert "skipped 6 entries" in p.stderr and "FIFO (1)" in p.stderr and "socket (1)" in \
         p.stderr and "symlink pointing outside the directory (1)" in p.stderr and \
-        "directory that is no split run (1)" in p.stderr, p.stderr
+        "directory that is no split run (1)" in p.stderr and "symlink to a run already " \
+        "listed (1)" in p.stderr and "dangling or looping symlink" in p.stderr, p.stderr
 
 
 def test_json_has_replays_figures_and_every_field(logdir):
     got = {e["name"]: e for e in listed(logdir)}
-    assert set(got) == {"a", "b", "c", "d", "bad", "junk"}
+    assert set(got) == {"a", "b", "c", "d", "bad", "junk", "zero", "e\\x1b[2Jvil\\n"}
     a = got["a"]
     assert a["run"] == {"operator": "Ana Lab", "rig": "33-230 #2",
                         "purpose": "step <b>response</b> | baseline",
@@ -129,7 +136,7 @@ def test_filters_and_sort(logdir):
         return [e["name"] for e in listed(logdir, *args) if e["error"] is None]
 
     law = listed(logdir, "--law", "pi")
-    assert [e["name"] for e in law] == ["b", "bad", "junk"]  # unreadable ones always kept
+    assert [e["name"] for e in law][:3] == ["b", "bad", "e\\x1b[2Jvil\\n"]  # errors kept
     assert names("--tag", "step") == ["a"]
     assert names("--ending", "stopped") == ["d"]
     assert names("--sort", "duration", "--reverse") == ["a", "b", "c", "d"]
@@ -140,14 +147,13 @@ def test_filters_and_sort(logdir):
     assert p.returncode == 2 and "not a directory" in p.stderr and not p.stdout
 
 
-def test_empty_directory_and_the_default_one(tmp_path):
+def test_empty_directory_and_the_default_one(tmp_path, logdir):
     p = runs(tmp_path)
     assert p.stdout == "" and "no runs in" in p.stderr
-    ok("--duration", "5", "--set", "run.operator=me", "--log", str(tmp_path / "x.mcap"))
-    env = {**os.environ, "RIGD_LOG_DIR": str(tmp_path)}
-    p = subprocess.run([sys.executable, "-m", "rigd", "runs", "--json"], capture_output=True,
-                       text=True, timeout=120, cwd=tmp_path, env=env)
-    assert p.returncode == 0 and json.loads(p.stdout)[0]["run"]["operator"] == "me", p.stderr
+    env = {**os.environ, "RIGD_LOG_DIR": str(logdir)}
+    p = subprocess.run([sys.executable, "-m", "rigd", "runs", "--json", "--tag", "pi"],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)
+    assert p.returncode == 0 and json.loads(p.stdout)[0]["name"] == "b", p.stderr
 
 
 HOSTILE = r"""

@@ -85,7 +85,8 @@ def candidates(d: Path) -> tuple[list[Path], Counter]:
     seen: set[str] = set()
     out: list[Path] = []
     skipped: Counter = Counter()
-    for name in sorted(os.listdir(d)):
+    names = sorted(os.listdir(d))  # real entries before the symlinks that may alias them
+    for name in sorted(names, key=lambda n: os.path.islink(d / n)):
         if name.startswith(LOCK[0]) and name.endswith(LOCK[1]):
             continue  # a daemon's claim on the directory: rigd's own, not a run
         p = d / name
@@ -253,7 +254,7 @@ def table(entries: list[Entry]) -> str:
     head = ["run", "start (UTC)", "law", "duration [s]", "ending", "ticks",
             *[h for i in range(1, n + 1) for h in (f"ss_eRMS{i}", f"‖u{i}‖2")],
             "losses", "operator", "rig", "purpose", "tags", "note"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] if ok else []
     for e in ok:
         m = e.run
         tags = m.get("tags")
