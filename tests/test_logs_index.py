@@ -226,3 +226,14 @@ def test_status_shows_the_metadata_and_a_reload_keeps_it(tmp_path):
         assert d.stop() == 0, d.err[-2000:]
     run = rlogs.load(d.log)
     assert run.metadata["operator"] == "Ana Lab" and run.summary()["run"] == want
+
+
+def test_the_command_lines_choices_are_the_indexs():
+    """rigd runs' --sort and --ending (spelled in rigd.cli_log, which must not import the
+    index for --help to stay instant) are the index's own keys."""
+    from rigd.cli import parser
+    from rigd.logs.index import ENDINGS, SORT
+
+    sub = next(a for a in parser()._actions if a.dest == "command").choices["runs"]
+    opts = {a.dest: a.choices for a in sub._actions}
+    assert list(opts["sort"]) == list(SORT) and set(opts["ending"]) == set(ENDINGS)
