@@ -16,6 +16,7 @@ COMMAND_MODULES = {
     "replay": "rigd.cli_log",
     "export": "rigd.cli_log",
     "compare": "rigd.cli_log",
+    "runs": "rigd.cli_log",
     "recover": "rigd.cli_log",
     "identify": "rigd.cli_log",
     "emulate": "rigd.cli_emulate",
