@@ -5,7 +5,7 @@ notebook (`rigd runs`).
 Nothing in the directory can block or end the listing: only regular files and directories
 inside it are read (a FIFO, a socket, a device, a symlink pointing outside it or dangling is
 skipped and counted), a log that cannot be read is an entry with its error, and each log is
-read through rigd.sinks.read, which refuses anything but a regular file on the open itself.
+read through rigd.logs.read, which refuses anything but a regular file on the open itself.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from typing import Any, Callable
 
 from ..errors import FAULTS
 from ..console import shown
-from ..sinks.read import LogError
+from .read import LogError
 
 INDEX = "index.json"  # a split run's directory holds one (rigd.sinks.mcap_writer.INDEX)
 LOCK = (".rigd-", ".lock")  # the daemon's claim on its log directory (rigd.service.dirlock)
