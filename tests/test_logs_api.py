@@ -153,3 +153,17 @@ def test_command_of_splits_the_sender_at_the_json(message, want):
     c = command_of(Event(1.0, "info", "cmd_mark", message))
     assert (c.by, c.params) == want
     assert command_of(Event(1.0, "info", "phase", message)) is None
+
+
+LONG = "x" * 5000  # a name the kernel refuses to look up (ENAMETOOLONG), found by the fuzz
+
+
+@pytest.mark.parametrize("argv", [
+    ["replay", LONG], ["replay", LONG, "--as", "pi"], ["export", LONG, "--to", "csv"],
+    ["compare", LONG, LONG], ["runs", LONG], ["identify", LONG], ["recover", LONG, "-o", "x"],
+], ids=lambda a: " ".join(x[:8] for x in a))
+def test_a_name_too_long_to_look_up_is_one_line_exit_2(argv, tmp_path):
+    p = subprocess.run([sys.executable, "-m", "rigd", *argv], capture_output=True, text=True,
+                       timeout=60, cwd=tmp_path)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr[-500:]
+    assert len(p.stderr.strip().splitlines()) == 1

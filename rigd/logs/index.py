@@ -290,9 +290,9 @@ def main(args) -> int:
 
     d = Path(args.dir) if args.dir is not None else Path(_default_dir())
     try:
-        if not d.is_dir():
+        if not os.path.isdir(d):  # False for a name that cannot be looked up (too long)
             say(f"rigd runs: {shown(d)}: " + ("not a directory" if os.path.lexists(d) else
-                                              "no such directory"))
+                                              "no such directory or not a name"))
             return EXIT_USAGE
         after = since(args.since) if args.since is not None else None
     except ValueError:

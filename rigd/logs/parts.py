@@ -86,6 +86,15 @@ def read_index(d: Path) -> dict | None:
     return check_index(doc, shown(path))
 
 
+def is_dir(p: Path) -> bool:
+    """p is a directory; LogError naming it where the name cannot be looked up at all (too
+    long, a component not a directory's): Path.is_dir raises for some of those."""
+    try:
+        return p.is_dir()
+    except OSError as exc:
+        raise LogError(f"{shown(p)}: {exc.strerror}") from None
+
+
 def resolve(arg: str | Path) -> Path:
     """The log a user's name means: the name itself if it exists, else, for X.mcap, the split
     log directory X/ the daemon wrote for `--log X.mcap` (so every command opens a run by the
@@ -94,7 +103,7 @@ def resolve(arg: str | Path) -> Path:
     if os.path.lexists(p) or p.suffix != ".mcap":
         return p
     d = p.with_suffix("")
-    return d if d.is_dir() and (os.path.lexists(d / INDEX) or any(d.glob("*.mcap"))) else p
+    return d if is_dir(d) and (os.path.lexists(d / INDEX) or any(d.glob("*.mcap"))) else p
 
 
 def files_of(arg: str | Path) -> tuple[list[Path], dict | None]:
@@ -103,7 +112,7 @@ def files_of(arg: str | Path) -> tuple[list[Path], dict | None]:
     LogError for a directory whose index is not readable (`rigd replay DIR/*.mcap` reads the
     parts without it)."""
     p = resolve(arg)
-    if not p.is_dir():
+    if not is_dir(p):
         return [p], None
     try:
         index = read_index(p)
@@ -122,7 +131,7 @@ def read_log(path: str | Path) -> Log:
     """The run a path names: a log file, or a split run's directory or the name it was logged
     under (`--log X.mcap` wrote X/), its parts joined; LogError if a directory holds several
     runs."""
-    if not resolve(path).is_dir():
+    if not is_dir(resolve(path)):
         return read_file(path)
     (log, *more) = read_logs([str(path)])
     if more:

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import mmap
+import os
 import re
 import struct
 import zlib
@@ -645,7 +646,7 @@ def _scan_open(f, size: int, p: str) -> tuple[Scan, bool]:
 def read_file(path: str | Path) -> Log:
     """Every record of one rigd log file that checks out; raises LogError for a file that is
     not one. A split run's directory is read by rigd.logs.parts.read_log (rigd.logs.load)."""
-    if Path(path).is_dir():
+    if os.path.isdir(path):  # False, not an error, for a name that cannot be looked up
         raise LogError(f"{path}: a directory, not a log file (a split run's directory opens "
                        f"with rigd.logs.load)")
     return log_of(path, *scan(path))
