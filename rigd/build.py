@@ -141,4 +141,4 @@ def controls(cfg: Config, loop: Loop, sinks: list[QueueSink],
     from .api.commands import Controls
 
     logs = [s.location for s in sinks if getattr(s, "name", "") == "mcap"]
-    return Controls(cfg, loop, logs[0] if logs else None)
+    return Controls(cfg, loop, model(cfg), logs[0] if logs else None)

@@ -136,7 +136,7 @@ def replay_as(log, kind: str, plant: str = "identified", source: str = "residual
               window: tuple[float, float] | None = None, sets: list[str] = ()) -> dict[str, Any]:
     """The logged summary, the logged law on the reconstruction (the check) and `kind` on it."""
     from .drivers.sim.driver import SimDriver
-    from .replay import config_of, summary_of
+    from .logs.recompute import config_of, summary_of
     from .run import execute
     from .summary import summarise
 

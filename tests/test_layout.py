@@ -53,3 +53,77 @@ def test_one_error_tree():
     assert len(found) >= 30  # the walk found the tree (sinks, API, files, drivers, studies)
     assert {c.__name__ for c in found if issubclass(c, RigdInterrupt)} == {
         "RigdInterrupt", "ForcedStop", "LinkHung", "StartupStop"}
+
+
+def _imports() -> dict[str, set[str]]:
+    """Module -> the rigd modules it imports, at module level or inside functions (what a
+    `TYPE_CHECKING` block imports aside), each import also of the packages above its target
+    (Python runs their __init__ first)."""
+    import ast
+
+    mods = {}
+    for base, pkg in ((ROOT / "rigd", "rigd"), (ROOT / "drivers", "rigd.drivers")):
+        for p in base.rglob("*.py"):
+            mods[".".join((pkg, *p.relative_to(base).with_suffix("").parts))
+                 .removesuffix(".__init__")] = p
+
+    def known(name: str) -> str:
+        while name and name not in mods:
+            name = name.rpartition(".")[0]
+        return name
+
+    graph = {}
+    for m, p in mods.items():
+        tree = ast.parse(p.read_text())
+        typing_only = {id(n) for node in ast.walk(tree) if isinstance(node, ast.If)
+                       and getattr(node.test, "id", "") == "TYPE_CHECKING"
+                       for n in ast.walk(node)}
+        here = m.split(".") if p.name == "__init__.py" else m.split(".")[:-1]
+        deps = set()
+        for node in ast.walk(tree):
+            if id(node) in typing_only or not isinstance(node, (ast.Import, ast.ImportFrom)):
+                continue
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            else:
+                base = (".".join(here[:len(here) - node.level + 1] + [node.module or ""])
+                        .rstrip(".") if node.level else node.module or "")
+                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in mods else base
+                           for a in node.names]
+            for t in map(known, targets):
+                while t and t != m and not m.startswith(t + "."):
+                    deps.add(t)
+                    t = t.rpartition(".")[0]
+        graph[m] = deps
+    return graph
+
+
+def test_no_import_cycles():
+    """No two rigd modules import each other, directly or around a loop, counting imports
+    inside functions: the layers stand in one order (a cycle is listed whole)."""
+    graph = _imports()
+    index, low, stack, on, cycles = {}, {}, [], set(), []
+
+    def visit(v):  # Tarjan's strongly connected components
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while not comp or comp[-1] != v:
+                comp.append(stack.pop())
+                on.discard(comp[-1])
+            if len(comp) > 1:
+                cycles.append(sorted(comp))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    assert len(graph) > 120 and any("rigd.logs.run" in d for d in graph.values())
+    assert cycles == []

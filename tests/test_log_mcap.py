@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 
 from rigd.config import load
 from rigd.record import fields
-from rigd.replay import summary_of
+from rigd.logs.recompute import summary_of
 from rigd.run import execute
 from rigd.sinks import encoding
 from rigd.logs.parts import read_log

@@ -12,7 +12,7 @@ import pytest
 from mcap.reader import make_reader
 
 from rigd.config import load
-from rigd.replay import summary_of
+from rigd.logs.recompute import summary_of
 from rigd.run import execute
 from rigd.record import fields
 from rigd.sinks.encoding import layout

@@ -13,7 +13,7 @@ from rigd import record
 from rigd.config import load
 from rigd.control import controllers
 from rigd.identify import identify
-from rigd.replay import summary_of
+from rigd.logs.recompute import summary_of
 from rigd.run import execute
 from rigd.sinks import encoding
 from rigd.logs.parts import read_log

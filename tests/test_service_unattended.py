@@ -21,7 +21,7 @@ from mcap.reader import make_reader
 
 from rigd import build
 from rigd.config import load
-from rigd.replay import summary_of
+from rigd.logs.recompute import summary_of
 from rigd.run import execute
 from rigd.sinks import close_all
 from rigd.sinks.encoding import parse_schema

@@ -182,7 +182,7 @@ loop = Loop(drv, law, build.references(cfg), build.clock(cfg), cfg.rig.duration_
             build.tank_stats(cfg), [Drop()], supervisor=build.supervisor(cfg, law))
 if mode != "off":
     from rigd.api.commands import Controls
-    c = Controls(cfg, loop)
+    c = Controls(cfg, loop, build.model(cfg))
     if mode == "hook":
         loop.sinks.remove(c.tap)
 loop.run()

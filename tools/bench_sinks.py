@@ -191,7 +191,8 @@ def hour_log(tmp: Path, seconds: float) -> dict[str, float]:
     """Replay timings on a 100 Hz log of `seconds` rig time (3600 s = 360,000 samples)."""
     from mcap.reader import make_reader
 
-    from rigd.replay import summary_of, to_rerun
+    from rigd.logs.recompute import summary_of
+    from rigd.replay import to_rerun
     from rigd.run import execute
     from rigd.logs.parts import read_log
 

@@ -121,7 +121,7 @@ def run_case(case: Case, policy: str, log_path: Path) -> dict:
     from rigd.run import execute
     from rigd.logs.parts import read_log
 
-    from rigd.replay import summary_of
+    from rigd.logs.recompute import summary_of
     from rigd.summary import summarise, to_json
 
     cfg = load(None, BASE + [*case.extra, case.faults(), f"safety.policy={policy}",

@@ -31,7 +31,6 @@ from rigd.control.params import At
 from rigd.control.signal_spec import build as build_signal, within
 from rigd.control.signals import Constant
 
-from .. import build
 from ..record import fields
 from ..summary import so_far  # here, not at the first `summary`: no import while ticking
 from .methods import METHODS, Invalid, invalid, parse
@@ -124,11 +123,11 @@ def _dump(params) -> str:
 class Controls:
     """The loop's command path (module docstring). Built for a Loop before it runs."""
 
-    def __init__(self, cfg, loop, log_path: str | None = None) -> None:
+    def __init__(self, cfg, loop, model, log_path: str | None = None) -> None:
         self.cfg, self.loop = cfg, loop
         self.law, self.refs, self.sup = loop.law, loop.refs, loop.supervisor
         self.n, self.period_s = len(loop.refs), loop.period_s
-        self.model = build.model(cfg)
+        self.model = model  # the nominal model laws are built on (a switch, a reset)
         self.fields = fields(self.n)
         self.inbox: deque[Pending] = deque()
         self.tap = Tap()

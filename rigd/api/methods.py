@@ -140,7 +140,7 @@ def describe(err: Exception) -> str:
     per line; another error's own message."""
     if not isinstance(err, ValidationError):
         return str(err)
-    from rigd.config.loader import format_validation
+    from rigd.config.messages import format_validation
 
     return format_validation(err, "\0", {}).replace("\0: ", "")
 
@@ -167,7 +167,7 @@ def invalid(method: str, err: Exception, raw: Any, prefix: tuple = ()) -> Invali
         where = ".".join((*prefix, *(str(p) for p in getattr(err, "path", ()))))
         return Invalid(f"{method}: {where + ': ' if where else ''}{err}",
                        [{"field": where, "message": str(err)}])
-    from rigd.config.loader import format_validation
+    from rigd.config.messages import format_validation
 
     outer: Any = raw
     for p in reversed(prefix):

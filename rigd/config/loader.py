@@ -10,7 +10,6 @@ without bound or touch a device), and no value nests deeper than MAX_DEPTH.
 from __future__ import annotations
 
 import copy
-import json
 import math
 import re
 import tomllib
@@ -21,18 +20,17 @@ from typing import Any, Callable, Sequence
 from pydantic import ValidationError
 
 from rigd.control import controllers
-from rigd.control.params import At
 
 from .. import files
 from ..console import shown
 from ..errors import ConfigError
 from . import compose
+from .messages import format_validation, show_path
 from .schema import DRIVER_KINDS, UNSUPERVISED, Config
 from rigd.drivers.plugin_config import STORED
 
 MAX_BYTES = 1 << 20  # 1 MiB; the longest shipped config is 5 kB
 MAX_DEPTH = 16  # tables and arrays; the deepest key of the schema is 9 levels down
-_BARE = re.compile(r"[A-Za-z0-9_-]+")
 _PART = re.compile(r"([A-Za-z0-9_-]+)((?:\[\d+\])*)")
 
 
@@ -72,13 +70,6 @@ def key_path(key: str) -> tuple[str | int, ...] | None:
     return tuple(out)
 
 
-def _show_path(path: Sequence[str | int]) -> str:
-    """("a", "b", 0, "c") -> a.b[0].c; a key that is not a bare TOML key is quoted."""
-    out = "".join(f"[{p}]" if isinstance(p, int) else
-                  f".{p}" if _BARE.fullmatch(p) else f".{json.dumps(p)}" for p in path)
-    return out.removeprefix(".")
-
-
 def _parse_value(text: str, label: str) -> Any:
     """A --set value is one TOML value (number, bool, string, array, inline table), else the
     text itself as a string (a bare word: loop.clock=wall)."""
@@ -110,7 +101,7 @@ def _apply(raw: dict, o: Override, context: dict) -> None:
     is taken from the defaults, so that its elements can be reached; index len(array) appends."""
     node: Any = raw
     for i, part in enumerate(o.path):
-        above = _show_path(o.path[:i])
+        above = show_path(o.path[:i])
         last = i == len(o.path) - 1
         if isinstance(part, int):
             if not isinstance(node, list):
@@ -165,79 +156,6 @@ def _default(raw: dict, path: Sequence[str | int], context: dict) -> list | None
         else:
             node = node.get(p) if isinstance(node, dict) else None
     return node if isinstance(node, list) else None
-
-
-def _loc(loc: tuple, raw: dict) -> list[str | int]:
-    """Field path of an error location, without pydantic's union tags and validator wrappers
-    (controller.ablsmc.C, not controller.ablsmc.function-after[...].C)."""
-    out: list[str | int] = []
-    node: Any = raw
-    for part in loc:
-        if isinstance(part, int):
-            out.append(part)
-            node = node[part] if isinstance(node, list) and part < len(node) else None
-            continue
-        if isinstance(node, dict) and part not in node and part in (node.get("kind"),
-                                                                    node.get("method")):
-            continue  # discriminator tag, not a key
-        if isinstance(node, dict) and part not in node and (
-                part in ("builtin", "plugin") or part.startswith(("function-", "tagged"))):
-            continue  # the driver section's builtin/plugin tag, or a validator wrapper
-        out.append(part)
-        node = node.get(part) if isinstance(node, dict) else None
-    return out
-
-
-def _short(v: Any, n: int = 60) -> str:
-    r = repr(v)
-    return r if len(r) <= n else r[:n - 3] + "..."
-
-
-def _message(e: dict, raw: dict) -> str:
-    msg = e["msg"]
-    if e["type"] == "extra_forbidden":
-        msg = "unknown key (not in rigd's config; check the spelling)"
-        if len(e["loc"]) == 2 and e["loc"][0] == "controller" and _gain_of_some_law(e["loc"][1]):
-            kind = raw.get("controller", {}).get("kind", "ablsmc")
-            msg = (f"unknown key: a law's gains go in its own table, e.g. "
-                   f"[controller.{kind if isinstance(kind, str) else 'ablsmc'}] "
-                   f"{e['loc'][1]} = ...")
-    elif e["type"] == "union_tag_invalid":
-        tag = str(e["ctx"].get("discriminator", "kind")).strip("'")  # kind, or method
-        msg = (f"unknown {tag} {_short(e['input'].get(tag))}; expected "
-               f"{e['ctx']['expected_tags']}")
-    elif e["type"] == "union_tag_not_found":
-        msg = f"missing 'kind'; expected {e['ctx'].get('discriminator', 'kind')}"
-    elif e["type"] == "value_error":
-        msg = str(e["ctx"]["error"])  # without pydantic's "Value error, "
-    elif e["type"] != "missing" and "input" in e:
-        msg = f"{msg} (got {_short(e['input'])})"
-    return msg
-
-
-def format_validation(err: ValidationError, source: str, raw: dict,
-                      overrides: Sequence[Override] = (),
-                      origin: Callable[[Sequence[str | int]], str] | None = None) -> str:
-    """One line per error: "where: field.path: what was wrong (got X)"; where is the last
-    override that set the field, a table above it or a key inside it (a missing key's or a
-    model check's table), else the file: origin(path), the file of a composed config that gave
-    the key, or source."""
-    lines = []
-    for e in err.errors():
-        path = _loc(tuple(e["loc"]), raw)
-        table = tuple(path[:-1]) if e["type"] == "missing" else tuple(path)
-        at = e.get("ctx", {}).get("error") if e["type"] == "value_error" else None
-        if isinstance(at, At):
-            path += list(at.path)
-        where = next((o.label for o in reversed(overrides) if path and (
-            tuple(path[:len(o.path)]) == o.path or (table and o.path[:len(table)] == table))),
-            None)
-        if where is None:
-            labels = dict.fromkeys(o.label for o in overrides)  # --log X is two overrides
-            where = (origin(path) if origin else source) + (
-                f" (with {', '.join(labels)})" if labels else "")
-        lines.append(f"{where}: {_show_path(path) or '(top level)'}: {_message(e, raw)}")
-    return "\n".join(lines)
 
 
 # What an offline run (replay --as, a study's or a tune's row) puts last over its config: no
@@ -315,18 +233,13 @@ def _refuse_nonfinite(raw: dict, origin: Callable[[Sequence[str | int]], str],
         elif isinstance(v, float) and not math.isfinite(v):
             where = next((o.label for o in reversed(overrides)
                           if tuple(path[:len(o.path)]) == o.path), None) or origin(path)
-            raise ConfigError(f"{where}: {_show_path(path)}: must be a finite number (got {v})")
+            raise ConfigError(f"{where}: {show_path(path)}: must be a finite number (got {v})")
 
 
 def apply_sets(raw: dict, sets: Sequence[str]) -> None:
     """`--set` assignments onto a raw config dict (a counterfactual replay's, from a log)."""
     for s in sets:
         _apply(raw, parse_set(s), {})
-
-
-def _gain_of_some_law(key: Any) -> bool:
-    return any(key in (f.alias or n for n, f in controllers.law(k).params.model_fields.items())
-               for k in controllers.kinds())
 
 
 def resolved(cfg: Config) -> dict[str, Any]:

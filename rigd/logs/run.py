@@ -211,7 +211,7 @@ class Run:
     def config_model(self) -> Config:
         """The stored config validated by today's model (older logs migrated); LogError naming
         the field if it does not load (e.g. a law that is not installed here)."""
-        from ..replay import config_of
+        from .recompute import config_of
 
         return config_of(self.log)
 
@@ -219,7 +219,7 @@ class Run:
         """The run summary (the --json object `rigd replay` prints). With window (t0, t1), the
         tank metrics are taken over rig time t0..t1 alone, as if the run began at t0: ss_eRMS
         over the whole window, ‖u‖2 sampled every [metrics] sample_s from t0."""
-        from ..replay import summary_of
+        from .recompute import summary_of
 
         return summary_of(self.log, None if window is None else
                           (float(window[0]), float(window[1])))

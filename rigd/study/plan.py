@@ -19,7 +19,8 @@ from pydantic import ValidationError
 
 from .. import files
 from ..config import Config, ConfigError, key_path, loads, resolved
-from ..config.loader import flatten, format_validation
+from ..config.loader import flatten
+from ..config.messages import format_validation
 from .spec import StudyFile, toml_value
 from ..errors import EXIT_USAGE, RigdError
 

@@ -286,7 +286,7 @@ def _main(args) -> int:
         try:
             spec = TuneSpec.model_validate(study.spec.tune)
         except ValidationError as exc:
-            from ..config.loader import format_validation
+            from ..config.messages import format_validation
 
             raise plan.StudyError(format_validation(exc, f"{study.path} [tune]",
                                                     study.spec.tune)) from None
