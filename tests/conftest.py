@@ -41,7 +41,8 @@ _BEFORE = _checkout_files()
 # on every core at once and the short ones fill the end, instead of one long module last
 LONG_FIRST = ("test_service_unattended", "test_config_fuzz", "test_chaos_files",
               "test_log_corrupt", "test_chaos_resources", "test_chaos", "test_hil_faults",
-              "test_study", "test_hil_drivers", "test_install", "test_chaos_numbers")
+              "test_study", "test_readme", "test_calibrate", "test_hil_drivers", "test_install",
+              "test_chaos_numbers", "test_logs_compare", "test_logs_export")
 
 
 def pytest_configure(config):
