@@ -100,7 +100,7 @@ def register(sub) -> None:
     c = sub.add_parser("recover", help="write a valid, indexed copy of a truncated MCAP log")
     c.add_argument("log", metavar="BAD.mcap")
     c.add_argument("-o", "--output", required=True, metavar="GOOD.mcap")
-    c.set_defaults(func=_cmd("recover"))
+    c.set_defaults(func=_cmd("logs.recover"))
     i = sub.add_parser("identify", help="estimate k1..k4 from a log: the Section 6.1 "
                        "estimator (68)-(70), cross-checked by least squares")
     i.add_argument("log", metavar="LOG", help="an MCAP log, or a split log's directory")
@@ -109,12 +109,12 @@ def register(sub) -> None:
     i.add_argument("--p", type=float, default=None, help="estimator adaptation gain p > 0 of "
                    "(70) (default 0.5)")
     i.add_argument("--json", action="store_true", help="results as JSON on stdout")
-    i.set_defaults(func=_cmd("identify"))
+    i.set_defaults(func=_cmd("logs.identify"))
 
 
 def _replay(args: argparse.Namespace) -> int:
-    """`rigd replay`, or with --as KIND its counterfactual (rigd.counterfactual)."""
-    return _cmd("counterfactual" if args.as_kind else "replay")(args)
+    """`rigd replay`, or with --as KIND its counterfactual (rigd.logs.counterfactual)."""
+    return _cmd("logs.counterfactual" if args.as_kind else "logs.replay")(args)
 
 
 def register_export(sub) -> None:

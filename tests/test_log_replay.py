@@ -11,8 +11,8 @@ from mcap.writer import Writer
 
 from rigd.cli import main
 from rigd.config import load
-from rigd.identify import identify
-from rigd.recover import recover
+from rigd.logs.identify import identify
+from rigd.logs.recover import recover
 from rigd.run import execute
 from rigd.logs.read import LogError
 from rigd.logs.parts import read_log
@@ -132,7 +132,7 @@ def test_identify_survives_a_pump_chattering_every_sample():
 
     from rigd.control.estimator import least_squares
     from rigd.control.model import TankModel
-    from rigd.identify import P_DEFAULT, estimate
+    from rigd.logs.identify import P_DEFAULT, estimate
 
     m, dt = TankModel((-0.1795,), (0.1944,)), 0.01
     x, xs, us = [10.0], [], []

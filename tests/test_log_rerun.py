@@ -12,7 +12,7 @@ import pytest
 
 from rigd.drivers.emulators.process import free_port
 from rigd.config import load
-from rigd.replay import to_rerun
+from rigd.logs.replay import to_rerun
 from rigd.run import execute
 from rigd.logs.parts import read_log
 from rigd.sinks.rerun import probe, rerun_binary, series, start_server

@@ -169,8 +169,8 @@ def test_logs_written_before_the_wall_clock_timeline_still_replay(runs, tmp_path
     from mcap.reader import make_reader
     from mcap.writer import Writer
 
-    from rigd.identify import identify
-    from rigd.recover import recover
+    from rigd.logs.identify import identify
+    from rigd.logs.recover import recover
 
     src = runs["whole"][2].with_suffix(".mcap")
     epoch = meta_epoch(src)
@@ -237,7 +237,7 @@ def test_free_space_guard_on_a_small_file_system_stops_before_it_is_full(small_f
 
 def test_recover_keeps_the_wall_clock_timeline(runs, tmp_path):
     """A recovered copy's log_time is the original's, on the wall-clock timeline."""
-    from rigd.recover import recover
+    from rigd.logs.recover import recover
 
     src = runs["by_time"][2] / "by_time-00001.mcap"
     recover(src, tmp_path / "copy.mcap")

@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 from rigd import record
 from rigd.config import load
 from rigd.control import controllers
-from rigd.identify import identify
+from rigd.logs.identify import identify
 from rigd.logs.recompute import summary_of
 from rigd.run import execute
 from rigd.sinks import encoding
@@ -108,7 +108,7 @@ def test_a_log_with_the_old_field_list_replays_exports_and_identifies(tmp_path):
     r = identify(log)
     assert len(r["tanks"]) == 2 and r["tanks"][0]["least_squares"]["r2"] > 0.99
     rrd = tmp_path / "old.rrd"
-    from rigd.replay import to_rerun
+    from rigd.logs.replay import to_rerun
 
     to_rerun(log, f"save:{rrd}")
     assert rrd.stat().st_size > 1000

@@ -192,7 +192,7 @@ def hour_log(tmp: Path, seconds: float) -> dict[str, float]:
     from mcap.reader import make_reader
 
     from rigd.logs.recompute import summary_of
-    from rigd.replay import to_rerun
+    from rigd.logs.replay import to_rerun
     from rigd.run import execute
     from rigd.logs.parts import read_log
 

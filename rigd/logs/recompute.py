@@ -1,6 +1,6 @@
 """The run summary recomputed from a log with the run's own code (TankStats, Histogram,
 summarise), so a log and its live run agree: what `rigd replay`, rigd.logs.Run.summary,
-compare and the run index print (rigd.replay says what is recomputed exactly)."""
+compare and the run index print (rigd.logs.replay says what is recomputed exactly)."""
 
 from __future__ import annotations
 

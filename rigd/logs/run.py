@@ -1,6 +1,6 @@
 """A run as the log holds it: samples as numpy columns, events, applied commands and marks, the
 stored config, and the run summary over any window, recomputed with the live run's own code
-(rigd.replay), so a number here is the number the daemon printed."""
+(rigd.logs.replay), so a number here is the number the daemon printed."""
 
 from __future__ import annotations
 

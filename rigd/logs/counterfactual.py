@@ -1,7 +1,7 @@
 """`rigd replay LOG --as KIND`: what another law would have done on a logged run.
 
 1. The plant: k1..k4 of the model (74) identified from the log (the Section 6.1 estimator,
-   rigd.identify) over a window where the tanks are uncoupled: before the coupling valve
+   rigd.logs.identify) over a window where the tanks are uncoupled: before the coupling valve
    opens when the log's config says when (the simulated rig), else the whole log or
    `--fit-window`; or the log's own nominal model (`--plant model`).
 2. The disturbance: everything the model does not explain, as an output disturbance (73):
@@ -25,11 +25,11 @@ import copy
 import dataclasses
 from typing import Any
 
-from .config import Config, from_log
-from .console import say
-from .errors import EXIT_OK, EXIT_USAGE
-from .logs.read import LogError
-from .config.loader import OFFLINE_SETS, apply_sets
+from ..config import Config, from_log
+from ..console import say
+from ..errors import EXIT_OK, EXIT_USAGE
+from .read import LogError
+from ..config.loader import OFFLINE_SETS, apply_sets
 
 
 H_MAX = 1000.0  # cm: the model's level may pass the tank's top; the spill, if any, is in d
@@ -90,7 +90,7 @@ def identify_plant(log, cfg: Config, window: tuple[float, float]) -> dict[str, A
 def residual(log, cfg: Config, k_odd: list[float], k_even: list[float]) -> list[Series]:
     """d = y - x, x the plant model (the sim's own RK4, uncoupled) under the logged u, sampled
     where the loop read y (advance to t_k, read, then the tick's u is applied)."""
-    from .drivers.sim.plant import Plant, PlantParams
+    from ..drivers.sim.plant import Plant, PlantParams
 
     s, n = log.samples, cfg.rig.tanks
     t = s["t"].tolist()
@@ -135,10 +135,10 @@ def plant_config(log, kind: str, k_odd: list[float], k_even: list[float],
 def replay_as(log, kind: str, plant: str = "identified", source: str = "residual",
               window: tuple[float, float] | None = None, sets: list[str] = ()) -> dict[str, Any]:
     """The logged summary, the logged law on the reconstruction (the check) and `kind` on it."""
-    from .drivers.sim.driver import SimDriver
-    from .logs.recompute import config_of, summary_of
-    from .run import execute
-    from .summary import summarise
+    from ..drivers.sim.driver import SimDriver
+    from .recompute import config_of, summary_of
+    from ..run import execute
+    from ..summary import summarise
 
     cfg = config_of(log)
     s = log.samples
@@ -203,10 +203,10 @@ def render(r: dict[str, Any]) -> str:
 def main(args) -> int:
     """`rigd replay LOG --as KIND`: the logged run and KIND's beside it (rigd.cli_log sends
     replay's --as here)."""
-    from .config import ConfigError
-    from .control import controllers
+    from ..config import ConfigError
+    from ..control import controllers
     from .replay import read_or_say
-    from .summary import to_json
+    from ..summary import to_json
 
     logs = read_or_say(args.logs)
     if logs is None:

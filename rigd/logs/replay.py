@@ -13,10 +13,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from .console import say
-from .errors import EXIT_ERROR, EXIT_OK, EXIT_USAGE
-from .logs.read import Log, LogError
-from .logs.recompute import config_of, summary_of
+from ..console import say
+from ..errors import EXIT_ERROR, EXIT_OK, EXIT_USAGE
+from .read import Log, LogError
+from .recompute import config_of, summary_of
 
 
 def comparison(logs: list[Log], sums: list[dict[str, Any]]) -> str:
@@ -41,8 +41,8 @@ def comparison(logs: list[Log], sums: list[dict[str, Any]]) -> str:
 
 def to_rerun(log: Log, mode_text: str) -> None:
     """Send a log to the viewer as columns, decimated to the log's [rerun] rate."""
-    from .sinks import rerun as rrs
-    from .sinks.rerun_mode import parse
+    from ..sinks import rerun as rrs
+    from ..sinks.rerun_mode import parse
 
     cfg = config_of(log)
     mode = parse(mode_text)
@@ -78,7 +78,7 @@ def to_rerun(log: Log, mode_text: str) -> None:
 def read_or_say(paths: list[str]) -> list[Log] | None:
     """The logs the arguments name (split runs joined), each one's losses said; None after
     saying why they cannot be read."""
-    from .logs.parts import read_logs
+    from .parts import read_logs
 
     try:
         logs = read_logs(paths)
@@ -92,7 +92,7 @@ def read_or_say(paths: list[str]) -> list[Log] | None:
 
 
 def main(args) -> int:
-    from .logs.plot import PlotError, check_out
+    from .plot import PlotError, check_out
 
     try:
         if args.plot:
@@ -100,7 +100,7 @@ def main(args) -> int:
     except PlotError as exc:
         say(f"rigd replay: {exc}")
         return EXIT_USAGE
-    from .summary import render, to_json
+    from ..summary import render, to_json
 
     logs = read_or_say(args.logs)
     if logs is None:
@@ -131,13 +131,13 @@ def main(args) -> int:
         say(comparison(logs, sums), out=True)
     try:
         if args.csv:
-            from .logs.export import samples_csv
-            from .logs.run import Run
+            from .export import samples_csv
+            from .run import Run
 
             samples_csv(Run(logs[0]), args.csv)
         if args.plot:
-            from .logs import Run
-            from .logs.plot import plot
+            from ..logs import Run
+            from .plot import plot
 
             plot([Run(lg) for lg in logs], args.plot, window=sums[0]["ss_window_s"])
         if args.rerun:

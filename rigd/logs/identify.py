@@ -13,8 +13,8 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from .errors import EXIT_OK, EXIT_USAGE
-from .summary import to_json
+from ..errors import EXIT_OK, EXIT_USAGE
+from ..summary import to_json
 
 A_DEFAULT, P_DEFAULT = -2.0, 0.5
 MAX_PASSES, TOL = 40, 1e-5
@@ -46,7 +46,7 @@ def estimate(x, u, dt: float, a: float = A_DEFAULT, p: float = P_DEFAULT) -> dic
 def _passes(xs: list[float], us: list[float], dt: float, a: float, p: float) -> dict[str, Any]:
     """Repeated passes of (70) over the data, each from the last one's khat; ArithmeticError
     when a pass runs away."""
-    from .control.estimator import euler_pass
+    from ..control.estimator import euler_pass
 
     k, passes, converged, sq = [0.0, 0.0], 0, False, 0.0
     for passes in range(1, MAX_PASSES + 1):
@@ -87,7 +87,7 @@ def identify(log, a: float = A_DEFAULT, p: float = P_DEFAULT) -> dict[str, Any]:
     at 0 V, a level at 0 cm) is not identifiable from the log: it is None."""
     import numpy as np
 
-    from .control.estimator import least_squares
+    from ..control.estimator import least_squares
 
     s = log.samples
     tanks = [i for i in (1, 2) if f"y{i}" in log.layout.names and f"u{i}" in log.layout.names]
@@ -161,8 +161,8 @@ def render(r: dict[str, Any]) -> str:
 
 
 def main(args) -> int:
-    from .logs.parts import read_logs
-    from .logs.read import LogError
+    from .parts import read_logs
+    from .read import LogError
 
     try:
         (log, *more) = read_logs([args.log])  # a file, or a split log's directory

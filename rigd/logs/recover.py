@@ -15,7 +15,7 @@ import json
 import sys
 from pathlib import Path
 
-from .errors import EXIT_OK, EXIT_USAGE
+from ..errors import EXIT_OK, EXIT_USAGE
 
 
 def sample_log_times(meta: dict, ts: list[float], walls: list[int]) -> list[int]:
@@ -34,8 +34,8 @@ def recover(src: str | Path, dst: str | Path) -> dict[str, object]:
     """Copy src's records that check out to dst; returns counts and what src had lost."""
     from mcap.writer import Writer
 
-    from .sinks.encoding import CDR_LE
-    from .logs.read import log_of, scan
+    from ..sinks.encoding import CDR_LE
+    from .read import log_of, scan
 
     src, dst = Path(src), Path(dst)
     if src.resolve() == dst.resolve():
@@ -81,8 +81,8 @@ def recover(src: str | Path, dst: str | Path) -> dict[str, object]:
 def split_refusal(src: Path) -> str:
     """What to do with a split run's name: recover works on one file, and a crash leaves at
     most the last part unsealed (replay and identify read the parts as they are)."""
-    from .files import shown
-    from .logs.parts import files_of
+    from ..files import shown
+    from .parts import files_of
 
     files, _ = files_of(src)
     return (f"{shown(src)}/ is a split log of {len(files)} part(s); recover one part at a time "
@@ -91,8 +91,8 @@ def split_refusal(src: Path) -> str:
 
 
 def main(args) -> int:
-    from .logs.parts import resolve
-    from .logs.read import LogError
+    from .parts import resolve
+    from .read import LogError
 
     try:
         src = resolve(args.log)  # runs/x.mcap logged split is the directory runs/x/
