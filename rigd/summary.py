@@ -7,7 +7,7 @@ from typing import Any
 
 from .config import Config
 from .loop import RunResult
-from .run_meta import line as run_line
+from .config.run_meta import line as run_line
 
 
 PHASES = {"open loop": "open_loop", "closed loop": "closed_loop", "manual": "manual",

@@ -229,7 +229,7 @@ def test_status_shows_the_metadata_and_a_reload_keeps_it(tmp_path):
 
 
 def test_the_command_lines_choices_are_the_indexs():
-    """rigd runs' --sort and --ending (spelled in rigd.cli_log, which must not import the
+    """rigd runs' --sort and --ending (spelled in rigd.cli.logs, which must not import the
     index for --help to stay instant) are the index's own keys."""
     from rigd.cli import parser
     from rigd.logs.index import ENDINGS, SORT

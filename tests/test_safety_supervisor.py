@@ -11,7 +11,7 @@ from rigd import build
 from rigd.config import load
 from rigd.errors import SafetyTrip
 from rigd.safety import RUNNING, STOPPED, TRIPPED, Supervisor
-from rigd.safety_config import SafetyConfig
+from rigd.safety.config import SafetyConfig
 
 from fakes import StopAfter, Wrapped
 

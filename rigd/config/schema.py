@@ -29,8 +29,8 @@ from rigd.drivers.serial.config import SerialDriverConfig
 from rigd.drivers.sim.config import SimDriverConfig
 
 from ..api.config import ApiConfig, ScheduledCommand, check_schedule
-from ..run_meta import RunMeta
-from ..safety_config import SafetyConfig
+from .run_meta import RunMeta
+from ..safety.config import SafetyConfig
 from ..service.state_config import StateConfig
 from ..sinks.log_config import LogConfig, RerunConfig
 

@@ -201,7 +201,7 @@ def render(r: dict[str, Any]) -> str:
 
 
 def main(args) -> int:
-    """`rigd replay LOG --as KIND`: the logged run and KIND's beside it (rigd.cli_log sends
+    """`rigd replay LOG --as KIND`: the logged run and KIND's beside it (rigd.cli.logs sends
     replay's --as here)."""
     from ..config import ConfigError
     from ..control import controllers

@@ -15,7 +15,7 @@ from typing import Sequence
 import cython
 
 from ..control.law import ControlLaw
-from ..safety_config import SafetyConfig
+from .config import SafetyConfig
 
 Fault = tuple  # (code, message)
 

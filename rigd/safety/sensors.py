@@ -16,7 +16,7 @@ import cython
 
 from rigd.drivers.base import Reading
 
-from ..safety_config import SafetyConfig
+from .config import SafetyConfig
 
 Fault = tuple  # (code, message)
 

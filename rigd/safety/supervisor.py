@@ -21,7 +21,7 @@ from rigd.drivers.base import Reading
 
 from ..control.law import ControlLaw
 from ..errors import SafetyTrip
-from ..safety_config import SafetyConfig
+from .config import SafetyConfig
 from .command import CommandFilter
 from .sensors import SensorChecks
 

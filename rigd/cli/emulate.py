@@ -7,11 +7,11 @@ import signal
 import sys
 import threading
 
-from .errors import EXIT_DRIVER, EXIT_OK, EXIT_USAGE
+from ..errors import EXIT_DRIVER, EXIT_OK, EXIT_USAGE
 
 
 def register(sub) -> None:
-    from .cli import _config_args
+    from . import _config_args
 
     p = sub.add_parser("emulate", help="serve the simulated rig over F's driver protocol "
                        "(serial DAQ on a pty, or its real firmware on simavr; Modbus TCP/RTU; "
@@ -23,7 +23,7 @@ def register(sub) -> None:
 
 
 def cmd_emulate(args) -> int:
-    from .cli import _load
+    from . import _load
 
     cfg = _load(args)
     if cfg is None:

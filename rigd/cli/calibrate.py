@@ -5,7 +5,7 @@ from __future__ import annotations
 
 
 def register(sub) -> None:
-    from .cli import _config_args
+    from . import _config_args
 
     p = sub.add_parser("calibrate", help="two-point calibration of each level sensor and pump "
                        "against the driver: prints the [[driver.levels]] / [[driver.pumps]] "
@@ -22,6 +22,6 @@ def register(sub) -> None:
 
 
 def cmd_calibrate(args) -> int:
-    from .calibrate.command import main
+    from ..calibrate.command import main
 
     return main(args)

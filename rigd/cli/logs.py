@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from .sinks.rerun_mode import MODES
+from ..sinks.rerun_mode import MODES
 
 RERUN_HELP = f"Rerun viewer stream: {MODES} (serve binds 127.0.0.1; see [rerun])"
 
@@ -25,9 +25,9 @@ def add_run_args(p: argparse.ArgumentParser) -> None:
 def run_overrides(args: argparse.Namespace) -> list[Any]:
     """The run's logging flags as config overrides (rigd.config.loader.Override), validated
     like the file; --rerun MODE is checked here for its own wording."""
-    from .config import ConfigError
-    from .config.loader import Override
-    from .sinks.rerun_mode import parse
+    from ..config import ConfigError
+    from ..config.loader import Override
+    from ..sinks.rerun_mode import parse
 
     out = []
     if getattr(args, "log", None):

@@ -6,24 +6,24 @@ import argparse
 import sys
 from functools import cache
 
-from .errors import EXIT_ERROR, EXIT_OK, EXIT_USAGE, RigdError
+from ..errors import EXIT_ERROR, EXIT_OK, EXIT_USAGE, RigdError
 
 # Subcommands: name -> module with register(subparsers). Each module keeps its heavy imports
 # inside its command function, so building the parser (and --help) stays instant.
 COMMAND_MODULES = {
     "run": "rigd.cli",
     "check": "rigd.cli",
-    "replay": "rigd.cli_log",
-    "export": "rigd.cli_log",
-    "compare": "rigd.cli_log",
-    "runs": "rigd.cli_log",
-    "recover": "rigd.cli_log",
-    "identify": "rigd.cli_log",
-    "emulate": "rigd.cli_emulate",
-    "calibrate": "rigd.cli_calibrate",
-    "ctl": "rigd.ctl",
-    "study": "rigd.cli_study",
-    "tune": "rigd.cli_study",
+    "replay": "rigd.cli.logs",
+    "export": "rigd.cli.logs",
+    "compare": "rigd.cli.logs",
+    "runs": "rigd.cli.logs",
+    "recover": "rigd.cli.logs",
+    "identify": "rigd.cli.logs",
+    "emulate": "rigd.cli.emulate",
+    "calibrate": "rigd.cli.calibrate",
+    "ctl": "rigd.cli.ctl",
+    "study": "rigd.cli.study",
+    "tune": "rigd.cli.study",
 }
 
 
@@ -49,7 +49,7 @@ def parser() -> argparse.ArgumentParser:
         prog="rigd", allow_abbrev=False, description="Real-time controller daemon for the Feedback 33-230 "
         "coupled-tank rig (Gandikota & Das 2019 DO + ABLSMC and baselines). "
         "`rigd --config F` is `rigd run --config F`.")
-    from . import __version__
+    from .. import __version__
     p.add_argument("--version", action="version", version=f"rigd {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     import importlib
@@ -70,7 +70,7 @@ def register(sub) -> None:
                    help="print the run summary as one JSON object on stdout, nothing else")
     r.add_argument("--debug", action="store_true",
                    help="on a fault or an internal error, also print its traceback to stderr")
-    from .cli_log import add_run_args
+    from .logs import add_run_args
 
     add_run_args(r)  # --log PATH, --no-log, --rerun MODE
     r.set_defaults(func=cmd_run)
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         return EXIT_OK
     except BrokenPipeError:  # `rigd replay LOG | head -1`: the reader has what it wanted
-        from .console import mute
+        from ..console import mute
 
         mute(sys.stdout)  # the rest, and the flush at exit, to /dev/null
         return EXIT_OK
@@ -105,7 +105,7 @@ def _dispatch(argv: list[str]) -> int:
     try:
         return args.func(args)
     except RigdError as exc:  # not handled nearer: one line, the kind's exit code
-        from .console import say
+        from ..console import say
 
         say(f"rigd {argv[0]}: {exc}")
         return exc.exit_code
@@ -115,9 +115,9 @@ def _config(args):
     """The config of a command: file, --set, then the command's flags (--duration, --resume,
     --log, ...), all validated as one config before anything is touched (ConfigError). SIGHUP
     reads the config again through this too."""
-    from .cli_log import run_overrides
-    from .config import load
-    from .config.loader import Override
+    from .logs import run_overrides
+    from ..config import load
+    from ..config.loader import Override
 
     flags = run_overrides(args)
     d = getattr(args, "duration", None)  # run's is text ("forever"), emulate's a number
@@ -137,7 +137,7 @@ def _config(args):
 
 def _load(args):
     """_config, or None after saying why."""
-    from .config import ConfigError
+    from ..config import ConfigError
 
     try:
         return _config(args)
@@ -150,7 +150,7 @@ def cmd_check(args) -> int:
     cfg = _load(args)
     if cfg is None:
         return EXIT_USAGE
-    from .config import dump
+    from ..config import dump
 
     print(dump(cfg), end="")
     print(f"# config OK: {args.config or '(default)'}", file=sys.stderr)
@@ -161,9 +161,9 @@ def cmd_run(args) -> int:
     cfg = _load(args)
     if cfg is None:
         return EXIT_USAGE
-    from .console import say
-    from .run import execute
-    from .summary import render, summarise, to_json
+    from ..console import say
+    from ..run import execute
+    from ..summary import render, summarise, to_json
 
     try:
         _, res = execute(cfg, progress=not args.json or sys.stderr.isatty(),

@@ -15,8 +15,8 @@ import time
 import tomllib
 from typing import Any
 
-from .console import shown, shown_lines
-from .errors import EXIT_DRIVER, EXIT_ERROR, EXIT_OK, EXIT_USAGE
+from ..console import shown, shown_lines
+from ..errors import EXIT_DRIVER, EXIT_ERROR, EXIT_OK, EXIT_USAGE
 
 
 def register(sub) -> None:
@@ -100,7 +100,7 @@ def _with_common(subparsers):
 def _value(text: str) -> Any:
     """A TOML value (number, string, array, inline table), else the text as a string;
     ValueError for one nested deeper than a request may be (rigd.files.MAX_DEPTH)."""
-    from .files import MAX_DEPTH, FileError, check_depth
+    from ..files import MAX_DEPTH, FileError, check_depth
 
     try:
         value = tomllib.loads(f"v = {text}")["v"]
@@ -152,8 +152,8 @@ def request(args) -> tuple[str, dict]:
 
 
 def connect(args):
-    from .api.client import Client
-    from .api.paths import EndpointError, find, read_token
+    from ..api.client import Client
+    from ..api.paths import EndpointError, find, read_token
 
     if args.tcp is not None:
         if not args.token_file:
@@ -168,16 +168,16 @@ def connect(args):
 
 
 def main(args) -> int:
-    from .api.client import RpcFailed
-    from .api.paths import EndpointError
-    from .api.protocol import INVALID_PARAMS, METHOD_NOT_FOUND, REFUSED
+    from ..api.client import RpcFailed
+    from ..api.paths import EndpointError
+    from ..api.protocol import INVALID_PARAMS, METHOD_NOT_FOUND, REFUSED
 
     try:
         if args.ctl_command == "serve":
-            from .api.server import need_web
+            from ..api.server import need_web
 
             need_web()
-            from .api.web.app import serve
+            from ..api.web.app import serve
 
             return serve(args)
         method, params = request(args)
@@ -210,7 +210,7 @@ def render(cmd: str, r: Any) -> str:
     if cmd == "status":
         return render_status(r)
     if cmd == "summary":
-        from .summary import render as table
+        from ..summary import render as table
 
         for t in r["tanks"]:  # JSON's null is the summary's NaN (a window not yet reached)
             t.update({k: math.nan for k, v in t.items() if v is None})
@@ -267,7 +267,7 @@ def phase_words(st: dict) -> str:
 
 
 def render_status(s: dict) -> str:
-    from .run_meta import line as run_line
+    from ..config.run_meta import line as run_line
 
     c, lp, sup = s["controller"], s["loop"], s["supervisor"]
     lines = [f"rigd {s['state']}, t = {s['t']:.2f} s, {lp['rate_hz']:g} Hz {lp['clock']} clock",
