@@ -86,3 +86,24 @@ def plugin_dist(where, module: str, target: str, source: str, group: str = "rigd
     (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 0.1\n")
     kind = module.removeprefix("rigd_")
     (dist / "entry_points.txt").write_text(f"[{group}]\n{kind} = {module}:{target}\n")
+
+
+def echo_driver(where) -> None:
+    """The third-party driver kind "echo_daq" installed-style in `where` (plugin_dist): every
+    tank reads its config's level_cm, every write is taken; its keys checked by its own model."""
+    plugin_dist(where, "rigd_echo_daq", "EchoDaq", """
+        from typing import Literal
+        from pydantic import BaseModel, ConfigDict
+        from rigd.drivers.base import Driver, Reading
+        class EchoConfig(BaseModel):
+            model_config = ConfigDict(extra="forbid")
+            kind: Literal["echo_daq"]
+            level_cm: float
+        class EchoDaq(Driver):
+            kind = "echo_daq"
+            config_model = EchoConfig
+            def __init__(self, config, n_tanks): self.level, self.n = config.level_cm, n_tanks
+            def read(self, t): return Reading(t, [self.level] * self.n)
+            def write(self, t, u): pass
+            def safe_state(self): pass
+    """)

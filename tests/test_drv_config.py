@@ -15,7 +15,7 @@ from rigd.drivers import driver_class
 from rigd.cli import main
 from rigd.config import ConfigError, load
 
-from fakes import plugin_dist
+from fakes import echo_driver, plugin_dist
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -102,22 +102,7 @@ def test_emulate_refuses_what_it_cannot_serve(capsys):
 def test_third_party_driver_config_is_validated_by_its_own_model(tmp_path):
     """A plugin kind in [driver] resolves through its entry point; its keys are checked by the
     plugin's config_model before anything runs, and the daemon runs against it."""
-    plugin_dist(tmp_path, "rigd_echo_daq", "EchoDaq", """
-        from typing import Literal
-        from pydantic import BaseModel, ConfigDict
-        from rigd.drivers.base import Driver, Reading
-        class EchoConfig(BaseModel):
-            model_config = ConfigDict(extra="forbid")
-            kind: Literal["echo_daq"]
-            level_cm: float
-        class EchoDaq(Driver):
-            kind = "echo_daq"
-            config_model = EchoConfig
-            def __init__(self, config, n_tanks): self.level, self.n = config.level_cm, n_tanks
-            def read(self, t): return Reading(t, [self.level] * self.n)
-            def write(self, t, u): pass
-            def safe_state(self): pass
-    """)
+    echo_driver(tmp_path)
     good = tmp_path / "good.toml"
     good.write_text('[rig]\ntanks = 1\n[open_loop]\nuntil_s = 0\nu = [0]\n'
                     '[driver]\nkind = "echo_daq"\nlevel_cm = 4.0\n')

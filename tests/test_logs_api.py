@@ -15,9 +15,9 @@ import pytest
 from rigd import logs as rlogs
 from rigd.logs.run import Event, command_of
 
+from fakes import echo_driver
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-from fakes import plugin_dist  # noqa: E402
 
 SCHEDULE = """
 [[commands]]
@@ -110,22 +110,7 @@ def test_a_third_party_drivers_log_without_the_driver(tmp_path):
     """Written with an installed plugin driver, read in a process that does not have it."""
     plug = tmp_path / "plugin"
     plug.mkdir()
-    plugin_dist(plug, "rigd_echo_daq", "EchoDaq", """
-        from typing import Literal
-        from pydantic import BaseModel, ConfigDict
-        from rigd.drivers.base import Driver, Reading
-        class EchoConfig(BaseModel):
-            model_config = ConfigDict(extra="forbid")
-            kind: Literal["echo_daq"]
-            level_cm: float
-        class EchoDaq(Driver):
-            kind = "echo_daq"
-            config_model = EchoConfig
-            def __init__(self, config, n_tanks): self.level, self.n = config.level_cm, n_tanks
-            def read(self, t): return Reading(t, [self.level] * self.n)
-            def write(self, t, u): pass
-            def safe_state(self): pass
-    """)
+    echo_driver(plug)
     (tmp_path / "echo.toml").write_text('[driver]\nkind = "echo_daq"\nlevel_cm = 4.0\n')
     env = {**os.environ, "PYTHONPATH": f"{plug}:{ROOT}"}
     cli("--config", str(tmp_path / "echo.toml"), "--duration", "5", "--log",
