@@ -1,4 +1,4 @@
-"""A hostile third-party driver for the chaos tests (tools/chaos.py, tests/test_chaos.py).
+"""A hostile third-party driver for the chaos tests (tests/support/chaos.py, tests/test_chaos.py).
 
 Installed as the module `rigd_hostile` with a dist-info entry point (kind "hostile") on a
 temporary path, like any plugin. Healthy, it is the simulated rig (rigd's sim driver inside);

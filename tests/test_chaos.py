@@ -1,20 +1,13 @@
-"""Chaos (tools/chaos.py): a hostile driver plugin, signals at each phase of a run and a stopped
+"""Chaos (tests/support/chaos.py): a hostile driver plugin, signals at each phase of a run and a stopped
 or killed log writer, each against the daemon as a real process. Each case: the exit code, no
 hang (a generous wall-time bound, never a timing claim: the table prints the figures), no
 traceback, the event naming the cause, 0 V as the last logged sample wherever the pumps could
 still be reached, and `rigd replay` of the log giving the live run's stop reason and exit code.
 """
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import pytest
 
-_spec = importlib.util.spec_from_file_location(
-    "chaos", Path(__file__).resolve().parents[1] / "tools" / "chaos.py")
-chaos = sys.modules["chaos"] = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(chaos)
+from support import chaos
 
 # no wait on the way out is unbounded: detection (<= 5 s in every case) plus the way out
 # (rigd.run.way_out_s), plus slack for a loaded machine

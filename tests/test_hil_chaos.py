@@ -1,4 +1,4 @@
-"""Chaos on the links (tools/chaos_links.py): the daemon and `rigd emulate` as real processes,
+"""Chaos on the links (tests/support/chaos_links.py): the daemon and `rigd emulate` as real processes,
 the emulator SIGKILLed (the device dies and its link vanishes) or SIGSTOPped (the device hangs)
 mid-run with the pumps on, for each protocol that crosses a process boundary.
 
@@ -11,16 +11,10 @@ pumps, so the 0 V is the device's own watchdog (checked when the hung device is 
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
 
 import pytest
 
-_spec = importlib.util.spec_from_file_location(
-    "chaos_links", Path(__file__).resolve().parents[1] / "tools" / "chaos_links.py")
-chaos = sys.modules["chaos_links"] = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(chaos)
+from support import chaos_links as chaos
 
 CASES = [(n, a) for n in chaos.NAMES for a in chaos.ACTIONS]
 HANG_S = 30.0  # beyond the driver's own bound: time for a loaded machine, then it is a hang

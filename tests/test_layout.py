@@ -127,3 +127,14 @@ def test_no_import_cycles():
             visit(v)
     assert len(graph) > 120 and any("rigd.logs.run" in d for d in graph.values())
     assert cycles == []
+
+
+def test_no_test_loads_code_by_path():
+    """Tests import what they share (tests/support/, the fakes) as modules: none executes a
+    file by its path or edits sys.path to reach one."""
+    import re
+
+    pat = re.compile(r"spec_from_file_location|SourceFileLoader|sys\.path\.(insert|append)")
+    found = [str(p.relative_to(ROOT)) for p in (ROOT / "tests").rglob("*.py")
+             if pat.search(p.read_text())]
+    assert found == []

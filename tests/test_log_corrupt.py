@@ -1,9 +1,8 @@
 """Damaged logs (issue 10): chunk CRCs checked, every record checked for plausibility, what
 fails skipped, counted and said; replay, recover and identify never raise, hang or return a
-silently wrong result. The logs are real `rigd` runs (tools/log_chaos.py BASES); the fuzz is
-tools/log_chaos.py, here 1,000 cases, and each defect it was built against has a test."""
+silently wrong result. The logs are real `rigd` runs (tests/support/log_chaos.py BASES); the fuzz is
+tests/support/log_chaos.py, here 1,000 cases, and each defect it was built against has a test."""
 
-import importlib.util
 import json
 import os
 import signal
@@ -20,9 +19,7 @@ from rigd import cli
 from rigd.logs.parts import read_log
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("log_chaos", ROOT / "tools" / "log_chaos.py")
-chaos = sys.modules["log_chaos"] = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(chaos)
+from support import log_chaos as chaos
 
 ZSTD, LZ4, NONE = "zstd-2tank-wall", "lz4-1tank-1khz-trip", "none-2tank-wall-nan"
 

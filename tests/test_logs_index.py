@@ -20,9 +20,9 @@ import pytest
 
 from rigd import logs as rlogs
 
+from api_daemon import Daemon
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-from api_daemon import Daemon  # noqa: E402
 
 META = """
 [run]

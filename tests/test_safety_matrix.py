@@ -1,16 +1,10 @@
-"""The fault matrix (tools/fault_matrix.py): each injected fault x each supervisor policy, on the
+"""The fault matrix (tests/support/fault_matrix.py): each injected fault x each supervisor policy, on the
 virtual clock, judged from the run's real MCAP log read back."""
 
-import importlib.util
-import sys
-from pathlib import Path
 
 import pytest
 
-_spec = importlib.util.spec_from_file_location(
-    "fault_matrix", Path(__file__).resolve().parents[1] / "tools" / "fault_matrix.py")
-fm = sys.modules["fault_matrix"] = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(fm)
+from support import fault_matrix as fm
 
 CELLS = [(c, p) for c in fm.CASES + fm.BENIGN for p in fm.POLICIES]
 

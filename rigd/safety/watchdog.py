@@ -18,7 +18,7 @@ The loop marks its ticks in `beat`, a two-slot list: beat[0] = perf_counter_ns a
 the tick's driver stretch (driver.read), beat[1] = at its end (after driver.write). A stretch
 is open while beat[0] > beat[1]; the thread sleeps until the open stretch's deadline, so it
 wakes about once per watchdog_s and fires within a few ms of it (the bound measured by
-tools/chaos.py: the time from a blocked call to 0 V is watchdog_s plus scheduling latency).
+tests/support/chaos.py: the time from a blocked call to 0 V is watchdog_s plus scheduling latency).
 """
 
 from __future__ import annotations

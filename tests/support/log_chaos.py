@@ -2,7 +2,7 @@
 recover` and `rigd identify` on each, and count tracebacks, hangs and silently wrong results.
 tests/test_log_corrupt.py runs it and asserts zeros; run it to print the figures:
 
-    .venv/bin/python tools/log_chaos.py [--cases 1200] [--procs 12] [--seed 1] [--case N]
+    .venv/bin/python -m tests.support.log_chaos [--cases 1200] [--procs 12] [--seed 1] [--case N]
 
 The logs are real: three 5 s runs of `rigd` (BASES: zstd, lz4 and uncompressed chunks; one and
 two tanks; the wall and the virtual clock; a clean end, a trip, a sensor fault logging NaN
@@ -47,8 +47,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 HANG_S = 60.0  # per command: generous, the machine may be loaded
 BASES = {  # name: `rigd` arguments of a real 5 s run (exit code 0 or 4: a trip is a real end)

@@ -5,7 +5,7 @@ answers) mid-run, past the step at 1 s with the pumps running. Each run is judge
 daemon's exit code, stderr, JSON summary and MCAP log read back. tests/test_hil_chaos.py
 asserts it; run this file to print the table (one run per case):
 
-    .venv/bin/python tools/chaos_links.py
+    .venv/bin/python -m tests.support.chaos_links
 
 `bound_s` is the driver's link_fault_bound_s() (its timeout and retries: the time to raise the
 fault and try safe_state) plus one loop period; `exit_s` is the wall time from the signal to
@@ -18,12 +18,10 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 NAMES = ("serial", "modbus-tcp", "modbus-rtu", "can-slcan")
 # signal -> (what it plays, the error code the driver must report)

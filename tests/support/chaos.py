@@ -2,7 +2,7 @@
 outside (exit code, wall time, stderr) and from its MCAP log read back. tests/test_chaos.py
 asserts each case; run this file for the table docs/safety.md shows:
 
-    .venv/bin/python tools/chaos.py [--only NAME ...]
+    .venv/bin/python -m tests.support.chaos [--only NAME ...]
 
 The misbehaving parts are real: a hostile driver plugin (tests/hostile_driver.py, installed
 as `rigd_hostile` through a dist-info entry point on a temp path), signals sent to the daemon
@@ -10,7 +10,7 @@ at each phase, and the MCAP writer process stopped (SIGSTOP) or killed. The host
 notes when it started misbehaving and every 0 V command it got (time.monotonic, as this tool
 uses), so "fault -> 0 V" is measured at the driver. Adding a case is one CASES entry.
 
-The table's last rows are the link cases of tools/chaos_links.py (an emulator process SIGKILLed
+The table's last rows are the link cases of tests/support/chaos_links.py (an emulator process SIGKILLed
 or SIGSTOPped under the daemon, per protocol), so that one command prints every case;
 `--no-links` leaves them out. There the 0 V is the device's own watchdog (nothing reaches a
 dead or hung device), so the time column is the one to the daemon's exit, against the driver's
@@ -33,8 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 # the defaults of [safety] watchdog_s and shutdown_s and [log] stall_s (the config below
 # leaves them be, so the same cases run against an older rigd)
@@ -377,8 +376,7 @@ def run_case(case: Case, work: Path) -> Outcome:
         last_u = [float(s[f][-1]) for f in names]
     mcap = None
     if case.log_reader == "mcap" and log is not None:
-        sys.path.insert(0, str(ROOT / "tools"))
-        from fault_matrix import mcap_view
+        from .fault_matrix import mcap_view
 
         mcap = mcap_view(d.log)
     events = [e["code"] for e in summary["events"]] if summary else log_events
@@ -422,7 +420,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", help="case names (substrings) to run")
     ap.add_argument("--no-links", action="store_true",
-                    help="leave out the emulator cases (tools/chaos_links.py)")
+                    help="leave out the emulator cases (tests/support/chaos_links.py)")
     args = ap.parse_args(argv)
     cases = [c for c in CASES if not args.only or any(o in c.name for o in args.only)]
     out, links = [], []
@@ -439,13 +437,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def link_rows(tmp: Path, only: list[str] | None) -> list[str]:
-    """tools/chaos_links.py's cases as rows of the table: the daemon's exit against the driver's
+    """tests/support/chaos_links.py's cases as rows of the table: the daemon's exit against the driver's
     bound, the samples lost (ticks run - samples in the log)."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("chaos_links", ROOT / "tools" / "chaos_links.py")
-    links = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(links)
+    from . import chaos_links as links
     what = {"kill": "SIGKILLed", "freeze": "SIGSTOPped"}
     rows = []
     for name in links.NAMES:

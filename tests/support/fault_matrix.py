@@ -2,7 +2,7 @@
 judged from the MCAP log the run wrote. tests/test_safety_matrix.py asserts it; run this file
 to print the table docs/safety.md shows:
 
-    .venv/bin/python tools/fault_matrix.py
+    .venv/bin/python -m tests.support.fault_matrix
 
 Scenario: both tanks held at 10 and 5 cm by ABLSMC (started at those levels), 100 Hz, 60 s,
 one fault at t = 20 s. Sensor faults last 5 s; pump faults, the leak and the failure last to the
@@ -11,11 +11,9 @@ end (a short pump fault is ridden out by the DO and never needs a trip).
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 RATE_HZ = 100.0
 AT_S = 20.0
