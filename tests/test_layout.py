@@ -136,5 +136,5 @@ def test_no_test_loads_code_by_path():
 
     pat = re.compile(r"spec_from_file_location|SourceFileLoader|sys\.path\.(insert|append)")
     found = [str(p.relative_to(ROOT)) for p in (ROOT / "tests").rglob("*.py")
-             if pat.search(p.read_text())]
+             if p != Path(__file__).resolve() and pat.search(p.read_text())]
     assert found == []
