@@ -107,3 +107,16 @@ def echo_driver(where) -> None:
             def write(self, t, u): pass
             def safe_state(self): pass
     """)
+
+
+# A [[commands]] schedule for a short run: a mark at 20 s, tank 1's reference to 16 cm at 40 s
+SCHEDULE = """
+[[commands]]
+at_s = 20.0
+method = "mark"
+params = { note = "before the step" }
+[[commands]]
+at_s = 40.0
+method = "set_reference"
+params = { tank = 1, signal = 16.0 }
+"""

@@ -15,20 +15,9 @@ import pytest
 from rigd import logs as rlogs
 from rigd.logs.run import Event, command_of
 
-from fakes import echo_driver
+from fakes import SCHEDULE, echo_driver
 
 ROOT = Path(__file__).resolve().parents[1]
-
-SCHEDULE = """
-[[commands]]
-at_s = 20.0
-method = "mark"
-params = { note = "before the step" }
-[[commands]]
-at_s = 40.0
-method = "set_reference"
-params = { tank = 1, signal = 16.0 }
-"""
 
 
 def cli(*args, env=None, cwd=None):

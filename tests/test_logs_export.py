@@ -23,20 +23,10 @@ from rigd.logs import export as ex
 from rigd.logs.run import command_of
 
 from api_daemon import Daemon
-from fakes import echo_driver
+from fakes import SCHEDULE, echo_driver
 
 ROOT = Path(__file__).resolve().parents[1]
 
-SCHEDULE = """
-[[commands]]
-at_s = 20.0
-method = "mark"
-params = { note = "before the step" }
-[[commands]]
-at_s = 40.0
-method = "set_reference"
-params = { tank = 1, signal = 16.0 }
-"""
 LIVE_NOTE = 'live, "quoted"; é ✓ 🙂'
 
 
