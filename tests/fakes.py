@@ -120,3 +120,24 @@ at_s = 40.0
 method = "set_reference"
 params = { tank = 1, signal = 16.0 }
 """
+
+
+def echo_log(where):
+    """A 5 s log written by a real daemon with the echo driver installed in where/plugin (the
+    plugin only on that process's path: a reader in another process does not have it)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    where = Path(where)
+    (where / "plugin").mkdir()
+    echo_driver(where / "plugin")
+    (where / "echo.toml").write_text('[driver]\nkind = "echo_daq"\nlevel_cm = 4.0\n')
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": f"{where / 'plugin'}:{root}"}
+    p = subprocess.run([sys.executable, "-m", "rigd", "--config", str(where / "echo.toml"),
+                        "--duration", "5", "--log", str(where / "echo.mcap")], env=env,
+                       cwd=where, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
+    return where / "echo.mcap"

@@ -4,7 +4,6 @@ split run opened by its directory and by the name given to --log alike; a third-
 log read where that driver is not installed."""
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -15,7 +14,7 @@ import pytest
 from rigd import logs as rlogs
 from rigd.logs.run import Event, command_of
 
-from fakes import SCHEDULE, echo_driver
+from fakes import SCHEDULE, echo_log
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -97,13 +96,7 @@ def test_a_split_run_by_its_directory_and_by_its_name(logged):
 
 def test_a_third_party_drivers_log_without_the_driver(tmp_path):
     """Written with an installed plugin driver, read in a process that does not have it."""
-    plug = tmp_path / "plugin"
-    plug.mkdir()
-    echo_driver(plug)
-    (tmp_path / "echo.toml").write_text('[driver]\nkind = "echo_daq"\nlevel_cm = 4.0\n')
-    env = {**os.environ, "PYTHONPATH": f"{plug}:{ROOT}"}
-    cli("--config", str(tmp_path / "echo.toml"), "--duration", "5", "--log",
-         str(tmp_path / "echo.mcap"), env=env, cwd=tmp_path)
+    echo_log(tmp_path)
     code = ("import json, sys, rigd.logs\n"
             "import importlib.util as u; assert u.find_spec('rigd_echo_daq') is None\n"
             "r = rigd.logs.load(sys.argv[1])\n"

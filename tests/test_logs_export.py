@@ -23,7 +23,7 @@ from rigd.logs import export as ex
 from rigd.logs.run import command_of
 
 from api_daemon import Daemon
-from fakes import SCHEDULE, echo_driver
+from fakes import SCHEDULE, echo_log
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -205,13 +205,7 @@ def test_a_split_run_by_its_directory_and_by_its_name(tmp_path):
 def test_a_third_party_drivers_log_without_the_driver(tmp_path):
     import scipy.io
 
-    plug = tmp_path / "plugin"
-    plug.mkdir()
-    echo_driver(plug)
-    (tmp_path / "echo.toml").write_text('[driver]\nkind = "echo_daq"\nlevel_cm = 4.0\n')
-    env = {**os.environ, "PYTHONPATH": f"{plug}:{ROOT}"}
-    rigd("--config", tmp_path / "echo.toml", "--duration", "5", "--log", tmp_path / "echo.mcap",
-         env=env, cwd=tmp_path)
+    echo_log(tmp_path)
     rigd("export", tmp_path / "echo.mcap", "--to", "mat", cwd=tmp_path)  # no plugin on the path
     m = scipy.io.loadmat(tmp_path / "echo.mat", simplify_cells=True)
     assert json.loads(m["meta"]["config"])["driver"] == {"kind": "echo_daq", "level_cm": 4.0}
