@@ -264,6 +264,13 @@ def test_an_error_names_the_set_that_caused_it_and_the_file_otherwise(tmp_path):
     assert "--set pumps.u_min=20: pumps.u_max: must be above u_min (20.0), got 12.0" in msg
 
 
+def test_a_set_inside_a_refused_field_is_named(tmp_path):
+    """metrics.window_s is checked whole; a --set of one of its items is what made it wrong."""
+    msg = str(pytest.raises(ConfigError, load, ROOT / "config" / "sim.toml",
+                            ["metrics.window_s[0]=65535"]).value)
+    assert msg.startswith("--set metrics.window_s[0]=65535: metrics.window_s: must be [start, end]")
+
+
 # --- safety off only with the sim, or an explicit flag ------------------------------------------
 
 @pytest.mark.parametrize("name", ["hil-serial", "hil-modbus-tcp", "hil-modbus-rtu", "hil-can"])

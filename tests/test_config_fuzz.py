@@ -158,6 +158,21 @@ def _main(argv: list[str], capsys) -> tuple[int | None, str, str]:
 
 # --------------------------------------------------------------------------- the judgement
 
+def _chain(path: Path) -> list[str]:
+    """The files a config is composed of (itself, then what it extends): an error names the
+    one that gave the key."""
+    out = [str(path)]
+    while len(out) < 16:
+        try:
+            extends = tomllib.loads(Path(out[-1]).read_text()).get("extends")
+        except (OSError, ValueError):
+            break
+        if not isinstance(extends, str):
+            break
+        out.append(str(Path(out[-1]).parent / extends))
+    return out
+
+
 def judge(path: Path | None, sets: list[str], capsys, tmp: Path) -> bool:
     """One config input, in-process: valid (round-trips; check exits 0; run would run) or a
     ConfigError naming its source (check and run exit 2). Returns whether it was valid."""
@@ -167,9 +182,9 @@ def judge(path: Path | None, sets: list[str], capsys, tmp: Path) -> bool:
         cfg = load(path, sets)
     except ConfigError as exc:
         TALLY["refused"] += 1
-        source = str(path) if path is not None else "(default config)"
+        sources = tuple(_chain(path)) if path is not None else ("(default config)",)
         for line in str(exc).splitlines():
-            assert line.startswith((source, "--set ")), line  # where, then what
+            assert line.startswith((*sources, "--set ")), line  # where, then what
         code, out, err = _main(["run", *conf, *set_args], capsys)
         assert code == 2 and "config error" in err and out == ""
         return False

@@ -86,11 +86,11 @@ def format_validation(err: ValidationError, source: str, raw: dict,
         path = _loc(tuple(e["loc"]), raw)
         table = tuple(path[:-1]) if e["type"] == "missing" else tuple(path)
         at = e.get("ctx", {}).get("error") if e["type"] == "value_error" else None
-        if isinstance(at, At):
+        if isinstance(at, At):  # a model check that names the field it refuses
             path += list(at.path)
         where = next((o.label for o in reversed(overrides) if path and (
-            tuple(path[:len(o.path)]) == o.path or (table and o.path[:len(table)] == table))),
-            None)
+            tuple(path[:len(o.path)]) == o.path or o.path[:len(path)] == tuple(path)
+            or (table and o.path[:len(table)] == table))), None)
         if where is None:
             labels = dict.fromkeys(o.label for o in overrides)  # --log X is two overrides
             where = (origin(path) if origin else source) + (
