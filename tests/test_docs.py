@@ -114,6 +114,18 @@ def test_every_docs_page_is_linked():
     assert orphans == [], f"docs pages no page links: {orphans}"
 
 
+DIARY = re.compile(r"\bissues? ?#?\d+|\b(first|second|third|fourth|fifth) round\b|\bthe review\b"
+                   r"|\bsession \d+|\b(went|came down|dropped) from\b", re.IGNORECASE)
+
+
+def test_the_user_docs_say_what_rigd_does_not_how_it_got_there():
+    """Development history (issue numbers, rounds, reviews, "went from") belongs in git."""
+    found = [f"{p.relative_to(ROOT)}:{i}: {m.group(0)}" for p in [README, *pages()]
+             for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
+             for m in [DIARY.search(line)] if m]
+    assert found == [], found
+
+
 def test_every_relative_link_names_a_file_and_heading_that_exist():
     broken = []
     for page in [README, *pages()]:
