@@ -1,4 +1,4 @@
-# The docs site: `mkdocs build --strict` (tests/test_docs_build.py runs it in CI), so a broken
+# The docs site: `mkdocs build --strict` (tests/meta/test_docs_build.py runs it in CI), so a broken
 # link, a missing page or a docstring the API reference cannot render fails the build.
 site_name: rigd
 site_description: Real-time controller daemon for the Feedback 33-230 coupled-tank rig

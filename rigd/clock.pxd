@@ -1,5 +1,5 @@
 # The compiled VirtualClock's fields (Cython reads this beside clock.py; pure Python ignores it).
-# The names are clock.py's __slots__, held equal by tests/test_compiled.py.
+# The names are clock.py's __slots__, held equal by tests/runtime/test_compiled.py.
 
 cdef class Tick:
     cdef public Py_ssize_t k, lateness_ns, skipped

@@ -122,7 +122,7 @@ class RunResult:
 @cython.exceptval(check=False)
 def _now_ns() -> cython.longlong:
     """time.perf_counter_ns(), the watchdog's clock too: compiled, that clock (CLOCK_MONOTONIC on
-    Linux, where rigd runs; tests/test_loop.py holds the two equal) read in C, not through a
+    Linux, where rigd runs; tests/runtime/test_loop.py holds the two equal) read in C, not through a
     Python call."""
     if not cython.compiled:
         return time.perf_counter_ns()

@@ -2,7 +2,7 @@
 
 The loop packs one flat tuple per tick in `fields(n)` order (only when a sink is attached), the
 MCAP sink states `schema(n)` as the log's message definition, and docs/logging.md's field table is
-`table()`; tests/test_record.py holds the three equal. The law fields come from the controller
+`table()`; tests/runtime/test_record.py holds the three equal. The law fields come from the controller
 registry (the union of every known law's, NaN where the active law has none), so the schema
 stays the same across a live switch of law.
 """

@@ -91,7 +91,7 @@ def pytest_testnodedown(node, error):
 
 
 def pytest_terminal_summary(terminalreporter):
-    """The config fuzz's figure (tests/test_config_fuzz.py), when it ran, summed over the
+    """The config fuzz's figure (tests/config/test_config_fuzz.py), when it ran, summed over the
     workers."""
     fuzz = sys.modules.get("test_config_fuzz")
     if fuzz is None and _FUZZ_TALLIES:  # tests/ is on sys.path: its conftest.py is there

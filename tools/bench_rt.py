@@ -9,7 +9,7 @@ its [driver] table (so the embedded simulated rig) and with its log, state and e
 setting as shipped, for `seconds` at each rate. Two processes spin beside it for the whole run,
 one per core, at normal priority: the Rerun viewer and a browser of a busy lab PC, at their
 worst. Within a round the shipped and the normal-scheduling run alternate which goes first.
-The daemon runs as the caller (tests/test_rt_rt.py runs the shipped config as another user,
+The daemon runs as the caller (tests/runtime/test_rt_rt.py runs the shipped config as another user,
 with and without the right to SCHED_FIFO). The figures are each run's lateness p99 and max
 [us], late and skipped ticks, and the rt settings the run says it applied (`rt` in the
 summary; a refused one is an rt_* warning).

@@ -208,7 +208,7 @@ CHOICES = """## Modelling choices and their effect
   (Example 1's value) for the closed loops, where the paper gives none.
 - **x in the laws**: the nominal model's state `xhat` integrated from the applied voltage with (74)
   (docs/paper.md). In the simulation scenario plant and model coincide, so `xhat = x` to 1e-9 cm
-  (tests/test_closed_loop.py), and `dhat` estimates d1 of (79) alone.
+  (tests/control/test_closed_loop.py), and `dhat` estimates d1 of (79) alone.
 - **dy/du** (44)-(45), undefined in the paper: three named choices; the table above gives each one's
   Table 3 figures and their fit. `G` (S = I) adapts fastest and gives the lowest ss_eRMS at the cost
   of ‖u1‖2; `G_Ts` (S = Ts I) lands closest to the paper's ‖u1‖2; `constant` (S = 1/g) adapts

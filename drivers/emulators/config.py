@@ -21,7 +21,7 @@ FaultMode = Literal["none", "silent", "lost", "garbage", "bad_checksum", "error"
 
 # The faults each emulated device really injects, by protocol (driver_config.fault_protocol()).
 # A mode its protocol has no way to play is refused when the config is validated, so no
-# accepted mode is a silent no-op; tests/test_hil_faults.py runs every pair listed here.
+# accepted mode is a silent no-op; tests/drivers/test_hil_faults.py runs every pair listed here.
 FAULT_MODES: dict[str, tuple[str, ...]] = {
     "serial": ("silent", "lost", "garbage", "bad_checksum", "error", "burst"),
     "modbus-tcp": ("silent", "lost", "garbage", "burst", "exception"),

@@ -40,7 +40,7 @@ class FirmwareConfig(Params):
 
     def sim_equivalent(self, plant: SimDriverConfig) -> SimDriverConfig:
         """The emulator's plant as the sim driver, with the front end's ADC step as its sensor
-        quantisation: what a firmware-in-the-loop run should match (tests/test_hil_drivers.py).
+        quantisation: what a firmware-in-the-loop run should match (tests/drivers/test_hil_drivers.py).
         The quantisation is what tells the two apart (on config/hil-firmware.toml it moves
         sqrt(int u^2 dt) by 2.6 and 5.1 %); the RC filter's 4.7 ms lag moves it by 0.1 %,
         left out."""

@@ -1,5 +1,5 @@
 # The compiled Plant's fields (Cython reads this beside plant.py; pure Python ignores it).
-# The names are plant.py's __slots__, held equal by tests/test_compiled.py.
+# The names are plant.py's __slots__, held equal by tests/runtime/test_compiled.py.
 
 cdef class PlantParams:
     # frozen: read-only to Python; the numbers C doubles, the rest objects (a list where a tuple

@@ -1,5 +1,5 @@
 # The compiled ControlLaw's fields (Cython reads this beside law.py; pure Python ignores it).
-# The names are law.py's __slots__, held equal by tests/test_compiled.py.
+# The names are law.py's __slots__, held equal by tests/runtime/test_compiled.py.
 
 from rigd.control.model cimport TankModel
 from rigd.control.observer cimport OutputDO
@@ -16,7 +16,7 @@ cdef class ControlLaw:
     cdef public double open_loop_until_s
     # the results, read by the recorder, the supervisor and the loop
     cdef public object xhat, dhat, dhat_dot, u_raw, u, saturated, closed_loop, held
-    # public: the fast-path test's reference step (tests/test_rt_fastpath.py) steps a copy
+    # public: the fast-path test's reference step (tests/runtime/test_rt_fastpath.py) steps a copy
     cdef public object _y
     cdef public double _t0
     # a C call from the loop (loop.pxd cimports this type); Python callers alike

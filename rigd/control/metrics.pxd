@@ -1,5 +1,5 @@
 # The compiled TankStats's fields (Cython reads this beside metrics.py; pure Python ignores it).
-# The names are metrics.py's __slots__, held equal by tests/test_compiled.py.
+# The names are metrics.py's __slots__, held equal by tests/runtime/test_compiled.py.
 
 cdef class TankStats:
     cdef public double sample_s

@@ -1,5 +1,5 @@
 # The compiled CommandFilter's fields (Cython reads this beside command.py; pure Python ignores
-# it). The names are command.py's __slots__, held equal by tests/test_compiled.py.
+# it). The names are command.py's __slots__, held equal by tests/runtime/test_compiled.py.
 
 from rigd.control.law cimport ControlLaw
 

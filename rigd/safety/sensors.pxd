@@ -1,5 +1,5 @@
 # The compiled SensorChecks's fields (Cython reads this beside sensors.py; pure Python ignores
-# it). The names are sensors.py's __slots__, held equal by tests/test_compiled.py.
+# it). The names are sensors.py's __slots__, held equal by tests/runtime/test_compiled.py.
 
 cdef class SensorChecks:
     cdef public object cfg, n

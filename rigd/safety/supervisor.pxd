@@ -1,5 +1,5 @@
 # The compiled Supervisor's fields (Cython reads this beside supervisor.py; pure Python ignores
-# it). The names are supervisor.py's __slots__, held equal by tests/test_compiled.py.
+# it). The names are supervisor.py's __slots__, held equal by tests/runtime/test_compiled.py.
 
 from rigd.safety.command cimport CommandFilter
 from rigd.safety.sensors cimport SensorChecks

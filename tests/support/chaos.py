@@ -1,10 +1,10 @@
 """Chaos: every way a run can be made to end badly, each as a real daemon process, judged from
-outside (exit code, wall time, stderr) and from its MCAP log read back. tests/test_chaos.py
+outside (exit code, wall time, stderr) and from its MCAP log read back. tests/chaos/test_chaos.py
 asserts each case; run this file for the table docs/safety.md shows:
 
     .venv/bin/python -m tests.support.chaos [--only NAME ...]
 
-The misbehaving parts are real: a hostile driver plugin (tests/hostile_driver.py, installed
+The misbehaving parts are real: a hostile driver plugin (tests/support/hostile_driver.py, installed
 as `rigd_hostile` through a dist-info entry point on a temp path), signals sent to the daemon
 at each phase, and the MCAP writer process stopped (SIGSTOP) or killed. The hostile driver
 notes when it started misbehaving and every 0 V command it got (time.monotonic, as this tool
@@ -315,8 +315,8 @@ class Outcome:
 
 
 def install_plugin(where: Path) -> None:
-    """tests/hostile_driver.py as the installed-style distribution rigd_hostile."""
-    shutil.copy(ROOT / "tests" / "hostile_driver.py", where / "rigd_hostile.py")
+    """tests/support/hostile_driver.py as the installed-style distribution rigd_hostile."""
+    shutil.copy(ROOT / "tests" / "support" / "hostile_driver.py", where / "rigd_hostile.py")
     dist = where / "rigd_hostile-0.1.dist-info"
     dist.mkdir(exist_ok=True)
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: rigd-hostile\nVersion: 0.1\n")

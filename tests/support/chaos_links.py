@@ -2,7 +2,7 @@
 against `rigd emulate` (a real process) for each protocol, and the emulator SIGKILLed (the
 device dies: its link vanishes) or SIGSTOPped (the device hangs: the link stays, nothing
 answers) mid-run, past the step at 1 s with the pumps running. Each run is judged from the
-daemon's exit code, stderr, JSON summary and MCAP log read back. tests/test_hil_chaos.py
+daemon's exit code, stderr, JSON summary and MCAP log read back. tests/drivers/test_hil_chaos.py
 asserts it; run this file to print the table (one run per case):
 
     .venv/bin/python -m tests.support.chaos_links

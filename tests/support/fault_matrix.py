@@ -1,5 +1,5 @@
 """The fault matrix: every injected fault x every supervisor policy, on the virtual clock,
-judged from the MCAP log the run wrote. tests/test_safety_matrix.py asserts it; run this file
+judged from the MCAP log the run wrote. tests/safety/test_safety_matrix.py asserts it; run this file
 to print the table docs/safety.md shows:
 
     .venv/bin/python -m tests.support.fault_matrix

@@ -1,6 +1,6 @@
 """Corrupt real rigd logs the ways a disk, a copy or a crash can, run `rigd replay`, `rigd
 recover` and `rigd identify` on each, and count tracebacks, hangs and silently wrong results.
-tests/test_log_corrupt.py runs it and asserts zeros; run it to print the figures:
+tests/logs/test_log_corrupt.py runs it and asserts zeros; run it to print the figures:
 
     .venv/bin/python -m tests.support.log_chaos [--cases 1200] [--procs 12] [--seed 1] [--case N]
 

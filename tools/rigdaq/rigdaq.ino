@@ -7,9 +7,9 @@
 // How it is tested: tools/build_firmware.sh compiles this sketch (arduino-mk with Debian's
 // avr-gcc and Arduino core) in set-up and in CI; `rigd emulate` with [driver.emulator.firmware]
 // runs the compiled ELF on simavr (an emulated ATmega328P, UART0 on a pty, the ADC fed from the
-// simulated rig, the pumps driven by OCR1A/OCR1B); tests/test_hil_drivers.py runs the HIL
-// scenario against it, tests/test_hil_faults.py kills the daemon under it, tests/test_firmware.py
-// checks its registers and the link faults, and tests/test_protocol.py is one conformance
+// simulated rig, the pumps driven by OCR1A/OCR1B); tests/drivers/test_hil_drivers.py runs the HIL
+// scenario against it, tests/drivers/test_hil_faults.py kills the daemon under it, tests/drivers/test_firmware.py
+// checks its registers and the link faults, and tests/drivers/test_protocol.py is one conformance
 // suite run against this firmware and the Python emulator alike.
 // Flashing a real Uno, wiring and commissioning: docs/firmware.md.
 

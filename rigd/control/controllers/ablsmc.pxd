@@ -1,5 +1,5 @@
 # The compiled ABLSMC's fields (Cython reads this beside ablsmc.py; pure Python ignores it).
-# The names are ablsmc.py's __slots__, held equal by tests/test_compiled.py.
+# The names are ablsmc.py's __slots__, held equal by tests/runtime/test_compiled.py.
 
 from rigd.control.controllers.base cimport any_saturated
 

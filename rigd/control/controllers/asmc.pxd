@@ -1,5 +1,5 @@
 # The compiled ASMC's fields (Cython reads this beside asmc.py; pure Python ignores it).
-# The names are asmc.py's __slots__, held equal by tests/test_compiled.py.
+# The names are asmc.py's __slots__, held equal by tests/runtime/test_compiled.py.
 
 from rigd.control.controllers.base cimport any_saturated
 
