@@ -23,8 +23,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 MODULES = (  # everything a simulated tick runs, from the clock to the sink hand-off, and the
     # estimator (70) that `rigd identify` runs over a log
-    "rigd.loop", "rigd.safety.supervisor", "rigd.safety.sensors", "rigd.safety.command",
-    "rigd.clock", "rigd.timing", "rigd.record",
+    "rigd.runtime.loop", "rigd.safety.supervisor", "rigd.safety.sensors", "rigd.safety.command",
+    "rigd.runtime.clock", "rigd.runtime.timing", "rigd.runtime.record",
     "rigd.control.law", "rigd.control.model", "rigd.control.observer", "rigd.control.signals",
     "rigd.control.metrics", "rigd.control.controllers.base", "rigd.control.controllers.ablsmc",
     "rigd.control.controllers.asmc", "rigd.control.controllers.dobsmc",

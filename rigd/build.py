@@ -10,7 +10,7 @@ from rigd.drivers import driver_class
 from rigd.drivers.base import Driver
 from rigd.drivers.plugin_config import PluginDriverConfig
 
-from .clock import DeviceClock, VirtualClock, WallClock
+from .runtime.clock import DeviceClock, VirtualClock, WallClock
 from .config import Config
 from .control import controllers
 from .control.controllers import Controller
@@ -24,7 +24,7 @@ from .control.signals import Signal
 if TYPE_CHECKING:
     from .api.commands import Controls
     from .api.server import Endpoint
-    from .loop import Loop
+    from .runtime.loop import Loop
     from .safety import Supervisor
     from .sinks.base import QueueSink
 

@@ -2,10 +2,10 @@
 
 Every way out is bounded (the wall-time bounds, with the defaults watchdog_s = 1 s and
 shutdown_s = 10 s, are in docs/safety.md, "Exit paths"):
-- start-up: a stop signal (rigd.stop) or a driver that cannot open (or raises anything) ends
+- start-up: a stop signal (rigd.runtime.stop) or a driver that cannot open (or raises anything) ends
   the run before the first tick: whatever was opened is closed (each driver call bounded by
   watchdog_s) and the log, if any, holds the config and the event that says why;
-- the loop's own ending (rigd.loop): the last sample is the pumps at 0 V where they can be
+- the loop's own ending (rigd.runtime.loop): the last sample is the pumps at 0 V where they can be
   reached, then the ending event;
 - then driver.deactivate() and close(), each bounded by watchdog_s, and the sinks, all within
   safety.shutdown_s; what has not finished is abandoned (an error event with the samples lost,
@@ -27,13 +27,14 @@ from typing import Callable, Sequence
 
 from rigd.drivers.base import Driver, DriverError
 
-from . import accel, boundary, build, sinks as sinks_mod
+from . import accel, build, sinks as sinks_mod
+from .runtime import boundary
 from .config import Config
 from .console import say
 from .errors import EXIT_DRIVER, EXIT_OK, EXIT_SAFETY, EXIT_USAGE
-from .loop import Event, Loop, RunResult, Sink
-from .rt import Realtime, RtSettings
-from .stop import StartupStop, Stopper
+from .runtime.loop import Event, Loop, RunResult, Sink
+from .runtime.rt import Realtime, RtSettings
+from .runtime.stop import StartupStop, Stopper
 # imported with the module, not on the way in: a Ctrl-C during an import there was a traceback
 from .api.paths import EndpointError
 from .service import daemon
@@ -62,7 +63,7 @@ def execute(cfg: Config, sinks: Sequence[Sink] = (),
             reload: Callable[[], Config] | None = None) -> tuple[Loop | None, RunResult]:
     """Run cfg. A driver that cannot open ends the run with exit code 3 before any tick.
     `progress`: True for the stderr progress line, or a callable(t, total, result).
-    handle_signals: the daemon's signals (rigd.stop) and its last-resort exits.
+    handle_signals: the daemon's signals (rigd.runtime.stop) and its last-resort exits.
     `driver`: one built elsewhere instead of cfg's (a counterfactual replay's plant).
     `reload`: the config read again (ConfigError if it cannot be), for SIGHUP."""
     stopper = Stopper().install() if handle_signals else None

@@ -6,7 +6,7 @@ import re
 from typing import Any
 
 from .config import Config
-from .loop import RunResult
+from .runtime.loop import RunResult
 from .config.run_meta import line as run_line
 
 
@@ -70,7 +70,7 @@ def summarise(cfg: Config, res: RunResult) -> dict[str, Any]:
         "exit_code": res.exit_code,
         "events": [{"t": e.t, "severity": e.severity, "code": e.code, "message": e.message}
                    for e in list(res.events)],
-        "events_omitted": getattr(res.events, "omitted", 0),  # past rigd.events' bound
+        "events_omitted": getattr(res.events, "omitted", 0),  # past rigd.runtime.events' bound
         "commands_omitted": getattr(res.events, "omitted_commands", 0),  # of those, cmd_*
         "log_dropped": dict(res.log_dropped),  # lost to the log's full queue, counted
         "log": res.log,  # where the MCAP log is (a file, or a split log's directory), or None
@@ -199,7 +199,7 @@ def _build(st: dict | None) -> str:
 
 
 def _rt(rt: dict) -> str:
-    """What rigd.rt applied, and what the chosen-moment collections cost."""
+    """What rigd.runtime.rt applied, and what the chosen-moment collections cost."""
     out = ", ".join(f"{k} {v}" for k, v in rt.get("applied", {}).items()) or "none"
     gc = rt.get("gc")
     if gc:

@@ -17,7 +17,7 @@ os.environ["RIGD_LOG_DIR"] = _RUNS
 import pytest  # noqa: E402
 
 from rigd import build  # noqa: E402
-from rigd.loop import Loop  # noqa: E402
+from rigd.runtime.loop import Loop  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 # what set-up and Python itself leave in a checkout; anything else a test run adds is a leak

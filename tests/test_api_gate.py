@@ -4,7 +4,7 @@ import selectors
 import socket
 
 from rigd.api.gate import AFTER_NS, BUDGET_NS, MAX_EVENTS, GatedSelector, TickGate
-from rigd.clock import VirtualClock
+from rigd.runtime.clock import VirtualClock
 
 from api_daemon import Daemon
 

@@ -1,6 +1,6 @@
 """The clocks' accounting, driven by a fake time source (never by wall time)."""
 
-from rigd.clock import VirtualClock, WallClock
+from rigd.runtime.clock import VirtualClock, WallClock
 
 from fakes import FakeTime
 

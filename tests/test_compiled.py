@@ -32,8 +32,8 @@ objs = {
     ("rigd.safety.sensors", "SensorChecks"): sup.sensors,
     ("rigd.safety.command", "CommandFilter"): sup.commands,
     ("rigd.control.metrics", "TankStats"): build.tank_stats(cfg)[0],
-    ("rigd.clock", "VirtualClock"): build.clock(cfg, drv),
-    ("rigd.clock", "Tick"): build.clock(cfg, drv).tick,
+    ("rigd.runtime.clock", "VirtualClock"): build.clock(cfg, drv),
+    ("rigd.runtime.clock", "Tick"): build.clock(cfg, drv).tick,
     ("rigd.drivers.sim.plant", "Plant"): drv.plant,
 }
 out = {"status": accel.status(), "classes": {}}
@@ -57,7 +57,7 @@ CLASSES = (("rigd.control.law", "ControlLaw"), ("rigd.control.controllers.ablsmc
            ("rigd.control.controllers.asmc", "ASMC"),
            ("rigd.safety.supervisor", "Supervisor"), ("rigd.safety.sensors", "SensorChecks"),
            ("rigd.safety.command", "CommandFilter"), ("rigd.control.metrics", "TankStats"),
-           ("rigd.clock", "VirtualClock"), ("rigd.clock", "Tick"),
+           ("rigd.runtime.clock", "VirtualClock"), ("rigd.runtime.clock", "Tick"),
            ("rigd.drivers.sim.plant", "Plant"))
 PXD_FIELD = re.compile(r"^\s+cdef\s+(public\s+|readonly\s+)?(\w+)\s+([\w, ]+?)\s*(#.*)?$", re.M)
 

@@ -8,7 +8,8 @@ import math
 import pytest
 from pydantic import ValidationError
 
-from rigd import build, record
+from rigd import build
+from rigd.runtime import record
 from rigd.config import ConfigError, load
 from rigd.control import controllers
 from rigd.control.controllers.pi import PI, PiGains, simc

@@ -1,4 +1,5 @@
-"""The package layout: drivers/ imports as rigd.drivers, pyproject lists every package."""
+"""The package layout: drivers/ imports as rigd.drivers, pyproject lists every package, the
+root of rigd/ stays small (the tick is rigd.runtime)."""
 
 import tomllib
 from pathlib import Path
@@ -15,6 +16,17 @@ def test_pyproject_lists_every_package():
         found.add(".".join(("rigd", *parts)) if parts[0] == "drivers" else ".".join(parts))
     assert set(cfg["packages"]) == found
     assert dirs == {"rigd.drivers": "drivers"}
+
+
+def test_root_holds_at_most_ten_modules():
+    """rigd/'s root holds at most 10 modules (the rest live in packages named for their jobs),
+    and the tick's parts live in rigd/runtime/, not beside it: no module, no stale extension."""
+    root = ROOT / "rigd"
+    modules = sorted(p.name for p in root.glob("*.py"))
+    assert len(modules) <= 10, modules
+    tick = ("loop", "clock", "timing", "record", "rt", "boundary", "events", "stop")
+    assert all((root / "runtime" / f"{m}.py").is_file() for m in tick)
+    assert [p.name for p in root.iterdir() if p.stem.split(".")[0] in tick] == []
 
 
 def test_no_top_level_drivers_import():

@@ -11,7 +11,7 @@ import pytest
 from mcap.reader import make_reader
 
 from rigd.config import load
-from rigd.record import fields
+from rigd.runtime.record import fields
 from rigd.logs.recompute import summary_of
 from rigd.run import execute
 from rigd.sinks import encoding

@@ -7,7 +7,7 @@ import re
 import threading
 import time
 
-from rigd.record import fields
+from rigd.runtime.record import fields
 from rigd.sinks.base import QueueSink
 
 

@@ -14,7 +14,7 @@ from mcap.reader import make_reader
 from rigd.config import load
 from rigd.logs.recompute import summary_of
 from rigd.run import execute
-from rigd.record import fields
+from rigd.runtime.record import fields
 from rigd.sinks.encoding import layout
 from rigd.logs.parts import read_logs
 from rigd.logs.parts import read_log

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from rigd import logs as rlogs
-from rigd import record
+from rigd.runtime import record
 from rigd.logs import export as ex
 from rigd.logs.run import command_of
 

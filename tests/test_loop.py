@@ -8,7 +8,7 @@ import pytest
 from rigd import build
 from rigd.config import load
 from rigd.errors import EXIT_DRIVER
-from rigd.record import fields
+from rigd.runtime.record import fields
 
 from rigd.drivers.base import DriverTimeoutError, Reading
 
@@ -77,7 +77,7 @@ def test_driver_fault_mid_run_exits_3_with_pumps_zeroed(make_loop):
 def test_skipped_ticks_are_counted_and_reported_without_a_flood(make_loop):
     """A 35 ms stall every 50 ticks at 100 Hz, skip policy: every skipped tick is counted, and
     overrun_skip events come at most once per second of rig time, carrying the counts."""
-    from rigd.clock import WallClock
+    from rigd.runtime.clock import WallClock
 
     cfg = load(None, ["rig.duration_s=20", "loop.overrun=skip"])
     ft = FakeTime()
@@ -208,7 +208,7 @@ def test_the_loop_refuses_a_law_that_is_not_a_control_law():
     """Compiled, the tick calls its law, supervisor and tank statistics as C methods of their
     types (loop.pxd): anything else is a TypeError naming the type, before any tick (compiled
     at construction, by the argument's type; pure when run() starts)."""
-    from rigd.loop import Loop
+    from rigd.runtime.loop import Loop
 
     cfg = load(None, ["log.enabled=false", "rig.duration_s=1"])
     drv = build.driver(cfg)

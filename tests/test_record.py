@@ -1,4 +1,4 @@
-"""One record schema, declared once (rigd/record.py): what the loop packs, what the MCAP log's
+"""One record schema, declared once (rigd/runtime/record.py): what the loop packs, what the MCAP log's
 schema states and what docs/logging.md's table lists are the same, for every law; a log written
 with an older field list still replays, exports to Rerun and identifies."""
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from rigd import record
+from rigd.runtime import record
 from rigd.config import load
 from rigd.control import controllers
 from rigd.logs.identify import identify

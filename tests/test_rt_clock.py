@@ -6,10 +6,10 @@ import pytest
 from rigd.drivers.base import DriverError, DriverTimeoutError
 from rigd.drivers.sim.sample_clock import SampleClock
 from rigd import build
-from rigd.clock import DeviceClock, VirtualClock, WallClock
+from rigd.runtime.clock import DeviceClock, VirtualClock, WallClock
 from rigd.config import load
 from rigd.errors import EXIT_DRIVER
-from rigd.loop import Loop
+from rigd.runtime.loop import Loop
 
 from fakes import FakeTime
 

@@ -1,4 +1,4 @@
-"""rigd.rt: each real-time setting applied for real (this process), read back from the kernel,
+"""rigd.runtime.rt: each real-time setting applied for real (this process), read back from the kernel,
 and undone; a setting the kernel refuses becomes a warning, not a failure."""
 
 import gc
@@ -16,7 +16,7 @@ import pytest
 import tomli_w
 
 from rigd.config import load
-from rigd.rt import PR_GET_TIMERSLACK, GcPolicy, Realtime, RtSettings, _libc
+from rigd.runtime.rt import PR_GET_TIMERSLACK, GcPolicy, Realtime, RtSettings, _libc
 from rigd.run import execute
 
 

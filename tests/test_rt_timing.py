@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from rigd import build
-from rigd.clock import WallClock
+from rigd.runtime.clock import WallClock
 from rigd.config import load
-from rigd.record import fields
+from rigd.runtime.record import fields
 from rigd.summary import render, summarise
-from rigd.timing import HIST_EDGES_US, PHASES, Histogram, TickTimes
+from rigd.runtime.timing import HIST_EDGES_US, PHASES, Histogram, TickTimes
 
 from fakes import FakeTime, Keep, StallingDriver
 

@@ -257,7 +257,7 @@ class RecordingSim(Wrapped):
 def ramp_run(ramp_down_s, sink, duration_s=10.0):
     """A supervised loop on the sim (open loop at 0.9234 V) whose sink asks it to stop; its
     recording driver and the result."""
-    from rigd.loop import Loop
+    from rigd.runtime.loop import Loop
 
     cfg = load(None, ["open_loop.until_s=100", f"safety.ramp_down_s={ramp_down_s}"])
     drv = RecordingSim(cfg)
@@ -271,7 +271,7 @@ def ramp_run(ramp_down_s, sink, duration_s=10.0):
 
 def test_signal_stop_ramps_the_pumps_down_then_zeroes_them():
     """The ramp belongs to the loop: every ramp tick and the final 0 V tick is a sample."""
-    from rigd.record import fields
+    from rigd.runtime.record import fields
 
     sink = StopAfter(200)
     drv, res = ramp_run(0.5, sink)

@@ -92,7 +92,7 @@ def test_sighup_applies_live_keys_refuses_the_rest_and_survives_a_bad_file(tmp_p
     summary = json.loads(out)
     assert "level_high" in summary["stop_reason"]
     ev = {}
-    for e in summary["events"]:  # the run's own events, all kept (fewer than rigd.events' cap)
+    for e in summary["events"]:  # the run's own events, all kept (fewer than rigd.runtime.events' cap)
         ev.setdefault(e["code"], []).append((e["t"], e["message"]))
     (t_reload, queued), (_, queued2) = ev["reloaded"]
     for key in ("reference.tank1.value", "controller.ablsmc.C", "log.keep_files", "rerun.mode"):

@@ -100,7 +100,7 @@ def _codes(s: dict) -> str:
 
 # ---- baselines run in a fresh interpreter: `bench.py --_loop naive|deadline RATE SECONDS` --
 def baseline_loop(kind: str, rate: float, secs: float) -> dict:
-    from rigd.timing import Histogram
+    from rigd.runtime.timing import Histogram
 
     period_ns = int(round(1e9 / rate))
     n = int(secs * rate)

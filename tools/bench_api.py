@@ -168,7 +168,7 @@ COUNT = r"""
 import sys
 from rigd import build
 from rigd.config import load
-from rigd.loop import Loop
+from rigd.runtime.loop import Loop
 mode, dur = sys.argv[1], float(sys.argv[2])
 cfg = load("config/paper-table3.toml", ["loop.rate_hz=1000", f"rig.duration_s={dur}",
                                         "log.enabled=false"])

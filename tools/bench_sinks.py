@@ -28,7 +28,7 @@ os.environ.setdefault("RERUN_ANALYTICS", "off")
 
 from rigd import build  # noqa: E402
 from rigd.config import load  # noqa: E402
-from rigd.loop import Loop  # noqa: E402
+from rigd.runtime.loop import Loop  # noqa: E402
 from rigd.sinks.base import QueueSink  # noqa: E402
 
 TABLE3 = ROOT / "config" / "paper-table3.toml"
@@ -171,7 +171,7 @@ def wall_sink_cost(tmp: Path, seconds: float) -> dict[str, dict]:
 
 def writer_throughput(tmp: Path, n: int) -> float:
     """Messages/s of the writer process alone: pre-packed samples down its pipe."""
-    from rigd.record import fields
+    from rigd.runtime.record import fields
     from rigd.sinks import encoding
     from rigd.sinks.mcap import McapSink
 

@@ -66,7 +66,7 @@ def hook_cost(ticks: int, rounds: int) -> tuple[float, float]:
 
     from rigd import build
     from rigd.config import load
-    from rigd.loop import Loop
+    from rigd.runtime.loop import Loop
     from rigd.service.daemon import Service
 
     cfg = load(None, [f"rig.duration_s={ticks / 100}", "log.enabled=false"])

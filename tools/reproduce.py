@@ -30,7 +30,7 @@ from rigd.control.metrics import erms  # noqa: E402
 from rigd.control.model import TankModel  # noqa: E402
 from rigd.control.observer import OutputDO, StateDO  # noqa: E402
 from rigd.control import controllers  # noqa: E402
-from rigd.record import fields  # noqa: E402
+from rigd.runtime.record import fields  # noqa: E402
 from rigd.run import execute  # noqa: E402
 from rigd.summary import summarise  # noqa: E402
 

@@ -31,7 +31,7 @@ from rigd.control.params import At
 from rigd.control.signal_spec import build as build_signal, within
 from rigd.control.signals import Constant
 
-from ..record import fields
+from ..runtime.record import fields
 from ..summary import so_far  # here, not at the first `summary`: no import while ticking
 from .methods import METHODS, Invalid, invalid, parse
 from .transfer import Blend, ManualPumps, Ramp, shifted

@@ -287,7 +287,7 @@ class Endpoint:
 
 
 def below_the_tick() -> None:
-    """Under SCHED_FIFO (rigd.rt: every thread at the tick's priority) this thread goes one
+    """Under SCHED_FIFO (rigd.runtime.rt: every thread at the tick's priority) this thread goes one
     below: a tick that wakes on the CPU where a busy endpoint runs takes the CPU at once, where
     an equal FIFO priority would make it wait for the endpoint to block."""
     if os.sched_getscheduler(0) == os.SCHED_FIFO:

@@ -70,7 +70,7 @@ class Rig:
 
     def _call(self, name: str, fn: Callable[[], Any]) -> Any:
         """A driver call; what it raises that is not a DriverError is the crash it is."""
-        from ..boundary import crash
+        from ..runtime.boundary import crash
         from ..drivers.base import DriverError
 
         try:

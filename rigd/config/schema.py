@@ -78,7 +78,7 @@ class LoopConfig(Params):
     spin_us: float = Field(200.0, ge=0.0, le=1e6, description="wall clock: busy-wait this long "
                            "before each deadline instead of sleeping (at most 1 s, the longest "
                            "period)")
-    # real-time settings (rigd/rt.py); the process-wide ones apply to wall and device clocks
+    # real-time settings (rigd/runtime/rt.py); the process-wide ones apply to wall and device clocks
     timer_slack_ns: int = Field(1, ge=0, le=10**9, description="prctl timer slack for sleeps, "
                                 "0 = the kernel's default (50 us); at most 1 s")
     priority: int = Field(0, ge=0, le=99, description="SCHED_FIFO priority, 0 = normal "

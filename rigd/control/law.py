@@ -29,7 +29,7 @@ _NAN1 = (math.nan,)
 
 
 def record_picker(controller: Controller, n: int) -> Callable[[], tuple]:
-    """() -> the record's law fields this tick (the registry's union, rigd.record): the law's
+    """() -> the record's law fields this tick (the registry's union, rigd.runtime.record): the law's
     own values where it has the field, NaN elsewhere. Built once per law: a constant for a law
     without fields, else its record() through one C-level itemgetter."""
     own = controllers.law(controller.kind).fields(n)
@@ -75,7 +75,7 @@ class ControlLaw:
         self.open_loop_until_s = open_loop_until_s
         self.open_loop = (open_loop if open_loop is not None
                           else OpenLoop(n, OpenLoopGains(u=[0.0] * n)))
-        # () -> the record's law fields this tick, NaN where the law has none (rigd.record)
+        # () -> the record's law fields this tick, NaN where the law has none (rigd.runtime.record)
         self.law_fields = record_picker(controller, n)
         self.xhat = list(x0) if x0 is not None else [0.0] * n
         self.dhat = [0.0] * n

@@ -23,7 +23,7 @@ from typing import Any, NamedTuple
 from .run import Run
 from ..errors import EXIT_USAGE, RigdError
 
-# The .mat's signal groups, by the record's declared field names (rigd/record.py; per-tank ones
+# The .mat's signal groups, by the record's declared field names (rigd/runtime/record.py; per-tank ones
 # unexpanded). `t` is every group's time base; every other field is in exactly one group: the
 # law's record fields (the controller registry) in `law`, a field today's record does not
 # declare (another rigd version, a law not installed here) in `other`.
@@ -49,7 +49,7 @@ class ExportError(RigdError):
 
 def groups(run: Run) -> dict[str, list[str]]:
     """The run's sample fields (t aside) by .mat group, in record order within each."""
-    from .. import record
+    from ..runtime import record
     from ..control import controllers
 
     home = {base: g for g, bases in GROUPS.items() for base in bases}

@@ -80,9 +80,9 @@ def result_of(log: Log, cfg, window: tuple[float, float] | None = None) -> Any:
 
     from .. import build
     from ..control.metrics import TankStats
-    from ..events import EventLog
-    from ..loop import Event, RunResult, default_late_ns
-    from ..timing import BLOCK
+    from ..runtime.events import EventLog
+    from ..runtime.loop import Event, RunResult, default_late_ns
+    from ..runtime.timing import BLOCK
 
     s, t0 = log.samples, 0.0
     if window is None:

@@ -144,7 +144,7 @@ class Run:
     def units(self) -> dict[str, str]:
         """Each field's unit as today's record declares it ('' for a field it does not know:
         a law that is not installed, a log from another version)."""
-        from .. import record
+        from ..runtime import record
 
         known = {n: f.unit for f in record.declared() for n in f.names(self.tanks)}
         return {n: known.get(n, "") for n in self.fields}

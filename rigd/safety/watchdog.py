@@ -32,7 +32,7 @@ from typing import Callable
 
 from rigd.drivers.base import Driver
 
-from ..boundary import bounded, describe
+from ..runtime.boundary import bounded, describe
 from ..errors import RigdInterrupt
 
 INTERRUPT = signal.SIGUSR1  # the watchdog -> control thread interrupt (its handler: the loop)

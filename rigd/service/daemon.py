@@ -32,7 +32,7 @@ from .state import Snapshot, StateWriter
 if TYPE_CHECKING:
     from ..api.commands import Controls
     from ..config import Config
-    from ..loop import Loop
+    from ..runtime.loop import Loop
     from .dirlock import DirLock
 
 STATUS_S = 2.0

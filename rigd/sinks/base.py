@@ -35,7 +35,7 @@ import time
 from collections import deque
 from typing import Callable
 
-from ..record import fields
+from ..runtime.record import fields
 from ..errors import RigdError
 
 Report = Callable[[float, str, str, str], None]  # (t, severity, code, message): Loop.event

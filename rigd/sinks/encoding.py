@@ -7,7 +7,7 @@ the file, so a log stays readable after the record gains fields.
 
 A sample is a flat struct: little-endian CDR (encapsulation header 00 01 00 00) with every
 field aligned to its size from the payload start, which `Layout` computes from the field names
-and types of rigd/record.py, the single declaration of the record.
+and types of rigd/runtime/record.py, the single declaration of the record.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
-from .. import record
+from ..runtime import record
 
 CDR_LE = b"\x00\x01\x00\x00"  # CDR encapsulation: plain CDR, little endian
 

@@ -19,7 +19,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from ..record import fields
+from ..runtime.record import fields
 from . import encoding
 from .base import QueueSink, SinkError
 from .mcap_writer import EV_HEAD, FRAME, PART_B, chunk_bytes, frame, part_name

@@ -99,7 +99,7 @@ def _shown(v: Any) -> str:
 def checked_output(law: Any, u: Any, n: int) -> list[float]:
     """`u`, a law's update() output, as the list of n floats it must be (a tuple or another
     sequence of floats is copied into one), or LawOutputError naming the law and what it
-    returned: the law is a boundary, as the driver is (rigd/boundary.py)."""
+    returned: the law is a boundary, as the driver is (rigd/runtime/boundary.py)."""
     cls = type(law)
     who = f"control law {getattr(law, 'kind', '?')!r} ({cls.__module__}.{cls.__qualname__})"
     try:

@@ -32,16 +32,16 @@ from rigd.drivers.base import Driver, DriverError
 
 from . import boundary
 from .clock import Tick, VirtualClock
-from .control.controllers.base import LawOutputError
-from .control.law import ControlLaw
-from .control.metrics import TankStats
-from .control.signals import Signal, value_at
-from .errors import EXIT_OK, FAULTS, RigdInterrupt, SafetyTrip, fault_ending
+from ..control.controllers.base import LawOutputError
+from ..control.law import ControlLaw
+from ..control.metrics import TankStats
+from ..control.signals import Signal, value_at
+from ..errors import EXIT_OK, FAULTS, RigdInterrupt, SafetyTrip, fault_ending
 from .events import EventLog
 from .record import fields, saturation_mask
-from .safety.supervisor import Supervisor
-from .safety.command import finite
-from .safety.watchdog import INTERRUPT, LinkHung, Watchdog, interrupter, new_beat
+from ..safety.supervisor import Supervisor
+from ..safety.command import finite
+from ..safety.watchdog import INTERRUPT, LinkHung, Watchdog, interrupter, new_beat
 from .timing import PHASES, Histogram, TickTimes
 
 
@@ -88,12 +88,12 @@ class RunResult:
     phases: dict[str, Histogram] = field(  # read / update / write / sink durations [us]
         default_factory=lambda: {p: Histogram() for p in PHASES})
     tanks: list[TankStats] = field(default_factory=list)
-    events: list[Event] = field(default_factory=EventLog)  # bounded (rigd.events)
+    events: list[Event] = field(default_factory=EventLog)  # bounded (rigd.runtime.events)
     exit_code: int = EXIT_OK
     stop_reason: str = "completed"
     rig_time_s: float = 0.0
     wall_time_s: float = 0.0
-    rt: dict = field(default_factory=dict)  # real-time settings applied (rigd.rt.report)
+    rt: dict = field(default_factory=dict)  # real-time settings applied (rigd.runtime.rt.report)
     tick_modules: dict = field(default_factory=dict)  # compiled or source (rigd.accel.status)
     cpu_s: float = 0.0  # process CPU time over the run
     error: BaseException | None = None  # the exception that ended it (for --debug), if any
@@ -134,7 +134,7 @@ def _now_ns() -> cython.longlong:
 @cython.cfunc
 def _record(seq, k, t, wall, lat_ns, c_ns, r_ns, u_ns, w_ns, sink_us, y, yr, yrd, u,
             law) -> tuple:
-    """The tick's record, in rigd.record.fields order (the one place it is built)."""
+    """The tick's record, in rigd.runtime.record.fields order (the one place it is built)."""
     return (seq, k, t, wall, lat_ns * 1e-3, c_ns * 1e-3, r_ns * 1e-3, u_ns * 1e-3, w_ns * 1e-3,
             sink_us, *y, *yr, *yrd, *law.u_raw, *u, *law.xhat, *law.dhat, *law.dhat_dot,
             *law.controller.sigma, *law.law_fields(), saturation_mask(law.saturated), law.held,

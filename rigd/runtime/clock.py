@@ -16,7 +16,7 @@ made while the loop was busy are counted as skipped.
 
 Housekeeping: a clock with an `idle(now_ns, budget_ns)` hook calls it when a tick has slack
 (wall: before sleeping, with the time left before the spin window; virtual: every 4096 ticks),
-so work such as garbage collection (rigd.rt) runs between ticks, never inside one.
+so work such as garbage collection (rigd.runtime.rt) runs between ticks, never inside one.
 """
 
 from __future__ import annotations

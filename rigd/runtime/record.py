@@ -66,7 +66,7 @@ MODE = (
 def declared() -> tuple[Field, ...]:
     """Every field in record order, per-tank fields unexpanded; the law fields (float64) from
     the registry sit between the per-tank fields and the mode flags."""
-    from .control import controllers  # here: the log writer's process needs no law
+    from ..control import controllers  # here: the log writer's process needs no law
 
     law = tuple(Field(f.name, "float64", f.unit, f.meaning, f.per_tank)
                 for f in controllers.record_fields())

@@ -2,7 +2,7 @@
 # ignores it): run() holds its clock, law, supervisor and tank statistics in locals of these
 # types, so its per-tick calls are C calls to their cpdef methods, not Python method calls.
 
-from rigd.clock cimport Tick, VirtualClock
+from rigd.runtime.clock cimport Tick, VirtualClock
 from rigd.control.law cimport ControlLaw
 from rigd.control.metrics cimport TankStats
 from rigd.control.signals cimport value_at

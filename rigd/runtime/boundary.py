@@ -1,6 +1,6 @@
 """The driver boundary: a driver (built in or a plugin) is checked like user input.
 
-What a driver returns is checked where it enters the loop (rigd/loop.py does the fast test
+What a driver returns is checked where it enters the loop (rigd/runtime/loop.py does the fast test
 inline; this module says what was wrong), what it raises is a driver fault whatever its type,
 and the calls of the way out (safe_state, deactivate, close) run with a time bound. Each ends
 the run with exit code 3 and an event `driver_<code>` that names the driver and the cause:

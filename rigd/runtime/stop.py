@@ -28,7 +28,7 @@ from contextlib import contextmanager
 from typing import Any, Callable, Iterator
 
 from .loop import CONTROL, ForcedStop, Loop
-from .errors import RigdInterrupt
+from ..errors import RigdInterrupt
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGQUIT)  # stops
 REQUESTS = (signal.SIGHUP, signal.SIGUSR2)  # reload, summary so far: never a stop
