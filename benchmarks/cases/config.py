@@ -1,7 +1,7 @@
 """What validating a config costs: strict (rigd's models) beside the same models run lax, per
 shipped config, and a whole `rigd.config.load` (file, TOML, validation).
 
-    .venv/bin/python tools/bench_config.py
+    .venv/bin/python -m benchmarks config
 
 It runs once per run, but studies will load thousands of configs; strict must not cost more
 than lax. Prints us per config (best of 5 rounds of 500) and the ratio strict / lax.
@@ -9,16 +9,15 @@ than lax. Prints us per config (best of 5 rounds of 500) and the ratio strict / 
 
 from __future__ import annotations
 
-import sys
+import argparse
 import time
 import tomllib
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from benchmarks import ROOT
 
 N = 500
-FILL = {"lab.toml": {"driver": {"host": "127.0.0.1"}}}  # the template's one blank
+LAB = {"driver": {"host": "127.0.0.1"}}  # the lab template's one blank
+FILL = {"lab.toml": LAB, "lab-step.toml": LAB, "lab-identify.toml": LAB}  # and what extends it
 
 
 def best_us(*fns) -> list[float]:
@@ -34,13 +33,15 @@ def best_us(*fns) -> list[float]:
     return best
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args(argv)
     from rigd.config import Config, load
+    from rigd.config.loader import flatten
 
     print("| config | strict [us] | lax [us] | strict / lax | load() [us] |")
     print("|---|---|---|---|---|")
     for p in sorted((ROOT / "config").glob("*.toml")):
-        raw = tomllib.loads(p.read_text())
+        raw = tomllib.loads(flatten(p))  # composed with what it extends: one Config's input
         for section, keys in FILL.get(p.name, {}).items():
             raw[section].update(keys)
         sets = [f'{s}.{k}="{v}"' for s, kv in FILL.get(p.name, {}).items() for k, v in kv.items()]
@@ -48,7 +49,4 @@ def main() -> None:
                                      lambda: Config.model_validate(raw, strict=False),
                                      lambda: load(p, sets))
         print(f"| {p.name} | {strict:.0f} | {lax:.0f} | {strict / lax:.2f} | {whole:.0f} |")
-
-
-if __name__ == "__main__":
-    main()
+    return 0

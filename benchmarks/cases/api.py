@@ -1,6 +1,6 @@
 """The control endpoint's costs, side by side in one run (docs/operation.md, "Costs"):
 
-    .venv/bin/python tools/bench_api.py [--commands N] [--seconds S] [--rounds R] [--churn-only]
+    .venv/bin/python -m benchmarks api [--commands N] [--seconds S] [--rounds R] [--churn-only]
 
 1. Command to effect: a client sends set_reference N times at random phases against a daemon on
    the wall clock (100 Hz and 1 kHz); the latency of each is from just before its send
@@ -44,11 +44,9 @@ import threading
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from rigd.api.client import Client  # noqa: E402
-from rigd.logs.parts import read_log  # noqa: E402
+from benchmarks import ROOT
+from rigd.api.client import Client
+from rigd.logs.parts import read_log
 
 RIGD = [sys.executable, "-m", "rigd"]
 
@@ -395,19 +393,19 @@ def print_p99s(rows: dict[str, list[float]]) -> None:
               f"{max(statistics.median(xs), FLOOR_US) / max(base, FLOOR_US):.2f} |", flush=True)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--commands", type=int, default=200)
     ap.add_argument("--seconds", type=float, default=20.0, help="per lateness run")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--churn-only", action="store_true", help="only 4. (connection churn)")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="rigd-bench-api-"))
     os.chmod(tmp, 0o700)
-    print(f"# bench_api: load {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    print(f"# benchmarks api: load {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     if a.churn_only:
         print_churn(tmp, a.seconds, a.rounds)
-        return
+        return 0
     print("\n## command -> effect (set_reference; wall clock; sim driver)")
     print("| rate | scheduling | n | p50 [ms] | p99 [ms] | max [ms] | target [ms] | "
           "reply p50/p99 [ms] | not in the log |")
@@ -451,7 +449,4 @@ def main() -> None:
         print(f"(status polls answered per run: {r['polls']}; the endpoint stepped aside for the "
               f"tick {r['gate_waits']} times)")
     print_churn(tmp, a.seconds, a.rounds)
-
-
-if __name__ == "__main__":
-    main()
+    return 0

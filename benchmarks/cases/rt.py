@@ -2,7 +2,7 @@
 the real-time settings config/lab.toml ships (SCHED_FIFO 80, mlock) against the same config at
 normal scheduling, side by side in one run.
 
-    .venv/bin/python tools/bench_rt.py [--seconds 60] [--rates 100 1000] [--rounds 1]
+    .venv/bin/python -m benchmarks rt [--seconds 60] [--rates 100 1000] [--rounds 1]
 
 Each run is `rigd --config LAB --json` on the wall clock, where LAB is config/lab.toml without
 its [driver] table (so the embedded simulated rig) and with its log, state and every other
@@ -29,7 +29,8 @@ from pathlib import Path
 
 import tomli_w
 
-ROOT = Path(__file__).resolve().parents[1]
+from benchmarks import ROOT
+
 SPIN = "while True: pass"
 NORMAL = ["loop.priority=0", "loop.mlock=false"]
 RUNS = itertools.count()
@@ -63,12 +64,12 @@ def run(cfg: Path, tmp: Path, rate: float, seconds: float, sets: list[str]) -> d
     return json.loads(p.stdout)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="wall time per run [s]")
     ap.add_argument("--rates", type=float, nargs="+", default=[100.0, 1000.0])
     ap.add_argument("--rounds", type=int, default=1)
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="rigd-bench-rt-") as d:
         tmp = Path(d)
         cfg = lab_on_sim(tmp)
@@ -91,7 +92,4 @@ def main() -> None:
                           f"{s['late_ticks']} | {s['skipped_ticks']} | {s['ticks']} | "
                           f"{applied}{'; refused: ' + ', '.join(warned) if warned else ''} |",
                           flush=True)
-
-
-if __name__ == "__main__":
-    main()
+    return 0

@@ -1,17 +1,16 @@
 """The tick's cost per control law, side by side with a baseline revision, in one run.
 
-    .venv/bin/python tools/bench_laws.py [--base REV] [--seconds S] [--reps N]
+    .venv/bin/python -m benchmarks laws [--base REV] [--seconds S] [--reps N] [--rounds N]
 
-The baseline is the checkout at REV (default: the merge base with main), unpacked with `git
-archive` into a temporary folder beside this one's and compiled there with its own
-tools/compile.py (cached by commit in $TMPDIR). Each law runs the Table 3 scenario
-(config/paper-table3.toml, 1 kHz) through the full loop on the virtual clock, once without a
-sink and once with a sink that takes each record and drops it (so the record is built every
-tick, as with MCAP attached); each interpreter runs every law `reps` times, and the trees'
-interpreters alternate for `rounds` rounds; the figure is the best run (noise only slows a
-run down) of the process's CPU time per tick. The parts the laws' change touched are timed in-process
-too (timeit, best of reps): ControlLaw.step and the record's law fields (the baseline's
-controller.gains()). Laws the baseline lacks are compared with this checkout's ABLSMC.
+The baseline is the checkout at REV (default: the merge base with main), unpacked and compiled
+by benchmarks/trees.py. Each law runs the Table 3 scenario (config/paper-table3.toml, 1 kHz)
+through the full loop on the virtual clock, once without a sink and once with a sink that takes
+each record and drops it (so the record is built every tick, as with MCAP attached); each
+interpreter runs every law `reps` times, and the trees' interpreters alternate (which goes first
+swapping) for `rounds` rounds; the figure is the best run (noise only slows a run down) of the
+process's CPU time per tick. ControlLaw.step and the record's law fields (the baseline's
+controller.gains()) are timed in-process too (timeit, best of reps). Laws the baseline lacks are
+compared with this checkout's ABLSMC.
 """
 
 from __future__ import annotations
@@ -19,15 +18,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
-import sys
-import tempfile
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from rigd.control import controllers  # noqa: E402
+from benchmarks.trees import default_rev, git, order, run, this
+from benchmarks.trees import trees as side_by_side
+from rigd.control import controllers
 
 RUN = r"""
 import json, sys, time, timeit
@@ -69,41 +63,6 @@ print(json.dumps(best))
 """
 
 
-def git(*args: str) -> str:
-    return subprocess.run(["git", "-C", str(ROOT), *args], check=True, capture_output=True,
-                          text=True).stdout.strip()
-
-
-def baseline(rev: str) -> Path:
-    """The checkout at rev, unpacked and compiled once per commit."""
-    sha = git("rev-parse", rev)
-    tree = Path(tempfile.gettempdir()) / f"rigd-base-{sha[:12]}"
-    if not (tree / ".compiled").exists():
-        tree.mkdir(exist_ok=True)
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", sha], check=True,
-                                 capture_output=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
-        link = tree / "rigd" / "drivers"  # pyproject maps drivers/ to rigd.drivers
-        if not link.exists():
-            link.symlink_to("../drivers")
-        subprocess.run([sys.executable, "tools/compile.py"], cwd=tree, check=True,
-                       capture_output=True)
-        (tree / ".compiled").write_text(sha)
-    return tree
-
-
-def run(tree: Path, *args: str, pure: bool = False) -> str:
-    """Python in a fresh interpreter with `tree` first on sys.path (before the editable
-    install of this checkout, which Python's path finder consults after PYTHONPATH); its tick
-    compiled, or its source (pure: RIGD_PURE=1)."""
-    env = {**os.environ, "PYTHONPATH": str(tree), "RIGD_PURE": "1" if pure else "0"}
-    p = subprocess.run([sys.executable, *args], cwd=tree, env=env, capture_output=True,
-                       text=True)
-    if p.returncode != 0 or "older than" in p.stderr:
-        raise SystemExit(f"bench_laws: {tree}: {p.stderr.strip()[-600:]}")
-    return p.stdout
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--base", default=None, help="baseline revision (default: merge base "
@@ -112,13 +71,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reps", type=int, default=3, help="runs of each law per interpreter")
     ap.add_argument("--rounds", type=int, default=3, help="interpreters per tree, alternating")
     args = ap.parse_args(argv)
-    rev = args.base or git("merge-base", "HEAD", "main")
-    base = baseline(rev)
-    trees = {"base": base, "this": ROOT}
+    rev = default_rev(args.base)
+    trees = side_by_side(rev)
     best: dict[tuple[str, str, str], float] = {}
-    for _ in range(args.rounds):  # the trees alternate, a fresh interpreter each round
-        for name, tree in trees.items():
-            got = json.loads(run(tree, "-c", RUN, str(args.seconds), str(args.reps)))
+    for r in range(args.rounds):  # a fresh interpreter each round, which goes first alternating
+        for name in order(r):
+            got = json.loads(run(trees[name], "-c", RUN, str(args.seconds), str(args.reps)))
             for key, us in got.items():
                 kind, mode = key.split()
                 best[(name, kind, mode)] = min(best.get((name, kind, mode), us), us)
@@ -126,8 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"tick CPU per tick [us], Table 3 at 1 kHz, {args.seconds:g} s, best of "
           f"{args.reps * args.rounds}; "
           f"baseline {git('rev-parse', '--short', rev)} vs this checkout "
-          f"{git('rev-parse', '--short', 'HEAD')}{'+' if git('status', '--porcelain') else ''}"
-          f"; load {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}\n")
+          f"{this()}; load {la[0]:.2f} {la[1]:.2f} {la[2]:.2f}\n")
     modes = {"none": "tick, no sink", "sink": "tick, record built (null sink)",
              "step": "ControlLaw.step", "fields": "the record's law fields"}
     print("| law | " + " | ".join(f"{m}: base | this | ratio" for m in modes.values()) + " |")
@@ -147,6 +104,3 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {kind} | " + " | ".join(cells) + " |")
     return 0
 
-
-if __name__ == "__main__":
-    sys.exit(main())

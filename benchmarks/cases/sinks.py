@@ -1,4 +1,4 @@
-"""Benchmark of the logging and viewing sinks (issue #3). Prints, side by side with baselines:
+"""Benchmark of the logging and viewing sinks. Prints, side by side with baselines:
 
 1. offline throughput of the Table 3 scenario (1 kHz, 150 s = 150,001 ticks) through the full
    loop: no sinks (baseline) vs the measured MCAP designs — a JSON writer thread (the issue's
@@ -9,7 +9,7 @@
 4. a 1-hour 100 Hz log (360,000 samples): mcap's raw indexed iteration (baseline) vs
    `replay --json` (read + summary) vs `replay --rerun save:PATH`, as ratios (target: <= 2x).
 
-Run: .venv/bin/python tools/bench_sinks.py [--quick]
+Run: .venv/bin/python -m benchmarks sinks [--quick]
 """
 
 from __future__ import annotations
@@ -17,19 +17,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-os.environ.setdefault("RERUN_ANALYTICS", "off")
-
-from rigd import build  # noqa: E402
-from rigd.config import load  # noqa: E402
-from rigd.loop import Loop  # noqa: E402
-from rigd.sinks.base import QueueSink  # noqa: E402
+from benchmarks import ROOT
+from rigd import build
+from rigd.config import load
+from rigd.loop import Loop
+from rigd.sinks.base import QueueSink
 
 TABLE3 = ROOT / "config" / "paper-table3.toml"
 
@@ -191,10 +187,10 @@ def hour_log(tmp: Path, seconds: float) -> dict[str, float]:
     """Replay timings on a 100 Hz log of `seconds` rig time (3600 s = 360,000 samples)."""
     from mcap.reader import make_reader
 
+    from rigd.logs.parts import read_log
     from rigd.logs.recompute import summary_of
     from rigd.logs.replay import to_rerun
     from rigd.run import execute
-    from rigd.logs.parts import read_log
 
     path = tmp / "hour.mcap"
     cfg = load(None, [f"rig.duration_s={seconds}", f"log.path='{path}'",
@@ -215,10 +211,11 @@ def hour_log(tmp: Path, seconds: float) -> dict[str, float]:
             "replay_rerun_s": rr, "bytes_per_sample": path.stat().st_size / len(log.samples)}
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs (smoke test)")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
+    os.environ.setdefault("RERUN_ANALYTICS", "off")  # before the Rerun sink imports rerun
     q = a.quick
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
@@ -251,7 +248,4 @@ def main() -> None:
                         ("replay_json_s", "replay --json (read + summary)"),
                         ("replay_rerun_s", "replay --rerun save:PATH")):
             print(f"| {name} | {h[k]:.2f} | {h[k] / h['raw_s']:.2f} |")
-
-
-if __name__ == "__main__":
-    main()
+    return 0

@@ -8,7 +8,7 @@ processes (as in a HIL run); the CAN node shares this process (python-can's virt
 `firmware` is the real sketch on simavr at its 115200 baud (config/hil-firmware.toml),
 `firmware-500k` the same sketch built with BAUD=500000 (built here if needed).
 
-    .venv/bin/python tools/bench_drivers.py [--n 2000] [--seconds 2] [--only serial,can]
+    .venv/bin/python -m benchmarks drivers [--n 2000] [--seconds 2] [--only serial,can]
 """
 
 from __future__ import annotations
@@ -19,15 +19,12 @@ import os
 import sys
 import tempfile
 import time
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from rigd.drivers.emulators.process import EmulatorProcess, hil_config, private_sets  # noqa: E402
-from rigd import build  # noqa: E402
-from rigd.config import load  # noqa: E402
-from rigd.run import execute  # noqa: E402
+from benchmarks import ROOT
+from rigd import build
+from rigd.config import load
+from rigd.drivers.emulators.process import EmulatorProcess, hil_config, private_sets
+from rigd.run import execute
 
 NAMES = ["sim", "serial", "firmware", "firmware-500k", "modbus-tcp", "modbus-rtu", "can"]
 LADDER = [100, 150, 200, 300, 500, 1000, 2000, 5000, 10000, 20000]
@@ -107,12 +104,12 @@ def emulator(name: str, link: list[str]):
         yield
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=2000, help="ticks per round-trip measurement")
     ap.add_argument("--seconds", type=float, default=2.0, help="rig time per loop-rate step")
     ap.add_argument("--only", default=",".join(NAMES), help="comma-separated driver names")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     rows = []
     names = args.only.split(",")
     if "firmware-500k" in names:
@@ -140,6 +137,3 @@ def main() -> int:
         print(f"| {name} | {p50:.1f} | {p99:.1f} | {r1} | {rate:g} | {r2} | {note or 'none'} |")
     return 0
 
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,16 +1,15 @@
 """Per-tick cost of this checkout against a baseline checkout, side by side in one run.
 
-    .venv/bin/python tools/bench_base.py [--base COMMIT] [--rounds 12] [--instructions]
+    .venv/bin/python -m benchmarks base [--base COMMIT] [--rounds 12] [--instructions]
 
-The baseline is a second git worktree at COMMIT (default: the branch point, the merge-base
-of HEAD and main), set up like any checkout (tools/setup.sh: its own .venv, its tick
-compiled) under /tmp/rigd-bench-base-<commit>, reused when it is there. Both run the offline
-Table 3 scenario of tools/bench.py (config/paper-table3.toml, 150 s at 1 kHz on the virtual
-clock, ABLSMC; with the MCAP log as bench.py's `offline` section, and without any sink), as
-the daemon (`python -m rigd --json`), interleaved and alternating which side goes first, so a
-change in the machine's load falls on both. The figure is the daemon process's CPU time per
-tick (the control thread and the log's feeder; the writer is its own process); the ratio is
-this / base of the medians, with the best-of ratio beside it. On a shared machine CPU time
+The baseline is the checkout at COMMIT (default: the branch point, the merge-base of HEAD and
+main), unpacked and compiled by benchmarks/trees.py. Both run the offline Table 3 scenario of
+the realtime case (config/paper-table3.toml, 150 s at 1 kHz on the virtual clock, ABLSMC; with
+the MCAP log as its `offline` section, and without any sink), as the daemon (`python -m rigd
+--json`), interleaved and alternating which side goes first, so a change in the machine's load
+falls on both. The figure is the daemon process's CPU time per tick (the control thread and the
+log's feeder; the writer is its own process); the ratio is this / base of the medians, with the
+best-of ratio beside it. On a shared machine CPU time
 moves by 10 % from run to run; --instructions adds the count that does not (valgrind's
 cachegrind: instructions the daemon process executes per tick, from two run lengths, so
 start-up cancels out).
@@ -23,41 +22,27 @@ import json
 import os
 import statistics
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from benchmarks.trees import default_rev, env, git, order, this, trees
+
 TABLE3 = "config/paper-table3.toml"
-
-
-def git(*args: str, cwd: Path = ROOT) -> str:
-    return subprocess.run(["git", *args], cwd=cwd, check=True, capture_output=True,
-                          text=True).stdout.strip()
-
-
-def baseline(commit: str) -> Path:
-    """A set-up worktree at `commit` (created once, then reused)."""
-    sha = git("rev-parse", commit)
-    where = Path(tempfile.gettempdir()) / f"rigd-bench-base-{sha[:10]}"
-    if not (where / ".git").exists():
-        git("worktree", "add", "--detach", str(where), sha)
-    subprocess.run(["bash", "tools/setup.sh"], cwd=where, check=True)
-    return where
 
 
 def run(root: Path, log: bool, tmp: str) -> dict:
     """One Table 3 run of the daemon in checkout `root`: its --json summary."""
-    py = root / ".venv" / "bin" / "python"
-    cmd = [str(py), "-m", "rigd", "--config", TABLE3, "--json", "--set", "loop.clock=virtual"]
+    cmd = [sys.executable, "-m", "rigd", "--config", TABLE3, "--json", "--set",
+           "loop.clock=virtual"]
     cmd += ["--log", f"{tmp}/{os.getpid()}-{len(os.listdir(tmp))}.mcap"] if log else ["--no-log"]
-    p = subprocess.run(cmd, cwd=root, capture_output=True, text=True,
-                       env={**os.environ, "RIGD_PURE": "0"})
+    p = subprocess.run(cmd, cwd=root, capture_output=True, text=True, env=env(root))
     if p.returncode != 0 or not p.stdout.strip():
         raise RuntimeError(f"{root}: {' '.join(cmd)} exited {p.returncode}: {p.stderr[-800:]}")
     s = json.loads(p.stdout)
     if s["tick_modules"]["source"]:
         raise RuntimeError(f"{root}: {s['tick_modules']['source']} tick module(s) ran from "
-                           f"source: run its tools/setup.sh")
+                           f"source: run its tools/compile.py")
     return s
 
 
@@ -69,12 +54,12 @@ def instructions(root: Path, log: bool, tmp: str, short_s: float = 15.0,
     counts = []
     for dur in (short_s, long_s):
         cmd = ["valgrind", "--tool=cachegrind", "--cache-sim=no",
-               "--cachegrind-out-file=/dev/null", str(root / ".venv" / "bin" / "python"), "-m",
+               "--cachegrind-out-file=/dev/null", sys.executable, "-m",
                "rigd", "--config", TABLE3, "--duration", str(dur), "--json", "--set",
                "loop.clock=virtual", "--set", "loop.gc=normal"]
         cmd += ["--log", f"{tmp}/i-{dur}.mcap"] if log else ["--no-log"]
         p = subprocess.run(cmd, cwd=root, capture_output=True, text=True,
-                           env={**os.environ, "RIGD_PURE": "0", "PYTHONHASHSEED": "0"})
+                           env=env(root, PYTHONHASHSEED="0"))
         refs = [ln for ln in p.stderr.splitlines() if "I   refs" in ln or "I refs" in ln]
         if p.returncode != 0 or not refs:
             raise RuntimeError(f"{root}: cachegrind failed: {p.stderr[-800:]}")
@@ -91,19 +76,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--instructions", action="store_true",
                     help="also count instructions per tick with valgrind (~5 min)")
     args = ap.parse_args(argv)
-    commit = args.base or git("merge-base", "HEAD", "main")
-    sides = {"base": baseline(commit), "this": ROOT}
-    dirty = " + changes" if git("status", "--porcelain", "-uno") else ""
+    commit = default_rev(args.base)
+    sides = trees(commit)
     print(f"base {git('rev-parse', '--short', commit)} ({sides['base']}), this "
-          f"{git('rev-parse', '--short', 'HEAD')}{dirty} ({ROOT}); {args.rounds} rounds, "
-          f"interleaved", flush=True)
+          f"{this()} ({sides['this']}); {args.rounds} rounds, interleaved", flush=True)
     print("\n| Table 3, 150 s @ 1 kHz, virtual clock | base us/tick (median, best) | this "
           "us/tick (median, best) | this / base (median, best) |\n|---|---|---|---|")
     with tempfile.TemporaryDirectory(prefix="rigd-bench-") as tmp:
         for log in (True, False):
             us: dict[str, list[float]] = {"base": [], "this": []}
             for r in range(args.rounds):
-                for side in (("base", "this") if r % 2 == 0 else ("this", "base")):
+                for side in order(r):
                     s = run(sides[side], log, tmp)
                     us[side].append(s["cpu_s"] / s["ticks"] * 1e6)
                     for f in Path(tmp).glob("*.mcap"):
@@ -123,6 +106,3 @@ def main(argv: list[str] | None = None) -> int:
                       f"**{t / b:.3f}** |", flush=True)
     return 0
 
-
-if __name__ == "__main__":
-    raise SystemExit(main())

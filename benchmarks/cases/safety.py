@@ -1,6 +1,6 @@
 """What the safety supervisor costs on the control tick, beside the control law it guards.
 
-    .venv/bin/python tools/bench_safety.py
+    .venv/bin/python -m benchmarks safety
 
 Times check() + command() for two tanks on realistic samples (a moving level, the default
 [safety]), and ControlLaw.step (DO + ABLSMC + saturation) on the same samples as the baseline;
@@ -9,20 +9,18 @@ prints us per tick (best of 5 rounds) and the ratio.
 
 from __future__ import annotations
 
-import sys
+import argparse
 import time
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 N = 100_000
 DT = 0.01
 
 
-def main() -> None:
-    from rigd.drivers.base import Reading
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args(argv)
     from rigd import build
     from rigd.config import load
+    from rigd.drivers.base import Reading
 
     cfg = load(None, ["open_loop.until_s=0"])
     readings = [Reading(k * DT, [10.0 + 1e-3 * (k % 97), 5.0 - 1e-3 * (k % 89)])
@@ -54,7 +52,4 @@ def main() -> None:
     print(f"| supervisor check + command | {sup_us:.2f} |")
     print(f"| baseline: ControlLaw.step (DO + ABLSMC + saturation) | {law_us:.2f} |")
     print(f"| ratio supervisor / law | {sup_us / law_us:.2f} |")
-
-
-if __name__ == "__main__":
-    main()
+    return 0

@@ -2,7 +2,7 @@
 
     bash tools/bench.sh            # full: 60 s per lateness case, a 10 min soak at 1 kHz (~27 min)
     bash tools/bench.sh --short    # the same table in ~3 min (5 s cases, a 30 s soak)
-    .venv/bin/python tools/bench.py [--short] [--json OUT.json] [--only SECTION ...]
+    .venv/bin/python -m benchmarks realtime [--short] [--json OUT.json] [--only SECTION ...]
 
 Sections (each prints rows of: figure | rigd | baseline | ratio | target | verdict):
   help      `rigd --help` start-up time, against `python -c pass`;
@@ -17,7 +17,7 @@ Sections (each prints rows of: figure | rigd | baseline | ratio | target | verdi
             reference, DO + controller + the safety supervisor), from the daemon's own timing;
   offline   Table 3 (150 s at 1 kHz, ABLSMC) through the full loop on the virtual clock with
             MCAP logging, ticks/s, against python-control's input_output_response on the same
-            closed loop (tools/bench_pycontrol.py; its ||u||2 is checked equal first);
+            closed loop (benchmarks/pycontrol.py; its ||u||2 is checked equal first);
   sinks     MCAP and Rerun sink cost on the control thread (us per tick, from the throughput
             with and without the sink, and the loop's `sink` phase);
   soak      1 kHz on the wall clock for 10 min: every tick counted (late, skipped), the MCAP
@@ -39,12 +39,8 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tools"))
-
-from fault_matrix import mcap_view  # noqa: E402  (the indexed reader's counts)
-from rigd.control import controllers  # noqa: E402
+from benchmarks import ROOT
+from rigd.control import controllers
 
 TABLE3 = str(ROOT / "config" / "paper-table3.toml")
 KINDS = controllers.kinds()
@@ -98,7 +94,18 @@ def _codes(s: dict) -> str:
     return out + (f"; exit {s['exit_code']}" if s["exit_code"] else "")
 
 
-# ---- baselines run in a fresh interpreter: `bench.py --_loop naive|deadline RATE SECONDS` --
+def mcap_samples(path: str) -> int:
+    """The /rig/sample messages the mcap library's indexed reader counts in the log."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    topics = {cid: ch.topic for cid, ch in summary.channels.items()}
+    return sum(n for c, n in summary.statistics.channel_message_counts.items()
+               if topics[c] == "/rig/sample")
+
+
+# ---- baselines in a fresh interpreter: `-m benchmarks realtime --_loop naive|deadline RATE S` --
 def baseline_loop(kind: str, rate: float, secs: float) -> dict:
     from rigd.timing import Histogram
 
@@ -129,7 +136,8 @@ def baseline_loop(kind: str, rate: float, secs: float) -> dict:
 
 
 def run_baseline(kind: str, rate: float, secs: float) -> dict:
-    p = subprocess.run([sys.executable, __file__, "--_loop", kind, str(rate), str(secs)],
+    p = subprocess.run([sys.executable, "-m", "benchmarks", "realtime", "--_loop", kind,
+                        str(rate), str(secs)],
                        capture_output=True, text=True, cwd=ROOT)
     if p.returncode:
         raise RuntimeError(p.stderr[-800:])
@@ -219,14 +227,14 @@ def _offline(reps: int, log: bool, extra: tuple = (), pure: bool = False) -> tup
             path = f"{tmp}/off-{i}.mcap" if log else None
             s = rigd_json(["loop.clock=virtual"], 150.0, path, extra, pure)
             if log:
-                s["mcap_samples"] = mcap_view(path)["mcap_samples"]
+                s["mcap_samples"] = mcap_samples(path)
             if s["ticks_per_s"] > best:
                 best, last = s["ticks_per_s"], s
     return best, last
 
 
 def sec_offline(a) -> None:
-    import bench_pycontrol
+    from benchmarks import pycontrol  # numpy and python-control: not in the baseline loops
     from rigd.config import load
 
     tps, s = a.offline_log = _offline(a.reps, log=True)
@@ -242,7 +250,7 @@ def sec_offline(a) -> None:
         tps / ptps, "same summary", same_bits, "ticks/s", f"compiled / pure; summaries "
         f"{'bit-identical' if same_bits else 'DIFFERENT'}")
     cfg = load(TABLE3, ["log.enabled=false"])
-    pc = bench_pycontrol.run(cfg, a.pc_s)
+    pc = pycontrol.run(cfg, a.pc_s)
     ref = rigd_json(["loop.clock=virtual"], a.pc_s, None)["tanks"][0]["u_norm2"]
     same = abs(pc["u_norm2"] - ref) <= 1e-9 * abs(ref)
     row("offline", f"python-control input_output_response, same loop, {a.pc_s:g} s: points/s",
@@ -331,6 +339,3 @@ def main(argv: list[str]) -> int:
           + (f": {'; '.join(failed)}" if failed else ""))
     return 0
 
-
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))

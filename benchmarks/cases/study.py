@@ -1,7 +1,8 @@
 """Benchmark of rigd study, every figure beside its target in one run:
 
-    .venv/bin/python tools/bench_study.py [--runs 1000] [--scaling-runs 12] [--json OUT]
-    .venv/bin/python tools/bench_study.py --baseline DIR [--repeat 2] ...
+    .venv/bin/python -m benchmarks study [--runs 1000] [--scaling-runs 12] [--json OUT]
+    .venv/bin/python -m benchmarks study --baseline DIR [--repeat 2] ...
+    .venv/bin/python -m benchmarks study --base REV [--repeat 2] ...
 
 1. ticks/s of one worker process on summary-only runs of the default job (the run's own
    figure: ticks / wall of the loop), and what a row costs around the run (config from text,
@@ -21,7 +22,9 @@
 DIR/tools/compile.py`) and of this one, each in its own process (PYTHONPATH=DIR: its pools'
 workers and its `rigd study` import DIR's rigd; rigd.drivers stays the venv's, so DIR's
 drivers/ must equal this checkout's), the two alternating --repeat times; each figure's best
-over the repeats (its range beside it) and after / before.
+over the repeats (its range beside it) and after / before. --base REV: the same against the
+checkout at REV, unpacked and compiled by benchmarks/trees.py (its rigd.drivers its own).
+Each leg runs this file as a script, so that the first rigd on its path is PYTHONPATH's.
 The machine's load average is printed with the figures: on a shared machine they move with it.
 """
 
@@ -39,11 +42,11 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.append(str(ROOT))  # after PYTHONPATH: a --baseline leg imports the baseline's rigd
+from rigd.study.executors import DaskPool, LocalPool, cores
+from rigd.study.worker import run_row
 
-from rigd.study.executors import DaskPool, LocalPool, cores  # noqa: E402
-from rigd.study.worker import run_row  # noqa: E402
+# this checkout; not benchmarks.ROOT: a leg runs this file as a script, benchmarks not on its path
+ROOT = Path(__file__).resolve().parents[2]
 
 SIM = ROOT / "config" / "sim.toml"
 _keys = itertools.count()  # every task its own key (a key submitted twice may be answered
@@ -94,7 +97,7 @@ def warm(pool, n: int):
         seen |= {pid for _, pid in pool.run(_warm_pid, _tasks(n, duration=1.0))}
         if len(seen) >= n:
             return pool, time.perf_counter() - t0
-    raise SystemExit(f"bench_study: {pool.describe()}: only {len(seen)} of {n} workers ran a "
+    raise SystemExit(f"benchmarks study: {pool.describe()}: only {len(seen)} of {n} workers ran a "
                      f"row in 50 rounds")
 
 
@@ -240,7 +243,8 @@ def table(f: dict) -> list[tuple[str, str, str, float, str]]:
             (f"pool scaling, {m} runs on 1 and {n} processes (best of {r})",
              f"{t1 / tn:.2f}x", f">= {0.9 * n:.1f}x", t1 / tn, f"{t1 / tn / n:.2f} of the cores"),
             (f"the machine's own scaling: bare Python arithmetic, no rigd, on 1 and {n} "
-             f"processes, timed in the processes (best of {r})", f"{f['machine']:.2f}x", "", f["machine"],
+             f"processes, timed in the processes (best of {r})", f"{f['machine']:.2f}x", "",
+             f["machine"],
              f"{f['machine'] / n:.2f} of the cores"),
             (f"rigd's runs without rigd's pool: {f['rows_k']} runs in 1 process alone and "
              f"in each of {n} at once, timed in the processes (best of {r})",
@@ -262,7 +266,8 @@ def table(f: dict) -> list[tuple[str, str, str, float, str]]:
 
 
 def leg(root: Path, a) -> dict:
-    """The figures of checkout `root`, in a process of their own."""
+    """The figures of checkout `root`, in a process of their own (this file as a script: its
+    path's first entry is benchmarks/cases/, then PYTHONPATH's root, so root's rigd runs)."""
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "f.json"
         env = {**os.environ, "PYTHONPATH": str(root)}
@@ -302,20 +307,29 @@ def against(base: Path, a) -> None:
         Path(a.json).write_text(json.dumps(legs, indent=1))
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=1000, help="plants of the study timed in 4")
     ap.add_argument("--scaling-runs", type=int, default=0, help="runs of 2 and 3 (default: "
                     "8 per core)")
     ap.add_argument("--rounds", type=int, default=2, help="alternating rounds of 2 and 3")
-    ap.add_argument("--baseline", metavar="DIR", help="a compiled rigd checkout to compare "
-                    "against, figure by figure")
-    ap.add_argument("--repeat", type=int, default=2, help="legs of each with --baseline")
+    other = ap.add_mutually_exclusive_group()
+    other.add_argument("--baseline", metavar="DIR", help="a compiled rigd checkout to compare "
+                       "against, figure by figure")
+    other.add_argument("--base", metavar="REV", help="a revision to compare against (unpacked "
+                       "and compiled), figure by figure")
+    ap.add_argument("--repeat", type=int, default=2, help="legs of each with --baseline or "
+                    "--base")
     ap.add_argument("--json", metavar="OUT", help="write the figures as JSON")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     a.scaling_runs = a.scaling_runs or 8 * cores()
+    if a.base:
+        from benchmarks.trees import baseline
+
+        a.baseline = str(baseline(a.base))
     if a.baseline:
-        return against(Path(a.baseline).resolve(), a)
+        against(Path(a.baseline).resolve(), a)
+        return 0
     f = figures(a.runs, a.scaling_runs, a.rounds)
     print(f"rigd study benchmark: {f['cores']} cores, rigd from {f['rigd']}, load average "
           f"{f['load'][0]:.2f} at the start, {f['load'][1]:.2f} at the end (pools started "
@@ -326,7 +340,8 @@ def main() -> None:
         print(f"| {r[0]} | {r[1]} | {r[2]} | {r[4]} |")
     if a.json:
         Path(a.json).write_text(json.dumps({"figures": f, "rows": table(f)}, indent=1))
+    return 0
 
 
-if __name__ == "__main__":
-    main()
+if __name__ == "__main__":  # a leg (leg()); else `python -m benchmarks study`
+    sys.exit(main())

@@ -12,7 +12,7 @@ Also what rigd.service adds to every tick: the housekeeping hook (Loop.service: 
 per tick, a call every 0.1 s of rig time that sends nothing without $NOTIFY_SOCKET), timed
 in-process on the virtual clock with the hook and without, rounds alternating.
 
-Run: .venv/bin/python tools/bench_split.py [--quick] [--rounds N]
+Run: .venv/bin/python -m benchmarks split [--quick] [--rounds N]
 """
 
 from __future__ import annotations
@@ -26,10 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from rigd.logs.parts import read_logs  # noqa: E402
+from benchmarks import ROOT
+from rigd.logs.parts import read_logs
 
 SPLIT_S, WINDOW_S = 2.0, 1.0
 COLS = (("compute_us", "tick compute"), ("sink_us", "sink phase"), ("lateness_us", "lateness"))
@@ -46,7 +44,7 @@ def run(rate: float, seconds: float, split: bool, where: Path) -> np.ndarray:
     p = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT,
                        env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=seconds * 4 + 120)
     if p.returncode != 0:
-        raise SystemExit(f"bench_split: rigd failed ({p.returncode}): {p.stderr[-2000:]}")
+        raise SystemExit(f"benchmarks split: rigd failed ({p.returncode}): {p.stderr[-2000:]}")
     (lg,) = read_logs([str(log.with_suffix("") if split else log)])
     s = lg.samples
     if split:
@@ -88,14 +86,14 @@ def hook_cost(ticks: int, rounds: int) -> tuple[float, float]:
     return best[False], best[True]
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs, one round")
     ap.add_argument("--rounds", type=int, default=2)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     rounds = 1 if args.quick else args.rounds
     plan = {100.0: 12.0 if args.quick else 30.0, 1000.0: 8.0 if args.quick else 20.0}
-    print(f"bench_split: splits every {SPLIT_S:g} s of rig time; windows [k {SPLIT_S:g}, "
+    print(f"benchmarks split: splits every {SPLIT_S:g} s of rig time; windows [k {SPLIT_S:g}, "
           f"k {SPLIT_S:g} + {WINDOW_S:g}) s in both runs; {rounds} round(s); "
           f"load {os.getloadavg()[0]:.2f}")
     print("| rate | figure [us] | unsplit p50 / p99 / max | split p50 / p99 / max | "
@@ -120,7 +118,4 @@ def main() -> None:
     off, on = hook_cost(50_000 if args.quick else 200_000, 3 if args.quick else 7)
     print(f"\nservice hook, virtual clock, CPU per tick of the whole loop (best of rounds): "
           f"without {off:.2f} us, with {on:.2f} us ({on / off:.3f}x, {on - off:+.2f} us)")
-
-
-if __name__ == "__main__":
-    main()
+    return 0

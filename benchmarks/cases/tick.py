@@ -1,14 +1,14 @@
 """Ticks per second of the default job, summary only, per law, compiled and pure, side by side
-with a baseline revision in one run (issue 15's "at least 250 k ticks/s per process").
+with a baseline revision in one run (the target: at least 250 k ticks/s per process).
 
-    .venv/bin/python tools/bench_tick.py [--base REV] [--rounds 3] [--reps 3] [--pure-reps 1]
-                                         [--calls] [--instructions [KIND ...]] [--same]
+    .venv/bin/python -m benchmarks tick [--base REV] [--rounds 3] [--reps 3] [--pure-reps 1]
+                                        [--calls] [--instructions [KIND ...]] [--same]
 
 The default job is config/sim.toml (two tanks, the orifice coupling, 100 Hz on the virtual
 clock, 980 s of rig time) with the log off, as `rigd --config config/sim.toml --no-log` and a
 study's summary-only runs: the daemon's own loop (rigd.run.execute). The baseline is the
-checkout at REV (default: the merge base with main), unpacked and compiled as
-tools/bench_laws.py does. Each round starts a fresh interpreter per tree and build (compiled,
+checkout at REV (default: the merge base with main), unpacked and compiled by
+benchmarks/trees.py. Each round starts a fresh interpreter per tree and build (compiled,
 then RIGD_PURE=1), the trees alternating which goes first; an interpreter runs every law
 `reps` times (pure: `pure-reps`). The figure is ticks / CPU time of the loop (RunResult.cpu_s,
 the process's CPU over the run: start-up and the summary excluded), as the median and the best
@@ -33,12 +33,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tools"))
-
-from bench_laws import baseline, git, run  # noqa: E402
-from rigd.control import controllers  # noqa: E402
+from benchmarks.trees import default_rev, env, git, order, run, this
+from benchmarks.trees import trees as side_by_side
+from rigd.control import controllers
 
 RUN = r"""
 import json, sys
@@ -100,7 +97,7 @@ def calls(trees: dict[str, Path], rounds: int) -> None:
     """ns per call of the tick's parts, the trees alternating, best over the rounds."""
     best: dict[tuple[str, str], float] = {}
     for r in range(rounds):
-        for name in (("base", "this") if r % 2 == 0 else ("this", "base")):
+        for name in order(r):
             for part, ns in json.loads(run(trees[name], "-c", CALLS)).items():
                 best[(name, part)] = min(best.get((name, part), ns), ns)
     la = os.getloadavg()
@@ -170,13 +167,13 @@ def instructions(tree: Path, kind: str) -> float:
     """Instructions per tick of the default job in `tree`, compiled (cachegrind)."""
     counts = []
     for dur in (SHORT_S, LONG_S):
-        env = {**os.environ, "PYTHONPATH": str(tree), "RIGD_PURE": "0", "PYTHONHASHSEED": "0"}
         p = subprocess.run(["valgrind", "--tool=cachegrind", "--cache-sim=no",
                             "--cachegrind-out-file=/dev/null", sys.executable, "-c", JOB,
-                            str(dur), kind], cwd=tree, env=env, capture_output=True, text=True)
+                            str(dur), kind], cwd=tree, env=env(tree, PYTHONHASHSEED="0"),
+                           capture_output=True, text=True)
         refs = [ln for ln in p.stderr.splitlines() if "I   refs" in ln or "I refs" in ln]
         if p.returncode != 0 or not refs:
-            raise SystemExit(f"bench_tick: {tree}: cachegrind failed: {p.stderr[-800:]}")
+            raise SystemExit(f"benchmarks tick: {tree}: cachegrind failed: {p.stderr[-800:]}")
         counts.append(int(refs[-1].split(":")[1].replace(",", "")))
     return (counts[1] - counts[0]) / ((LONG_S - SHORT_S) * RATE_HZ)
 
@@ -199,25 +196,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--same", action="store_true", help="also hold every law's summary "
                     "the same bits as the baseline's, compiled and pure (exit 1 otherwise)")
     args = ap.parse_args(argv)
-    rev = args.base or git("merge-base", "HEAD", "main")
-    trees = {"base": baseline(rev), "this": ROOT}
+    rev = default_rev(args.base)
+    trees = side_by_side(rev)
     got: dict[tuple[str, str, str], list[float]] = {}
     for r in range(args.rounds):
         for build, reps in (("compiled", args.reps), ("pure", args.pure_reps)):
             if reps <= 0:
                 continue
-            for name in (("base", "this") if r % 2 == 0 else ("this", "base")):
+            for name in order(r):
                 res = json.loads(run(trees[name], "-c", RUN, str(reps),
                                      pure=build == "pure"))
                 mods = res.pop("modules")
                 if (mods["source"] if build == "compiled" else mods["compiled"]):
-                    raise SystemExit(f"bench_tick: {name} {build}: {mods}")
+                    raise SystemExit(f"benchmarks tick: {name} {build}: {mods}")
                 for kind, tps in res.items():
                     got.setdefault((name, build, kind), []).extend(tps)
     la = os.getloadavg()
     print(f"ticks/s per process, default job (config/sim.toml, 980 s at 100 Hz, virtual clock, "
           f"summary only); baseline {git('rev-parse', '--short', rev)} vs this checkout "
-          f"{git('rev-parse', '--short', 'HEAD')}{'+' if git('status', '--porcelain') else ''}; "
+          f"{this()}; "
           f"{args.rounds} rounds x {args.reps} (pure {args.pure_reps}); load {la[0]:.2f} "
           f"{la[1]:.2f} {la[2]:.2f}\n")
     print("| law | build | base k/s (median, best) | this k/s (median, best) | this / base "
@@ -246,7 +243,3 @@ def main(argv: list[str] | None = None) -> int:
     if args.same and not same(trees):
         return 1
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -5,7 +5,7 @@ runs (plant RK4 over each tick with u held; DO, nominal model (74) and ABLSMC (4
 tick; adaptation frozen while saturated), so its ||u||2 must match rigd's: the benchmark checks
 that before it compares speed.
 
-Helper of tools/bench.py.
+Helper of the realtime case (benchmarks/cases/realtime.py), its `offline` section.
 """
 
 from __future__ import annotations
