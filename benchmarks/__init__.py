@@ -22,6 +22,8 @@ CASES = {
     "rt": "benchmarks.cases.rt",
     "safety": "benchmarks.cases.safety",
     "sinks": "benchmarks.cases.sinks",
+    "soak": "benchmarks.cases.soak",
+    "soak-service": "benchmarks.cases.soak_service",
     "split": "benchmarks.cases.split",
     "study": "benchmarks.cases.study",
     "tick": "benchmarks.cases.tick",

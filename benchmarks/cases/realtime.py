@@ -40,6 +40,7 @@ import time
 from pathlib import Path
 
 from benchmarks import ROOT
+from benchmarks.mcap_counts import counts
 from rigd.control import controllers
 
 TABLE3 = str(ROOT / "config" / "paper-table3.toml")
@@ -92,17 +93,6 @@ def _codes(s: dict) -> str:
     n = Counter(e["code"] for e in s["events"] if e["severity"] != "info")
     out = ", ".join(f"{c} x{k}" for c, k in n.items())
     return out + (f"; exit {s['exit_code']}" if s["exit_code"] else "")
-
-
-def mcap_samples(path: str) -> int:
-    """The /rig/sample messages the mcap library's indexed reader counts in the log."""
-    from mcap.reader import make_reader
-
-    with open(path, "rb") as f:
-        summary = make_reader(f).get_summary()
-    topics = {cid: ch.topic for cid, ch in summary.channels.items()}
-    return sum(n for c, n in summary.statistics.channel_message_counts.items()
-               if topics[c] == "/rig/sample")
 
 
 # ---- baselines in a fresh interpreter: `-m benchmarks realtime --_loop naive|deadline RATE S` --
@@ -227,7 +217,7 @@ def _offline(reps: int, log: bool, extra: tuple = (), pure: bool = False) -> tup
             path = f"{tmp}/off-{i}.mcap" if log else None
             s = rigd_json(["loop.clock=virtual"], 150.0, path, extra, pure)
             if log:
-                s["mcap_samples"] = mcap_samples(path)
+                s["mcap_samples"] = counts(path).get("/rig/sample", 0)
             if s["ticks_per_s"] > best:
                 best, last = s["ticks_per_s"], s
     return best, last

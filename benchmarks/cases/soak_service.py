@@ -4,8 +4,8 @@ SIGTERM. Every `--every` seconds it prints the daemon's resident memory, the num
 files and the state file's age; at the end, that the kept files' seq has no gap, what the index
 says was deleted, and the summary's memory figures.
 
-    .venv/bin/python tools/soak_service.py --minutes 60                  # wall clock, 100 Hz
-    .venv/bin/python tools/soak_service.py --minutes 10 --virtual        # a simulated day or more
+    .venv/bin/python -m benchmarks soak-service --minutes 60             # wall clock, 100 Hz
+    .venv/bin/python -m benchmarks soak-service --minutes 10 --virtual   # a simulated day or more
 
 On the virtual clock rig time runs as fast as the machine allows, so a few minutes cover a
 simulated day: memory must stay flat however long the run is.
@@ -25,10 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from rigd.logs.parts import read_logs  # noqa: E402
+from benchmarks import ROOT
+from rigd.logs.parts import read_logs
 
 
 def rss_mb(pid: int) -> float:
@@ -39,12 +37,12 @@ def rss_mb(pid: int) -> float:
     return float("nan")
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--virtual", action="store_true", help="virtual clock, as fast as possible")
     ap.add_argument("--every", type=float, default=30.0, help="seconds between report lines")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         split_s = 3600.0 if args.virtual else 60.0
@@ -82,7 +80,4 @@ def main() -> None:
               f"{s['rig_time_s'] / 3600:.2f} h; events {len(s['events'])} kept, "
               f"{s['events_omitted']} omitted; {len(index['files'])} files kept, "
               f"{len(index['deleted'])} deleted by retention; seq gaps in the kept files: {gaps}")
-
-
-if __name__ == "__main__":
-    main()
+    return 0

@@ -6,8 +6,8 @@ Prints: resident memory (current and peak) at the start and the end, ticks lost,
 completeness read back from the MCAP file, trips and recoveries, and the throughput against a
 baseline run of the same scenario without supervisor or faults, as ratios.
 
-    .venv/bin/python tools/soak.py                 # the day (minutes)
-    .venv/bin/python tools/soak.py --hours 0.5     # a quick look
+    .venv/bin/python -m benchmarks soak                 # the day (minutes)
+    .venv/bin/python -m benchmarks soak --hours 0.5     # a quick look
 """
 
 from __future__ import annotations
@@ -18,8 +18,6 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 RATE_HZ = 100.0
 KINDS = [  # (target, fault parameters): transient sensor faults the hold policy rides out
@@ -85,23 +83,23 @@ def run(hours: float, log: Path, faults: bool, samples: list) -> tuple:
 
 def completeness(log: Path) -> tuple[int, bool, dict]:
     """(samples, seq contiguous, channel counts) read back from the MCAP file."""
-    from fault_matrix import mcap_view  # tools/ is sys.path[0] when run as a script
+    from benchmarks.mcap_counts import counts as topic_counts
     from rigd.logs.parts import read_log
 
-    v = mcap_view(log)
-    counts = {"/rig/sample": v["mcap_samples"], "/rig/event": len(v["mcap_events"])}
+    n = topic_counts(log)
+    counts = {"/rig/sample": n.get("/rig/sample", 0), "/rig/event": n.get("/rig/event", 0)}
     lg = read_log(log)
     seq = lg.samples["seq"]
     ok = bool(len(seq) and seq[0] == 0 and (seq[1:] - seq[:-1] == 1).all())
     return len(seq), ok, counts
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hours", type=float, default=24.0, help="rig time to soak (24 = a day)")
     ap.add_argument("--baseline-hours", type=float, default=1.0,
                     help="rig time of the baseline run (no supervisor, no faults)")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="rigd-soak-") as d:
         soak_samples: list = []
         rss0 = rss_mib()
@@ -145,7 +143,4 @@ def main() -> None:
     print(f"| wall time | {wall:.0f} s |")
     print(f"| ru_maxrss, after reading the whole log back with numpy | "
           f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.1f} MiB |")
-
-
-if __name__ == "__main__":
-    main()
+    return 0
