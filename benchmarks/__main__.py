@@ -9,6 +9,7 @@ from __future__ import annotations
 import ast
 import importlib
 import importlib.util
+import os
 import sys
 from pathlib import Path
 
@@ -26,6 +27,17 @@ def summary(name: str) -> str:
 
 
 def main(argv: list[str]) -> int:
+    try:
+        code = dispatch(argv)
+        sys.stdout.flush()  # here, not at exit, where a reader gone is a message of its own
+        return code
+    except BrokenPipeError:  # `python -m benchmarks --list | head -1`: the reader has enough
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the rest, unsaid
+        return 0
+
+
+def dispatch(argv: list[str]) -> int:
+    """Run the case argv names with the rest of argv, or list the cases."""
     if not argv or argv[0] in ("-h", "--help"):
         print(USAGE, file=sys.stdout if argv else sys.stderr)
         print("\ncases: " + ", ".join(CASES), file=sys.stdout if argv else sys.stderr)

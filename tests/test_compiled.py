@@ -101,7 +101,8 @@ def test_private_fields_are_touched_only_by_their_own_class():
     would let another module read them, so none does: what code outside needs is public."""
     private = {(mod, f) for mod, name in CLASSES for f, pub in _pxd(mod, name).items()
                if not pub}
-    files = [p for d in ("rigd", "drivers", "tests", "tools") for p in (ROOT / d).rglob("*.py")]
+    files = [p for d in ("rigd", "drivers", "tests", "tools", "benchmarks")
+             for p in (ROOT / d).rglob("*.py")]
     found = []
     for mod, field in private:
         own = accel.source(mod)

@@ -22,7 +22,8 @@ def test_no_top_level_drivers_import():
     import re
 
     pat = re.compile(r"^\s*(from|import)\s+drivers\b", re.M)
-    offenders = [str(p.relative_to(ROOT)) for d in ("rigd", "drivers", "tests", "tools")
+    offenders = [str(p.relative_to(ROOT)) for d in ("rigd", "drivers", "tests", "tools",
+                                                    "benchmarks")
                  for p in (ROOT / d).rglob("*.py") if pat.search(p.read_text())]
     assert offenders == []
 
@@ -137,4 +138,24 @@ def test_no_test_loads_code_by_path():
     pat = re.compile(r"spec_from_file_location|SourceFileLoader|sys\.path\.(insert|append)")
     found = [str(p.relative_to(ROOT)) for p in (ROOT / "tests").rglob("*.py")
              if p != Path(__file__).resolve() and pat.search(p.read_text())]
+    assert found == []
+
+
+def test_benchmarks_are_one_runner():
+    """The benchmarks are cases of `python -m benchmarks` (benchmarks/cases/, one module each,
+    every one named in benchmarks.CASES and nothing else), run as modules from the checkout's
+    root: no benchmark script is left in tools/, and no benchmark edits sys.path or loads
+    code by its path."""
+    import re
+
+    from benchmarks import CASES
+
+    assert sorted(p.name for p in (ROOT / "tools").glob("bench*.py")) == []
+    modules = {f"benchmarks.cases.{p.stem}" for p in (ROOT / "benchmarks" / "cases").glob("*.py")
+               if p.stem != "__init__"}
+    assert set(CASES.values()) == modules and len(CASES) == len(modules)
+    pat = re.compile(r"spec_from_file_location|SourceFileLoader|sys\.path\.(insert|append)|"
+                     r"sys\.path\s*=")
+    found = [str(p.relative_to(ROOT)) for p in (ROOT / "benchmarks").rglob("*.py")
+             if pat.search(p.read_text())]
     assert found == []
