@@ -2,7 +2,7 @@
 JSON-RPC requests with the real method names and their real field names holding random values.
 Every line gets well-formed JSON-RPC replies (or none, for a notification), the daemon keeps
 ticking, and it ends cleanly with no traceback. The loop's timing under fuzz is printed here
-and compared in tools/bench_api.py (a test does not assert wall-clock figures)."""
+and compared by `python -m benchmarks api` (a test does not assert wall-clock figures)."""
 
 import json
 import socket
