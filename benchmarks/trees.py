@@ -12,6 +12,7 @@ alternate which goes first from round to round, so a change in the machine's loa
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -37,20 +38,35 @@ def this() -> str:
 
 
 def baseline(rev: str) -> Path:
-    """The checkout at rev, unpacked and compiled once per commit."""
+    """The checkout at rev, unpacked and compiled once per commit: built in a folder of its
+    own and renamed into place whole, so a run beside (another checkout's benchmark) finds
+    either no tree or a finished one."""
     sha = git("rev-parse", rev)
     tree = Path(tempfile.gettempdir()) / f"rigd-base-{sha[:12]}"
-    if not (tree / ".compiled").exists():
-        tree.mkdir(exist_ok=True)
+    if (tree / ".compiled").exists():
+        return tree
+    work = Path(tempfile.mkdtemp(prefix=f"{tree.name}-", dir=tree.parent))
+    try:
         archive = subprocess.run(["git", "-C", str(ROOT), "archive", sha], check=True,
                                  capture_output=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
-        link = tree / "rigd" / "drivers"  # pyproject maps drivers/ to rigd.drivers
+        subprocess.run(["tar", "-x", "-C", str(work)], input=archive, check=True)
+        link = work / "rigd" / "drivers"  # pyproject maps drivers/ to rigd.drivers
         if not link.exists():
             link.symlink_to("../drivers")
-        subprocess.run([sys.executable, "tools/compile.py"], cwd=tree, check=True,
-                       capture_output=True)
-        (tree / ".compiled").write_text(sha)
+        p = subprocess.run([sys.executable, "tools/compile.py"], cwd=work, capture_output=True,
+                           text=True)
+        if p.returncode != 0:
+            raise SystemExit(f"benchmarks: {sha[:12]}'s tools/compile.py failed: "
+                             f"{p.stderr.strip()[-600:]}")
+        (work / ".compiled").write_text(sha)
+        os.rename(work, tree)  # atomic; refused when another run's tree got there first
+    except OSError:
+        if not (tree / ".compiled").exists():
+            raise SystemExit(f"benchmarks: {tree} is there without a finished build (a run "
+                             f"that stopped half-way?): remove it and run again") from None
+    finally:
+        if work.exists():
+            shutil.rmtree(work)
     return tree
 
 
