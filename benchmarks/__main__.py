@@ -20,7 +20,7 @@ USAGE = ("usage: python -m benchmarks CASE [options]   (python -m benchmarks CAS
 
 
 def summary(name: str) -> str:
-    """A case's one-line description: the first line of its module's docstring."""
+    """A case's description on one line: the first paragraph of its module's docstring."""
     spec = importlib.util.find_spec(CASES[name])
     doc = ast.get_docstring(ast.parse(Path(spec.origin).read_text())) or ""
     return doc.split("\n\n")[0].replace("\n", " ")
@@ -31,6 +31,9 @@ def main(argv: list[str]) -> int:
         code = dispatch(argv)
         sys.stdout.flush()  # here, not at exit, where a reader gone is a message of its own
         return code
+    except KeyboardInterrupt:  # Ctrl-C on a long case: stopped, no traceback
+        print("benchmarks: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:  # `python -m benchmarks --list | head -1`: the reader has enough
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the rest, unsaid
         return 0
