@@ -98,3 +98,18 @@ def test_the_soak_case_runs_end_to_end_and_loses_nothing():
     assert rows["samples in the MCAP log (read back)"].startswith("1,801 (100.0000 %)")
     assert rows["samples in the MCAP log (read back)"].endswith("seq contiguous: True")
     assert rows["/rig/sample, /rig/event messages (mcap summary)"].startswith("1,801, ")
+
+
+def test_ctrl_c_on_a_long_case_ends_on_one_line():
+    import signal
+    import time
+
+    p = subprocess.Popen([sys.executable, "-m", "benchmarks", "soak", "--hours", "1"], cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(3)  # the case imported and its run under way
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=120)
+    finally:
+        p.kill()
+    assert p.returncode == 130 and err == "benchmarks: interrupted\n", err[-2000:]
