@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
             b, t = us["base"], us["this"]
             bm, tm = statistics.median(b), statistics.median(t)
             la = os.getloadavg()
-            print(f"| {'MCAP on (bench.py offline)' if log else 'no sink'} | {bm:.3f}, "
+            print(f"| {'MCAP on (realtime offline)' if log else 'no sink'} | {bm:.3f}, "
                   f"{min(b):.3f} | {tm:.3f}, {min(t):.3f} | **{tm / bm:.3f}**, "
                   f"{min(t) / min(b):.3f} (load {la[0]:.2f}) |", flush=True)
         if args.instructions:
