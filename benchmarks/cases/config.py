@@ -42,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---|---|---|---|")
     for p in sorted((ROOT / "config").glob("*.toml")):
         raw = tomllib.loads(flatten(p))  # composed with what it extends: one Config's input
+        if isinstance(raw.get("driver"), dict):  # as load(): a partial [driver] is the sim's
+            raw["driver"].setdefault("kind", "sim")
         for section, keys in FILL.get(p.name, {}).items():
             raw[section].update(keys)
         sets = [f'{s}.{k}="{v}"' for s, kv in FILL.get(p.name, {}).items() for k, v in kv.items()]
