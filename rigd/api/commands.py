@@ -95,7 +95,7 @@ class Pending:
 class Tap:
     """A sink: the loop's newest record and the run's recent events, for status and the
     subscribers. submit is a one-slot deque's append, a C call: ~130 instructions on the tick
-    where a Python method costs ~770 (cachegrind, tools/bench_api.py)."""
+    where a Python method costs ~770 (cachegrind, python -m benchmarks api)."""
 
     name = "api"
 

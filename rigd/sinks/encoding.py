@@ -1,6 +1,6 @@
 """The log's message encoding: ROS 2 message schemas (ros2msg) with CDR payloads.
 
-Why not JSON: measured here (tools/bench_sinks.py), json.dumps of a sample costs ~13 us more
+Why not JSON: measured here (`python -m benchmarks sinks`), json.dumps of a sample costs ~13 us more
 per message than a struct pack, and json.loads slows replay the same way; Foxglove decodes
 ros2msg + CDR natively (no ROS install), plots fields by path, and the schema text travels in
 the file, so a log stays readable after the record gains fields.
