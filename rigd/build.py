@@ -8,7 +8,6 @@ from typing import TYPE_CHECKING
 
 from rigd.drivers import driver_class
 from rigd.drivers.base import Driver
-from rigd.drivers.plugin_config import PluginDriverConfig
 
 from .clock import DeviceClock, VirtualClock, WallClock
 from .config import Config
@@ -69,9 +68,7 @@ def clock(cfg: Config, driver: Driver | None = None) -> VirtualClock | WallClock
 
 
 def driver(cfg: Config) -> Driver:
-    d = cfg.driver
-    settings = d.settings() if isinstance(d, PluginDriverConfig) else d  # third-party: its model
-    return driver_class(d.kind)(settings, cfg.rig.tanks)
+    return driver_class(cfg.driver.kind)(cfg.driver, cfg.rig.tanks)
 
 
 def tank_stats(cfg: Config) -> list[TankStats]:

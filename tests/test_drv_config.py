@@ -67,7 +67,7 @@ def test_help_and_check_do_not_import_the_protocol_libraries():
 def test_unknown_driver_kind_lists_the_known_ones():
     from rigd.drivers.base import DriverError
 
-    with pytest.raises(DriverError, match="can, modbus, serial, sim"):
+    with pytest.raises(DriverError, match="sim, serial, modbus, can"):
         driver_class("nope")
 
 
@@ -75,9 +75,14 @@ def test_third_party_driver_found_by_entry_point(tmp_path):
     """A real installed-style distribution (dist-info with entry_points.txt) on sys.path of a
     child process: nothing is installed into the venv."""
     plugin_dist(tmp_path, "rigd_fake_daq", "FakeDaq", """
+        from typing import Literal
+        from pydantic import BaseModel
         from rigd.drivers.base import Driver, Reading
+        class FakeConfig(BaseModel):
+            kind: Literal["fake_daq"]
         class FakeDaq(Driver):
             kind = "fake_daq"
+            config_model = FakeConfig
             def __init__(self, config, n_tanks): self.n = n_tanks
             def read(self, t): return Reading(t, [1.0] * self.n)
             def write(self, t, u): pass

@@ -63,6 +63,7 @@ class _Latest:
 
 class CanDriver(Driver):
     kind = "can"
+    config_model = CanDriverConfig
 
     def __init__(self, config: CanDriverConfig, n_tanks: int) -> None:
         self.config, self.n = config, n_tanks

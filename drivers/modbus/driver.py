@@ -28,6 +28,7 @@ EXCEPTION_NAMES = {1: "illegal function", 2: "illegal address", 3: "illegal valu
 
 class ModbusDriver(Driver):
     kind = "modbus"
+    config_model = ModbusDriverConfig
 
     def __init__(self, config: ModbusDriverConfig, n_tanks: int) -> None:
         self.config, self.n = config, n_tanks

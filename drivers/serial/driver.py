@@ -24,6 +24,7 @@ ANSWER = {"I": "I", "R": "D", "W": "A"}  # request -> the answer's command lette
 
 class SerialDriver(Driver):
     kind = "serial"
+    config_model = SerialDriverConfig
 
     def __init__(self, config: SerialDriverConfig, n_tanks: int) -> None:
         self.config, self.n = config, n_tanks

@@ -17,6 +17,7 @@ from .plant import Plant
 
 class SimDriver(Driver):
     kind = "sim"
+    config_model = SimDriverConfig
 
     def __init__(self, config: SimDriverConfig, n_tanks: int) -> None:
         self.config = config

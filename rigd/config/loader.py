@@ -26,8 +26,7 @@ from ..console import shown
 from ..errors import ConfigError
 from . import compose
 from .messages import format_validation, show_path
-from .schema import DRIVER_KINDS, UNSUPERVISED, Config
-from rigd.drivers.plugin_config import STORED
+from .schema import DRIVER_KINDS, STORED, UNSUPERVISED, Config
 
 MAX_BYTES = 1 << 20  # 1 MiB; the longest shipped config is 5 kB
 MAX_DEPTH = 16  # tables and arrays; the deepest key of the schema is 9 levels down

@@ -17,7 +17,7 @@ def record_schema() -> dict[str, Any]:
 
     cfg = Config.model_json_schema(mode="serialization", by_alias=True)
     defs = cfg.pop("$defs", {})
-    _driver_by_tag(cfg["properties"]["driver"], sorted(DRIVER_KINDS))
+    _driver_by_tag(cfg["properties"]["driver"], list(DRIVER_KINDS))
     text = {"type": "string"}
     return {
         "$schema": DRAFT,
@@ -42,11 +42,11 @@ def record_schema() -> dict[str, Any]:
     }
 
 
-def _driver_by_tag(driver: dict[str, Any], builtin: list[str]) -> None:
-    """[driver] is chosen by a callable discriminator (a built-in kind, else a plugin's open
-    section), which pydantic renders as oneOf of both, and a built-in section matches both:
-    say what the tag says instead (if the kind is built-in, then that model, else a plugin)."""
-    one = driver.pop("oneOf")
-    builtin_schema, plugin_schema = one
-    driver.update({"if": {"properties": {"kind": {"enum": builtin}}, "required": ["kind"]},
-                   "then": builtin_schema, "else": plugin_schema})
+def _driver_by_tag(driver: dict[str, Any], known: list[str]) -> None:
+    """[driver] is chosen by a callable discriminator (a registered kind's model, else a log's
+    stored section of a kind not installed), which pydantic renders as oneOf of them all, and
+    a known section matches the open one too: say what the tag says instead (a known kind,
+    then the oneOf of the known models, each fixing its kind; else the open section)."""
+    *models, unknown = driver.pop("oneOf")
+    driver.update({"if": {"properties": {"kind": {"enum": known}}, "required": ["kind"]},
+                   "then": {"oneOf": models}, "else": unknown})

@@ -12,9 +12,10 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import (ConfigDict, Discriminator, Field, Tag, ValidationInfo, create_model,
+from pydantic import (BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationInfo, create_model,
                       field_validator, model_validator)
 
+from rigd import drivers
 from rigd.control import controllers
 from rigd.control.bounds import (CHANNELS, LEVEL_CM, MIN_RATE_HZ, MODEL_K, PUMP_K_MIN, RATE_HZ,
                                  VOLTS, WAIT_S, YEAR_S)
@@ -22,10 +23,6 @@ from rigd.control.controllers.open_loop import OpenLoopGains, PumpSignal
 from rigd.control.model import TankModel
 from rigd.control.params import At, ExactInt, Params, ordered
 from rigd.control.signal_spec import PaperSpec, SignalSpec, constant_if_number, within
-from rigd.drivers.can.config import CanDriverConfig
-from rigd.drivers.modbus.config import ModbusDriverConfig
-from rigd.drivers.plugin_config import PluginDriverConfig
-from rigd.drivers.serial.config import SerialDriverConfig
 from rigd.drivers.sim.config import SimDriverConfig
 
 from ..api.config import ApiConfig, ScheduledCommand, check_schedule
@@ -181,27 +178,37 @@ def _controller_model() -> type[ControllerBase]:
 
 
 ControllerConfig = _controller_model()
-DriverConfig = Annotated[Union[SimDriverConfig, SerialDriverConfig, ModbusDriverConfig,
-                               CanDriverConfig], Field(discriminator="kind")]
+DRIVER_KINDS = drivers.config_models()  # kind -> its [driver] model, from the registry
 
 
-def _by_kind(union: Any) -> dict[str, type[Params]]:
-    """kind -> model of a discriminated union of config models."""
-    return {k: m for m in union.__origin__.__args__
-            for k in m.model_fields["kind"].annotation.__args__}
+class UnknownDriverConfig(BaseModel):
+    """[driver] of a kind no installed driver has: refused, naming the known kinds, except in
+    a log's stored config (validation context STORED), which keeps it as stored: it was
+    validated when the run ran, and reading the log needs no driver."""
+
+    model_config = ConfigDict(extra="allow")
+
+    kind: str
+
+    @model_validator(mode="after")
+    def _known(self, info: ValidationInfo) -> "UnknownDriverConfig":
+        if not (info.context or {}).get(STORED):
+            raise ValueError(f"unknown driver kind {self.kind!r}; known: "
+                             f"{', '.join(DRIVER_KINDS)}")
+        return self
 
 
-DRIVER_KINDS = _by_kind(DriverConfig)
+_UNKNOWN = "?"  # the tag of a kind no driver registered
 
 
 def _driver_tag(v: Any) -> str:
     kind = v.get("kind") if isinstance(v, dict) else getattr(v, "kind", None)
-    return "plugin" if isinstance(kind, str) and kind not in DRIVER_KINDS else "builtin"
+    return kind if isinstance(kind, str) and kind in DRIVER_KINDS else _UNKNOWN
 
 
-# built-in drivers by their discriminated union; any other kind through its entry point
-AnyDriverConfig = Annotated[Union[Annotated[DriverConfig, Tag("builtin")],
-                                  Annotated[PluginDriverConfig, Tag("plugin")]],
+# one member per registered kind (built-ins and plugins alike), chosen by `kind`
+AnyDriverConfig = Annotated[Union[tuple(Annotated[m, Tag(k)] for k, m in DRIVER_KINDS.items())
+                                  + (Annotated[UnknownDriverConfig, Tag(_UNKNOWN)],)],
                             Discriminator(_driver_tag)]
 
 
@@ -326,6 +333,8 @@ class Config(Params):
                      f"the first tick; lower beta0 / kappa0 or raise safety.gain_max")
 
 
+STORED = "stored"
+"""Validation context key: the config comes from a log (rigd.config.from_log)."""
 UNSUPERVISED = "unsupervised_hardware"
 """Validation context key: True lets safety.enabled = false pass with a hardware driver (the
 CLI's --allow-unsupervised-hardware; replay of a log of such a run, which touches no hardware)."""

@@ -1,18 +1,17 @@
 """The control laws, found by kind (python-can's BACKENDS, ros2_control's pluginlib): the
 built-ins below, or third-party ones registered in the entry-point group `rigd.controllers`,
-each entry point naming a `Law` (controllers/base.py). Adding a law is one module and one line
-here, or one entry point; the config schema, build.py, tools and tests take the kinds from here,
+each entry point naming a `Law` (controllers/base.py), both through rigd.plugins.Registry.
+Adding a law is one module and one line here, or one entry point; the config schema, build.py, tools and tests take the kinds from here,
 and the record takes its law fields from record_fields() (docs/contributing.md).
 """
 
 from __future__ import annotations
 
-import importlib
 from functools import cache
-from importlib.metadata import entry_points
 
 from .base import Controller, Law, LawField
-from ...errors import RigdError
+from ...errors import EXIT_USAGE, RigdError
+from ...plugins import Registry
 
 BUILTIN = {
     "ablsmc": "rigd.control.controllers.ablsmc:LAW",
@@ -27,19 +26,18 @@ GROUP = "rigd.controllers"
 
 
 class UnknownLaw(RigdError, LookupError):
-    """No built-in law and no installed entry point has this kind."""
+    """No built-in law and no installed entry point has this kind, or its entry is no Law:
+    bad input (exit 2)."""
+
+    exit_code = EXIT_USAGE
 
 
-def _load(target: str) -> Law:
-    module, _, name = target.partition(":")
-    return getattr(importlib.import_module(module), name)
+REGISTRY: Registry[Law] = Registry("controller", GROUP, BUILTIN, Law, UnknownLaw)
 
 
-@cache
 def kinds() -> tuple[str, ...]:
     """Every known kind: the built-ins in their order, then installed plugins by name."""
-    plugins = sorted({ep.name for ep in entry_points(group=GROUP)} - set(BUILTIN))
-    return (*BUILTIN, *plugins)
+    return REGISTRY.kinds()
 
 
 def tracking() -> tuple[str, ...]:
@@ -47,20 +45,9 @@ def tracking() -> tuple[str, ...]:
     return tuple(k for k in kinds() if law(k).feedback)
 
 
-@cache
 def law(kind: str) -> Law:
     """The Law of `kind`; UnknownLaw names the known kinds."""
-    if kind in BUILTIN:
-        found = _load(BUILTIN[kind])
-    else:
-        eps = [ep for ep in entry_points(group=GROUP) if ep.name == kind]
-        if not eps:
-            raise UnknownLaw(f"unknown controller kind {kind!r}; known: {', '.join(kinds())}")
-        found = eps[0].load()
-    if not isinstance(found, Law) or found.kind != kind:
-        raise UnknownLaw(f"controller kind {kind!r}: its entry point gives {found!r}, not a "
-                         f"Law of that kind (rigd.control.controllers.base.Law)")
-    return found
+    return REGISTRY.get(kind)
 
 
 @cache
@@ -79,5 +66,5 @@ def record_fields() -> tuple[LawField, ...]:
     return tuple(out.values())
 
 
-__all__ = ["BUILTIN", "Controller", "GROUP", "Law", "LawField", "UnknownLaw", "kinds", "law",
-           "record_fields", "tracking"]
+__all__ = ["BUILTIN", "Controller", "GROUP", "Law", "LawField", "REGISTRY", "UnknownLaw", "kinds",
+           "law", "record_fields", "tracking"]
