@@ -27,7 +27,7 @@ from rigd.drivers.emulators.process import EmulatorProcess, free_port, rigd_args
 ROOT = Path(__file__).resolve().parents[1]
 TOL = 0.01
 SPAN = {"levels": 30.0, "pumps": 12.0}  # cm, V: an offset's error is over the channel's span
-SHUT = "driver.emulator.plant.tanks=[{k_odd=-1e-9, h0=4.0}, {k_odd=-1e-9, h0=6.0}]"
+SHUT = "emulator.plant.tanks=[{k_odd=-1e-9, h0=4.0}, {k_odd=-1e-9, h0=6.0}]"
 FILL = "pump 6 4"  # the second mark: pump i at 6 V for 4 s, some 5 cm up
 TRUTH = {  # the emulated device's calibration, not the config's
     "levels": [(0.0005, -0.8), (0.00042, 0.5)],
@@ -211,7 +211,7 @@ def test_bad_options_are_refused_before_the_device(lab, extra, said):
 
 def test_a_link_fault_exits_3_and_a_high_level_4(lab):
     cfg, sets = lab
-    silent = 'driver.emulator.fault={mode="silent", after_s=0.5}'
+    silent = 'emulator.fault={mode="silent", after_s=0.5}'
     with EmulatorProcess(str(cfg), [*sets, SHUT, silent]):  # the fault while a human thinks
         s = Session(str(cfg), sets, "--samples", "3")
         assert s.question().startswith("tank 1, level 1 of 2")

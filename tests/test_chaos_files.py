@@ -544,6 +544,6 @@ def test_the_firmware_elf_is_a_regular_file_or_a_refusal(kind, tmp_path, startup
     elf = placed(tmp_path, "fw.elf", kind)
     r = refused(["emulate", "--config", str(ROOT / "config" / "hil-firmware.toml"), "--set",
                  f"driver.port='{tmp_path / 'pty'}'", "--set",
-                 f"driver.emulator.firmware.elf='{elf}'", "--duration", "1"], tmp_path,
+                 f"emulator.firmware.elf='{elf}'", "--duration", "1"], tmp_path,
                 REFUSAL_S + 2 * startup_s, kind)
     assert r.returncode == 3 and said(r, elf, SAID[kind]), r.stderr

@@ -58,9 +58,9 @@ def test_a_log_written_with_inf_for_no_end_or_no_limit_still_loads():
     """Logs of hardware runs written before "no end" / "no limit" became None held inf for the
     emulator's fault.duration_s and for a channel's lo / hi (JSON Infinity)."""
     cfg = load(ROOT / "config" / "hil-serial.toml", ["driver.levels[0]={ gain = 0.01 }"])
-    assert cfg.driver.levels[0].lo is None and cfg.driver.emulator.fault.duration_s is None
+    assert cfg.driver.levels[0].lo is None and cfg.emulator.fault.duration_s is None
     stored = json.loads(json.dumps(cfg.model_dump(mode="json", by_alias=True)))
-    stored["driver"]["emulator"]["fault"]["duration_s"] = math.inf
+    stored["emulator"]["fault"]["duration_s"] = math.inf
     stored["driver"]["levels"][0].update(lo=-math.inf, hi=math.inf)
     assert from_log(json.loads(json.dumps(stored))) == cfg
 

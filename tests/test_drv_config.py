@@ -99,7 +99,7 @@ def test_third_party_driver_found_by_entry_point(tmp_path):
 
 def test_emulate_refuses_what_it_cannot_serve(capsys):
     assert main(["emulate", "--config", "config/hil-can.toml"]) == 2
-    assert "in_process" in capsys.readouterr().err
+    assert "--run" in capsys.readouterr().err
     assert main(["emulate", "--config", "config/sim.toml"]) == 2
     assert "no device emulator" in capsys.readouterr().err
 
@@ -120,3 +120,38 @@ def test_third_party_driver_config_is_validated_by_its_own_model(tmp_path):
     assert json.loads(ok.stdout)["ticks"] == 101
     ko = subprocess.run(run + [str(bad)], capture_output=True, text=True, env=env, cwd=tmp_path)
     assert ko.returncode == 2 and "driver.level_cm" in ko.stderr and "Traceback" not in ko.stderr
+
+
+def test_the_old_driver_emulator_table_says_where_it_moved(tmp_path, capsys):
+    """[driver.emulator] (and --set driver.emulator.X) is refused in a user's config, naming
+    the key and its new place; the shipped configs carry [emulator], read by no driver."""
+    old = tmp_path / "old.toml"
+    old.write_text((ROOT / "config" / "hil-serial.toml").read_text()
+                   .replace("[emulator]", "[driver.emulator]")
+                   .replace("[emulator.plant]", "[driver.emulator.plant]"))
+    assert main(["check", "--config", str(old)]) == 2
+    err = capsys.readouterr().err
+    assert "driver.emulator: moved: the emulator's settings are the top-level [emulator]" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 2  # header + one line
+    assert main(["check", "--config", "config/hil-serial.toml", "--set",
+                 "driver.emulator.watchdog_s=1"]) == 2
+    assert "--set driver.emulator.watchdog_s=1: driver.emulator: moved" in capsys.readouterr().err
+    cfg = load(ROOT / "config" / "hil-serial.toml")
+    assert "emulator" not in type(cfg.driver).model_fields and cfg.emulator.watchdog_s == 0.5
+
+
+def test_a_log_of_the_old_layout_still_reads():
+    """A log's stored config from before [emulator] had its own table: moved there, the CAN
+    driver's in_process (no driver starts an emulator now) left out."""
+    from rigd.config import from_log
+
+    cfg = load(ROOT / "config" / "hil-can.toml")
+    stored = cfg.model_dump(mode="json", by_alias=True)
+    stored["driver"]["emulator"] = {**stored.pop("emulator"), "in_process": True}
+    assert from_log(stored) == cfg
+
+
+def test_emulate_run_refuses_a_duration_of_its_own(capsys):
+    assert main(["emulate", "--config", "config/hil-serial.toml", "--duration", "1",
+                 "--run"]) == 2
+    assert "--run --duration S" in capsys.readouterr().err

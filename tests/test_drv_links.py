@@ -13,6 +13,7 @@ from rigd.drivers.base import DriverConnectionError, DriverTimeoutError
 from rigd.drivers.can.config import CanDriverConfig
 from rigd.drivers.can.driver import CanDriver
 from rigd.drivers.emulators import make
+from rigd.drivers.emulators.config import EmulatorConfig
 from rigd.drivers.modbus.config import ModbusDriverConfig
 from rigd.drivers.modbus.driver import ModbusDriver
 from rigd.drivers.emulators.process import free_port
@@ -92,8 +93,9 @@ def test_modbus_tcp_nobody_listening_is_a_connection_error():
 def test_can_flags_stale_values_then_times_out():
     cfg = CanDriverConfig.model_validate({
         "interface": "virtual", "channel": f"drv-test-{os.getpid()}", "stale_s": 0.03,
-        "timeout_s": 0.6, "emulator": {"fault": {"mode": "silent", "after_s": 0.05}}})
-    node = make(cfg, 2, log=lambda m: None)
+        "timeout_s": 0.6})
+    node = make(cfg, 2, log=lambda m: None, emulator=EmulatorConfig.model_validate(
+        {"fault": {"mode": "silent", "after_s": 0.05}}))
     node.start()
     d = CanDriver(cfg, 2)
     try:

@@ -62,8 +62,8 @@ CASES = [("silent", "timeout", "host"), ("garbage", "protocol", "host"),
 def test_link_fault_ends_in_exit_3_and_pumps_off(tmp_path, mode, code, zeroed_by):
     # the fault comes 1.5 s of MCU time after the host's first bytes; a loaded machine's
     # simavr runs behind the wall clock, so the run leaves it room (it ends at the fault)
-    sets = sets_for(tmp_path, "rig.duration_s=20.0", f'driver.emulator.fault.mode="{mode}"',
-                    "driver.emulator.fault.after_s=1.5")
+    sets = sets_for(tmp_path, "rig.duration_s=20.0", f'emulator.fault.mode="{mode}"',
+                    "emulator.fault.after_s=1.5")
     with EmulatorProcess(CFG, sets) as emu:
         out = daemon(sets)
         if zeroed_by == "watchdog":
@@ -89,8 +89,8 @@ def test_every_fault_the_firmware_accepts_has_a_case():
 
 
 def test_burst_of_garbage_is_resynchronised(tmp_path):
-    sets = sets_for(tmp_path, "rig.duration_s=2.5", 'driver.emulator.fault.mode="burst"',
-                    "driver.emulator.fault.after_s=1.2")
+    sets = sets_for(tmp_path, "rig.duration_s=2.5", 'emulator.fault.mode="burst"',
+                    "emulator.fault.after_s=1.2")
     with EmulatorProcess(CFG, sets) as emu:
         out = daemon(sets)
     assert out.returncode == EXIT_OK, out.stderr
@@ -100,7 +100,7 @@ def test_burst_of_garbage_is_resynchronised(tmp_path):
 
 def test_emulate_refuses_a_fault_the_firmware_cannot_have(tmp_path):
     out = subprocess.run(rigd_args(["emulate"], CFG, sets_for(
-        tmp_path, 'driver.emulator.fault.mode="error"')) + ["--duration", "1"],
+        tmp_path, 'emulator.fault.mode="error"')) + ["--duration", "1"],
         capture_output=True, text=True, timeout=30, cwd=ROOT)
     assert out.returncode == EXIT_USAGE, out.stdout + out.stderr
     assert "'error': a firmware device cannot inject it" in out.stderr, out.stderr

@@ -1,8 +1,9 @@
 """HIL: the whole daemon (`rigd --config config/hil-*.toml`, wall clock) against each device
 emulator over its real protocol stack, then the same scenario on the in-process sim driver.
 The serial DAQ twice: the Python emulator and the real firmware on simavr (hil-firmware.toml).
-CAN twice: on the virtual bus with the node inside the daemon (hil-can.toml as shipped), and
-across processes through python-can's slcan interface and an emulated SLCAN adapter (pty).
+CAN twice: on the virtual bus with the node beside the daemon in one process (`rigd emulate
+--run`, hil-can.toml as shipped), and across processes through python-can's slcan interface
+and an emulated SLCAN adapter (pty).
 
 Scenario (the shipped configs): steps 0 -> 3 cm (tank 1) and 0 -> 2 cm (tank 2) at 1 s, 6 s.
 Bounds: after settling (3-6 s) RMS tracking error < 0.05 cm per tank; against the sim driver,
@@ -48,7 +49,7 @@ def sim_twin(cfg_path: str, sets: list[str]) -> dict:
     """The same scenario on the in-process sim driver (the emulator's plant; the firmware's
     with its ADC's quantisation), virtual clock."""
     cfg = load(cfg_path, sets)
-    emu = cfg.driver.emulator
+    emu = cfg.emulator
     plant = emu.firmware.sim_equivalent(emu.plant) if emu.device == "firmware" else emu.plant
     cfg = cfg.model_copy(update={"driver": plant,
                                  "loop": cfg.loop.model_copy(update={"clock": "virtual"})})
@@ -71,8 +72,9 @@ def test_hil_run_tracks_and_matches_sim(name: str, tmp_path: Path, request) -> N
     cfg = hil_config(name)
     log = tmp_path / "hil.mcap"
     sets = private_sets(name, str(tmp_path)) + [f"log.path='{log}'"]
-    if name == "can":  # the virtual bus is per process: the daemon starts the node itself
-        out = run_daemon(cfg, sets)
+    if name == "can":  # the virtual bus is per process: the node and the daemon in one
+        out = subprocess.run(rigd_args(["emulate"], cfg, sets) + ["--run", "--json"],
+                             capture_output=True, text=True, timeout=60, cwd=ROOT)
         emu_log = out.stderr
     else:
         with EmulatorProcess(cfg, sets) as emu:
@@ -113,7 +115,7 @@ def test_lab_register_map_runs_against_the_emulated_module():
                ['driver.host="127.0.0.1"', f"driver.port={free_port()}", "log.enabled=false",
                 "rig.duration_s=1.5", "loop.progress_s=0"])
     lines: list[str] = []
-    emu = make(cfg.driver, 2, log=lines.append)
+    emu = make(cfg.driver, 2, log=lines.append, emulator=cfg.emulator)
     emu.start()
     try:
         _, res = execute(cfg, progress=False, handle_signals=False)

@@ -28,10 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _sets(name: str, tmp: Path, *extra: str) -> list[str]:
-    sets = private_sets(name, str(tmp)) + list(extra)
-    if name == "can":  # the test plays the node itself, on the same virtual bus
-        sets.append("driver.emulator.in_process=false")
-    return sets
+    return private_sets(name, str(tmp)) + list(extra)  # can: the test plays the node itself
 
 
 def cfg_for(name: str, tmp: Path, *extra: str):
@@ -41,15 +38,15 @@ def cfg_for(name: str, tmp: Path, *extra: str):
 
 def run_with_fault(name: str, tmp: Path, mode: str, after_s: float = 1.2, *extra: str):
     """The HIL scenario with a fault from after_s (past the step at 1 s: pumps running)."""
-    cfg = cfg_for(name, tmp, f'driver.emulator.fault.mode="{mode}"',
-                  f"driver.emulator.fault.after_s={after_s}", "driver.emulator.watchdog_s=0.3",
+    cfg = cfg_for(name, tmp, f'emulator.fault.mode="{mode}"',
+                  f"emulator.fault.after_s={after_s}", "emulator.watchdog_s=0.3",
                   *extra)
     lines: list[str] = []
-    emu = make(cfg.driver, cfg.rig.tanks, log=lines.append)
+    emu = make(cfg.driver, cfg.rig.tanks, log=lines.append, emulator=cfg.emulator)
     emu.start()
     try:
         _, res = execute(cfg, progress=False, handle_signals=False)
-        deadline = time.monotonic() + cfg.driver.emulator.watchdog_s + 1.0
+        deadline = time.monotonic() + cfg.emulator.watchdog_s + 1.0
         while any(emu.rig.pumps) and time.monotonic() < deadline:
             time.sleep(0.02)  # the watchdog is the last line of defence
     finally:
@@ -111,10 +108,10 @@ def test_serial_resynchronises_after_a_burst_of_garbage(tmp_path):
 @pytest.mark.parametrize("name", ["modbus-tcp", "modbus-rtu"])
 def test_modbus_with_a_retry_rides_out_a_burst_of_junk(name, tmp_path):
     """One reply replaced by junk: with retries = 1 the re-sent request is answered."""
-    cfg = cfg_for(name, tmp_path, 'driver.emulator.fault.mode="burst"',
-                  "driver.emulator.fault.after_s=0.3", "rig.duration_s=1.5", "driver.retries=1")
+    cfg = cfg_for(name, tmp_path, 'emulator.fault.mode="burst"',
+                  "emulator.fault.after_s=0.3", "rig.duration_s=1.5", "driver.retries=1")
     lines: list[str] = []
-    emu = make(cfg.driver, cfg.rig.tanks, log=lines.append)
+    emu = make(cfg.driver, cfg.rig.tanks, log=lines.append, emulator=cfg.emulator)
     emu.start()
     try:
         loop, res = execute(cfg, progress=False, handle_signals=False)
@@ -141,14 +138,14 @@ REFUSED = [(p, m) for p, modes in FAULT_MODES.items() for m in FaultMode.__args_
 @pytest.mark.parametrize("name,mode", REFUSED, ids=[f"{p}-{m}" for p, m in REFUSED])
 def test_a_fault_the_protocol_cannot_inject_is_a_config_error(name, mode, tmp_path):
     with pytest.raises(ConfigError) as err:
-        cfg_for(name, tmp_path, f'driver.emulator.fault.mode="{mode}"')
+        cfg_for(name, tmp_path, f'emulator.fault.mode="{mode}"')
     supported = ", ".join(FAULT_MODES[name])
-    assert (f"driver.emulator.fault.mode = {mode!r}: a {name} device cannot inject it; "
+    assert (f"emulator.fault.mode: {mode!r}: a {name} device cannot inject it; "
             f"{name} supports: none, {supported}") in str(err.value)
 
 
 def test_rigd_emulate_refuses_such_a_fault_before_publishing(tmp_path):
-    sets = private_sets("serial", str(tmp_path)) + ['driver.emulator.fault.mode="exception"']
+    sets = private_sets("serial", str(tmp_path)) + ['emulator.fault.mode="exception"']
     out = subprocess.run(rigd_args(["emulate"], hil_config("serial"), sets), timeout=60,
                          capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 2 and "serial supports: none, silent" in out.stderr, out.stderr
@@ -214,7 +211,7 @@ def test_can_node_watchdog_zeroes_pumps_when_commands_stop(tmp_path):
 
     cfg = cfg_for("can", tmp_path)
     lines: list[str] = []
-    node = make(cfg.driver, 2, log=lines.append)
+    node = make(cfg.driver, 2, log=lines.append, emulator=cfg.emulator)
     node.start()
     drv = CanDriver(cfg.driver, 2)
     try:

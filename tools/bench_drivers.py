@@ -33,7 +33,7 @@ NAMES = ["sim", "serial", "firmware", "firmware-500k", "modbus-tcp", "modbus-rtu
 LADDER = [100, 150, 200, 300, 500, 1000, 2000, 5000, 10000, 20000]
 FAST = ROOT / "build" / "firmware-500000"  # the sketch built with BAUD=500000
 BASE = {"sim": "serial", "firmware-500k": "firmware"}  # row -> config/hil-BASE.toml
-SETS = {"firmware-500k": [f'driver.emulator.firmware.elf="{FAST}/rigdaq.elf"',
+SETS = {"firmware-500k": [f'emulator.firmware.elf="{FAST}/rigdaq.elf"',
                           "driver.baudrate=500000"]}
 
 
@@ -52,7 +52,7 @@ def config(name: str, link: list[str], *extra: str):
     cfg = load(hil_config(base),
                [*link, "log.enabled=false", "loop.progress_s=0", *SETS.get(name, []), *extra])
     if name == "sim":
-        cfg = cfg.model_copy(update={"driver": cfg.driver.emulator.plant})
+        cfg = cfg.model_copy(update={"driver": cfg.emulator.plant})
     return cfg
 
 

@@ -8,10 +8,9 @@ from typing import Annotated, Literal
 from pydantic import Field, StringConstraints, model_validator
 
 from rigd.control.bounds import CHANNELS, WAIT_S
-from rigd.control.params import At, ExactInt, Text
+from rigd.control.params import At, ExactInt, Params, Text
 from rigd.drivers.calibration import Channel, check_channels
 from rigd.drivers.can.frames import frame_lengths
-from rigd.drivers.emulators.config import EmulatedDriverConfig, EmulatorConfig
 
 
 NOTIFIER_POLL_S = 0.05  # the Notifier thread's recv timeout, and its pause after a bus error
@@ -43,7 +42,7 @@ def _pumps() -> list[CanSignal]:  # 1 mV per count
     return [CanSignal(id=0x201, start=2 * i, gain=0.001, lo=0.0, hi=12.0) for i in range(2)]
 
 
-class CanDriverConfig(EmulatedDriverConfig):
+class CanDriverConfig(Params):
 
     kind: Literal["can"] = "can"
     interface: Text = Field("socketcan", description="any python-can interface name: "
@@ -64,7 +63,6 @@ class CanDriverConfig(EmulatedDriverConfig):
     timeout_s: float = Field(0.1, gt=0.0, le=WAIT_S, description="no sensor frame for this "
                              "long is a link timeout, exit 3 (keep it below safety.stale_s); "
                              "at start: the node is absent; at most a minute")
-    emulator: EmulatorConfig = EmulatorConfig()
 
     def bus_kwargs(self) -> dict:
         """Keyword arguments for can.Bus (the driver's and the emulator's bus alike)."""
@@ -73,12 +71,8 @@ class CanDriverConfig(EmulatedDriverConfig):
             kw["bitrate"] = self.bitrate
         return kw
 
-    def fault_protocol(self) -> str:
-        return "can"
-
     def check_tanks(self, n: int) -> None:
         check_channels(self.levels, self.pumps, n)
-        self.emulator.check_tanks(n)
         if self.timeout_s < self.stale_s:
             raise At("timeout_s", f"must be >= driver.stale_s ({self.stale_s}), got "
                      f"{self.timeout_s}")

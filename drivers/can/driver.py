@@ -1,9 +1,6 @@
 """CAN driver: sensor frames arrive on python-can's Notifier thread and the freshest of each id
 is kept; read() uses it and flags it stale past `stale_s`; write() sends the command frames.
 
-With `driver.emulator.in_process = true` the driver starts the emulated node on the same bus
-inside this process first: python-can's `virtual` bus does not cross processes.
-
 python-can 4.6 facts this relies on: the Notifier's thread hands an exception of bus.recv to
 the listener's on_error and then calls recv again (so a dead adapter would spin it: on_error
 throttles); interfaces raise can.CanError subclasses, but slcan also lets pyserial's errors
@@ -13,7 +10,6 @@ the adapter first (which fails when the adapter is gone, before the port is clos
 
 from __future__ import annotations
 
-import sys
 import time
 from typing import Sequence
 
@@ -22,10 +18,6 @@ from ..base import (Driver, DriverConnectionError, DriverError, DriverProtocolEr
 from ..calibration import Calibration
 from . import frames
 from .config import NOTIFIER_POLL_S, CanDriverConfig
-
-
-def _stderr_log(msg: str) -> None:
-    print(f"rigd emulate (in-process): {msg}", file=sys.stderr, flush=True)
 
 
 class _Latest:
@@ -74,7 +66,6 @@ class CanDriver(Driver):
         self._lengths = frames.frame_lengths(self.pumps)  # the pump frames' layout, fixed
         self.bus = None
         self._notifier = None
-        self.emulator = None
         self._message = None
         self._can_error: tuple[type[BaseException], ...] = (OSError,)
         self._link_down = False  # a link failure was met (and raised, or logged by the loop)
@@ -85,14 +76,6 @@ class CanDriver(Driver):
         c = self.config
         self._message, self._can_error = can.Message, (can.CanError, OSError)
         self.listener.link_errors = self._can_error
-        if c.emulator.in_process:
-            from ..emulators.can_node import CanNodeEmulator
-
-            self.emulator = CanNodeEmulator(c, self.n, log=_stderr_log)  # stdout: the summary
-            try:
-                self.emulator.start()
-            except (can.CanError, OSError, ValueError) as exc:
-                raise DriverConnectionError(f"{c.where()}: in-process node: {exc}") from None
         try:
             self.bus = can.Bus(**c.bus_kwargs())
             self.bus.set_filters([{"can_id": i, "can_mask": 0x1FFFFFFF}
@@ -152,11 +135,11 @@ class CanDriver(Driver):
             pass  # best effort; the node's watchdog zeroes its pumps
 
     def close(self) -> None:
-        """Release the bus, the Notifier and an in-process node, all of them whatever fails. A
-        failure to shut the bus down is a DriverConnectionError, unless the link was already
-        known to be down (then it is that fault again, reported by the call that met it)."""
-        notifier, bus, emulator = self._notifier, self.bus, self.emulator
-        self._notifier = self.bus = self.emulator = None
+        """Release the bus and the Notifier. A failure to shut the bus down is a
+        DriverConnectionError, unless the link was already known to be down (then it is that
+        fault again, reported by the call that met it)."""
+        notifier, bus = self._notifier, self.bus
+        self._notifier = self.bus = None
         try:
             if notifier is not None:
                 notifier.stop(self.config.timeout_s + NOTIFIER_POLL_S)
@@ -165,6 +148,3 @@ class CanDriver(Driver):
         except self._can_error as exc:
             if not (self._link_down or self.listener.fault is not None):
                 raise DriverConnectionError(f"{self.config.where()}: shutdown: {exc}") from None
-        finally:
-            if emulator is not None:
-                emulator.stop()

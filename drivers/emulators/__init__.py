@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from .config import EmulatorConfig
 from .rig import Log, stdout_log
 
 
@@ -18,16 +19,18 @@ EMULATORS = {
 }
 
 
-def make(driver_cfg: Any, n: int, log: Log = stdout_log) -> Any:
-    """The emulator for a [driver] section (serial, modbus, can) and its emulator.device;
-    ValueError for other kinds and combinations."""
+def make(driver_cfg: Any, n: int, log: Log = stdout_log,
+         emulator: EmulatorConfig | None = None) -> Any:
+    """The emulator of the device behind a [driver] section (serial, modbus, can), played as
+    `emulator` ([emulator]; its defaults if None) says; ValueError for other kinds and
+    combinations."""
     from importlib import import_module
 
-    emu = getattr(driver_cfg, "emulator", None)
-    key = (driver_cfg.kind, getattr(emu, "device", "python"))
+    emu = emulator if emulator is not None else EmulatorConfig()
+    key = (driver_cfg.kind, emu.device)
     if key not in EMULATORS:
         have = ", ".join(f"{k} ({d})" for k, d in EMULATORS)
         raise ValueError(f"driver kind {key[0]!r} with emulator device {key[1]!r} has no "
                          f"device emulator; there are: {have}")
     module, cls = EMULATORS[key]
-    return getattr(import_module(f".{module}", __name__), cls)(driver_cfg, n, log)
+    return getattr(import_module(f".{module}", __name__), cls)(driver_cfg, emu, n, log)

@@ -15,13 +15,15 @@ from rigd.drivers.calibration import Calibration
 from rigd.drivers.can import frames
 from rigd.drivers.can.config import CanDriverConfig
 
+from .config import EmulatorConfig
 from .rig import EmulatedRig, Log, stdout_log
 
 
 class CanNodeEmulator:
-    def __init__(self, cfg: CanDriverConfig, n: int, log: Log = stdout_log) -> None:
-        self.cfg, self.n, self.log = cfg, n, log
-        self.rig = EmulatedRig(cfg.emulator, n, log)
+    def __init__(self, cfg: CanDriverConfig, emu: EmulatorConfig, n: int,
+                 log: Log = stdout_log) -> None:
+        self.cfg, self.emu, self.n, self.log = cfg, emu, n, log
+        self.rig = EmulatedRig(emu, n, log)
         self.levels, self.pumps = cfg.levels[:n], cfg.pumps[:n]
         self.cal = Calibration(self.levels, self.pumps)
         self._cmd_len = frames.frame_lengths(self.pumps)
@@ -44,7 +46,7 @@ class CanNodeEmulator:
 
             from .slcan_adapter import SlcanAdapter
 
-            self.bus = SlcanAdapter(Path(c.emulator.link or c.channel))
+            self.bus = SlcanAdapter(Path(self.emu.link or c.channel))
         else:
             try:
                 self.bus = can.Bus(**c.bus_kwargs())
@@ -54,7 +56,7 @@ class CanNodeEmulator:
         self._thread = threading.Thread(target=self._serve, name="emu-can", daemon=True)
         self._thread.start()
         self.log(f"CAN node on {c.where()}, sensor frames every "
-                 f"{c.emulator.frame_period_s * 1e3:g} ms; watchdog {c.emulator.watchdog_s:g} s; "
+                 f"{self.emu.frame_period_s * 1e3:g} ms; watchdog {self.emu.watchdog_s:g} s; "
                  "ready")
         return c.where()
 
@@ -68,7 +70,7 @@ class CanNodeEmulator:
         self.log(self.rig.summary())
 
     def _serve(self) -> None:
-        rig, period = self.rig, self.cfg.emulator.frame_period_s
+        rig, period = self.rig, self.emu.frame_period_s
         nxt = time.monotonic()
         while not self._stop.is_set():
             now = time.monotonic()

@@ -1,17 +1,17 @@
-"""The `[driver.emulator]` table: what `rigd emulate` plays behind a hardware driver.
-
-Ignored by the drivers themselves; it lives in the driver's section so one file F configures
-both ends of a HIL run (`rigd emulate --config F &` then `rigd --config F`).
+"""The `[emulator]` table: what `rigd emulate` plays behind a hardware driver, a test and
+rehearsal tool's own settings. No driver reads it and no driver starts an emulator; it sits in
+the same file as [driver] so one file F configures both ends of a HIL run (`rigd emulate
+--config F &` then `rigd --config F`, or `rigd emulate --config F --run` in one process).
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Callable, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field
 
 from rigd.control.bounds import WAIT_S, YEAR_S
-from rigd.control.params import Params, Text
+from rigd.control.params import At, Params, Text
 from rigd.drivers.sim.config import SimCoupling, SimDriverConfig
 
 from .firmware_config import FirmwareConfig
@@ -19,7 +19,7 @@ from .firmware_config import FirmwareConfig
 FaultMode = Literal["none", "silent", "lost", "garbage", "bad_checksum", "error", "burst",
                     "exception", "malformed"]
 
-# The faults each emulated device really injects, by protocol (driver_config.fault_protocol()).
+# The faults each emulated device really injects, by protocol (PROTOCOL).
 # A mode its protocol has no way to play is refused when the config is validated, so no
 # accepted mode is a silent no-op; tests/test_hil_faults.py runs every pair listed here.
 FAULT_MODES: dict[str, tuple[str, ...]] = {
@@ -63,35 +63,28 @@ class EmulatorConfig(Params):
     fault: FaultSpec = FaultSpec()
     frame_period_s: float = Field(0.01, ge=1e-4, le=1.0, description="CAN: the node sends its "
                                   "sensor frames this often, 0.1 ms to 1 s")
-    in_process: bool = Field(False, description="CAN only: the driver starts this emulator "
-                             "inside the daemon (python-can's virtual bus is per process)")
     device: Literal["python", "firmware"] = Field(
         "python", description="serial: 'firmware' runs the compiled tools/rigdaq sketch on an "
         "emulated AVR (simavr) in place of the Python emulation of the protocol")
     firmware: FirmwareConfig = FirmwareConfig()
 
-    def check_fault(self, protocol: str) -> None:
-        """ValueError unless the fault's mode is one a `protocol` device injects."""
-        mode, modes = self.fault.mode, FAULT_MODES[protocol]
-        if mode != "none" and mode not in modes:
-            raise ValueError(f"driver.emulator.fault.mode = {mode!r}: a {protocol} device "
-                             f"cannot inject it; {protocol} supports: none, {', '.join(modes)}")
-
-    def check_tanks(self, n: int) -> None:
+    def check(self, driver: Any, n: int) -> None:
+        """At (path inside [emulator]) unless this emulator can play `driver`'s device for n
+        tanks: its fault is one that device injects, its plant has the tanks."""
+        protocol = PROTOCOL.get(driver.kind)
+        mode = self.fault.mode
+        if protocol is not None and mode != "none":
+            name = protocol(driver, self)
+            if mode not in FAULT_MODES[name]:
+                raise At("fault.mode", f"{mode!r}: a {name} device cannot inject it; {name} "
+                         f"supports: none, {', '.join(FAULT_MODES[name])}")
         if len(self.plant.tanks) < n:
-            raise ValueError(f"driver.emulator.plant.tanks lists {len(self.plant.tanks)} "
-                             f"tank(s), rig.tanks is {n}")
+            raise At("plant.tanks", f"lists {len(self.plant.tanks)} tank(s), rig.tanks is {n}")
 
 
-class EmulatedDriverConfig(Params):
-    """Base of the [driver] models that have a device emulator (an `emulator` field): refuses,
-    at validation, a fault its protocol cannot inject."""
-
-    def fault_protocol(self) -> str:
-        """The FAULT_MODES key of this driver's device."""
-        raise NotImplementedError
-
-    @model_validator(mode="after")
-    def _fault_injectable(self) -> "EmulatedDriverConfig":
-        self.emulator.check_fault(self.fault_protocol())
-        return self
+# driver kind -> the FAULT_MODES key of the device emulated behind that driver
+PROTOCOL: dict[str, Callable[[Any, EmulatorConfig], str]] = {
+    "serial": lambda d, e: "firmware" if e.device == "firmware" else "serial",
+    "modbus": lambda d, e: f"modbus-{d.transport}",
+    "can": lambda d, e: "can",
+}

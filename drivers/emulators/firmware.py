@@ -24,6 +24,7 @@ from rigd.drivers.serial.config import SerialDriverConfig
 
 from . import avr as avr_mod
 from .pty_link import PublishedPty
+from .config import EmulatorConfig
 from .rig import EmulatedRig, Log, stdout_log
 
 ELF_BYTES = 16 << 20  # the MCU's flash is 32 kB; an ELF with its debug sections a few MB
@@ -59,16 +60,17 @@ def pwm_duty(mcu: avr_mod.Avr, channel: int) -> float:
 class FirmwareEmulator:
     """The serial DAQ board as a whole: firmware, MCU, wire, front end and rig."""
 
-    def __init__(self, cfg: SerialDriverConfig, n: int, log: Log = stdout_log) -> None:
-        fw = cfg.emulator.firmware
+    def __init__(self, cfg: SerialDriverConfig, emu: EmulatorConfig, n: int,
+                 log: Log = stdout_log) -> None:
+        fw = emu.firmware
         if len(fw.adc_channels) < n:
-            raise ValueError(f"driver.emulator.firmware.adc_channels lists "
+            raise ValueError(f"emulator.firmware.adc_channels lists "
                              f"{len(fw.adc_channels)} input(s), rig.tanks is {n}")
         self.cfg, self.fw, self.n, self.log = cfg, fw, n, log
-        self.link = Path(cfg.emulator.link or cfg.port)
+        self.link = Path(emu.link or cfg.port)
         self.elf = Path(fw.elf) if fw.elf else avr_mod.ELF
         self.mcu: avr_mod.Avr | None = None
-        self.rig = EmulatedRig(cfg.emulator, n, log, time_fn=self._mcu_time)
+        self.rig = EmulatedRig(emu, n, log, time_fn=self._mcu_time)
         self._pty: PublishedPty | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None

@@ -23,15 +23,17 @@ from rigd.drivers.modbus import registers
 from rigd.drivers.modbus.config import ModbusDriverConfig
 
 from .pty_link import LinkError, PublishedPty, close_pty, open_pty
+from .config import EmulatorConfig
 from .rig import EmulatedRig, Log, stdout_log
 
 READ_FC = (3, 4)
 
 
 class ModbusEmulator:
-    def __init__(self, cfg: ModbusDriverConfig, n: int, log: Log = stdout_log) -> None:
-        self.cfg, self.n, self.log = cfg, n, log
-        self.rig = EmulatedRig(cfg.emulator, n, log)
+    def __init__(self, cfg: ModbusDriverConfig, emu: EmulatorConfig, n: int,
+                 log: Log = stdout_log) -> None:
+        self.cfg, self.emu, self.n, self.log = cfg, emu, n, log
+        self.rig = EmulatedRig(emu, n, log)
         self.levels, self.pumps = cfg.levels[:n], cfg.pumps[:n]
         self.cal = Calibration(self.levels, self.pumps)
         self._loop = asyncio.new_event_loop()
@@ -118,7 +120,7 @@ class ModbusEmulator:
         await self._server.serve_forever(background=True)
         self._dog = self._loop.create_task(self._watchdog())
         self.log(f"modbus {where}, device id {c.device_id}; watchdog "
-                 f"{c.emulator.watchdog_s:g} s; ready")
+                 f"{self.emu.watchdog_s:g} s; ready")
         self._ready.set()
 
     async def _watchdog(self) -> None:
@@ -143,7 +145,7 @@ class ModbusEmulator:
         if c.transport == "tcp":
             _check_port_free(c.port)
         else:
-            self._relay = _PtyRelay(Path(c.emulator.link or c.serial_port))
+            self._relay = _PtyRelay(Path(self.emu.link or c.serial_port))
         self._thread = threading.Thread(target=self._run, name="emu-modbus", daemon=True)
         self._thread.start()
         self._ready.wait(10.0)

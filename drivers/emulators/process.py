@@ -96,7 +96,7 @@ def private_sets(name: str, tmp: str) -> list[str]:
         return [f'driver.serial_port="{tmp}/rtu"']
     if name == "can-slcan":  # hil-can.toml across processes: an emulated SLCAN adapter on a pty
         return ['driver.interface="slcan"', f'driver.channel="{tmp}/can"',
-                "driver.options={sleep_after_open=0}", "driver.emulator.in_process=false"]
+                "driver.options={sleep_after_open=0}"]
     return [f'driver.channel="rigd-hil-{tag}"']
 
 

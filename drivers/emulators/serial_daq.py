@@ -14,6 +14,7 @@ from rigd.drivers.serial import protocol
 from rigd.drivers.serial.config import SerialDriverConfig
 
 from .pty_link import PublishedPty
+from .config import EmulatorConfig
 from .rig import EmulatedRig, Log, stdout_log
 
 VERSION = "1"
@@ -22,11 +23,12 @@ VERSION = "1"
 class SerialDaqEmulator:
     """Answers I/R/W requests from its plant; zeroes its pumps when commands stop."""
 
-    def __init__(self, cfg: SerialDriverConfig, n: int, log: Log = stdout_log) -> None:
-        self.cfg, self.n, self.log = cfg, n, log
-        self.rig = EmulatedRig(cfg.emulator, n, log)
+    def __init__(self, cfg: SerialDriverConfig, emu: EmulatorConfig, n: int,
+                 log: Log = stdout_log) -> None:
+        self.cfg, self.emu, self.n, self.log = cfg, emu, n, log
+        self.rig = EmulatedRig(emu, n, log)
         self.cal = Calibration(cfg.levels[:n], cfg.pumps[:n])
-        self.link = Path(cfg.emulator.link or cfg.port)
+        self.link = Path(emu.link or cfg.port)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._pty: PublishedPty | None = None
@@ -40,7 +42,7 @@ class SerialDaqEmulator:
         self._thread = threading.Thread(target=self._serve, name="emu-serial", daemon=True)
         self._thread.start()
         self.log(f"serial DAQ on {self._pty.name}, published at {self.link}; watchdog "
-                 f"{self.cfg.emulator.watchdog_s:g} s; ready")
+                 f"{self.emu.watchdog_s:g} s; ready")
         return str(self.link)
 
     def stop(self) -> None:

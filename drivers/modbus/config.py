@@ -11,9 +11,8 @@ from typing import Annotated, Literal
 from pydantic import Field, model_validator
 
 from rigd.control.bounds import CHANNELS, REQUEST_S, RETRIES
-from rigd.control.params import At, ExactInt, Text
+from rigd.control.params import At, ExactInt, Params, Text
 from rigd.drivers.calibration import Channel, check_channels
-from rigd.drivers.emulators.config import EmulatedDriverConfig, EmulatorConfig
 from rigd.drivers.modbus import registers
 
 RegType = Literal["int16", "uint16", "int32", "uint32", "float32"]
@@ -50,7 +49,7 @@ def _pumps() -> list[OutputPoint]:
     return [OutputPoint(address=10 + i, gain=0.001, lo=0.0, hi=12.0) for i in range(2)]
 
 
-class ModbusDriverConfig(EmulatedDriverConfig):
+class ModbusDriverConfig(Params):
 
     kind: Literal["modbus"] = "modbus"
     transport: Literal["tcp", "rtu"] = "tcp"
@@ -71,10 +70,6 @@ class ModbusDriverConfig(EmulatedDriverConfig):
                          "at most 10")
     levels: list[InputPoint] = Field(default_factory=_levels, max_length=CHANNELS)
     pumps: list[OutputPoint] = Field(default_factory=_pumps, max_length=CHANNELS)
-    emulator: EmulatorConfig = EmulatorConfig()
-
-    def fault_protocol(self) -> str:
-        return f"modbus-{self.transport}"
 
     @model_validator(mode="after")
     def _address(self) -> "ModbusDriverConfig":
@@ -87,7 +82,6 @@ class ModbusDriverConfig(EmulatedDriverConfig):
 
     def check_tanks(self, n: int) -> None:
         check_channels(self.levels, self.pumps, n)
-        self.emulator.check_tanks(n)
 
     def link_fault_bound_s(self) -> float:
         """Worst-case wall time from the module dying (unplugged, killed, hung) to the driver

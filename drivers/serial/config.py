@@ -7,9 +7,8 @@ from typing import Literal
 from pydantic import Field
 
 from rigd.control.bounds import CHANNELS, REQUEST_S, RETRIES
-from rigd.control.params import Text
+from rigd.control.params import Params, Text
 from rigd.drivers.calibration import Channel, check_channels
-from rigd.drivers.emulators.config import EmulatedDriverConfig, EmulatorConfig
 
 
 def _levels() -> list[Channel]:  # 10-bit ADC, 0-1023 counts = 0-30 cm (firmware default)
@@ -20,7 +19,7 @@ def _pumps() -> list[Channel]:  # 12-bit DAC, 0-4095 counts = 0-12 V
     return [Channel(gain=12.0 / 4095, lo=0.0, hi=12.0) for _ in range(2)]
 
 
-class SerialDriverConfig(EmulatedDriverConfig):
+class SerialDriverConfig(Params):
 
     kind: Literal["serial"] = "serial"
     port: Text = Field(description="serial device path (or a pyserial URL); required: rigd "
@@ -38,10 +37,6 @@ class SerialDriverConfig(EmulatedDriverConfig):
                                   description="AI counts -> cm, one per tank")
     pumps: list[Channel] = Field(default_factory=_pumps, max_length=CHANNELS,
                                  description="V -> AO counts, one per tank")
-    emulator: EmulatorConfig = EmulatorConfig()
-
-    def fault_protocol(self) -> str:
-        return "firmware" if self.emulator.device == "firmware" else "serial"
 
     def link_fault_bound_s(self) -> float:
         """Worst-case wall time from the device dying (unplugged, killed, hung) to the driver
@@ -53,4 +48,3 @@ class SerialDriverConfig(EmulatedDriverConfig):
 
     def check_tanks(self, n: int) -> None:
         check_channels(self.levels, self.pumps, n)
-        self.emulator.check_tanks(n)

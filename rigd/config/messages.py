@@ -25,6 +25,9 @@ def show_path(path: Sequence[str | int]) -> str:
                   f".{p}" if BARE.fullmatch(p) else f".{json.dumps(p)}" for p in path)
     return out.removeprefix(".")
 
+UNKNOWN_KIND = "?"  # the union tag of a section whose kind nothing registered ([driver])
+
+
 def _loc(loc: tuple, raw: dict) -> list[str | int]:
     """Field path of an error location, without pydantic's union tags and validator wrappers
     (controller.ablsmc.C, not controller.ablsmc.function-after[...].C)."""
@@ -39,8 +42,8 @@ def _loc(loc: tuple, raw: dict) -> list[str | int]:
                                                                     node.get("method")):
             continue  # discriminator tag, not a key
         if isinstance(node, dict) and part not in node and (
-                part in ("builtin", "plugin") or part.startswith(("function-", "tagged"))):
-            continue  # the driver section's builtin/plugin tag, or a validator wrapper
+                part == UNKNOWN_KIND or part.startswith(("function-", "tagged"))):
+            continue  # the unknown kind's tag, or a validator wrapper
         out.append(part)
         node = node.get(part) if isinstance(node, dict) else None
     return out

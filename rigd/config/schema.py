@@ -23,9 +23,11 @@ from rigd.control.controllers.open_loop import OpenLoopGains, PumpSignal
 from rigd.control.model import TankModel
 from rigd.control.params import At, ExactInt, Params, ordered
 from rigd.control.signal_spec import PaperSpec, SignalSpec, constant_if_number, within
+from rigd.drivers.emulators.config import EmulatorConfig
 from rigd.drivers.sim.config import SimDriverConfig
 
 from ..api.config import ApiConfig, ScheduledCommand, check_schedule
+from .messages import UNKNOWN_KIND
 from .run_meta import RunMeta
 from ..safety.config import SafetyConfig
 from ..service.state_config import StateConfig
@@ -198,17 +200,14 @@ class UnknownDriverConfig(BaseModel):
         return self
 
 
-_UNKNOWN = "?"  # the tag of a kind no driver registered
-
-
 def _driver_tag(v: Any) -> str:
     kind = v.get("kind") if isinstance(v, dict) else getattr(v, "kind", None)
-    return kind if isinstance(kind, str) and kind in DRIVER_KINDS else _UNKNOWN
+    return kind if isinstance(kind, str) and kind in DRIVER_KINDS else UNKNOWN_KIND
 
 
 # one member per registered kind (built-ins and plugins alike), chosen by `kind`
 AnyDriverConfig = Annotated[Union[tuple(Annotated[m, Tag(k)] for k, m in DRIVER_KINDS.items())
-                                  + (Annotated[UnknownDriverConfig, Tag(_UNKNOWN)],)],
+                                  + (Annotated[UnknownDriverConfig, Tag(UNKNOWN_KIND)],)],
                             Discriminator(_driver_tag)]
 
 
@@ -258,12 +257,37 @@ class Config(Params):
     state: StateConfig = StateConfig()
     driver: AnyDriverConfig = SimDriverConfig()
     api: ApiConfig = ApiConfig()
+    emulator: EmulatorConfig | None = Field(None, description="[emulator]: what `rigd emulate` "
+                                            "plays behind [driver] (HIL tests, rehearsals); "
+                                            "the daemon never reads it")
     commands: list[ScheduledCommand] = Field(default_factory=list, description="[[commands]]: "
                                              "live commands at set rig times (rigd.api)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _emulator_moved(cls, raw: Any, info: ValidationInfo) -> Any:
+        """[driver.emulator] was the emulator's table before it had its own: a log's stored
+        config moves it, a user's file is told where it went."""
+        driver = raw.get("driver") if isinstance(raw, dict) else None
+        if not (isinstance(driver, dict) and "emulator" in driver):
+            return raw
+        if not (info.context or {}).get(STORED):
+            raise At("driver.emulator", "moved: the emulator's settings are the top-level "
+                     "[emulator] table (rename [driver.emulator] to [emulator], "
+                     "--set driver.emulator.X to --set emulator.X); a driver reads none of them")
+        raw = {**raw, "driver": {k: v for k, v in driver.items() if k != "emulator"}}
+        stored = driver["emulator"] if isinstance(driver["emulator"], dict) else {}
+        emulator = {k: v for k, v in stored.items() if k != "in_process"}  # no driver starts one
+        return {**raw, "emulator": raw.get("emulator", emulator)}
 
     @model_validator(mode="after")
     def _consistent(self, info: ValidationInfo) -> "Config":
         n = self.rig.tanks
+        if self.emulator is not None:
+            try:
+                self.emulator.check(self.driver, n)
+            except At as exc:
+                raise At(".".join(("emulator", *exc.path)), str(exc)) from None
         if len(self.model.x0) < n:
             raise At("model.x0", f"needs {n} level(s) (rig.tanks), has {len(self.model.x0)}")
         if hasattr(self.driver, "check_tanks"):  # the driver has what n tanks need
