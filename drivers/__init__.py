@@ -35,8 +35,8 @@ def _has_config_model(cls: type[Driver]) -> str | None:
     model = cls.config_model
     if not (isinstance(model, type) and issubclass(model, BaseModel)
             and "kind" in model.model_fields):
-        return (f"its config_model is {model!r}, not a pydantic model with a `kind` field "
-                f"(its [driver] section's keys)")
+        return ("its config_model is not a pydantic model with a `kind` field (the model of "
+                "its [driver] section)")
     return None
 
 

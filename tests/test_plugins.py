@@ -45,12 +45,20 @@ BROKEN = [  # (group, source of the entry point's module, what the one-line erro
      "does not load: ImportError: no such vendor library"),
     ("rigd.controllers", "raise ImportError('no such vendor library')",
      "does not load: ImportError: no such vendor library"),
-    ("rigd.drivers", "BAD = 42", "gives 42, not a subclass of rigd.drivers.base.Driver"),
-    ("rigd.controllers", "BAD = 42", "gives 42, not a rigd.control.controllers.base.Law"),
+    ("rigd.drivers", "BAD = 42", "gives a builtins.int, not a subclass of "
+     "rigd.drivers.base.Driver of that kind"),
+    ("rigd.controllers", "BAD = 42", "gives a builtins.int, not a "
+     "rigd.control.controllers.base.Law of that kind"),
     ("rigd.drivers", "from rigd.drivers.base import Driver\n"
-     "class BAD(Driver):\n    kind = 'bad'\n", "its config_model is None, not a pydantic model"),
+     "class BAD(Driver):\n    kind = 'bad'\n",
+     "gives rigd_bad.BAD: its config_model is not a pydantic model with a `kind` field"),
     ("rigd.drivers", "from rigd.drivers.sim.driver import SimDriver as BAD",
-     "not a subclass of rigd.drivers.base.Driver of that kind"),  # kind "sim", named "bad"
+     "gives rigd.drivers.sim.driver.SimDriver, not a subclass"),  # its kind is "sim", not "bad"
+    ("rigd.controllers", "class Hostile:\n    def __repr__(self): raise RuntimeError('x')\n"
+     "    @property\n    def kind(self): raise RuntimeError('no kind\\nsecond line')\n"
+     "BAD = Hostile()", "gives a rigd_bad.Hostile, not a rigd.control.controllers.base.Law"),
+    ("rigd.drivers", "raise RuntimeError('line one\\nline two')",
+     "does not load: RuntimeError: line one\\nline two"),  # one line: say() escapes it
 ]
 
 

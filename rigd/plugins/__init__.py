@@ -11,6 +11,8 @@ import importlib
 from importlib.metadata import entry_points
 from typing import Any, Callable, Generic, TypeVar
 
+from ..console import shown
+
 T = TypeVar("T")
 
 
@@ -59,14 +61,29 @@ class Registry(Generic[T]):
                 found = ep.load()
             except Exception as exc:  # noqa: BLE001 - a third party's import, reported whole
                 raise self.error(f"{self.what} kind {kind!r}: {where} does not load: "
-                                 f"{type(exc).__name__}: {exc}") from None
-        base = f"{self.base.__module__}.{self.base.__qualname__}"
+                                 f"{type(exc).__name__}: {shown(str(exc), 300)}") from None
+        try:
+            problem = self._problem(kind, found)
+        except Exception as exc:  # noqa: BLE001 - a third party's attribute that raises
+            problem = f"cannot be checked: {type(exc).__name__}: {shown(str(exc), 300)}"
+        if problem:
+            raise self.error(f"{self.what} kind {kind!r}: {where} {problem}")
+        return found
+
+    def _problem(self, kind: str, found: Any) -> str | None:
+        """What is wrong with `found` as the entry of `kind`, or None."""
         is_base = (isinstance(found, type) and issubclass(found, self.base) if self.subclass
                    else isinstance(found, self.base))
         if not is_base or getattr(found, "kind", None) != kind:
-            raise self.error(f"{self.what} kind {kind!r}: {where} gives {found!r}, not a "
-                             f"{'subclass of ' if self.subclass else ''}{base} of that kind")
+            return (f"gives {_named(found)}, not a {'subclass of ' if self.subclass else ''}"
+                    f"{_named(self.base)} of that kind")
         problem = self.check(found) if self.check is not None else None
-        if problem:
-            raise self.error(f"{self.what} kind {kind!r}: {where}: {problem}")
-        return found
+        return f"gives {_named(found)}: {problem}" if problem else None
+
+
+def _named(obj: Any) -> str:
+    """A class or function by its dotted name, anything else as an instance of its type: never
+    the object's own repr, which a third party writes."""
+    if isinstance(obj, type) or callable(obj) and hasattr(obj, "__qualname__"):
+        return f"{getattr(obj, '__module__', '?')}.{obj.__qualname__}"
+    return f"a {_named(type(obj))}"
