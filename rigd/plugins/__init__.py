@@ -19,8 +19,8 @@ T = TypeVar("T")
 class Registry(Generic[T]):
     """Kinds of one sort of plugin: `builtin` (kind -> "module:attribute", read when first
     asked, so a line added before then counts) and the entry points of `group`. An entry must
-    be a `base` (an instance, or a subclass when `base` is a class of classes: drivers) whose
-    `kind` is its name, and pass `check` (None, or what is wrong); else `error` is raised."""
+    be an instance of `base` (laws), or a subclass of it if `subclass` (drivers), whose `kind`
+    is its name, and pass `check` (None, or what is wrong); else `error` is raised."""
 
     def __init__(self, what: str, group: str, builtin: dict[str, str], base: type,
                  error: type[Exception], check: Callable[[Any], str | None] | None = None,
