@@ -1,4 +1,4 @@
-"""`[driver.emulator.firmware]`: the board behind `device = "firmware"` (serial only), i.e.
+"""`[emulator.firmware]`: the board behind `device = "firmware"` (serial only), i.e.
 the compiled tools/rigdaq sketch on an emulated ATmega328P (simavr) and the analog front end
 between it and the simulated rig. Defaults: an Arduino Uno on 5 V, the wiring of
 docs/firmware.md, and the serial driver's default calibration (1023 counts = 30 cm, 4095
