@@ -99,14 +99,16 @@ def test_a_tcp_client_that_trickles_blank_lines_is_cut_at_the_hello_deadline(tmp
 def test_out_of_file_descriptors_is_said_once_and_the_owner_stops_it(tmp_path):
     with _daemon(tmp_path) as d:
         tcp, web = _ports(d)
-        n = fds(d.proc.pid) + 6  # a few to spare: the budgets do not fit
-        subprocess.run(["prlimit", f"--pid={d.proc.pid}", f"--nofile={n}:{n}"], check=True,
+        with d.client() as c:  # the gateway holds the strangers' connections, not the daemon
+            gw = c.call("status")["endpoint"]["gateway"]["pid"]
+        n = fds(gw) + 6  # a few to spare: the budgets do not fit
+        subprocess.run(["prlimit", f"--pid={gw}", f"--nofile={n}:{n}"], check=True,
                        timeout=30)
         nobody = hostile(tcp, web, 30, churn_ms=2000)
         try:
             _held(nobody)
-            end = time.monotonic() + 30  # a loaded machine: the daemon takes them a few a round
-            while fds(d.proc.pid) < n and time.monotonic() < end:
+            end = time.monotonic() + 30  # a loaded machine: the gateway may be slow to take them
+            while fds(gw) < n and time.monotonic() < end:
                 time.sleep(0.1)
             time.sleep(2.0)  # at the limit: asyncio retries a failed accept each second
         finally:

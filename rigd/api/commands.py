@@ -177,6 +177,10 @@ class Controls:
             raise Invalid(f"{method!r} is not an internal command")
         return self._queue(method, params, by, None)
 
+    def notice(self, severity: str, code: str, message: str) -> None:
+        """An event from another thread (the API gateway's end), logged at the next tick."""
+        self._queue("notice", (severity, code, message), "rigd", None)
+
     def _queue(self, method: str, params: Any, by: str, reply: Reply | None) -> Pending:
         if len(self.inbox) >= MAX_QUEUE:
             raise Busy(f"{MAX_QUEUE} commands already wait for the loop")
@@ -221,6 +225,8 @@ class Controls:
             self.loop.event(t, "error", "command_failed", why)
             if reply is not None:
                 reply(None, RuntimeError(why))
+            return
+        if result is None:  # a notice: its own event, not a command
             return
         self.applied += 1
         self.loop.event(t, "info", f"cmd_{method}", f"by {by}: {_dump(params)}")
@@ -616,9 +622,14 @@ def _retune(c: Controls, p, t: float, by: str) -> dict:
     return p.apply(c, t)  # prepared off the loop (rigd.service.reload.Retune)
 
 
-INTERNAL = frozenset({"retune"})  # queued by rigd itself (Controls.internal), never by a client
-APPLY: dict[str, Callable[[Controls, Any, float, str], dict]] = {
+def _notice(c: Controls, p: tuple[str, str, str], t: float, by: str) -> None:
+    c.loop.event(t, *p)
+
+
+# queued by rigd itself (Controls.internal, Controls.notice), never by a client
+INTERNAL = frozenset({"retune", "notice"})
+APPLY: dict[str, Callable[[Controls, Any, float, str], dict | None]] = {
     "set_reference": _set_reference, "set_gains": _set_gains,
     "switch_controller": _switch_controller, "manual": _manual, "auto": _auto, "hold": _hold,
-    "resume": _resume, "stop": _stop, "mark": _mark, "retune": _retune,
+    "resume": _resume, "stop": _stop, "mark": _mark, "retune": _retune, "notice": _notice,
 }

@@ -1,5 +1,6 @@
-"""The control endpoint's thread: asyncio serving JSON-RPC lines on the Unix socket (and, when
-configured, loopback TCP with a token, and the operator page).
+"""The control endpoint's thread: asyncio serving JSON-RPC lines on the Unix socket; loopback
+TCP with a token and the operator page, when configured, are the gateway process's
+(rigd.api.gateway), which forwards only authenticated traffic to this socket.
 
 The sockets are bound by open(), before the rig is touched (a bad socket directory is a config
 error, exit 2); serving starts with start(controls). Nothing here blocks the loop: commands go
@@ -10,21 +11,22 @@ connection cut, requests beyond api.rate_per_s get an error and a sustained floo
 client that does not read loses its stream samples and is cut off when even a reply cannot be
 buffered.
 
-What a client takes before it is authenticated has a budget of its own: a TCP connection that
-has not said hello holds one of api.max_pending slots, for HELLO_TIMEOUT_S at most from its
-connect, and only hello moves it to api.max_clients (the authenticated: the Unix socket's and
-TCP's after hello). The owner (the daemon's uid, or root, from another process) has OWNER_SLOTS
-more on the Unix socket that nobody else can take, so its status, hold and stop always find a
-slot. The page bounds its own connections (web.app). An error on the endpoint's event loop (an
-accept that finds no file descriptor: EMFILE) is counted and said once, never a traceback. A churn of connections keeps the tick's
-slack too: the event loop's selector is gated (gate.GatedSelector) and a listener accepts
-ACCEPTS connections a round.
+What a client takes before it is authenticated is the gateway's: a TCP connection that has
+not said hello holds one of its api.max_pending slots, and the daemon's Python sees the
+connection only after hello with the token, when it takes one of api.max_clients (the
+authenticated: the Unix socket's and TCP's after hello). A connection from the gateway begins
+with a header line naming the peer behind it. The owner (the daemon's uid, or root, from
+another process that is not the gateway) has OWNER_SLOTS more on the Unix socket that nobody
+else can take, so its status, hold and stop always find a slot. An error on the endpoint's event
+loop (an accept that finds no file descriptor: EMFILE) is counted and said once, never a
+traceback. A churn of connections keeps the tick's slack too: the event loop's selector is gated
+(gate.GatedSelector) and the listener accepts ACCEPTS connections a round.
 """
 
 from __future__ import annotations
 
 import asyncio
-import hmac
+import json
 import os
 import secrets
 import socket
@@ -34,33 +36,35 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..console import shown
+from ..console import say, shown
 from . import protocol as rpc
 from .commands import Busy, Controls
 from .gate import GatedSelector, TickGate
 from .faults import Faults
+from .gateway import Gateway
 from .methods import METHODS, Invalid, parse
 from .paths import (QUEUE, EndpointError, default_socket, group_id, listen_loopback,
                     listen_unix, private_dir, read_token, service_dir, service_group)
 
 APPLY_TIMEOUT_S = 5.0  # a command the loop has not taken by then is dropped, and said so
-HELLO_TIMEOUT_S = 5.0  # from connect, however the client spends it
+HEADER_TIMEOUT_S = 5.0  # the gateway's header line, from its connect
 OWNER_SLOTS = 2
 FD_BASE = 128  # the daemon's file descriptors besides its clients' (log, driver, pipes, Python)
 NAME_CHARS = 100  # a client's name as the log and the terminals show it (hello)
 STREAM_BUFFER = 64 * 1024  # a subscriber with this much unsent loses samples (counted)
 MAX_BUFFER = 1024 * 1024  # a client with this much unsent is cut off
 FLOOD = 3.0  # over-rate requests in a row, in seconds of the allowed rate, before the cut
-ACCEPTS = 2  # connections a listener accepts per round of the loop (asyncio's: its backlog,
+ACCEPTS = 2  # connections the listener accepts per round of the loop (asyncio's: its backlog,
 # 100): a churn of connects is taken a few at a time, between the ticks (gate.GatedSelector)
 
 
 def fds_needed(api) -> int:
-    """File descriptors a daemon with these [api] budgets may hold: each budget full, and
-    the rest of the daemon (config/systemd/rigd.service's LimitNOFILE has room for the most)."""
+    """File descriptors a daemon or its gateway (which inherits the limit) with these [api]
+    budgets may hold: each budget full, and the rest of the daemon
+    (config/systemd/rigd.service's LimitNOFILE has room for the most)."""
     # a page's connection, and its end of the daemon's socket for the live view
     web = 2 * api.web_max_connections if api.web_port is not None else 0
-    return FD_BASE + api.max_clients + OWNER_SLOTS + api.max_pending + web
+    return FD_BASE + 2 * api.max_clients + OWNER_SLOTS + api.max_pending + web
 
 
 def fd_room(api) -> None:
@@ -104,25 +108,25 @@ class Endpoint:
             self.path = service_dir() / "rigd.sock"
             gid = service_group(self.path.parent, gid)
         self.token = read_token(api.token_file) if api.token_file else None
-        self._socks: list[tuple[str, socket.socket]] = []
         us, self._inode = listen_unix(self.path, 0o660 if gid is not None else 0o600, gid, QUEUE)
         us.setblocking(False)
-        self._socks.append(("unix", us))
+        self._unix = us
+        self._tcp = self._web = None
         try:
             if api.tcp_port is not None:
-                self._socks.append(("tcp", listen_loopback(api.tcp_port)))
-            self._web = listen_loopback(api.web_port) if api.web_port is not None else None
+                self._tcp = listen_loopback(api.tcp_port)
+            if api.web_port is not None:
+                self._web = listen_loopback(api.web_port)
         except EndpointError:
-            for _, sk in self._socks:
-                sk.close()
+            self._close_listeners()
             self._unlink()
             raise
         self.web_token = self.token or secrets.token_urlsafe(24)
-        self.tcp_port = (self._socks[1][1].getsockname()[1] if api.tcp_port is not None
-                         else None)
+        self.tcp_port = self._tcp.getsockname()[1] if self._tcp is not None else None
+        self.web_port = self._web.getsockname()[1] if self._web is not None else None
+        self.gateway: Gateway | None = None
         self.controls: Controls | None = None
         self.clients = 0  # authenticated connections (api.max_clients, OWNER_SLOTS)
-        self.pending = 0  # TCP connections before hello (api.max_pending)
         self.turned_away = 0  # connections closed at once: their budget was full
         self.faults: dict[str, int] = {}  # the event loop's errors by kind (Faults)
         self.refused = 0  # requests refused here (malformed, invalid, busy, too large)
@@ -145,26 +149,69 @@ class Endpoint:
         if not self._ready.wait(timeout_s) or self._error is not None:
             self.close()
             raise EndpointError(f"api: the endpoint did not start: {self._error}")
+        if self._tcp is not None or self._web is not None:
+            self._start_gateway()
+
+    def _start_gateway(self) -> None:
+        """The gateway takes the TCP and page listeners (the daemon keeps no copy)."""
+        cfg = self.cfg
+        try:
+            self.gateway = Gateway(self.path, {
+                "token": self.token, "web_token": self.web_token,
+                "max_pending": cfg.max_pending, "web_max_connections": cfg.web_max_connections,
+            }, self._tcp, self._web, self._gateway_died)
+        finally:
+            self._close_listeners()
+        if self.web_port is not None:
+            self.controls.page_url = (f"http://127.0.0.1:{self.web_port}/"
+                                      f"?token={self.web_token}")
+
+    def _gateway_died(self, why: str) -> None:
+        """On the gateway's watcher thread: said now, and an event in the log."""
+        say(f"rigd: api: {why}")
+        try:
+            self.controls.notice("error", "api_gateway_died", why)
+        except Busy:
+            pass  # the command queue is full: stderr has it
+
+    def _close_listeners(self) -> None:
+        for s in (self._tcp, self._web):
+            if s is not None:
+                s.close()
 
     def describe(self) -> str:
         out = f"control socket {self.path}"
         if self.tcp_port is not None:
             out += f", tcp 127.0.0.1:{self.tcp_port} (token)"
-        if self._web is not None:
-            out += f", operator page http://127.0.0.1:{self._web.getsockname()[1]}/ (token)"
+        if self.web_port is not None:
+            out += f", operator page http://127.0.0.1:{self.web_port}/ (token)"
+        if self.gateway is not None:
+            out += f" (gateway pid {self.gateway.pid})"
         return out
+
+    def totals(self) -> dict[str, int]:
+        """The endpoint's counts with its gateway's: what status and the last event say."""
+        g = self.gateway.counts if self.gateway is not None else {}
+        return {"clients": self.clients, "pending": g.get("pending", 0),
+                "turned_away": (self.turned_away + g.get("turned_away", 0)
+                                + g.get("page_turned_away", 0)),
+                "cut": self.cut + g.get("cut", 0), "refused": self.refused + g.get("refused", 0),
+                "loop_errors": sum(self.faults.values()) + g.get("loop_errors", 0)}
 
     def counts(self) -> str:
         c = self.controls
         applied, rejected = (c.applied, c.rejected) if c is not None else (0, 0)
-        return (f"endpoint closed: {applied} command(s) applied, {rejected + self.refused} "
-                f"request(s) rejected, {self.cut} connection(s) cut off, {self.turned_away} "
+        n = self.totals()
+        return (f"endpoint closed: {applied} command(s) applied, {rejected + n['refused']} "
+                f"request(s) rejected, {n['cut']} connection(s) cut off, {n['turned_away']} "
                 f"turned away (budget full)")
 
     def close(self, timeout_s: float = 3.0) -> None:
         """Remove the socket file, then stop serving (clients are disconnected): while the
         file is there a connect succeeds."""
         self._unlink()
+        if self.gateway is not None:
+            self.gateway.close()
         loop, stop = self._loop, self._stop
         if loop is not None and stop is not None:
             try:
@@ -173,10 +220,8 @@ class Endpoint:
                 pass  # already closed
         if self._thread is not None:
             self._thread.join(timeout_s)
-        for _, s in self._socks:
-            s.close()
-        if self._web is not None:
-            self._web.close()
+        self._unix.close()
+        self._close_listeners()
 
     def _unlink(self) -> None:
         try:
@@ -201,45 +246,26 @@ class Endpoint:
 
     async def _main(self) -> None:
         self._stop = asyncio.Event()
-        servers = []
-        for kind, s in self._socks:
-            def handler(r, w, kind=kind):
-                return self._client(r, w, kind)
-            if kind == "unix":
-                servers.append(await asyncio.start_unix_server(
-                    handler, sock=s, limit=rpc.MAX_LINE + 1, backlog=ACCEPTS))
-            else:
-                servers.append(await asyncio.start_server(
-                    handler, sock=s, limit=rpc.MAX_LINE + 1, backlog=ACCEPTS))
-            s.listen(QUEUE)
-        runner = None
-        if self._web is not None:
-            from .web.app import start_site
-
-            runner = await start_site(self._web, self.path, self.web_token,
-                                      self.cfg.web_max_connections, ACCEPTS)
-            self._web.listen(QUEUE)
-            port = self._web.getsockname()[1]
-            self.controls.page_url = f"http://127.0.0.1:{port}/?token={self.web_token}"
+        server = await asyncio.start_unix_server(self._client, sock=self._unix,
+                                                 limit=rpc.MAX_LINE + 1, backlog=ACCEPTS)
+        self._unix.listen(QUEUE)
         keeper = asyncio.get_running_loop().create_task(self._keep_recent())
         self._ready.set()
         await self._stop.wait()
         keeper.cancel()
-        for srv in servers:
-            srv.close()
+        server.close()
         for t in list(self._tasks):
             t.cancel()
         if self._tasks:
             await asyncio.wait(self._tasks, timeout=1.0)
-        if runner is not None:
-            await runner.close()
 
-    async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter,
-                      kind: str) -> None:
+    async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         task = asyncio.current_task()
         self._tasks.add(task)
-        conn = _Conn(self, reader, writer, kind)
+        conn = _Conn(self, reader, writer)
         try:
+            if conn.via_gateway and not await conn.peer():
+                return
             why = self.admit(conn)
             if why is None:
                 await conn.serve()
@@ -261,29 +287,19 @@ class Endpoint:
             self.controls.keep_recent()
 
     def admit(self, conn: "_Conn") -> str | None:
-        """A slot for conn in its budget (module doc), or why there is none."""
-        if not conn.authed:
-            if self.pending >= self.cfg.max_pending:
-                self.turned_away += 1
-                return (f"{self.pending} connections waiting for hello (api.max_pending): "
-                        f"try again later")
-            self.pending += 1
-            conn.slot = "pending"
-            return None
+        """A slot for conn in api.max_clients (module doc), or why there is none."""
         cap = self.cfg.max_clients + (OWNER_SLOTS if conn.owner else 0)
         if self.clients >= cap:
             self.turned_away += 1
             return f"{self.clients} clients connected (api.max_clients): try again later"
         self.clients += 1
-        conn.slot = "client"
+        conn.slot = True
         return None
 
     def release(self, conn: "_Conn") -> None:
-        if conn.slot == "pending":
-            self.pending -= 1
-        elif conn.slot == "client":
+        if conn.slot:
             self.clients -= 1
-        conn.slot = None
+        conn.slot = False
 
 
 def below_the_tick() -> None:
@@ -299,12 +315,12 @@ def below_the_tick() -> None:
 class _Conn:
     """One client connection: reads lines, answers each in order, runs its stream."""
 
-    def __init__(self, ep: Endpoint, reader, writer, kind: str) -> None:
-        self.ep, self.reader, self.writer, self.kind = ep, reader, writer, kind
-        self.authed = kind == "unix"  # the socket's mode is the check; TCP needs the token
+    def __init__(self, ep: Endpoint, reader, writer) -> None:
+        self.ep, self.reader, self.writer = ep, reader, writer
+        # the socket's mode is the check; the gateway has checked the token of what it forwards
         self.owner = False  # the daemon's uid (or root) from another process (OWNER_SLOTS)
-        self.slot: str | None = None  # "pending" or "client": the budget it holds (admit)
-        self.deadline = time.monotonic() + HELLO_TIMEOUT_S  # for hello, before authed
+        self.via_gateway = False  # from the gateway process: a header line names the peer
+        self.slot = False  # holds one of max_clients (admit)
         self.who = self._identify()
         self.name = ""
         rate = ep.cfg.rate_per_s
@@ -316,16 +332,26 @@ class _Conn:
 
     def _identify(self) -> str:
         sock = self.writer.get_extra_info("socket")
-        if self.kind == "unix":
-            try:
-                pid, uid, _ = struct.unpack("3i", sock.getsockopt(
-                    socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i")))
-                self.owner = uid in (os.getuid(), 0) and pid != os.getpid()
-                return f"uid {uid} pid {pid}"
-            except (OSError, AttributeError):
-                return "unix client"
-        peer = self.writer.get_extra_info("peername")
-        return f"tcp {peer[0]}:{peer[1]}" if peer else "tcp client"
+        gw = self.ep.gateway
+        try:
+            pid, uid, _ = struct.unpack("3i", sock.getsockopt(
+                socket.SOL_SOCKET, socket.SO_PEERCRED, struct.calcsize("3i")))
+        except (OSError, AttributeError):
+            return "unix client"
+        self.via_gateway = gw is not None and pid == gw.pid and uid == os.getuid()
+        self.owner = uid in (os.getuid(), 0) and pid != os.getpid() and not self.via_gateway
+        return f"uid {uid} pid {pid}"
+
+    async def peer(self) -> bool:
+        """The gateway's header line: who is behind this connection (False: none came)."""
+        try:
+            data = await asyncio.wait_for(self.reader.readuntil(b"\n"), HEADER_TIMEOUT_S)
+            peer = json.loads(data)["gateway"]
+        except (asyncio.TimeoutError, asyncio.IncompleteReadError, asyncio.LimitOverrunError,
+                ValueError, KeyError, TypeError):
+            return False
+        self.who = f"{shown(peer, NAME_CHARS)} via the gateway"
+        return True
 
     @property
     def by(self) -> str:
@@ -374,11 +400,7 @@ class _Conn:
     async def serve(self) -> None:
         while not self.closed:
             try:
-                if self.authed:
-                    data = await self.reader.readuntil(b"\n")
-                else:
-                    data = await asyncio.wait_for(self.reader.readuntil(b"\n"),
-                                                  max(self.deadline - time.monotonic(), 0.0))
+                data = await self.reader.readuntil(b"\n")
             except asyncio.IncompleteReadError as exc:  # the client closed
                 if exc.partial.strip():
                     await self.handle(exc.partial)
@@ -388,11 +410,6 @@ class _Conn:
                 self.ep.cut += 1
                 self.send(rpc.error(None, rpc.TOO_LARGE, f"request over {rpc.MAX_LINE} bytes: "
                                     f"connection closed"))
-                return
-            except asyncio.TimeoutError:
-                self.ep.cut += 1
-                self.send(rpc.error(None, rpc.UNAUTHORIZED, f"no hello with the token within "
-                                    f"{HELLO_TIMEOUT_S:g} s: connection closed"))
                 return
             if len(data) > rpc.MAX_LINE + 1:
                 self.ep.refused += 1
@@ -435,9 +452,6 @@ class _Conn:
                     asyncio.get_running_loop().call_soon(self.close)
                 raise rpc.RpcError(rpc.BUSY, f"too many requests: at most "
                                    f"{self.rate:g} per second (api.rate_per_s)")
-            if not self.authed and method != "hello":
-                asyncio.get_running_loop().call_soon(self.close)
-                raise rpc.RpcError(rpc.UNAUTHORIZED, "unauthorized: hello with the token first")
             value = await self.call(method, params)
         except rpc.RpcError as exc:
             self.ep.refused += 1
@@ -468,27 +482,15 @@ class _Conn:
             self.ep.gate()
         p = parse(method, params)
         if method == "hello":
-            if not self.authed:
-                tok = self.ep.token
-                if tok is None or not hmac.compare_digest(p.token.encode(), tok.encode()):
-                    asyncio.get_running_loop().call_soon(self.close)
-                    raise rpc.RpcError(rpc.UNAUTHORIZED, "unauthorized: wrong token")
-                self.ep.release(self)
-                self.authed = True
-                why = self.ep.admit(self)
-                if why is not None:
-                    asyncio.get_running_loop().call_soon(self.close)
-                    raise rpc.RpcError(rpc.BUSY, why)
             self.name = shown(p.client, NAME_CHARS)
             return {"server": "rigd", "pid": os.getpid(), "methods": list(METHODS)}
         if method == "status":
             st = c.status()
-            st["commands"]["rejected"] += self.ep.refused
             ep = self.ep
-            st["endpoint"] = {**st["endpoint"], "gate_waits": ep.gate.waits,
-                              "clients": ep.clients, "pending": ep.pending,
-                              "turned_away": ep.turned_away, "cut": ep.cut,
-                              "loop_errors": sum(ep.faults.values())}
+            n = ep.totals()
+            st["commands"]["rejected"] += n.pop("refused")
+            st["endpoint"] = {**st["endpoint"], "gate_waits": ep.gate.waits, **n,
+                              "gateway": ep.gateway.status() if ep.gateway else None}
             return st
         if method == "summary":
             return c.summary()

@@ -1,10 +1,11 @@
 """The operator page: an aiohttp app on 127.0.0.1, a client of the daemon's control socket.
 
-The daemon serves it on its endpoint's thread ([api] web_port), or `rigd ctl serve` from outside;
-either way every request goes through the socket as any client's, named "operator page" in the
-log. Access: the page's URL carries a token once (?token=...), which becomes an HttpOnly,
-SameSite=Strict cookie; every other request needs that cookie, a Host of 127.0.0.1 or localhost
-(against DNS rebinding) and, for the RPC and the live socket, an Origin of the page itself.
+The daemon's gateway process serves it ([api] web_port: rigd.api.gateway_main), or `rigd ctl
+serve` from outside; either way every request goes through the socket as any client's, named
+"operator page" in the log. Access: the page's URL carries a token once (?token=...), which
+becomes an HttpOnly, SameSite=Strict cookie; every other request needs that cookie, a Host of
+127.0.0.1 or localhost (against DNS rebinding) and, for the RPC and the live socket, an Origin
+of the page itself.
 Bounded: at most [api] web_max_connections connections at once (one more is answered 503 and
 closed before aiohttp sees it), and one that sends no request is closed after IDLE_S.
 Plots: uPlot (static/uPlot.iife.min.js, MIT, vendored: the machines reach no CDN).
@@ -41,8 +42,8 @@ FULL = (b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain\r\nConnec
 class Daemon:
     """One JSON-RPC connection to the daemon's socket per user (calls in order)."""
 
-    def __init__(self, path: Path, name: str = "operator page") -> None:
-        self.path, self.name = path, name
+    def __init__(self, path: Path, name: str = "operator page", header: bytes = b"") -> None:
+        self.path, self.name, self.header = path, name, header
         self._lock = asyncio.Lock()
         self._rw: tuple[asyncio.StreamReader, asyncio.StreamWriter] | None = None
         self._ids = itertools.count(1)
@@ -50,6 +51,7 @@ class Daemon:
     async def _open(self) -> tuple[asyncio.StreamReader, asyncio.StreamWriter]:
         r, w = await asyncio.wait_for(asyncio.open_unix_connection(
             str(self.path), limit=64 * MAX_LINE), CALL_TIMEOUT_S)
+        w.write(self.header)
         await self._roundtrip(r, w, "hello", {"client": self.name})
         return r, w
 
@@ -94,8 +96,9 @@ def _same_origin(request: web.Request) -> bool:
     return origin is None or origin == f"http://{request.host}"
 
 
-def make_app(daemon_socket: Path, token: str) -> web.Application:
-    daemon = Daemon(daemon_socket)
+def make_app(daemon_socket: Path, token: str, header: bytes = b"") -> web.Application:
+    """header: the first line of each connection to the daemon (the gateway's: who it is)."""
+    daemon = Daemon(daemon_socket, header=header)
     sockets: set[web.WebSocketResponse] = set()  # closed on shutdown: none holds it open
 
     def authed(request: web.Request) -> bool:
@@ -151,8 +154,8 @@ def make_app(daemon_socket: Path, token: str) -> web.Application:
         except (OSError, asyncio.TimeoutError) as exc:
             await ws.close(message=f"daemon unreachable: {exc}".encode()[:120])
             return ws
-        w.write(b'{"jsonrpc":"2.0","id":1,"method":"hello","params":{"client":"operator page'
-                b' (live)"}}\n{"jsonrpc":"2.0","id":2,"method":"subscribe","params":'
+        w.write(header + b'{"jsonrpc":"2.0","id":1,"method":"hello","params":{"client":'
+                b'"operator page (live)"}}\n{"jsonrpc":"2.0","id":2,"method":"subscribe","params":'
                 + json.dumps({"rate_hz": LIVE_HZ}).encode() + b"}\n")
 
         async def relay() -> None:
@@ -230,10 +233,10 @@ class Page:
 
 
 async def start_site(sock: socket.socket, daemon_socket: Path, token: str,
-                     limit: int = 32, accepts: int = 100) -> Page:
+                     limit: int = 32, accepts: int = 100, header: bytes = b"") -> Page:
     """Serve the page on an already bound loopback socket, in the running event loop;
-    accepts: connections taken per round of the loop (the daemon's own: a few, between ticks)."""
-    runner = web.AppRunner(make_app(daemon_socket, token), access_log=None,
+    accepts: connections taken per round of the loop."""
+    runner = web.AppRunner(make_app(daemon_socket, token, header), access_log=None,
                            handle_signals=False, keepalive_timeout=IDLE_S,
                            shutdown_timeout=2.0)
     await runner.setup()
