@@ -10,7 +10,8 @@ the bytes spliced both ways: the daemon sees authenticated traffic alone. The pa
 rigd.api.web.app, a client of the same socket. The daemon's side:
 
     python -m rigd.api.gateway_main SOCKET   stdin: one JSON line (the settings, the tokens,
-    the listening sockets' fds), then held open: its end is the daemon gone, and this exits.
+    the listening sockets' fds), then held open: its end is the daemon gone or closing the
+    endpoint, and this exits (SIGINT and SIGTERM are ignored).
     stdout: JSON lines, {"ready": true} and then the counts whenever they change.
 """
 
@@ -183,7 +184,6 @@ async def serve(cfg: dict, daemon: Path) -> None:
     loop.set_exception_handler(Faults(counts, "rigd: api gateway"))
     stop = asyncio.Event()
     loop.add_reader(sys.stdin.fileno(), stop.set)  # readable: EOF, the daemon is gone
-    loop.add_signal_handler(signal.SIGTERM, stop.set)
     gate = Gate(cfg, daemon)
     servers, page = [], None
     if cfg.get("tcp_fd") is not None:
@@ -221,7 +221,10 @@ async def serve(cfg: dict, daemon: Path) -> None:
 
 def main(argv: list[str]) -> int:
     below_the_daemon()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the daemon stops it (its stdin's end)
+    # the daemon stops it (its stdin's end): a SIGTERM to the whole service (systemd's stop)
+    # must not end it first, which the daemon would report as the gateway's death
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
     try:
         cfg = json.loads(sys.stdin.readline() or "null")
         if not isinstance(cfg, dict) or len(argv) != 1:
