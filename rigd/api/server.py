@@ -130,7 +130,7 @@ class Endpoint:
         self.turned_away = 0  # connections closed at once: their budget was full
         self.faults: dict[str, int] = {}  # the event loop's errors by kind (Faults)
         self.refused = 0  # requests refused here (malformed, invalid, busy, too large)
-        self.cut = 0  # connections cut off (too large, flood, slow, no hello)
+        self.cut = 0  # connections cut off (too large, flood, slow)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
         self._stop: asyncio.Event | None = None

@@ -14,8 +14,6 @@ Plots: uPlot (static/uPlot.iife.min.js, MIT, vendored: the machines reach no CDN
 from __future__ import annotations
 
 import asyncio
-import concurrent.futures.thread  # noqa: F401  aiohttp's FileResponse runs in asyncio's default
-# executor, whose first use would import this on the endpoint's thread while the loop ticks
 import hmac
 import itertools
 import json
