@@ -59,9 +59,14 @@ def test_nobody_holding_tcp_and_page_connections_leaves_the_owner_in_control(tmp
         try:
             _held(nobody)
             with d.client() as c:  # the owner, on the Unix socket, while they are held
-                st = c.call("status")
-                ep = st["endpoint"]
-                assert ep["pending"] <= 4 and ep["turned_away"] > 0, ep
+                end = time.monotonic() + 30  # the gateway reports its counts 5 times a second
+                while True:
+                    ep = c.call("status")["endpoint"]
+                    assert ep["pending"] <= 4, ep
+                    if ep["turned_away"] > 0 or time.monotonic() > end:
+                        break
+                    time.sleep(0.2)
+                assert ep["turned_away"] > 0, ep
                 assert c.call("hold", {"reason": "owner"})["mode"] == "hold"
                 c.call("resume")
                 c.call("mark", {"note": "owner still in"})
