@@ -96,6 +96,12 @@ def test_the_gateway_killed_is_an_event_and_the_owner_keeps_control(tmp_path):
     with _daemon(tmp_path) as d:
         st = _up(d)
         gw, tcp = st["endpoint"]["gateway"]["pid"], st["endpoint"]["tcp_port"]
+        os.kill(gw, signal.SIGSTOP)  # stopped: the owner's socket does not notice
+        try:
+            with d.client() as c:
+                assert c.call("mark", {"note": "gateway stopped"})["note"] == "gateway stopped"
+        finally:
+            os.kill(gw, signal.SIGCONT)
         os.kill(gw, signal.SIGKILL)
         end = time.monotonic() + 30
         while _status(d)["endpoint"]["gateway"]["alive"] and time.monotonic() < end:
@@ -135,3 +141,53 @@ def test_no_other_process_can_pose_as_the_gateway(tmp_path):
         assert reply["error"]["code"] == -32600, reply  # a malformed request, nothing more
         d.stop()
         assert d.proc.returncode == 0, d.err[-3000:]
+
+
+def _line(r) -> dict:
+    line = r.readline()
+    assert line.endswith(b"\n"), line
+    return json.loads(line)
+
+
+def _closed(r) -> bool:
+    try:
+        return r.readline() == b""
+    except (ConnectionResetError, BrokenPipeError):
+        return True
+
+
+def test_before_hello_the_gateway_answers_as_the_daemon_did(tmp_path):
+    """Malformed and invalid lines get their JSON-RPC error and the link stays; a batch, another
+    method, a wrong token or a line over 64 KiB ends it; then a right hello goes through."""
+    with _daemon(tmp_path) as d:
+        tcp = _up(d)["endpoint"]["tcp_port"]
+        s = socket.create_connection(("127.0.0.1", tcp), timeout=20)
+        r = s.makefile("rb")
+        for line, code in ((b"{nope\n", -32700), (b"[]\n", -32600),
+                           (b'{"jsonrpc":"2.0","id":1,"method":"hello","params":{"token":5}}\n',
+                            -32602)):
+            s.sendall(line)
+            assert _line(r)["error"]["code"] == code, line
+        s.sendall(b'{"jsonrpc":"2.0","id":2,"method":"hello","params":{"token":"%s",'
+                  b'"client":"x\\u001b[2Jy"}}\n{"jsonrpc":"2.0","id":3,"method":"status"}\n'
+                  % TOKEN.encode())
+        assert _line(r)["result"]["server"] == "rigd"  # pipelined: the status after it too
+        assert _line(r)["result"]["endpoint"]["clients"] >= 1
+        s.close()
+        for line, code in ((b'[{"jsonrpc":"2.0","id":1,"method":"hello","params":{}}]\n', -32003),
+                           (b'{"jsonrpc":"2.0","id":1,"method":"stop"}\n', -32003),
+                           (b'{"jsonrpc":"2.0","id":1,"method":"hello","params":{"token":"no"}}\n',
+                            -32003),
+                           (b"x" * (70 * 1024) + b"\n", -32002)):
+            s = socket.create_connection(("127.0.0.1", tcp), timeout=20)
+            r = s.makefile("rb")
+            s.sendall(line)
+            assert _line(r)["error"]["code"] == code, line[:80]
+            assert _closed(r), line[:80]
+            s.close()
+        with d.client() as c:
+            assert c.call("status")["mode"] == "auto"  # nothing reached the loop
+        d.stop()
+        assert d.proc.returncode == 0 and "Traceback" not in d.err, d.err[-3000:]
+        assert "\x1b" not in d.err
+    assert not command_events(d.log, "stop")

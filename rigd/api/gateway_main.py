@@ -121,6 +121,9 @@ class Gate:
             try:
                 obj = rpc.decode(data)
                 if isinstance(obj, list):
+                    if not obj or len(obj) > rpc.MAX_BATCH:
+                        raise rpc.RpcError(rpc.INVALID_REQUEST, f"invalid request: a batch "
+                                           f"holds 1 to {rpc.MAX_BATCH} requests")
                     raise rpc.RpcError(rpc.UNAUTHORIZED, "unauthorized: hello with the token "
                                        "first (alone, not in a batch)")
                 rid, method, params, note = rpc.request(obj)
