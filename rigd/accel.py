@@ -58,17 +58,20 @@ def extension(name: str) -> Path | None:
 
 def declarations(name: str) -> list[Path]:
     """The .pxd of module `name` (its compiled class's fields and C methods), if it has one,
-    and the .pxd files that one cimports (the types it calls as C: their layout is compiled
-    into it, so a change there rebuilds it too)."""
-    pxd = source(name).with_suffix(".pxd")
-    if not pxd.exists():
-        return []
-    out = [pxd]
-    for line in pxd.read_text().splitlines():
-        words = line.split()
-        if len(words) >= 3 and words[0] == "from" and words[2] == "cimport" \
-                and words[1].startswith("rigd."):  # not Cython's own (posix.time)
-            out.append(source(words[1]).with_suffix(".pxd"))
+    and the .pxd files it cimports, transitively (the types it calls as C: their layout is
+    compiled into it and checked on import, so a change there rebuilds it too)."""
+    out: list[Path] = []
+    todo = [source(name).with_suffix(".pxd")]
+    while todo:
+        pxd = todo.pop(0)
+        if pxd in out or not pxd.exists():
+            continue
+        out.append(pxd)
+        for line in pxd.read_text().splitlines():
+            words = line.split()
+            if len(words) >= 3 and words[0] == "from" and words[2] == "cimport" \
+                    and words[1].startswith("rigd."):  # not Cython's own (posix.time)
+                todo.append(source(words[1]).with_suffix(".pxd"))
     return out
 
 

@@ -9,8 +9,10 @@ from rigd.control.controllers.asmc import ASMC, AsmcGains
 from rigd.control.controllers.dobsmc import (DOBSMC35, DOBSMC36, NDOSMC, Dobsmc35Gains,
                                              Dobsmc36Gains, NdosmcGains)
 from rigd.control.estimator import euler_pass, least_squares
-from rigd.control.model import TankModel
-from rigd.control.observer import OutputDO, StateDO
+from rigd.control.controllers.ablsmc import phi, psi
+from rigd.control.controllers.base import equivalent_one, sign
+from rigd.control.model import TankModel, drift, rk4
+from rigd.control.observer import OutputDO, StateDO, dhat_rate, zoh_gain, zoh_step
 from rigd.control import signals
 
 G = (0.1944,)
@@ -30,6 +32,23 @@ def test_model_drift_and_rk4_step_74():
     assert m1.step(x, u, 0.1)[0] == pytest.approx(10.0, abs=1e-12)
     # empty tank, u = 1 V: x(t) ~ k2 t for small t
     assert m1.step([0.0], [1.0], 1e-3)[0] == pytest.approx(0.1944e-3, rel=1e-2)
+
+
+def test_the_ticks_per_channel_functions():
+    """The functions ControlLaw.step and the laws call, one channel at a time."""
+    assert drift(-0.1795, 4.0) == pytest.approx(-0.359) and drift(-0.1795, -1.0) == 0.0  # (74)
+    # (74) by RK4 over 0.1 s at the equilibrium voltage holds the level; TankModel.step is it
+    u_eq = 0.1795 * math.sqrt(10.0) / 0.1944
+    assert rk4(-0.1795, 0.1944, 10.0, u_eq, 0.1) == pytest.approx(10.0, abs=1e-12)
+    assert rk4(-0.1795, 0.1944, 0.0, -5.0, 0.1) == 0.0  # a level never goes below empty
+    assert zoh_gain(15.0, 0.01) == 1 - math.exp(-0.15)
+    assert zoh_step(0.5, 5.0, 4.0, 0.5) == 0.75  # 0.5 + 0.5 (5 - 4 - 0.5)
+    assert dhat_rate(15.0, 5.0, 4.0, 0.5) == 7.5  # 15 (5 - 4 - 0.5)
+    assert equivalent_one(0.1944, -0.359, 0.3, 0.1) == pytest.approx(EQ)
+    assert [sign(v) for v in (-2.0, 0.0, 3.0)] == [-1.0, 0.0, 1.0]
+    # (47) and (48) at sigma = -3.05, kappa = 0.5: tanh(-0.7625); s / (4 cosh^2(-0.7625))
+    assert phi(0.5, -3.05) == pytest.approx(-0.642547152682299)
+    assert psi(-3.05, phi(0.5, -3.05)) == pytest.approx(-3.05 / (4 * math.cosh(0.7625) ** 2))
 
 
 def test_output_do_rate_and_exact_zoh_step():

@@ -1,9 +1,15 @@
-"""The composed step: observer convergence, saturation, anti-windup, open loop, dt handling."""
+"""The composed step: built from the model, the observer and the law; observer convergence,
+saturation, anti-windup, open loop, dt handling."""
 
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from rigd import build
+from rigd.config import load
+from rigd.control import controllers
 from rigd.control.controllers.ablsmc import ABLSMC, AblsmcGains
 from rigd.control.controllers.dobsmc import NDOSMC, NdosmcGains
 from rigd.control.controllers.open_loop import OpenLoop, OpenLoopGains
@@ -84,3 +90,64 @@ def test_metrics_keep_ss_erms_finite_across_a_sensor_fault():
         s.add(k * 0.1, y, 10.0, 1.0)
     r = s.result()
     assert r["ss_erms"] == 1.0 and r["ss_bad_samples"] == 2
+
+
+class _Spy:
+    """A law (or the open-loop source) that records what the step hands it, then answers as
+    the real one does."""
+
+    def __init__(self, real):
+        self.real, self.updates, self.adapts = real, [], []
+
+    def __getattr__(self, name):
+        return getattr(self.real, name)
+
+    def update(self, e, F, dhat_dot, yr_dot, t_c):
+        u = self.real.update(e, F, dhat_dot, yr_dot, t_c)
+        self.updates.append((list(e), list(F), list(dhat_dot), list(u)))
+        return u
+
+    def adapt(self, dt, u, saturated):
+        self.adapts.append((dt, list(u), list(saturated)))
+        return self.real.adapt(dt, u, saturated)
+
+
+levels = st.floats(-1.0, 40.0, allow_nan=False)
+
+
+@settings(max_examples=30, deadline=None)
+@given(kind=st.sampled_from(controllers.kinds()), tanks=st.sampled_from([1, 2]),
+       ys=st.lists(st.tuples(levels, levels), min_size=2, max_size=30),
+       dt=st.sampled_from([1e-3, 0.01, 0.013]), open_until=st.sampled_from([0.0, 0.05]),
+       u_max=st.sampled_from([3.0, 12.0, 1000.0]))
+def test_step_is_built_from_the_model_the_observer_and_the_law(kind, tanks, ys, dt,
+                                                                open_until, u_max):
+    """ControlLaw.step (compiled here, when built) against the functions it calls: xhat by the
+    model's RK4 (74) with the applied u, dhat by the DO's ZOH step with the previous y, the law
+    handed e (25), F(xhat) and dhat_dot, adapting over dt with what was applied, and u its
+    output clamped to the pump range."""
+    cfg = load(None, [f"controller.kind={kind}", f"rig.tanks={tanks}",
+                      f"open_loop.until_s={open_until}", f"pumps.u_max={u_max}"])
+    law = build.law(cfg)
+    law.controller, law.open_loop = _Spy(law.controller), _Spy(law.open_loop)
+    model, obs, lim = law.model, law.observer, law.limits
+    y_prev = None
+    for k, (a, b) in enumerate(ys):
+        y, yr, yrd = [a, b][:tanks], [10.0, 5.0][:tanks], [0.1, 0.0][:tanks]
+        x0, d0, u0, sat0 = list(law.xhat), list(law.dhat), list(law.u), list(law.saturated)
+        adapting, h = law.closed_loop, dt if k else 0.0
+        n_adapts = len(law.controller.adapts)
+        u = law.step(k * dt, h, y, yr, yrd)
+        if y_prev is not None:
+            assert law.xhat == model.step(x0, u0, h)
+            assert law.dhat == obs.step(y_prev, x0, d0, h)
+        assert law.dhat_dot == obs.rate(y, law.xhat, law.dhat)
+        assert (law.controller.adapts[-1] == (h, u0, sat0)) if adapting and y_prev is not None \
+            else len(law.controller.adapts) == n_adapts
+        src = law.open_loop if k * dt < open_until else law.controller
+        e, F, dd, u_raw = src.updates[-1]
+        assert e == [yi - ri for yi, ri in zip(y, yr)]
+        assert F == model.F(law.xhat) and dd == law.dhat_dot and u_raw == law.u_raw
+        assert u == [min(max(v, lo), hi) for v, lo, hi in zip(u_raw, lim.u_min, lim.u_max)]
+        assert law.saturated == [ui != vi for ui, vi in zip(u, u_raw)]
+        y_prev = y

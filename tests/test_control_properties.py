@@ -35,20 +35,21 @@ def test_phi_is_bounded_odd_and_signed_like_sigma(kappa, s):
 @given(kappa=kappas, s=finite)
 def test_psi_sign_and_bound(kappa, s):
     # psi_i = sigma_i / (4 cosh^2(kappa sigma_i / 2)) (48): sigma psi >= 0, |psi| <= |sigma| / 4
-    v = psi(kappa, s)
+    v = psi(s, phi(kappa, s))  # as ABLSMC.adapt evaluates it, from the tick's phi (47)
     assert math.isfinite(v) and s * v >= 0.0
     assert abs(v) <= abs(s) / 4 + 1e-12
     a = kappa * s
-    if abs(a) < 50:  # equals the printed exp form where that form is representable
+    if abs(a) < 50:  # equals the printed exp form where that form is representable: to 1e-9
+        # relative, and to |s| 1e-15 absolute where 1 - phi^2 cancels (psi then negligible)
         assert math.isclose(v, s * math.exp(-a) / (1 + math.exp(-a)) ** 2, rel_tol=1e-9,
-                            abs_tol=1e-300)
+                            abs_tol=abs(s) * 1e-15)
 
 
 @given(kappa=kappas, s=st.floats(min_value=-1e3, max_value=1e3))
 def test_dphi_dkappa_is_twice_psi_59(kappa, s):
     h = 1e-6 * max(1.0, kappa)
     num = (phi(kappa + h, s) - phi(kappa - h, s)) / (2 * h)
-    assert math.isclose(num, 2 * psi(kappa, s), rel_tol=1e-4, abs_tol=1e-6)
+    assert math.isclose(num, 2 * psi(s, phi(kappa, s)), rel_tol=1e-4, abs_tol=1e-6)
 
 
 errors = st.lists(st.tuples(finite, finite), min_size=1, max_size=40)

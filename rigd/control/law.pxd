@@ -1,8 +1,8 @@
 # The compiled ControlLaw's fields (Cython reads this beside law.py; pure Python ignores it).
 # The names are law.py's __slots__, held equal by tests/test_compiled.py.
 
-from rigd.control.model cimport TankModel
-from rigd.control.observer cimport OutputDO
+from rigd.control.model cimport TankModel, drift, rk4
+from rigd.control.observer cimport OutputDO, dhat_rate, zoh_step
 
 cdef class Limits:
     cdef readonly object u_min, u_max  # frozen: read-only to Python
@@ -16,8 +16,7 @@ cdef class ControlLaw:
     cdef public double open_loop_until_s
     # the results, read by the recorder, the supervisor and the loop
     cdef public object xhat, dhat, dhat_dot, u_raw, u, saturated, closed_loop, held
-    # public: the fast-path test's reference step (tests/test_rt_fastpath.py) steps a copy
-    cdef public object _y
+    cdef object _y  # the previous measurement
     cdef public double _t0
     # a C call from the loop (loop.pxd cimports this type); Python callers alike
     cpdef list step(self, double t, double dt, object y, object yr, object yr_dot)

@@ -17,13 +17,12 @@ from operator import itemgetter
 from typing import Callable, Sequence
 
 import cython
-from cython.cimports.libc.math import exp, sqrt  # math's in Python, C's when compiled (accel.py)
 
 from . import controllers
 from .controllers.base import Controller, LawOutputError, checked_output
 from .controllers.open_loop import OpenLoop, OpenLoopGains
-from .model import TankModel
-from .observer import OutputDO
+from .model import TankModel, drift, rk4
+from .observer import OutputDO, dhat_rate, zoh_step
 
 _NAN1 = (math.nan,)
 
@@ -136,15 +135,11 @@ class ControlLaw:
              yr_dot: Sequence[float]) -> list[float]:
         """Advance the estimators over dt, then compute and return the pump voltages for y.
 
-        The DO update and rate, the model's RK4 step, e (25) and F (74) are written out per
-        channel here rather than called from observer.py / model.py (the same arithmetic, so
-        the same bits: a test holds the two equal); the tick is the hot path, and calls and
-        lists cost more than the arithmetic."""
+        Per channel it calls the model's and the observer's functions, C calls when compiled
+        (law.pxd cimports them): the lists' items are read into C doubles once, and no list is
+        built but the results."""
         g: float; a: float; yi: float; xi: float; di: float; v: float; m: float  # C doubles
-        ko: float; ke: float; b: float; x2: float; x3: float; x4: float; xn: float
-        k1: float; k2: float; k3: float; k4: float; pi: float; ri: float; lo: float; hi: float
-        # (each list item is read into a C double first: arithmetic on an item would be
-        # Python float arithmetic, the same bits at the cost of a float object per operation)
+        ri: float; lo: float; hi: float
         i: cython.Py_ssize_t; n: cython.Py_ssize_t  # and a C index when compiled (accel.py)
         obs: OutputDO; model: TankModel  # their fields read as C
         xhat, dhat, yp = self.xhat, self.dhat, self._y
@@ -152,23 +147,13 @@ class ControlLaw:
         obs, model = self.observer, self.model
         k_odd = model.k_odd
         if yp is not None and dt > 0.0:
-            g = 1.0 - exp(-obs.alpha * dt)  # the DO's exact ZOH gain (observer.gain)
+            g = obs.gain(dt)
             k_even, u0 = model.k_even, self.u
             dn, xs = [0.0] * n, [0.0] * n
             for i in range(n):
-                xi, di, yi, pi = xhat[i], dhat[i], yp[i], u0[i]
-                dn[i] = di + g * (yi - xi - di)  # DO, exact ZOH (observer.step)
-                ko, ke = k_odd[i], k_even[i]  # (74) by RK4 with the applied u (model.step)
-                b = ke * pi
-                k1 = ko * sqrt(xi if xi > 0.0 else 0.0) + b
-                x2 = xi + 0.5 * dt * k1
-                k2 = ko * sqrt(x2 if x2 > 0.0 else 0.0) + b
-                x3 = xi + 0.5 * dt * k2
-                k3 = ko * sqrt(x3 if x3 > 0.0 else 0.0) + b
-                x4 = xi + dt * k3
-                k4 = ko * sqrt(x4 if x4 > 0.0 else 0.0) + b
-                xn = xi + dt * (k1 + 2.0 * (k2 + k3) + k4) / 6.0
-                xs[i] = xn if xn > 0.0 else 0.0
+                xi = xhat[i]
+                dn[i] = zoh_step(g, yp[i], xi, dhat[i])  # the DO over dt, with the previous y
+                xs[i] = rk4(k_odd[i], k_even[i], xi, u0[i], dt)  # (74), with the applied u
             dhat = self.dhat = dn
             xhat = self.xhat = xs
             if self.closed_loop:
@@ -177,10 +162,10 @@ class ControlLaw:
         a = obs.alpha
         dd, e, F = [0.0] * n, [0.0] * n, [0.0] * n
         for i in range(n):
-            yi, xi, di, ri, ko = y[i], xhat[i], dhat[i], yr[i], k_odd[i]
-            dd[i] = a * (yi - xi - di)  # dhat_dot (observer.rate)
+            yi, xi, di, ri = y[i], xhat[i], dhat[i], yr[i]
+            dd[i] = dhat_rate(a, yi, xi, di)  # dhat_dot
             e[i] = yi - ri  # (25)
-            F[i] = ko * sqrt(xi if xi > 0.0 else 0.0)  # drift F(xhat) of (74) (model.F)
+            F[i] = drift(k_odd[i], xi)  # F(xhat) of (74)
         self.dhat_dot = dd
         if t < self.open_loop_until_s:
             src = self.open_loop

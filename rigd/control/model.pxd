@@ -1,5 +1,9 @@
-# The compiled TankModel's fields (Cython reads this beside model.py; pure Python ignores it):
-# frozen, so read-only to Python; the law (law.pxd cimports the type) reads them as C.
+# The compiled TankModel's fields and (74)'s per-tank functions (Cython reads this beside
+# model.py; pure Python ignores it): frozen, so read-only to Python; the law (law.pxd cimports
+# them) reads the fields and calls the functions as C.
+
+cpdef double drift(double ko, double x) noexcept
+cpdef double rk4(double ko, double ke, double x, double u, double dt) noexcept
 
 cdef class TankModel:
     cdef readonly object k_odd, k_even

@@ -6,14 +6,35 @@ describes, dhat' = alpha (d - dhat) with d = y - x, discretised exactly (ZOH). T
 
 State DO (13)-(14): p' = -alpha p - alpha^2 x - alpha (F(x) + G(x) u), dhat_x = p + alpha x,
 implemented as printed (it gives dhat_x' = alpha (d_x - dhat_x) exactly).
+
+The output DO's equations are per-channel functions, zoh_gain(), zoh_step() and dhat_rate(): the
+control tick (rigd.control.law) calls them as C when compiled (observer.pxd declares them
+cpdef, law.pxd cimports them), the tests call the same functions, and OutputDO's list forms are
+built from them.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from math import exp
 
 import cython
+from cython.cimports.libc.math import exp  # math's in Python, C's when compiled (accel.py)
+
+
+def zoh_gain(alpha: float, dt: float) -> float:
+    """1 - exp(-alpha dt): the output DO's exact ZOH gain over dt."""
+    return 1.0 - exp(-alpha * dt)
+
+
+def zoh_step(g: float, y: float, x: float, dhat: float) -> float:
+    """The output DO's exact ZOH update of one channel over a step of gain g (zoh_gain):
+    dhat + g (y - x - dhat), y - x the output disturbance d held over the step (proof (11))."""
+    return dhat + g * (y - x - dhat)
+
+
+def dhat_rate(alpha: float, y: float, x: float, dhat: float) -> float:
+    """dhat_dot = alpha (y - x - dhat) of one channel, the derivative the controllers use."""
+    return alpha * (y - x - dhat)
 
 
 @cython.dataclasses.dataclass
@@ -26,20 +47,20 @@ class OutputDO:
     _gain: cython.double = cython.dataclasses.field(default=0.0, init=False, repr=False)
 
     def rate(self, y: list[float], x: list[float], dhat: list[float]) -> list[float]:
-        """dhat_dot = alpha (y - x - dhat), the derivative the controllers use."""
+        """dhat_dot per channel (dhat_rate())."""
         a = self.alpha
-        return [a * (yi - xi - di) for yi, xi, di in zip(y, x, dhat)]
+        return [dhat_rate(a, yi, xi, di) for yi, xi, di in zip(y, x, dhat)]
 
     def gain(self, dt: float) -> float:
-        """1 - exp(-alpha dt), the ZOH gain over dt (cached: dt rarely changes)."""
+        """zoh_gain() over dt, cached (dt rarely changes): a C call from the law when compiled."""
         if dt != self._dt:
-            self._dt, self._gain = dt, 1.0 - exp(-self.alpha * dt)
+            self._dt, self._gain = dt, zoh_gain(self.alpha, dt)
         return self._gain
 
     def step(self, y: list[float], x: list[float], dhat: list[float], dt: float) -> list[float]:
-        """Exact ZOH update: dhat += (1 - exp(-alpha dt)) (y - x - dhat)."""
+        """Exact ZOH update per channel (zoh_step()) over dt."""
         g = self.gain(dt)
-        return [di + g * (yi - xi - di) for yi, xi, di in zip(y, x, dhat)]
+        return [zoh_step(g, yi, xi, di) for yi, xi, di in zip(y, x, dhat)]
 
 
 @dataclass(slots=True)
@@ -60,6 +81,6 @@ class StateDO:
     def step(self, p: list[float], x: list[float], f_plus_gu: list[float], dt: float) -> list[float]:
         """Exact ZOH step of the linear p-dynamics (13) with x and F + G u held over dt."""
         a = self.alpha
-        g = 1.0 - exp(-a * dt)
+        g = zoh_gain(a, dt)  # the same exact ZOH gain as the output DO's
         # fixed point of (13) for frozen inputs: p* = -alpha x - (F + G u)
         return [pi + g * (-a * xi - fi - pi) for pi, xi, fi in zip(p, x, f_plus_gu)]

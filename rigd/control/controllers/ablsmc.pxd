@@ -1,7 +1,10 @@
-# The compiled ABLSMC's fields (Cython reads this beside ablsmc.py; pure Python ignores it).
-# The names are ablsmc.py's __slots__, held equal by tests/test_compiled.py.
+# The compiled ABLSMC's fields and (47)-(48) (Cython reads this beside ablsmc.py; pure Python
+# ignores it).# The names are ablsmc.py's __slots__, held equal by tests/test_compiled.py.
 
-from rigd.control.controllers.base cimport any_saturated
+from rigd.control.controllers.base cimport any_saturated, equivalent_one
+
+cpdef double phi(double kappa, double sigma) noexcept  # (47)
+cpdef double psi(double sigma, double p) noexcept  # (48)
 
 cdef class ABLSMC:
     cdef public object g, gains, dydu, groups, beta, kappa, sigma, phi

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import cython
-from cython.cimports.libc.math import exp, tanh  # math's in Python, C's when compiled
+from cython.cimports.libc.math import tanh  # math's in Python, C's when compiled
 
 from typing import Literal, Mapping, Sequence
 
@@ -11,7 +11,7 @@ from pydantic import Field
 
 from ..bounds import GAIN, GAIN_MIN
 from ..params import Params
-from .base import BETA, KAPPA, Law, any_saturated, checked_state, groups_for
+from .base import BETA, KAPPA, Law, any_saturated, checked_state, equivalent_one, groups_for
 
 
 class AblsmcGains(Params):
@@ -35,15 +35,17 @@ class AblsmcGains(Params):
 
 
 def phi(kappa: float, sigma: float) -> float:
-    """(47): (1 - e^{-k s}) / (1 + e^{-k s}) = tanh(k s / 2); the tanh form never overflows."""
+    """(47): (1 - e^{-k s}) / (1 + e^{-k s}) = tanh(k s / 2); the tanh form never overflows.
+    The law's update() calls it (as C when compiled: ablsmc.pxd)."""
     return tanh(0.5 * kappa * sigma)
 
 
-def psi(kappa: float, sigma: float) -> float:
-    """(48): s e^{-k s} / (1 + e^{-k s})^2 = s / (4 cosh^2(k s / 2)), evaluated with e^{-|k s|}
-    (the expression is even in k s), so it neither overflows nor cancels."""
-    q = exp(-abs(kappa * sigma))
-    return sigma * q / ((1.0 + q) * (1.0 + q))
+def psi(sigma: float, p: float) -> float:
+    """(48) from the same tick's p = phi(kappa, sigma) (47): s e^{-k s} / (1 + e^{-k s})^2 =
+    s / (4 cosh^2(k s / 2)) = s (1 - phi^2) / 4, as 1/cosh^2 = 1 - tanh^2. It never overflows;
+    where psi is negligible (|k s| beyond ~30) the subtraction leaves it accurate to about
+    |s| 1e-16 absolute, not relative (0 for |k s| beyond ~38). The law's adapt() calls it."""
+    return 0.25 * sigma * (1.0 - p * p)
 
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
@@ -110,28 +112,27 @@ class ABLSMC:
     def update(self, e: list[float], F: list[float], dhat_dot: list[float],
                yr_dot: list[float], t_c: float) -> list[float]:
         c: float; w: float; cabs: float; s: float; p: float; ui: float; gi: float; bj: float
-        kj: float; fi: float; di: float; ri: float  # C doubles when compiled (accel.py): each
-        i: cython.Py_ssize_t; j: cython.Py_ssize_t  # item read into one before its arithmetic
+        kj: float  # C doubles when compiled (accel.py): each item read into one before its
+        i: cython.Py_ssize_t; j: cython.Py_ssize_t  # arithmetic, and C indices
         c, g, w, beta, kappa, gid = self.c, self.g, self.w, self.beta, self.kappa, self._gid
         cabs = abs(c)
         sigma = self.sigma = [c * ei for ei in e]  # (27)
-        phi = self.phi
+        phis = self.phi
         u = [0.0] * len(sigma)
         for i in range(len(sigma)):
             s, j = sigma[i], gid[i]
             kj, bj, gi = kappa[j], beta[j], g[i]
-            phi[i] = p = tanh(0.5 * kj * s)  # (47), tanh form avoids exp overflow
-            fi, di, ri = F[i], dhat_dot[i], yr_dot[i]
-            ui = -(fi + di - ri) / gi  # equivalent part, base.equivalent
+            phis[i] = p = phi(kj, s)  # (47)
+            ui = equivalent_one(gi, F[i], dhat_dot[i], yr_dot[i])
             u[i] = ui - (w * s + bj * cabs * p) / (c * gi)  # (43)
         return u
 
     def adapt(self, dt: float, u: list[float], saturated: list[bool]) -> bool:
-        s: float; p: float; S: float; psi: float; db: float; dk: float; b: float; k: float
+        s: float; p: float; S: float; q: float; db: float; dk: float; b: float; k: float
         beta: float; rho1: float; rho2: float  # C doubles when compiled (rigd/accel.py)
         i: cython.Py_ssize_t; j: cython.Py_ssize_t; m: cython.Py_ssize_t  # and C indices
         held = False
-        sigma, phi, S_c, rho1, rho2 = self.sigma, self.phi, self._S, self.rho1, self.rho2
+        sigma, phis, S_c, rho1, rho2 = self.sigma, self.phi, self._S, self.rho1, self.rho2
         s_all = 1.0 if self.dydu == "G" else dt if self.dydu == "G_Ts" else None
         groups, betas, kappas = self.groups, self.beta, self.kappa
         for j in range(len(groups)):
@@ -143,11 +144,11 @@ class ABLSMC:
             db = dk = 0.0
             for m in range(len(grp)):
                 i = grp[m]
-                s, p = sigma[i], phi[i]
+                s, p = sigma[i], phis[i]
                 S = s_all if s_all is not None else S_c[i]  # S = C dy/du (CG)^-1
-                psi = 0.25 * s * (1.0 - p * p)  # (48): 1/cosh^2(a) = 1 - tanh^2(a)
+                q = psi(s, p)  # (48)
                 db += s * S * p
-                dk += s * S * psi
+                dk += s * S * q
             b = beta + dt * rho1 * db  # (44)
             k = kappas[j] + dt * rho2 * beta * dk  # (45)
             if b > self.beta_max:

@@ -1,7 +1,7 @@
 # The compiled ASMC's fields (Cython reads this beside asmc.py; pure Python ignores it).
 # The names are asmc.py's __slots__, held equal by tests/test_compiled.py.
 
-from rigd.control.controllers.base cimport any_saturated
+from rigd.control.controllers.base cimport any_saturated, sign
 
 cdef class ASMC:
     cdef public object g, gains, groups, beta, sigma

@@ -10,7 +10,7 @@ from pydantic import Field
 
 from ..bounds import GAIN, GAIN_MIN
 from ..params import Params
-from .base import BETA, Law, any_saturated, checked_state, equivalent, groups_for
+from .base import BETA, Law, any_saturated, checked_state, equivalent, groups_for, sign
 
 
 class AsmcGains(Params):
@@ -90,7 +90,7 @@ class ASMC:
             for m in range(len(grp)):
                 i = grp[m]
                 s, ui = sigma[i], u[i]
-                u[i] = ui - (w * s + r * ((s > 0.0) - (s < 0.0))) / (c * g[i])  # (31), sign()
+                u[i] = ui - (w * s + r * sign(s)) / (c * g[i])  # (31)
         return u
 
     @cython.cpow(True)  # compiled, x ** 1.5 of C doubles is C's pow(), as Python's float **

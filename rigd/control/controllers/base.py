@@ -22,7 +22,8 @@ NAN = math.nan
 
 
 def sign(v: float) -> float:
-    """sign with sign(0) = 0, as the proofs assume."""
+    """sign with sign(0) = 0, as the proofs assume. A C call from the laws when compiled
+    (base.pxd)."""
     return (v > 0.0) - (v < 0.0)
 
 
@@ -166,10 +167,17 @@ class Law:
         return self.params.model_validate(merged)
 
 
+def equivalent_one(g: float, f: float, dhat_dot: float, yr_dot: float) -> float:
+    """The equivalent control of one channel, -(CG)^-1 (C F + C dhat_dot - C yr_dot) =
+    -(F + dhat_dot - yr_dot) / g, the part (31), (43), (A5), (B6) and (C5) share. A C call
+    from the laws when compiled (base.pxd)."""
+    return -(f + dhat_dot - yr_dot) / g
+
+
 def equivalent(g: tuple[float, ...], F: list[float], dhat_dot: list[float],
                yr_dot: list[float]) -> list[float]:
-    """-(CG)^-1 (C F + C dhat_dot - C yr_dot) = -(F + dhat_dot - yr_dot) / g, per channel."""
-    return [-(f + dd - yd) / gi for gi, f, dd, yd in zip(g, F, dhat_dot, yr_dot)]
+    """equivalent_one() per channel."""
+    return [equivalent_one(gi, f, dd, yd) for gi, f, dd, yd in zip(g, F, dhat_dot, yr_dot)]
 
 
 def checked_state(kind: str, current: dict[str, list[float]],
