@@ -22,18 +22,20 @@ from cython.cimports.libc.math import exp  # math's in Python, C's when compiled
 
 
 def zoh_gain(alpha: float, dt: float) -> float:
-    """1 - exp(-alpha dt): the output DO's exact ZOH gain over dt."""
+    """1 - exp(-alpha dt): the exact ZOH gain over dt of the output DO (3)-(4) as decided
+    (proof (11)), and of the state DO (13)."""
     return 1.0 - exp(-alpha * dt)
 
 
 def zoh_step(g: float, y: float, x: float, dhat: float) -> float:
-    """The output DO's exact ZOH update of one channel over a step of gain g (zoh_gain):
-    dhat + g (y - x - dhat), y - x the output disturbance d held over the step (proof (11))."""
+    """The output DO (3)-(4) as decided, dhat' = alpha (d - dhat) with d = y - x (proof (11)),
+    one channel's exact ZOH update over a step of gain g (zoh_gain): dhat + g (y - x - dhat)."""
     return dhat + g * (y - x - dhat)
 
 
 def dhat_rate(alpha: float, y: float, x: float, dhat: float) -> float:
-    """dhat_dot = alpha (y - x - dhat) of one channel, the derivative the controllers use."""
+    """dhat_dot = alpha (y - x - dhat) of one channel, the output DO's (3)-(4) as decided (proof
+    (11)): the derivative the controllers use."""
     return alpha * (y - x - dhat)
 
 

@@ -22,8 +22,8 @@ NAN = math.nan
 
 
 def sign(v: float) -> float:
-    """sign with sign(0) = 0, as the proofs assume. A C call from the laws when compiled
-    (base.pxd)."""
+    """sign with sign(0) = 0, as the proofs assume: of (31), (A5), (B6), (C5). A C call from
+    the laws when compiled (base.pxd)."""
     return (v > 0.0) - (v < 0.0)
 
 
