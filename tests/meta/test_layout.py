@@ -162,7 +162,7 @@ def test_tests_mirror_the_packages():
     tests = ROOT / "tests"
     assert sorted(p.name for p in tests.glob("*.py")) == ["conftest.py"]
     rigd_parts = {p.name for p in (ROOT / "rigd").iterdir() if (p / "__init__.py").exists()}
-    own = {"meta", "chaos", "support", "drivers", "runtime"}
+    own = {"meta", "chaos", "support", "data", "drivers", "runtime"}
     folders = {p.name for p in tests.iterdir() if p.is_dir() and p.name != "__pycache__"}
     assert folders - rigd_parts - own == set(), "a test folder that mirrors no package"
     cross = re.compile(r"^\s*(from|import)\s+test_\w+", re.M)
