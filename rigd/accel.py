@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 MODULES = (  # everything a simulated tick runs, from the clock to the sink hand-off, and the
     # estimator (70) that `rigd identify` runs over a log
     "rigd.runtime.loop", "rigd.safety.supervisor", "rigd.safety.sensors", "rigd.safety.command",
-    "rigd.runtime.clock", "rigd.runtime.timing", "rigd.runtime.record",
+    "rigd.runtime.clock", "rigd.runtime.timing", "rigd.runtime.record", "rigd.runtime.way_out",
     "rigd.control.law", "rigd.control.model", "rigd.control.observer", "rigd.control.signals",
     "rigd.control.metrics", "rigd.control.controllers.base", "rigd.control.controllers.ablsmc",
     "rigd.control.controllers.asmc", "rigd.control.controllers.dobsmc",

@@ -24,7 +24,7 @@ from .control.signals import Signal
 if TYPE_CHECKING:
     from .api.commands import Controls
     from .api.server import Endpoint
-    from .runtime.loop import Loop
+    from .runtime.parts import LoopParts
     from .safety import Supervisor
     from .sinks.base import QueueSink
 
@@ -132,7 +132,7 @@ def endpoint(cfg: Config) -> Endpoint | None:
     return Endpoint(cfg.api)
 
 
-def controls(cfg: Config, loop: Loop, sinks: list[QueueSink],
+def controls(cfg: Config, loop: LoopParts, sinks: list[QueueSink],
              service: bool = False) -> Controls | None:
     """The loop's command path, when the run has an endpoint, a [[commands]] schedule or is
     the daemon (`service`: a SIGHUP reload's changes and SIGUSR2's summary take it too)."""

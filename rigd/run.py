@@ -33,6 +33,7 @@ from .config import Config
 from .console import say
 from .errors import EXIT_DRIVER, EXIT_OK, EXIT_SAFETY, EXIT_USAGE
 from .runtime.loop import Event, Loop, RunResult, Sink
+from .runtime.parts import LoopParts
 from .runtime.rt import Realtime, RtSettings
 from .runtime.stop import StartupStop, Stopper
 # imported with the module, not on the way in: a Ctrl-C during an import there was a traceback
@@ -134,20 +135,20 @@ class _Run:
             self.driver.activate()
             stage = "start-up"
             law = build.law(cfg)
-            loop = Loop(self.driver, law, build.references(cfg), build.clock(cfg, self.driver),
-                        cfg.rig.end_s, 1.0 / cfg.loop.rate_hz, res.tanks,
-                        [*sinks, *self.own],
-                        progress=progress if callable(progress) else (
-                            _progress if progress else None),
-                        progress_s=cfg.loop.progress_s,
-                        supervisor=build.supervisor(cfg, law),
-                        ramp_down_s=cfg.safety.ramp_down_s, watchdog_s=cfg.safety.watchdog_s)
-            loop.result = res
+            parts = LoopParts(self.driver, law, build.references(cfg),
+                              build.clock(cfg, self.driver), cfg.rig.end_s,
+                              1.0 / cfg.loop.rate_hz, res.tanks, [*sinks, *self.own],
+                              progress=progress if callable(progress) else (
+                                  _progress if progress else None),
+                              progress_s=cfg.loop.progress_s,
+                              supervisor=build.supervisor(cfg, law),
+                              ramp_down_s=cfg.safety.ramp_down_s,
+                              watchdog_s=cfg.safety.watchdog_s, result=res)
             # [api], [[commands]], and the daemon's own requests (SIGHUP, SIGUSR2)
-            self.controls = build.controls(cfg, loop, self.own, service=self.stopper is not None)
+            self.controls = build.controls(cfg, parts, self.own, service=self.stopper is not None)
             with self._deferred():
                 for s in self.own:
-                    s.start(loop.event)
+                    s.start(parts.event)
                     self.started.append(s)
             log = next((s for s in self.own if s.name == "mcap"), None)
             if log is not None:
@@ -156,14 +157,16 @@ class _Run:
                     say(f"rigd: logging to {log.location}")
             if self.dirlock is not None and log is not None:
                 self.dirlock.write(log.location)
-            self.service = daemon.attach(cfg, loop, resume, log and log.path, self.controls,
+            self.service = daemon.attach(cfg, parts, resume, log and log.path, self.controls,
                                          live)
-            if loop.supervisor is not None:
-                loop.supervisor.watch(self.own)  # on_log_failure: a dead MCAP log stops or not
+            if parts.supervisor is not None:
+                parts.supervisor.watch(self.own)  # on_log_failure: a dead MCAP log stops or not
             rt = Realtime(RtSettings.from_loop(cfg.loop), wall=cfg.loop.clock != "virtual")
             for code, message in rt.apply():  # after start-up, so gc.freeze covers it all
-                loop.event(0.0, "warning", code, message)
-            loop.clock.idle = rt.gc_policy.idle if rt.gc_policy is not None else None
+                parts.event(0.0, "warning", code, message)
+            parts.clock.idle = rt.gc_policy.idle if rt.gc_policy is not None else None
+            loop = Loop(parts, self.controls, self.service,
+                        self._hard_exit if self.stopper is not None else None)
         except StartupStop as exc:
             return None, self._startup_end("stopped", "", f"stopped by {exc} during {stage}")
         except sinks_mod.SinkError as exc:  # a sink that cannot start: the driver is open
@@ -190,7 +193,6 @@ class _Run:
         self.loop = loop
         svc = self.service
         if self.stopper is not None:
-            loop.hard_exit = self._hard_exit
             self.stopper.on(signal.SIGUSR2, lambda: svc.later(svc.print_summary))
             if self.reload is not None:
                 load, own = self.reload, self.own
@@ -304,9 +306,8 @@ class _Run:
         the sinks closed against their deadline, exit 3 with no summary."""
         if not self._exiting.acquire(blocking=False):
             return
-        wd = self.loop._watchdog if self.loop is not None else None
         if self.loop is not None:
-            self.loop.last_gasp(why, bool(wd is not None and wd.zeroed))
+            self.loop.last_gasp(why)
         sinks_mod.close_all(self.own, self.cfg.safety.shutdown_s, self.abort)
         if self.service is not None:
             self.service.stopping(why)

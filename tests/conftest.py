@@ -18,6 +18,7 @@ import pytest  # noqa: E402
 
 from rigd import build  # noqa: E402
 from rigd.runtime.loop import Loop  # noqa: E402
+from rigd.runtime.parts import LoopParts  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 # what set-up and Python itself leave in a checkout; anything else a test run adds is a leak
@@ -106,14 +107,17 @@ def pytest_terminal_summary(terminalreporter):
 
 @pytest.fixture
 def make_loop():
-    """Build the daemon's Loop for a config, on the config's own driver (opened) unless given."""
+    """Build the daemon's Loop for a config, on the config's own driver (opened) unless given,
+    on the config's clock unless given; `parts`: LoopParts' keywords (watchdog_s=...)."""
 
-    def make(cfg, driver=None, sinks=()):
+    def make(cfg, driver=None, sinks=(), clock=None, **parts):
         if driver is None:
             driver = build.driver(cfg)
             driver.open()
-        return Loop(driver, build.law(cfg), build.references(cfg), build.clock(cfg),
-                    cfg.rig.duration_s, 1.0 / cfg.loop.rate_hz, build.tank_stats(cfg), sinks)
+        return Loop(LoopParts(driver, build.law(cfg), build.references(cfg),
+                              clock if clock is not None else build.clock(cfg),
+                              cfg.rig.duration_s, 1.0 / cfg.loop.rate_hz, build.tank_stats(cfg),
+                              list(sinks), **parts))
 
     return make
 

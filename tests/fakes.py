@@ -45,7 +45,7 @@ class StopAfter(Keep):
     def submit(self, rec):
         super().submit(rec)
         if len(self.records) == self.n:
-            self.loop.stop_requested = "SIGTERM"
+            self.loop.request_stop("SIGTERM")
 
 
 class Wrapped:

@@ -29,6 +29,20 @@ def test_root_holds_at_most_ten_modules():
     assert [p.name for p in root.iterdir() if p.stem.split(".")[0] in tick] == []
 
 
+def test_nothing_reaches_into_the_loop():
+    """The Loop is built whole by its constructor (rigd.runtime.parts): no module sets one of
+    its attributes afterwards or reads a private one."""
+    import re
+
+    sets = re.compile(r"^\s*[\w.]*\bloop\.\w+\s*=[^=]", re.M)
+    private = re.compile(r"\bloop\._\w")
+    own = ROOT / "rigd" / "runtime" / "loop.py"
+    found = [f"{p.relative_to(ROOT)}: {m.group().strip()}"
+             for d in ("rigd", "drivers", "tests", "tools") for p in (ROOT / d).rglob("*.py")
+             if p != own for pat in (sets, private) for m in pat.finditer(p.read_text())]
+    assert found == []
+
+
 def test_no_top_level_drivers_import():
     """Nothing imports `drivers` as a top-level name: it is rigd.drivers everywhere."""
     import re

@@ -83,8 +83,8 @@ def test_skipped_ticks_are_counted_and_reported_without_a_flood(make_loop):
     ft = FakeTime()
     drv = build.driver(cfg)
     drv.open()
-    loop = make_loop(cfg, StallingDriver(drv, ft, 35, every=50))  # 3.5 periods at 100 Hz
-    loop.clock = WallClock(0.01, "skip", 0.0, time_ns=ft.time_ns, sleep=ft.sleep)
+    loop = make_loop(cfg, StallingDriver(drv, ft, 35, every=50),  # 3.5 periods at 100 Hz
+                     clock=WallClock(0.01, "skip", 0.0, time_ns=ft.time_ns, sleep=ft.sleep))
     res = loop.run()
     skips = [e for e in res.events if e.code == "overrun_skip"]
     assert res.skipped_ticks > 0 and res.ticks + res.skipped_ticks == 2001
@@ -195,8 +195,7 @@ def test_a_blocked_read_is_a_link_fault_on_the_virtual_clock(make_loop):
             return self.inner.read(t)
 
     sink = StopAfter(10**9)
-    loop = make_loop(cfg, Blocks(drv), sinks=[sink])
-    loop.watchdog_s = 0.3
+    loop = make_loop(cfg, Blocks(drv), sinks=[sink], watchdog_s=0.3)
     res = loop.run()
     assert res.exit_code == EXIT_DRIVER and res.events[-1].code == "driver_timeout"
     assert "did not return within 0.3 s" in res.events[-1].message
@@ -207,15 +206,16 @@ def test_a_blocked_read_is_a_link_fault_on_the_virtual_clock(make_loop):
 def test_the_loop_refuses_a_law_that_is_not_a_control_law():
     """Compiled, the tick calls its law, supervisor and tank statistics as C methods of their
     types (loop.pxd): anything else is a TypeError naming the type, before any tick (compiled
-    at construction, by the argument's type; pure when run() starts)."""
+    or pure, when run() starts)."""
     from rigd.runtime.loop import Loop
+    from rigd.runtime.parts import LoopParts
 
     cfg = load(None, ["log.enabled=false", "rig.duration_s=1"])
     drv = build.driver(cfg)
     drv.open()
     with pytest.raises(TypeError, match="ControlLaw"):
-        Loop(drv, object(), build.references(cfg), build.clock(cfg), 1.0, 0.01,
-             build.tank_stats(cfg)).run()
+        Loop(LoopParts(drv, object(), build.references(cfg), build.clock(cfg), 1.0, 0.01,
+                       build.tank_stats(cfg))).run()
     assert drv.commanded == [0.0, 0.0]  # no tick reached the pumps
 
 

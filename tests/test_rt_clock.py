@@ -10,6 +10,7 @@ from rigd.runtime.clock import DeviceClock, VirtualClock, WallClock
 from rigd.config import load
 from rigd.errors import EXIT_DRIVER
 from rigd.runtime.loop import Loop
+from rigd.runtime.parts import LoopParts
 
 from fakes import FakeTime
 
@@ -172,8 +173,8 @@ def _device_loop(ft, stop_after=None):
     drv.open()
     fake = FakeTimeSim(drv, ft, stop_after)
     clock = DeviceClock(0.01, fake, time_ns=ft.time_ns)
-    return drv, Loop(fake, build.law(cfg), build.references(cfg), clock, cfg.rig.duration_s,
-                     0.01, build.tank_stats(cfg))
+    return drv, Loop(LoopParts(fake, build.law(cfg), build.references(cfg), clock,
+                               cfg.rig.duration_s, 0.01, build.tank_stats(cfg)))
 
 
 def test_loop_paced_by_the_device_runs_every_sample_on_its_grid():

@@ -107,8 +107,7 @@ def test_a_stall_is_counted_tick_by_tick_and_nothing_vanishes(overrun, make_loop
     drv = build.driver(cfg)
     drv.open()
     clock = WallClock(1e-3, overrun=overrun, spin_s=0.0, time_ns=ft.time_ns, sleep=ft.sleep)
-    loop = make_loop(cfg, StallingDriver(drv, ft, 40, at=100))
-    loop.clock = clock
+    loop = make_loop(cfg, StallingDriver(drv, ft, 40, at=100), clock=clock)
     res = loop.run()
     lat = res.lateness
     # tick 99 ends 40 ms late, at deadline 139: deadlines 100 .. 138 have passed by then

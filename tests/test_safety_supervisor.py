@@ -258,13 +258,14 @@ def ramp_run(ramp_down_s, sink, duration_s=10.0):
     """A supervised loop on the sim (open loop at 0.9234 V) whose sink asks it to stop; its
     recording driver and the result."""
     from rigd.runtime.loop import Loop
+    from rigd.runtime.parts import LoopParts
 
     cfg = load(None, ["open_loop.until_s=100", f"safety.ramp_down_s={ramp_down_s}"])
     drv = RecordingSim(cfg)
     law = build.law(cfg)
-    loop = Loop(drv, law, build.references(cfg), build.clock(cfg), duration_s, 0.01,
-                build.tank_stats(cfg), [sink], supervisor=build.supervisor(cfg, law),
-                ramp_down_s=cfg.safety.ramp_down_s)
+    loop = Loop(LoopParts(drv, law, build.references(cfg), build.clock(cfg), duration_s, 0.01,
+                          build.tank_stats(cfg), [sink], supervisor=build.supervisor(cfg, law),
+                          ramp_down_s=cfg.safety.ramp_down_s))
     sink.loop = loop
     return drv, loop.run()
 
@@ -291,7 +292,7 @@ def test_a_second_signal_cuts_the_ramp_short():
         def submit(self, rec):
             super().submit(rec)
             if len(self.records) == 210:
-                self.loop.forced = "SIGINT"
+                self.loop.force("SIGINT")
 
     drv, res = ramp_run(60, Forcing(200), duration_s=1e5)
     assert res.ticks == 211 and drv.writes[210][1] == [0.0, 0.0]  # the next tick is safe

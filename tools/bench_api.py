@@ -169,6 +169,7 @@ import sys
 from rigd import build
 from rigd.config import load
 from rigd.runtime.loop import Loop
+from rigd.runtime.parts import LoopParts
 mode, dur = sys.argv[1], float(sys.argv[2])
 cfg = load("config/paper-table3.toml", ["loop.rate_hz=1000", f"rig.duration_s={dur}",
                                         "log.enabled=false"])
@@ -178,14 +179,15 @@ class Drop:  # a sink that takes the record, as the MCAP sink does
 drv = build.driver(cfg)
 drv.open()
 law = build.law(cfg)
-loop = Loop(drv, law, build.references(cfg), build.clock(cfg), cfg.rig.duration_s, 1e-3,
-            build.tank_stats(cfg), [Drop()], supervisor=build.supervisor(cfg, law))
+parts = LoopParts(drv, law, build.references(cfg), build.clock(cfg), cfg.rig.duration_s, 1e-3,
+                  build.tank_stats(cfg), [Drop()], supervisor=build.supervisor(cfg, law))
+c = None
 if mode != "off":
     from rigd.api.commands import Controls
-    c = Controls(cfg, loop, build.model(cfg))
+    c = Controls(cfg, parts, build.model(cfg))
     if mode == "hook":
-        loop.sinks.remove(c.tap)
-loop.run()
+        parts.sinks.remove(c.tap)
+Loop(parts, c).run()
 """
 
 

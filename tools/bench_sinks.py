@@ -29,6 +29,7 @@ os.environ.setdefault("RERUN_ANALYTICS", "off")
 from rigd import build  # noqa: E402
 from rigd.config import load  # noqa: E402
 from rigd.runtime.loop import Loop  # noqa: E402
+from rigd.runtime.parts import LoopParts  # noqa: E402
 from rigd.sinks.base import QueueSink  # noqa: E402
 
 TABLE3 = ROOT / "config" / "paper-table3.toml"
@@ -87,9 +88,9 @@ def run_loop(cfg, sinks) -> tuple[float, int, object, float, float]:
     driver.open()
     driver.activate()
     law = build.law(cfg)
-    loop = Loop(driver, law, build.references(cfg), build.clock(cfg), cfg.rig.duration_s,
-                1.0 / cfg.loop.rate_hz, build.tank_stats(cfg), sinks,
-                supervisor=build.supervisor(cfg, law))
+    loop = Loop(LoopParts(driver, law, build.references(cfg), build.clock(cfg),
+                          cfg.rig.duration_s, 1.0 / cfg.loop.rate_hz, build.tank_stats(cfg),
+                          list(sinks), supervisor=build.supervisor(cfg, law)))
     ch0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0, c0 = time.perf_counter(), time.process_time()
     for s in sinks:

@@ -67,6 +67,7 @@ def hook_cost(ticks: int, rounds: int) -> tuple[float, float]:
     from rigd import build
     from rigd.config import load
     from rigd.runtime.loop import Loop
+    from rigd.runtime.parts import LoopParts
     from rigd.service.daemon import Service
 
     cfg = load(None, [f"rig.duration_s={ticks / 100}", "log.enabled=false"])
@@ -76,10 +77,11 @@ def hook_cost(ticks: int, rounds: int) -> tuple[float, float]:
             driver = build.driver(cfg)
             driver.open()
             law = build.law(cfg)
-            loop = Loop(driver, law, build.references(cfg), build.clock(cfg), cfg.rig.end_s,
-                        0.01, build.tank_stats(cfg), supervisor=build.supervisor(cfg, law))
-            svc = Service(cfg, loop) if on else None
-            loop.service = svc
+            parts = LoopParts(driver, law, build.references(cfg), build.clock(cfg),
+                              cfg.rig.end_s, 0.01, build.tank_stats(cfg),
+                              supervisor=build.supervisor(cfg, law))
+            svc = Service(cfg, parts) if on else None
+            loop = Loop(parts, service=svc)
             t0 = time.process_time()
             res = loop.run()
             best[on] = min(best[on], (time.process_time() - t0) / res.ticks * 1e6)

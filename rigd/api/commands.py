@@ -121,7 +121,8 @@ def _dump(params) -> str:
 
 
 class Controls:
-    """The loop's command path (module docstring). Built for a Loop before it runs."""
+    """The loop's command path (module docstring). Built from the loop's parts
+    (rigd.runtime.parts.LoopParts), then handed to the Loop with them."""
 
     def __init__(self, cfg, loop, model, log_path: str | None = None) -> None:
         self.cfg, self.loop = cfg, loop
@@ -157,7 +158,6 @@ class Controls:
         self._at(0.0, self._first_tick)  # a resumed run's law is closed by then (rigd.service)
         for e in cfg.commands:
             self._at(e.at_s, lambda t, e=e: self._run(e.method, e.params, "schedule", t, None))
-        loop.commands = self
         loop.sinks.append(self.tap)
 
     # ---- any thread ----------------------------------------------------------------------
@@ -604,7 +604,7 @@ def _resume(c: Controls, p, t: float, by: str) -> dict:
 
 
 def _stop(c: Controls, p, t: float, by: str) -> dict:
-    c.loop.stop_requested = f"rigd ctl stop from {by}{': ' + p.reason if p.reason else ''}"
+    c.loop.request_stop(f"rigd ctl stop from {by}{': ' + p.reason if p.reason else ''}")
     return {"stopping": True}
 
 

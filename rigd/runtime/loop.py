@@ -3,16 +3,14 @@ record. The daemon and the offline simulation are this loop on a wall or a virtu
 
 Nothing after driver.write may delay the next tick: sinks take records without waiting.
 
-Every way out is a tick in the log, where the pumps can still be reached:
+Every way out is a tick in the log, where the pumps can still be reached (rigd.runtime.way_out:
+the ramp, the safe tick, the safe sample, the last gasp):
 - the run's last tick (k = duration / period) is its safe tick: the law still steps, the pumps
   get 0 V, and that is the last sample;
-- a stop request (a signal) ramps the pumps from the last command to 0 V over ramp_down_s,
-  each ramp tick a sample, then the safe tick; a second signal (`forced`) ends the ramp at the
-  next tick;
+- a stop request ramps the pumps to 0 V over ramp_down_s, then the safe tick;
 - a fault mid-tick (a driver error, a reading that fails the boundary check, a blocked call
-  caught by the watchdog, an internal error) zeroes the pumps with safe_state(), bounded, and
-  records that as the safe sample (levels NaN where the tick got none); a safety trip's own
-  tick already sends 0 V and is the last sample.
+  caught by the watchdog, an internal error) ends in the safe sample; a safety trip's own tick
+  already sends 0 V and is the last sample.
 Then the ending event (`completed`, `stopped`, `driver_<code>`, `safety_<code>`,
 `internal_<type>`) and `state_stopped`, after the last sample in file order.
 """
@@ -24,35 +22,31 @@ import signal
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Protocol, Sequence
+from typing import Callable, Protocol
 
 import cython
 
-from rigd.drivers.base import Driver, DriverError
+from rigd.drivers.base import DriverError
 
 from . import boundary
 from .clock import Tick, VirtualClock
 from ..control.controllers.base import LawOutputError
 from ..control.law import ControlLaw
 from ..control.metrics import TankStats
-from ..control.signals import Signal, value_at
+from ..control.signals import value_at
 from ..errors import EXIT_OK, FAULTS, RigdInterrupt, SafetyTrip, fault_ending
 from .events import EventLog
-from .record import fields, saturation_mask
+from .record import saturation_mask
 from ..safety.supervisor import Supervisor
 from ..safety.command import finite
 from ..safety.watchdog import INTERRUPT, LinkHung, Watchdog, interrupter, new_beat
 from .timing import PHASES, Histogram, TickTimes
+from .way_out import (CONTROL, EXITING, P_CHECK, P_CLOCK, P_READ, P_RECORD, P_UPDATE, P_WRITE,
+                      PHASE_NAMES, SAFE, WayOut)
 
 
 SKIP_EVENT_S = 1.0  # at most one overrun_skip event per second of rig time
 
-# what the loop commands: the law (through the supervisor), a ramp to 0 V, the safe tick
-CONTROL, RAMP, SAFE, EXITING = 0, 1, 2, 3
-# where a tick is, to tell a driver's fault from rigd's own
-P_CLOCK, P_READ, P_CHECK, P_UPDATE, P_WRITE, P_RECORD = 0, 1, 2, 3, 4, 5
-PHASE_NAMES = ("the clock", "driver read", "the reading's check", "the law's update",
-               "driver write", "the record")
 _DRIVER_CALLS = {P_READ: "read", P_WRITE: "write"}
 
 
@@ -141,51 +135,59 @@ def _record(seq, k, t, wall, lat_ns, c_ns, r_ns, u_ns, w_ns, sink_us, y, yr, yrd
             law.closed_loop)
 
 
-class Loop:
-    """Runs `law` against `driver` on `clock` for `duration_s` of rig time."""
+def record(seq, k, t, wall, lat_ns, c_ns, r_ns, u_ns, w_ns, sink_us, y, yr, yrd, u,
+           law) -> tuple:
+    """The tick's record, for the way out (rigd.runtime.way_out): the tick's own builder."""
+    return _record(seq, k, t, wall, lat_ns, c_ns, r_ns, u_ns, w_ns, sink_us, y, yr, yrd, u, law)
 
-    def __init__(self, driver: Driver, law: ControlLaw, references: Sequence[Signal], clock,
-                 duration_s: float, period_s: float, tank_stats: list[TankStats],
-                 sinks: Sequence[Sink] = (), late_threshold_s: float | None = None,
-                 progress: Callable[[float, float, RunResult], None] | None = None,
-                 progress_s: float = 2.0, supervisor: Supervisor | None = None,
-                 ramp_down_s: float = 0.0, watchdog_s: float = 1.0) -> None:
-        self.driver, self.law, self.refs, self.clock = driver, law, list(references), clock
-        self.duration_s, self.period_s = duration_s, period_s
-        self.sinks = list(sinks)
-        self.late_ns = (int(late_threshold_s * 1e9) if late_threshold_s is not None
-                        else default_late_ns(period_s))
-        self.progress, self.progress_s = progress, progress_s
-        self.result = RunResult(tanks=tank_stats)
-        self._stop: list[str | None] = [None]  # stop_requested, read each tick from a slot
-        self.forced: str | None = None  # a second signal: no ramp, no waiting on the way out
-        self.mode = CONTROL  # what the loop commands now (read by the signal handler)
-        self.ramp_down_s = ramp_down_s
-        self.watchdog_s = watchdog_s  # a driver call longer than this is a link fault (0: off)
-        self.call_s = watchdog_s or 1.0  # the bound of each driver call on the way out
-        self.hard_exit: Callable[[str], None] | None = None  # the daemon's last resort
+
+class Loop:
+    """Runs the law against the driver on the clock for duration_s of rig time (`parts`, a
+    rigd.runtime.parts.LoopParts), built once, whole: `commands` (rigd.api.commands.Controls)
+    applied at the update phase, `service` (rigd.service.daemon's housekeeping) called with
+    (t, ticks) every 0.1 s of rig time on this thread after the tick's record (a loop stuck in
+    a driver call does not call it), `hard_exit` the daemon's last resort for the watchdog."""
+
+    def __init__(self, parts, commands=None,
+                 service: Callable[[float, int], None] | None = None,
+                 hard_exit: Callable[[str], None] | None = None) -> None:
+        self.parts = parts
+        self.driver, self.law, self.refs, self.clock = parts.driver, parts.law, parts.refs, \
+            parts.clock
+        self.duration_s, self.period_s = parts.duration_s, parts.period_s
+        self.sinks = parts.sinks
+        self.late_ns = parts.late_ns
+        self.progress, self.progress_s = parts.progress, parts.progress_s
+        self.result = parts.result
+        self.supervisor = parts.supervisor
+        self.watchdog_s = parts.watchdog_s
+        self.commands, self.service, self.hard_exit = commands, service, hard_exit
+        self.event = parts.event
         self.beat = new_beat()  # the tick's driver stretch, for the watchdog
         self._watchdog: Watchdog | None = None
-        self._ramp_u0: list[float] = []
-        self._ramp_steps = self._ramp_k = 0
-        self._safe_done = False  # the safe tick (0 V) has been sent
-        self.commands = None  # rigd.api.commands.Controls: operator commands, at the update phase
         self._skip_pending, self._skip_next_t = 0, 0.0
-        self.supervisor = supervisor  # rigd.safety: checks each reading, filters each u
-        # housekeeping (rigd.service.daemon): called with t every 0.1 s of rig time, on this
-        # thread after the tick's record (a loop stuck in a driver call does not call it)
-        self.service: Callable[[float, int], None] | None = None  # (t, ticks so far)
-        if supervisor is not None:
-            supervisor.bind(self.event)
+        self.way = WayOut(parts, record, self._skips, self.beat)
+
+    @property
+    def mode(self) -> int:
+        """What the loop commands now (CONTROL, or a way out's): read by the signal handler."""
+        return self.way.mode
 
     @property
     def stop_requested(self) -> str | None:
-        """Why the run is to stop (a signal's name), set by the signal handler; None: run."""
-        return self._stop[0]
+        return self.parts.stop_requested
 
-    @stop_requested.setter
-    def stop_requested(self, why: str | None) -> None:
-        self._stop[0] = why
+    @property
+    def forced(self) -> str | None:
+        return self.parts.forced
+
+    def request_stop(self, why: str) -> None:
+        """Stop the run (a signal, a stop command): the tick reads it at its start."""
+        self.parts.request_stop(why)
+
+    def force(self, why: str) -> None:
+        """A second stop: no ramp, no waiting on the way out."""
+        self.parts.force(why)
 
     def _skips(self, t: float, n: int, final: bool = False) -> None:
         """Skipped ticks become an event at most once per SKIP_EVENT_S of rig time (the first at
@@ -196,11 +198,6 @@ class Loop:
                        f"{self._skip_pending} tick(s) skipped since the last report "
                        f"({self.result.skipped_ticks} in all): deadlines missed")
             self._skip_pending, self._skip_next_t = 0, t + SKIP_EVENT_S
-
-    def event(self, t: float, severity: str, code: str, message: str) -> None:
-        self.result.events.append(Event(t, severity, code, message))
-        for s in self.sinks:
-            s.event(t, severity, code, message)
 
     def run(self) -> RunResult:
         res = self.result
@@ -238,7 +235,7 @@ class Loop:
         dt: cython.double
         lat_ns: cython.longlong
         sup = self.supervisor
-        beat, stop = self.beat, self._stop
+        beat, stop, way = self.beat, self.parts.stop, self.way
         ticks: cython.Py_ssize_t = 0  # res.ticks, kept here and written back (it is read
         # between ticks only by the progress line and the way out)
         cmds = self.commands  # idle: one truth test and one compare per tick
@@ -257,17 +254,17 @@ class Loop:
         c2: cython.longlong = 0
         c3: cython.longlong
         ending = None
-        self.mode = CONTROL
+        way.mode = CONTROL
         old_handler = self._watch()
         try:
             clock.start()  # a device clock's driver may have no sample clock: a driver fault
             while True:
                 if mode == CONTROL and stop[0] is not None:
-                    mode = self._wind_down(t)
+                    mode = way.wind_down(t)
                 phase = P_CLOCK
                 tick = vclock.next() if vclock is not None else clock.next()
                 if mode == CONTROL and tick.k >= last_k:
-                    mode = self.mode = SAFE  # the run's last tick: the pumps go to 0 V
+                    mode = way.mode = SAFE  # the run's last tick: the pumps go to 0 V
                 c0 = _now_ns()
                 beat[0] = c0
                 phase = P_READ
@@ -290,7 +287,7 @@ class Loop:
                 for i in range(n):
                     yr[i], yrd[i] = value_at(refs[i], t)  # rigd's own signals: a C call
                 if mode:  # ramp-down or the safe tick: the loop's own command
-                    u = self._exit_command(mode, t, dt, lat_ns, reading, y, yr, yrd)
+                    u = way.command(mode, t, dt, lat_ns, reading, y, yr, yrd)
                 elif sup is None:
                     u = law_c.step(t, dt, y, yr, yrd)
                     if not finite(u):  # whatever the safety setting: never to a driver
@@ -336,9 +333,9 @@ class Loop:
                     service_k = ticks + every_k
                     service(t, ticks)
                 if mode:
-                    if self._safe_done:
+                    if way.safe_done:
                         break
-                    mode = self.mode  # a ramp that reached its end asks for the safe tick
+                    mode = way.mode  # a ramp that reached its end asks for the safe tick
                 if next_progress is not None and not (ticks & 255):
                     now = time.monotonic()
                     if now >= next_progress:
@@ -355,11 +352,11 @@ class Loop:
         except LinkHung as exc:
             if self._watchdog is not None:
                 self._watchdog.acked.set()
-            ending = ("driver", "timeout", self._hung(exc))
+            ending = ("driver", "timeout", way.hung(exc, self._watchdog))
             res.error = exc
         except ForcedStop as exc:
             ending = ("stopped", "", f"stopped by {self.stop_requested} (forced by a second "
-                      f"{exc}{self._stuck_in(phase, c0)})")
+                      f"{exc}{way.stuck_in(phase, c0)})")
         except KeyboardInterrupt:  # no signal handlers (a library caller): Ctrl-C
             ending = ("stopped", "", "stopped by SIGINT")
         except DriverError as exc:
@@ -381,14 +378,14 @@ class Loop:
                 ending = ("internal", type(exc).__name__, f"{exc} (in the loop, at "
                           f"{PHASE_NAMES[phase]})")
         res.ticks = ticks
-        self.mode = EXITING
+        way.mode = EXITING
         self._unwatch(old_handler)
-        self._way_out_sinks()
-        if P_READ <= phase <= P_WRITE or not self._zero(u):  # the last sample is not at 0 V
-            t, j = self._safe_sample(tick, phase, reading, t, c0, c1, c2, times.buf, j,
+        way.begin()
+        if P_READ <= phase <= P_WRITE or not way.zero(u):  # the last sample is not at 0 V
+            t, j = way.safe_sample(tick, phase, reading, t, c0, c1, c2, times.buf, j,
                                      sink_us, times)
         else:  # the last sample is the pumps at 0 V: their safe state once more, to be sure
-            boundary.bounded(driver.safe_state, self.call_s, "safe-state")
+            boundary.bounded(driver.safe_state, self.parts.call_s, "safe-state")
         times.fold(j)
         self._skips(t, 0, final=True)
         severity, code, message = res.end(*ending)
@@ -400,190 +397,12 @@ class Loop:
         res.cpu_s = time.process_time() - cpu0  # every thread of this process (not the writer)
         return res
 
-    # ---- the way out ---------------------------------------------------------------------
-
-    def _way_out_sinks(self) -> None:
-        """The way out begins on this thread: the sinks keep room for its last sample and
-        events, or wait for it until a second signal (rigd.sinks.base.QueueSink.way_out),
-        whatever a burst did to their queues."""
-        for s in self.sinks:
-            way_out = getattr(s, "way_out", None)
-            if way_out is not None:
-                way_out(self._forced)
-
-    def _forced(self) -> bool:
-        return self.forced is not None
-
-    def _wind_down(self, t: float) -> int:
-        """A stop was requested: ramp from the last command to 0 V over ramp_down_s, or go to
-        the safe tick at once (no ramp asked for, pumps already off, or the supervisor has
-        them at 0 V)."""
-        sup, u0 = self.supervisor, list(self.law.u)
-        for s in self.sinks:  # the stop's events and the ramp may use the sinks' reserve
-            stopping = getattr(s, "stopping", None)
-            if stopping is not None:
-                stopping()
-        steps = int(round(self.ramp_down_s / self.period_s))
-        if (steps > 1 and any(u0) and not self.forced
-                and (sup is None or sup.state != "tripped")):
-            self._ramp_u0, self._ramp_steps, self._ramp_k = u0, steps, 0
-            self.event(t, "info", "ramp_down", f"pumps {', '.join(f'{v:.2f}' for v in u0)} V "
-                       f"to 0 V over {self.ramp_down_s:g} s ({steps} ticks)")
-            self.mode = RAMP
-        else:
-            self.mode = SAFE
-        return self.mode
-
-    def _exit_command(self, mode: int, t: float, dt: float, lat_ns: int, reading, y, yr,
-                      yrd) -> list[float]:
-        """The command of a ramp or safe tick. The supervisor still judges the sample (a
-        fault trips and zeroes at once), the law still steps on good samples (its estimates
-        stay in the log) and is told what was applied instead of its own u."""
-        sup, law = self.supervisor, self.law
-        ok = sup.check(t, lat_ns, reading) if sup is not None else True
-        if ok:
-            law.step(t, dt, y, yr, yrd)
-        if mode == RAMP and self.forced is None:
-            self._ramp_k += 1
-            f = 1.0 - self._ramp_k / self._ramp_steps
-            u = [v * f for v in self._ramp_u0]
-            if sup is not None:
-                u = sup.command(t, dt, u)
-            if self._ramp_k >= self._ramp_steps - 1:
-                self.mode = SAFE
-        else:
-            u = [0.0] * len(y)
-            self.mode, self._safe_done = SAFE, True
-        law.applied(u, [a != b for a, b in zip(u, law.u)])
-        return u
-
-    def _safe_sample(self, tick, phase: int, reading, t: float, c0: int, c1: int, c2: int,
-                     buf, j: int, sink_us: float, times: TickTimes) -> tuple[float, int]:
-        """The pumps to 0 V with safe_state() (bounded), recorded as the last sample: at the
-        interrupted tick (its levels where its reading passed the check, else NaN), or, when
-        the fault fell between ticks, at the next deadline. Returns (t, j): the sample's rig
-        time and the timing buffer's fill."""
-        res, n, law = self.result, len(self.refs), self.law
-        ok, exc = boundary.bounded(self.driver.safe_state, self.call_s, "safe-state")
-        if not ok or exc is not None:
-            why = (f"safe_state() did not return within {self.call_s:g} s" if not ok else
-                   f"safe_state() raised {type(exc).__name__}: {exc}")
-            self.event(t, "error", "safe_state_failed", f"{boundary.describe(self.driver)} "
-                       f"{why}: the pumps could not be confirmed at 0 V")
-            return t, j
-        now = time.perf_counter_ns()
-        if tick is None:
-            return t, j  # the clock never started: no tick to speak of
-        within = P_READ <= phase <= P_WRITE
-        if within:  # the interrupted tick becomes the safe sample
-            k, t, lat_ns = tick.k, tick.t, tick.lateness_ns
-            if tick.skipped:
-                res.skipped_ticks += tick.skipped
-                self._skips(t, tick.skipped)
-        else:  # between ticks: the next deadline
-            k, lat_ns = tick.k + 1, 0
-            t = k * self.period_s
-            c0 = c1 = c2 = now
-        read_ns = (c1 if phase > P_CHECK else now) - c0
-        upd_ns = (c2 if phase > P_UPDATE else now) - c1 if phase > P_CHECK else 0
-        wr_ns = now - c2 if phase == P_WRITE else 0
-        y = list(reading.levels) if phase > P_CHECK and within else [float("nan")] * n
-        yr, yrd = self._refs_at(t)
-        u = [0.0] * n
-        law.applied(u, [a != b for a, b in zip(u, law.u)])
-        res.ticks += 1
-        if lat_ns > self.late_ns:
-            res.late_ticks += 1
-        for i in range(n):
-            res.tanks[i].add(t, y[i], yr[i], 0.0)
-        buf[j], buf[j + 1], buf[j + 2] = lat_ns, now - c0, read_ns
-        buf[j + 3], buf[j + 4], buf[j + 5] = upd_ns, wr_ns, 0
-        j += 6
-        if j == times.size:
-            times.fold(j)
-            j = 0
-        if self.sinks:
-            rec = self._exit_record(res.ticks - 1, k, t, time.time_ns(), lat_ns, now - c0,
-                                    read_ns, upd_ns, wr_ns, sink_us, y, yr, yrd)
-            for s in self.sinks:
-                try:
-                    s.submit(rec)
-                except Exception as exc:  # noqa: BLE001 - a broken sink must not stop the way out
-                    self.event(t, "error", "sink_failed", f"{type(exc).__name__}: {exc}")
-        return t, j
-
-    def last_gasp(self, why: str, zeroed: bool) -> None:
-        """The watchdog's last resort, from its thread while the control thread is stuck in a
-        driver call it cannot be interrupted out of: the 0 V sample at the stuck tick (levels
-        NaN; only when the watchdog's safe_state() returned) and the ending event."""
-        res, n, tick = self.result, len(self.refs), self.clock.tick
-        self.mode = EXITING
-        t = tick.t
-        self._way_out_sinks()
-        if zeroed and self.sinks:
-            yr, yrd = self._refs_at(t)
-            busy = time.perf_counter_ns() - self.beat[0]
-            seq = tick.k - res.skipped_ticks - tick.skipped  # k = seq + every deadline skipped
-            rec = self._exit_record(seq, tick.k, t, time.time_ns(), tick.lateness_ns, busy,
-                                    busy, 0, 0, 0.0, [float("nan")] * n, yr, yrd)
-            for s in self.sinks:
-                s.submit(rec)
-                hand_over = getattr(s, "hand_over", None)
-                if hand_over is not None:
-                    hand_over()  # before the event, from this thread too
-        self.event(t, *res.end("driver", "timeout", why))
-
-    def _exit_record(self, seq: int, k: int, t: float, wall: int, lat_ns: int, c_ns: int,
-                     r_ns: int, u_ns: int, w_ns: int, sink_us: float, y, yr, yrd) -> tuple:
-        """The way out's 0 V record: the law's fields as the law left them, or NaN where they
-        would not make a record (a law that returned a string or the wrong count: the fault
-        being handled may be its own), so the safe sample is logged whatever the law's state."""
-        n = len(self.refs)
-        names = fields(n)
-        try:
-            rec = _record(seq, k, t, wall, lat_ns, c_ns, r_ns, u_ns, w_ns, sink_us, y, yr, yrd,
-                          [0.0] * n, self.law)
-            if len(rec) == len(names) and all(isinstance(v, (int, float)) for v in rec):
-                return rec
-        except Exception:  # noqa: BLE001 - whatever the law left, the record is built below
-            pass
-        closed = self.law.closed_loop is True
-        known = {"seq": seq, "k": k, "t": t, "wall_ns": wall, "lateness_us": lat_ns * 1e-3,
-                 "compute_us": c_ns * 1e-3, "read_us": r_ns * 1e-3, "update_us": u_ns * 1e-3,
-                 "write_us": w_ns * 1e-3, "sink_us": sink_us, "saturated": 0, "held": False,
-                 "closed_loop": closed}
-        for i in range(n):
-            known[f"y{i + 1}"], known[f"yr{i + 1}"] = float(y[i]), float(yr[i])
-            known[f"yr_dot{i + 1}"], known[f"u{i + 1}"] = float(yrd[i]), 0.0
-        return tuple(known.get(name, math.nan) for name in names)
-
-    def _refs_at(self, t: float) -> tuple[list[float], list[float]]:
-        """Each reference's (value, derivative) at t for the way out's last sample, NaN for one
-        that raises or gives no pair of numbers: the fault being handled may be its own."""
-        n = len(self.refs)
-        yr, yrd = [math.nan] * n, [math.nan] * n
-        for i, ref in enumerate(self.refs):
-            try:
-                v, d = value_at(ref, t)
-                yr[i], yrd[i] = float(v), float(d)
-            except Exception:  # noqa: BLE001 - whatever it is, the pumps are already at 0 V
-                pass
-        return yr, yrd
-
-    @staticmethod
-    def _zero(u) -> bool:
-        return u is not None and not any(u)
-
-    def _hung(self, exc: LinkHung) -> str:
+    def last_gasp(self, why: str) -> None:
+        """The watchdog's last resort (rigd.runtime.way_out), from its thread while the control
+        thread is stuck in a driver call: the 0 V sample where the watchdog's safe_state()
+        returned, and the ending event."""
         wd = self._watchdog
-        return wd.message if wd is not None and wd.message else str(exc)
-
-    def _stuck_in(self, phase: int, c0: int) -> str:
-        """For a forced stop: where the loop was, when it was stuck in a driver call."""
-        if P_READ <= phase <= P_WRITE:
-            return (f"; the loop was in {PHASE_NAMES[phase]} for "
-                    f"{(time.perf_counter_ns() - c0) * 1e-9:.2f} s")
-        return ""
+        self.way.last_gasp(why, bool(wd is not None and wd.zeroed))
 
     # ---- the watchdog --------------------------------------------------------------------
 
@@ -597,7 +416,7 @@ class Loop:
         if here is threading.main_thread():
             def on_interrupt(signum, frame):
                 wd = self._watchdog
-                if wd is not None and wd.message is not None and self.mode != EXITING:
+                if wd is not None and wd.message is not None and self.way.mode != EXITING:
                     wd.acked.set()
                     raise LinkHung(wd.message)
             old = signal.signal(INTERRUPT, on_interrupt)

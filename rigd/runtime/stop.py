@@ -27,7 +27,8 @@ import signal
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator
 
-from .loop import CONTROL, ForcedStop, Loop
+from .loop import ForcedStop, Loop
+from .way_out import CONTROL
 from ..errors import RigdInterrupt
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGQUIT)  # stops
@@ -75,7 +76,7 @@ class Stopper:
         """Start-up is over: signals go to the loop."""
         self.loop, self.phase = loop, RUNNING
         if self.signals:  # one came while the last start-up step was deferred
-            loop.stop_requested = self.signals[0]
+            loop.request_stop(self.signals[0])
         waiting, self._waiting = self._waiting, []
         for sig in waiting:
             self._request(sig, None)
@@ -120,10 +121,10 @@ class Stopper:
             raise StartupStop(name)
         if self.phase == RUNNING and loop is not None:
             if loop.stop_requested is None:
-                loop.stop_requested = name
+                loop.request_stop(name)
                 return
             if loop.forced is None:
-                loop.forced = name
+                loop.force(name)
                 if loop.mode == CONTROL:  # the first went unheard: the loop is stuck
                     raise ForcedStop(name)
             return

@@ -8,7 +8,7 @@ from __future__ import annotations
 from array import array
 from math import log
 
-import numpy as np  # with the module, so before rt's gc.freeze() (rigd/runtime/rt.py). Imported later,
+import numpy as np  # with the module, so before rt's gc.freeze() (runtime/rt.py). Imported later,
 # by the first fold (tick 1024) it stalled the tick 60-100 ms; by TickTimes() (in Loop.run,
 # after the freeze) it left 14 k young objects for the first collection in the slack (2-5 ms).
 # `rigd --help` imports no loop.

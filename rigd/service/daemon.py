@@ -32,7 +32,7 @@ from .state import Snapshot, StateWriter
 if TYPE_CHECKING:
     from ..api.commands import Controls
     from ..config import Config
-    from ..runtime.loop import Loop
+    from ..runtime.parts import LoopParts
     from .dirlock import DirLock
 
 STATUS_S = 2.0
@@ -40,7 +40,7 @@ CLOSE_S = 2.0  # the service's share of the way out: the helper thread, then the
 
 
 class Service:
-    def __init__(self, cfg: Config, loop: Loop, notifier: Notifier | None = None,
+    def __init__(self, cfg: Config, loop: LoopParts, notifier: Notifier | None = None,
                  state: StateWriter | None = None, ref_offset_s: float = 0.0) -> None:
         self.cfg, self.loop = cfg, loop
         self.controls: Controls | None = None  # the command path (set by the run, if any)
@@ -196,12 +196,12 @@ def claim(cfg: Config) -> tuple[DirLock | None, list[dict]]:
     return claim_dir(log_dir(cfg), cfg.log.path, state)
 
 
-def attach(cfg: Config, loop: Loop, resume: Resume, log_path=None,
+def attach(cfg: Config, loop: LoopParts, resume: Resume, log_path=None,
            controls: Controls | None = None, live: list | None = None) -> Service:
     """The service part of a run: the resumed state put in place, the predecessor's log looked
     at (and `live`, the other daemons logging beside this one, said), the notifier and the
-    state writer, and Loop.service set. `controls`: the loop's command path (the daemon's
-    reload and summary take it)."""
+    state writer: the Loop's service, built from its parts before the Loop. `controls`: the
+    loop's command path (the daemon's reload and summary take it)."""
     from ..api.transfer import shifted
     from . import predecessor
     from .dirlock import who
@@ -238,7 +238,6 @@ def attach(cfg: Config, loop: Loop, resume: Resume, log_path=None,
         controls.ref_offset_s = offset
     if svc.notifier.error:
         loop.event(0.0, "warning", "notify_failed", svc.notifier.error)
-    loop.service = svc
     return svc
 
 

@@ -197,7 +197,7 @@ class Retune:
         if "safety" in self.sections:
             if c.sup is not None:
                 c.sup.retune(cfg.safety)
-            loop.ramp_down_s = cfg.safety.ramp_down_s
+            loop.set_ramp_down(cfg.safety.ramp_down_s)
         if "controller" in self.sections:  # the laws not running: their changed gains
             from rigd.control import controllers
 
