@@ -118,7 +118,7 @@ def extensions(names: tuple[str, ...] | list[str], build_dir: Path) -> list:
 
 def flags() -> list[str]:
     """The C compiler's flags after Python's own (`-g -O3`): no debug information and -O2, which
-    build the tick in 60% of the time and run it as fast (tools/bench_tick.py); an -O level
+    build the tick in 60% of the time and run it as fast (python -m benchmarks tick); an -O level
     in $CFLAGS is kept (a test's quick -O0 build)."""
     return ["-g0"] + ([] if "-O" in os.environ.get("CFLAGS", "") else ["-O2"])
 

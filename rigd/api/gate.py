@@ -26,7 +26,7 @@ import selectors
 import time
 from typing import Callable
 
-BUDGET_NS = 400_000  # twice the longest request measured (status under load, tools/bench_api.py)
+BUDGET_NS = 400_000  # twice the longest request measured (status under load, python -m benchmarks api)
 AFTER_NS = 50_000  # past the deadline: a 1 kHz tick's own work is 10-30 us
 
 
