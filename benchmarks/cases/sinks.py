@@ -25,6 +25,7 @@ from benchmarks import ROOT
 from rigd import build
 from rigd.config import load
 from rigd.runtime.loop import Loop
+from rigd.runtime.parts import LoopParts
 from rigd.sinks.base import QueueSink
 
 TABLE3 = ROOT / "config" / "paper-table3.toml"
@@ -83,9 +84,9 @@ def run_loop(cfg, sinks) -> tuple[float, int, object, float, float]:
     driver.open()
     driver.activate()
     law = build.law(cfg)
-    loop = Loop(driver, law, build.references(cfg), build.clock(cfg), cfg.rig.duration_s,
-                1.0 / cfg.loop.rate_hz, build.tank_stats(cfg), sinks,
-                supervisor=build.supervisor(cfg, law))
+    loop = Loop(LoopParts(driver, law, build.references(cfg), build.clock(cfg),
+                          cfg.rig.duration_s, 1.0 / cfg.loop.rate_hz, build.tank_stats(cfg),
+                          list(sinks), supervisor=build.supervisor(cfg, law)))
     ch0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0, c0 = time.perf_counter(), time.process_time()
     for s in sinks:
