@@ -78,6 +78,8 @@ def run(hours: float, log: Path, faults: bool, samples: list) -> tuple:
 
     w0 = time.monotonic()
     loop, res = execute(cfg, progress=progress, handle_signals=False)
+    if res.stop_reason == "stopped by SIGINT":  # the loop ended the run on Ctrl-C: so does the case
+        raise KeyboardInterrupt
     return cfg, n_faults, res, time.monotonic() - w0
 
 
