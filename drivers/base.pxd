@@ -3,3 +3,6 @@
 
 cdef class Reading:
     cdef public object t, levels, status, stale
+
+cdef class Lifecycle:  # no fields: Driver (a Python class, an ABC) derives from it
+    pass

@@ -50,12 +50,13 @@ class Reading:
     stale: Sequence[bool] = ()  # per channel, True: no new sample since the last read
 
 
-class Driver(ABC):
-    """Base class of the rig drivers. Subclasses set `kind` and implement read/write."""
+@cython.cclass  # compiled: an extension type, so a compiled driver (the sim's) can build on it
+class Lifecycle:
+    """The lifecycle's default steps (nothing to do) and the context manager, shared by Driver
+    and by the sim driver, an extension type that cannot derive from an ABC (it registers as a
+    Driver instead)."""
 
-    kind: ClassVar[str] = ""
-    # third-party drivers: a pydantic model validating their [driver] keys (None: kept as given)
-    config_model: ClassVar[type | None] = None
+    __slots__ = ()
 
     def open(self) -> None:
         """Connect and configure the device; raise DriverError if it is absent or wrong."""
@@ -63,23 +64,11 @@ class Driver(ABC):
     def activate(self) -> None:
         """Start exchanging data (after open)."""
 
-    @abstractmethod
-    def read(self, t: float) -> Reading:
-        """The latest calibrated levels; t is the loop's rig time of this tick."""
-
-    @abstractmethod
-    def write(self, t: float, u: Sequence[float]) -> None:
-        """Command the pump voltages [V]."""
-
     def deactivate(self) -> None:
         """Stop exchanging data; pumps should already be at their safe state."""
 
     def close(self) -> None:
         """Release the device."""
-
-    @abstractmethod
-    def safe_state(self) -> None:
-        """Pumps to 0 V, best effort, from any state; never raises."""
 
     def __enter__(self) -> "Driver":
         self.open()
@@ -91,3 +80,23 @@ class Driver(ABC):
             self.deactivate()
         finally:
             self.close()
+
+
+class Driver(Lifecycle, ABC):
+    """Base class of the rig drivers. Subclasses set `kind` and implement read/write."""
+
+    kind: ClassVar[str] = ""
+    # third-party drivers: a pydantic model validating their [driver] keys (None: kept as given)
+    config_model: ClassVar[type | None] = None
+
+    @abstractmethod
+    def read(self, t: float) -> Reading:
+        """The latest calibrated levels; t is the loop's rig time of this tick."""
+
+    @abstractmethod
+    def write(self, t: float, u: Sequence[float]) -> None:
+        """Command the pump voltages [V]."""
+
+    @abstractmethod
+    def safe_state(self) -> None:
+        """Pumps to 0 V, best effort, from any state; never raises."""

@@ -35,7 +35,12 @@ objs = {
     ("rigd.clock", "VirtualClock"): build.clock(cfg, drv),
     ("rigd.clock", "Tick"): build.clock(cfg, drv).tick,
     ("rigd.drivers.sim.plant", "Plant"): drv.plant,
+    ("rigd.drivers.sim.driver", "SimDriver"): drv,
+    ("rigd.drivers.sim.faults", "FaultInjector"): drv.faults,
 }
+for kind, name in (("dobsmc35", "DOBSMC35"), ("dobsmc36", "DOBSMC36"), ("ndosmc", "NDOSMC")):
+    objs[("rigd.control.controllers.dobsmc", name)] = build.law(load("config/sim.toml", [
+        "log.enabled=false", f"controller.kind={kind}"])).controller
 out = {"status": accel.status(), "classes": {}}
 for (mod, name), obj in objs.items():
     cls = getattr(importlib.import_module(mod), name)
@@ -45,10 +50,10 @@ for (mod, name), obj in objs.items():
         undeclared = "set"
     except AttributeError:
         undeclared = "AttributeError"
-    public = sorted(n for n in cls.__slots__ if hasattr(obj, n) and not n.startswith("_"))
-    out["classes"][f"{mod}:{name}"] = {"slots": list(cls.__slots__), "public": public,
-                                      "reachable": sorted(n for n in cls.__slots__
-                                                          if hasattr(obj, n)),
+    slots = [f for k in cls.__mro__ for f in k.__dict__.get("__slots__", ())]  # a base's too
+    public = sorted(n for n in slots if hasattr(obj, n) and not n.startswith("_"))
+    out["classes"][f"{mod}:{name}"] = {"slots": slots, "public": public,
+                                      "reachable": sorted(n for n in slots if hasattr(obj, n)),
                                       "undeclared": undeclared}
 print(json.dumps(out))
 """
@@ -58,7 +63,11 @@ CLASSES = (("rigd.control.law", "ControlLaw"), ("rigd.control.controllers.ablsmc
            ("rigd.safety.supervisor", "Supervisor"), ("rigd.safety.sensors", "SensorChecks"),
            ("rigd.safety.command", "CommandFilter"), ("rigd.control.metrics", "TankStats"),
            ("rigd.clock", "VirtualClock"), ("rigd.clock", "Tick"),
-           ("rigd.drivers.sim.plant", "Plant"))
+           ("rigd.drivers.sim.plant", "Plant"), ("rigd.drivers.sim.driver", "SimDriver"),
+           ("rigd.drivers.sim.faults", "FaultInjector"),
+           ("rigd.control.controllers.dobsmc", "DOBSMC35"),
+           ("rigd.control.controllers.dobsmc", "DOBSMC36"),
+           ("rigd.control.controllers.dobsmc", "NDOSMC"))
 PXD_FIELD = re.compile(r"^\s+cdef\s+(public\s+|readonly\s+)?(\w+)\s+([\w, ]+?)\s*(#.*)?$", re.M)
 
 
@@ -67,10 +76,13 @@ def _run(pure: bool) -> dict:
 
 
 def _pxd(mod: str, name: str) -> dict[str, bool]:
-    """The .pxd's fields of class `name`: {field: public (or readonly)}."""
+    """The .pxd's fields of class `name` and of the classes of the .pxd it derives from:
+    {field: public (or readonly)}."""
     text = accel.source(mod).with_suffix(".pxd").read_text()
-    body = text.split(f"cdef class {name}:", 1)[1].split("\ncdef class ", 1)[0]  # to the next
-    out = {}
+    head = re.search(rf"^cdef class {name}(?:\((\w+)\))?:", text, re.M)
+    body = text[head.end():].split("\ncdef class ", 1)[0]  # to the next
+    out = _pxd(mod, head.group(1)) if head.group(1) and f"cdef class {head.group(1)}" in text \
+        else {}
     for m in PXD_FIELD.finditer(body):
         for field in m.group(3).split(","):
             out[field.strip()] = m.group(1) is not None

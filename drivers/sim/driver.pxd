@@ -1,4 +1,16 @@
-# The compiled sim driver's C view of its plant (Cython reads this beside driver.py; pure Python
-# ignores it): read() and write() call the Plant's cpdef methods as C calls.
+# The compiled sim driver's fields and C methods (Cython reads this beside driver.py; pure
+# Python ignores it). The names are driver.py's __slots__, held equal by tests/test_compiled.py.
 
+from rigd.drivers.base cimport Lifecycle
+from rigd.drivers.sim.faults cimport FaultInjector
 from rigd.drivers.sim.plant cimport Plant
+
+cdef class SimDriver(Lifecycle):
+    cdef public object config, commanded
+    cdef public Plant plant
+    cdef public FaultInjector faults
+    cdef object _zero
+    # read and write are the tick's: Python callers (the loop, a subclass's override) alike
+    cpdef object read(self, double t)
+    cpdef void write(self, double t, object u)
+    cpdef void safe_state(self)

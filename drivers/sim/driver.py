@@ -9,14 +9,24 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from ..base import Driver, Reading
+import cython
+
+from ..base import Driver, Lifecycle, Reading
 from .config import SimDriverConfig
 from .faults import FaultInjector
 from .plant import Plant
 
 
-class SimDriver(Driver):
+@cython.cclass  # compiled (rigd/accel.py): an extension type, its plant and faults C calls
+class SimDriver(Lifecycle):
+    """A Driver (registered as one below: an extension type cannot derive from an ABC), the
+    contract third-party drivers keep by subclassing Driver."""
+
+    # its fields, the same in pure Python and compiled (driver.pxd types them)
+    __slots__ = ("config", "plant", "faults", "commanded", "_zero")
+
     kind = "sim"
+    config_model = None  # a built-in: its [driver] model is SimDriverConfig
 
     def __init__(self, config: SimDriverConfig, n_tanks: int) -> None:
         self.config = config
@@ -24,14 +34,14 @@ class SimDriver(Driver):
         self._zero = [0.0] * n_tanks
         self.faults = FaultInjector(config.faults, n_tanks, config.seed,
                                     (config.pump.u_min, config.pump.u_max))
-        self.commanded: Sequence[float] = self._zero  # what the loop last asked of the pumps
+        self.commanded = self._zero  # what the loop last asked of the pumps
 
     def open(self) -> None:
         self.plant.reset()
 
     def read(self, t: float) -> Reading:
-        plant: Plant = self.plant  # compiled: a C local, its methods C calls (driver.pxd)
-        faults = self.faults
+        plant: Plant = self.plant
+        faults: FaultInjector = self.faults
         if faults.armed:
             faults.before_read(t, plant)
         plant.advance_to(t)
@@ -40,10 +50,9 @@ class SimDriver(Driver):
         return Reading(t, plant.measure(t))
 
     def write(self, t: float, u: Sequence[float]) -> None:
-        plant: Plant = self.plant
-        faults = self.faults
+        faults: FaultInjector = self.faults
         self.commanded = u
-        plant.command(faults.actuate(t, u) if faults.armed else u)
+        self.plant.command(faults.actuate(t, u) if faults.armed else u)
 
     def safe_state(self) -> None:
         self.commanded = self._zero
@@ -55,3 +64,6 @@ class SimDriver(Driver):
         from .sample_clock import SampleClock
 
         return SampleClock(period_s).wait
+
+
+Driver.register(SimDriver)

@@ -15,6 +15,8 @@ from dataclasses import replace
 from math import nan
 from typing import Sequence
 
+import cython
+
 from ..base import DriverConnectionError, Reading
 from .fault_config import FaultSpec
 
@@ -86,8 +88,13 @@ class _Active:
         return self.held, self.held_t, True
 
 
+@cython.cclass  # compiled (rigd/accel.py): an extension type the sim driver reads as C (faults.pxd)
 class FaultInjector:
     """All faults of one sim driver, for n tanks; pump values are clamped to the plant range."""
+
+    # its fields, the same in pure Python and compiled (faults.pxd types them)
+    __slots__ = ("n", "pump_range", "rng", "pending", "active", "next_s", "sensing",
+                 "actuating", "armed", "_drop", "_sensors", "_pumps", "_base_k")
 
     SENSOR_RANGE = (-50.0, 100.0)
 
@@ -143,7 +150,7 @@ class FaultInjector:
         if t >= self.next_s:
             leaks = self._update(t)
             base = self._base_k = self._base_k or plant.params.k_odd
-            k = tuple(b - lk for b, lk in zip(base, leaks))  # leak: extra outflow (64)-(65)
+            k = tuple([b - lk for b, lk in zip(base, leaks)])  # leak: extra outflow (64)-(65)
             if k != plant.params.k_odd:
                 plant.params = replace(plant.params, k_odd=k)
         self.link(t)
@@ -153,7 +160,7 @@ class FaultInjector:
             raise DriverConnectionError(f"link dropped (injected fault at "
                                         f"{self._drop.spec.at_s:g} s)")
 
-    def sense(self, t: float, y: list[float]) -> Reading:
+    def sense(self, t: float, y: list) -> Reading:
         """The Reading the faulty sensors give for the true measurement y at t."""
         stale = [False] * len(y)
         ts = [t] * len(y)

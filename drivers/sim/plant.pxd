@@ -1,6 +1,8 @@
 # The compiled Plant's fields (Cython reads this beside plant.py; pure Python ignores it).
 # The names are plant.py's __slots__, held equal by tests/test_compiled.py.
 
+cimport cython
+
 cdef class PlantParams:
     # frozen: read-only to Python; the numbers C doubles, the rest objects (a list where a tuple
     # is written still works, as in pure Python); in plant.py's order, which is the dataclass's
@@ -15,13 +17,25 @@ cdef class PlantParams:
     cdef readonly object seed
     cdef readonly bint ideal_sensor
 
+@cython.final
+cdef class RK4:
+    # the state and the constants of a call of Plant.advance_to, as C doubles
+    cdef public double h0, h1, c0, c1, p0, p1, u0, u1, ko0, ko1, ke0, ke1, ok, a0, a1, b0, b1
+    cdef public double lag, hmax
+    cdef public bint two, orifice, paths, lagged
+    cdef void load(self, PlantParams pr, double t, list h, list c, list p, list cmd)
+    cdef (double, double, double, double, double, double) rates(self, double h0, double h1,
+                                                               double c0, double c1,
+                                                               double p0, double p1)
+    cdef void step(self, double dt)
+
 cdef class Plant:
     cdef public PlantParams params  # faults replace it (dataclasses.replace)
     cdef public double t
     cdef public object h, c, p, cmd, rng
+    cdef RK4 _rk4
     # C calls from the sim driver (driver.pxd cimports this type); Python callers alike
     cpdef void command(self, object u)
     cpdef void advance_to(self, double t)
-    cpdef void _orifice_steps(self, Py_ssize_t steps, double dt)
     cpdef list true_output(self, double t)
     cpdef list measure(self, double t)

@@ -8,8 +8,8 @@ Coupling, one of:
   - "off".
 Pumps: command clamped to [u_min, u_max], zero inside the deadband, first-order lag tau.
 Sensors: y = h + c + d_ext(t) + offset + N(0, noise_std), quantised to `quant` cm.
-Integration: RK4 in sub-steps of at most max_step_s, pump lag and levels in the same stages.
-Deterministic for a seed (one random.Random per plant).
+Integration: RK4 in sub-steps of at most max_step_s, pump lag, coupling paths and levels in
+the same stages, written once (RK4). Deterministic for a seed (one random.Random per plant).
 """
 
 from __future__ import annotations
@@ -22,25 +22,6 @@ from cython.cimports.libc.math import sqrt  # math's in Python, C's when compile
 
 Signal = Callable[[float], tuple[float, float]]
 
-
-
-def _axpy(x: list[float], k: list[float], s: float) -> list[float]:
-    """x + s k, elementwise: an RK4 stage state."""
-    return [a + s * b for a, b in zip(x, k)]
-
-@cython.cfunc
-@cython.inline
-def _orifice_deriv(h0: cython.double, h1: cython.double, ko0: cython.double,
-                   ko1: cython.double, ke0: cython.double, ke1: cython.double,
-                   p0: cython.double, p1: cython.double,
-                   ok: cython.double) -> tuple[cython.double, cython.double]:
-    """_deriv's dh for two tanks and the orifice: (64)-(65) plus the inter-tank flow
-    q = k_o sign(h1 - h2) sqrt(|h1 - h2|), in _deriv's order of operations."""
-    dh0: cython.double = ko0 * sqrt(h0 if h0 > 0.0 else 0.0) + ke0 * p0  # (64)-(65)
-    dh1: cython.double = ko1 * sqrt(h1 if h1 > 0.0 else 0.0) + ke1 * p1
-    dlt: cython.double = h0 - h1
-    q: cython.double = ok * (sqrt(dlt) if dlt > 0.0 else -sqrt(-dlt))
-    return dh0 - q, dh1 + q
 
 
 @cython.dataclasses.dataclass(frozen=True)
@@ -79,19 +60,118 @@ class PlantParams:
         return len(self.k_odd)
 
 
+@cython.final
+@cython.cclass  # compiled: an extension type, its state and constants C doubles (plant.pxd)
+class RK4:
+    """The plant's integrator: one sub-step of RK4 over the rig's state (levels h, coupling
+    paths c, pump outputs p of at most two tanks) with the command u held. Plant.advance_to
+    loads the state into it once per call (load), steps it, and reads it back, so the sub-steps
+    run on C doubles; the one place the plant's equations are written (rates)."""
+
+    __slots__ = ("h0", "h1", "c0", "c1", "p0", "p1", "u0", "u1", "ko0", "ko1", "ke0", "ke1",
+                 "ok", "a0", "a1", "b0", "b1", "lag", "hmax", "two", "orifice", "paths",
+                 "lagged")
+
+    def __init__(self) -> None:
+        self.h0 = self.h1 = self.c0 = self.c1 = self.p0 = self.p1 = self.u0 = self.u1 = 0.0
+        self.ko0 = self.ko1 = self.ke0 = self.ke1 = self.ok = self.lag = self.hmax = 0.0
+        self.a0 = self.a1 = self.b0 = self.b1 = 0.0
+        self.two = self.orifice = self.paths = self.lagged = False
+
+    def load(self, pr: PlantParams, t: float, h: list, c: list, p: list, cmd: list) -> None:
+        """The state at rig time t and the constants of pr: the coupling acts from
+        coupling_open_s (as of t, for the whole call), on two tanks only."""
+        two: cython.bint = len(h) > 1
+        coupled: cython.bint = pr.coupling != "off" and t >= pr.coupling_open_s
+        self.two, self.lagged, self.lag, self.hmax = two, pr.lag_s > 0.0, pr.lag_s, pr.h_max
+        self.orifice = coupled and two and pr.coupling == "orifice"
+        self.paths = coupled and two and pr.coupling == "paths"
+        src = p if self.lagged else cmd  # no lag: the pumps deliver the command
+        self.h0, self.c0, self.p0, self.u0 = h[0], c[0], src[0], cmd[0]
+        self.ko0, self.ke0 = pr.k_odd[0], pr.k_even[0]
+        if two:
+            self.h1, self.c1, self.p1, self.u1 = h[1], c[1], src[1], cmd[1]
+            self.ko1, self.ke1 = pr.k_odd[1], pr.k_even[1]
+            self.ok = pr.orifice_k
+            self.a0, self.a1 = pr.path_a[0], pr.path_a[1]
+            self.b0, self.b1 = pr.path_b[0], pr.path_b[1]
+
+    def rates(self, h0: float, h1: float, c0: float, c1: float, p0: float,
+              p1: float) -> tuple[cython.double, cython.double, cython.double, cython.double,
+                                  cython.double, cython.double]:
+        """(dh0, dh1, dc0, dc1, dp0, dp1) at a stage's state: Torricelli outflow and the pump
+        (64)-(65), the orifice q = k_o sign(h1 - h2) sqrt(|h1 - h2|), the paths (75)-(76), the
+        pump lag p' = (u - p) / tau."""
+        dh0: float; dh1: float; dc0: float; dc1: float; dp0: float; dp1: float; dlt: float
+        q: float  # C doubles when compiled
+        dh0 = self.ko0 * sqrt(h0 if h0 > 0.0 else 0.0) + self.ke0 * p0  # (64)-(65)
+        dh1 = self.ko1 * sqrt(h1 if h1 > 0.0 else 0.0) + self.ke1 * p1
+        if self.orifice:
+            dlt = h0 - h1
+            q = self.ok * (sqrt(dlt) if dlt > 0.0 else -sqrt(-dlt))
+            dh0, dh1 = dh0 - q, dh1 + q
+        dc0 = dc1 = dp0 = dp1 = 0.0
+        if self.paths:
+            dc0 = self.a0 * c0 + self.b0 * p1  # (75)
+            dc1 = self.a1 * c1 + self.b1 * p0  # (76)
+        if self.lagged:
+            dp0, dp1 = (self.u0 - p0) / self.lag, (self.u1 - p1) / self.lag
+        return dh0, dh1, dc0, dc1, dp0, dp1
+
+    def step(self, dt: float) -> None:
+        """One RK4 step of dt; the levels dry at 0 and spill at h_max."""
+        half: float; w: float; x0: float; x1: float; y0: float; y1: float; q0: float
+        q1: float; ah0: float; ah1: float; ac0: float; ac1: float; ap0: float; ap1: float
+        bh0: float; bh1: float; bc0: float; bc1: float; bp0: float; bp1: float; ch0: float
+        ch1: float; cc0: float; cc1: float; cp0: float; cp1: float; dh0: float; dh1: float
+        dc0: float; dc1: float; dp0: float; dp1: float; hmax: float  # C doubles when compiled
+        paths: cython.bint = self.paths
+        lagged: cython.bint = self.lagged
+        half, w, hmax = dt / 2, dt / 6.0, self.hmax
+        x0, x1, y0, y1, q0, q1 = self.h0, self.h1, self.c0, self.c1, self.p0, self.p1
+        ah0, ah1, ac0, ac1, ap0, ap1 = self.rates(x0, x1, y0, y1, q0, q1)
+        bh0, bh1, bc0, bc1, bp0, bp1 = self.rates(
+            x0 + half * ah0, x1 + half * ah1, y0 + half * ac0 if paths else y0,
+            y1 + half * ac1 if paths else y1, q0 + half * ap0 if lagged else q0,
+            q1 + half * ap1 if lagged else q1)
+        ch0, ch1, cc0, cc1, cp0, cp1 = self.rates(
+            x0 + half * bh0, x1 + half * bh1, y0 + half * bc0 if paths else y0,
+            y1 + half * bc1 if paths else y1, q0 + half * bp0 if lagged else q0,
+            q1 + half * bp1 if lagged else q1)
+        dh0, dh1, dc0, dc1, dp0, dp1 = self.rates(
+            x0 + dt * ch0, x1 + dt * ch1, y0 + dt * cc0 if paths else y0,
+            y1 + dt * cc1 if paths else y1, q0 + dt * cp0 if lagged else q0,
+            q1 + dt * cp1 if lagged else q1)
+        x0 = x0 + w * (ah0 + 2 * (bh0 + ch0) + dh0)
+        x1 = x1 + w * (ah1 + 2 * (bh1 + ch1) + dh1)
+        x0 = 0.0 if 0.0 > x0 else x0  # min(max(x, 0), h_max): dry at 0, spills at h_max
+        x1 = 0.0 if 0.0 > x1 else x1
+        self.h0 = hmax if hmax < x0 else x0
+        self.h1 = hmax if hmax < x1 else x1
+        if paths:
+            self.c0 = y0 + w * (ac0 + 2 * (bc0 + cc0) + dc0)
+            self.c1 = y1 + w * (ac1 + 2 * (bc1 + cc1) + dc1)
+        if lagged:
+            self.p0 = q0 + w * (ap0 + 2 * (bp0 + cp0) + dp0)
+            self.p1 = q1 + w * (ap1 + 2 * (bp1 + cp1) + dp1)
+
+
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
 class Plant:
     """The rig's true state. advance_to(t) integrates with the held command; measure(t) senses."""
 
     # its fields, the same in pure Python and compiled (plant.pxd types them)
-    __slots__ = ("params", "t", "h", "c", "p", "cmd", "rng")
+    __slots__ = ("params", "t", "h", "c", "p", "cmd", "rng", "_rk4")
 
     def __init__(self, params: PlantParams) -> None:
         self.params = params
+        self._rk4 = RK4()
         self.reset()
 
     def reset(self) -> None:
         n = self.params.n
+        if not 1 <= n <= 2:  # RK4 holds two tanks' state (config: rig.tanks is 1 or 2)
+            raise ValueError(f"the simulated rig has 1 or 2 tanks, not {n}")
         self.t = 0.0
         self.h = [float(v) for v in self.params.h0[:n]]
         self.c = [0.0] * n
@@ -101,66 +181,24 @@ class Plant:
 
     def command(self, u: Sequence[float]) -> None:
         """Pump command [V], after the pump's own range and deadband."""
+        v: float; lo: float; hi: float; db: float  # C doubles when compiled
+        i: cython.Py_ssize_t; n: cython.Py_ssize_t  # C indices
         pr: PlantParams = self.params
         lo, hi, db = pr.u_min, pr.u_max, pr.deadband
-        out = []
-        for v in u:
-            v = float(v)
+        n = len(u)
+        out = [0.0] * n
+        for i in range(n):
+            v = float(u[i])
             v = lo if lo > v else v  # min(max(v, lo), hi), NaN passing through alike
             v = hi if hi < v else v
-            out.append(0.0 if abs(v) < db else v)
+            out[i] = 0.0 if abs(v) < db else v
         self.cmd = out
 
-    def _deriv(self, h, c, p, coupled):
-        pr: PlantParams = self.params
-        n = len(h)
-        lag = pr.lag_s
-        dh = [0.0] * n
-        for i in range(n):
-            hi = h[i]
-            dh[i] = pr.k_odd[i] * sqrt(hi if hi > 0.0 else 0.0) + pr.k_even[i] * p[i]  # (64)-(65)
-        dc = None
-        if coupled and n == 2:
-            if pr.coupling == "paths":
-                dc = [pr.path_a[0] * c[0] + pr.path_b[0] * p[1],  # (75)
-                      pr.path_a[1] * c[1] + pr.path_b[1] * p[0]]  # (76)
-            elif pr.coupling == "orifice":
-                dlt = h[0] - h[1]
-                q = pr.orifice_k * (sqrt(dlt) if dlt > 0.0 else -sqrt(-dlt))
-                dh[0] -= q
-                dh[1] += q
-        dp = [(u - pi) / lag for u, pi in zip(self.cmd, p)] if lag > 0.0 else None
-        return dh, dc, dp
-
-    def _rk4(self, dt: float, coupled: bool) -> None:
-        pr: PlantParams = self.params
-        lag = pr.lag_s > 0.0
-        h, c = self.h, self.c
-        p = self.p if lag else self.cmd
-        paths = coupled and pr.coupling == "paths" and len(h) == 2
-
-        h1, c1, p1 = self._deriv(h, c, p, coupled)
-        hs, cs, ps = (_axpy(h, h1, dt / 2), _axpy(c, c1, dt / 2) if paths else c,
-                      _axpy(p, p1, dt / 2) if lag else p)
-        h2, c2, p2 = self._deriv(hs, cs, ps, coupled)
-        hs, cs, ps = (_axpy(h, h2, dt / 2), _axpy(c, c2, dt / 2) if paths else c,
-                      _axpy(p, p2, dt / 2) if lag else p)
-        h3, c3, p3 = self._deriv(hs, cs, ps, coupled)
-        hs, cs, ps = (_axpy(h, h3, dt), _axpy(c, c3, dt) if paths else c,
-                      _axpy(p, p3, dt) if lag else p)
-        h4, c4, p4 = self._deriv(hs, cs, ps, coupled)
-        w = dt / 6.0
-        hmax = pr.h_max
-        self.h = [min(max(x + w * (a + 2 * (b + cc) + d), 0.0), hmax)  # dry at 0, spills at h_max
-                  for x, a, b, cc, d in zip(h, h1, h2, h3, h4)]
-        if paths:
-            self.c = [x + w * (a + 2 * (b + cc) + d) for x, a, b, cc, d in zip(c, c1, c2, c3, c4)]
-        if lag:
-            self.p = [x + w * (a + 2 * (b + cc) + d) for x, a, b, cc, d in zip(self.p, p1, p2, p3, p4)]
-
     def advance_to(self, t: float) -> None:
-        """Integrate from self.t to t with the held command, in sub-steps <= max_step_s."""
-        dt: float
+        """Integrate from self.t to t with the held command, in equal RK4 sub-steps of at most
+        max_step_s: the state goes into the integrator once and comes back once."""
+        dt: float; span: float  # C doubles when compiled
+        j: cython.Py_ssize_t; steps: cython.Py_ssize_t  # C indices
         span = t - self.t
         if span <= 0.0:
             return
@@ -169,75 +207,16 @@ class Plant:
         if steps < 1:
             steps = 1
         dt = span / steps
-        coupled = pr.coupling != "off" and self.t >= pr.coupling_open_s
-        if coupled and pr.coupling == "orifice" and len(self.h) == 2 and not pr.lag_s > 0.0:
-            self._orifice_steps(steps, dt)
-            self.t = t
-            return
-        if pr.lag_s > 0.0 or (coupled and len(self.h) == 2):
-            for _ in range(steps):
-                self._rk4(dt, coupled)
-            if not pr.lag_s > 0.0:
-                self.p = self.cmd  # no lag: the pumps deliver the command (never mutated)
-            self.t = t
-            return
-        # Uncoupled tanks without pump lag: _rk4 per tank in scalars, the same arithmetic in
-        # the same order (so the same bits), without the per-stage lists of the general path.
-        x: float; ko: float; ke: float; pi: float; half: float; w: float; hmax: float
-        a: float; b: float; c: float; d: float; s: float  # all C doubles when compiled
-        i: cython.Py_ssize_t; j: cython.Py_ssize_t; n: cython.Py_ssize_t  # C indices
-        half, w, hmax = dt / 2, dt / 6.0, pr.h_max
-        h0, k_odd, k_even, cmd = self.h, pr.k_odd, pr.k_even, self.cmd
-        n = len(h0)
-        out = [0.0] * n
-        for i in range(n):
-            x, ko, ke, pi = h0[i], k_odd[i], k_even[i], cmd[i]
-            for j in range(steps):
-                a = ko * sqrt(x if x > 0.0 else 0.0) + ke * pi  # (64)-(65)
-                s = x + half * a
-                b = ko * sqrt(s if s > 0.0 else 0.0) + ke * pi
-                s = x + half * b
-                c = ko * sqrt(s if s > 0.0 else 0.0) + ke * pi
-                s = x + dt * c
-                d = ko * sqrt(s if s > 0.0 else 0.0) + ke * pi
-                x = x + w * (a + 2 * (b + c) + d)
-                x = 0.0 if 0.0 > x else x  # min(max(x, 0), h_max): dry at 0, spills at h_max
-                x = hmax if hmax < x else x
-            out[i] = x
-        self.h = out
-        self.p = self.cmd
-        self.t = t
-
-    def _orifice_steps(self, steps: cython.Py_ssize_t, dt: float) -> None:
-        """Two tanks joined by the orifice, without pump lag: `steps` RK4 steps of _rk4 in
-        scalars, the same arithmetic in the same order (so the same bits: the compiled and pure
-        tests hold both paths to the general one), without its per-stage lists. This is the
-        default job after the valve opens."""
-        x0: float; x1: float; ko0: float; ko1: float; ke0: float; ke1: float; p0: float
-        p1: float; ok: float; half: float; w: float; hmax: float; s0: float; s1: float
-        a0: float; a1: float; b0: float; b1: float; c0: float; c1: float; d0: float; d1: float
-        j: cython.Py_ssize_t  # all C doubles and a C index when compiled
-        pr: PlantParams = self.params
-        half, w, hmax, ok = dt / 2, dt / 6.0, pr.h_max, pr.orifice_k
-        ko0, ko1, ke0, ke1 = pr.k_odd[0], pr.k_odd[1], pr.k_even[0], pr.k_even[1]
-        x0, x1 = self.h[0], self.h[1]
-        p0, p1 = self.cmd[0], self.cmd[1]
+        rk: RK4 = self._rk4
+        rk.load(pr, self.t, self.h, self.c, self.p, self.cmd)
         for j in range(steps):
-            a0, a1 = _orifice_deriv(x0, x1, ko0, ko1, ke0, ke1, p0, p1, ok)
-            s0, s1 = x0 + half * a0, x1 + half * a1
-            b0, b1 = _orifice_deriv(s0, s1, ko0, ko1, ke0, ke1, p0, p1, ok)
-            s0, s1 = x0 + half * b0, x1 + half * b1
-            c0, c1 = _orifice_deriv(s0, s1, ko0, ko1, ke0, ke1, p0, p1, ok)
-            s0, s1 = x0 + dt * c0, x1 + dt * c1
-            d0, d1 = _orifice_deriv(s0, s1, ko0, ko1, ke0, ke1, p0, p1, ok)
-            x0 = x0 + w * (a0 + 2 * (b0 + c0) + d0)
-            x0 = 0.0 if 0.0 > x0 else x0  # min(max(x, 0), h_max): dry at 0, spills at h_max
-            x0 = hmax if hmax < x0 else x0
-            x1 = x1 + w * (a1 + 2 * (b1 + c1) + d1)
-            x1 = 0.0 if 0.0 > x1 else x1
-            x1 = hmax if hmax < x1 else x1
-        self.h = [x0, x1]
-        self.p = self.cmd  # no lag: the pumps deliver the command (never mutated)
+            rk.step(dt)
+        self.h = [rk.h0, rk.h1] if rk.two else [rk.h0]
+        if rk.paths:
+            self.c = [rk.c0, rk.c1]
+        # no lag: the pumps deliver the command (a list command() replaces, never mutates)
+        self.p = ([rk.p0, rk.p1] if rk.two else [rk.p0]) if rk.lagged else self.cmd
+        self.t = t
 
     def true_output(self, t: float) -> list[float]:
         """y = x + d (73) without sensor effects: levels plus coupling and external disturbance."""

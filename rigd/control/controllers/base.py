@@ -22,7 +22,7 @@ NAN = math.nan
 
 
 def sign(v: float) -> float:
-    """sign with sign(0) = 0, as the proofs assume."""
+    """sign with sign(0) = 0, as the proofs assume. A C call from the laws when compiled."""
     return (v > 0.0) - (v < 0.0)
 
 
@@ -166,10 +166,16 @@ class Law:
         return self.params.model_validate(merged)
 
 
+def equivalent_at(g: float, f: float, dd: float, yd: float) -> float:
+    """-(CG)^-1 (C F + C dhat_dot - C yr_dot) of one channel: -(f + dhat_dot - yr_dot) / g.
+    A C call from the laws when compiled (base.pxd)."""
+    return -(f + dd - yd) / g
+
+
 def equivalent(g: tuple[float, ...], F: list[float], dhat_dot: list[float],
                yr_dot: list[float]) -> list[float]:
-    """-(CG)^-1 (C F + C dhat_dot - C yr_dot) = -(F + dhat_dot - yr_dot) / g, per channel."""
-    return [-(f + dd - yd) / gi for gi, f, dd, yd in zip(g, F, dhat_dot, yr_dot)]
+    """-(CG)^-1 (C F + C dhat_dot - C yr_dot), per channel (equivalent_at)."""
+    return [equivalent_at(gi, f, dd, yd) for gi, f, dd, yd in zip(g, F, dhat_dot, yr_dot)]
 
 
 def checked_state(kind: str, current: dict[str, list[float]],
@@ -196,8 +202,11 @@ def checked_state(kind: str, current: dict[str, list[float]],
     return out
 
 
+@cython.cclass  # compiled: an extension type, so the compiled fixed-gain laws derive from it
 class NoAdaptation:
     """Mixin for the fixed-gain laws (Appendices A-C): no adaptive state, nothing recorded."""
+
+    __slots__ = ()
 
     def start(self, e: list[float], F: list[float], dhat_dot: list[float],
               yr_dot: list[float], u: list[float]) -> None:

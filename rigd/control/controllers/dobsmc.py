@@ -3,13 +3,13 @@ NDO-SMC [27] (C1)-(C5)."""
 
 from __future__ import annotations
 
-from math import exp
-
+import cython
+from cython.cimports.libc.math import exp  # math's in Python, C's when compiled (accel.py)
 from pydantic import ConfigDict, Field
 
 from ..bounds import GAIN, GAIN_MIN
 from ..params import Params
-from .base import Law, NoAdaptation, equivalent, sign
+from .base import Law, NoAdaptation, equivalent_at, sign
 
 
 class Dobsmc35Gains(Params):
@@ -38,35 +38,54 @@ class NdosmcGains(Params):
     omega: float = Field(10.25, ge=GAIN_MIN, le=GAIN)
 
 
+@cython.cclass  # compiled (rigd/accel.py): an extension type, its fields C (dobsmc.pxd)
 class _Switching(NoAdaptation):
-    """The constructor and gains of the one-omega switching laws, DOB-SMC [35], NDO-SMC [27]."""
+    """The constructor and gains of the one-omega switching laws, DOB-SMC [35], NDO-SMC [27].
+    sigma and the output u are buffers of n values, refilled by every update()."""
+
+    # its fields, the same in pure Python and compiled (dobsmc.pxd types them)
+    __slots__ = ("g", "gains", "c", "omega", "sigma", "_u")
 
     def __init__(self, g: tuple[float, ...], gains: Dobsmc35Gains | NdosmcGains) -> None:
         self.g = g
         self.sigma = [0.0] * len(g)
+        self._u = [0.0] * len(g)
         self.set_gains(gains)
 
     def set_gains(self, gains: Dobsmc35Gains | NdosmcGains) -> None:
         self.gains, self.c, self.omega = gains, gains.C, gains.omega
 
 
+@cython.cclass
 class DOBSMC35(_Switching):
     """s = C e + C dhat_dot (A1); u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + omega sign(s)] (A5)."""
+
+    __slots__ = ()
 
     kind = "dobsmc35"
 
     def update(self, e: list[float], F: list[float], dhat_dot: list[float],
                yr_dot: list[float], t_c: float) -> list[float]:
-        c, g = self.c, self.g
-        s = self.sigma = [c * ei + c * dd for ei, dd in zip(e, dhat_dot)]  # (A1)
-        u = equivalent(g, F, dhat_dot, yr_dot)
-        return [ui - self.omega * sign(si) / (c * gi) for ui, si, gi in zip(u, s, g)]  # (A5)
+        c: float; s: float; dd: float; gi: float  # C doubles when compiled
+        i: cython.Py_ssize_t  # a C index
+        c, g, sigma, u = self.c, self.g, self.sigma, self._u
+        for i in range(len(u)):
+            dd, gi = dhat_dot[i], g[i]
+            s = c * e[i] + c * dd  # (A1)
+            sigma[i] = s
+            u[i] = equivalent_at(gi, F[i], dd, yr_dot[i]) \
+                - self.omega * sign(s) / (c * gi)  # (A5)
+        return u
 
 
+@cython.cclass  # compiled (rigd/accel.py): an extension type, its fields C (dobsmc.pxd)
 class DOBSMC36(NoAdaptation):
     """s = C e + C dhat_dot, s' = s - s(0) exp(-lambda t) (B1) with s(0) at the control start;
     u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + lambda s(0) exp(-lambda t) + omega1 s'
-    + omega2 sign(s')] (B6). sigma logged is s'."""
+    + omega2 sign(s')] (B6). sigma logged is s'; it, s(0) and u are buffers of n values."""
+
+    # its fields, the same in pure Python and compiled (dobsmc.pxd types them)
+    __slots__ = ("g", "gains", "c", "omega1", "omega2", "lam", "s0", "sigma", "_u")
 
     kind = "dobsmc36"
 
@@ -74,6 +93,7 @@ class DOBSMC36(NoAdaptation):
         self.g = g
         self.s0 = [0.0] * len(g)
         self.sigma = [0.0] * len(g)
+        self._u = [0.0] * len(g)
         self.set_gains(gains)
 
     def set_gains(self, gains: Dobsmc36Gains) -> None:
@@ -85,30 +105,47 @@ class DOBSMC36(NoAdaptation):
     def start(self, e: list[float], F: list[float], dhat_dot: list[float],
               yr_dot: list[float], u: list[float]) -> None:
         """s(0) of s = C e + C dhat_dot (B1). Not bumpless: (B6) is fixed by s and s(0)."""
-        self.s0 = [self.c * ei + self.c * dd for ei, dd in zip(e, dhat_dot)]
+        c: float  # a C double when compiled
+        i: cython.Py_ssize_t
+        c, s0 = self.c, self.s0
+        for i in range(len(s0)):
+            s0[i] = c * e[i] + c * dhat_dot[i]
 
     def update(self, e: list[float], F: list[float], dhat_dot: list[float],
                yr_dot: list[float], t_c: float) -> list[float]:
-        c, g, lam = self.c, self.g, self.lam
+        c: float; lam: float; decay: float; s: float; s0i: float; dd: float; gi: float
+        i: cython.Py_ssize_t  # C doubles and a C index when compiled
+        c, g, lam, s0, sigma, u = self.c, self.g, self.lam, self.s0, self.sigma, self._u
         decay = exp(-lam * t_c)
-        u = equivalent(g, F, dhat_dot, yr_dot)
-        sp = self.sigma = [c * ei + c * dd - s0 * decay
-                           for ei, dd, s0 in zip(e, dhat_dot, self.s0)]  # (B1)
-        return [ui - (lam * s0 * decay + self.omega1 * si + self.omega2 * sign(si)) / (c * gi)
-                for ui, si, s0, gi in zip(u, sp, self.s0, g)]  # (B6)
+        for i in range(len(u)):
+            dd, gi, s0i = dhat_dot[i], g[i], s0[i]
+            s = c * e[i] + c * dd - s0i * decay  # (B1)
+            sigma[i] = s
+            u[i] = equivalent_at(gi, F[i], dd, yr_dot[i]) - (
+                lam * s0i * decay + self.omega1 * s + self.omega2 * sign(s)) / (c * gi)  # (B6)
+        return u
 
 
+@cython.cclass
 class NDOSMC(_Switching):
     """s = C e (C1); u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + omega sign(s)] (C5)."""
+
+    __slots__ = ()
 
     kind = "ndosmc"
 
     def update(self, e: list[float], F: list[float], dhat_dot: list[float],
                yr_dot: list[float], t_c: float) -> list[float]:
-        c, g = self.c, self.g
-        s = self.sigma = [c * ei for ei in e]  # (C1)
-        u = equivalent(g, F, dhat_dot, yr_dot)
-        return [ui - self.omega * sign(si) / (c * gi) for ui, si, gi in zip(u, s, g)]  # (C5)
+        c: float; s: float; gi: float  # C doubles when compiled
+        i: cython.Py_ssize_t  # a C index
+        c, g, sigma, u = self.c, self.g, self.sigma, self._u
+        for i in range(len(u)):
+            gi = g[i]
+            s = c * e[i]  # (C1)
+            sigma[i] = s
+            u[i] = equivalent_at(gi, F[i], dhat_dot[i], yr_dot[i]) \
+                - self.omega * sign(s) / (c * gi)  # (C5)
+        return u
 
 
 LAW_35 = Law("dobsmc35", "DOB-SMC [35], (A1)-(A5)", Dobsmc35Gains,
