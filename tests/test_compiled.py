@@ -38,9 +38,11 @@ objs = {
     ("rigd.drivers.sim.driver", "SimDriver"): drv,
     ("rigd.drivers.sim.faults", "FaultInjector"): drv.faults,
 }
-for kind, name in (("dobsmc35", "DOBSMC35"), ("dobsmc36", "DOBSMC36"), ("ndosmc", "NDOSMC")):
-    objs[("rigd.control.controllers.dobsmc", name)] = build.law(load("config/sim.toml", [
+for mod, kind, name in (("dobsmc", "dobsmc35", "DOBSMC35"), ("dobsmc", "dobsmc36", "DOBSMC36"),
+                        ("dobsmc", "ndosmc", "NDOSMC"), ("pi", "pi", "PI")):
+    objs[(f"rigd.control.controllers.{mod}", name)] = build.law(load("config/sim.toml", [
         "log.enabled=false", f"controller.kind={kind}"])).controller
+objs[("rigd.control.controllers.open_loop", "OpenLoop")] = law.open_loop
 out = {"status": accel.status(), "classes": {}}
 for (mod, name), obj in objs.items():
     cls = getattr(importlib.import_module(mod), name)
@@ -67,7 +69,8 @@ CLASSES = (("rigd.control.law", "ControlLaw"), ("rigd.control.controllers.ablsmc
            ("rigd.drivers.sim.faults", "FaultInjector"),
            ("rigd.control.controllers.dobsmc", "DOBSMC35"),
            ("rigd.control.controllers.dobsmc", "DOBSMC36"),
-           ("rigd.control.controllers.dobsmc", "NDOSMC"))
+           ("rigd.control.controllers.dobsmc", "NDOSMC"), ("rigd.control.controllers.pi", "PI"),
+           ("rigd.control.controllers.open_loop", "OpenLoop"))
 PXD_FIELD = re.compile(r"^\s+cdef\s+(public\s+|readonly\s+)?(\w+)\s+([\w, ]+?)\s*(#.*)?$", re.M)
 
 

@@ -106,7 +106,7 @@ def test_pi_start_is_bumpless_and_so_is_a_retune():
     c.start(e, ZERO, ZERO, ZERO, u_applied)
     assert c.update(e, ZERO, ZERO, ZERO, 0.0) == pytest.approx(u_applied, abs=1e-12)
     c.adapt(0.01, u_applied, [False, False])
-    before = c.update(e, ZERO, ZERO, ZERO, 0.01)
+    before = list(c.update(e, ZERO, ZERO, ZERO, 0.01))  # u is a buffer the next update refills
     c.set_gains(PiGains(kp=[1.0, 1.0], ti_s=[5.0, 5.0]))
     assert c.update(e, ZERO, ZERO, ZERO, 0.01) == pytest.approx(before, abs=1e-12)
 

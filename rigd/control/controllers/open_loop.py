@@ -7,11 +7,13 @@ from __future__ import annotations
 import math
 from typing import Annotated
 
+import cython
 from pydantic import Field
 
 from ..bounds import VOLTS
 from ..params import At, Params
 from ..signal_spec import SignalSpec, build
+from ..signals import value_at
 from .base import Law, NoAdaptation
 
 NAN = math.nan
@@ -35,15 +37,21 @@ def check_tanks(gains: OpenLoopGains, n: int) -> None:
         raise At("u", f"needs {n} signal(s) (rig.tanks), has {len(gains.u)}")
 
 
+@cython.cclass  # compiled (rigd/accel.py): an extension type, its fields C (open_loop.pxd)
 class OpenLoop(NoAdaptation):
     """u_i = signal_i(t_c): no feedback, no sliding variable (sigma is NaN), nothing adapted.
-    Not bumpless: the signals say what the pumps get from the first tick on."""
+    Not bumpless: the signals say what the pumps get from the first tick on. u is a buffer of
+    n values, refilled by every update()."""
+
+    # its fields, the same in pure Python and compiled (open_loop.pxd types them)
+    __slots__ = ("n", "sigma", "gains", "signals", "_u")
 
     kind = "open_loop"
 
     def __init__(self, n: int, gains: OpenLoopGains) -> None:
         self.n = n
         self.sigma = [NAN] * n
+        self._u = [0.0] * n
         self.set_gains(gains)
 
     def set_gains(self, gains: OpenLoopGains) -> None:
@@ -53,7 +61,13 @@ class OpenLoop(NoAdaptation):
 
     def update(self, e: list[float], F: list[float], dhat_dot: list[float],
                yr_dot: list[float], t_c: float) -> list[float]:
-        return [s(t_c)[0] for s in self.signals]
+        v: float; d: float  # C doubles when compiled
+        i: cython.Py_ssize_t
+        signals, u = self.signals, self._u
+        for i in range(len(u)):
+            v, d = value_at(signals[i], t_c)  # rigd's own signals: a C call
+            u[i] = v
+        return u
 
 
 LAW = Law("open_loop", "open loop: pump voltages from signals", OpenLoopGains,

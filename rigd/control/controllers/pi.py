@@ -81,8 +81,14 @@ def simc(model: TankModel, x_op: Sequence[float], tau_c: float,
     return kp, ti
 
 
+@cython.cclass  # compiled (rigd/accel.py): an extension type, its fields C (pi.pxd)
 class PI:
-    """One PI(D) per tank on r = yr - y (module docstring); no sliding variable (sigma NaN)."""
+    """One PI(D) per tank on r = yr - y (module docstring); no sliding variable (sigma NaN).
+    Its output u is a buffer of n values, refilled by every update()."""
+
+    # its fields, the same in pure Python and compiled (pi.pxd types them)
+    __slots__ = ("model", "period_s", "sigma", "integral", "kp", "ti", "ki", "kd", "tf",
+                 "gains", "_aw", "_r", "_v", "_d", "_dt", "_u")
 
     kind = "pi"
 
@@ -91,7 +97,8 @@ class PI:
         self.model, self.period_s = model, period_s
         self.sigma = [NAN] * n
         self.integral = [0.0] * n
-        self.kp: list[float] = []
+        self.kp = []
+        self._u = [0.0] * n
         self._r = [0.0] * n  # the last r = yr - y
         self._v = [0.0] * n  # the last output, before saturation
         self._d = [0.0] * n  # the filtered derivative
@@ -130,8 +137,8 @@ class PI:
         i: cython.Py_ssize_t  # a C index when compiled (rigd/accel.py)
         tf, dt = self.tf, self._dt
         kp, kds, integral, rp, ds = self.kp, self.kd, self.integral, self._r, self._d
-        out = [0.0] * len(e)
-        for i in range(len(e)):
+        out, v = self._u, self._v
+        for i in range(len(out)):
             r = -e[i]
             kd = kds[i]
             d = 0.0
@@ -139,8 +146,7 @@ class PI:
                 d = (tf * ds[i] + kd * (r - rp[i])) / (tf + dt)
                 ds[i] = d
             rp[i] = r
-            out[i] = kp[i] * r + integral[i] + d
-        self._v = list(out)
+            out[i] = v[i] = kp[i] * r + integral[i] + d
         return out
 
     def adapt(self, dt: float, u: list[float], saturated: list[bool]) -> bool:
