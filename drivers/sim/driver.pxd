@@ -1,7 +1,7 @@
 # The compiled sim driver's fields and C methods (Cython reads this beside driver.py; pure
 # Python ignores it). The names are driver.py's __slots__, held equal by tests/test_compiled.py.
 
-from rigd.drivers.base cimport Lifecycle
+from rigd.drivers.base cimport Lifecycle, Reading
 from rigd.drivers.sim.faults cimport FaultInjector
 from rigd.drivers.sim.plant cimport Plant
 
@@ -14,3 +14,5 @@ cdef class SimDriver(Lifecycle):
     cpdef object read(self, double t)
     cpdef void write(self, double t, object u)
     cpdef void safe_state(self)
+
+cdef Reading _sample(double t, list levels)  # a read's Reading, made as C

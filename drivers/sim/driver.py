@@ -17,6 +17,16 @@ from .faults import FaultInjector
 from .plant import Plant
 
 
+@cython.cfunc
+def _sample(t: float, levels: list) -> Reading:
+    """Reading(t, levels): status ok, nothing stale. Compiled, its fields are set as C on a bare
+    instance, without the dataclass constructor's argument parsing (a few hundred instructions
+    a tick)."""
+    r: Reading = Reading.__new__(Reading)
+    r.t, r.levels, r.status, r.stale = t, levels, "ok", ()
+    return r
+
+
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its plant and faults C calls
 class SimDriver(Lifecycle):
     """A Driver (registered as one below: an extension type cannot derive from an ABC), the
@@ -47,7 +57,7 @@ class SimDriver(Lifecycle):
         plant.advance_to(t)
         if faults.sensing:
             return faults.sense(t, plant.measure(t))
-        return Reading(t, plant.measure(t))
+        return _sample(t, plant.measure(t))
 
     def write(self, t: float, u: Sequence[float]) -> None:
         faults: FaultInjector = self.faults

@@ -21,8 +21,10 @@ cdef class PlantParams:
 cdef class RK4:
     # the state and the constants of a call of Plant.advance_to, as C doubles
     cdef public double h0, h1, c0, c1, p0, p1, u0, u1, ko0, ko1, ke0, ke1, ok, a0, a1, b0, b1
-    cdef public double lag, hmax
-    cdef public bint two, orifice, paths, lagged
+    cdef public double lag, hmax, open_s
+    cdef public bint two, orifice, paths, lagged, by_orifice, by_paths
+    cdef public object pr  # whose constants these are
+    cdef void constants(self, PlantParams pr)
     cdef void load(self, PlantParams pr, double t, list h, list c, list p, list cmd)
     cdef (double, double, double, double, double, double) rates(self, double h0, double h1,
                                                                double c0, double c1,

@@ -69,32 +69,46 @@ class RK4:
     run on C doubles; the one place the plant's equations are written (rates)."""
 
     __slots__ = ("h0", "h1", "c0", "c1", "p0", "p1", "u0", "u1", "ko0", "ko1", "ke0", "ke1",
-                 "ok", "a0", "a1", "b0", "b1", "lag", "hmax", "two", "orifice", "paths",
-                 "lagged")
+                 "ok", "a0", "a1", "b0", "b1", "lag", "hmax", "open_s", "two", "orifice",
+                 "paths", "lagged", "by_orifice", "by_paths", "pr")
 
     def __init__(self) -> None:
         self.h0 = self.h1 = self.c0 = self.c1 = self.p0 = self.p1 = self.u0 = self.u1 = 0.0
         self.ko0 = self.ko1 = self.ke0 = self.ke1 = self.ok = self.lag = self.hmax = 0.0
-        self.a0 = self.a1 = self.b0 = self.b1 = 0.0
+        self.a0 = self.a1 = self.b0 = self.b1 = self.open_s = 0.0
         self.two = self.orifice = self.paths = self.lagged = False
+        self.by_orifice = self.by_paths = False
+        self.pr = None
 
-    def load(self, pr: PlantParams, t: float, h: list, c: list, p: list, cmd: list) -> None:
-        """The state at rig time t and the constants of pr: the coupling acts from
-        coupling_open_s (as of t, for the whole call), on two tanks only."""
-        two: cython.bint = len(h) > 1
-        coupled: cython.bint = pr.coupling != "off" and t >= pr.coupling_open_s
-        self.two, self.lagged, self.lag, self.hmax = two, pr.lag_s > 0.0, pr.lag_s, pr.h_max
-        self.orifice = coupled and two and pr.coupling == "orifice"
-        self.paths = coupled and two and pr.coupling == "paths"
-        src = p if self.lagged else cmd  # no lag: the pumps deliver the command
-        self.h0, self.c0, self.p0, self.u0 = h[0], c[0], src[0], cmd[0]
+    def constants(self, pr: PlantParams) -> None:
+        """The constants of pr as C doubles and flags, read again only when the plant's params
+        are replaced (a fault's leak, a counterfactual's disturbance): they are frozen."""
+        n: cython.Py_ssize_t = len(pr.k_odd)
+        self.pr = pr
+        self.lagged, self.lag, self.hmax = pr.lag_s > 0.0, pr.lag_s, pr.h_max
+        self.open_s = pr.coupling_open_s
+        self.by_orifice, self.by_paths = pr.coupling == "orifice", pr.coupling == "paths"
         self.ko0, self.ke0 = pr.k_odd[0], pr.k_even[0]
-        if two:
-            self.h1, self.c1, self.p1, self.u1 = h[1], c[1], src[1], cmd[1]
+        if n > 1:
             self.ko1, self.ke1 = pr.k_odd[1], pr.k_even[1]
             self.ok = pr.orifice_k
             self.a0, self.a1 = pr.path_a[0], pr.path_a[1]
             self.b0, self.b1 = pr.path_b[0], pr.path_b[1]
+
+    def load(self, pr: PlantParams, t: float, h: list, c: list, p: list, cmd: list) -> None:
+        """The state at rig time t, with pr's constants: the coupling acts from
+        coupling_open_s (as of t, for the whole call), on two tanks only."""
+        if pr is not self.pr:
+            self.constants(pr)
+        two: cython.bint = len(h) > 1
+        coupled: cython.bint = two and t >= self.open_s
+        self.two = two
+        self.orifice = coupled and self.by_orifice
+        self.paths = coupled and self.by_paths
+        src = p if self.lagged else cmd  # no lag: the pumps deliver the command
+        self.h0, self.c0, self.p0, self.u0 = h[0], c[0], src[0], cmd[0]
+        if two:
+            self.h1, self.c1, self.p1, self.u1 = h[1], c[1], src[1], cmd[1]
 
     def rates(self, h0: float, h1: float, c0: float, c1: float, p0: float,
               p1: float) -> tuple[cython.double, cython.double, cython.double, cython.double,
@@ -220,6 +234,7 @@ class Plant:
 
     def true_output(self, t: float) -> list[float]:
         """y = x + d (73) without sensor effects: levels plus coupling and external disturbance."""
+        hi: float; ci: float; di: float  # C doubles when compiled: no float object per term
         i: cython.Py_ssize_t; n: cython.Py_ssize_t; nd: cython.Py_ssize_t  # C indices
         pr: PlantParams = self.params
         dist, c, h = pr.disturbance, self.c, self.h
@@ -227,7 +242,9 @@ class Plant:
         out = [0.0] * n
         for i in range(n):
             d = dist[i] if i < nd else None
-            out[i] = h[i] + c[i] + (d(t)[0] if d is not None else 0.0)
+            hi, ci = h[i], c[i]
+            di = d(t)[0] if d is not None else 0.0
+            out[i] = hi + ci + di
         return out
 
     def measure(self, t: float) -> list[float]:
