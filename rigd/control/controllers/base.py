@@ -204,8 +204,11 @@ def checked_state(kind: str, current: dict[str, list[float]],
     return out
 
 
+@cython.cclass  # compiled: an extension type, so the compiled fixed-gain laws derive from it
 class NoAdaptation:
     """Mixin for the fixed-gain laws (Appendices A-C): no adaptive state, nothing recorded."""
+
+    __slots__ = ()
 
     def start(self, e: list[float], F: list[float], dhat_dot: list[float],
               yr_dot: list[float], u: list[float]) -> None:
