@@ -153,13 +153,21 @@ def same(trees: dict[str, Path]) -> bool:
     ref, ok = got[("base", False)], True
     print("\nsummaries (every law, the default job to 400 s and with noise and pump lag; all "
           "but the timing fields) against the baseline's, compiled:\n")
+    added: set[str] = set()
     for pure in (False, True):
         mine = got[("this", pure)]
-        bad = sorted(k for k in ref if mine.get(k) != ref[k])
+        bad = []
+        for run_name in sorted(ref):  # the fields both revisions write (a newer summary says more)
+            a, b = ref[run_name], mine.get(run_name, {})
+            added |= b.keys() - a.keys()
+            if run_name not in mine or any(b.get(k) != v for k, v in a.items()):
+                bad.append(run_name)
         ok = ok and not bad
         print(f"- this checkout {'pure' if pure else 'compiled'}: "
               + (f"{len(ref)} of {len(ref)} the same bits" if not bad else
                  f"DIFFERENT: {', '.join(bad)}"))
+    if added:
+        print(f"  (fields only this checkout's summary has, not compared: {', '.join(sorted(added))})")
     return ok
 
 
