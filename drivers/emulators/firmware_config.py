@@ -17,20 +17,23 @@ class FirmwareConfig(Params):
                             "rigdaq.elf, built by tools/build_firmware.sh)")
     mcu: str = Field("atmega328p", description="simavr's MCU name")
     f_cpu_hz: int = Field(16_000_000, gt=0, description="the MCU clock (the Uno's crystal)")
-    vcc_v: float = Field(5.0, gt=0.0, description="supply: a PWM pin's high level")
-    avcc_v: float = Field(5.0, gt=0.0, description="the ADC reference of analogRead() "
+    vcc_v: float = Field(5.0, gt=0.0, le=50.0, description="supply: a PWM pin's high level")
+    avcc_v: float = Field(5.0, gt=0.0, le=50.0, description="the ADC reference of "
+                          "analogRead() "
                           "(DEFAULT = AVCC; simavr's own default is 3.3 V, not the Uno's 5 V)")
-    aref_v: float = Field(5.0, gt=0.0, description="the AREF pin (unused by the sketch)")
+    aref_v: float = Field(5.0, gt=0.0, le=50.0, description="the AREF pin (unused by the sketch)")
     adc_channels: list[int] = Field([0, 1], description="ADC input of each tank's sensor "
                                     "(A0, A1)")
-    sensor_v_per_cm: float = Field(5.0 / 30.0, gt=0.0, description="level sensor output "
-                                   "[V per cm]: 30 cm gives AVCC")
-    sensor_offset_v: float = Field(0.0, description="sensor output at 0 cm [V]")
-    filter_rc_s: float = Field(0.0047, gt=0.0, description="RC low-pass between a PWM pin and "
-                               "its amplifier (4.7 kOhm, 1 uF)")
-    amp_gain: float = Field(2.4, gt=0.0, description="pump amplifier gain [V/V]: 5 V in, 12 V "
-                            "out")
-    amp_max_v: float = Field(12.0, gt=0.0, description="the amplifier's output rail [V]")
+    sensor_v_per_cm: float = Field(5.0 / 30.0, gt=0.0, le=100.0, description="level sensor "
+                                   "output [V per cm]: 30 cm gives AVCC")
+    sensor_offset_v: float = Field(0.0, ge=-50.0, le=50.0, description="sensor output at 0 cm "
+                                   "[V]")
+    filter_rc_s: float = Field(0.0047, gt=0.0, le=60.0, description="RC low-pass between a "
+                               "PWM pin and its amplifier (4.7 kOhm, 1 uF)")
+    amp_gain: float = Field(2.4, gt=0.0, le=1000.0, description="pump amplifier gain [V/V]: "
+                            "5 V in, 12 V out")
+    amp_max_v: float = Field(12.0, gt=0.0, le=1000.0, description="the amplifier's output "
+                             "rail [V]")
     step_s: float = Field(0.001, gt=0.0, le=0.01, description="MCU time between two updates "
                           "of the ADC inputs and the pump voltages")
 

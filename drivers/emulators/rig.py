@@ -19,7 +19,10 @@ Log = Callable[[str], None]
 
 
 def stdout_log(msg: str) -> None:
-    print(f"rigd emulate: {msg}", file=sys.stdout, flush=True)
+    """One write per line, newline included (a line said from a signal handler or another
+    thread never lands inside it)."""
+    sys.stdout.write(f"rigd emulate: {msg}\n")
+    sys.stdout.flush()
 
 
 class EmulatedRig:

@@ -31,7 +31,10 @@ def register(sub) -> None:
 
 
 def _stderr_log(msg: str) -> None:
-    print(f"rigd emulate: {msg}", file=sys.stderr, flush=True)
+    """One write per line, newline included: the meter's line, said from a signal handler,
+    never lands inside another line."""
+    sys.stderr.write(f"rigd emulate: {msg}\n")
+    sys.stderr.flush()
 
 
 def _run_argv(args) -> list[str]:

@@ -87,7 +87,9 @@ def cases() -> list[tuple[list[str], str, typing.Any]]:
     out = []
     for sec, f in Config.model_fields.items():
         if sec not in ("controller", "reference", "driver", "commands"):
-            for key, many in _fields(sec, f.annotation):
+            table = next((a for a in typing.get_args(f.annotation)  # [emulator]: X | None
+                          if isinstance(a, type) and issubclass(a, BaseModel)), f.annotation)
+            for key, many in _fields(sec, table):
                 out += [([f"{key}={toml([v, v] if many else v)}"], key, v) for v in HOSTILE]
     for kind in controllers.kinds():
         for key, many in _fields(f"controller.{kind}", controllers.law(kind).params):

@@ -27,18 +27,26 @@ SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux's value; Python 
 
 STALLING = """
     import json, os, time
+    from typing import Literal
+    from pydantic import BaseModel, ConfigDict
     from rigd.drivers.sim.config import SimDriverConfig
     from rigd.drivers.sim.driver import SimDriver
+
+    class StallConfig(BaseModel):
+        model_config = ConfigDict(extra="forbid")
+        kind: Literal["stall_sim"]
+        at_s: float
+        stall_s: float
 
     class StallSim(SimDriver):
         '''The simulated rig, whose read blocks once for stall_s at rig time at_s (a link that
         hangs); it writes the stall's wall-clock start and end to $STALL_FILE.'''
         kind = "stall_sim"
+        config_model = StallConfig
 
         def __init__(self, config, n_tanks):
             super().__init__(SimDriverConfig(), n_tanks)
-            extra = config.model_extra
-            self.at_s, self.stall_s, self.done = extra["at_s"], extra["stall_s"], False
+            self.at_s, self.stall_s, self.done = config.at_s, config.stall_s, False
 
         def read(self, t):
             if not self.done and t >= self.at_s:

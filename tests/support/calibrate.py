@@ -70,7 +70,7 @@ def meter(emu: EmulatorProcess) -> tuple[list[float], list[float]]:
         assert time.monotonic() < end, emu.output
         time.sleep(0.02)
     line = [ln for ln in emu.lines if "meter:" in ln][before]
-    lv, pv = re.search(r"levels \[(.*)\] cm, pumps \[(.*)\] V", line).groups()
+    lv, pv = re.search(r"levels \[([^]]*)\] cm, pumps \[([^]]*)\] V", line).groups()
     return [float(v) for v in lv.split(",")], [float(v) for v in pv.split(",")]
 
 
