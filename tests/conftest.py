@@ -67,9 +67,10 @@ def pytest_sessionfinish(session, exitstatus):
     test mid-run); a worker hands the config fuzz's tally to it."""
     shutil.rmtree(_RUNS, ignore_errors=True)
     if _worker(session.config):
-        fuzz = sys.modules.get("test_config_fuzz")
-        if fuzz is not None:
-            session.config.workeroutput["config_fuzz"] = dict(fuzz.TALLY)
+        from support.fuzz_tally import TALLY
+
+        if TALLY["cases"]:
+            session.config.workeroutput["config_fuzz"] = dict(TALLY)
         return
     left = sorted(_checkout_files() - _BEFORE)
     if left:
@@ -94,15 +95,12 @@ def pytest_testnodedown(node, error):
 def pytest_terminal_summary(terminalreporter):
     """The config fuzz's figure (tests/config/test_config_fuzz.py), when it ran, summed over the
     workers."""
-    fuzz = sys.modules.get("test_config_fuzz")
-    if fuzz is None and _FUZZ_TALLIES:  # tests/ is on sys.path: its conftest.py is there
-        import test_config_fuzz as fuzz
-    if fuzz is None:
-        return
+    from support.fuzz_tally import TALLY, report
+
     for tally in _FUZZ_TALLIES:
-        fuzz.TALLY.update(tally)
-    if fuzz.TALLY["cases"]:
-        terminalreporter.write_line(fuzz.report())
+        TALLY.update(tally)
+    if TALLY["cases"]:
+        terminalreporter.write_line(report())
 
 
 @pytest.fixture

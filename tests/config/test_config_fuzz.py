@@ -14,7 +14,6 @@ import signal
 import subprocess
 import sys
 import tomllib
-from collections import Counter
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -26,6 +25,7 @@ from hypothesis import strategies as st
 from rigd import cli
 from rigd import run as run_module
 from rigd.config import ConfigError, dump, from_log, load
+from support.fuzz_tally import TALLY
 
 ROOT = Path(__file__).resolve().parents[2]
 FILL = {"lab.toml": {"driver": {"host": "127.0.0.1"}}}  # the template's address, filled in
@@ -86,9 +86,6 @@ values = st.recursive(scalars, lambda inner: st.one_of(
 
 # ------------------------------------------------------------------------------------ tally
 
-TALLY: Counter = Counter()
-
-
 class Hang(BaseException):
     """A case outlived HANG_S (BaseException: nothing under test may swallow it)."""
 
@@ -96,14 +93,6 @@ class Hang(BaseException):
 class WouldRun(BaseException):
     """`rigd run` reached rigd.run.execute with a valid config: here the in-process fuzz stops
     (the runs themselves are the process share's, on the simulated rig only)."""
-
-
-def report() -> str:
-    t = TALLY
-    return (f"config fuzz: {t['cases']} cases ({t['cases'] - t['processes']} in-process, "
-            f"{t['processes']} rigd processes of which {t['runs']} ran the loop; in-process "
-            f"{t['valid']} valid, {t['refused']} refused), "
-            f"{t['tracebacks']} tracebacks, {t['hangs']} hangs")
 
 
 def _alarm(*_):
