@@ -56,23 +56,30 @@ def extension(name: str) -> Path | None:
     return None
 
 
-def declarations(name: str) -> list[Path]:
-    """The .pxd of module `name` (its compiled class's fields and C methods), if it has one,
-    and the .pxd files it cimports, transitively (the types it calls as C: their layout is
-    compiled into it and checked on import, so a change there rebuilds it too)."""
-    out: list[Path] = []
-    todo = [source(name).with_suffix(".pxd")]
+def cimported(name: str) -> list[str]:
+    """The rigd modules whose .pxd module `name`'s .pxd cimports, transitively, in the order
+    found (the types it calls as C: their layout is compiled into it and checked on import)."""
+    out: list[str] = []
+    todo = [name]
     while todo:
-        pxd = todo.pop(0)
-        if pxd in out or not pxd.exists():
+        pxd = source(todo.pop(0)).with_suffix(".pxd")
+        if not pxd.exists():
             continue
-        out.append(pxd)
         for line in pxd.read_text().splitlines():
             words = line.split()
             if len(words) >= 3 and words[0] == "from" and words[2] == "cimport" \
-                    and words[1].startswith("rigd."):  # not Cython's own (posix.time)
-                todo.append(source(words[1]).with_suffix(".pxd"))
+                    and words[1].startswith("rigd.") and words[1] not in out \
+                    and words[1] != name:  # not Cython's own (posix.time)
+                out.append(words[1])
+                todo.append(words[1])
     return out
+
+
+def declarations(name: str) -> list[Path]:
+    """The .pxd of module `name` (its compiled class's fields and C methods), if it has one,
+    and the .pxd files it cimports, transitively: a change there rebuilds it too."""
+    pxds = [source(m).with_suffix(".pxd") for m in (name, *cimported(name))]
+    return [p for p in pxds if p.exists()]
 
 
 def checkout() -> bool:
@@ -83,15 +90,18 @@ def checkout() -> bool:
 
 
 def up_to_date(name: str) -> bool:
-    """Module `name` has a built extension no older than its source and its declarations (in
-    a checkout; an installed extension always is)."""
+    """Module `name` has a built extension no older than its source and its declarations, and
+    so has every tick module it cimports (in a checkout; an installed extension always is)."""
     ext = extension(name)
     if ext is None:
         return False
     if not _CHECKOUT:
         return True
     newest = max(p.stat().st_mtime for p in [source(name), *declarations(name)])
-    return ext.stat().st_mtime >= newest
+    # a module it cimports that would load from its source (stale, or never built) has no C
+    # type for this one's compiled code to check on import ("size changed"): both load so
+    return ext.stat().st_mtime >= newest and all(
+        up_to_date(m) for m in cimported(name) if m in MODULES)
 
 
 _CHECKOUT = checkout()
@@ -144,7 +154,8 @@ class _Finder:
                 return None  # the normal finders take the extension
             if name not in self.warned:
                 self.warned.add(name)
-                print(f"rigd: the compiled {name} is older than {src.relative_to(ROOT)}; "
+                print(f"rigd: the compiled {name} is older than {src.relative_to(ROOT)} or a "
+                      f"module it cimports; "
                       f"running the source (bash tools/setup.sh rebuilds)", file=sys.stderr)
         loader = importlib.machinery.SourceFileLoader(name, str(src))
         return importlib.util.spec_from_file_location(name, src, loader=loader)

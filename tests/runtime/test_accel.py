@@ -106,3 +106,31 @@ def test_an_extension_is_stale_when_a_pxd_it_cimports_changed(tmp_path, monkeypa
     assert accel.up_to_date("rigd.a")
     os.utime(callee, None)  # the callee's declarations edited after the build
     assert not accel.up_to_date("rigd.a")
+
+
+def test_an_extension_is_stale_when_a_module_it_cimports_runs_from_source(tmp_path, monkeypatch):
+    """A caller built against a callee's compiled type cannot load beside the callee's source
+    (the type's size is checked on import): a callee edited after its build, or built never,
+    makes the caller stale too, so both run from source."""
+    names = ("rigd.a", "rigd.b", "rigd.c")
+    files = {n: tmp_path / f"{n.split('.')[-1]}.py" for n in names}
+    exts = {n: files[n].with_suffix(".so") for n in names}
+    for n in names:
+        files[n].write_text("")
+        exts[n].write_bytes(b"")
+    files["rigd.a"].with_suffix(".pxd").write_text("from rigd.b cimport B\n")
+    files["rigd.b"].with_suffix(".pxd").write_text("from rigd.c cimport C\n")
+    monkeypatch.setattr(accel, "MODULES", names)
+    monkeypatch.setattr(accel, "source", lambda name: files[name])
+    monkeypatch.setattr(accel, "extension", lambda name: exts[name] if exts[name].exists() else None)
+    old = time.time() - 60
+    for p in [*files.values(), *tmp_path.glob("*.pxd")]:
+        os.utime(p, (old, old))
+    assert accel.cimported("rigd.a") == ["rigd.b", "rigd.c"]
+    assert all(accel.up_to_date(n) for n in names)
+    os.utime(files["rigd.c"], None)  # c.py edited after its build: a and b, built on it, stale
+    assert [accel.up_to_date(n) for n in names] == [False, False, False]
+    os.utime(exts["rigd.c"], None)  # c rebuilt
+    assert all(accel.up_to_date(n) for n in names)
+    exts["rigd.b"].unlink()  # b never built: a, built against it, runs from source too
+    assert [accel.up_to_date(n) for n in names] == [False, False, True]
