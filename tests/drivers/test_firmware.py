@@ -11,7 +11,9 @@ tests/drivers/test_hil_faults.py[firmware]; the protocol's rules, tests/drivers/
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -89,12 +91,29 @@ def test_every_fault_the_firmware_accepts_has_a_case():
 
 
 def test_burst_of_garbage_is_resynchronised(tmp_path):
-    sets = sets_for(tmp_path, "rig.duration_s=2.5", 'emulator.fault.mode="burst"',
+    """A burst of garbage on the wire mid-run: the daemon resynchronises and runs on, no fault,
+    until it is stopped. The burst comes at the MCU's 1.2 s, which on a loaded machine is
+    seconds of wall time later (simavr falls behind): the daemon runs until the emulator has
+    said it, then 1 s of wall time more, then SIGINT (a clean stop, exit 0)."""
+    sets = sets_for(tmp_path, "rig.duration_s=60", 'emulator.fault.mode="burst"',
                     "emulator.fault.after_s=1.2")
     with EmulatorProcess(CFG, sets) as emu:
-        out = daemon(sets)
-    assert out.returncode == EXIT_OK, out.stderr
-    assert "burst of garbage" in emu.output, emu.output
+        p = subprocess.Popen(rigd_args([], CFG, sets) + ["--json"], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, cwd=ROOT)
+        try:
+            burst = emu.wait_for("burst of garbage", 50.0)
+            time.sleep(1.0)
+            p.send_signal(signal.SIGINT)
+            out, err = p.communicate(timeout=30)
+        finally:
+            if p.poll() is None:
+                p.kill()
+                p.communicate()
+    assert burst is not None, emu.output
+    assert p.returncode == EXIT_OK, err
+    summary = json.loads(out)
+    assert summary["stop_reason"] == "stopped by SIGINT", summary["stop_reason"]
+    assert [e for e in summary["events"] if e["severity"] == "error"] == [], summary["events"]
     assert "pumps [0.000, 0.000] V (zeroed by host)" in emu.output, emu.output
 
 

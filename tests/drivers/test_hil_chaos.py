@@ -34,7 +34,9 @@ def test_emulator_dies_mid_run(name, action, tmp_path):
     assert "rigd: driver fault" in r["stderr"], r["stderr"]
     # the log: closed by the daemon, nothing lost, every tick in it, the event in it
     assert r["log_closed"] and r["losses"] == [], r
-    assert r["samples"] == s["ticks"] == r["indexed_samples"] > 50, r
+    # at least the ticks that turned the pumps on (how many more ran before the signal is the
+    # machine's load: the kill lands 0.3 s of wall time after the emulator saw the pumps on)
+    assert r["samples"] == s["ticks"] == r["indexed_samples"] > 0, r
     assert r["last_error"] == r["expect_code"], r
     if action == "freeze":  # thawed after the daemon's exit: the device zeroes its own pumps
         line = r["watchdog"]

@@ -117,10 +117,11 @@ def test_sighup_applies_live_keys_refuses_the_rest_and_survives_a_bad_file(tmp_p
     s = log.samples
     after = s[(s["t"] >= t_ref) & (s["t"] < t_low)]
     assert len(after) > 100 and np.all(after["yr1"] == 8.0)  # was 6.0 in the file at start
+    # sigma = C e (27), C retuned live; any nonzero error shows it (retention keeps the last
+    # 6 s: on a loaded machine the reference's transient may be gone, the level at 8.0 +- tiny)
     e = after["y1"] - after["yr1"]
-    closed = after[(np.abs(e) > 0.1) & after["closed_loop"]]
-    assert len(closed) and np.allclose(closed["sigma1"] / e[(np.abs(e) > 0.1)
-                                                            & after["closed_loop"]], 1.3)
+    seen = (e != 0.0) & after["closed_loop"]
+    assert seen.any() and np.allclose(after["sigma1"][seen] / e[seen], 1.3)
     assert np.all(np.diff(s["seq"]) == 1)
     assert rrd.stat().st_size > 0  # a real Rerun recording, begun by the reload
 
