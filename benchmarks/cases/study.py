@@ -3,6 +3,7 @@
     .venv/bin/python -m benchmarks study [--runs 1000] [--scaling-runs 12] [--json OUT]
     .venv/bin/python -m benchmarks study --baseline DIR [--repeat 2] ...
     .venv/bin/python -m benchmarks study --base REV [--repeat 2] ...
+    .venv/bin/python -m benchmarks study --robustness SAMPLES [--base REV] [--repeat 2]
 
 1. ticks/s of one worker process on summary-only runs of the default job (the run's own
    figure: ticks / wall of the loop), and what a row costs around the run (config from text,
@@ -26,6 +27,9 @@ over the repeats (its range beside it) and after / before. --base REV: the same 
 checkout at REV, unpacked and compiled by benchmarks/trees.py (its rigd.drivers its own).
 Each leg runs this file as a script, so that the first rigd on its path is PYTHONPATH's.
 The machine's load average is printed with the figures: on a shared machine they move with it.
+--robustness SAMPLES: instead, the shipped robustness study at SAMPLES plants, end to end, this
+checkout and (--base/--baseline) the baseline alternating: wall and CPU time, their ratio, and
+the same results table in every leg (benchmarks/cases/robustness.py).
 """
 
 from __future__ import annotations
@@ -321,12 +325,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=2, help="legs of each with --baseline or "
                     "--base")
     ap.add_argument("--json", metavar="OUT", help="write the figures as JSON")
+    ap.add_argument("--robustness", type=int, metavar="SAMPLES", help="instead: the robustness "
+                    "study at SAMPLES plants (6 runs each) end to end, beside --base/--baseline")
     a = ap.parse_args(argv)
     a.scaling_runs = a.scaling_runs or 8 * cores()
+    if a.robustness is not None and a.robustness < 1:
+        ap.error("--robustness: at least 1 plant")
     if a.base:
         from benchmarks.trees import baseline
 
         a.baseline = str(baseline(a.base))
+    if a.robustness:
+        from benchmarks.cases import robustness
+
+        return robustness.run(a.robustness, Path(a.baseline).resolve() if a.baseline else None,
+                              a.repeat, cores())
     if a.baseline:
         against(Path(a.baseline).resolve(), a)
         return 0
