@@ -10,6 +10,7 @@ without bound or touch a device), and no value nests deeper than MAX_DEPTH.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import re
 import tomllib
@@ -85,7 +86,17 @@ def _parse_value(text: str, label: str) -> Any:
 
 
 def parse_set(assignment: str) -> Override:
-    """`--set KEY.PATH=VALUE` (KEY.PATH may index arrays: driver.levels[0].gain)."""
+    """`--set KEY.PATH=VALUE` (KEY.PATH may index arrays: driver.levels[0].gain). A study's
+    rows repeat their assignments (each plant's draws in every grid cell), so each is parsed
+    once; the value is the caller's own (an array or table is copied: overriding mutates it)."""
+    o = _parse_set(assignment)
+    if isinstance(o.value, (list, dict)):
+        return Override(o.label, o.path, copy.deepcopy(o.value))
+    return o
+
+
+@functools.lru_cache(maxsize=4096)
+def _parse_set(assignment: str) -> Override:
     label = f"--set {shown(assignment, 80)}"
     key, sep, value = assignment.partition("=")
     path = key_path(key.strip())
@@ -181,9 +192,26 @@ def loads(text: str, sets: Sequence[str] | None = None, source: str = "(text)", 
     """load() of a config's text, named `source` in errors (a study ships its base config's
     text to its workers, which may not share the file). A text that extends a file names it
     relative to source's directory (flatten() gives a text that extends nothing)."""
-    raw = _parse_toml(text, source)
-    composed = compose.compose(raw, Path(source), source, MAX_BYTES, MAX_DEPTH)
-    return _finish(composed, sets, overrides, unsupervised_ok)
+    return _finish(_composed(text, source), sets, overrides, unsupervised_ok)
+
+
+_kept: tuple[str, str, compose.Composed] | None = None  # (text, source, composed): see below
+
+
+def _composed(text: str, source: str) -> compose.Composed:
+    """text parsed and composed, a copy of its own for the caller to override. A study loads
+    its base text once a row, in its checks and in every worker (half of a row's config time
+    is the TOML parse): the last text that extends no file (so reads none) is kept parsed."""
+    global _kept
+    if _kept is None or _kept[:2] != (text, source):
+        raw = _parse_toml(text, source)
+        plain = compose.KEY not in raw
+        composed = compose.compose(raw, Path(source), source, MAX_BYTES, MAX_DEPTH)
+        if not plain:
+            return composed
+        _kept = (text, source, composed)
+    c = _kept[2]
+    return compose.Composed(copy.deepcopy(c.raw), c.top, dict(c.origins), list(c.chain))
 
 
 def flatten(path: str | Path) -> str:
