@@ -89,6 +89,8 @@ def parse_set(assignment: str) -> Override:
     """`--set KEY.PATH=VALUE` (KEY.PATH may index arrays: driver.levels[0].gain). A study's
     rows repeat their assignments (each plant's draws in every grid cell), so each is parsed
     once; the value is the caller's own (an array or table is copied: overriding mutates it)."""
+    if not isinstance(assignment, str):  # argparse gives [] for `--set=--`
+        assignment = "--"
     o = _parse_set(assignment)
     if isinstance(o.value, (list, dict)):
         return Override(o.label, o.path, copy.deepcopy(o.value))

@@ -1,7 +1,8 @@
 """A study's row configs as its checks and workers load them: the base text parsed once and each
 --set once (rigd.config.loader keeps them), every row still its own config, equal to the same
 file and --sets loaded from disk with nothing kept; one row's overrides (an array it sets, then
-indexes) never reach the next row's. Real processes: a fresh interpreter each."""
+indexes) never reach the next row's; a --set that is no string (argparse's `--set=--`) is
+refused in one line. Real processes: a fresh interpreter each."""
 
 import json
 import subprocess
@@ -65,3 +66,11 @@ def test_one_rows_overrides_never_reach_the_next():
     assert got["a"] == [10.0, 60.0] and got["b"] == [40.0, 60.0]
     assert got["kind"] == "asmc" and got["base"] == "ablsmc"
     assert "loop.rate_hz" in got["bad"] and got["after"] == 100.0
+
+
+def test_a_set_of_only_dashes_is_a_one_line_error():
+    """argparse hands `--set=--` over as [] (it drops the "--"): exit 2, no traceback."""
+    p = subprocess.run([sys.executable, "-m", "rigd", "check", "--set=--"], capture_output=True,
+                       text=True, cwd=ROOT, timeout=60)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert "--set --: expected KEY.PATH=VALUE" in p.stderr
