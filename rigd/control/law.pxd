@@ -3,6 +3,7 @@
 
 from rigd.control.model cimport TankModel, drift, rk4
 from rigd.control.observer cimport OutputDO, dhat_rate, zoh_step
+from rigd.control.controllers.base cimport CompiledLaw
 
 cdef class Limits:
     cdef readonly object u_min, u_max  # frozen: read-only to Python
@@ -18,6 +19,7 @@ cdef class ControlLaw:
     cdef public object xhat, dhat, dhat_dot, u_raw, u, saturated, closed_loop, held
     cdef object _y  # the previous measurement
     cdef public double _t0
+    cdef list _e, _F  # the controller's inputs, refilled each tick
     # a C call from the loop (loop.pxd cimports this type); Python callers alike
     cpdef list step(self, double t, double dt, object y, object yr, object yr_dot)
     cpdef double peak_gain(self)  # a C call from the supervisor's command filter

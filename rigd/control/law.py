@@ -19,7 +19,7 @@ from typing import Callable, Sequence
 import cython
 
 from . import controllers
-from .controllers.base import Controller, LawOutputError, checked_output
+from .controllers.base import CompiledLaw, Controller, LawOutputError, checked_output
 from .controllers.open_loop import OpenLoop, OpenLoopGains
 from .model import TankModel, drift, rk4
 from .observer import OutputDO, dhat_rate, zoh_step
@@ -62,7 +62,7 @@ class ControlLaw:
     # its fields, the same in pure Python and compiled (law.pxd types them)
     __slots__ = ("model", "observer", "controller", "limits", "open_loop_until_s", "open_loop",
                  "xhat", "dhat", "dhat_dot", "u_raw", "u", "saturated", "closed_loop", "held",
-                 "_y", "_t0", "law_fields")
+                 "_y", "_t0", "law_fields", "_e", "_F")
 
     def __init__(self, model: TankModel, observer: OutputDO, controller: Controller,
                  limits: Limits, x0: list[float] | None = None,
@@ -79,6 +79,7 @@ class ControlLaw:
         self.xhat = list(x0) if x0 is not None else [0.0] * n
         self.dhat = [0.0] * n
         self.dhat_dot = [0.0] * n
+        self._e, self._F = [0.0] * n, [0.0] * n  # the law's inputs, refilled each tick
         self.u_raw = [0.0] * n
         self.u = [0.0] * n
         self.saturated = [False] * n
@@ -129,7 +130,10 @@ class ControlLaw:
 
     def peak_gain(self) -> float:
         """The active law's largest adaptive gain (NaN: none), for the safety supervisor."""
-        return self.controller.peak_gain()
+        ctrl = self.controller
+        if isinstance(ctrl, CompiledLaw):
+            return cython.cast(CompiledLaw, ctrl).peak_gain()
+        return ctrl.peak_gain()
 
     def step(self, t: float, dt: float, y: Sequence[float], yr: Sequence[float],
              yr_dot: Sequence[float]) -> list[float]:
@@ -137,7 +141,9 @@ class ControlLaw:
 
         Per channel it calls the model's and the observer's functions, C calls when compiled
         (law.pxd cimports them): the lists' items are read into C doubles once, and no list is
-        built but the results."""
+        built but the results: xhat, dhat and dhat_dot are refilled, and the controller's
+        inputs e and F are the law's buffers, refilled each tick (a controller that keeps one
+        across ticks copies it). A built-in law (a CompiledLaw) is called as C."""
         g: float; a: float; yi: float; xi: float; di: float; v: float; m: float  # C doubles
         ri: float; lo: float; hi: float
         i: cython.Py_ssize_t; n: cython.Py_ssize_t  # and a C index when compiled (accel.py)
@@ -146,27 +152,26 @@ class ControlLaw:
         n = len(xhat)
         obs, model = self.observer, self.model
         k_odd = model.k_odd
+        ctrl = self.controller
+        fast = isinstance(ctrl, CompiledLaw)  # a built-in law: its methods as C
         if yp is not None and dt > 0.0:
             g = obs.gain(dt)
             k_even, u0 = model.k_even, self.u
-            dn, xs = [0.0] * n, [0.0] * n
-            for i in range(n):
+            for i in range(n):  # in place: channel i reads only its own old values
                 xi = xhat[i]
-                dn[i] = zoh_step(g, yp[i], xi, dhat[i])  # the DO over dt, with the previous y
-                xs[i] = rk4(k_odd[i], k_even[i], xi, u0[i], dt)  # (74), with the applied u
-            dhat = self.dhat = dn
-            xhat = self.xhat = xs
+                dhat[i] = zoh_step(g, yp[i], xi, dhat[i])  # the DO over dt, with the previous y
+                xhat[i] = rk4(k_odd[i], k_even[i], xi, u0[i], dt)  # (74), with the applied u
             if self.closed_loop:
-                self.held = self.controller.adapt(dt, self.u, self.saturated)
+                self.held = (cython.cast(CompiledLaw, ctrl).adapt(dt, self.u, self.saturated)
+                             if fast else ctrl.adapt(dt, self.u, self.saturated))
         self._y = y
         a = obs.alpha
-        dd, e, F = [0.0] * n, [0.0] * n, [0.0] * n
+        dd, e, F = self.dhat_dot, self._e, self._F
         for i in range(n):
             yi, xi, di, ri = y[i], xhat[i], dhat[i], yr[i]
             dd[i] = dhat_rate(a, yi, xi, di)  # dhat_dot
             e[i] = yi - ri  # (25)
             F[i] = drift(k_odd[i], xi)  # F(xhat) of (74)
-        self.dhat_dot = dd
         if t < self.open_loop_until_s:
             src = self.open_loop
             u_raw = src.update(e, F, dd, yr_dot, t)
@@ -175,7 +180,8 @@ class ControlLaw:
                 self.closed_loop, self._t0 = True, t
                 self.controller.start(e, F, dd, yr_dot, self.u)
             src = self.controller
-            u_raw = src.update(e, F, dd, yr_dot, t - self._t0)
+            u_raw = (cython.cast(CompiledLaw, src).update(e, F, dd, yr_dot, t - self._t0)
+                     if fast and src is ctrl else src.update(e, F, dd, yr_dot, t - self._t0))
         # the law's output is a boundary (a plugin's above all): n floats, else law_output
         if type(u_raw) is not list or len(u_raw) != n:
             u_raw = self._checked(src, u_raw)

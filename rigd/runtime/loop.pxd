@@ -7,6 +7,8 @@ from rigd.control.law cimport ControlLaw
 from rigd.control.metrics cimport TankStats
 from rigd.control.signals cimport value_at
 from rigd.safety.supervisor cimport Supervisor
+from rigd.drivers.base cimport Reading
+from rigd.drivers.sim.driver cimport SimDriver
 
 # the tick's clock reads, in C (loop.py's _now_ns)
 from posix.time cimport clock_gettime, timespec, CLOCK_MONOTONIC

@@ -26,7 +26,8 @@ from typing import Callable, Protocol
 
 import cython
 
-from rigd.drivers.base import DriverError
+from rigd.drivers.base import DriverError, Reading
+from rigd.drivers.sim.driver import SimDriver
 
 from . import boundary
 from .clock import Tick, VirtualClock
@@ -214,6 +215,10 @@ class Loop:
         law_c: ControlLaw = law
         sup_c: Supervisor = self.supervisor
         vclock: VirtualClock = clock if isinstance(clock, VirtualClock) else None
+        # the sim driver (or a subclass: its overrides still win) is called as C, any other
+        # driver as Python
+        sim: SimDriver = driver if isinstance(driver, SimDriver) else None
+        rdg: Reading
         tank: TankStats
         n = len(refs)
         last_k = (int(round(self.duration_s / self.period_s)) if self.duration_s < math.inf
@@ -269,11 +274,14 @@ class Loop:
                 beat[0] = c0
                 phase = P_READ
                 t, dt, lat_ns = tick.t, tick.dt, tick.lateness_ns
-                reading = driver.read(t)
+                reading = sim.read(t) if sim is not None else driver.read(t)
                 phase = P_CHECK  # the boundary: n floats at a finite time that never runs back
-                y = reading.levels
-                rt = reading.t
-                st = reading.stale
+                if type(reading) is Reading:  # its fields as C (a subclass's properties as
+                    # Python, below)
+                    rdg = cython.cast(Reading, reading)
+                    y, rt, st = rdg.levels, rdg.t, rdg.stale
+                else:
+                    y, rt, st = reading.levels, reading.t, reading.stale
                 if not (rt - rt == 0.0 and rt >= t_read and len(y) == n) or (st and len(st) != n):
                     raise boundary.contract(driver, reading, n, t_read)
                 for i in range(n):
@@ -298,7 +306,10 @@ class Loop:
                                       if sup_c.check(t, lat_ns, reading) else None)
                 c2 = _now_ns()
                 phase = P_WRITE
-                driver.write(t, u)
+                if sim is not None:
+                    sim.write(t, u)
+                else:
+                    driver.write(t, u)
                 c3 = _now_ns()
                 beat[1] = c3
                 phase = P_RECORD

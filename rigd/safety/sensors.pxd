@@ -1,12 +1,16 @@
 # The compiled SensorChecks's fields (Cython reads this beside sensors.py; pure Python ignores
 # it). The names are sensors.py's __slots__, held equal by tests/runtime/test_compiled.py.
 
+from rigd.drivers.base cimport Reading
+
 cdef class SensorChecks:
     cdef public object cfg, n
     cdef public object y_good  # the command filter's dry-run guard and the supervisor read it
     cdef double _ymin, _ymax, _high, _rate, _jump, _stale_s, _stuck_s, _stuck_du
     cdef object _bad_max
-    cdef object _t_good, _bad, _fresh_t, _stuck_y, _moved_t, _stuck_lo, _stuck_hi, _pending
+    # its own lists, made in __init__ (list: their items read and set as C)
+    cdef list _t_good, _bad, _fresh_t, _stuck_y, _moved_t, _stuck_lo, _stuck_hi
+    cdef object _pending
     # a C call from the supervisor (supervisor.pxd cimports this type); Python callers alike
     cpdef tuple check(self, double t, object reading, object u_last, bint commanded,
                       object fault)

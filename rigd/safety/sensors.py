@@ -53,7 +53,7 @@ class SensorChecks:
         self._jump, self._bad_max, self._stale_s = cfg.jump_cm, cfg.bad_samples, cfg.stale_s
         self._stuck_s, self._stuck_du = cfg.stuck_s, cfg.stuck_du
 
-    def check(self, t: float, reading: Reading, u_last: Sequence[float], commanded: bool,
+    def check(self, t: float, reading: object, u_last: Sequence[float], commanded: bool,
               fault: Fault | None) -> tuple | None:
         """Judge one sample: None when every channel is plausible and nothing is wrong (the
         common case, without a tuple), else (fault, ok): `fault` if given (an earlier finding
@@ -61,18 +61,23 @@ class SensorChecks:
         was plausible. `u_last`: the pumps' last command, `commanded`: a command has reached
         the driver (stuck evidence starts)."""
         n = self.n
-        y = reading.levels
         v: float; ymin: float; ymax: float; rate: float; jump: float; high: float
-        age_r: float; prev: float; since: float; i: cython.Py_ssize_t  # C doubles and a C
-        plausible: cython.bint  # index when compiled (accel.py)
+        age_r: float; prev: float; since: float; rt: float; i: cython.Py_ssize_t  # C doubles and a
+        plausible: cython.bint  # C index when compiled (accel.py)
+        r: Reading
+        if type(reading) is Reading:  # its fields as C (a subclass's properties as Python)
+            r = cython.cast(Reading, reading)
+            y, rt, stale = r.levels, r.t, r.stale
+        else:
+            y, rt, stale = reading.levels, reading.t, reading.stale
         t_obj: object = t  # the stored times: one float object for every channel
         ok = True
         ymin, ymax, rate, jump = self._ymin, self._ymax, self._rate, self._jump
-        yg, tg, stale, stale_s = self.y_good, self._t_good, reading.stale, self._stale_s
+        yg, tg, stale_s = self.y_good, self._t_good, self._stale_s
         bad, fresh, high = self._bad, self._fresh_t, self._high
         stuck = self._stuck_s and commanded  # the window opens with the first command
         sy = self._stuck_y
-        age_r = t - reading.t  # the sample's own age
+        age_r = t - rt  # the sample's own age
         for i in range(n):
             yo = y[i]  # the level as given, stored as it is
             v = yo

@@ -2,12 +2,17 @@
 # ignores it).
 # The names are ablsmc.py's __slots__, held equal by tests/runtime/test_compiled.py.
 
-from rigd.control.controllers.base cimport any_saturated, equivalent_one
+from rigd.control.controllers.base cimport CompiledLaw, any_saturated, equivalent_one
 
 cpdef double phi(double kappa, double sigma) noexcept  # (47)
 cpdef double psi(double sigma, double p) noexcept  # (48)
 
-cdef class ABLSMC:
+cdef class ABLSMC(CompiledLaw):
     cdef public object g, gains, dydu, groups, beta, kappa, sigma, phi
     cdef public double c, w, rho1, rho2, beta_max, kappa_max, dydu_value
-    cdef object _gid, _S
+    cdef list _gid, _u  # its own: items read and set as C
+    cdef object _S
+    # C calls from the law's step (CompiledLaw's, base.pxd); Python callers alike
+    cpdef list update(self, object e, object F, object dhat_dot, object yr_dot, double t_c)
+    cpdef bint adapt(self, double dt, object u, object saturated) except? -1
+    cpdef double peak_gain(self) except? -1.0

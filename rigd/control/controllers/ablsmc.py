@@ -11,7 +11,8 @@ from pydantic import Field
 
 from ..bounds import GAIN, GAIN_MIN
 from ..params import Params
-from .base import BETA, KAPPA, Law, any_saturated, checked_state, equivalent_one, groups_for
+from .base import (BETA, KAPPA, CompiledLaw, Law, any_saturated, checked_state, equivalent_one,
+                   groups_for)
 
 
 class AblsmcGains(Params):
@@ -49,7 +50,7 @@ def psi(sigma: float, p: float) -> float:
 
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
-class ABLSMC:
+class ABLSMC(CompiledLaw):
     """u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + w sigma + beta ||C|| phi(kappa, sigma)] (43),
     phi_j = tanh(kappa sigma_j / 2) (47), psi_i = sigma_i / (4 cosh^2(kappa sigma_i / 2)) (48),
     beta' = rho1 sigma^T S phi (44), kappa' = rho2 beta sigma^T S psi (45), S = C (dy/du) (CG)^-1.
@@ -59,7 +60,7 @@ class ABLSMC:
     """
     # its fields, the same in pure Python and compiled (ablsmc.pxd types them)
     __slots__ = ("g", "gains", "c", "w", "rho1", "rho2", "beta_max", "kappa_max", "dydu",
-                 "dydu_value", "groups", "beta", "kappa", "sigma", "phi", "_gid", "_S")
+                 "dydu_value", "groups", "beta", "kappa", "sigma", "phi", "_gid", "_S", "_u")
 
     kind = "ablsmc"
 
@@ -67,6 +68,7 @@ class ABLSMC:
         self.g = g
         self.sigma = [0.0] * len(g)
         self.phi = [0.0] * len(g)
+        self._u = [0.0] * len(g)  # update()'s output, refilled each tick
         self.groups = []
         self.set_gains(gains)
 
@@ -109,25 +111,24 @@ class ABLSMC:
         what it is; bending beta or kappa to meet the applied u would falsify (44)-(45)."""
         return None
 
-    def update(self, e: list[float], F: list[float], dhat_dot: list[float],
-               yr_dot: list[float], t_c: float) -> list[float]:
+    def update(self, e: Sequence[float], F: Sequence[float], dhat_dot: Sequence[float],
+               yr_dot: Sequence[float], t_c: float) -> list[float]:
         c: float; w: float; cabs: float; s: float; p: float; ui: float; gi: float; bj: float
         kj: float  # C doubles when compiled (accel.py): each item read into one before its
         i: cython.Py_ssize_t; j: cython.Py_ssize_t  # arithmetic, and C indices
         c, g, w, beta, kappa, gid = self.c, self.g, self.w, self.beta, self.kappa, self._gid
         cabs = abs(c)
-        sigma = self.sigma = [c * ei for ei in e]  # (27)
-        phis = self.phi
-        u = [0.0] * len(sigma)
+        sigma, phis, u = self.sigma, self.phi, self._u  # refilled: no list per tick
         for i in range(len(sigma)):
-            s, j = sigma[i], gid[i]
+            s = c * e[i]  # (27)
+            sigma[i], j = s, gid[i]
             kj, bj, gi = kappa[j], beta[j], g[i]
             phis[i] = p = phi(kj, s)  # (47)
             ui = equivalent_one(gi, F[i], dhat_dot[i], yr_dot[i])
             u[i] = ui - (w * s + bj * cabs * p) / (c * gi)  # (43)
         return u
 
-    def adapt(self, dt: float, u: list[float], saturated: list[bool]) -> bool:
+    def adapt(self, dt: float, u: Sequence[float], saturated: Sequence[bool]) -> bool:
         s: float; p: float; S: float; q: float; db: float; dk: float; b: float; k: float
         beta: float; rho1: float; rho2: float  # C doubles when compiled (rigd/accel.py)
         i: cython.Py_ssize_t; j: cython.Py_ssize_t; m: cython.Py_ssize_t  # and C indices

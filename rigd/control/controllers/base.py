@@ -204,6 +204,25 @@ def checked_state(kind: str, current: dict[str, list[float]],
     return out
 
 
+@cython.cclass  # compiled: an extension type whose methods the law's step calls as C
+class CompiledLaw:
+    """The base of a built-in law whose update(), adapt() and peak_gain() the law's step
+    calls as C (cpdef, base.pxd) instead of as Python methods; any other controller (a
+    plugin's, a wrapper) is called as Python. No fields; a subclass overrides all three."""
+
+    __slots__ = ()
+
+    def update(self, e: Sequence[float], F: Sequence[float], dhat_dot: Sequence[float],
+               yr_dot: Sequence[float], t_c: float) -> list[float]:
+        raise NotImplementedError
+
+    def adapt(self, dt: float, u: Sequence[float], saturated: Sequence[bool]) -> bool:
+        raise NotImplementedError
+
+    def peak_gain(self) -> float:
+        raise NotImplementedError
+
+
 @cython.cclass  # compiled: an extension type, so the compiled fixed-gain laws derive from it
 class NoAdaptation:
     """Mixin for the fixed-gain laws (Appendices A-C): no adaptive state, nothing recorded."""
