@@ -225,7 +225,10 @@ class Plant:
         rk.load(pr, self.t, self.h, self.c, self.p, self.cmd)
         for j in range(steps):
             rk.step(dt)
-        self.h = [rk.h0, rk.h1] if rk.two else [rk.h0]
+        h = self.h  # refilled: the plant's own list, n levels
+        h[0] = rk.h0
+        if rk.two:
+            h[1] = rk.h1
         if rk.paths:
             self.c = [rk.c0, rk.c1]
         # no lag: the pumps deliver the command (a list command() replaces, never mutates)

@@ -20,6 +20,7 @@ cdef class ControlLaw:
     cdef object _y  # the previous measurement
     cdef public double _t0
     cdef list _e, _F  # the controller's inputs, refilled each tick
+    cdef list _ua, _ub, _sat  # step()'s u (two in turn) and saturation flags, refilled
     # a C call from the loop (loop.pxd cimports this type); Python callers alike
     cpdef list step(self, double t, double dt, object y, object yr, object yr_dot)
     cpdef double peak_gain(self)  # a C call from the supervisor's command filter

@@ -62,7 +62,7 @@ class ControlLaw:
     # its fields, the same in pure Python and compiled (law.pxd types them)
     __slots__ = ("model", "observer", "controller", "limits", "open_loop_until_s", "open_loop",
                  "xhat", "dhat", "dhat_dot", "u_raw", "u", "saturated", "closed_loop", "held",
-                 "_y", "_t0", "law_fields", "_e", "_F")
+                 "_y", "_t0", "law_fields", "_e", "_F", "_ua", "_ub", "_sat")
 
     def __init__(self, model: TankModel, observer: OutputDO, controller: Controller,
                  limits: Limits, x0: list[float] | None = None,
@@ -80,6 +80,9 @@ class ControlLaw:
         self.dhat = [0.0] * n
         self.dhat_dot = [0.0] * n
         self._e, self._F = [0.0] * n, [0.0] * n  # the law's inputs, refilled each tick
+        # step()'s u, two lists in turn: the one refilled is never the last step's, which the
+        # supervisor may still hold as its last command; and its saturation flags
+        self._ua, self._ub, self._sat = [0.0] * n, [0.0] * n, [False] * n
         self.u_raw = [0.0] * n
         self.u = [0.0] * n
         self.saturated = [False] * n
@@ -143,7 +146,9 @@ class ControlLaw:
         (law.pxd cimports them): the lists' items are read into C doubles once, and no list is
         built but the results: xhat, dhat and dhat_dot are refilled, and the controller's
         inputs e and F are the law's buffers, refilled each tick (a controller that keeps one
-        across ticks copies it). A built-in law (a CompiledLaw) is called as C."""
+        across ticks copies it). The u it returns is one of two lists it refills in turn (valid
+        until the step after next: a caller that keeps it longer copies it). A built-in law (a
+        CompiledLaw) is called as C."""
         g: float; a: float; yi: float; xi: float; di: float; v: float; m: float  # C doubles
         ri: float; lo: float; hi: float
         i: cython.Py_ssize_t; n: cython.Py_ssize_t  # and a C index when compiled (accel.py)
@@ -186,7 +191,8 @@ class ControlLaw:
         if type(u_raw) is not list or len(u_raw) != n:
             u_raw = self._checked(src, u_raw)
         u_min, u_max = self.limits.u_min, self.limits.u_max
-        u, sat = [0.0] * n, [False] * n
+        u = self._ub if self.u is self._ua else self._ua
+        sat = self._sat
         for i in range(n):
             w = u_raw[i]
             if not isinstance(w, float):

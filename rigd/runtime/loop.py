@@ -221,7 +221,7 @@ class Loop:
         rdg: Reading
         tank: TankStats
         n = len(refs)
-        last_k = (int(round(self.duration_s / self.period_s)) if self.duration_s < math.inf
+        last_k: cython.longlong = (int(round(self.duration_s / self.period_s)) if self.duration_s < math.inf
                   else 1 << 62)  # a run without an end: a stop command, a signal or a fault
         service = self.service  # called every every_k ticks: one int compare per tick
         every_k: cython.Py_ssize_t = max(1, int(0.1 / self.period_s))  # every 0.1 s rig time

@@ -12,6 +12,7 @@ cdef class ABLSMC(CompiledLaw):
     cdef public double c, w, rho1, rho2, beta_max, kappa_max, dydu_value
     cdef list _gid, _u  # its own: items read and set as C
     cdef object _S
+    cdef double _s_all  # S of every channel (1 or, as 0, dt), or NaN: per channel
     # C calls from the law's step (CompiledLaw's, base.pxd); Python callers alike
     cpdef list update(self, object e, object F, object dhat_dot, object yr_dot, double t_c)
     cpdef bint adapt(self, double dt, object u, object saturated) except? -1

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import cython
 from cython.cimports.libc.math import tanh  # math's in Python, C's when compiled
 
@@ -60,7 +62,7 @@ class ABLSMC(CompiledLaw):
     """
     # its fields, the same in pure Python and compiled (ablsmc.pxd types them)
     __slots__ = ("g", "gains", "c", "w", "rho1", "rho2", "beta_max", "kappa_max", "dydu",
-                 "dydu_value", "groups", "beta", "kappa", "sigma", "phi", "_gid", "_S", "_u")
+                 "dydu_value", "groups", "beta", "kappa", "sigma", "phi", "_gid", "_S", "_u", "_s_all")
 
     kind = "ablsmc"
 
@@ -81,6 +83,8 @@ class ABLSMC(CompiledLaw):
         self.beta_max, self.kappa_max = gains.beta_max, gains.kappa_max
         self.dydu, self.dydu_value = gains.dydu, gains.dydu_value
         self._S = tuple(gains.dydu_value / gi for gi in g)  # S_i of the "constant" reading
+        # S of every channel for "G" (1) and "G_Ts" (dt, in adapt()); NaN: the "constant" S_i
+        self._s_all = 1.0 if gains.dydu == "G" else 0.0 if gains.dydu == "G_Ts" else math.nan
         groups = groups_for(len(g), gains.per_tank)
         if len(groups) != len(self.groups):
             self.groups = groups
@@ -130,11 +134,15 @@ class ABLSMC(CompiledLaw):
 
     def adapt(self, dt: float, u: Sequence[float], saturated: Sequence[bool]) -> bool:
         s: float; p: float; S: float; q: float; db: float; dk: float; b: float; k: float
-        beta: float; rho1: float; rho2: float  # C doubles when compiled (rigd/accel.py)
+        beta: float; rho1: float; rho2: float; s_all: float  # C doubles when compiled
         i: cython.Py_ssize_t; j: cython.Py_ssize_t; m: cython.Py_ssize_t  # and C indices
+        one: cython.bint  # one S for every channel (rigd/accel.py)
         held = False
         sigma, phis, S_c, rho1, rho2 = self.sigma, self.phi, self._S, self.rho1, self.rho2
-        s_all = 1.0 if self.dydu == "G" else dt if self.dydu == "G_Ts" else None
+        s_all = self._s_all
+        one = s_all == s_all
+        if one and s_all == 0.0:  # "G_Ts": S = Ts I
+            s_all = dt
         groups, betas, kappas = self.groups, self.beta, self.kappa
         for j in range(len(groups)):
             grp = groups[j]
@@ -146,7 +154,7 @@ class ABLSMC(CompiledLaw):
             for m in range(len(grp)):
                 i = grp[m]
                 s, p = sigma[i], phis[i]
-                S = s_all if s_all is not None else S_c[i]  # S = C dy/du (CG)^-1
+                S = s_all if one else S_c[i]  # S = C dy/du (CG)^-1
                 q = psi(s, p)  # (48)
                 db += s * S * p
                 dk += s * S * q
