@@ -8,8 +8,9 @@ cdef class SensorChecks:
     cdef public object y_good  # the command filter's dry-run guard and the supervisor read it
     cdef double _ymin, _ymax, _high, _rate, _jump, _stale_s, _stuck_s, _stuck_du
     cdef object _bad_max
-    # its own lists, made in __init__ (list: their items read and set as C)
-    cdef list _t_good, _bad, _fresh_t, _stuck_y, _moved_t, _stuck_lo, _stuck_hi
+    # per channel, its own C arrays (array("d") / array("q") in __init__), NaN for "none"
+    cdef double[::1] _t_good, _fresh_t, _stuck_y, _moved_t, _stuck_lo, _stuck_hi
+    cdef long long[::1] _bad
     cdef object _pending
     # a C call from the supervisor (supervisor.pxd cimports this type); Python callers alike
     cpdef tuple check(self, double t, object reading, object u_last, bint commanded,

@@ -9,7 +9,8 @@ stuck_du). The checks find faults; the state machine (supervisor.py) decides wha
 
 from __future__ import annotations
 
-from math import isfinite
+from array import array
+from math import isfinite, nan
 from typing import Sequence
 
 import cython
@@ -35,13 +36,14 @@ class SensorChecks:
         self.n = n
         self.retune(cfg)
         self.y_good = [0.0] * n  # last plausible level per channel
-        self._t_good = [None] * n  # its time (None: no good sample yet)
-        self._bad = [0] * n
-        self._fresh_t = [0.0] * n
-        self._stuck_y = [None] * n
-        self._moved_t: list[float | None] = [None] * n  # when the pump had moved stuck_du
-        self._stuck_lo = [0.0] * n
-        self._stuck_hi = [0.0] * n
+        # per channel, C arrays (compiled: typed memoryviews, sensors.pxd), NaN for "none"
+        self._t_good = array("d", [nan] * n)  # the last good level's time (NaN: none yet)
+        self._bad = array("q", [0] * n)  # implausible samples in a row
+        self._fresh_t = array("d", [0.0] * n)
+        self._stuck_y = array("d", [nan] * n)  # the level the stuck window holds (NaN: none)
+        self._moved_t = array("d", [nan] * n)  # when the pump had moved stuck_du (NaN: not yet)
+        self._stuck_lo = array("d", [0.0] * n)
+        self._stuck_hi = array("d", [0.0] * n)
         self._pending: Fault | None = None  # a stuck sensor found, reported next
 
     def retune(self, cfg: SafetyConfig) -> None:
@@ -64,28 +66,32 @@ class SensorChecks:
         v: float; ymin: float; ymax: float; rate: float; jump: float; high: float
         age_r: float; prev: float; since: float; rt: float; i: cython.Py_ssize_t  # C doubles and a
         plausible: cython.bint  # C index when compiled (accel.py)
+        tg: cython.double[::1]; fresh: cython.double[::1]; sy: cython.double[::1]
+        bad: cython.longlong[::1]  # its C arrays
+        none: float = nan
         r: Reading
         if type(reading) is Reading:  # its fields as C (a subclass's properties as Python)
             r = cython.cast(Reading, reading)
             y, rt, stale = r.levels, r.t, r.stale
         else:
             y, rt, stale = reading.levels, reading.t, reading.stale
-        t_obj: object = t  # the stored times: one float object for every channel
         ok = True
         ymin, ymax, rate, jump = self._ymin, self._ymax, self._rate, self._jump
-        yg, tg, stale_s = self.y_good, self._t_good, self._stale_s
-        bad, fresh, high = self._bad, self._fresh_t, self._high
-        stuck = self._stuck_s and commanded  # the window opens with the first command
+        yg, stale_s, high = self.y_good, self._stale_s, self._high
+        tg = self._t_good
+        bad = self._bad
+        fresh = self._fresh_t
         sy = self._stuck_y
+        stuck = self._stuck_s and commanded  # the window opens with the first command
         age_r = t - rt  # the sample's own age
         for i in range(n):
             yo = y[i]  # the level as given, stored as it is
             v = yo
-            tp = tg[i]
+            since = tg[i]
             # the common case in one test: finite (v - v == 0), in range, rate (jump) plausible
             plausible = v - v == 0.0 and ymin <= v <= ymax
-            if plausible and tp is not None:
-                prev, since = yg[i], tp
+            if plausible and since == since:  # a good sample before (NaN: none yet)
+                prev = yg[i]
                 plausible = abs(v - prev) <= rate * (t - since) + jump
             if not plausible:
                 ok = False
@@ -94,18 +100,17 @@ class SensorChecks:
                     fault = self._implausible(t, i, v)
                 continue
             bad[i] = 0
-            yg[i], tg[i] = yo, t_obj
+            yg[i] = yo
+            tg[i] = t
             if v > high and fault is None:
                 fault = ("level_high", f"tank {i + 1} level {v:.2f} cm above {high:g} cm")
             if not (stale and stale[i]):
-                fresh[i] = t_obj
+                fresh[i] = t
                 if stuck:
-                    s = sy[i]
-                    if s is not None:
-                        prev = s
-                    if s is None or v != prev:  # a level that moves is not stuck: restart
-                        # its window
-                        sy[i], self._moved_t[i] = yo, None
+                    prev = sy[i]
+                    if prev != prev or v != prev:  # none yet (NaN), or a level that moves:
+                        # not stuck, its window restarts
+                        sy[i], self._moved_t[i] = v, none
                         self._stuck_lo[i] = self._stuck_hi[i] = u_last[i]
                     else:
                         self._stuck(t, i, v, u_last)
@@ -134,8 +139,8 @@ class SensorChecks:
         """Level v of tank i is bit-for-bit the last one (check() restarts the window when it
         moves): after its pump has moved by stuck_du, stuck_s of that is a stuck sensor (a
         noiseless level at rest with its pump at rest is not)."""
-        t0 = self._moved_t[i]
-        if t0 is None:
+        t0: float = self._moved_t[i]  # a C double when compiled
+        if t0 != t0:  # NaN: the pump has not moved stuck_du yet
             u = u_last[i]
             if u < self._stuck_lo[i]:
                 self._stuck_lo[i] = u
@@ -151,6 +156,6 @@ class SensorChecks:
     def reset(self, t: float) -> None:
         """After a trip or a resume: the stuck and stale windows start again at t."""
         for i in range(self.n):
-            self._stuck_y[i] = None
+            self._stuck_y[i] = nan
             self._fresh_t[i] = t
         self._pending = None

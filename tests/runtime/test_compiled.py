@@ -71,7 +71,8 @@ CLASSES = (("rigd.control.law", "ControlLaw"), ("rigd.control.controllers.ablsmc
            ("rigd.control.controllers.dobsmc", "DOBSMC36"),
            ("rigd.control.controllers.dobsmc", "NDOSMC"), ("rigd.control.controllers.pi", "PI"),
            ("rigd.control.controllers.open_loop", "OpenLoop"))
-PXD_FIELD = re.compile(r"^\s+cdef\s+(public\s+|readonly\s+)?(\w+)\s+([\w, ]+?)\s*(#.*)?$", re.M)
+PXD_FIELD = re.compile(r"^\s+cdef\s+(public\s+|readonly\s+)?((?:long\s+)?\w+(?:\[[:\d, ]*\])?)"
+                       r"\s+([\w, ]+?)\s*(#.*)?$", re.M)  # a type: a name, long long, double[::1]
 
 
 def _run(pure: bool) -> dict:
