@@ -16,7 +16,8 @@ cdef class ControlLaw:
     cdef public object controller, open_loop, law_fields
     cdef public double open_loop_until_s
     # the results, read by the recorder, the supervisor and the loop
-    cdef public object xhat, dhat, dhat_dot, u_raw, u, saturated, closed_loop, held
+    cdef public list xhat, dhat, dhat_dot  # lists: their items read and set as C
+    cdef public object u_raw, u, saturated, closed_loop, held
     cdef object _y  # the previous measurement
     cdef public double _t0
     cdef list _e, _F  # the controller's inputs, refilled each tick

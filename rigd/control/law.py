@@ -153,7 +153,9 @@ class ControlLaw:
         ri: float; lo: float; hi: float
         i: cython.Py_ssize_t; n: cython.Py_ssize_t  # and a C index when compiled (accel.py)
         obs: OutputDO; model: TankModel  # their fields read as C
-        xhat, dhat, yp = self.xhat, self.dhat, self._y
+        xhat = self.xhat
+        dhat = self.dhat
+        yp = self._y
         n = len(xhat)
         obs, model = self.observer, self.model
         k_odd = model.k_odd
@@ -171,7 +173,9 @@ class ControlLaw:
                              if fast else ctrl.adapt(dt, self.u, self.saturated))
         self._y = y
         a = obs.alpha
-        dd, e, F = self.dhat_dot, self._e, self._F
+        dd = self.dhat_dot
+        e = self._e
+        F = self._F
         for i in range(n):
             yi, xi, di, ri = y[i], xhat[i], dhat[i], yr[i]
             dd[i] = dhat_rate(a, yi, xi, di)  # dhat_dot

@@ -8,7 +8,8 @@ cpdef double phi(double kappa, double sigma) noexcept  # (47)
 cpdef double psi(double sigma, double p) noexcept  # (48)
 
 cdef class ABLSMC(CompiledLaw):
-    cdef public object g, gains, dydu, groups, beta, kappa, sigma, phi
+    cdef public object g, gains, dydu
+    cdef public list groups, beta, kappa, sigma, phi  # lists: their items read and set as C
     cdef public double c, w, rho1, rho2, beta_max, kappa_max, dydu_value
     cdef list _gid, _u  # its own: items read and set as C
     cdef object _S

@@ -120,9 +120,14 @@ class ABLSMC(CompiledLaw):
         c: float; w: float; cabs: float; s: float; p: float; ui: float; gi: float; bj: float
         kj: float  # C doubles when compiled (accel.py): each item read into one before its
         i: cython.Py_ssize_t; j: cython.Py_ssize_t  # arithmetic, and C indices
-        c, g, w, beta, kappa, gid = self.c, self.g, self.w, self.beta, self.kappa, self._gid
+        c, g, w = self.c, self.g, self.w
+        beta = self.beta
+        kappa = self.kappa
+        gid = self._gid
         cabs = abs(c)
-        sigma, phis, u = self.sigma, self.phi, self._u  # refilled: no list per tick
+        sigma = self.sigma  # refilled, as phi and u: no list per tick
+        phis = self.phi
+        u = self._u
         for i in range(len(sigma)):
             s = c * e[i]  # (27)
             sigma[i], j = s, gid[i]
@@ -136,14 +141,18 @@ class ABLSMC(CompiledLaw):
         s: float; p: float; S: float; q: float; db: float; dk: float; b: float; k: float
         beta: float; rho1: float; rho2: float; s_all: float  # C doubles when compiled
         i: cython.Py_ssize_t; j: cython.Py_ssize_t; m: cython.Py_ssize_t  # and C indices
-        one: cython.bint  # one S for every channel (rigd/accel.py)
+        one: cython.bint; held: cython.bint  # C flags when compiled (rigd/accel.py)
         held = False
-        sigma, phis, S_c, rho1, rho2 = self.sigma, self.phi, self._S, self.rho1, self.rho2
+        sigma = self.sigma
+        phis = self.phi
+        S_c, rho1, rho2 = self._S, self.rho1, self.rho2
         s_all = self._s_all
         one = s_all == s_all
         if one and s_all == 0.0:  # "G_Ts": S = Ts I
             s_all = dt
-        groups, betas, kappas = self.groups, self.beta, self.kappa
+        groups = self.groups
+        betas = self.beta
+        kappas = self.kappa
         for j in range(len(groups)):
             grp = groups[j]
             if any_saturated(grp, saturated):  # anti-windup: frozen while a pump saturates
