@@ -3,6 +3,7 @@
 
 from rigd.control.model cimport TankModel, drift, rk4
 from rigd.control.observer cimport OutputDO, dhat_rate, zoh_step
+from rigd.control.controllers.base cimport CompiledLaw
 
 cdef class Limits:
     cdef readonly object u_min, u_max  # frozen: read-only to Python
@@ -15,9 +16,12 @@ cdef class ControlLaw:
     cdef public object controller, open_loop, law_fields
     cdef public double open_loop_until_s
     # the results, read by the recorder, the supervisor and the loop
-    cdef public object xhat, dhat, dhat_dot, u_raw, u, saturated, closed_loop, held
+    cdef public list xhat, dhat, dhat_dot  # lists: their items read and set as C
+    cdef public object u_raw, u, saturated, closed_loop, held
     cdef object _y  # the previous measurement
     cdef public double _t0
+    cdef list _e, _F  # the controller's inputs, refilled each tick
+    cdef list _ua, _ub, _sat  # step()'s u (two in turn) and saturation flags, refilled
     # a C call from the loop (loop.pxd cimports this type); Python callers alike
     cpdef list step(self, double t, double dt, object y, object yr, object yr_dot)
     cpdef double peak_gain(self)  # a C call from the supervisor's command filter

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import cython
 from cython.cimports.libc.math import tanh  # math's in Python, C's when compiled
 
@@ -11,7 +13,8 @@ from pydantic import Field
 
 from ..bounds import GAIN, GAIN_MIN
 from ..params import Params
-from .base import BETA, KAPPA, Law, any_saturated, checked_state, equivalent_one, groups_for
+from .base import (BETA, KAPPA, CompiledLaw, Law, any_saturated, checked_state, equivalent_one,
+                   groups_for)
 
 
 class AblsmcGains(Params):
@@ -49,7 +52,7 @@ def psi(sigma: float, p: float) -> float:
 
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
-class ABLSMC:
+class ABLSMC(CompiledLaw):
     """u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + w sigma + beta ||C|| phi(kappa, sigma)] (43),
     phi_j = tanh(kappa sigma_j / 2) (47), psi_i = sigma_i / (4 cosh^2(kappa sigma_i / 2)) (48),
     beta' = rho1 sigma^T S phi (44), kappa' = rho2 beta sigma^T S psi (45), S = C (dy/du) (CG)^-1.
@@ -59,7 +62,7 @@ class ABLSMC:
     """
     # its fields, the same in pure Python and compiled (ablsmc.pxd types them)
     __slots__ = ("g", "gains", "c", "w", "rho1", "rho2", "beta_max", "kappa_max", "dydu",
-                 "dydu_value", "groups", "beta", "kappa", "sigma", "phi", "_gid", "_S")
+                 "dydu_value", "groups", "beta", "kappa", "sigma", "phi", "_gid", "_S", "_u", "_s_all")
 
     kind = "ablsmc"
 
@@ -67,6 +70,7 @@ class ABLSMC:
         self.g = g
         self.sigma = [0.0] * len(g)
         self.phi = [0.0] * len(g)
+        self._u = [0.0] * len(g)  # update()'s output, refilled each tick
         self.groups = []
         self.set_gains(gains)
 
@@ -79,6 +83,8 @@ class ABLSMC:
         self.beta_max, self.kappa_max = gains.beta_max, gains.kappa_max
         self.dydu, self.dydu_value = gains.dydu, gains.dydu_value
         self._S = tuple(gains.dydu_value / gi for gi in g)  # S_i of the "constant" reading
+        # S of every channel for "G" (1) and "G_Ts" (dt, in adapt()); NaN: the "constant" S_i
+        self._s_all = 1.0 if gains.dydu == "G" else 0.0 if gains.dydu == "G_Ts" else math.nan
         groups = groups_for(len(g), gains.per_tank)
         if len(groups) != len(self.groups):
             self.groups = groups
@@ -109,32 +115,44 @@ class ABLSMC:
         what it is; bending beta or kappa to meet the applied u would falsify (44)-(45)."""
         return None
 
-    def update(self, e: list[float], F: list[float], dhat_dot: list[float],
-               yr_dot: list[float], t_c: float) -> list[float]:
+    def update(self, e: Sequence[float], F: Sequence[float], dhat_dot: Sequence[float],
+               yr_dot: Sequence[float], t_c: float) -> list[float]:
         c: float; w: float; cabs: float; s: float; p: float; ui: float; gi: float; bj: float
         kj: float  # C doubles when compiled (accel.py): each item read into one before its
         i: cython.Py_ssize_t; j: cython.Py_ssize_t  # arithmetic, and C indices
-        c, g, w, beta, kappa, gid = self.c, self.g, self.w, self.beta, self.kappa, self._gid
+        c, g, w = self.c, self.g, self.w
+        beta = self.beta
+        kappa = self.kappa
+        gid = self._gid
         cabs = abs(c)
-        sigma = self.sigma = [c * ei for ei in e]  # (27)
+        sigma = self.sigma  # refilled, as phi and u: no list per tick
         phis = self.phi
-        u = [0.0] * len(sigma)
+        u = self._u
         for i in range(len(sigma)):
-            s, j = sigma[i], gid[i]
+            s = c * e[i]  # (27)
+            sigma[i], j = s, gid[i]
             kj, bj, gi = kappa[j], beta[j], g[i]
             phis[i] = p = phi(kj, s)  # (47)
             ui = equivalent_one(gi, F[i], dhat_dot[i], yr_dot[i])
             u[i] = ui - (w * s + bj * cabs * p) / (c * gi)  # (43)
         return u
 
-    def adapt(self, dt: float, u: list[float], saturated: list[bool]) -> bool:
+    def adapt(self, dt: float, u: Sequence[float], saturated: Sequence[bool]) -> bool:
         s: float; p: float; S: float; q: float; db: float; dk: float; b: float; k: float
-        beta: float; rho1: float; rho2: float  # C doubles when compiled (rigd/accel.py)
+        beta: float; rho1: float; rho2: float; s_all: float  # C doubles when compiled
         i: cython.Py_ssize_t; j: cython.Py_ssize_t; m: cython.Py_ssize_t  # and C indices
+        one: cython.bint; held: cython.bint  # C flags when compiled (rigd/accel.py)
         held = False
-        sigma, phis, S_c, rho1, rho2 = self.sigma, self.phi, self._S, self.rho1, self.rho2
-        s_all = 1.0 if self.dydu == "G" else dt if self.dydu == "G_Ts" else None
-        groups, betas, kappas = self.groups, self.beta, self.kappa
+        sigma = self.sigma
+        phis = self.phi
+        S_c, rho1, rho2 = self._S, self.rho1, self.rho2
+        s_all = self._s_all
+        one = s_all == s_all
+        if one and s_all == 0.0:  # "G_Ts": S = Ts I
+            s_all = dt
+        groups = self.groups
+        betas = self.beta
+        kappas = self.kappa
         for j in range(len(groups)):
             grp = groups[j]
             if any_saturated(grp, saturated):  # anti-windup: frozen while a pump saturates
@@ -145,7 +163,7 @@ class ABLSMC:
             for m in range(len(grp)):
                 i = grp[m]
                 s, p = sigma[i], phis[i]
-                S = s_all if s_all is not None else S_c[i]  # S = C dy/du (CG)^-1
+                S = s_all if one else S_c[i]  # S = C dy/du (CG)^-1
                 q = psi(s, p)  # (48)
                 db += s * S * p
                 dk += s * S * q
