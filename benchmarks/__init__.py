@@ -25,6 +25,7 @@ CASES = {
     "soak": "benchmarks.cases.soak",
     "soak-service": "benchmarks.cases.soak_service",
     "split": "benchmarks.cases.split",
+    "startup": "benchmarks.cases.startup",
     "study": "benchmarks.cases.study",
     "tick": "benchmarks.cases.tick",
 }
