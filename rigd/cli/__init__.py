@@ -44,7 +44,10 @@ def _config_args(p: argparse.ArgumentParser) -> None:
 
 
 @cache  # built once per process: main() may be called many times (tools, tests)
-def parser() -> argparse.ArgumentParser:
+def parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The command line; given a command, with its module's subcommands alone (the others'
+    modules, ctl's client among them, cost a run ~30 ms to import and register), which parse
+    that command's arguments as the whole parser does."""
     p = argparse.ArgumentParser(
         prog="rigd", allow_abbrev=False, description="Real-time controller daemon for the Feedback 33-230 "
         "coupled-tank rig (Gandikota & Das 2019 DO + ABLSMC and baselines). "
@@ -54,7 +57,9 @@ def parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     import importlib
 
-    for module in dict.fromkeys(COMMAND_MODULES.values()):
+    modules = ([COMMAND_MODULES[command]] if command in COMMAND_MODULES
+               else COMMAND_MODULES.values())
+    for module in dict.fromkeys(modules):
         importlib.import_module(module).register(sub)
     return p
 
@@ -99,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _dispatch(argv: list[str]) -> int:
     try:
-        args = parser().parse_args(argv)
+        args = parser(argv[0]).parse_args(argv)
     except SystemExit as exc:  # argparse: usage errors exit 2, --help exits 0
         return int(exc.code or 0)
     try:

@@ -8,6 +8,7 @@ and an unknown kind is an error that lists the known ones."""
 from __future__ import annotations
 
 import importlib
+from functools import cache
 from importlib.metadata import entry_points
 from typing import Any, Callable, Generic, TypeVar
 
@@ -31,7 +32,7 @@ class Registry(Generic[T]):
         self._found: dict[str, T] = {}
 
     def _plugins(self) -> dict[str, Any]:
-        return {ep.name: ep for ep in entry_points(group=self.group)}
+        return {ep.name: ep for ep in _installed().select(group=self.group)}
 
     def kinds(self) -> tuple[str, ...]:
         """Every known kind: the built-ins in their order, then installed plugins by name."""
@@ -79,6 +80,13 @@ class Registry(Generic[T]):
                     f"{_named(self.base)} of that kind")
         problem = self.check(found) if self.check is not None else None
         return f"gives {_named(found)}: {problem}" if problem else None
+
+
+@cache
+def _installed() -> Any:  # EntryPoints (SelectableGroups before Python 3.12)
+    """Every installed entry point, read once per process for all the registries: each read
+    scans every distribution on sys.path (~13 ms in rigd's environment)."""
+    return entry_points()
 
 
 def _named(obj: Any) -> str:
