@@ -180,6 +180,10 @@ def cmd_run(args) -> int:
 
             traceback.print_exception(exc)
         return EXIT_ERROR
+    import gc
+
+    gc.freeze()  # the process ends with this command: what is alive is not torn down at exit
+    # (loop.gc = "freeze" unfroze it, the config's models too: ~100 ms of a short run's CPU)
     # after a run, a terminal may be gone (its window closed mid-run): rigd.console mutes it
     if args.json:
         say(to_json(summarise(cfg, res)), out=True)
