@@ -97,8 +97,9 @@ def main(argv: list[str] | None = None) -> int:
                 for side in order(r, tuple(sides)):
                     times[name][side].append(one(side, name))
     load = os.getloadavg()[0]
-    print(f"CPU s per process, this {this()} vs base {git('rev-parse', '--short', default_rev(a.base))}"
-          f" ({a.rounds} rounds, load average {load:.1f})\n")
+    base = git("rev-parse", "--short", default_rev(a.base))
+    print(f"CPU s per process, this {this()} vs base {base} ({a.rounds} rounds, load average "
+          f"{load:.1f})\n")
     print("| command | base median | base best | this median | this best | median ratio | "
           "best ratio |")
     print("|---|---|---|---|---|---|---|")

@@ -7,7 +7,7 @@ from typing import Annotated, ClassVar, Literal
 from pydantic import Field, model_validator
 
 from rigd.control.bounds import CHANNELS, ITEMS, LEVEL_CM, MODEL_K, VOLTS, YEAR_S
-from rigd.control.params import Params, ordered
+from rigd.control.params import Params, empty_list, ordered
 from rigd.control.signal_spec import SignalSpec
 
 from .fault_config import FaultSpec
@@ -71,7 +71,7 @@ class SimDriverConfig(Params):
     max_step_s: float = Field(0.01, ge=1e-5, le=1.0, description="largest RK4 sub-step [s], "
                               "10 us (ten thousand sub-steps in a tick of 0.1 s, already far "
                               "past the tanks' dynamics) to 1 s")
-    faults: list[FaultSpec] = Field(default_factory=list, max_length=ITEMS,
+    faults: list[FaultSpec] = Field(default_factory=empty_list, max_length=ITEMS,
                                     description="injected faults ([[driver.faults]], "
                                     "faults.py)")
 

@@ -28,7 +28,7 @@ from . import compose, frozen_import
 from .messages import format_validation, show_path
 
 frozen_import()  # the models, built with the collector off and frozen (rigd/config/__init__.py)
-from .schema import DRIVER_KINDS, STORED, UNSUPERVISED, Config  # noqa: E402
+from .schema import DRIVER_KINDS, STORED, UNSUPERVISED, Config
 
 MAX_BYTES = 1 << 20  # 1 MiB; the longest shipped config is 5 kB
 MAX_DEPTH = 16  # tables and arrays; the deepest key of the schema is 9 levels down

@@ -14,7 +14,7 @@ from typing import Annotated, Any
 from pydantic import AfterValidator, Field
 from pydantic_core import PydanticCustomError
 
-from rigd.control.params import Params
+from rigd.control.params import Params, empty_list
 
 
 NAME_CHARS = 100  # operator, rig
@@ -52,7 +52,7 @@ class RunMeta(Params):
     rig: Printable = Field("", max_length=NAME_CHARS, description="which rig (a name or an "
                            "inventory number)")
     purpose: Printable = Field("", max_length=PURPOSE_CHARS, description="why: the experiment")
-    tags: list[TagText] = Field(default_factory=list, max_length=TAGS, description="words to "
+    tags: list[TagText] = Field(default_factory=empty_list, max_length=TAGS, description="words to "
                             "find the run by (`rigd runs --tag`)")
     note: Printable = Field("", max_length=NOTE_CHARS, description="free text (`--note`)")
 

@@ -21,7 +21,7 @@ from rigd.control.bounds import (CHANNELS, LEVEL_CM, MIN_RATE_HZ, MODEL_K, PUMP_
                                  VOLTS, WAIT_S, YEAR_S)
 from rigd.control.controllers.open_loop import OpenLoopGains, PumpSignal
 from rigd.control.model import TankModel
-from rigd.control.params import At, ExactInt, Params, ordered
+from rigd.control.params import At, ExactInt, Params, empty_list, ordered
 from rigd.control.signal_spec import PaperSpec, SignalSpec, constant_if_number, within
 from rigd.drivers.emulators.config import EmulatorConfig
 from rigd.drivers.sim.config import SimDriverConfig
@@ -83,7 +83,7 @@ class LoopConfig(Params):
     priority: int = Field(0, ge=0, le=99, description="SCHED_FIFO priority, 0 = normal "
                           "scheduling (a warning if not permitted)")
     cpus: list[Annotated[int, Field(ge=0, le=8191)]] = Field(
-        default_factory=list, max_length=8192, description="CPU affinity, [] = any (CPU "
+        default_factory=empty_list, max_length=8192, description="CPU affinity, [] = any (CPU "
         "numbers below Linux's largest NR_CPUS, 8192)")
     mlock: bool = Field(False, description="mlockall: no page faults on the tick")
     gc: Literal["freeze", "normal"] = Field(
@@ -260,8 +260,8 @@ class Config(Params):
     emulator: EmulatorConfig | None = Field(None, description="[emulator]: what `rigd emulate` "
                                             "plays behind [driver] (HIL tests, rehearsals); "
                                             "the daemon never reads it")
-    commands: list[ScheduledCommand] = Field(default_factory=list, description="[[commands]]: "
-                                             "live commands at set rig times (rigd.api)")
+    commands: list[ScheduledCommand] = Field(default_factory=empty_list, description=(
+        "[[commands]]: live commands at set rig times (rigd.api)"))
 
     @model_validator(mode="before")
     @classmethod

@@ -25,6 +25,12 @@ class Params(BaseModel):
                               str_max_length=TEXT)
 
 
+def empty_list() -> list:
+    """default_factory of a list field: `list` itself would cost every process ~10 ms, pydantic
+    reading the builtin's signature (inspect tokenizes its text signature, once per process)."""
+    return []
+
+
 def _exact_int(v: Any) -> Any:
     if type(v) is not int:
         raise PydanticCustomError("int_type", "Input should be a valid integer")
