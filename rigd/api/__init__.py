@@ -1,6 +1,8 @@
 """Live operation: the control endpoint of a running daemon (docs/operation.md).
 
 - methods.py: each request's params model and what it does, by name (the registry);
+  refused.py: params validated by a model, a refusal (Invalid) naming the field, and hello's
+  model: all the API gateway process imports of them;
 - commands.py: the command path: a request validated on any thread, queued, and applied by the
   loop in the update phase of its next tick (Controls); the [[commands]] schedule rides it too;
 - transfer.py: the bumpless parts: the blended switch of law, rate-limited references;

@@ -29,7 +29,7 @@ from pathlib import Path
 
 from . import protocol as rpc
 from .faults import Faults
-from .methods import Invalid, parse
+from .refused import Hello, Invalid, validate
 
 HELLO_TIMEOUT_S = 5.0  # from connect, however the client spends it
 NICE = 10  # below the daemon's threads at normal scheduling
@@ -130,7 +130,7 @@ class Gate:
                 if method != "hello":
                     raise rpc.RpcError(rpc.UNAUTHORIZED,
                                        "unauthorized: hello with the token first")
-                p = parse(method, params)
+                p = validate(method, Hello, params)  # methods.parse("hello"), light
             except rpc.RpcError as exc:
                 c["refused"] += 1
                 if not note:

@@ -12,14 +12,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, ValidationError, field_validator
+from pydantic import Field, field_validator
 
 from rigd.control import controllers
 from rigd.control.bounds import LEVEL_CM, YEAR_S
 from rigd.control.controllers.open_loop import PumpSignal
 from rigd.control.params import ExactInt, Params
 from rigd.control.signal_spec import SignalSpec, constant_if_number
-from ..errors import RigdError
+from .refused import Hello, Invalid, describe, fields_of, invalid, validate
+
+__all__ = ["METHODS", "Hello", "Invalid", "Method", "describe", "fields_of", "invalid", "parse"]
 
 Tank = Annotated[Literal[1, 2], ExactInt]  # not True, not 1.0
 BLEND_S = 3600.0  # the longest fade of a switch [s]
@@ -90,11 +92,6 @@ class Recent(Params):
                            "sample [s]")
 
 
-class Hello(Params):
-    client: str = Field("", max_length=100, description="the client's name, for the log")
-    token: str = Field("", max_length=4096, description="TCP and web: the endpoint's token")
-
-
 @dataclass(frozen=True)
 class Method:
     name: str
@@ -127,67 +124,7 @@ METHODS = {m.name: m for m in (
 )}
 
 
-class Invalid(RigdError):
-    """A request that is refused: the message names the method and the field."""
-
-    def __init__(self, message: str, fields: list[dict] | None = None) -> None:
-        super().__init__(message)
-        self.fields = fields or []
-
-
-def describe(err: Exception) -> str:
-    """A ValidationError in the config loader's wording (field: message (got input)), one
-    per line; another error's own message."""
-    if not isinstance(err, ValidationError):
-        return str(err)
-    from rigd.config.messages import format_validation
-
-    return format_validation(err, "\0", {}).replace("\0: ", "")
-
-
-def fields_of(err: ValidationError, prefix: tuple = ()) -> list[dict]:
-    """The failing fields of err as [{field, message}], for a client to point at."""
-    return [{"field": ".".join(str(p) for p in (*prefix, *e["loc"])), "message": e["msg"]}
-            for e in err.errors()]
-
-
-class _Prefixed:
-    """A ValidationError seen from an outer model: every location under `prefix`."""
-
-    def __init__(self, err: ValidationError, prefix: tuple) -> None:
-        self._err, self._prefix = err, prefix
-
-    def errors(self) -> list[dict]:
-        return [{**e, "loc": (*self._prefix, *e["loc"])} for e in self._err.errors()]
-
-
-def invalid(method: str, err: Exception, raw: Any, prefix: tuple = ()) -> Invalid:
-    """Invalid for a failed validation of `raw` (the params, or the part of them at prefix)."""
-    if not isinstance(err, ValidationError):  # a law's check: At names its field
-        where = ".".join((*prefix, *(str(p) for p in getattr(err, "path", ()))))
-        return Invalid(f"{method}: {where + ': ' if where else ''}{err}",
-                       [{"field": where, "message": str(err)}])
-    from rigd.config.messages import format_validation
-
-    outer: Any = raw
-    for p in reversed(prefix):
-        outer = {p: outer}
-    text = format_validation(_Prefixed(err, prefix), method, outer if isinstance(outer, dict)
-                             else {})
-    return Invalid(text, fields_of(err, prefix))
-
-
 def parse(name: str, params: Any) -> Params:
     """params (a JSON object, or absent) validated by method `name`'s model; Invalid names the
     field."""
-    m = METHODS[name]
-    if params is None:
-        params = {}
-    if not isinstance(params, dict):
-        raise Invalid(f"{name}: params must be an object (by name), got "
-                      f"{type(params).__name__}", [{"field": "params", "message": "not an "
-                                                    "object"}])
-    try:
-        return m.params.model_validate(params)
-    except ValidationError as exc:
-        raise invalid(name, exc, params) from None
+    return validate(name, METHODS[name].params, params)
