@@ -4,8 +4,8 @@ by side with a baseline revision in one run.
     .venv/bin/python -m benchmarks startup [--base REV] [--rounds 7] [--only NAME ...]
 
 The suite starts about 2,000 real rigd processes (the daemon, `rigd check`, replay, export,
-ctl, the API gateway, the study's workers), so every 100 ms of start-up is minutes of CI. Each
-command runs in a fresh interpreter of this .venv, once per tree per round, the trees
+ctl, emulate, the API gateway, the study's workers), so every 100 ms of start-up is minutes of
+CI. Each command runs in a fresh interpreter of this .venv, once per tree per round, the trees
 alternating which goes first (benchmarks/trees.py); the figure is the process's user + system
 CPU from os.wait4, which counts the children it waited for (the MCAP writer process of a
 logged run), as the median and the best over the rounds; the ratio is this / base of each.
@@ -28,7 +28,7 @@ from benchmarks.trees import default_rev, env, git, order, this
 from benchmarks.trees import trees as side_by_side
 
 # name -> (argv after the interpreter, the exit code it must give); {log} is the tree's log of
-# its last logged run, {dir} a directory of the tree's own
+# its last logged run, {dir} a directory of the tree's own, {root} the tree, {port} a free one
 COMMANDS: dict[str, tuple[list[str], int]] = {
     "rigd --help": (["-m", "rigd", "--help"], 0),
     "rigd check": (["-m", "rigd", "check"], 0),
@@ -41,8 +41,20 @@ COMMANDS: dict[str, tuple[list[str], int]] = {
     "rigd ctl status (no daemon)": (["-m", "rigd", "ctl", "status", "--socket",
                                      "{dir}/none.sock"], 3),
     "api gateway (no settings)": (["-m", "rigd.api.gateway_main", "{dir}/none.sock"], 3),
+    "rigd emulate 0.3 s (modbus)": (["-m", "rigd", "emulate", "--config", "{root}/config/lab.toml",
+                                     "--set", "driver.host=127.0.0.1", "--set",
+                                     "driver.port={port}", "--duration", "0.3"], 0),
     "import config + run (study worker)": (["-c", "import rigd.config.loader, rigd.run"], 0),
 }
+
+
+def free_port() -> int:
+    """A loopback TCP port nobody listens on now (the emulator's)."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 def cpu_s(argv: list[str], cwd: Path, environ: dict[str, str], want: int, name: str) -> float:
@@ -85,7 +97,8 @@ def main(argv: list[str] | None = None) -> int:
             args, want = COMMANDS[name]
             if "{log}" in args and name.startswith("rigd run"):
                 logs[side] += 1  # a logged run refuses an existing file: a new name each time
-            fill = {"log": str(dirs[side] / f"run-{logs[side]}.mcap"), "dir": str(dirs[side])}
+            fill = {"log": str(dirs[side] / f"run-{logs[side]}.mcap"), "dir": str(dirs[side]),
+                    "root": str(sides[side]), "port": str(free_port())}
             return cpu_s([x.format(**fill) for x in args], dirs[side], environ[side], want, name)
 
         for side in sides:  # bytecode written, the log there: untimed
