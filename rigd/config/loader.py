@@ -25,8 +25,10 @@ from rigd.control import controllers
 from .. import files
 from ..console import shown
 from ..errors import ConfigError
-from . import compose
+from . import compose, frozen_import
 from .messages import format_validation, show_path
+
+frozen_import()  # the models, built with the collector off and frozen (rigd/config/__init__.py)
 from .schema import DRIVER_KINDS, STORED, UNSUPERVISED, Config
 
 MAX_BYTES = 1 << 20  # 1 MiB; the longest shipped config is 5 kB
