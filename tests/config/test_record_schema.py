@@ -23,12 +23,24 @@ def _py(code: str, where: Path, extra_path: str = "", args: list[str] = ()) -> s
     return p.stdout
 
 
+def _same_pydantic() -> bool:
+    """The installed pydantic is the one the file was generated with (a fresh install may
+    bring a newer one, whose rendering of the models can differ: the run generates live)."""
+    import pydantic
+
+    return json.loads(STORED.read_text())["for"]["pydantic"] == pydantic.VERSION
+
+
 def test_the_stored_schema_is_what_the_models_give(tmp_path):
-    now = _py("from rigd.config.record_schema import stored_text\n"
-              "print(stored_text(), end='')", tmp_path)
-    assert STORED.read_text() == now, (
-        "rigd/config/record_schema.json is not what the models give: regenerate it with "
-        "`.venv/bin/python -m rigd.config.record_schema` and commit it")
+    now = json.loads(_py("from rigd.config.record_schema import stored_text\n"
+                         "print(stored_text(), end='')", tmp_path))
+    stored = json.loads(STORED.read_text())
+    regenerate = ("rigd/config/record_schema.json is not what the models give: regenerate it "
+                  "with `.venv/bin/python -m rigd.config.record_schema` and commit it")
+    assert {k: v for k, v in stored["for"].items() if k != "pydantic"} == \
+        {k: v for k, v in now["for"].items() if k != "pydantic"}, regenerate
+    if _same_pydantic():
+        assert stored == now, regenerate
 
 
 def _declared(where: Path, extra_path: str = "") -> tuple[dict, dict, bool]:
@@ -47,8 +59,13 @@ def _declared(where: Path, extra_path: str = "") -> tuple[dict, dict, bool]:
 
 
 def test_a_run_with_the_builtin_registries_declares_the_stored_schema(tmp_path):
+    """Read from the file under the pydantic it was made with; generated live under another."""
     declared, live, read = _declared(tmp_path)
-    assert read and declared == json.loads(STORED.read_text())["schema"] == live
+    assert read  # the file is always looked at
+    if _same_pydantic():
+        assert declared == json.loads(STORED.read_text())["schema"] == live
+    else:
+        assert declared == live
     kinds = declared["properties"]["config"]["properties"]["driver"]["if"]["properties"]
     assert kinds["kind"]["enum"] == ["sim", "serial", "modbus", "can"]
 
