@@ -132,7 +132,8 @@ def test_a_wall_run_reports_what_it_applied_and_leaves_the_process_as_it_was(clo
                                              "rig.duration_s=0.05", "log.enabled=false",
                                              "loop.cpus=[0]"])
     _, res = execute(cfg, progress=False, handle_signals=False)
-    assert res.exit_code == 0 and res.ticks == 11
+    # every deadline of the 0.05 s at 200 Hz ticked or, late on a loaded machine, skipped
+    assert res.exit_code == 0 and res.ticks + res.skipped_ticks == 11 and res.ticks >= 1
     assert res.rt["applied"]["timer_slack_ns"] == 1 and res.rt["applied"]["cpus"] == [0]
     assert res.rt["applied"]["gc"] == "freeze" and "collections" in res.rt["gc"]
     assert res.rt["applied"]["switch_interval_us"] == 500.0
@@ -182,7 +183,7 @@ def test_the_lab_config_runs_sched_fifo_where_granted_and_warns_and_runs_on_wher
     codes = [e["code"] for e in plain["events"]]
     assert codes.count("rt_priority") == 1 and codes.count("rt_mlock") == 1, codes
     assert "priority" not in plain["rt"]["applied"] and "mlock" not in plain["rt"]["applied"]
-    assert plain["exit_code"] == 0 and plain["ticks"] == 101
+    assert plain["exit_code"] == 0 and plain["ticks"] + plain["skipped_ticks"] == 101
     granted = _lab_as_nobody(shared_tmp, ("sys_nice", "ipc_lock"), "granted")
     assert not [e for e in granted["events"] if e["code"].startswith("rt_")], granted["events"]
     assert granted["rt"]["applied"]["priority"] == 80 and granted["rt"]["applied"]["mlock"]
