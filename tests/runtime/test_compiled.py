@@ -114,18 +114,22 @@ def test_compiled_and_pure_classes_have_the_same_fields(compiled_tick):
 def test_private_fields_are_touched_only_by_their_own_class():
     """A compiled class's private fields (cdef, no public) exist only inside it; pure Python
     would let another module read them, so none does: what code outside needs is public."""
-    private = {(mod, f) for mod, name in CLASSES for f, pub in _pxd(mod, name).items()
-               if not pub}
-    files = [p for d in ("rigd", "drivers", "tests", "tools", "benchmarks")
-             for p in (ROOT / d).rglob("*.py")]
+    private: dict[str, set[str]] = {}
+    for mod, name in CLASSES:
+        private.setdefault(mod, set()).update(f for f, pub in _pxd(mod, name).items() if not pub)
+    # each file read once, one pattern a module (a file and a pattern a field read the tree
+    # hundreds of times: 12 s of CPU)
+    texts = {p: p.read_text() for d in ("rigd", "drivers", "tests", "tools", "benchmarks")
+             for p in (ROOT / d).rglob("*.py")}
     found = []
-    for mod, field in private:
+    for mod, fields in private.items():
         own = accel.source(mod)
-        pat = re.compile(rf"(?<![\w.])(?!self\.)\w+\.{field}\b")
-        for f in files:
+        names = "|".join(sorted(map(re.escape, fields), key=len, reverse=True))
+        pat = re.compile(rf"(?<![\w.])(?!self\.)\w+\.(?:{names})\b")
+        for f, text in texts.items():
             if f != own:
                 found += [f"{f.relative_to(ROOT)}: {m.group(0)} ({mod})"
-                          for m in pat.finditer(f.read_text())]
+                          for m in pat.finditer(text)]
     assert not found, found
 
 
