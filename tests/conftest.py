@@ -37,18 +37,22 @@ def _checkout_files() -> set[str]:
 _BEFORE = _checkout_files()
 
 
-# the modules that take longest (each a minute or more of a worker: --durations=0), handed out
-# first: loadscope gives whole modules to workers in collection order, so the long ones start
-# on every core at once and the short ones fill the end, instead of one long module last
-LONG_FIRST = ("test_service_unattended", "test_config_fuzz", "test_chaos_files",
-              "test_log_corrupt", "test_chaos_resources", "test_chaos", "test_hil_faults",
-              "test_study", "test_readme", "test_calibrate", "test_hil_drivers", "test_install",
-              "test_chaos_numbers", "test_logs_compare", "test_logs_export")
+# the modules that take longest (a minute or more of a worker: --durations=0), handed out
+# first: loadscope gives whole modules to workers in this order (tools/test.sh turns off
+# xdist's own reordering, by number of tests, which put the long modules of few tests last),
+# so the long ones start on every core at once and the short ones fill the end. The wall-clock
+# soak comes first: it waits more than it computes, beside the modules that compute.
+LONG_FIRST = ("test_service_unattended", "test_config_fuzz", "test_chaos_files", "test_install",
+              "test_log_corrupt", "test_study", "test_readme", "test_summaries",
+              "test_offline_isolation", "test_hil_drivers", "test_chaos_resources", "test_cli",
+              "test_hil_chaos", "test_chaos", "test_safety_matrix", "test_ctl_replies",
+              "test_calibrate", "test_hil_faults", "test_accel", "test_chaos_numbers",
+              "test_firmware", "test_chaos_log", "test_logs_export", "test_log_names")
 
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "quiet: needs the machine to itself (an emulator that "
-                            "keeps real time); tools/test.sh runs these alone, after the rest")
+                            "keeps real time); tools/test.sh runs these alone, before the rest")
 
 
 def pytest_collection_modifyitems(config, items):
