@@ -20,7 +20,8 @@ if [ ${#missing[@]} -gt 0 ]; then
   exit 0
 fi
 mkdir -p "$out"
-if ! make -C tools/rigdaq -s OBJDIR="$PWD/$out" > "$out/make.log" 2>&1; then
+# -j: the Arduino core's two dozen files on every core
+if ! make -C tools/rigdaq -s -j "$(nproc)" OBJDIR="$PWD/$out" > "$out/make.log" 2>&1; then
   tail -n 30 "$out/make.log" >&2
   echo "setup: the firmware did not build (log above, also in $out/make.log)" >&2
   exit 1

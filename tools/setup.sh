@@ -1,8 +1,12 @@
 #!/usr/bin/env bash
 # Create .venv (once) and install rigd with its test and tool extras. Idempotent: re-installs
 # only when pyproject.toml changed, then compiles the tick's modules that changed (tools/
-# compile.py). Quiet on success; prints the installer's or the compiler's log if it fails.
+# compile.py), then builds the firmware (tools/build_firmware.sh; --no-firmware: not now, CI does
+# it once its AVR packages are installed). Quiet on success; prints the installer's or the
+# compiler's log if it fails.
 set -euo pipefail
+firmware=1
+[ "${1:-}" = --no-firmware ] && firmware=0
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
@@ -33,5 +37,5 @@ fi
 .venv/bin/python -m compileall -q -j 0 rigd drivers > /dev/null || true
 # the serial DAQ firmware and its simavr harness (optional: skipped, and said, without the AVR
 # toolchain; RIGD_REQUIRE_FIRMWARE=1 makes that an error)
-bash tools/build_firmware.sh
+[ "$firmware" = 1 ] && bash tools/build_firmware.sh
 .venv/bin/rigd --version >/dev/null || { echo "setup failed: the rigd command does not run" >&2; exit 1; }
