@@ -44,7 +44,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from setuptools import setup
 
-        exts = accel.extensions(todo, ROOT / "build")
+        # the largest C first: build_ext hands the list out in order to one compiler a core,
+        # so the small ones fill the end instead of one large one compiling last, alone
+        exts = sorted(accel.extensions(todo, ROOT / "build"),
+                      key=lambda e: -os.path.getsize(ROOT / e.sources[0]))
     except ImportError as exc:
         print(f"compile: skipped ({exc.name} is not installed): rigd runs as plain Python",
               file=sys.stderr)
