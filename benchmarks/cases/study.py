@@ -29,7 +29,7 @@ Each leg runs this file as a script, so that the first rigd on its path is PYTHO
 The machine's load average is printed with the figures: on a shared machine they move with it.
 --robustness SAMPLES: instead, the shipped robustness study at SAMPLES plants, end to end, this
 checkout and (--base/--baseline) the baseline alternating: wall and CPU time, their ratio, and
-the same results table in every leg (benchmarks/cases/robustness.py).
+the same results table in every leg (benchmarks/robustness.py).
 """
 
 from __future__ import annotations
@@ -336,7 +336,7 @@ def main(argv: list[str] | None = None) -> int:
 
         a.baseline = str(baseline(a.base))
     if a.robustness:
-        from benchmarks.cases import robustness
+        from benchmarks import robustness
 
         return robustness.run(a.robustness, Path(a.baseline).resolve() if a.baseline else None,
                               a.repeat, cores())

@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "config" / "studies" / "robustness.toml"
 SIM = ROOT / "config" / "sim.toml"
 TIMING = ("wall_s", "ticks_per_s", "cpu_s")  # the only columns that differ run to run
