@@ -10,7 +10,8 @@ from pydantic import Field
 
 from ..bounds import GAIN, GAIN_MIN
 from ..params import Params
-from .base import BETA, Law, any_saturated, checked_state, equivalent, groups_for, sign
+from .base import (BETA, CompiledLaw, Law, any_saturated, checked_state, equivalent_one, groups_for,
+                   sign)
 
 
 class AsmcGains(Params):
@@ -27,18 +28,20 @@ class AsmcGains(Params):
 
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
-class ASMC:
+class ASMC(CompiledLaw):
     """u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + w sigma + beta ||C|| ||sigma||^(1/2) sign(sigma)]
     (31), beta' = delta ||C|| ||sigma||^(3/2) (32). ||sigma|| is the 2-norm over the group,
     sign elementwise (docs/paper.md, ASMC (31)-(32))."""
     # its fields, the same in pure Python and compiled (asmc.pxd types them)
-    __slots__ = ("g", "gains", "c", "w", "delta", "beta_max", "groups", "beta", "sigma", "_norm")
+    __slots__ = ("g", "gains", "c", "w", "delta", "beta_max", "groups", "beta", "sigma", "_norm",
+                 "_u")
 
     kind = "asmc"
 
     def __init__(self, g: tuple[float, ...], gains: AsmcGains) -> None:
         self.g = g
         self.sigma = [0.0] * len(g)
+        self._u = [0.0] * len(g)  # update()'s output, refilled each tick
         self.groups = []  # lists of channels (groups_for)
         self.set_gains(gains)
 
@@ -69,14 +72,17 @@ class ASMC:
         """Not bumpless: (31) is a static map of sigma and beta (see ABLSMC.start)."""
         return None
 
-    def update(self, e: list[float], F: list[float], dhat_dot: list[float],
-               yr_dot: list[float], t_c: float) -> list[float]:
+    def update(self, e: Sequence[float], F: Sequence[float], dhat_dot: Sequence[float],
+               yr_dot: Sequence[float], t_c: float) -> list[float]:
         c: float; w: float; s: float; acc: float; norm: float; r: float; ui: float
         i: cython.Py_ssize_t; j: cython.Py_ssize_t; m: cython.Py_ssize_t  # C doubles and C
         # indices when compiled (accel.py): each list item read into a double first
         c, g, w = self.c, self.g, self.w
-        sigma = self.sigma = [c * ei for ei in e]  # (27)
-        u = equivalent(g, F, dhat_dot, yr_dot)
+        sigma = self.sigma  # refilled, as u: no list per tick
+        u = self._u
+        for i in range(len(sigma)):
+            sigma[i] = c * e[i]  # (27)
+            u[i] = equivalent_one(g[i], F[i], dhat_dot[i], yr_dot[i])
         groups, beta, norms = self.groups, self.beta, self._norm
         for j in range(len(groups)):
             grp = groups[j]
@@ -95,8 +101,9 @@ class ASMC:
 
     @cython.cpow(True)  # compiled, x ** 1.5 of C doubles is C's pow(), as Python's float **
     # (Cython's default takes it through complex pow: other last bits)
-    def adapt(self, dt: float, u: list[float], saturated: list[bool]) -> bool:
+    def adapt(self, dt: float, u: Sequence[float], saturated: Sequence[bool]) -> bool:
         b: float; nj: float; j: cython.Py_ssize_t  # C when compiled
+        held: cython.bint  # a C flag when compiled
         held = False
         groups, beta, norms = self.groups, self.beta, self._norm
         for j in range(len(groups)):

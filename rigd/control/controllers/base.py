@@ -174,12 +174,6 @@ def equivalent_one(g: float, f: float, dhat_dot: float, yr_dot: float) -> float:
     return -(f + dhat_dot - yr_dot) / g
 
 
-def equivalent(g: tuple[float, ...], F: list[float], dhat_dot: list[float],
-               yr_dot: list[float]) -> list[float]:
-    """equivalent_one() per channel."""
-    return [equivalent_one(gi, f, dd, yd) for gi, f, dd, yd in zip(g, F, dhat_dot, yr_dot)]
-
-
 def checked_state(kind: str, current: dict[str, list[float]],
                   new: Mapping[str, Sequence[float]],
                   bounds: Mapping[str, tuple[float, float]]) -> dict[str, list[float]]:
