@@ -34,7 +34,7 @@ from pydantic import Field
 from ..bounds import CHANNELS, GAIN, GAIN_MIN, WAIT_S, YEAR_S
 from ..model import TankModel
 from ..params import At, Params
-from .base import Law, LawField, checked_state
+from .base import CompiledLaw, Law, LawField, checked_state
 
 NAN = math.nan
 Positive = Annotated[float, Field(ge=GAIN_MIN, le=GAIN)]
@@ -82,7 +82,7 @@ def simc(model: TankModel, x_op: Sequence[float], tau_c: float,
 
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its fields C (pi.pxd)
-class PI:
+class PI(CompiledLaw):
     """One PI(D) per tank on r = yr - y (module docstring); no sliding variable (sigma NaN).
     Its output u is a buffer of n values, refilled by every update()."""
 
@@ -131,8 +131,8 @@ class PI:
             self.integral[i] = u[i] - self.kp[i] * r
             self._r[i], self._d[i], self._v[i] = r, 0.0, u[i]
 
-    def update(self, e: list[float], F: list[float], dhat_dot: list[float],
-               yr_dot: list[float], t_c: float) -> list[float]:
+    def update(self, e: Sequence[float], F: Sequence[float], dhat_dot: Sequence[float],
+               yr_dot: Sequence[float], t_c: float) -> list[float]:
         r: float; d: float; kd: float; tf: float; dt: float  # C doubles when compiled
         i: cython.Py_ssize_t  # a C index when compiled (rigd/accel.py)
         tf, dt = self.tf, self._dt
@@ -149,7 +149,7 @@ class PI:
             out[i] = v[i] = kp[i] * r + integral[i] + d
         return out
 
-    def adapt(self, dt: float, u: list[float], saturated: list[bool]) -> bool:
+    def adapt(self, dt: float, u: Sequence[float], saturated: Sequence[bool]) -> bool:
         """I over the interval just ended (forward Euler), with back-calculation from what the
         pumps got; True while a pump is clamped (the integrator tracks it). A tracking time
         shorter than the interval (dt / tt > 1: Euler would overshoot, and past 2 diverge)
