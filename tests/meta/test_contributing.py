@@ -55,7 +55,10 @@ def test_a_builtin_law_is_one_registry_line(tmp_path):
     code = ("import sys; from rigd.control import controllers; "
             "controllers.BUILTIN['pff'] = 'rigd_pff:LAW'; "  # the one line
             "from rigd.cli import main; sys.exit(main(sys.argv[1:]))")
-    p = _daemon([*RUN, "--no-log"], tmp_path, str(EXAMPLE.parent), code=("-c", code))
+    where = tmp_path / "examples"  # the example as its reader has it, imported from a copy:
+    where.mkdir()  # importing it from docs/examples/ would write its bytecode into docs/
+    (where / EXAMPLE.name).write_text(EXAMPLE.read_text())
+    p = _daemon([*RUN, "--no-log"], tmp_path, str(where), code=("-c", code))
     assert p.returncode == 0, p.stderr
     s = json.loads(p.stdout)
     assert s["controller"] == "pff" and s["tanks"][0]["ss_erms"] < 2.0
