@@ -16,6 +16,7 @@ CASES = {
     "realtime": "benchmarks.cases.realtime",
     "api": "benchmarks.cases.api",
     "base": "benchmarks.cases.base",
+    "burst": "benchmarks.cases.burst",
     "config": "benchmarks.cases.config",
     "drivers": "benchmarks.cases.drivers",
     "laws": "benchmarks.cases.laws",

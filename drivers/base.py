@@ -82,6 +82,28 @@ class Lifecycle:
             self.close()
 
 
+@cython.cclass  # compiled: read/write/safe_state are cpdef (base.pxd), so the loop calls a driver
+# derived from it as C
+class CompiledDriver(Lifecycle):
+    """The base of rigd's own compiled drivers (the sim's): the loop calls their read and write
+    as C, and a Python subclass's override as Python. It registers as a Driver; a third-party
+    driver subclasses Driver and is called as Python."""
+
+    __slots__ = ()
+
+    def read(self, t: float) -> Reading:
+        """The latest calibrated levels; t is the loop's rig time of this tick."""
+        raise NotImplementedError(f"{type(self).__name__}.read")
+
+    def write(self, t: float, u: Sequence[float]) -> None:
+        """Command the pump voltages [V]."""
+        raise NotImplementedError(f"{type(self).__name__}.write")
+
+    def safe_state(self) -> None:
+        """Pumps to 0 V, best effort, from any state; never raises."""
+        raise NotImplementedError(f"{type(self).__name__}.safe_state")
+
+
 class Driver(Lifecycle, ABC):
     """Base class of the rig drivers. Subclasses set `kind` and implement read/write."""
 
@@ -100,3 +122,6 @@ class Driver(Lifecycle, ABC):
     @abstractmethod
     def safe_state(self) -> None:
         """Pumps to 0 V, best effort, from any state; never raises."""
+
+
+Driver.register(CompiledDriver)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import importlib.machinery
 import importlib.util
 import os
+import stat
 import sys
 from pathlib import Path
 
@@ -62,17 +63,35 @@ def cimported(name: str) -> list[str]:
     out: list[str] = []
     todo = [name]
     while todo:
-        pxd = source(todo.pop(0)).with_suffix(".pxd")
-        if not pxd.exists():
-            continue
-        for line in pxd.read_text().splitlines():
-            words = line.split()
-            if len(words) >= 3 and words[0] == "from" and words[2] == "cimport" \
-                    and words[1].startswith("rigd.") and words[1] not in out \
-                    and words[1] != name:  # not Cython's own (posix.time)
-                out.append(words[1])
-                todo.append(words[1])
+        for m in _cimports(source(todo.pop(0)).with_suffix(".pxd")):
+            if m not in out and m != name:
+                out.append(m)
+                todo.append(m)
     return out
+
+
+_PARSED: dict[Path, tuple[tuple[int, int], list[str]]] = {}  # pxd -> (its version, cimports)
+
+
+def _cimports(pxd: Path) -> list[str]:
+    """The rigd modules one .pxd cimports itself (not Cython's own: posix.time), read once per
+    version of the file (mtime and size): every tick module's import asks for them."""
+    try:
+        st = pxd.stat()
+    except OSError:
+        return []
+    version = (st.st_mtime_ns, st.st_size)
+    hit = _PARSED.get(pxd)
+    if hit is not None and hit[0] == version:
+        return hit[1]
+    found = []
+    for line in pxd.read_text().splitlines():
+        words = line.split()
+        if len(words) >= 3 and words[0] == "from" and words[2] == "cimport" \
+                and words[1].startswith("rigd.") and words[1] not in found:
+            found.append(words[1])
+    _PARSED[pxd] = (version, found)
+    return found
 
 
 def declarations(name: str) -> list[Path]:
@@ -97,11 +116,14 @@ def up_to_date(name: str) -> bool:
         return False
     if not _CHECKOUT:
         return True
-    newest = max(p.stat().st_mtime for p in [source(name), *declarations(name)])
     # a module it cimports that would load from its source (stale, or never built) has no C
     # type for this one's compiled code to check on import ("size changed"): both load so
-    return ext.stat().st_mtime >= newest and all(
-        up_to_date(m) for m in cimported(name) if m in MODULES)
+    for m in [name, *(m for m in cimported(name) if m in MODULES)]:
+        built = ext if m == name else extension(m)
+        if built is None or built.stat().st_mtime < max(
+                p.stat().st_mtime for p in [source(m), *declarations(m)]):
+            return False
+    return True
 
 
 _CHECKOUT = checkout()
@@ -109,9 +131,11 @@ _CHECKOUT = checkout()
 
 def extensions(names: tuple[str, ...] | list[str], build_dir: Path) -> list:
     """The Cython extensions of tick modules `names`, for setuptools: the one build of the tick,
-    used by the package's build (setup.py) and by tools/compile.py's rebuild in place. Cython
-    finds a module's .pxd by its dotted name, but rigd.drivers is the folder drivers/
-    (pyproject's package-dir), so build_dir/pxd/rigd/drivers links to it."""
+    used by the package's build (setup.py) and by tools/compile.py's rebuild in place, each
+    translated again (they are to be compiled, and a .c newer than its source can still be
+    stale: a copied or checked-out file's mtime). Cython finds a module's .pxd by its dotted
+    name, but rigd.drivers is the folder drivers/ (pyproject's package-dir), so
+    build_dir/pxd/rigd/drivers links to it."""
     from Cython.Build import cythonize
     from setuptools import Extension
 
@@ -124,7 +148,7 @@ def extensions(names: tuple[str, ...] | list[str], build_dir: Path) -> list:
             link.symlink_to(ROOT / folder, target_is_directory=True)
     exts = [Extension(n, [str(source(n).relative_to(ROOT))], extra_compile_args=flags())
             for n in names]
-    return cythonize(exts, build_dir=str(build_dir / "cython"), quiet=True,
+    return cythonize(exts, build_dir=str(build_dir / "cython"), quiet=True, force=True,
                      nthreads=os.cpu_count() or 1, include_path=[str(tree)],
                      compiler_directives={"language_level": 3})
 
@@ -134,6 +158,69 @@ def flags() -> list[str]:
     build the tick in 60% of the time and run it as fast (python -m benchmarks tick); an -O level
     in $CFLAGS is kept (a test's quick -O0 build)."""
     return ["-g0"] + ([] if "-O" in os.environ.get("CFLAGS", "") else ["-O2"])
+
+
+def digest(name: str) -> str:
+    """What module `name`'s extension is compiled from: its source, the .pxd files it reads and
+    $CFLAGS, by content (an mtime says nothing of a copied or checked-out file)."""
+    import hashlib
+
+    h = hashlib.sha256(os.environ.get("CFLAGS", "").encode())
+    for p in [source(name), *declarations(name)]:
+        h.update(b"\0" + str(p.relative_to(ROOT)).encode() + b"\0" + p.read_bytes())
+    return h.hexdigest()
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def record(name: str, built: Path, inputs: str, build_dir: Path) -> None:
+    """Note in build_dir/stamps, by the extension's own content, that the extension at `built`
+    is module `name` compiled from `inputs` (digest(), taken before the compile): every build
+    notes its own, so a copy of it (an editable install's, in place) is known too."""
+    import json
+
+    stamp = build_dir / "stamps" / f"{_sha256(built)}.json"
+    stamp.parent.mkdir(parents=True, exist_ok=True)
+    tmp = stamp.with_name(f".{stamp.name}.{os.getpid()}")  # a new file, then renamed over:
+    tmp.write_text(json.dumps({"module": name, "inputs": inputs}) + "\n")  # whatever stood
+    os.replace(tmp, stamp)  # at stamp (a FIFO, a symlink) is replaced, never written through
+
+
+_STAMP_MAX = 64 * 1024  # a note is ~150 bytes
+
+
+def _read_stamp(path: Path) -> str:
+    """The note's text; OSError unless it is a regular file (not followed if a symlink) of at
+    most _STAMP_MAX bytes: a FIFO, /dev/zero or a huge file is no note, and never blocks."""
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode) or st.st_size > _STAMP_MAX:
+            raise OSError(f"{path}: not a note")
+        return os.read(fd, _STAMP_MAX + 1).decode()
+    finally:
+        os.close(fd)
+
+
+def prebuilt(name: str, inputs: str, build_dir: Path) -> Path | None:
+    """Module `name`'s extension beside its source if a build noted this very file (record())
+    compiled from `inputs`, the sources as they are now; else None. The package's build copies
+    it instead of compiling the same C again, and never one compiled from other sources."""
+    import json
+
+    ext = extension(name)
+    if ext is None:
+        return None
+    try:
+        stamp = json.loads(_read_stamp(build_dir / "stamps" / f"{_sha256(ext)}.json"))
+    except (OSError, ValueError, RecursionError):  # no note, or not one: compiled again
+        return None
+    ok = isinstance(stamp, dict) and stamp.get("module") == name and stamp.get("inputs") == inputs
+    return ext if ok else None
 
 
 def pure() -> bool:

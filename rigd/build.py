@@ -78,7 +78,7 @@ def tank_stats(cfg: Config) -> list[TankStats]:
 
 def supervisor(cfg: Config, law: ControlLaw) -> Supervisor | None:
     """The safety supervisor for `law` ([safety]), or None when it is disabled."""
-    from .safety import supervisor as make
+    from .safety.supervisor import supervisor as make
 
     return make(cfg.safety, cfg.rig.tanks, law, 1.0 / cfg.loop.rate_hz)
 
@@ -137,5 +137,5 @@ def controls(cfg: Config, loop: LoopParts, sinks: list[QueueSink],
         return None
     from .api.commands import Controls
 
-    logs = [s.location for s in sinks if getattr(s, "name", "") == "mcap"]
-    return Controls(cfg, loop, model(cfg), logs[0] if logs else None)
+    log = next((s for s in sinks if getattr(s, "name", "") == "mcap"), None)
+    return Controls(cfg, loop, model(cfg), log)

@@ -51,8 +51,26 @@ LONG_FIRST = ("test_service_unattended", "test_config_fuzz", "test_chaos_files",
 
 
 def pytest_configure(config):
+    from support import cpu_profile
+
+    cpu_profile.register(config)  # RIGD_TEST_CPU=DIR: where the CPU goes (tools/test_cpu.py)
+    if not _worker(config) and config.getoption("numprocesses", None):
+        _warm_hypothesis()
     config.addinivalue_line("markers", "quiet: needs the machine to itself (an emulator that "
                             "keeps real time); tools/test.sh runs these alone, before the rest")
+
+
+def _warm_hypothesis() -> None:
+    """Hypothesis' Unicode tables (its character categories and the UTF-8 codec's characters,
+    ~4.5 CPU s), built once in .hypothesis/ by the xdist controller before its workers start:
+    on a fresh clone each worker drawing text built them again."""
+    import warnings
+
+    from hypothesis import strategies as st
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # .example() outside a test warns that it is for the REPL
+        st.text().example()
 
 
 def pytest_collection_modifyitems(config, items):
@@ -75,6 +93,10 @@ def pytest_sessionfinish(session, exitstatus):
 
         if TALLY["cases"]:
             session.config.workeroutput["config_fuzz"] = dict(TALLY)
+        from support.log_chaos import TOTAL
+
+        if TOTAL.cases:
+            session.config.workeroutput["log_fuzz"] = TOTAL.to_dict()
         return
     left = sorted(_checkout_files() - _BEFORE)
     if left:
@@ -87,24 +109,34 @@ def pytest_sessionfinish(session, exitstatus):
 
 
 _FUZZ_TALLIES: list[dict] = []  # the workers' config fuzz tallies (pytest_testnodedown)
+_LOG_FUZZ: list[dict] = []  # and their log corruption fuzz tallies
 
 
 def pytest_testnodedown(node, error):
-    """xdist, in the controller: a worker is done; keep its config fuzz tally."""
-    tally = getattr(node, "workeroutput", {}).get("config_fuzz")
-    if tally:
-        _FUZZ_TALLIES.append(tally)
+    """xdist, in the controller: a worker is done; keep its fuzz tallies."""
+    out = getattr(node, "workeroutput", {})
+    if out.get("config_fuzz"):
+        _FUZZ_TALLIES.append(out["config_fuzz"])
+    if out.get("log_fuzz"):
+        _LOG_FUZZ.append(out["log_fuzz"])
 
 
 def pytest_terminal_summary(terminalreporter):
-    """The config fuzz's figure (tests/config/test_config_fuzz.py), when it ran, summed over the
-    workers."""
+    """The config fuzz's figure (tests/config/test_config_fuzz.py) and the log corruption
+    fuzz's (tests/logs/test_log_corrupt.py's blocks), when they ran, summed over the workers."""
+    from support import log_chaos
     from support.fuzz_tally import TALLY, report
 
     for tally in _FUZZ_TALLIES:
         TALLY.update(tally)
     if TALLY["cases"]:
         terminalreporter.write_line(report())
+    for tally in _LOG_FUZZ:
+        log_chaos.TOTAL.add(tally)
+    if log_chaos.TOTAL.cases:
+        terminalreporter.write_line("log corruption fuzz, its blocks summed (wall time: theirs, "
+                                    "added):\n" + log_chaos.report(log_chaos.TOTAL,
+                                                                   log_chaos.TOTAL.wall_s))
 
 
 @pytest.fixture

@@ -3,7 +3,10 @@
     .venv/bin/python tools/compile.py [--force] [--clean]
 
 Optional: without Cython or a C compiler rigd runs the same code as plain Python, slower. Only
-modules whose source is newer than their extension are rebuilt. Generated C goes to build/.
+modules whose source is newer than their extension, or whose extension no build noted compiled
+from the sources as they are now, are rebuilt. Generated C goes to build/, and the note of what
+each extension was compiled from to build/stamps (rigd/accel.py record(); the package's build
+copies an extension so noted instead of compiling it again: setup.py).
 """
 
 from __future__ import annotations
@@ -37,7 +40,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.clean:
         return clean()
-    todo = [n for n in accel.MODULES if args.force or not accel.up_to_date(n)]
+    build = ROOT / "build"
+    inputs = {n: accel.digest(n) for n in accel.MODULES}  # the sources as Cython reads them next
+    # stale by mtime, or not noted as compiled from the sources as they are (an mtime can lie)
+    todo = [n for n in accel.MODULES if args.force or not accel.up_to_date(n)
+            or accel.prebuilt(n, inputs[n], build) is None]
     if not todo:
         print(f"compile: all {len(accel.MODULES)} modules up to date")
         return 0
@@ -46,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
 
         # the largest C first: build_ext hands the list out in order to one compiler a core,
         # so the small ones fill the end instead of one large one compiling last, alone
-        exts = sorted(accel.extensions(todo, ROOT / "build"),
+        exts = sorted(accel.extensions(todo, build),
                       key=lambda e: -os.path.getsize(ROOT / e.sources[0]))
     except ImportError as exc:
         print(f"compile: skipped ({exc.name} is not installed): rigd runs as plain Python",
@@ -54,8 +61,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     os.chdir(ROOT)
     setup(name="rigd-tick", package_dir=accel.PACKAGE_DIRS, ext_modules=exts,
-          script_args=["-q", "build_ext", "--inplace", "--build-temp", "build/temp",
-                       "-j", str(os.cpu_count() or 1)])
+          script_args=["-q", "build_ext", "--inplace", "--force", "--build-temp", "build/temp",
+                       "-j", str(os.cpu_count() or 1)])  # --force: each of them, whatever the mtimes
+    for name in todo:
+        accel.record(name, accel.extension(name), inputs[name], build)
     print(f"compile: built {len(todo)} of {len(accel.MODULES)} modules")
     return 0
 

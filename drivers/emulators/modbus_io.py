@@ -26,6 +26,26 @@ from .pty_link import LinkError, PublishedPty, close_pty, open_pty
 from .config import EmulatorConfig
 from .rig import EmulatedRig, Log, stdout_log
 
+
+def _servers() -> tuple[type, type]:
+    """pymodbus's serial and TCP servers, imported without aiohttp. pymodbus.server's package
+    imports its HTTP simulator, which imports aiohttp's web server where it is installed (the
+    operator page's extra): about a third of an emulator process's start-up CPU, for a class
+    the emulator never uses. aiohttp, absent from sys.modules while pymodbus.server is
+    imported, is an ImportError to it (which it suppresses); the next import of aiohttp, the
+    page's, loads it as ever."""
+    import sys
+
+    if "pymodbus.server" not in sys.modules and "aiohttp" not in sys.modules:
+        sys.modules["aiohttp"] = None  # type: ignore[assignment] # import fails, as uninstalled
+        try:
+            import pymodbus.server
+        finally:
+            del sys.modules["aiohttp"]
+    from pymodbus.server import ModbusSerialServer, ModbusTcpServer
+
+    return ModbusSerialServer, ModbusTcpServer
+
 READ_FC = (3, 4)
 
 
@@ -36,7 +56,7 @@ class ModbusEmulator:
         self.rig = EmulatedRig(emu, n, log)
         self.levels, self.pumps = cfg.levels[:n], cfg.pumps[:n]
         self.cal = Calibration(self.levels, self.pumps)
-        self._loop = asyncio.new_event_loop()
+        self._loop: asyncio.AbstractEventLoop | None = None  # made by start(), once it may serve
         self._thread: threading.Thread | None = None
         self._server = None
         self._ready = threading.Event()
@@ -100,8 +120,9 @@ class ModbusEmulator:
 
     # ---- serving -----------------------------------------------------------------------------
     async def _main(self) -> None:
-        from pymodbus.server import ModbusSerialServer, ModbusTcpServer
         from pymodbus.simulator import DataType, SimData, SimDevice
+
+        ModbusSerialServer, ModbusTcpServer = _servers()
 
         logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
         c = self.cfg
@@ -146,6 +167,9 @@ class ModbusEmulator:
             _check_port_free(c.port)
         else:
             self._relay = _PtyRelay(Path(self.emu.link or c.serial_port))
+        # after the refusals above: a loop made and never closed is torn down by the garbage
+        # collector at exit, after its self-pipe, with a traceback on stderr
+        self._loop = asyncio.new_event_loop()
         self._thread = threading.Thread(target=self._run, name="emu-modbus", daemon=True)
         self._thread.start()
         self._ready.wait(10.0)

@@ -106,8 +106,9 @@ class SerialDriver(Driver):
         problems: list[str] = []
         tries = (c.retries if retries is None else retries) + 1
         seen = 0  # problems before the last attempt
+        cut = ""  # the last attempt's frame cut short: its read timed out mid-line
         for _ in range(tries):
-            seen = len(problems)
+            seen, cut = len(problems), ""
             self._seq = (self._seq + 1) & 0xFF
             seq = str(self._seq)
             try:
@@ -117,6 +118,11 @@ class SerialDriver(Driver):
                 deadline = time.monotonic() + c.timeout_s
                 while True:
                     line = ser.read_until(b"\n", protocol.MAX_LINE)
+                    if line and line[-1:] != b"\n" and len(line) < protocol.MAX_LINE:
+                        # the whole timeout passed mid-line: the link went quiet (a device
+                        # slow or gone), not a garbled frame
+                        cut = f"a frame cut short: {line[:32]!r}"
+                        break
                     if line:
                         try:
                             f = protocol.decode(line)
@@ -150,7 +156,8 @@ class SerialDriver(Driver):
                                       f"attempt(s); last: {problems[-1]}")
         # the last attempt got nothing: the link is silent now, whatever came before (a frame
         # cut short as the line went quiet)
-        before = f"; before that: {problems[-1]}" if problems else ""
+        last = cut or (problems[-1] if problems else "")
+        before = f"; before that: {last}" if last else ""
         raise DriverTimeoutError(f"serial {cmd} request: no answer within {c.timeout_s * 1e3:g} "
                                  f"ms, {tries} attempt(s){before}")
 

@@ -11,7 +11,7 @@ from typing import Sequence
 
 import cython
 
-from ..base import Driver, Lifecycle, Reading
+from ..base import CompiledDriver, Reading
 from .config import SimDriverConfig
 from .faults import FaultInjector
 from .plant import Plant
@@ -28,9 +28,10 @@ def _sample(t: float, levels: list) -> Reading:
 
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its plant and faults C calls
-class SimDriver(Lifecycle):
-    """A Driver (registered as one below: an extension type cannot derive from an ABC), the
-    contract third-party drivers keep by subclassing Driver."""
+class SimDriver(CompiledDriver):
+    """A Driver (CompiledDriver registers as one: an extension type cannot derive from an ABC),
+    the contract third-party drivers keep by subclassing Driver; the loop calls its read and
+    write as C."""
 
     # its fields, the same in pure Python and compiled (driver.pxd types them)
     __slots__ = ("config", "plant", "faults", "commanded", "_zero")
@@ -75,5 +76,3 @@ class SimDriver(Lifecycle):
 
         return SampleClock(period_s).wait
 
-
-Driver.register(SimDriver)

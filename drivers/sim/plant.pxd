@@ -25,7 +25,7 @@ cdef class RK4:
     cdef public bint two, orifice, paths, lagged, by_orifice, by_paths
     cdef public object pr  # whose constants these are
     cdef void constants(self, PlantParams pr)
-    cdef void load(self, PlantParams pr, double t, list h, list c, list p, list cmd)
+    cdef void prepare(self, PlantParams pr, double t, bint two)
     cdef (double, double, double, double, double, double) rates(self, double h0, double h1,
                                                                double c0, double c1,
                                                                double p0, double p1)
@@ -34,8 +34,10 @@ cdef class RK4:
 cdef class Plant:
     cdef public PlantParams params  # faults replace it (dataclasses.replace)
     cdef public double t
-    cdef public object h, c, p, cmd, rng
-    cdef RK4 _rk4
+    cdef public object rng
+    cdef Py_ssize_t _n
+    cdef RK4 _rk4  # the state: levels, paths, pump outputs and command, as C doubles
+    cdef list _pair(self, double a, double b)
     # C calls from the sim driver (driver.pxd cimports this type); Python callers alike
     cpdef void command(self, object u)
     cpdef void advance_to(self, double t)

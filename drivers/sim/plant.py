@@ -95,20 +95,18 @@ class RK4:
             self.a0, self.a1 = pr.path_a[0], pr.path_a[1]
             self.b0, self.b1 = pr.path_b[0], pr.path_b[1]
 
-    def load(self, pr: PlantParams, t: float, h: list, c: list, p: list, cmd: list) -> None:
-        """The state at rig time t, with pr's constants: the coupling acts from
-        coupling_open_s (as of t, for the whole call), on two tanks only."""
+    def prepare(self, pr: PlantParams, t: float, two: cython.bint) -> None:
+        """Ready to step from rig time t with pr's constants: the coupling acts from
+        coupling_open_s (as of t, for the whole call), on two tanks only; without a lag the
+        pumps deliver the command (the state itself stays here, in C doubles, between calls)."""
         if pr is not self.pr:
             self.constants(pr)
-        two: cython.bint = len(h) > 1
         coupled: cython.bint = two and t >= self.open_s
         self.two = two
         self.orifice = coupled and self.by_orifice
         self.paths = coupled and self.by_paths
-        src = p if self.lagged else cmd  # no lag: the pumps deliver the command
-        self.h0, self.c0, self.p0, self.u0 = h[0], c[0], src[0], cmd[0]
-        if two:
-            self.h1, self.c1, self.p1, self.u1 = h[1], c[1], src[1], cmd[1]
+        if not self.lagged:
+            self.p0, self.p1 = self.u0, self.u1
 
     def rates(self, h0: float, h1: float, c0: float, c1: float, p0: float,
               p1: float) -> tuple[cython.double, cython.double, cython.double, cython.double,
@@ -172,10 +170,12 @@ class RK4:
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its attributes C struct fields
 class Plant:
-    """The rig's true state. advance_to(t) integrates with the held command; measure(t) senses."""
+    """The rig's true state. advance_to(t) integrates with the held command; measure(t) senses.
+    The state (levels, coupling paths, pump outputs, command) lives in its integrator's C
+    doubles; h, c, p and cmd are lists of it, made when read."""
 
     # its fields, the same in pure Python and compiled (plant.pxd types them)
-    __slots__ = ("params", "t", "h", "c", "p", "cmd", "rng", "_rk4")
+    __slots__ = ("params", "t", "rng", "_n", "_rk4")
 
     def __init__(self, params: PlantParams) -> None:
         self.params = params
@@ -186,31 +186,66 @@ class Plant:
         n = self.params.n
         if not 1 <= n <= 2:  # RK4 holds two tanks' state (config: rig.tanks is 1 or 2)
             raise ValueError(f"the simulated rig has 1 or 2 tanks, not {n}")
+        self._n = n
         self.t = 0.0
-        self.h = [float(v) for v in self.params.h0[:n]]
-        self.c = [0.0] * n
-        self.p = [0.0] * n
-        self.cmd = [0.0] * n
+        rk: RK4 = self._rk4
+        h0 = self.params.h0
+        rk.h0 = float(h0[0])
+        rk.h1 = float(h0[1]) if n > 1 else 0.0
+        rk.c0 = rk.c1 = rk.p0 = rk.p1 = rk.u0 = rk.u1 = 0.0
         self.rng = random.Random(self.params.seed)
 
+    def _pair(self, a: float, b: float) -> list:
+        return [a, b] if self._n > 1 else [a]
+
+    @property
+    def h(self) -> list[float]:
+        """The levels [cm]."""
+        rk: RK4 = self._rk4
+        return self._pair(rk.h0, rk.h1)
+
+    @property
+    def c(self) -> list[float]:
+        """The coupling paths' outputs (75)-(76) [cm]."""
+        rk: RK4 = self._rk4
+        return self._pair(rk.c0, rk.c1)
+
+    @property
+    def p(self) -> list[float]:
+        """The pumps' outputs [V] (without a lag, the command of the last advance_to)."""
+        rk: RK4 = self._rk4
+        return self._pair(rk.p0, rk.p1)
+
+    @property
+    def cmd(self) -> list[float]:
+        """The held command [V], after the pump's range and deadband."""
+        rk: RK4 = self._rk4
+        return self._pair(rk.u0, rk.u1)
+
     def command(self, u: Sequence[float]) -> None:
-        """Pump command [V], after the pump's own range and deadband."""
+        """Pump command [V], after the pump's own range and deadband: the first value per
+        tank (a device may map more pump channels than tanks)."""
         v: float; lo: float; hi: float; db: float  # C doubles when compiled
         i: cython.Py_ssize_t; n: cython.Py_ssize_t  # C indices
         pr: PlantParams = self.params
+        rk: RK4 = self._rk4
         lo, hi, db = pr.u_min, pr.u_max, pr.deadband
-        n = len(u)
-        out = [0.0] * n
+        n = self._n
+        if len(u) < n:
+            raise ValueError(f"plant command: {len(u)} value(s) for {n} tank(s)")
         for i in range(n):
             v = float(u[i])
             v = lo if lo > v else v  # min(max(v, lo), hi), NaN passing through alike
             v = hi if hi < v else v
-            out[i] = 0.0 if abs(v) < db else v
-        self.cmd = out
+            v = 0.0 if abs(v) < db else v
+            if i == 0:
+                rk.u0 = v
+            else:
+                rk.u1 = v
 
     def advance_to(self, t: float) -> None:
         """Integrate from self.t to t with the held command, in equal RK4 sub-steps of at most
-        max_step_s: the state goes into the integrator once and comes back once."""
+        max_step_s, on the integrator's own state."""
         dt: float; span: float  # C doubles when compiled
         j: cython.Py_ssize_t; steps: cython.Py_ssize_t  # C indices
         span = t - self.t
@@ -222,46 +257,48 @@ class Plant:
             steps = 1
         dt = span / steps
         rk: RK4 = self._rk4
-        rk.load(pr, self.t, self.h, self.c, self.p, self.cmd)
+        rk.prepare(pr, self.t, self._n > 1)
         for j in range(steps):
             rk.step(dt)
-        h = self.h  # refilled: the plant's own list, n levels
-        h[0] = rk.h0
-        if rk.two:
-            h[1] = rk.h1
-        if rk.paths:
-            self.c = [rk.c0, rk.c1]
-        # no lag: the pumps deliver the command (a list command() replaces, never mutates)
-        self.p = ([rk.p0, rk.p1] if rk.two else [rk.p0]) if rk.lagged else self.cmd
         self.t = t
 
     def true_output(self, t: float) -> list[float]:
         """y = x + d (73) without sensor effects: levels plus coupling and external disturbance."""
-        hi: float; ci: float; di: float  # C doubles when compiled: no float object per term
-        i: cython.Py_ssize_t; n: cython.Py_ssize_t; nd: cython.Py_ssize_t  # C indices
+        d0: float; d1: float  # C doubles when compiled: no float object per term
+        nd: cython.Py_ssize_t  # a C index
         pr: PlantParams = self.params
-        dist, c, h = pr.disturbance, self.c, self.h
-        n, nd = len(h), len(dist)
-        out = [0.0] * n
-        for i in range(n):
-            d = dist[i] if i < nd else None
-            hi, ci = h[i], c[i]
-            di = d(t)[0] if d is not None else 0.0
-            out[i] = hi + ci + di
-        return out
+        rk: RK4 = self._rk4
+        dist = pr.disturbance
+        nd = len(dist)
+        d = dist[0] if nd > 0 else None
+        d0 = d(t)[0] if d is not None else 0.0
+        if self._n == 1:
+            return [rk.h0 + rk.c0 + d0]
+        d = dist[1] if nd > 1 else None
+        d1 = d(t)[0] if d is not None else 0.0
+        return [rk.h0 + rk.c0 + d0, rk.h1 + rk.c1 + d1]
 
     def measure(self, t: float) -> list[float]:
-        """What the level sensors read: true output + offset + noise, quantised."""
+        """What the level sensors read: true output + offset + noise, quantised. The list is
+        true_output's, this call's own, refilled in place: noise draws per tank in order, from
+        the plant's random.Random (the same draws and bits as ever)."""
+        v: float; s: float; d: float  # C doubles when compiled
+        i: cython.Py_ssize_t; n: cython.Py_ssize_t  # C indices
         pr: PlantParams = self.params
-        y = self.true_output(t)
+        y: list = self.true_output(t)
         if pr.ideal_sensor:
             return y
+        n = len(y)
         if pr.noise_std > 0.0:
             g = self.rng.gauss
-            y = [v + g(0.0, pr.noise_std) for v in y]
+            s = pr.noise_std
+            for i in range(n):
+                v = y[i]
+                d = g(0.0, s)  # one bound-method call per tank, its float read as C
+                y[i] = v + d
         if any(pr.offset):
-            y = [v + o for v, o in zip(y, pr.offset)]
+            y = [x + o for x, o in zip(y, pr.offset)]
         if pr.quant > 0.0:
             q = pr.quant
-            y = [round(v / q) * q for v in y]
+            y = [round(x / q) * q for x in y]
         return y

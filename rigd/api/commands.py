@@ -23,6 +23,7 @@ import math
 import threading
 import time
 from collections import deque
+from functools import partial
 from operator import itemgetter
 from typing import Any, Callable
 
@@ -54,9 +55,13 @@ def phase_text(p: dict[str, Any]) -> str:
         "auto" if p["name"] == "manual" else "resume")
 
 Reply = Callable[[Any, Exception | None], None]  # (result, error), called on the loop thread
-# commands waiting for a tick, more are refused (busy); and scheduled entries applied in one
-# tick, the rest due at the next (10,000 at one instant took a tick past the watchdog's 1 s)
+# commands waiting for a tick, more are refused (busy); and, on the virtual clock, the timed
+# actions applied in one tick, the rest due at the next (a count: the same for every run)
 MAX_QUEUE = 64
+# on a wall or device clock, the share of the period one tick's commands may take: the rest
+# wait for the next ticks, in order (a count alone was not a bound: 64 marks a tick cost 2-10
+# ms at 1 kHz, and 10,000 at one instant put the loop 0.2 s behind, 1 s on a loaded machine)
+COMMAND_SHARE = 0.25
 POLL_S = 0.1  # how often a pending resume or an unfinished ramp or blend is looked at
 HISTORY_HZ, HISTORY_S = 10.0, 300.0  # the recent samples a page starts its plots from
 RECENT_ROWS = 600  # at most this many in a reply (about a plot's width in pixels)
@@ -70,10 +75,11 @@ class Pending:
     """A queued command; `take` (loop) and `cancel` (a client that stopped waiting) race under
     one lock, so a command is either applied or dropped, never both."""
 
-    __slots__ = ("method", "params", "by", "reply", "_lock", "_state")
+    __slots__ = ("method", "params", "by", "reply", "joined", "_lock", "_state")
 
     def __init__(self, method: str, params, by: str, reply: Reply | None) -> None:
         self.method, self.params, self.by, self.reply = method, params, by, reply
+        self.joined = False  # queued with the next one: the tick that applies it applies that
         self._lock = threading.Lock()
         self._state = 0  # 0 queued, 1 taken, 2 cancelled
 
@@ -117,14 +123,36 @@ class Tap:
 
 
 def _dump(params) -> str:
+    """The params as compact JSON, ASCII only (a note's control or bidi characters escaped,
+    never raw on an operator's terminal); a pydantic model's own encoder first, a third the
+    cost (an internal command's params, a reload's Retune, have model_dump alone)."""
+    encode = getattr(params, "model_dump_json", None)
+    text = encode(exclude_none=True) if encode is not None else ""
+    if text and text.isascii():
+        return text
     return json.dumps(params.model_dump(mode="json", exclude_none=True), separators=(",", ":"))
+
+
+def _command(method: str, params: Any) -> Any:
+    """A client's or a schedule's command, its params validated (Invalid names the field)."""
+    m = METHODS.get(method)
+    if m is None or m.kind != "command":
+        raise Invalid(f"{method!r} is not a command")
+    return parse(method, params)
+
+
+def _internal(method: str, params: Any) -> Any:
+    """A command only rigd makes (INTERNAL); its params carry their own apply."""
+    if method not in INTERNAL:
+        raise Invalid(f"{method!r} is not an internal command")
+    return params
 
 
 class Controls:
     """The loop's command path (module docstring). Built from the loop's parts
     (rigd.runtime.parts.LoopParts), then handed to the Loop with them."""
 
-    def __init__(self, cfg, loop, model, log_path: str | None = None) -> None:
+    def __init__(self, cfg, loop, model, log=None) -> None:
         self.cfg, self.loop = cfg, loop
         self.law, self.refs, self.sup = loop.law, loop.refs, loop.supervisor
         self.n, self.period_s = len(loop.refs), loop.period_s
@@ -139,6 +167,8 @@ class Controls:
         self.next_at = math.inf
         self._timers: list[tuple[float, int, Callable[[float], None]]] = []
         self._seq = itertools.count()
+        virtual = cfg.loop.clock == "virtual"
+        self._budget_ns = 0 if virtual else max(1, int(COMMAND_SHARE * self.period_s * 1e9))
         self.mode = "auto"  # auto | manual | hold
         self.kind = cfg.controller.kind  # the closed-loop law (in manual and hold: to return to)
         self.laws = {self.kind: loop.law.controller}  # every law that ran, its state kept
@@ -148,7 +178,7 @@ class Controls:
         specs = (cfg.reference.tank1, cfg.reference.tank2)[:self.n]
         self.references: list[dict] = [{"signal": s.model_dump(mode="json")} for s in specs]
         self.applied = self.rejected = 0
-        self.log_path = log_path
+        self.log = log  # the MCAP sink, or None: where it writes, what it dropped so far
         self.endpoint: dict[str, Any] = {}  # where it listens (set by the endpoint)
         self.page_url: str | None = None  # set by the endpoint when it serves the page
         self.wall0 = time.monotonic()
@@ -157,53 +187,88 @@ class Controls:
         self._deferred: dict[int, tuple] = {}  # tank -> (signal, y0, rate): ramps due at closing
         self._at(0.0, self._first_tick)  # a resumed run's law is closed by then (rigd.service)
         for e in cfg.commands:
-            self._at(e.at_s, lambda t, e=e: self._run(e.method, e.params, "schedule", t, None))
+            self._at(e.at_s, partial(self._scheduled, e))
         loop.sinks.append(self.tap)
 
     # ---- any thread ----------------------------------------------------------------------
 
     def submit(self, method: str, params: Any, by: str, reply: Reply | None = None) -> Pending:
         """Validate and queue a command; Invalid (the field named) or Busy refuse it now."""
-        m = METHODS.get(method)
-        if m is None or m.kind != "command":
-            raise Invalid(f"{method!r} is not a command")
-        p = parse(method, params)
-        return self._queue(method, p, by, reply)
+        return self._queue([Pending(method, _command(method, params), by, reply)])
 
     def internal(self, method: str, params: Any, by: str) -> Pending:
         """Queue a command rigd makes itself (a SIGHUP reload's `retune`): not a method a
         client or a schedule can name; `params` carries its own apply(controls, t)."""
-        if method not in INTERNAL:
-            raise Invalid(f"{method!r} is not an internal command")
-        return self._queue(method, params, by, None)
+        return self._queue([Pending(method, _internal(method, params), by, None)])
+
+    def submit_together(self, cmds: list[tuple[str, Any]], internal: tuple[str, Any] | None,
+                        by: str) -> None:
+        """Validate and queue commands one tick applies together (a SIGHUP reload's), and
+        `internal` after them: all or none (Invalid, Busy)."""
+        items = [Pending(m, _command(m, p), by, None) for m, p in cmds]
+        if internal is not None:
+            items.append(Pending(internal[0], _internal(*internal), by, None))
+        self._queue(items)
 
     def notice(self, severity: str, code: str, message: str) -> None:
         """An event from another thread (the API gateway's end), logged at the next tick."""
-        self._queue("notice", (severity, code, message), "rigd", None)
+        self._queue([Pending("notice", (severity, code, message), "rigd", None)])
 
-    def _queue(self, method: str, params: Any, by: str, reply: Reply | None) -> Pending:
-        if len(self.inbox) >= MAX_QUEUE:
-            raise Busy(f"{MAX_QUEUE} commands already wait for the loop")
-        pending = Pending(method, params, by, reply)
-        self.inbox.append(pending)
-        return pending
+    def _queue(self, items: list[Pending]) -> Pending:
+        """Queue items, all or none (Busy), in one deque.extend that the loop's thread never
+        sees half done; each but the last joined to the next, so the tick's share does not
+        split them. Returns the last."""
+        if len(self.inbox) + len(items) > MAX_QUEUE:
+            raise Busy(f"{MAX_QUEUE} commands already wait for the loop" if len(items) == 1 else
+                       f"{len(self.inbox)} commands already wait for the loop (at most "
+                       f"{MAX_QUEUE}): not room for {len(items)} more")
+        for p in items[:-1]:
+            p.joined = True
+        self.inbox.extend(items)
+        return items[-1]
 
     # ---- the loop's thread ---------------------------------------------------------------
 
     def apply(self, t: float) -> float:
-        """Apply what is queued and what is due at rig time t; return when to be called next
-        without a queued command."""
-        inbox = self.inbox
+        """Apply what is queued, then what is due at rig time t, within this tick's share
+        (COMMAND_SHARE of the period of wall time; on the virtual clock MAX_QUEUE timed
+        actions): at least one runs, the rest stay in order for the next tick. Returns when to
+        be called next without a queued command (now, when some due ones wait)."""
+        inbox, timers, budget = self.inbox, self._timers, self._budget_ns
+        end = time.monotonic_ns() + budget if budget else 0
+        ran = False
         while inbox:
             p = inbox.popleft()
             if p.take():
                 self._run(p.method, p.params, p.by, t, p.reply)
-        timers, n = self._timers, 0
-        while timers and timers[0][0] <= t + 1e-9 and n < MAX_QUEUE:
+                ran = True
+                if budget and not p.joined and time.monotonic_ns() >= end:
+                    break
+        n = 0  # timed actions this tick
+        while timers and timers[0][0] <= t + 1e-9:
+            if budget:
+                if (ran or n) and time.monotonic_ns() >= end:
+                    break
+            elif n >= MAX_QUEUE:
+                break
             heapq.heappop(timers)[2](t)
             n += 1
         self.next_at = timers[0][0] if timers else math.inf
         return self.next_at
+
+    def _scheduled(self, e, t: float) -> None:
+        self._run(e.method, e.params, "schedule", t, None)
+
+    def finish(self, t: float) -> None:
+        """At the run's end (the loop's way out): the [[commands]] entries due by t that no
+        tick applied (a burst longer than its ticks' share, a stop or a trip first) said in a
+        warning, not lost unsaid."""
+        due = [at for at, _, a in self._timers if at <= t + 1e-9
+               and getattr(a, "func", None) == self._scheduled]
+        if due:
+            self.loop.event(t, "warning", "schedule_unapplied",
+                            f"{len(due)} [[commands]] entries due from t = {min(due):.3f} s "
+                            f"were not applied: the run ended first")
 
     def _at(self, t: float, action: Callable[[float], None]) -> None:
         heapq.heappush(self._timers, (t, next(self._seq), action))
@@ -438,11 +503,18 @@ class Controls:
                      "lateness_us": lat.summary()},
             "commands": {"applied": self.applied, "rejected": self.rejected,
                          "queued": len(self.inbox)},
-            "log": self.log_path,
+            "log": self.log.location if self.log is not None else None,
+            "log_dropped": self.log_dropped(),
             "run": self.cfg.run.shown(),  # [run]: operator, rig, purpose, tags, note if set
             "endpoint": self.endpoint,
             "page": self.page_url,
         }
+
+    def log_dropped(self) -> dict[str, int] | None:
+        """What the log's full queue has dropped so far (two ints the sink's threads count; a
+        read may lag one count): an operator sees the log losing data while the run goes on."""
+        lg = self.log
+        return None if lg is None else {"samples": lg.dropped, "events": lg.dropped_events}
 
     def keep_recent(self) -> None:
         """The newest record's plotted fields into the history (the endpoint's thread, at

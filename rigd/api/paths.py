@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import grp
 import os
-import secrets
 import socket
 import stat
 from pathlib import Path
@@ -146,6 +145,8 @@ def listen_unix(path: Path, mode: int, gid: int | None, backlog: int) -> tuple[s
         dfd = os.open(path.parent, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW | os.O_CLOEXEC)
     except OSError as exc:
         raise EndpointError(f"api: cannot listen on {path}: {exc.strerror or exc}") from None
+    import secrets  # the server's alone: a client (rigd ctl) loads no hmac, random, hashlib
+
     tmp = f".rigd-{secrets.token_hex(8)}.tmp"
     s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     try:

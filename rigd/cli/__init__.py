@@ -30,11 +30,21 @@ COMMAND_MODULES = {
 UNSUPERVISED_FLAG = "--allow-unsupervised-hardware"
 
 
+class SetAction(argparse._AppendAction):
+    """`--set KEY=VALUE`, repeatable. argparse strips a value of `--` (`--set=--`) to an
+    empty list; it is kept as the text given, which the config refuses as it refuses any
+    assignment without KEY=."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        super().__call__(parser, namespace, values if isinstance(values, str) else "--",
+                         option_string)
+
+
 def _config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", "-c", metavar="FILE",
                    help="TOML config (default: the embedded default, the paper's real-time "
                         "scenario on the simulated rig)")
-    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+    p.add_argument("--set", dest="sets", action=SetAction, default=[], metavar="KEY=VALUE",
                    help="override a config value, validated like the file (repeatable), "
                         "e.g. --set controller.kind=asmc --set loop.rate_hz=1000 "
                         "--set driver.levels[0].gain=0.01")
@@ -43,11 +53,16 @@ def _config_args(p: argparse.ArgumentParser) -> None:
                         "stands between the law and the pumps (never needed with the sim)")
 
 
-@cache  # built once per process: main() may be called many times (tools, tests)
 def parser(command: str | None = None) -> argparse.ArgumentParser:
     """The command line; given a command, with its module's subcommands alone (the others'
     modules, ctl's client among them, cost a run ~30 ms to import and register), which parse
-    that command's arguments as the whole parser does."""
+    that command's arguments as the whole parser does. Any word that is no command gets the
+    whole parser (which says so), one for all such words."""
+    return _parser(COMMAND_MODULES.get(command))
+
+
+@cache  # built once per process and module: main() may be called many times (tools, tests)
+def _parser(module: str | None) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="rigd", allow_abbrev=False, description="Real-time controller daemon for the Feedback 33-230 "
         "coupled-tank rig (Gandikota & Das 2019 DO + ABLSMC and baselines). "
@@ -57,10 +72,9 @@ def parser(command: str | None = None) -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     import importlib
 
-    modules = ([COMMAND_MODULES[command]] if command in COMMAND_MODULES
-               else COMMAND_MODULES.values())
-    for module in dict.fromkeys(modules):
-        importlib.import_module(module).register(sub)
+    modules = [module] if module is not None else COMMAND_MODULES.values()
+    for name in dict.fromkeys(modules):
+        importlib.import_module(name).register(sub)
     return p
 
 

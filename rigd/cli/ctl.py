@@ -12,7 +12,6 @@ import json
 import math
 import sys
 import time
-import tomllib
 from typing import Any
 
 from ..console import shown, shown_lines
@@ -100,6 +99,8 @@ def _with_common(subparsers):
 def _value(text: str) -> Any:
     """A TOML value (number, string, array, inline table), else the text as a string;
     ValueError for one nested deeper than a request may be (rigd.files.MAX_DEPTH)."""
+    import tomllib  # here: a command without a value (status, stop) loads no TOML parser
+
     from ..files import MAX_DEPTH, FileError, check_depth
 
     try:
@@ -297,8 +298,11 @@ def render_status(s: dict) -> str:
     lines.append(f"loop: {lp['ticks']} ticks, {lp['late_ticks']} late, lateness p50/p99/max "
                  f"{lat['p50']:.0f}/{lat['p99']:.0f}/{lat['max']:.0f} us")
     cm = s["commands"]
+    lost = s.get("log_dropped") or {}
+    lost = (f" ({lost['samples']} samples and {lost['events']} events dropped: its queue was "
+            f"full)" if lost.get("samples") or lost.get("events") else "")
     lines.append(f"commands: {cm['applied']} applied, {cm['rejected']} rejected; log "
-                 f"{s['log'] or '(none)'}")
+                 f"{s['log'] or '(none)'}{lost}")
     if s.get("page"):
         lines.append(f"operator page: {s['page']}")
     return "\n".join(lines)

@@ -7,6 +7,7 @@ import argparse
 from typing import Any
 
 from ..sinks.rerun_mode import MODES
+from . import SetAction
 
 RERUN_HELP = f"Rerun viewer stream: {MODES} (serve binds 127.0.0.1; see [rerun])"
 
@@ -74,7 +75,7 @@ def register(sub) -> None:
     cf.add_argument("--fit-window", nargs=2, type=float, metavar=("T0", "T1"),
                     help="identify over T0-T1 s of rig time (default: before the simulated "
                          "coupling valve opens, else the whole log)")
-    cf.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+    cf.add_argument("--set", dest="sets", action=SetAction, default=[], metavar="KEY=VALUE",
                     help="override the counterfactual run's config (its gains: "
                          "--set controller.asmc.C=0.2)")
     r.set_defaults(func=_replay)

@@ -11,6 +11,7 @@ MAX_BYTES, nested at most MAX_DEPTH deep); a cycle, a missing or unreadable file
 
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,7 +47,7 @@ class Composed:
 def read(path: str | Path, max_bytes: int, max_depth: int) -> Composed:
     """The config at path composed with every file it extends (ConfigError otherwise)."""
     name = files.shown(path)
-    return compose(_parse(read_text(path, None, max_bytes), name, max_depth), Path(path),
+    return compose(parse(read_text(path, None, max_bytes), name, max_depth), Path(path),
                    name, max_bytes, max_depth)
 
 
@@ -71,7 +72,7 @@ def compose(raw: dict[str, Any], path: Path, name: str, max_bytes: int, max_dept
             raise ConfigError(f"{prev}: {KEY}: {files.shown(ext)} makes a cycle: "
                               f"{' -> '.join([*names[names.index(seen[real]):], name])}")
         seen[real] = name
-        raw = _parse(text, name, max_depth)
+        raw = parse(text, name, max_depth)
         layers.append((name, raw))
     out = Composed({}, layers[0][0], chain=[n for n, _ in layers])
     for layer_name, layer in reversed(layers):  # the base first, each file over it
@@ -86,8 +87,9 @@ def _merge(base: dict, top: dict, path: tuple, name: str, origins: dict[tuple, s
         if isinstance(v, dict) and isinstance(base.get(k), dict):
             _merge(base[k], v, p, name, origins)
             continue
-        for q in [q for q in origins if len(q) > len(p) and q[:len(p)] == p]:
-            del origins[q]  # what the replaced value held
+        if isinstance(base.get(k), dict):  # only a table holds keys of its own
+            for q in [q for q in origins if len(q) > len(p) and q[:len(p)] == p]:
+                del origins[q]  # what the replaced table held
         base[k] = v
         if isinstance(v, dict):
             _mark(v, p, name, origins)
@@ -109,11 +111,34 @@ def read_text(path: Path | str, by: str | None, max_bytes: int) -> str:
         raise ConfigError(f"{by}: {KEY}: {exc}" if by else str(exc)) from None
 
 
-def _parse(text: str, name: str, max_depth: int) -> dict[str, Any]:
+def parse(text: str, name: str, max_depth: int) -> dict[str, Any]:
+    """The parsed text, a copy of its own (composing and overriding mutate it)."""
+    raw, error = _parsed(text, name, max_depth)
+    if error is not None:
+        raise ConfigError(error)
+    return copied(raw)
+
+
+def copied(raw: Any) -> Any:
+    """A copy of parsed TOML, its tables and arrays new and its scalars (all immutable)
+    shared: copy.deepcopy's result at a third of its cost (it needs no memo; the nesting is
+    bounded by the parse's max_depth)."""
+    if isinstance(raw, dict):
+        return {k: copied(v) for k, v in raw.items()}
+    if isinstance(raw, list):
+        return [copied(v) for v in raw]
+    return raw
+
+
+@functools.lru_cache(maxsize=8)
+def _parsed(text: str, name: str, max_depth: int) -> tuple[dict[str, Any] | None, str | None]:
+    """(raw, None) or (None, the error), kept by text: a process may read one config more
+    than once (SIGHUP reads it again; a tool or a test calls main() over and over), and the
+    TOML parse costs ten times the copy."""
     try:
-        return files.parse_toml(text, name, max_depth)
+        return files.parse_toml(text, name, max_depth), None
     except files.FileError as exc:
-        raise ConfigError(str(exc)) from None
+        return None, str(exc)
 
 
 def _real(path: Path) -> str:

@@ -46,13 +46,6 @@ class Override:
     value: Any
 
 
-def _parse_toml(text: str, source: str) -> dict:
-    try:
-        return files.parse_toml(text, source, MAX_DEPTH)
-    except files.FileError as exc:
-        raise ConfigError(str(exc)) from None
-
-
 def _check_depth(value: Any, source: str) -> None:
     try:
         files.check_depth(value, source, MAX_DEPTH)
@@ -91,11 +84,9 @@ def parse_set(assignment: str) -> Override:
     """`--set KEY.PATH=VALUE` (KEY.PATH may index arrays: driver.levels[0].gain). A study's
     rows repeat their assignments (each plant's draws in every grid cell), so each is parsed
     once; the value is the caller's own (an array or table is copied: overriding mutates it)."""
-    if not isinstance(assignment, str):  # argparse gives [] for `--set=--`
-        assignment = "--"
     o = _parse_set(assignment)
     if isinstance(o.value, (list, dict)):
-        return Override(o.label, o.path, copy.deepcopy(o.value))
+        return Override(o.label, o.path, compose.copied(o.value))
     return o
 
 
@@ -208,14 +199,14 @@ def _composed(text: str, source: str) -> compose.Composed:
     is the TOML parse): the last text that extends no file (so reads none) is kept parsed."""
     global _kept
     if _kept is None or _kept[:2] != (text, source):
-        raw = _parse_toml(text, source)
+        raw = compose.parse(text, source, MAX_DEPTH)
         plain = compose.KEY not in raw
         composed = compose.compose(raw, Path(source), source, MAX_BYTES, MAX_DEPTH)
         if not plain:
             return composed
         _kept = (text, source, composed)
     c = _kept[2]
-    return compose.Composed(copy.deepcopy(c.raw), c.top, dict(c.origins), list(c.chain))
+    return compose.Composed(compose.copied(c.raw), c.top, dict(c.origins), list(c.chain))
 
 
 def flatten(path: str | Path) -> str:
@@ -224,7 +215,7 @@ def flatten(path: str | Path) -> str:
     file's own text when it extends nothing. ConfigError as load()."""
     name = files.shown(path)
     text = compose.read_text(path, None, MAX_BYTES)
-    raw = _parse_toml(text, name)
+    raw = compose.parse(text, name, MAX_DEPTH)
     if compose.KEY not in raw:
         return text
     composed = compose.compose(raw, Path(path), name, MAX_BYTES, MAX_DEPTH)

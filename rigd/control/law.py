@@ -160,7 +160,7 @@ class ControlLaw:
         obs, model = self.observer, self.model
         k_odd = model.k_odd
         ctrl = self.controller
-        fast = isinstance(ctrl, CompiledLaw)  # a built-in law: its methods as C
+        cl: CompiledLaw = ctrl if isinstance(ctrl, CompiledLaw) else None  # a built-in law: as C
         if yp is not None and dt > 0.0:
             g = obs.gain(dt)
             k_even, u0 = model.k_even, self.u
@@ -169,8 +169,8 @@ class ControlLaw:
                 dhat[i] = zoh_step(g, yp[i], xi, dhat[i])  # the DO over dt, with the previous y
                 xhat[i] = rk4(k_odd[i], k_even[i], xi, u0[i], dt)  # (74), with the applied u
             if self.closed_loop:
-                self.held = (cython.cast(CompiledLaw, ctrl).adapt(dt, self.u, self.saturated)
-                             if fast else ctrl.adapt(dt, self.u, self.saturated))
+                self.held = (cl.adapt(dt, self.u, self.saturated) if cl is not None
+                             else ctrl.adapt(dt, self.u, self.saturated))
         self._y = y
         a = obs.alpha
         dd = self.dhat_dot
@@ -187,10 +187,10 @@ class ControlLaw:
         else:
             if not self.closed_loop:  # the law takes over from what the pumps have now
                 self.closed_loop, self._t0 = True, t
-                self.controller.start(e, F, dd, yr_dot, self.u)
-            src = self.controller
-            u_raw = (cython.cast(CompiledLaw, src).update(e, F, dd, yr_dot, t - self._t0)
-                     if fast and src is ctrl else src.update(e, F, dd, yr_dot, t - self._t0))
+                ctrl.start(e, F, dd, yr_dot, self.u)
+            src = ctrl
+            u_raw = (cl.update(e, F, dd, yr_dot, t - self._t0) if cl is not None
+                     else ctrl.update(e, F, dd, yr_dot, t - self._t0))
         # the law's output is a boundary (a plugin's above all): n floats, else law_output
         if type(u_raw) is not list or len(u_raw) != n:
             u_raw = self._checked(src, u_raw)

@@ -6,7 +6,8 @@ cdef class Tick:
     cdef public double t, dt
 
 cdef class VirtualClock:
-    cdef public object period_s, speed, idle  # run.py sets idle
+    cdef public double period_s, speed  # next() reads them as C
+    cdef public object idle  # run.py sets it
     cdef public Tick tick  # the loop reads it
     cdef object _time_ns, _sleep, _w0
     # a C call from the loop (loop.pxd cimports this type); Python callers alike

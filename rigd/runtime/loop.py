@@ -26,8 +26,7 @@ from typing import Callable, Protocol
 
 import cython
 
-from rigd.drivers.base import DriverError, Reading
-from rigd.drivers.sim.driver import SimDriver
+from rigd.drivers.base import CompiledDriver, DriverError, Reading
 
 from . import boundary
 from .clock import Tick, VirtualClock
@@ -146,8 +145,10 @@ class Loop:
     """Runs the law against the driver on the clock for duration_s of rig time (`parts`, a
     rigd.runtime.parts.LoopParts), built once, whole: `commands` (rigd.api.commands.Controls)
     applied at the update phase, `service` (rigd.service.daemon's housekeeping) called with
-    (t, ticks) every 0.1 s of rig time on this thread after the tick's record (a loop stuck in
-    a driver call does not call it), `hard_exit` the daemon's last resort for the watchdog."""
+    (t, ticks) every 0.1 s of rig time on this thread after the tick's record, and no more
+    often than its EVERY_S of wall time if it has one, its `t` and `ticks` set in between (a
+    loop stuck in a driver call does not call it), `hard_exit` the daemon's last resort for
+    the watchdog."""
 
     def __init__(self, parts, commands=None,
                  service: Callable[[float, int], None] | None = None,
@@ -215,17 +216,22 @@ class Loop:
         law_c: ControlLaw = law
         sup_c: Supervisor = self.supervisor
         vclock: VirtualClock = clock if isinstance(clock, VirtualClock) else None
-        # the sim driver (or a subclass: its overrides still win) is called as C, any other
-        # driver as Python
-        sim: SimDriver = driver if isinstance(driver, SimDriver) else None
+        # a CompiledDriver (the sim's, or a subclass: its overrides still win) is called as C,
+        # any other driver as Python
+        cdrv: CompiledDriver = driver if isinstance(driver, CompiledDriver) else None
         rdg: Reading
         tank: TankStats
         n = len(refs)
-        last_k: cython.longlong = (int(round(self.duration_s / self.period_s)) if self.duration_s < math.inf
-                  else 1 << 62)  # a run without an end: a stop command, a signal or a fault
+        last_k: cython.longlong = (int(round(self.duration_s / self.period_s))
+                                   if self.duration_s < math.inf
+                                   else 1 << 62)  # no end: a stop command, a signal or a fault
         service = self.service  # called every every_k ticks: one int compare per tick
         every_k: cython.Py_ssize_t = max(1, int(0.1 / self.period_s))  # every 0.1 s rig time
         service_k: cython.Py_ssize_t = 0 if service is not None else 1 << 62
+        # and no more often than its EVERY_S of wall time: a fast virtual clock (every 10
+        # ticks, ~20,000 Python calls a second) calls it as often as a wall clock would
+        service_every: cython.longlong = int(getattr(service, "EVERY_S", 0.0) * 1e9)
+        service_ns: cython.longlong = 0
         sinks = self.sinks
         late_ns: cython.longlong = self.late_ns
         times = TickTimes(res.histograms())
@@ -240,15 +246,25 @@ class Loop:
         dt: cython.double
         lat_ns: cython.longlong
         sup = self.supervisor
-        beat, stop, way = self.beat, self.parts.stop, self.way
+        beat: cython.longlong[::1] = self.beat  # the watchdog's two slots, set as C
+        stop, way = self.parts.stop, self.way
         ticks: cython.Py_ssize_t = 0  # res.ticks, kept here and written back (it is read
         # between ticks only by the progress line and the way out)
         cmds = self.commands  # idle: one truth test and one compare per tick
         inbox = cmds.inbox if cmds is not None else ()
         next_at: cython.double = cmds.next_at if cmds is not None else math.inf
         yr, yrd = [0.0] * n, [0.0] * n  # refilled each tick; the law and records copy them
-        mode: cython.int = CONTROL
-        phase: cython.int = P_CLOCK
+        # the modes and phases as C ints (compiled, a module global is an object: a lookup and
+        # a conversion at each use)
+        control: cython.int = CONTROL
+        p_clock: cython.int = P_CLOCK
+        p_read: cython.int = P_READ
+        p_check: cython.int = P_CHECK
+        p_update: cython.int = P_UPDATE
+        p_write: cython.int = P_WRITE
+        p_record: cython.int = P_RECORD
+        mode: cython.int = control
+        phase: cython.int = p_clock
         i: cython.Py_ssize_t
         rt: cython.double
         t_read: cython.double = float("-inf")  # the last reading's time: it never runs back
@@ -264,18 +280,18 @@ class Loop:
         try:
             clock.start()  # a device clock's driver may have no sample clock: a driver fault
             while True:
-                if mode == CONTROL and stop[0] is not None:
+                if mode == control and stop[0] is not None:
                     mode = way.wind_down(t)
-                phase = P_CLOCK
+                phase = p_clock
                 tick = vclock.next() if vclock is not None else clock.next()
-                if mode == CONTROL and tick.k >= last_k:
+                if mode == control and tick.k >= last_k:
                     mode = way.mode = SAFE  # the run's last tick: the pumps go to 0 V
                 c0 = _now_ns()
                 beat[0] = c0
-                phase = P_READ
+                phase = p_read
                 t, dt, lat_ns = tick.t, tick.dt, tick.lateness_ns
-                reading = sim.read(t) if sim is not None else driver.read(t)
-                phase = P_CHECK  # the boundary: n floats at a finite time that never runs back
+                reading = cdrv.read(t) if cdrv is not None else driver.read(t)
+                phase = p_check  # the boundary: n floats at a finite time that never runs back
                 if type(reading) is Reading:  # its fields as C (a subclass's properties as
                     # Python, below)
                     rdg = cython.cast(Reading, reading)
@@ -289,8 +305,8 @@ class Loop:
                         raise boundary.contract(driver, reading, n, t_read)
                 t_read = rt
                 c1 = _now_ns()
-                phase = P_UPDATE
-                if mode == CONTROL and (inbox or t >= next_at):  # commands: refs and law first
+                phase = p_update
+                if mode == control and (inbox or t >= next_at):  # commands: refs and law first
                     next_at = cmds.apply(t)
                 for i in range(n):
                     yr[i], yrd[i] = value_at(refs[i], t)  # rigd's own signals: a C call
@@ -303,16 +319,16 @@ class Loop:
                                          f"([safety] is disabled: the loop's own check)")
                 else:  # a sample that fails the checks never reaches the law
                     u = sup_c.command(t, dt, law_c.step(t, dt, y, yr, yrd)
-                                      if sup_c.check(t, lat_ns, reading) else None)
+                                      if sup_c.judge(t, lat_ns, y, rt, st) else None)
                 c2 = _now_ns()
-                phase = P_WRITE
-                if sim is not None:
-                    sim.write(t, u)
+                phase = p_write
+                if cdrv is not None:
+                    cdrv.write(t, u)
                 else:
                     driver.write(t, u)
                 c3 = _now_ns()
                 beat[1] = c3
-                phase = P_RECORD
+                phase = p_record
                 ticks += 1
                 if lat_ns > late_ns:
                     res.late_ticks += 1
@@ -342,7 +358,11 @@ class Loop:
                     raise sup_c.trip  # pumps got 0 V this tick and the tick is recorded
                 if ticks >= service_k:  # housekeeping (rigd.service): notify, state file
                     service_k = ticks + every_k
-                    service(t, ticks)
+                    if c3 >= service_ns:
+                        service_ns = c3 + service_every
+                        service(t, ticks)
+                    else:  # between calls, its t and ticks still current (a reload's stamp)
+                        service.t, service.ticks = t, ticks
                 if mode:
                     if way.safe_done:
                         break
@@ -399,6 +419,8 @@ class Loop:
             boundary.bounded(driver.safe_state, self.parts.call_s, "safe-state")
         times.fold(j)
         self._skips(t, 0, final=True)
+        if cmds is not None:
+            cmds.finish(t)
         severity, code, message = res.end(*ending)
         self.event(t, severity, code, message)
         if sup is not None:

@@ -1,17 +1,24 @@
 """Timing statistics in O(1) memory: a log-bucket histogram (about 2 % resolution) over
 0.1 us .. 100 s, so a day-long run's percentiles cost a few kilobytes; and TickTimes, which
 buffers each tick's lateness and phase durations raw and folds them into histograms a block at
-a time, so the tick pays a few stores instead of a log() per figure."""
+a time, so the tick pays a few stores instead of a log() per figure.
+
+A block's column is folded by one loop (`_column`, C when compiled: rigd/accel.py), which the
+loop's TickTimes and replay's Histogram.add_ns both call: the same buckets as add() (libm's
+log), and the sum in numpy's pairwise order (`_pairwise`), so the figures are those numpy gave
+(a test holds them equal) without numpy's dozen calls and temporaries a block."""
 
 from __future__ import annotations
 
 from array import array
 from math import log
 
-import numpy as np  # with the module, so before rt's gc.freeze() (runtime/rt.py). Imported later,
-# by the first fold (tick 1024) it stalled the tick 60-100 ms; by TickTimes() (in Loop.run,
-# after the freeze) it left 14 k young objects for the first collection in the slack (2-5 ms).
-# `rigd --help` imports no loop.
+import cython
+from cython.cimports.libc.math import log as c_log  # math's in Python, C's when compiled
+
+np = None  # compiled: C loops, no numpy
+if not cython.compiled:  # plain Python folds with numpy's vector ops (_column_numpy): a C
+    import numpy as np  # loop's 1024 logs a column, run as Python, cost ~37 us a tick
 
 _LO_US = 0.1
 _PER_DECADE = 120
@@ -28,11 +35,116 @@ PHASES = ("read", "update", "write", "sink")
 BLOCK = 1024  # ticks per fold of the raw timing buffer (replay folds alike: identical sums)
 
 
-def _buckets(us):
-    """The bucket of each duration of a numpy array [us], as add() computes it."""
-    b = (np.log(np.maximum(us, _LO_US) / _LO_US) * _SCALE).astype(np.int64) + 1
-    b[us < _LO_US] = 0
-    return np.minimum(b, _NB - 1)
+@cython.cfunc
+@cython.boundscheck(False)
+@cython.wraparound(False)
+@cython.exceptval(check=False)
+def _pairwise(v: cython.double[::1], lo: cython.Py_ssize_t, n: cython.Py_ssize_t) -> cython.double:
+    """The sum of v[lo:lo + n] in numpy's pairwise order (its pairwise_sum of float64: eight
+    accumulators up to 128 values, halves on a multiple of 8 above; under 8 values a plain sum
+    from 0.0, where numpy starts from -0.0, the same for these values, all >= +0.0): the bits of
+    `np.sum` of the same values."""
+    r0: cython.double; r1: cython.double; r2: cython.double; r3: cython.double
+    r4: cython.double; r5: cython.double; r6: cython.double; r7: cython.double
+    res: cython.double
+    i: cython.Py_ssize_t; n2: cython.Py_ssize_t
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += v[i]
+        return res
+    if n <= 128:
+        r0, r1, r2, r3 = v[lo], v[lo + 1], v[lo + 2], v[lo + 3]
+        r4, r5, r6, r7 = v[lo + 4], v[lo + 5], v[lo + 6], v[lo + 7]
+        i = 8
+        while i < n - n % 8:
+            r0 += v[lo + i]
+            r1 += v[lo + i + 1]
+            r2 += v[lo + i + 2]
+            r3 += v[lo + i + 3]
+            r4 += v[lo + i + 4]
+            r5 += v[lo + i + 5]
+            r6 += v[lo + i + 6]
+            r7 += v[lo + i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += v[lo + i]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return _pairwise(v, lo, n2) + _pairwise(v, lo + n2, n - n2)
+
+
+@cython.boundscheck(False)
+@cython.wraparound(False)
+def _column(src: cython.longlong[::1], first: cython.Py_ssize_t, step: cython.Py_ssize_t,
+            n: cython.Py_ssize_t, us: cython.double[::1], bins: cython.longlong[::1]) -> tuple:
+    """n durations [ns] of src from `first` every `step` (a block's column): each as us (a
+    negative one as 0) into `us`, each one's bucket counted into `bins` (zeroed first), and
+    (sum, max) of the us. A column all under 0.1 us (a virtual clock's lateness, the sink
+    column without sinks) is all bucket 0, no log taken."""
+    i: cython.Py_ssize_t; b: cython.Py_ssize_t; nb: cython.Py_ssize_t
+    x: cython.double; top: cython.double; scale: cython.double; lo: cython.double
+    w: cython.longlong
+    if not cython.compiled:
+        return _column_numpy(src, first, step, n, bins)
+    nb, lo, scale = _NB, _LO_US, _SCALE  # C locals: the globals are Python objects
+    top = 0.0
+    for i in range(n):
+        w = src[first + i * step]
+        x = cython.cast(cython.double, w if w > 0 else 0) * 1e-3
+        us[i] = x
+        if x > top:
+            top = x
+    for b in range(nb):
+        bins[b] = 0
+    if top < lo:
+        bins[0] = n
+    else:
+        for i in range(n):
+            x = us[i]
+            if x < lo:
+                bins[0] += 1
+            else:
+                b = cython.cast(cython.Py_ssize_t, c_log(x / lo) * scale) + 1
+                bins[b if b < nb else nb - 1] += 1
+    return _pairwise(us, 0, n), top
+
+
+def _column_numpy(src, first: int, step: int, n: int, bins) -> tuple:
+    """_column in plain Python, by numpy: the same buckets, max and pairwise sum (numpy's own
+    order, which _pairwise follows), so both builds give the same figures."""
+    col = np.frombuffer(src, dtype=np.int64)[first:first + (n - 1) * step + 1:step]
+    us = np.maximum(col, 0) * 1e-3  # a contiguous copy: its sum is pairwise over it alone
+    top = float(us.max())
+    out = np.frombuffer(bins, dtype=np.int64)
+    out[:] = 0
+    if top < _LO_US:
+        out[0] = n
+    else:
+        b = (np.log(np.maximum(us, _LO_US) / _LO_US) * _SCALE).astype(np.int64) + 1
+        b[us < _LO_US] = 0
+        out[:] = np.bincount(np.minimum(b, _NB - 1), minlength=_NB)
+    return float(us.sum()), top
+
+
+@cython.boundscheck(False)
+@cython.wraparound(False)
+def _add_bins(counts: list, bins: cython.longlong[::1]) -> None:
+    """counts[b] += bins[b] for each bucket b that has any: the scan in C, a Python int added
+    only for the few dozen buckets a block fills."""
+    b: cython.Py_ssize_t
+    if not cython.compiled:  # the few dozen filled buckets, found by numpy
+        a = np.frombuffer(bins, dtype=np.int64)
+        nz = np.flatnonzero(a)
+        for b, c in zip(nz.tolist(), a[nz].tolist()):
+            counts[b] += c
+        return
+    for b in range(len(bins)):
+        if bins[b]:
+            counts[b] += bins[b]
 
 
 class Histogram:
@@ -78,12 +190,21 @@ class Histogram:
                 "p999": self.percentile(99.9), "max": self.max_us}
 
     def add_ns(self, ns) -> None:
-        """Add an integer numpy array of durations [ns] at once (negative values count as 0)."""
-        if len(ns) == 0:
+        """Add a 1-D array of integer durations [ns] (numpy's int64, array("q")) at once,
+        negative values as 0: replay's fold of a logged block, the loop's alike."""
+        n = len(ns)
+        if n == 0:
             return
-        us = np.maximum(ns, 0) * 1e-3
-        self.merge(len(us), float(us.sum()), float(us.max()),
-                   np.bincount(_buckets(us), minlength=_NB))
+        m = memoryview(ns)
+        if m.ndim != 1 or m.itemsize != 8 or m.format not in ("q", "l", "<q", "<l", "=q", "=l"):
+            raise TypeError(f"add_ns: one row of 8-byte signed integers, got {m.ndim} "
+                            f"dimension(s) of format {m.format!r}")
+        if m.readonly or not m.c_contiguous:  # a log's read-only column, a strided view
+            m = memoryview(bytearray(m.tobytes()))
+        src = m.cast("B").cast("q")
+        us, bins = array("d", bytes(8 * n)), array("q", bytes(8 * _NB))
+        total, top = _column(src, 0, 1, n, us, bins)
+        self.merge(n, total, top, bins)
 
     def merge(self, n: int, total_us: float, max_us: float, bucket_counts) -> None:
         """Fold in n durations given by their sum, their max and their counts per bucket."""
@@ -91,10 +212,9 @@ class Histogram:
         self.total_us += total_us
         if max_us > self.max_us:
             self.max_us = max_us
-        counts = self.counts
-        nz = np.flatnonzero(bucket_counts)
-        for i, c in zip(nz.tolist(), bucket_counts[nz].tolist()):  # Python ints, not numpy's
-            counts[i] += c
+        if len(bucket_counts) != _NB:  # _add_bins indexes the counts as C, unchecked
+            raise ValueError(f"merge: {_NB} bucket counts, got {len(bucket_counts)}")
+        _add_bins(self.counts, bucket_counts)
 
     def histogram(self) -> dict[str, list]:
         """Counts in coarse bins [previous edge, edge) [us], the last bin open-ended; each fine
@@ -119,8 +239,9 @@ class Histogram:
 
 class TickTimes:
     """Per-tick lateness, compute and phase durations [ns] in one flat int64 buffer, folded into
-    Histograms every `block` ticks (numpy, ~100 us per 1024 ticks, between ticks). The loop
-    writes buf[j:j+COLS] itself and calls fold(j) when j reaches `size`, and once at the end."""
+    Histograms every `block` ticks (a C loop a column, ~150 us per 1024 ticks, between ticks).
+    The loop writes buf[j:j+COLS] itself and calls fold(j) when j reaches `size`, and once at
+    the end."""
 
     NAMES = ("lateness", "compute") + PHASES
     COLS = len(NAMES)
@@ -129,18 +250,16 @@ class TickTimes:
         self.size = block * self.COLS
         self.buf = array("q", bytes(8 * self.size))
         self.hist = hist if hist is not None else {name: Histogram() for name in self.NAMES}
+        self._us = array("d", bytes(8 * block))  # a column's us, refilled by each fold
+        self._bins = array("q", bytes(8 * _NB))  # its bucket counts, alike
 
     def fold(self, j: int) -> None:
-        """Fold the first j // COLS rows of the buffer into the histograms: every column at
-        once, in a contiguous copy per column, so each column's sum is numpy's pairwise sum
-        of that column alone, as Histogram.add_ns (replay) takes it: the same bits (a test
-        holds the two equal), in a dozen numpy calls a block instead of six times as many."""
-        if j <= 0:
+        """Fold the first j // COLS rows of the buffer into the histograms, a column at a time:
+        what Histogram.add_ns (replay) makes of that column alone, to the bit (a test holds the
+        two equal)."""
+        n = min(j, self.size) // self.COLS  # never past the buffer: the loop's C reads it
+        if n <= 0:
             return
-        cols = np.frombuffer(self.buf, dtype=np.int64, count=j).reshape(-1, self.COLS).T.copy()
-        us = np.maximum(cols, 0) * 1e-3
-        total, top = us.sum(axis=1).tolist(), us.max(axis=1).tolist()
-        b = _buckets(us) + np.arange(0, self.COLS * _NB, _NB)[:, None]  # a bin range per column
-        bc = np.bincount(b.ravel(), minlength=self.COLS * _NB).reshape(self.COLS, _NB)
         for c, name in enumerate(self.NAMES):
-            self.hist[name].merge(cols.shape[1], total[c], top[c], bc[c])
+            total, top = _column(self.buf, c, self.COLS, n, self._us, self._bins)
+            self.hist[name].merge(n, total, top, self._bins)

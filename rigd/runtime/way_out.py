@@ -142,6 +142,10 @@ class WayOut:
             res.late_ticks += 1
         for i in range(n):
             res.tanks[i].add(t, y[i], yr[i], 0.0)
+        if j + 6 > times.size:  # a full block whose fold was cut short (a library caller's
+            # Ctrl-C inside numpy's Python, before its merge): folded now, the row after it
+            times.fold(j)
+            j = 0
         buf[j], buf[j + 1], buf[j + 2] = lat_ns, now - c0, read_ns
         buf[j + 3], buf[j + 4], buf[j + 5] = upd_ns, wr_ns, 0
         j += 6

@@ -1,8 +1,6 @@
 # The compiled SensorChecks's fields (Cython reads this beside sensors.py; pure Python ignores
 # it). The names are sensors.py's __slots__, held equal by tests/runtime/test_compiled.py.
 
-from rigd.drivers.base cimport Reading
-
 cdef class SensorChecks:
     cdef public object cfg, n
     cdef public object y_good  # the command filter's dry-run guard and the supervisor read it
@@ -13,6 +11,6 @@ cdef class SensorChecks:
     cdef long long[::1] _bad
     cdef object _pending
     # a C call from the supervisor (supervisor.pxd cimports this type); Python callers alike
-    cpdef tuple check(self, double t, object reading, object u_last, bint commanded,
-                      object fault)
+    cpdef tuple check(self, double t, object y, double rt, object stale, object u_last,
+                      bint commanded, object fault)
     cdef void _stuck(self, double t, Py_ssize_t i, double v, object u_last)  # a C call from check()

@@ -15,8 +15,6 @@ from typing import Sequence
 
 import cython
 
-from rigd.drivers.base import Reading
-
 from .config import SafetyConfig
 
 Fault = tuple  # (code, message)
@@ -55,26 +53,21 @@ class SensorChecks:
         self._jump, self._bad_max, self._stale_s = cfg.jump_cm, cfg.bad_samples, cfg.stale_s
         self._stuck_s, self._stuck_du = cfg.stuck_s, cfg.stuck_du
 
-    def check(self, t: float, reading: object, u_last: Sequence[float], commanded: bool,
-              fault: Fault | None) -> tuple | None:
-        """Judge one sample: None when every channel is plausible and nothing is wrong (the
-        common case, without a tuple), else (fault, ok): `fault` if given (an earlier finding
-        wins) or the first fault found on the channels or None, and whether every channel
-        was plausible. `u_last`: the pumps' last command, `commanded`: a command has reached
-        the driver (stuck evidence starts)."""
+    def check(self, t: float, y: Sequence[float], rt: float, stale: Sequence[bool] | None,
+              u_last: Sequence[float], commanded: bool, fault: Fault | None) -> tuple | None:
+        """Judge one sample, given as a Reading's fields (levels y, time rt, stale flags: the
+        caller has read them once): None when every channel is plausible and nothing is wrong
+        (the common case, without a tuple), else (fault, ok): `fault` if given (an earlier
+        finding wins) or the first fault found on the channels or None, and whether every
+        channel was plausible. `u_last`: the pumps' last command, `commanded`: a command has
+        reached the driver (stuck evidence starts)."""
         n = self.n
         v: float; ymin: float; ymax: float; rate: float; jump: float; high: float
-        age_r: float; prev: float; since: float; rt: float; i: cython.Py_ssize_t  # C doubles and a
+        age_r: float; prev: float; since: float; i: cython.Py_ssize_t  # C doubles and a
         plausible: cython.bint  # C index when compiled (accel.py)
         tg: cython.double[::1]; fresh: cython.double[::1]; sy: cython.double[::1]
         bad: cython.longlong[::1]  # its C arrays
         none: float = nan
-        r: Reading
-        if type(reading) is Reading:  # its fields as C (a subclass's properties as Python)
-            r = cython.cast(Reading, reading)
-            y, rt, stale = r.levels, r.t, r.stale
-        else:
-            y, rt, stale = reading.levels, reading.t, reading.stale
         ok = True
         ymin, ymax, rate, jump = self._ymin, self._ymax, self._rate, self._jump
         yg, stale_s, high = self.y_good, self._stale_s, self._high

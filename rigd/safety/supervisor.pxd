@@ -1,6 +1,7 @@
 # The compiled Supervisor's fields (Cython reads this beside supervisor.py; pure Python ignores
 # it). The names are supervisor.py's __slots__, held equal by tests/runtime/test_compiled.py.
 
+from rigd.drivers.base cimport Reading
 from rigd.safety.command cimport CommandFilter
 from rigd.safety.sensors cimport SensorChecks
 
@@ -15,4 +16,5 @@ cdef class Supervisor:
     cdef object _healthy_since, _logs
     # C calls from the loop (loop.pxd cimports this type); Python callers alike
     cpdef bint check(self, double t, Py_ssize_t lateness_ns, object reading)
+    cpdef bint judge(self, double t, Py_ssize_t lateness_ns, object y, double rt, object stale)
     cpdef list command(self, double t, double dt, object u)

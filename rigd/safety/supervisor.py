@@ -1,7 +1,8 @@
 """The safety supervisor's state machine: sits between the driver, the control law and the pumps.
 
-Each tick the loop calls check() on the Reading before the law runs (a sample that fails it
-never reaches the law) and command() on the law's u before driver.write. The findings come
+Each tick the loop calls judge() on the Reading's fields (check() takes the Reading itself)
+before the law runs (a sample that fails it never reaches the law) and command() on the law's
+u before driver.write. The findings come
 from the sensor checks (sensors.py), the command filter (command.py), the tick's lateness and
 the MCAP log's health; this module decides what they do. States: starting -> running ->
 tripped -> (running again | stopped); every transition is an event `state_<new>`. A trip zeroes
@@ -121,14 +122,25 @@ class Supervisor:
 
     # ---- per tick ------------------------------------------------------------------------
 
-    def check(self, t: float, lateness_ns: cython.Py_ssize_t, reading: Reading) -> bool:
-        """Judge one sample; True when it may reach the law. Trips or resumes as it finds."""
+    def check(self, t: float, lateness_ns: cython.Py_ssize_t, reading: object) -> bool:
+        """Judge one sample (a Reading, or any read result with its fields); True when it may
+        reach the law. Trips or resumes as it finds."""
+        r: Reading
+        if type(reading) is Reading:  # its fields as C (a subclass's properties as Python)
+            r = cython.cast(Reading, reading)
+            return self.judge(t, lateness_ns, r.levels, r.t, r.stale)
+        return self.judge(t, lateness_ns, reading.levels, reading.t, reading.stale)
+
+    def judge(self, t: float, lateness_ns: cython.Py_ssize_t, y: Sequence[float], rt: float,
+              stale: Sequence[bool] | None) -> bool:
+        """check() of a sample given as its Reading's fields (levels y, time rt, stale flags),
+        for the loop, which has read them once already at its boundary check."""
         self.beats += 1
         fault = None
         if self._wd_ns and lateness_ns > self._wd_ns:
             fault = ("watchdog", f"tick {lateness_ns * 1e-6:.0f} ms late "
                      f"(watchdog {self.cfg.watchdog_s:g} s)")
-        found = self.sensors.check(t, reading, self.u_last, self.commanded, fault)
+        found = self.sensors.check(t, y, rt, stale, self.u_last, self.commanded, fault)
         ok = True
         if found is not None:
             fault, ok = found

@@ -12,11 +12,11 @@ from its own thread, in this order:
    the signal or retries on EINTR), calls `hard_exit` (the daemon's last resort: the event,
    the sinks closed against their deadline, exit 3).
 Why not driver calls on a worker thread with a timeout: a thread hand-off costs a few
-microseconds per call, about the whole compiled tick; this costs the tick two list stores.
+microseconds per call, about the whole compiled tick; this costs the tick two C stores.
 
-The loop marks its ticks in `beat`, a two-slot list: beat[0] = perf_counter_ns at the start of
-the tick's driver stretch (driver.read), beat[1] = at its end (after driver.write). A stretch
-is open while beat[0] > beat[1]; the thread sleeps until the open stretch's deadline, so it
+The loop marks its ticks in `beat`, a two-slot int64 array: beat[0] = perf_counter_ns at the
+start of the tick's driver stretch (driver.read), beat[1] = at its end (after driver.write). A
+stretch is open while beat[0] > beat[1]; the thread sleeps until the open stretch's deadline, so it
 wakes about once per watchdog_s and fires within a few ms of it (the bound measured by
 tests/support/chaos.py: the time from a blocked call to 0 V is watchdog_s plus scheduling latency).
 """
@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import os
 import signal
+from array import array
 import sys
 import threading
 import time
@@ -46,16 +47,17 @@ class LinkHung(RigdInterrupt):
     `except Exception` around its I/O cannot swallow it)."""
 
 
-def new_beat() -> list[int]:
-    """[stretch start ns, stretch end ns] (perf_counter_ns), written by the loop each tick."""
-    return [0, 0]
+def new_beat() -> array:
+    """[stretch start ns, stretch end ns] (perf_counter_ns), written by the loop each tick: a C
+    array, so the compiled loop stores its two ints as C (no int object a store)."""
+    return array("q", [0, 0])
 
 
 class Watchdog(threading.Thread):
     """Watches the loop's beat; on a stretch older than timeout_s, zeroes the pumps, then
     interrupts the control thread (see the module doc)."""
 
-    def __init__(self, beat: list[int], driver: Driver, timeout_s: float,
+    def __init__(self, beat: array, driver: Driver, timeout_s: float,
                  interrupt: Callable[[], None] | None = None,
                  hard_exit: Callable[[str], None] | None = None,
                  loop_thread: threading.Thread | None = None) -> None:

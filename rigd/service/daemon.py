@@ -40,6 +40,9 @@ CLOSE_S = 2.0  # the service's share of the way out: the helper thread, then the
 
 
 class Service:
+    EVERY_S = 0.02  # the loop calls it at most this often, in wall time (Loop.run's gate),
+    # and keeps its t and ticks current in between
+
     def __init__(self, cfg: Config, loop: LoopParts, notifier: Notifier | None = None,
                  state: StateWriter | None = None, ref_offset_s: float = 0.0) -> None:
         self.cfg, self.loop = cfg, loop
@@ -53,7 +56,7 @@ class Service:
         wd = self.notifier.watchdog_s
         self.wd_every = wd / 4 if wd else None
         self.state_every = cfg.state.every_s if state is not None else 0.0
-        self._next = self._next_wd = self._next_status = 0.0
+        self._next_wd = self._next_status = 0.0
         self._next_state = time.monotonic() + self.state_every
         self._jobs: queue.SimpleQueue = queue.SimpleQueue()
         self._helper = threading.Thread(target=self._work, name="rigd-service", daemon=True)
@@ -61,12 +64,9 @@ class Service:
 
     # ---- control thread ------------------------------------------------------------------
     def __call__(self, t: float, ticks: int) -> None:
-        """Loop.service: due work only."""
+        """Loop.service, at most every EVERY_S of wall time: due work only."""
         self.t, self.ticks = t, ticks
         now = time.monotonic()
-        if now < self._next:
-            return
-        self._next = now + 0.02
         n = self.notifier
         if not self.ready:
             self.ready = True

@@ -110,16 +110,12 @@ def reload(svc: Service, load: Callable[[], Config], sinks: list) -> None:
     cfg = merged(old, new, ok)
     cmds, retune = _commands(svc, old, cfg, ok), Retune.of(svc, cfg, ok, sinks)
     c, t = svc.controls, svc.t  # the last tick before the queue: the next one applies them
-    try:
-        for method, params in cmds:
-            c.submit(method, params, BY)
-        if retune is not None:
-            c.internal("retune", retune, BY)
+    try:  # queued together: the next tick applies them all (Controls.submit_together)
+        c.submit_together(cmds, None if retune is None else ("retune", retune), BY)
     except Busy as exc:  # the loop has not taken a queue's worth of commands: it is stuck
         if retune is not None:
             retune.cancel()
-        loop.event(t, "warning", "reload_failed", f"{BY}: {exc}; what was queued before "
-                   f"applies, the rest does not")
+        loop.event(t, "warning", "reload_failed", f"{BY}: {exc}; none of it applies")
         return
     svc.cfg = cfg
     names = [m for m, _ in cmds] + (["retune"] if retune is not None else [])

@@ -68,8 +68,10 @@ class Part:
     """One MCAP file of the log, open for writing: its mcap.Writer and what it holds."""
 
     def __init__(self, out, name: str, index: int, compression: str, chunk_size: int) -> None:
-        from mcap.writer import CompressionType, Writer
+        from .mcap_lib import writer_module
 
+        mcap = writer_module()
+        CompressionType, Writer = mcap.CompressionType, mcap.Writer
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                 "none": CompressionType.NONE}[compression]
         self.out, self.name, self.index = out, name, index

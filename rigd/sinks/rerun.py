@@ -261,7 +261,10 @@ class RerunSink(QueueSink):
             self._server.kill()
 
     def close_worker(self) -> None:
-        flush_s = max(0.1, min(2.0, self._deadline - time.monotonic() - 0.5))
+        # a viewer stream may be stuck on a dead peer: 2 s at most; a file is written whole
+        # (its footer last) within the close's own bound, however loaded the machine
+        left = self._deadline - time.monotonic() - 0.5
+        flush_s = max(0.1, left if self.mode.kind == "save" else min(2.0, left))
         if self.rec is not None:
             try:
                 if self._live:

@@ -16,6 +16,7 @@ from rigd.api.client import Client
 from rigd.logs.parts import read_log
 
 from support.api_daemon import NOBODY, Daemon, fds, hostile
+from support.procs import reaped
 
 TOKEN = "s3cret-token-for-budgets-0123456789"
 BUDGETS = ("api.max_clients=4", "api.max_pending=4", "api.web_max_connections=8")
@@ -194,7 +195,7 @@ def test_a_second_users_flood_of_stops_without_the_token_stops_nothing(tmp_path)
         tcp, web = _ports(d)
         nobody = subprocess.Popen([*NOBODY, "/usr/bin/python3", "-I", "-c", FLOOD, str(tcp),
                                    str(web), "6000"], stdout=subprocess.PIPE, text=True)
-        try:
+        with reaped(nobody):
             for _ in range(3):
                 with d.client() as c:
                     assert c.call("status")["state"] == "running"
@@ -202,10 +203,6 @@ def test_a_second_users_flood_of_stops_without_the_token_stops_nothing(tmp_path)
                     c.call("resume")
                 time.sleep(1.0)
             out = nobody.communicate(timeout=60)[0]
-        finally:
-            if nobody.poll() is None:
-                nobody.kill()
-                nobody.wait(10)
         assert out.startswith("sent "), out
         assert "HTTP/1.1 401" in out or "HTTP/1.1 503" in out, out  # the page refused them
         with d.client() as c:

@@ -226,3 +226,31 @@ def test_resume_waits_for_the_supervisor_to_run_again(tmp_path):
     i, k = at(log, 4.0), at(log, resumed[0])
     assert not s["u1"][i:k].any() and not s["closed_loop"][i:k].any()
     assert s["closed_loop"][k] and s["u1"][k:].any()
+
+
+def _burst(n: int, at_s: float) -> str:
+    return "".join(f'[[commands]]\nat_s = {at_s}\nmethod = "mark"\nparams = {{ note = "m{i}" }}\n'
+                   for i in range(n))
+
+
+@pytest.mark.parametrize("clock", ["virtual", "wall"])
+def test_a_burst_is_applied_a_share_a_tick_in_order_and_what_the_end_left_is_said(tmp_path,
+                                                                                 clock):
+    """3,000 marks due at one instant, 10 ticks before the end of a 1 kHz run: each tick applies
+    its share (virtual clock: 64, the same every run; wall clock: a quarter of the period of
+    wall time, so the loop keeps its rate), in the schedule's order; the entries the end left
+    unapplied are counted in a warning, none lost unsaid."""
+    n = 3000
+    text = f"[rig]\nduration_s = 1.0\n[loop]\nrate_hz = 1000.0\nclock = \"{clock}\"\n" + \
+        _burst(n, 0.99)
+    _, log = _run(tmp_path, text=text)
+    marks = _ev(log, "cmd_mark")
+    assert [m[3] for m in marks] == [f'by schedule: {{"note":"m{i}"}}' for i in range(len(marks))]
+    per_tick = np.unique([m[0] for m in marks], return_counts=True)[1]
+    left = _ev(log, "schedule_unapplied")
+    if clock == "virtual":
+        assert set(per_tick) == {64} and len(per_tick) == 10  # the ticks 0.990 s to 0.999 s
+    else:  # 250 us of marks a tick, each tens of microseconds: none took them all
+        assert len(per_tick) > 1 and per_tick.max() < n
+    (ev,) = left
+    assert ev[3].startswith(f"{n - len(marks)} [[commands]] entries due from t = 0.990 s")

@@ -507,30 +507,35 @@ def replay_s(split) -> float:
     return timed("replay", str(split), cwd=split.parent)
 
 
-@pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("setpriv"),
-                    reason="no_permission drops root's file capabilities with setpriv")
-@pytest.mark.parametrize("kind", KINDS)
-@pytest.mark.parametrize("where", sorted(FILE_PATHS))
-def test_every_file_path_refuses_every_hostile_kind(where, kind, tmp_path, startup_s,
-                                                    request):
-    if kind == "nul_path" and where not in NUL_KEY:
-        pytest.skip("a command line cannot hold a NUL; a TOML string can")
-    if kind in ("dev_zero", "nul_path") and where in FOUND:
-        pytest.skip("a file found on disk has its name; a symlink there stands for /dev/zero")
-    name, make = FILE_PATHS[where]
-    if where in FOUND:
-        (tmp_path / name).parent.mkdir()
-        if where.startswith("split"):
-            shutil.copytree(request.getfixturevalue("split"), tmp_path / "run",
-                            dirs_exist_ok=True)
-            (tmp_path / name).unlink()
-    args, named = make(tmp_path, placed(tmp_path, name, kind))
-    slow = where in LOGS or where in FOUND  # imports the log reader, or runs a study
-    base_s = request.getfixturevalue("replay_s") if slow else startup_s
-    r = refused(args, tmp_path, REFUSAL_S + 2 * base_s, kind)
-    named = NUL_KEY[where] if kind == "nul_path" else shown(named)
-    reason = "directory" if kind == "directory" and where in LOGS else SAID.get(kind, "")
-    assert r.returncode == 2 and said(r, named, reason), (r.returncode, r.stderr)
+class TestEveryFilePath:
+    """Every file path rigd reads, each hostile kind: a class of its own, so tools/test.sh's
+    loadscope runs its ~140 processes on another worker than the rest of the module's ~80
+    (its module fixtures are built again there: a check, a split run and its replay)."""
+
+    @pytest.mark.skipif(os.geteuid() != 0 or not shutil.which("setpriv"),
+                        reason="no_permission drops root's file capabilities with setpriv")
+    @pytest.mark.parametrize("kind", KINDS)
+    @pytest.mark.parametrize("where", sorted(FILE_PATHS))
+    def test_every_file_path_refuses_every_hostile_kind(self, where, kind, tmp_path, startup_s,
+                                                        request):
+        if kind == "nul_path" and where not in NUL_KEY:
+            pytest.skip("a command line cannot hold a NUL; a TOML string can")
+        if kind in ("dev_zero", "nul_path") and where in FOUND:
+            pytest.skip("a file found on disk has its name; a symlink there stands for /dev/zero")
+        name, make = FILE_PATHS[where]
+        if where in FOUND:
+            (tmp_path / name).parent.mkdir()
+            if where.startswith("split"):
+                shutil.copytree(request.getfixturevalue("split"), tmp_path / "run",
+                                dirs_exist_ok=True)
+                (tmp_path / name).unlink()
+        args, named = make(tmp_path, placed(tmp_path, name, kind))
+        slow = where in LOGS or where in FOUND  # imports the log reader, or runs a study
+        base_s = request.getfixturevalue("replay_s") if slow else startup_s
+        r = refused(args, tmp_path, REFUSAL_S + 2 * base_s, kind)
+        named = NUL_KEY[where] if kind == "nul_path" else shown(named)
+        reason = "directory" if kind == "directory" and where in LOGS else SAID.get(kind, "")
+        assert r.returncode == 2 and said(r, named, reason), (r.returncode, r.stderr)
 
 
 # ---- the emulator's firmware ELF ------------------------------------------------------------

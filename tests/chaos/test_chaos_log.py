@@ -85,6 +85,17 @@ class Daemon:
                 assert self.proc.poll() is None and time.monotonic() < end, self.stderr()
                 time.sleep(0.05)
 
+    def until_dropped(self, timeout_s: float = 60.0) -> None:
+        """Until `status` says the log dropped samples: a held writer's queue and pipe fill at
+        a pace the machine's load sets (a config frame over 64 KiB widens the pipe, up to
+        1 MiB), so the test waits for the loss it judges rather than for a rig time."""
+        end = time.monotonic() + timeout_s
+        with Client(self.socket, timeout_s=timeout_s) as c:
+            while not (st := c.call("status"))["log_dropped"]["samples"]:
+                assert st["state"] == "running", f"the run is {st['state']}, nothing dropped"
+                assert self.proc.poll() is None and time.monotonic() < end, self.stderr()
+                time.sleep(0.05)
+
     def wait(self, timeout_s: float = BOUND_S) -> int:
         """The daemon's exit and then its writer's (each bounded: a hang fails the test)."""
         try:
@@ -165,20 +176,26 @@ HOLD = ("loop.rate_hz=1000", "log.queue_mb=0.1", "log.stall_s=60", "safety.shutd
 
 
 def test_a_scheduled_burst_against_a_held_writer_counts_every_loss_alike(tmp_path):
-    """10,000 marks at one instant while the writer is held: what the full queue drops is
-    counted, said in the log (`mcap_dropped`), and the same in the live summary and replay;
-    the log ends with the 0 V sample and the run's ending."""
+    """10,000 marks at one instant while the writer is held: each tick applies its share, so
+    the loop keeps its rate (no watchdog trip: the run completes); what the full queue drops
+    is counted, said in the log (`mcap_dropped`), and the same in the live summary and replay;
+    marks the run's end left unapplied are said too; the log ends with the 0 V sample and the
+    run's ending."""
     marks = "".join(f'[[commands]]\nat_s=1.0\nmethod="mark"\nparams={{note="m{i}"}}\n'
                     for i in range(BURST))
     cfg = tmp_path / "burst.toml"
     cfg.write_text(marks)
-    d = Daemon(tmp_path, *HOLD, "rig.duration_s=4", config=str(cfg))
+    d = Daemon(tmp_path, *HOLD, "rig.duration_s=10", config=str(cfg))  # room for a slow fill
     try:
         d.until_t(0.5)
         resume = threading.Event()
         held(d, d.writer(), resume)
-        d.until_t(2.0)  # the burst is past, the queue long full
+        d.until_t(2.0)  # the burst under way,
+        d.until_dropped()  # and the queue full: `rigd ctl status` says so while it lasts
+        st = subprocess.run([*RIGD, "ctl", "status"], cwd=tmp_path, env=d.env, text=True,
+                            capture_output=True, timeout=BOUND_S)
         resume.set()
+        assert st.returncode == 0 and " events dropped: its queue was full)" in st.stdout, st
         rc = d.wait()
     finally:
         d.kill()
@@ -187,7 +204,8 @@ def test_a_scheduled_burst_against_a_held_writer_counts_every_loss_alike(tmp_pat
     assert "completed" in codes and "api_closed" in codes[-2:]  # then at most the last report
     said = log.events[[i for i, c in enumerate(codes) if c == "mcap_dropped"][-1]][3]
     assert f"({lost['samples']} samples and {lost['events']} events in all" in said
-    assert codes.count("cmd_mark") + lost["events"] >= BURST
+    unapplied = [int(e[3].split()[0]) for e in log.events if e[2] == "schedule_unapplied"]
+    assert codes.count("cmd_mark") + lost["events"] + sum(unapplied) >= BURST
     assert_losses_alike(d, live, replayed(d))
 
 
@@ -217,6 +235,7 @@ def test_an_api_burst_and_a_stop_against_a_held_writer_end_at_0_v(tmp_path):
         for th in floods:
             th.join(BOUND_S)
         assert sum(sent) == BURST
+        d.until_dropped()
         with Client(d.socket, timeout_s=30.0) as c:
             c.call("stop", {"reason": "chaos"})
         threading.Timer(1.0, resume.set).start()  # the way out waits for the writer

@@ -51,6 +51,19 @@ def test_usage_errors_exit_2():
     assert run("--set", "nonsense").returncode == 2
 
 
+def test_a_set_of_only_dashes_is_kept_as_given_by_every_command_that_takes_one():
+    """argparse strips `--set=--` to []; the command line keeps the text, which the config
+    refuses like any assignment without KEY= (exit 2, one line naming it)."""
+    from rigd.cli import parser
+
+    for argv in (["check", "--set=--"], ["run", "--set=--", "--set", "a=1"],
+                 ["replay", "x.mcap", "--as", "asmc", "--set=--"]):
+        assert parser(argv[0]).parse_args(argv).sets[0] == "--", argv
+    r = run("check", "--set=--")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "--set --: expected KEY.PATH=VALUE" in r.stderr
+
+
 def test_sigint_stops_cleanly_with_pumps_zeroed_and_a_summary(tmp_path):
     """SIGINT once the loop ticks (samples in its log: not a fixed sleep, which a loaded
     machine's slow start-up outlasts)."""

@@ -135,3 +135,19 @@ def test_the_lab_templates_are_the_readmes_former_commands():
         assert dump(load(ROOT / "config" / name, HOST)) == dump(load(lab, HOST + law + sets))
     sim = load(ROOT / "config" / "sim-identify.toml").controller.open_loop.u
     assert load(ROOT / "config" / "lab-identify.toml", HOST).controller.open_loop.u == sim
+
+
+def test_a_file_read_again_is_its_text_now_and_no_load_reaches_the_next(tmp_path):
+    """A file's parse is kept by its text (rigd.config.compose): a load that overrides an
+    array's element leaves the next load of the same file as the file says; a
+    file edited since (SIGHUP's reload) is read as it is now, its error named as before."""
+    base = write(tmp_path, "base.toml", "[metrics]\nwindow_s = [40.0, 60.0]\n")
+    top = write(tmp_path, "top.toml", 'extends = "base.toml"\n[loop]\nrate_hz = 50.0\n')
+    assert tuple(load(top, ["metrics.window_s[0]=10.0"]).metrics.window_s) == (10.0, 60.0)
+    again = load(top)  # the override went into the first load's copy of the array
+    assert tuple(again.metrics.window_s) == (40.0, 60.0) and again.loop.rate_hz == 50.0
+    write(tmp_path, "top.toml", 'extends = "base.toml"\n[loop]\nrate_hz = 20.0\n')
+    assert load(top).loop.rate_hz == 20.0
+    write(tmp_path, "base.toml", "[metrics\n")
+    for _ in range(2):  # a refused text, read again: the same error
+        assert err(top).startswith(f"{base}: not valid TOML")

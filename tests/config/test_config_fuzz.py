@@ -197,6 +197,14 @@ def _write(tmp_path: Path, raw: dict, name: str = "fuzz.toml") -> Path | None:
     return p
 
 
+def _judge_written(tmp_path: Path, raw: dict, capsys) -> None:
+    """raw as a config file, judged in-process as one case (nothing when TOML cannot hold it)."""
+    p = _write(tmp_path, raw)
+    if p is not None:
+        with case():
+            judge(p, [], capsys, tmp_path)
+
+
 def _get(raw, path):
     for p in path:
         raw = raw[p]
@@ -275,20 +283,20 @@ def _set_strings():
     real = [".".join(f"[{p}]" if isinstance(p, int) else p for p in path).replace(".[", "[")
             for raw in SHIPPED.values() for path in _paths(raw)]
     key = st.one_of(st.sampled_from(sorted(set(real))), st.text(max_size=12))
-    rendered = values.map(lambda v: tomli_w.dumps({"v": v})[4:].strip()
-                          if _tomlable(v) else str(v))
+    rendered = values.map(_rendered)
     value = st.one_of(rendered, st.sampled_from([str(v) for v in EDGE] + WORDS),
                       st.text(max_size=20), st.just("[" * 3000 + "]" * 3000))
     return st.builds(lambda k, v, sep: f"{k}{sep}{v}", key, value,
                      st.sampled_from(["=", "=", "=", " = ", ""]))
 
 
-def _tomlable(v) -> bool:
+def _rendered(v) -> str:
+    """v as a TOML value where TOML can hold it (one dump, not a trial dump and a second),
+    else its str()."""
     try:
-        tomli_w.dumps({"v": v})
-        return True
+        return tomli_w.dumps({"v": v})[4:].strip()
     except (TypeError, ValueError):
-        return False
+        return str(v)
 
 
 FUZZ = settings(deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
@@ -296,44 +304,44 @@ FUZZ = settings(deadline=None, suppress_health_check=[HealthCheck.function_scope
                                                       HealthCheck.filter_too_much])
 
 # --------------------------------------------------------------------------- in-process bulk
+# Each test is a class of its own: tools/test.sh's loadscope hands each class to a worker of its
+# own, where the module whole (~11,000 cases) was the suite's longest scope, on one worker.
 
 
-@settings(FUZZ, max_examples=4000)
-@given(case_=mutated())
-def test_mutated_shipped_configs(case_, tmp_path, no_run, capsys):
-    name, raw = case_
-    p = _write(tmp_path, raw)
-    if p is not None:
+class TestMutatedShippedConfigs:
+    @settings(FUZZ, max_examples=4000)
+    @given(case_=mutated())
+    def test_mutated_shipped_configs(self, case_, tmp_path, no_run, capsys):
+        name, raw = case_
+        _judge_written(tmp_path, raw, capsys)
+
+
+class TestRandomTomlDocuments:
+    @settings(FUZZ, max_examples=2000)
+    @given(doc=_documents())
+    def test_random_toml_documents(self, doc, tmp_path, no_run, capsys):
+        _judge_written(tmp_path, doc, capsys)
+
+
+class TestRandomTextAndBytes:
+    @settings(FUZZ, max_examples=1500)
+    @given(data=st.one_of(st.text(max_size=300).map(lambda t: t.encode("utf-8", "surrogatepass")),
+                         st.binary(max_size=300)))
+    def test_random_text_and_bytes_as_a_config_file(self, data, tmp_path, no_run, capsys):
+        p = tmp_path / "junk.toml"
+        p.write_bytes(data)
         with case():
             judge(p, [], capsys, tmp_path)
 
 
-@settings(FUZZ, max_examples=2000)
-@given(doc=_documents())
-def test_random_toml_documents(doc, tmp_path, no_run, capsys):
-    p = _write(tmp_path, doc)
-    if p is not None:
+class TestRandomSetOverrides:
+    @settings(FUZZ, max_examples=2500)
+    @given(base=st.sampled_from([None, *SHIPPED]), sets=st.lists(_set_strings(), min_size=1,
+                                                                 max_size=3))
+    def test_random_set_overrides(self, base, sets, tmp_path, no_run, capsys):
+        path = None if base is None else _write(tmp_path, SHIPPED[base], base)
         with case():
-            judge(p, [], capsys, tmp_path)
-
-
-@settings(FUZZ, max_examples=1500)
-@given(data=st.one_of(st.text(max_size=300).map(lambda t: t.encode("utf-8", "surrogatepass")),
-                     st.binary(max_size=300)))
-def test_random_text_and_bytes_as_a_config_file(data, tmp_path, no_run, capsys):
-    p = tmp_path / "junk.toml"
-    p.write_bytes(data)
-    with case():
-        judge(p, [], capsys, tmp_path)
-
-
-@settings(FUZZ, max_examples=2500)
-@given(base=st.sampled_from([None, *SHIPPED]), sets=st.lists(_set_strings(), min_size=1,
-                                                             max_size=3))
-def test_random_set_overrides(base, sets, tmp_path, no_run, capsys):
-    path = None if base is None else _write(tmp_path, SHIPPED[base], base)
-    with case():
-        judge(path, sets, capsys, tmp_path)
+            judge(path, sets, capsys, tmp_path)
 
 
 def _argv():
@@ -349,12 +357,13 @@ def _argv():
     return st.lists(token, max_size=8)
 
 
-@settings(FUZZ, max_examples=1000)
-@given(argv=_argv())
-def test_random_command_lines(argv, no_run, capsys):
-    with case():
-        code, _, err = _main(argv, capsys)
-        assert code in (None, 0, 2), (argv, code, err)
+class TestRandomCommandLines:
+    @settings(FUZZ, max_examples=1000)
+    @given(argv=_argv())
+    def test_random_command_lines(self, argv, no_run, capsys):
+        with case():
+            code, _, err = _main(argv, capsys)
+            assert code in (None, 0, 2), (argv, code, err)
 
 
 # ------------------------------------------------------------------------ the process share
@@ -372,44 +381,46 @@ def _process(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     return r
 
 
-@settings(FUZZ, max_examples=25)
-@given(case_=mutated())
-def test_rigd_check_processes(case_, tmp_path):
-    name, raw = case_
-    p = _write(tmp_path, raw)
-    if p is None:
-        return
-    r = _process(["check", "--config", str(p)], tmp_path)
-    assert r.returncode in (0, 2), r.stderr
-    if r.returncode == 0:
-        again = tmp_path / "again.toml"
-        again.write_text(r.stdout)
-        assert load(again) == load(p)
+class TestRigdCheckProcesses:
+    @settings(FUZZ, max_examples=25)
+    @given(case_=mutated())
+    def test_rigd_check_processes(self, case_, tmp_path):
+        name, raw = case_
+        p = _write(tmp_path, raw)
+        if p is None:
+            return
+        r = _process(["check", "--config", str(p)], tmp_path)
+        assert r.returncode in (0, 2), r.stderr
+        if r.returncode == 0:
+            again = tmp_path / "again.toml"
+            again.write_text(r.stdout)
+            assert load(again) == load(p)
 
 
-@settings(FUZZ, max_examples=30)
-@given(case_=mutated(SIM_BASES, ("nudge", "nudge", "nudge", "delete", "set"), 2),
-       sets=st.one_of(st.just([]), st.lists(_set_strings(), max_size=1)))
-def test_rigd_run_processes(case_, sets, tmp_path):
-    """A short run of the mutated simulated rig: completed, stopped on a fault or a trip, or
-    refused; never an internal error (exit 1) or a hang. Only configs that validate to the sim
-    driver run (a mutation must not send a Modbus frame to a host it made up)."""
-    name, raw = case_
-    p = _write(tmp_path, raw)
-    if p is None:
-        return
-    # no NUL: argv cannot carry one; the virtual clock flat out, wall and device as drawn
-    sets = [*(s for s in sets if "\x00" not in s), "loop.speed=0"]
-    try:
-        runs = load(p, sets).driver.kind == "sim"
-    except ConfigError:
-        runs = True  # refused before anything: exit 2
-    if not runs:
-        return
-    r = _process(["--config", str(p), *(a for s in sets for a in ("--set", s)), "--duration",
-                  "0.2", "--no-log", "--rerun", "off", "--json"], tmp_path)
-    assert r.returncode in (0, 2, 3, 4), r.stderr
-    if r.returncode != 2:
-        TALLY["runs"] += 1
-        s = json.loads(r.stdout)
-        assert s["exit_code"] == r.returncode
+class TestRigdRunProcesses:
+    @settings(FUZZ, max_examples=30)
+    @given(case_=mutated(SIM_BASES, ("nudge", "nudge", "nudge", "delete", "set"), 2),
+           sets=st.one_of(st.just([]), st.lists(_set_strings(), max_size=1)))
+    def test_rigd_run_processes(self, case_, sets, tmp_path):
+        """A short run of the mutated simulated rig: completed, stopped on a fault or a trip, or
+        refused; never an internal error (exit 1) or a hang. Only configs that validate to the sim
+        driver run (a mutation must not send a Modbus frame to a host it made up)."""
+        name, raw = case_
+        p = _write(tmp_path, raw)
+        if p is None:
+            return
+        # no NUL: argv cannot carry one; the virtual clock flat out, wall and device as drawn
+        sets = [*(s for s in sets if "\x00" not in s), "loop.speed=0"]
+        try:
+            runs = load(p, sets).driver.kind == "sim"
+        except ConfigError:
+            runs = True  # refused before anything: exit 2
+        if not runs:
+            return
+        r = _process(["--config", str(p), *(a for s in sets for a in ("--set", s)), "--duration",
+                      "0.2", "--no-log", "--rerun", "off", "--json"], tmp_path)
+        assert r.returncode in (0, 2, 3, 4), r.stderr
+        if r.returncode != 2:
+            TALLY["runs"] += 1
+            s = json.loads(r.stdout)
+            assert s["exit_code"] == r.returncode

@@ -12,6 +12,7 @@ from rigd import build
 from rigd.runtime import record
 from rigd.config import ConfigError, load
 from rigd.control import controllers
+from rigd.control.controllers.base import CompiledLaw
 from rigd.control.controllers.pi import PI, PiGains, simc
 from rigd.control.model import TankModel
 
@@ -55,6 +56,19 @@ def test_state_round_trips_and_bad_state_is_refused_by_name(kind):
     c.reset()
     assert c.state() == make(kind)[1].state()
     assert len(c.record()) == len(law.fields(2))
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_every_feedback_law_is_a_compiled_law_and_a_stateless_one_never_adapts(kind):
+    """The law's step calls a CompiledLaw's update() and adapt(), and the supervisor its
+    peak_gain(), as C: every built-in law but the open loop (an open-loop source) is one."""
+    law, c = make(kind)
+    assert isinstance(c, CompiledLaw) == law.feedback
+    if not c.state():  # nothing adaptive: nothing held, no gain for the supervisor's bound
+        c.start([-1.0, 1.0], ZERO, ZERO, ZERO, [1.0, 2.0])
+        run_ticks(c)
+        assert c.adapt(0.01, [12.0, 0.0], [True, True]) is False
+        assert math.isnan(c.peak_gain()) and c.record() == ()
 
 
 @pytest.mark.parametrize("kind", KINDS)

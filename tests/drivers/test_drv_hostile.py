@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from rigd.drivers.base import DriverConnectionError, DriverProtocolError
+from rigd.drivers.base import DriverConnectionError, DriverProtocolError, DriverTimeoutError
 from rigd.drivers.can.config import CanDriverConfig
 from rigd.drivers.can.driver import CanDriver
 from rigd.drivers.emulators import make
@@ -84,6 +84,27 @@ def test_serial_answer_with_junk_status_flags_is_a_protocol_error(tmp_path):
     try:
         d.open()
         with pytest.raises(DriverProtocolError, match="bad status flags"):
+            d.read(0.0)
+    finally:
+        d.close()
+        fw.close()
+
+
+def test_serial_answer_cut_short_as_the_line_goes_quiet_is_a_timeout_not_garbage(tmp_path):
+    """A device that sends the start of its answer and then nothing (slow, starved, or gone
+    mid-frame): each read times out mid-line; that is the link gone quiet (a timeout, the
+    cut frame said), not a garbled frame (a protocol error)."""
+    def answer(f):
+        if f[0] == "I":
+            return protocol.encode("I", f[1], "RIGDAQ", 1, 2, 2)
+        return protocol.encode("D", f[1], "0", 100, 200)[:5]  # no checksum, no newline
+    fw = Firmware(tmp_path / "daq", answer)
+    d = SerialDriver(SerialDriverConfig(port=str(tmp_path / "daq"), retries=1,
+                                        timeout_s=0.2), 2)
+    try:
+        d.open()
+        with pytest.raises(DriverTimeoutError, match=r"2 attempt\(s\); before that: a frame "
+                                                     r"cut short: b'\$D,"):
             d.read(0.0)
     finally:
         d.close()

@@ -21,6 +21,7 @@ import pytest
 from rigd.drivers.emulators.process import EmulatorProcess, hil_config, private_sets, rigd_args
 from rigd.drivers.serial import protocol
 from rigd.errors import EXIT_DRIVER, EXIT_OK, EXIT_USAGE
+from support.procs import reaped, stop
 
 ROOT = Path(__file__).resolve().parents[2]
 CFG = hil_config("firmware")
@@ -98,17 +99,11 @@ def test_burst_of_garbage_is_resynchronised(tmp_path):
     sets = sets_for(tmp_path, "rig.duration_s=60", 'emulator.fault.mode="burst"',
                     "emulator.fault.after_s=1.2")
     with EmulatorProcess(CFG, sets) as emu:
-        p = subprocess.Popen(rigd_args([], CFG, sets) + ["--json"], stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True, cwd=ROOT)
-        try:
+        with reaped(subprocess.Popen(rigd_args([], CFG, sets) + ["--json"], cwd=ROOT, text=True,
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE)) as p:
             burst = emu.wait_for("burst of garbage", 50.0)
             time.sleep(1.0)
-            p.send_signal(signal.SIGINT)
-            out, err = p.communicate(timeout=30)
-        finally:
-            if p.poll() is None:
-                p.kill()
-                p.communicate()
+            out, err = stop(p, signal.SIGINT, 30)
     assert burst is not None, emu.output
     assert p.returncode == EXIT_OK, err
     summary = json.loads(out)

@@ -74,3 +74,50 @@ def test_rk4_is_fourth_order():
 def test_a_third_tank_is_refused():
     with pytest.raises(ValueError, match="1 or 2 tanks"):
         Plant(PlantParams(k_odd=(-0.1,) * 3, k_even=(0.2,) * 3, h0=(1.0,) * 3))
+
+
+def test_a_command_gives_one_value_per_tank():
+    """The plant's state is C doubles: a command short of a value per tank is refused by name,
+    one with more (a device that maps more pump channels) is taken up to its tanks."""
+    plant = Plant(PlantParams(h0=(4.0, 2.0)))
+    with pytest.raises(ValueError, match="1 value\\(s\\) for 2 tank\\(s\\)"):
+        plant.command([1.0])
+    plant.command([3.0, 20.0, 5.0])
+    assert plant.cmd == [3.0, 12.0] and plant.h == [4.0, 2.0] and plant.c == [0.0, 0.0]
+    plant.advance_to(0.5)
+    assert plant.p == [3.0, 12.0] and plant.h[0] != 4.0
+
+
+NOISE = r"""
+import json, random
+from rigd.drivers.sim.plant import Plant, PlantParams
+
+out = {}
+for name, kw in {"noise": dict(noise_std=0.05), "noise, offset": dict(noise_std=0.3,
+                 offset=(0.5, -0.25)), "noise, offset, quant": dict(noise_std=0.2,
+                 offset=(0.1, 0.0), quant=0.05), "one tank": dict(noise_std=0.1, k_odd=(-0.18,),
+                 k_even=(0.19,), h0=(2.0,), offset=(0.0,))}.items():
+    pr = PlantParams(seed=7, **kw)
+    plant, ref = Plant(pr), random.Random(7)  # the sensors' draws, as 34a70f5 took them
+    diff = 0
+    for k in range(1, 20001):
+        t = k * 0.01
+        plant.command([6.0 + (k % 300) * 0.01] * pr.n)
+        plant.advance_to(t)
+        y = [v + ref.gauss(0.0, pr.noise_std) for v in plant.true_output(t)]
+        if any(pr.offset):
+            y = [v + o for v, o in zip(y, pr.offset)]
+        if pr.quant > 0.0:
+            y = [round(v / pr.quant) * pr.quant for v in y]
+        diff += [v.hex() for v in plant.measure(t)] != [v.hex() for v in y]
+    out[name] = diff
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.parametrize("pure", [False, True], ids=["compiled", "pure"])
+def test_the_noisy_sensors_draw_the_baselines_bits(pure, compiled_tick):
+    """measure() with noise (and offset, quantisation) is 34a70f5's formula on the same
+    random.Random draws, to the bit, over 20,000 ticks a case: no reading differs."""
+    assert run_both_ways(NOISE, pure, timeout=120) == {
+        "noise": 0, "noise, offset": 0, "noise, offset, quant": 0, "one tank": 0}

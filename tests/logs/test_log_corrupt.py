@@ -25,8 +25,11 @@ ZSTD, LZ4, NONE = "zstd-2tank-wall", "lz4-1tank-1khz-trip", "none-2tank-wall-nan
 
 
 @pytest.fixture(scope="module")
-def bases(tmp_path_factory):
-    return chaos.make_bases(tmp_path_factory.mktemp("bases"))
+def bases(tmp_path_factory, request):
+    """The clean logs, made once a session: under pytest-xdist in the directory every worker
+    of this session shares (the parent of its own), so the fuzz's blocks judge the same logs."""
+    root = tmp_path_factory.getbasetemp()
+    return chaos.shared_bases(root.parent if hasattr(request.config, "workerinput") else root)
 
 
 @pytest.fixture(scope="module")
@@ -52,20 +55,50 @@ def said(summary, err, path, words):
     return bool(lines) and all(f"{path}: {x}" in err for x in lines)
 
 
-def test_corruption_fuzz_1000_cases(bases, capsys, tmp_path):
-    """0 tracebacks, 0 hangs, 0 silently wrong results over 1,000 corrupt logs (36 commands as
-    real rigd processes); the figures are printed for docs/safety.md. The files of failing cases
-    are kept, beside the real logs they came from."""
-    t0 = time.monotonic()
-    t = chaos.run(1000, 12, seed=1, bases=bases, keep=tmp_path)
-    with capsys.disabled():
-        print("\n" + chaos.report(t, time.monotonic() - t0))
-    assert t.cases == 1000 and set(t.kinds) == set(chaos.KINDS) and t.processes == 36
-    assert (t.tracebacks, t.hangs, t.silently_wrong, t.unclear) == (0, 0, 0, 0), (
-        f"files in {tmp_path}, logs in {next(iter(bases.values())).parent}", t.failures[:5])
-    for outcome in ("replay same as clean", "replay differs, says what was lost",
-                    "replay refused", "recover differs, says what was lost"):
-        assert t.outcomes[outcome] > 0, outcome  # the fuzz reaches every kind of outcome
+BLOCKS = 4  # the fuzz as four tests: case i in block i % 4 (see FuzzBlock)
+
+
+class FuzzBlock:
+    """One of BLOCKS tests that together are the fuzz's 1,000 cases (each case its own seeded
+    generator, so the same corruption in any block) and its 36 rigd processes (the first 12
+    cases, three to a block): tools/test.sh's loadscope gives each class to a worker of its
+    own, so the blocks run side by side. Each prints its figures, and the run prints their sum
+    (tests/conftest.py) for docs/safety.md."""
+
+    block = 0
+
+    def test_corruption_fuzz_1000_cases(self, bases, cleans, capsys, tmp_path):
+        """0 tracebacks, 0 hangs, 0 silently wrong results over this block's corrupt logs; the
+        files of failing cases are kept, beside the real logs they came from."""
+        t = chaos.run(1000, 12, seed=1, bases=bases, cleans=cleans, keep=tmp_path,
+                      block=(self.block, BLOCKS))
+        chaos.TOTAL.add(t.to_dict())
+        with capsys.disabled():
+            print(f"\nlog corruption fuzz, block {self.block} of {BLOCKS}:\n"
+                  + chaos.report(t, t.wall_s))
+        assert t.cases == 1000 // BLOCKS and set(t.kinds) == set(chaos.KINDS)
+        assert t.processes == 36 // BLOCKS
+        assert (t.tracebacks, t.hangs, t.silently_wrong, t.unclear) == (0, 0, 0, 0), (
+            f"files in {tmp_path}, logs in {next(iter(bases.values())).parent}", t.failures[:5])
+        for outcome in ("replay same as clean", "replay differs, says what was lost",
+                        "replay refused", "recover differs, says what was lost"):
+            assert t.outcomes[outcome] > 0, outcome  # the fuzz reaches every kind of outcome
+
+
+class TestFuzzBlock0(FuzzBlock):
+    block = 0
+
+
+class TestFuzzBlock1(FuzzBlock):
+    block = 1
+
+
+class TestFuzzBlock2(FuzzBlock):
+    block = 2
+
+
+class TestFuzzBlock3(FuzzBlock):
+    block = 3
 
 
 def _set(c, name, value):

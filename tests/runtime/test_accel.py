@@ -5,7 +5,10 @@ same, and a stale build is never run."""
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 from rigd import accel
 
@@ -134,3 +137,123 @@ def test_an_extension_is_stale_when_a_module_it_cimports_runs_from_source(tmp_pa
     assert all(accel.up_to_date(n) for n in names)
     exts["rigd.b"].unlink()  # b never built: a, built against it, runs from source too
     assert [accel.up_to_date(n) for n in names] == [False, False, True]
+
+
+def test_a_build_is_reused_only_for_the_file_it_noted_and_the_sources_as_they_are(
+        tmp_path, monkeypatch):
+    """prebuilt() (what the package's build copies instead of compiling) names an extension only
+    if a build noted these very bytes compiled from the sources as they are now: an edit found
+    by content whatever its mtime, a pxd it cimports, $CFLAGS, another file in its place, a
+    note of another module or a corrupt note all make it compile again."""
+    files = {n: tmp_path / f"{n.split('.')[-1]}.py" for n in ("rigd.a", "rigd.b")}
+    for src in files.values():
+        src.write_text("x = 1\n")
+    files["rigd.a"].with_suffix(".pxd").write_text("from rigd.b cimport B\n")
+    callee = files["rigd.b"].with_suffix(".pxd")
+    callee.write_text("cdef class B:\n    pass\n")
+    ext = tmp_path / "a.so"
+    ext.write_bytes(b"compiled a")
+    monkeypatch.setattr(accel, "ROOT", tmp_path)
+    monkeypatch.setattr(accel, "source", lambda name: files[name])
+    monkeypatch.setattr(accel, "extension", lambda name: ext if name == "rigd.a" else None)
+    monkeypatch.delenv("CFLAGS", raising=False)
+    build = tmp_path / "build"
+    assert accel.prebuilt("rigd.a", accel.digest("rigd.a"), build) is None  # never noted
+    accel.record("rigd.a", ext, accel.digest("rigd.a"), build)
+    assert accel.prebuilt("rigd.a", accel.digest("rigd.a"), build) == ext
+    assert accel.prebuilt("rigd.b", accel.digest("rigd.b"), build) is None  # none built
+
+    then = files["rigd.a"].stat().st_mtime
+    files["rigd.a"].write_text("x = 2\n")  # edited, its mtime set back: the content tells
+    os.utime(files["rigd.a"], (then, then))
+    assert accel.prebuilt("rigd.a", accel.digest("rigd.a"), build) is None
+    files["rigd.a"].write_text("x = 1\n")
+    assert accel.prebuilt("rigd.a", accel.digest("rigd.a"), build) == ext  # as it was
+
+    callee.write_text("cdef class B:\n    cdef int n\n")  # the layout it compiled against
+    assert accel.prebuilt("rigd.a", accel.digest("rigd.a"), build) is None
+    callee.write_text("cdef class B:\n    pass\n")
+    monkeypatch.setenv("CFLAGS", "-O0")  # other flags asked for: compiled with them
+    assert accel.prebuilt("rigd.a", accel.digest("rigd.a"), build) is None
+    monkeypatch.delenv("CFLAGS")
+
+    ext.write_bytes(b"compiled a, then replaced")  # not the file the build noted
+    assert accel.prebuilt("rigd.a", accel.digest("rigd.a"), build) is None
+    accel.record("rigd.b", ext, accel.digest("rigd.a"), build)  # these bytes noted as b
+    assert accel.prebuilt("rigd.a", accel.digest("rigd.a"), build) is None
+    for note in (build / "stamps").iterdir():
+        note.write_text("{not json")
+    accel.record("rigd.a", tmp_path / "b.py", accel.digest("rigd.a"), build)  # another file
+    assert accel.prebuilt("rigd.a", accel.digest("rigd.a"), build) is None
+
+
+HOSTILE_NOTES = r'''
+import os, sys
+from pathlib import Path
+from rigd import accel
+tmp = Path(sys.argv[1])
+src, ext, build = tmp / "a.py", tmp / "a.so", tmp / "build"
+src.write_text("x = 1\n")
+ext.write_bytes(b"compiled a")
+accel.ROOT, accel.source = tmp, lambda name: src
+accel.extension = lambda name: ext
+accel.record("rigd.a", ext, accel.digest("rigd.a"), build)
+note = next((build / "stamps").iterdir())
+assert accel.prebuilt("rigd.a", accel.digest("rigd.a"), build) == ext
+outside = tmp / "outside.json"
+outside.write_text("mine")
+for kind in ("fifo", "dev-zero", "huge", "deep", "symlink-out", "fifo-record"):
+    note.unlink()
+    if kind in ("fifo", "fifo-record"):
+        os.mkfifo(note)
+    elif kind == "dev-zero":
+        note.symlink_to("/dev/zero")
+    elif kind == "huge":
+        note.write_text(" " * (8 << 20) + "{}")
+    elif kind == "deep":
+        note.write_text("[" * 100000)
+    else:
+        note.symlink_to(outside)
+    if kind.endswith("record") or kind == "symlink-out":
+        accel.record("rigd.a", ext, accel.digest("rigd.a"), build)  # replaces, never through
+        assert note.is_file() and not note.is_symlink() and outside.read_text() == "mine", kind
+        assert accel.prebuilt("rigd.a", accel.digest("rigd.a"), build) == ext, kind
+    else:
+        assert accel.prebuilt("rigd.a", accel.digest("rigd.a"), build) is None, kind
+    print(kind, "ok", flush=True)
+'''
+
+
+def test_a_note_that_is_a_fifo_dev_zero_huge_deep_or_a_symlink_is_no_note(tmp_path):
+    """The build notes are files anyone with the checkout may have replaced: a FIFO, /dev/zero,
+    an 8 MiB or deeply nested file is no note (compiled again, no hang, no traceback), and
+    a note written over a FIFO or a symlink replaces it, never writing through (a real
+    process, bounded)."""
+    p = subprocess.run([sys.executable, "-c", HOSTILE_NOTES, str(tmp_path)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stdout + p.stderr
+    assert p.stdout.split() == [w for k in ("fifo", "dev-zero", "huge", "deep", "symlink-out",
+                                            "fifo-record") for w in (k, "ok")], p.stdout
+
+
+def test_a_check_reads_each_pxd_once(monkeypatch, compiled_tick):
+    """The finder asks up_to_date at every tick module's import, in every process: the loop's
+    check walks most of the tick's .pxd files, each read once, and not again while unchanged
+    (it read them again per path through the cimports, 210 reads for the 27 modules, ~40 ms
+    of each daemon's start-up)."""
+    from collections import Counter
+
+    reads: Counter = Counter()
+    real = Path.read_text
+
+    def read_text(self, *args, **kwargs):
+        if self.suffix == ".pxd":
+            reads[self] += 1
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(accel, "_PARSED", {})
+    monkeypatch.setattr(Path, "read_text", read_text)
+    assert accel.up_to_date("rigd.runtime.loop")
+    assert len(reads) > 3 and set(reads.values()) == {1}, reads
+    assert all(accel.up_to_date(m) for m in accel.MODULES)  # every module: the rest read once
+    assert set(reads.values()) == {1}, reads

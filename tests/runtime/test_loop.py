@@ -1,13 +1,18 @@
 """The loop's contract: a stop request or a driver fault leaves the pumps at 0 V."""
 
 import math
+import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 
 from rigd import build
 from rigd.config import load
 from rigd.errors import EXIT_DRIVER
+from rigd.runtime.loop import Loop
 from rigd.runtime.record import fields
 
 from rigd.drivers.base import DriverTimeoutError, Reading
@@ -277,3 +282,88 @@ def test_a_reference_that_raises_ends_the_run_with_the_pumps_at_0_v(make_loop):
     assert res.ticks == 301 and last[f.index("u1")] == last[f.index("u2")] == 0.0
     assert math.isnan(last[f.index("yr1")]) and last[f.index("yr2")] == 5.0
     assert loop.driver.plant.cmd == [0.0, 0.0]
+
+
+def test_the_loop_calls_drivers_through_their_base_not_by_name():
+    """The loop calls a CompiledDriver's read/write as C and any other driver as Python: it
+    names no concrete driver, and the sim's is a CompiledDriver and a Driver."""
+    from rigd import accel
+    from rigd.drivers.base import CompiledDriver, Driver
+    from rigd.drivers.sim.config import SimDriverConfig
+    from rigd.drivers.sim.driver import SimDriver
+
+    for suffix in (".py", ".pxd"):
+        assert "drivers.sim" not in accel.source("rigd.runtime.loop").with_suffix(
+            suffix).read_text()
+    sim = SimDriver(SimDriverConfig(), 2)
+    assert isinstance(sim, CompiledDriver) and isinstance(sim, Driver)
+    with pytest.raises(NotImplementedError, match="CompiledDriver.read"):
+        CompiledDriver().read(0.0)
+
+
+CUT_FOLD = """
+import sys
+import rigd.runtime.loop as L
+from rigd.runtime.timing import TickTimes
+
+class Cut(TickTimes):
+    hit = 0
+    def fold(self, j):
+        if j == self.size and not Cut.hit:
+            Cut.hit = 1
+            raise KeyboardInterrupt  # a Ctrl-C inside the full block's fold
+        super().fold(j)
+
+L.TickTimes = Cut
+from rigd.config import load
+from rigd.run import execute
+loop, res = execute(load(None, ["rig.duration_s=100", "log.path='%s'"]), progress=False,
+                    handle_signals=False)
+h = res.histograms()
+print(Cut.hit, res.stop_reason, res.ticks, *{x.n for x in h.values()})
+"""
+
+
+def test_a_ctrl_c_inside_a_full_blocks_fold_ends_at_0_v_with_every_tick_timed(tmp_path):
+    """A library caller's Ctrl-C (KeyboardInterrupt, no signal handlers) that lands inside the
+    fold of a full timing block: the way out folds that block before its safe sample (it had
+    written past the buffer: an IndexError traceback), the run stops by SIGINT, and every tick
+    is in every histogram once. Pure (RIGD_PURE=1): the loop's TickTimes is replaced by one
+    whose first full fold is interrupted."""
+    root = Path(__file__).resolve().parents[2]
+    p = subprocess.run([sys.executable, "-c", CUT_FOLD % (tmp_path / "run.mcap")], cwd=root,
+                       capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "RIGD_PURE": "1", "PYTHONPATH": str(root)})
+    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr[-2000:]
+    hit, *words = p.stdout.split()
+    assert hit == "1" and "SIGINT" in " ".join(words[:-2]), p.stdout
+    ticks, counts = int(words[-2]), int(words[-1])  # one count: every histogram alike
+    assert counts == ticks > 0, p.stdout
+
+
+class _Calls:
+    """A service that counts its calls (EVERY_S, when given: the loop's wall-time gate)."""
+
+    def __init__(self, every_s: float | None = None) -> None:
+        self.calls: list[int] = []
+        if every_s is not None:
+            self.EVERY_S = every_s
+
+    def __call__(self, t: float, ticks: int) -> None:
+        self.calls.append(ticks)
+
+
+@pytest.mark.parametrize("every_s", [None, 3600.0])
+def test_the_service_is_called_every_tenth_of_a_second_of_rig_time_and_no_more_often_than_it_asks(
+        make_loop, every_s):
+    """Every 0.1 s of rig time (10 ticks at 100 Hz); a service with EVERY_S = 1 h is called at
+    the first tick only, in a virtual-clock run of seconds of wall time, and has its t and
+    ticks set in between."""
+    cfg = load("config/sim.toml", ["rig.duration_s=20", "log.enabled=false"])
+    svc = _Calls(every_s)
+    parts = make_loop(cfg).parts
+    res = Loop(parts, service=svc).run()
+    assert res.exit_code == 0 and res.ticks > 2000
+    assert svc.calls == ([1] if every_s else list(range(1, res.ticks + 1, 10))), svc.calls[:5]
+    if every_s:  # not called, but its t and ticks kept current (a reload's events read them)
+        assert svc.ticks == res.ticks and svc.t == pytest.approx(20.0)

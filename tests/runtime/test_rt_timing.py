@@ -15,6 +15,7 @@ from rigd.runtime.record import fields
 from rigd.summary import render, summarise
 from rigd.runtime.timing import HIST_EDGES_US, PHASES, Histogram, TickTimes
 
+from conftest import run_both_ways
 from support.fakes import FakeTime, Keep, StallingDriver
 
 
@@ -49,22 +50,118 @@ def test_tick_times_fold_partial_blocks_and_keep_columns_apart():
     assert tt.hist["lateness"].max_us == 9.0 and tt.hist["sink"].max_us == 9.005
 
 
+def _numpy_figures(ns: np.ndarray) -> tuple:
+    """What numpy made of a column before the fold was rigd's own loop (34a70f5..1fff05b): its
+    count, bucket counts, max and np.sum, the figures the fold must still give to the bit."""
+    us = np.maximum(ns, 0) * 1e-3
+    b = (np.log(np.maximum(us, 0.1) / 0.1) * (120 / np.log(10.0))).astype(np.int64) + 1
+    b[us < 0.1] = 0
+    counts = np.bincount(np.minimum(b, len(Histogram().counts) - 1),
+                         minlength=len(Histogram().counts))
+    return len(ns), counts.tolist(), float(us.max()), float(us.sum()).hex()
+
+
+def _fold_is_add_ns(block: np.ndarray, case) -> None:
+    """The loop's fold of block, replay's add_ns of each column alone and numpy's figures of
+    that column agree: the same counts, maxima and sums to the last bit (numpy's pairwise sum
+    of each column alone)."""
+    tt = TickTimes(block=1024)
+    tt.buf[:block.size] = tt.buf.__class__("q", block.ravel().tolist())
+    tt.fold(block.size)
+    for c, name in enumerate(TickTimes.NAMES):
+        h = Histogram()
+        h.add_ns(block[:, c])  # a strided view, as replay may hand it
+        got = tt.hist[name]
+        assert (got.n, got.counts, got.max_us) == (h.n, h.counts, h.max_us), (case, name)
+        assert got.total_us.hex() == h.total_us.hex(), (case, name)
+        assert (h.n, h.counts, h.max_us, h.total_us.hex()) == _numpy_figures(block[:, c]), \
+            (case, name)
+
+
+def test_add_ns_takes_a_read_only_column_as_a_log_gives_it():
+    block = np.random.default_rng(3).integers(-50, 10**6, size=(300, 6), dtype=np.int64)
+    block.flags.writeable = False
+    h = Histogram()
+    h.add_ns(block[:, 2])
+    assert (h.n, h.counts, h.max_us, h.total_us.hex()) == _numpy_figures(block[:, 2])
+
+
+def test_add_ns_refuses_what_is_not_one_row_of_8_byte_integers():
+    with pytest.raises(TypeError, match="8-byte signed integers, got 1 dimension.s. of format 'd'"):
+        Histogram().add_ns(np.zeros(4))
+    with pytest.raises(TypeError, match="got 2 dimension"):
+        Histogram().add_ns(np.zeros((5, 2), dtype=np.int64))
+
+
+def test_the_folds_guards_hold_in_both_builds():
+    """What the compiled loop indexes unchecked is checked first: a fold past the buffer
+    stops at its end, fewer than a row folds nothing, bucket counts of the wrong length are
+    refused."""
+    tt = TickTimes(block=4)
+    tt.buf[:] = tt.buf.__class__("q", range(1000, 1000 + tt.size))
+    tt.fold(3)
+    assert all(h.n == 0 for h in tt.hist.values())
+    tt.fold(10 * tt.size)
+    assert all(h.n == 4 for h in tt.hist.values())
+    with pytest.raises(ValueError, match="bucket counts, got 3"):
+        Histogram().merge(1, 1.0, 1.0, tt.buf.__class__("q", [1, 0, 0]))
+
+
+BUILDS_FIGURES = """
+import json, numpy as np, rigd.runtime.timing as T
+def numpy_figures(ns):  # as _numpy_figures in tests/runtime/test_rt_timing.py
+    us = np.maximum(ns, 0) * 1e-3
+    b = (np.log(np.maximum(us, 0.1) / 0.1) * (120 / np.log(10.0))).astype(np.int64) + 1
+    b[us < 0.1] = 0
+    nb = len(T.Histogram().counts)
+    return [len(ns), np.bincount(np.minimum(b, nb - 1), minlength=nb).tolist(),
+            float(us.max()), float(us.sum()).hex()]
+rng, bad = np.random.default_rng(5), []
+for rows in (1, 7, 8, 9, 129, 1000, 1024):
+    block = rng.integers(-50, 10**8, size=(rows, T.TickTimes.COLS), dtype=np.int64)
+    block[:, 0] = 0  # a virtual clock's lateness: all in bucket 0
+    tt = T.TickTimes(block=1024)
+    tt.buf[:block.size] = tt.buf.__class__("q", block.ravel().tolist())
+    tt.fold(block.size)
+    for c, name in enumerate(T.TickTimes.NAMES):
+        h, f = T.Histogram(), tt.hist[name]
+        h.add_ns(block[:, c])
+        want = numpy_figures(block[:, c])
+        for got in ([h.n, h.counts, h.max_us, h.total_us.hex()],
+                    [f.n, f.counts, f.max_us, f.total_us.hex()]):
+            if got != want:
+                bad.append([rows, name])
+print(json.dumps({"file": T.__file__, "bad": bad}))
+"""
+
+
+@pytest.mark.parametrize("pure", [False, True], ids=["compiled", "pure"])
+def test_both_builds_fold_to_numpys_figures(pure):
+    """The pure build's numpy fold and the compiled C loop, each in its own interpreter, give
+    numpy's figures (this module's other tests run the build pytest imported)."""
+    got = run_both_ways(BUILDS_FIGURES, pure, timeout=120)
+    assert got["file"].endswith(".py" if pure else ".so") and got["bad"] == [], got
+
+
 def test_tick_times_fold_is_bit_identical_to_add_ns_per_column():
-    """The loop folds every column at once; replay takes each column with add_ns: the same
-    counts, maxima and sums to the last bit (numpy's pairwise sum of each column alone)."""
+    """The loop folds every column at once; replay takes each column with add_ns."""
     rng = np.random.default_rng(7)
-    for rows in (1, 7, 8, 9, 127, 128, 129, 513, 1024):
+    for rows in (1, 7, 8, 9, 15, 16, 17, 127, 128, 129, 136, 255, 257, 513, 1000, 1024):
         for scale in (10**3, 10**5, 10**9):
             block = rng.integers(-50, scale, size=(rows, TickTimes.COLS), dtype=np.int64)
-            tt = TickTimes(block=1024)
-            tt.buf[:block.size] = tt.buf.__class__("q", block.ravel().tolist())
-            tt.fold(block.size)
-            for c, name in enumerate(TickTimes.NAMES):
-                h = Histogram()
-                h.add_ns(block[:, c].copy())
-                got = tt.hist[name]
-                assert (got.n, got.counts, got.max_us) == (h.n, h.counts, h.max_us), name
-                assert got.total_us.hex() == h.total_us.hex(), (rows, scale, name)
+            _fold_is_add_ns(block, (rows, scale))
+
+
+def test_tick_times_fold_of_columns_under_a_tenth_of_a_us_is_add_ns_too():
+    """A column all under 0.1 us (a virtual clock's lateness, the sink column without sinks)
+    skips the log: its counts, max and sum are still add_ns's, beside live columns."""
+    rng = np.random.default_rng(11)
+    for rows in (1, 9, 129, 1024):
+        for dead in ((0, 5), (0, 1, 2, 3, 4, 5), (3,)):
+            block = rng.integers(-50, 10**6, size=(rows, TickTimes.COLS), dtype=np.int64)
+            for c in dead:
+                block[:, c] = rng.integers(-50, 100, size=rows) if c % 2 else 0
+            _fold_is_add_ns(block, (rows, dead))
 
 
 def test_coarse_histogram_bins_sum_to_the_count():

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from support.logs import wait_for_samples
+from support.procs import reaped
 
 from rigd import cli
 from rigd.config import load
@@ -69,14 +70,11 @@ def test_killed_log_writer(policy, code, tmp_path):
         [sys.executable, "-m", "rigd", "run", "--set", "loop.clock=wall", "--duration", "12",
          "--set", f"safety.on_log_failure={policy}", "--log", str(tmp_path / "r.mcap"),
          "--json"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
+    with reaped(p):
         w = _writer_pid(p.pid)
         wait_for_samples(tmp_path / "r.mcap", 10, p)  # the loop ticks (not a fixed sleep)
         os.kill(w, signal.SIGKILL)
         out, err = p.communicate(timeout=60)
-    finally:
-        if p.poll() is None:
-            p.kill()
     assert p.returncode == code, err
     s = json.loads(out)
     codes = [e["code"] for e in s["events"]]
@@ -94,14 +92,10 @@ def test_a_stop_to_the_daemons_group_at_once_leaves_a_whole_log(tmp_path):
         [sys.executable, "-m", "rigd", "run", "--set", "loop.clock=wall", "--duration", "30",
          "--log", str(log), "--json"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         text=True, start_new_session=True)
-    try:
+    with reaped(p, group=True):
         _writer_pid(p.pid)
         os.killpg(p.pid, signal.SIGTERM)
         out, err = p.communicate(timeout=60)
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.communicate()
     assert p.returncode == 0, err
     assert "Traceback" not in err
     from rigd.logs.parts import read_log

@@ -1,6 +1,8 @@
-"""rigd as a lab installs it: a wheel built from the checkout (the build compiles the tick),
-installed with pip into /opt/rigd as docs/service.md says, run from outside any checkout with
-the compiled tick, and the systemd unit verified as shipped against that install.
+"""rigd as a lab installs it: a wheel built from the checkout (the build copies set-up's
+compiled tick where it was compiled from the sources as they are, and compiles any other
+module: a stale extension never enters the wheel), installed with pip into /opt/rigd as
+docs/service.md says, run from outside any checkout with the compiled tick, and the systemd
+unit verified as shipped against that install.
 
 /opt is a private tmpfs in a mount namespace of the test's own (`unshare --mount`, as root), so
 the test touches nothing of the machine's. The wheel is installed without its dependencies,
@@ -34,25 +36,54 @@ def _tracked_tree(dst: Path) -> None:
             shutil.copy2(src, dst / f)
 
 
-@pytest.fixture(scope="module")
-def wheel(tmp_path_factory) -> Path:
+def _built_tick(dst: Path) -> None:
+    """The checkout's compiled tick as set-up left it: the extensions beside their sources and
+    build/stamps, the notes of what each was compiled from (rigd/accel.py prebuilt())."""
+    from rigd import accel
+
+    for name in accel.MODULES:
+        ext = accel.extension(name)
+        if ext is not None:
+            shutil.copy2(ext, dst / ext.relative_to(ROOT))
+    if (ROOT / "build" / "stamps").is_dir():
+        shutil.copytree(ROOT / "build" / "stamps", dst / "build" / "stamps")
+
+
+def _build_wheel(src: Path, out: Path) -> Path:
+    """pip's wheel of the tree at `src` (the build compiles the tick: setup.py)."""
+    p = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(out),
+                        str(src)], capture_output=True, text=True, timeout=1800)
+    assert p.returncode == 0, p.stderr[-3000:]
+    (whl,) = out.glob("rigd-*.whl")
+    return whl
+
+
+def _tree(tmp_path_factory, name: str) -> Path:
     if shutil.which("git") is None or shutil.which("unshare") is None:
         pytest.fail("git and unshare (util-linux) are needed to build and install the wheel")
     if os.geteuid() != 0:
         pytest.skip("the install into a private /opt needs root (a mount namespace)")
-    src = tmp_path_factory.mktemp("src")
+    src = tmp_path_factory.mktemp(name)
     _tracked_tree(src)
-    if (ROOT / "build" / "cython").is_dir():  # the checkout's Cython output, newer than its
-        shutil.copytree(ROOT / "build" / "cython", src / "build" / "cython")  # sources: reused
-    out = tmp_path_factory.mktemp("wheel")
-    # -O0: what is tested is that the build compiles and installs the tick, not how fast the
-    # compiler's output runs (25 modules at -O3 took 3 min of the suite's 2 cores)
-    env = {**os.environ, "CFLAGS": "-O0 -g0"}
-    p = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(out),
-                        str(src)], capture_output=True, text=True, timeout=1800, env=env)
-    assert p.returncode == 0, p.stderr[-3000:]
-    (whl,) = out.glob("rigd-*.whl")
-    return whl
+    _built_tick(src)
+    return src
+
+
+def _stem(mod: str) -> str:
+    """Module `mod`'s path in the wheel, without a suffix."""
+    return mod.replace(".", "/")
+
+
+def _member(mod: str) -> str:
+    """Module `mod`'s extension in the wheel."""
+    return _stem(mod) + sysconfig.get_config_var("EXT_SUFFIX")
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    """The wheel of the checkout as it is (set-up's compiled tick copied where its sources are
+    the ones set-up compiled, the others compiled: setup.py)."""
+    return _build_wheel(_tree(tmp_path_factory, "src"), tmp_path_factory.mktemp("wheel"))
 
 
 def test_the_wheel_holds_the_compiled_tick(wheel):
@@ -61,11 +92,48 @@ def test_the_wheel_holds_the_compiled_tick(wheel):
     from rigd import accel
 
     names = zipfile.ZipFile(wheel).namelist()
-    suffix = sysconfig.get_config_var("EXT_SUFFIX")
     for mod in accel.MODULES:
-        path = mod.replace("rigd.drivers.", "rigd/drivers/").replace(".", "/")
-        assert f"{path}{suffix}" in names, f"{mod} is not compiled in the wheel"
-        assert f"{path}.py" in names  # the source beside it: RIGD_PURE=1 still works
+        assert _member(mod) in names, f"{mod} is not compiled in the wheel"
+        assert f"{_stem(mod)}.py" in names  # the source beside it: RIGD_PURE=1 still works
+
+
+def test_a_stale_extension_is_compiled_again_and_the_others_are_set_ups(
+        tmp_path_factory, tmp_path, compiled_tick):
+    """No stale extension enters a wheel: the estimator's source edited after set-up compiled it
+    (its mtime set back before the extension's: only the content tells) and open_loop's
+    extension not the file set-up compiled (no build noted these bytes) are compiled again from
+    the sources; every other module in the wheel is set-up's extension, byte for byte."""
+    import zipfile
+
+    from rigd import accel
+
+    src = _tree(tmp_path_factory, "stale")
+    edited, replaced = "rigd.control.estimator", "rigd.control.controllers.open_loop"
+    py = src / accel.source(edited).relative_to(ROOT)
+    py.write_text(py.read_text() + "\nSTALE_PROBE = 26  # after the build\n")
+    then = (src / accel.extension(edited).relative_to(ROOT)).stat().st_mtime - 60
+    os.utime(py, (then, then))
+    with open(src / accel.extension(replaced).relative_to(ROOT), "ab") as f:
+        f.write(b"\0")
+    whl = _build_wheel(src, tmp_path_factory.mktemp("stale-wheel"))
+    with zipfile.ZipFile(whl) as z:
+        z.extractall(tmp_path / "w")
+        for mod in accel.MODULES:
+            ours = (src / accel.extension(mod).relative_to(ROOT)).read_bytes()
+            same = z.read(_member(mod)) == ours
+            how = "copied though stale" if same else "compiled again, not set-up's file"
+            assert same == (mod not in (edited, replaced)), (
+                f"{mod}: {how} (tools/setup.sh notes what it compiled in build/stamps)")
+    probe = (f"import json, {edited} as e, {replaced} as o; "
+             "print(json.dumps([e.__file__, e.STALE_PROBE, o.__file__]))")
+    env = {**os.environ, "RIGD_PURE": "0", "PYTHONPATH": str(tmp_path / "w")}  # the wheel's rigd
+    p = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=120, env=env)
+    assert p.returncode == 0, p.stderr[-3000:]
+    e_file, e_probe, o_file = json.loads(p.stdout)
+    assert e_probe == 26  # the edited source is what the wheel's extension was compiled from
+    assert e_file == str(tmp_path / "w" / _member(edited)), e_file
+    assert o_file == str(tmp_path / "w" / _member(replaced)), o_file
 
 
 def test_installed_in_opt_it_runs_compiled_and_the_unit_verifies_as_shipped(wheel, tmp_path):

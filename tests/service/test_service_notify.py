@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from support.fakes import plugin_dist
+from support.procs import reaped
 
 ROOT = Path(__file__).resolve().parents[2]
 STALL_AT_S = 3.0
@@ -117,26 +118,23 @@ def test_notify_ready_watchdog_status_stopping_and_a_stalled_loop(tmp_path, watc
            "--set", f"driver.at_s={STALL_AT_S}", "--set", f"driver.stall_s={stall_s}",
            "--set", f"safety.watchdog_s={watchdog_s}", "--log", str(tmp_path / "run.mcap")]
     interrupted = stall_s > watchdog_s
-    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)
     try:
-        assert lis.wait_for("READY=1", 60), "no READY=1"
-        deadline = time.monotonic() + 60
-        while not stall_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert stall_file.exists(), "the driver never stalled"
-        if not interrupted:
-            while len(json.loads(stall_file.read_text())) < 2 and time.monotonic() < deadline:
+        with reaped(subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, text=True)) as p:
+            assert lis.wait_for("READY=1", 60), "no READY=1"
+            deadline = time.monotonic() + 60
+            while not stall_file.exists() and time.monotonic() < deadline:
                 time.sleep(0.05)
-            n = len(lis.got)
-            assert lis.wait_for("WATCHDOG=1", 30, after=n), "no WATCHDOG=1 after the stall"
-            time.sleep(1.0)
-            p.send_signal(signal.SIGTERM)
-        out, err = p.communicate(timeout=60)
+            assert stall_file.exists(), "the driver never stalled"
+            if not interrupted:
+                while len(json.loads(stall_file.read_text())) < 2 and time.monotonic() < deadline:
+                    time.sleep(0.05)
+                n = len(lis.got)
+                assert lis.wait_for("WATCHDOG=1", 30, after=n), "no WATCHDOG=1 after the stall"
+                time.sleep(1.0)
+                p.send_signal(signal.SIGTERM)
+            out, err = p.communicate(timeout=60)
     finally:
-        if p.poll() is None:
-            p.kill()
-            p.communicate()
         lis.stop = True
         lis.join(2)
     summary = json.loads(out)

@@ -68,7 +68,9 @@ def test_sighup_applies_live_keys_refuses_the_rest_and_survives_a_bad_file(tmp_p
         text = cfg.read_text().replace('clock = "wall"', 'clock = "wall"\nrate_hz = 50.0')
         cfg.write_text(text)
         p.send_signal(signal.SIGHUP)
-        assert wait_for(rrd.exists, 60), "the new Rerun mode never started"
+        if not wait_for(rrd.exists, 60):
+            p.kill()
+            raise AssertionError(f"the new Rerun mode never started:\n{p.communicate()[1][-3000:]}")
         time.sleep(3.0)
         cfg.write_text(text.replace("C = 1.3", "C = -5"))  # invalid: C > 0
         p.send_signal(signal.SIGHUP)

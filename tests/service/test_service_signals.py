@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from rigd.logs.parts import read_log
+from support.procs import reaped, stop
 
 ROOT = Path(__file__).resolve().parents[2]
 RIGD = [sys.executable, "-m", "rigd"]
@@ -69,7 +70,7 @@ def test_the_summary_so_far_through_the_api_and_on_sigusr2(tmp_path):
     with open(err_path, "w") as err:
         p = subprocess.Popen(_argv(tmp_path, "--json"), cwd=ROOT, env=env,
                              stdout=subprocess.PIPE, stderr=err, text=True)
-    try:
+    with reaped(p):
         assert _until(lambda: (_status(env, p.pid) or {"t": 0})["t"] > 2.0), "never ran 2 s"
         r = _ctl(env, "--pid", str(p.pid), "--json", "summary")
         assert r.returncode == 0, r.stderr
@@ -82,12 +83,7 @@ def test_the_summary_so_far_through_the_api_and_on_sigusr2(tmp_path):
         assert _until(lambda: "running (t = " in err_path.read_text()), err_path.read_text()
         time.sleep(0.5)
         assert p.poll() is None and _status(env, p.pid)["state"] == "running"
-        p.send_signal(signal.SIGTERM)
-        out, _ = p.communicate(timeout=60)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.communicate()
+        out, _ = stop(p, signal.SIGTERM)
     assert p.returncode == 0, err_path.read_text()[-2000:]
     final = json.loads(out)
     assert final["stop_reason"] == "stopped by SIGTERM"

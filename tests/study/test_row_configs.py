@@ -25,7 +25,7 @@ def test_each_row_config_equals_the_file_loaded_with_its_sets():
     got = _py(f"""
         import json
         from rigd.config import load, loads
-        from rigd.config import loader
+        from rigd.config import compose, loader
         from rigd.study import plan
         st = plan.load({str(STUDY)!r}, check_rows=False)
         rows = st.rows[:12] + st.rows[:2]  # the first two again: from what is kept
@@ -36,6 +36,7 @@ def test_each_row_config_equals_the_file_loaded_with_its_sets():
         for r in rows:  # from the file: compose.read, no text kept
             disk.append(load(st.base_path, list(r.sets)).model_dump_json())
             loader._parse_set.cache_clear()
+            compose._parsed.cache_clear()
         print(json.dumps({{"kept": kept, "disk": disk, "kinds": [r.cell["controller.kind"]
                                                               for r in rows]}}))
     """)

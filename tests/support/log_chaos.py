@@ -36,6 +36,7 @@ import contextlib
 import io
 import json
 import random
+import shutil
 import signal
 import struct
 import subprocess
@@ -44,7 +45,7 @@ import tempfile
 import time
 import zlib
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -83,6 +84,24 @@ def make_bases(directory: Path) -> dict[str, Path]:
     return {name: path for name, (path, _) in procs.items()}
 
 
+def shared_bases(directory: Path) -> dict[str, Path]:
+    """make_bases once for every process that asks with this directory (pytest-xdist's
+    workers: one set of clean logs a session, made by the first to ask, under an flock; the
+    logs are only ever read)."""
+    import fcntl
+
+    directory.mkdir(parents=True, exist_ok=True)
+    logs, done = directory / "log-chaos-bases", directory / "log-chaos-bases.done"
+    with open(directory / "log-chaos-bases.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.exists():
+            shutil.rmtree(logs, ignore_errors=True)  # what a failed first attempt left
+            logs.mkdir()
+            make_bases(logs)
+            done.touch()
+    return {name: logs / f"{name}.mcap" for name in BASES}
+
+
 @dataclass
 class Clean:
     """A clean log: its bytes, record map and what each command makes of it."""
@@ -99,6 +118,7 @@ class Clean:
     events: Counter
     replay: dict
     identify: dict | None
+    sample_chunks: list[int] = field(default_factory=list)  # chunks holding samples (by k)
 
 
 def clean(path: Path) -> Clean:
@@ -136,6 +156,8 @@ def clean(path: Path) -> Clean:
     offs = {n: 9 + 22 + 4 + o for n, o in zip(lay.names, lay.offsets)}
     c = Clean(path, data, records, chunks, comp, sample_ch, 9 + 22 + 4 + lay.size, offs, rows,
               events, {}, None)
+    c.sample_chunks = [k for k, (i, _) in enumerate(chunks)
+                       if _sample_offsets(c, _chunk(data, *records[i][1:])[2])]
     code, out, err = run_cli(["replay", str(path), "--json"])
     assert code == 0 and not json.loads(out)["log_losses"], err
     c.replay = json.loads(out)
@@ -192,12 +214,8 @@ def _sample_offsets(c: Clean, recs: bytes) -> list[int]:
 
 
 def _sample_chunks(c: Clean) -> list[int]:
-    out = []
-    for k, (i, _) in enumerate(c.chunks):
-        _, s, e = c.records[i]
-        if _sample_offsets(c, _chunk(c.data, s, e)[2]):
-            out.append(k)
-    return out
+    """The chunks (by k) that hold samples: found once, in clean(), not per case."""
+    return c.sample_chunks
 
 
 def _rewrite_chunk(c: Clean, rng: random.Random, edit, crc_mode: str) -> tuple[bytes, str]:
@@ -407,6 +425,7 @@ class Tally:
     outcomes: Counter = field(default_factory=Counter)  # same / reported / refused
     kinds: Counter = field(default_factory=Counter)
     failures: list[str] = field(default_factory=list)
+    wall_s: float = 0.0
 
     def bad(self) -> int:
         return self.tracebacks + self.hangs + self.unclear + self.silently_wrong
@@ -414,6 +433,23 @@ class Tally:
     def fail(self, what: str, case: str, detail: str) -> None:
         setattr(self, what, getattr(self, what) + 1)
         self.failures.append(f"{what}: {case}: {detail[-1500:]}")
+
+    def to_dict(self) -> dict:
+        """Plain types, as an xdist worker hands them to the controller."""
+        return {f.name: dict(v) if isinstance(v, Counter) else v
+                for f in fields(self) for v in [getattr(self, f.name)]}
+
+    def add(self, other: dict) -> None:
+        """Sum another tally's to_dict() into this one (the blocks of one fuzz)."""
+        for name, v in other.items():
+            mine = getattr(self, name)
+            if isinstance(mine, Counter):
+                mine.update(v)
+            else:
+                setattr(self, name, mine + v)
+
+
+TOTAL = Tally()  # the blocks this process ran, summed (tests/conftest.py prints them)
 
 
 def _said(err: str, path: str, losses: list[str]) -> bool:
@@ -535,18 +571,23 @@ def cases(n: int, seed: int, kinds: list[str]) -> list[tuple[int, str, str]]:
 
 def run(n_cases: int = 1200, n_procs: int = 12, seed: int = 1, only: list[str] | None = None,
         keep: Path | None = None, bases: dict[str, Path] | None = None,
-        case: int | None = None) -> Tally:
+        case: int | None = None, cleans: dict[str, Clean] | None = None,
+        block: tuple[int, int] = (0, 1)) -> Tally:
     """The fuzz: n_cases corrupt logs in process, the first n_procs of them also through real
-    rigd processes."""
+    rigd processes. block (b, n): only the cases i with i % n == b, so n runs of it (one per
+    test, spread over pytest-xdist's workers) make the same n_cases cases; each case is its
+    own seeded generator, so it is the same corruption in any block."""
     kinds = only or list(KINDS)
     t = Tally()
+    t0 = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="rigd-chaos-") as d:
         tmp = Path(d)
         bases = bases or make_bases(tmp)
-        cleans = {name: clean(p) for name, p in bases.items()}
+        cleans = cleans or {name: clean(p) for name, p in bases.items()}
         todo = cases(n_cases if case is None else case + 1, seed, kinds)
         if case is not None:
             todo = todo[case:]
+        todo = [x for x in todo if x[0] % block[1] == block[0]]
         for i, base, kind in todo:
             rng = random.Random(f"{seed}-{i}")
             data, what = KINDS[kind](cleans[base], rng)
@@ -568,12 +609,14 @@ def run(n_cases: int = 1200, n_procs: int = 12, seed: int = 1, only: list[str] |
                     if not (keep / p.name).exists():
                         (keep / p.name).write_bytes(p.read_bytes())
             path.unlink(missing_ok=True)
+    t.wall_s = time.monotonic() - t0
     return t
 
 
 def report(t: Tally, wall_s: float) -> str:
+    kinds = ", ".join(f"{k} {t.kinds[k]}" for k in KINDS if k in t.kinds)
     rows = [("corrupt logs (cases)", f"{t.cases:,} from {len(BASES)} real logs, {len(t.kinds)} "
-             f"kinds of corruption ({', '.join(f'{k} {v}' for k, v in t.kinds.items())})"),
+             f"kinds of corruption ({kinds})"),
             ("commands run", f"{t.commands:,} (replay, recover, identify; {t.processes} of "
              f"them as rigd processes)"),
             ("tracebacks", f"{t.tracebacks}"), ("hangs", f"{t.hangs} (bound {HANG_S:g} s)"),

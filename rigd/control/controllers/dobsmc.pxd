@@ -1,20 +1,27 @@
 # The compiled fixed-gain laws' fields (Cython reads this beside dobsmc.py; pure Python ignores
 # it). The names are dobsmc.py's __slots__, held equal by tests/runtime/test_compiled.py.
 
-from rigd.control.controllers.base cimport NoAdaptation, equivalent_one, sign
+from rigd.control.controllers.base cimport CompiledLaw, equivalent_one, sign
 
-cdef class _Switching(NoAdaptation):
-    cdef public object g, gains, sigma
+cdef class _FixedGain(CompiledLaw):  # no fields: the fixed-gain half, called as C
+    cpdef bint adapt(self, double dt, object u, object saturated) except? -1
+    cpdef double peak_gain(self) except? -1.0
+
+cdef class _Switching(_FixedGain):
+    cdef public object g, gains
+    cdef public list sigma  # a list: its items read and set as C
     cdef public double c, omega
-    cdef object _u
+    cdef list _u  # update()'s output, refilled
 
 cdef class DOBSMC35(_Switching):
-    pass
+    cpdef list update(self, object e, object F, object dhat_dot, object yr_dot, double t_c)
 
-cdef class DOBSMC36(NoAdaptation):
-    cdef public object g, gains, s0, sigma
+cdef class DOBSMC36(_FixedGain):
+    cdef public object g, gains
+    cdef public list s0, sigma  # lists: their items read and set as C
     cdef public double c, omega1, omega2, lam
-    cdef object _u
+    cdef list _u  # update()'s output, refilled
+    cpdef list update(self, object e, object F, object dhat_dot, object yr_dot, double t_c)
 
 cdef class NDOSMC(_Switching):
-    pass
+    cpdef list update(self, object e, object F, object dhat_dot, object yr_dot, double t_c)

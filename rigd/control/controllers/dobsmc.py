@@ -3,13 +3,18 @@ NDO-SMC [27] (C1)-(C5)."""
 
 from __future__ import annotations
 
+import math
+from typing import Mapping, Sequence
+
 import cython
 from cython.cimports.libc.math import exp  # math's in Python, C's when compiled (accel.py)
 from pydantic import ConfigDict, Field
 
 from ..bounds import GAIN, GAIN_MIN
 from ..params import Params
-from .base import Law, NoAdaptation, equivalent_one, sign
+from .base import CompiledLaw, Law, checked_state, equivalent_one, sign
+
+NAN = cython.declare(cython.double, math.nan)  # a C double when compiled
 
 
 class Dobsmc35Gains(Params):
@@ -38,8 +43,40 @@ class NdosmcGains(Params):
     omega: float = Field(10.25, ge=GAIN_MIN, le=GAIN)
 
 
+@cython.cclass  # compiled (rigd/accel.py): an extension type the law's step calls as C
+class _FixedGain(CompiledLaw):
+    """The fixed-gain laws' stateless half of the protocol, base.NoAdaptation's: no adaptive
+    state, nothing recorded. Written again here because an extension type has one extension
+    base, and these laws' is CompiledLaw, so that the law's step calls their update() and
+    adapt(), and the supervisor their peak_gain(), as C (dobsmc.pxd)."""
+
+    __slots__ = ()
+
+    def start(self, e: list[float], F: list[float], dhat_dot: list[float],
+              yr_dot: list[float], u: list[float]) -> None:
+        return None
+
+    def adapt(self, dt: float, u: Sequence[float], saturated: Sequence[bool]) -> bool:
+        return False
+
+    def record(self) -> tuple[float, ...]:
+        return ()
+
+    def state(self) -> dict[str, list[float]]:
+        return {}
+
+    def restore(self, state: Mapping[str, Sequence[float]]) -> None:
+        checked_state(self.kind, {}, state, {})
+
+    def reset(self) -> None:
+        return None
+
+    def peak_gain(self) -> float:
+        return NAN
+
+
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its fields C (dobsmc.pxd)
-class _Switching(NoAdaptation):
+class _Switching(_FixedGain):
     """The constructor and gains of the one-omega switching laws, DOB-SMC [35], NDO-SMC [27].
     sigma and the output u are buffers of n values, refilled by every update()."""
 
@@ -64,14 +101,14 @@ class DOBSMC35(_Switching):
 
     kind = "dobsmc35"
 
-    def update(self, e: list[float], F: list[float], dhat_dot: list[float],
-               yr_dot: list[float], t_c: float) -> list[float]:
-        c: float; s: float; dd: float; gi: float  # C doubles when compiled
-        i: cython.Py_ssize_t  # a C index
+    def update(self, e: Sequence[float], F: Sequence[float], dhat_dot: Sequence[float],
+               yr_dot: Sequence[float], t_c: float) -> list[float]:
+        c: float; s: float; ei: float; dd: float; gi: float  # C doubles when compiled: each
+        i: cython.Py_ssize_t  # item read into one before its arithmetic; a C index
         c, g, sigma, u = self.c, self.g, self.sigma, self._u
         for i in range(len(u)):
-            dd, gi = dhat_dot[i], g[i]
-            s = c * e[i] + c * dd  # (A1)
+            ei, dd, gi = e[i], dhat_dot[i], g[i]
+            s = c * ei + c * dd  # (A1)
             sigma[i] = s
             u[i] = equivalent_one(gi, F[i], dd, yr_dot[i]) \
                 - self.omega * sign(s) / (c * gi)  # (A5)
@@ -79,7 +116,7 @@ class DOBSMC35(_Switching):
 
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its fields C (dobsmc.pxd)
-class DOBSMC36(NoAdaptation):
+class DOBSMC36(_FixedGain):
     """s = C e + C dhat_dot, s' = s - s(0) exp(-lambda t) (B1) with s(0) at the control start;
     u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + lambda s(0) exp(-lambda t) + omega1 s'
     + omega2 sign(s')] (B6). sigma logged is s'; it, s(0) and u are buffers of n values."""
@@ -105,21 +142,23 @@ class DOBSMC36(NoAdaptation):
     def start(self, e: list[float], F: list[float], dhat_dot: list[float],
               yr_dot: list[float], u: list[float]) -> None:
         """s(0) of s = C e + C dhat_dot (B1). Not bumpless: (B6) is fixed by s and s(0)."""
-        c: float  # a C double when compiled
+        c: float; ei: float; dd: float  # C doubles when compiled
         i: cython.Py_ssize_t
         c, s0 = self.c, self.s0
         for i in range(len(s0)):
-            s0[i] = c * e[i] + c * dhat_dot[i]
+            ei, dd = e[i], dhat_dot[i]
+            s0[i] = c * ei + c * dd
 
-    def update(self, e: list[float], F: list[float], dhat_dot: list[float],
-               yr_dot: list[float], t_c: float) -> list[float]:
-        c: float; lam: float; decay: float; s: float; s0i: float; dd: float; gi: float
-        i: cython.Py_ssize_t  # C doubles and a C index when compiled
+    def update(self, e: Sequence[float], F: Sequence[float], dhat_dot: Sequence[float],
+               yr_dot: Sequence[float], t_c: float) -> list[float]:
+        c: float; lam: float; decay: float; s: float; s0i: float; ei: float; dd: float
+        gi: float  # C doubles when compiled: each item read into one before its arithmetic
+        i: cython.Py_ssize_t  # and a C index
         c, g, lam, s0, sigma, u = self.c, self.g, self.lam, self.s0, self.sigma, self._u
         decay = exp(-lam * t_c)
         for i in range(len(u)):
-            dd, gi, s0i = dhat_dot[i], g[i], s0[i]
-            s = c * e[i] + c * dd - s0i * decay  # (B1)
+            ei, dd, gi, s0i = e[i], dhat_dot[i], g[i], s0[i]
+            s = c * ei + c * dd - s0i * decay  # (B1)
             sigma[i] = s
             u[i] = equivalent_one(gi, F[i], dd, yr_dot[i]) - (
                 lam * s0i * decay + self.omega1 * s + self.omega2 * sign(s)) / (c * gi)  # (B6)
@@ -134,14 +173,14 @@ class NDOSMC(_Switching):
 
     kind = "ndosmc"
 
-    def update(self, e: list[float], F: list[float], dhat_dot: list[float],
-               yr_dot: list[float], t_c: float) -> list[float]:
-        c: float; s: float; gi: float  # C doubles when compiled
-        i: cython.Py_ssize_t  # a C index
+    def update(self, e: Sequence[float], F: Sequence[float], dhat_dot: Sequence[float],
+               yr_dot: Sequence[float], t_c: float) -> list[float]:
+        c: float; s: float; ei: float; gi: float  # C doubles when compiled: each item read
+        i: cython.Py_ssize_t  # into one before its arithmetic; a C index
         c, g, sigma, u = self.c, self.g, self.sigma, self._u
         for i in range(len(u)):
-            gi = g[i]
-            s = c * e[i]  # (C1)
+            ei, gi = e[i], g[i]
+            s = c * ei  # (C1)
             sigma[i] = s
             u[i] = equivalent_one(gi, F[i], dhat_dot[i], yr_dot[i]) \
                 - self.omega * sign(s) / (c * gi)  # (C5)
