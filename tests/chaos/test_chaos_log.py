@@ -171,16 +171,20 @@ def held(d: Daemon, writer: int, resume: threading.Event) -> threading.Thread:
     return th
 
 
-# the writer held for seconds is slow, not failed (stall_s), and the way out may wait for it
-HOLD = ("loop.rate_hz=1000", "log.queue_mb=0.1", "log.stall_s=60", "safety.shutdown_s=60")
+# the writer held for seconds is slow, not failed (stall_s), and the way out may wait for it;
+# a loaded machine may starve the loop of its 1 kHz: it skips the ticks it missed (counted)
+# rather than catch up, whose lateness would grow to the watchdog's trip (what these tests
+# judge is the log's losses; the command share's bound is held in tests/api)
+HOLD = ("loop.rate_hz=1000", "loop.overrun=skip", "log.queue_mb=0.1", "log.stall_s=60",
+        "safety.shutdown_s=60")
 
 
 def test_a_scheduled_burst_against_a_held_writer_counts_every_loss_alike(tmp_path):
-    """10,000 marks at one instant while the writer is held: each tick applies its share, so
-    the loop keeps its rate (no watchdog trip: the run completes); what the full queue drops
-    is counted, said in the log (`mcap_dropped`), and the same in the live summary and replay;
-    marks the run's end left unapplied are said too; the log ends with the 0 V sample and the
-    run's ending."""
+    """10,000 marks at one instant while the writer is held: each tick applies its share and
+    the run completes (no trip; ticks a starved loop missed are skipped, counted); what the
+    full queue drops is counted, said in the log (`mcap_dropped`), and the same in the live
+    summary and replay; marks the run's end left unapplied are said too; the log ends with the
+    0 V sample and the run's ending."""
     marks = "".join(f'[[commands]]\nat_s=1.0\nmethod="mark"\nparams={{note="m{i}"}}\n'
                     for i in range(BURST))
     cfg = tmp_path / "burst.toml"
@@ -252,8 +256,12 @@ def ended_dropping(d: Daemon, rc: int) -> tuple[dict, Log, list[str]]:
     """A run against a held writer that ended by itself: no traceback, exit 0, samples dropped
     (the held writer filled the queue). Its summary, its log and the log's event codes."""
     no_traceback(d.stderr())
-    assert rc == 0, d.stderr()[-2000:]
-    live = d.summary()
+    try:
+        live = d.summary()
+    except ValueError:  # no summary: the stderr says why
+        live = {}
+    assert rc == 0, (d.stderr()[-2000:], {k: live.get(k) for k in (
+        "late_ticks", "skipped_ticks", "lateness_us", "compute_us", "phases_us", "cpu_pct")})
     assert live["log_dropped"]["samples"] > 0, live["log_dropped"]
     log = read_log(d.log)
     return live, log, [e[2] for e in log.events]
