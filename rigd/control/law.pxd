@@ -6,7 +6,7 @@ from rigd.control.observer cimport OutputDO, dhat_rate, zoh_step
 from rigd.control.controllers.base cimport CompiledLaw
 
 cdef class Limits:
-    cdef readonly object u_min, u_max  # frozen: read-only to Python
+    cdef readonly tuple u_min, u_max  # frozen: read-only to Python; items read as C
 
 cdef class ControlLaw:
     # typed: step() reads their fields as C
@@ -16,11 +16,13 @@ cdef class ControlLaw:
     cdef public object controller, open_loop, law_fields
     cdef public double open_loop_until_s
     # the results, read by the recorder, the supervisor and the loop
-    cdef public list xhat, dhat, dhat_dot  # lists: their items read and set as C
+    cdef public object xhat, dhat, dhat_dot  # array("d"): read and set as C through _xv...
+    cdef double[::1] _xv, _dv, _ddv
     cdef public object u_raw, u, saturated, closed_loop, held
     cdef object _y  # the previous measurement
     cdef public double _t0
-    cdef list _e, _F  # the controller's inputs, refilled each tick
+    cdef object _e, _F  # the controller's inputs (array("d")), refilled each tick as C
+    cdef double[::1] _ev, _Fv
     cdef list _ua, _ub, _sat  # step()'s u (two in turn) and saturation flags, refilled
     # a C call from the loop (loop.pxd cimports this type); Python callers alike
     cpdef list step(self, double t, double dt, object y, object yr, object yr_dot)

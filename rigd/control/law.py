@@ -13,6 +13,7 @@ Order within a tick k (measured dt = t_k - t_{k-1}):
 from __future__ import annotations
 
 import math
+from array import array
 from operator import itemgetter
 from typing import Callable, Sequence
 
@@ -62,7 +63,8 @@ class ControlLaw:
     # its fields, the same in pure Python and compiled (law.pxd types them)
     __slots__ = ("model", "observer", "controller", "limits", "open_loop_until_s", "open_loop",
                  "xhat", "dhat", "dhat_dot", "u_raw", "u", "saturated", "closed_loop", "held",
-                 "_y", "_t0", "law_fields", "_e", "_F", "_ua", "_ub", "_sat")
+                 "_y", "_t0", "law_fields", "_e", "_F", "_ua", "_ub", "_sat", "_xv", "_dv",
+                 "_ddv", "_ev", "_Fv")
 
     def __init__(self, model: TankModel, observer: OutputDO, controller: Controller,
                  limits: Limits, x0: list[float] | None = None,
@@ -76,10 +78,13 @@ class ControlLaw:
                           else OpenLoop(n, OpenLoopGains(u=[0.0] * n)))
         # () -> the record's law fields this tick, NaN where the law has none (rigd.runtime.record)
         self.law_fields = record_picker(controller, n)
-        self.xhat = list(x0) if x0 is not None else [0.0] * n
-        self.dhat = [0.0] * n
-        self.dhat_dot = [0.0] * n
-        self._e, self._F = [0.0] * n, [0.0] * n  # the law's inputs, refilled each tick
+        # the estimates and the law's inputs: float arrays, refilled in place each tick, read
+        # and set as C through their views (_xv...; in pure Python the arrays themselves)
+        self.xhat = array("d", x0 if x0 is not None else [0.0] * n)
+        self.dhat, self.dhat_dot = array("d", [0.0] * n), array("d", [0.0] * n)
+        self._e, self._F = array("d", [0.0] * n), array("d", [0.0] * n)
+        self._xv, self._dv, self._ddv = self.xhat, self.dhat, self.dhat_dot
+        self._ev, self._Fv = self._e, self._F
         # step()'s u, two lists in turn: the one refilled is never the last step's, which the
         # supervisor may still hold as its last command; and its saturation flags
         self._ua, self._ub, self._sat = [0.0] * n, [0.0] * n, [False] * n
@@ -127,6 +132,18 @@ class ControlLaw:
         """Back from drive(): the open-loop phase ends at t."""
         self.open_loop_until_s = t
 
+    def resume(self, xhat: Sequence[float], dhat: Sequence[float]) -> None:
+        """A state file's estimates (rigd.service.state), copied into the law's arrays; the
+        law acts from the first step, without start(): the restored state is its memory."""
+        n = len(self.u)
+        if len(xhat) != n or len(dhat) != n:
+            raise ValueError(f"xhat and dhat need {n} value(s) each, got {len(xhat)} and "
+                             f"{len(dhat)}")
+        for i in range(n):
+            self.xhat[i], self.dhat[i] = xhat[i], dhat[i]
+        self.open_loop_until_s = -math.inf
+        self.closed_loop = True
+
     def closed_for(self, t: float) -> float:
         """How long the controller has acted at rig time t (-1: not yet)."""
         return t - self._t0 if self.closed_loop else -1.0
@@ -143,27 +160,30 @@ class ControlLaw:
         """Advance the estimators over dt, then compute and return the pump voltages for y.
 
         Per channel it calls the model's and the observer's functions, C calls when compiled
-        (law.pxd cimports them): the lists' items are read into C doubles once, and no list is
-        built but the results: xhat, dhat and dhat_dot are refilled, and the controller's
-        inputs e and F are the law's buffers, refilled each tick (a controller that keeps one
-        across ticks copies it). The u it returns is one of two lists it refills in turn (valid
-        until the step after next: a caller that keeps it longer copies it). A built-in law (a
-        CompiledLaw) is called as C."""
+        (law.pxd cimports them): xhat, dhat, dhat_dot and the controller's inputs e and F are
+        float arrays refilled in place, read and set as C. A built-in law (a CompiledLaw) gets
+        e, F and dhat_dot as those arrays (update_c, a C call); any other controller as lists
+        of its own. The u it returns is one of two lists it refills in turn (valid until the
+        step after next: a caller that keeps it longer copies it)."""
         g: float; a: float; yi: float; xi: float; di: float; v: float; m: float  # C doubles
         ri: float; lo: float; hi: float
         i: cython.Py_ssize_t; n: cython.Py_ssize_t  # and a C index when compiled (accel.py)
         obs: OutputDO; model: TankModel  # their fields read as C
-        xhat = self.xhat
-        dhat = self.dhat
+        xhat: cython.double[::1] = self._xv
+        dhat: cython.double[::1] = self._dv
+        dd: cython.double[::1] = self._ddv
+        e: cython.double[::1] = self._ev
+        F: cython.double[::1] = self._Fv
         yp = self._y
-        n = len(xhat)
+        n = len(self.u)
         obs, model = self.observer, self.model
-        k_odd = model.k_odd
+        k_odd: tuple = model.k_odd  # typed: items read inline
         ctrl = self.controller
         cl: CompiledLaw = ctrl if isinstance(ctrl, CompiledLaw) else None  # a built-in law: as C
         if yp is not None and dt > 0.0:
             g = obs.gain(dt)
-            k_even, u0 = model.k_even, self.u
+            k_even: tuple = model.k_even
+            u0: list = self.u  # a list: step() and applied() make it one
             for i in range(n):  # in place: channel i reads only its own old values
                 xi = xhat[i]
                 dhat[i] = zoh_step(g, yp[i], xi, dhat[i])  # the DO over dt, with the previous y
@@ -173,9 +193,6 @@ class ControlLaw:
                              else ctrl.adapt(dt, self.u, self.saturated))
         self._y = y
         a = obs.alpha
-        dd = self.dhat_dot
-        e = self._e
-        F = self._F
         for i in range(n):
             yi, xi, di, ri = y[i], xhat[i], dhat[i], yr[i]
             dd[i] = dhat_rate(a, yi, xi, di)  # dhat_dot
@@ -183,22 +200,25 @@ class ControlLaw:
             F[i] = drift(k_odd[i], xi)  # F(xhat) of (74)
         if t < self.open_loop_until_s:
             src = self.open_loop
-            u_raw = src.update(e, F, dd, yr_dot, t)
+            u_raw = src.update(list(self._e), list(self._F), list(self.dhat_dot), yr_dot, t)
         else:
             if not self.closed_loop:  # the law takes over from what the pumps have now
                 self.closed_loop, self._t0 = True, t
-                ctrl.start(e, F, dd, yr_dot, self.u)
+                ctrl.start(list(self._e), list(self._F), list(self.dhat_dot), yr_dot, self.u)
             src = ctrl
-            u_raw = (cl.update(e, F, dd, yr_dot, t - self._t0) if cl is not None
-                     else ctrl.update(e, F, dd, yr_dot, t - self._t0))
+            u_raw = (cl.update_c(e, F, dd, yr_dot, t - self._t0) if cl is not None
+                     else ctrl.update(list(self._e), list(self._F), list(self.dhat_dot), yr_dot,
+                                      t - self._t0))
         # the law's output is a boundary (a plugin's above all): n floats, else law_output
         if type(u_raw) is not list or len(u_raw) != n:
             u_raw = self._checked(src, u_raw)
-        u_min, u_max = self.limits.u_min, self.limits.u_max
+        u_min: tuple = self.limits.u_min
+        u_max: tuple = self.limits.u_max
+        ur: list = u_raw  # a list of n, checked above
         u = self._ub if self.u is self._ua else self._ua
         sat = self._sat
         for i in range(n):
-            w = u_raw[i]
+            w = ur[i]
             if not isinstance(w, float):
                 u_raw = self._checked(src, u_raw)  # raises: names the item
             v, lo, hi = w, u_min[i], u_max[i]

@@ -6,4 +6,4 @@ cpdef double drift(double ko, double x) noexcept
 cpdef double rk4(double ko, double ke, double x, double u, double dt) noexcept
 
 cdef class TankModel:
-    cdef readonly object k_odd, k_even
+    cdef readonly tuple k_odd, k_even  # tuples: their items read as C

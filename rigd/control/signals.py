@@ -20,6 +20,10 @@ from typing import Protocol, Sequence
 import cython
 from cython.cimports.libc.math import cos, floor, sin  # math's in Python, C's when compiled
 
+# pi as a C double when compiled: math.pi in an expression is a module lookup and Python float
+# arithmetic at each call
+PI = cython.declare(cython.double, math.pi)
+
 
 class Signal(Protocol):
     def __call__(self, t: float) -> tuple[float, float]:
@@ -105,7 +109,7 @@ class Square(Profile):
 
     @cython.ccall
     def at(self, t: cython.double) -> tuple[cython.double, cython.double]:
-        frac: cython.double = ((self.omega * t + self.phase) / (2.0 * math.pi)) % 1.0  # floored
+        frac: cython.double = ((self.omega * t + self.phase) / (2.0 * PI)) % 1.0  # floored
         return self.offset + (self.amplitude if frac < 0.5 else -self.amplitude), 0.0
 
 
@@ -236,9 +240,9 @@ class Chirp(Profile):
         else:
             f = f1
             cycles = 0.5 * (f0 + f1) * T + f1 * (tau - T)
-        a = 2.0 * math.pi * cycles
+        a = 2.0 * PI * cycles
         return (self.offset + self.amplitude * sin(a),
-                self.amplitude * 2.0 * math.pi * f * cos(a))
+                self.amplitude * 2.0 * PI * f * cos(a))
 
 
 def paper_preset(name: str) -> Signal:

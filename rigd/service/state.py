@@ -211,9 +211,7 @@ def restore(law: ControlLaw, body: dict[str, Any], cfg: Config, path: str) -> No
             raise ValueError(f"xhat {bad} outside the plausible levels [{lo}, {hi}] cm")
     except (KeyError, TypeError, ValueError) as exc:
         raise StateError(f"state file {path}: out of bounds or malformed: {exc}") from None
-    law.xhat, law.dhat = [float(v) for v in body["xhat"]], [float(v) for v in body["dhat"]]
-    law.open_loop_until_s = -math.inf
-    law.closed_loop = True  # no start(): the restored state is the law's memory
+    law.resume([float(v) for v in body["xhat"]], [float(v) for v in body["dhat"]])
 
 
 class StateWriter(threading.Thread):

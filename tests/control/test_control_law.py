@@ -138,16 +138,17 @@ def test_step_is_built_from_the_model_the_observer_and_the_law(kind, tanks, ys, 
         adapting, h = law.closed_loop, dt if k else 0.0
         n_adapts = len(law.controller.adapts)
         u = law.step(k * dt, h, y, yr, yrd)
+        xhat, dhat, dhat_dot = list(law.xhat), list(law.dhat), list(law.dhat_dot)  # arrays
         if y_prev is not None:
-            assert law.xhat == model.step(x0, u0, h)
-            assert law.dhat == obs.step(y_prev, x0, d0, h)
-        assert law.dhat_dot == obs.rate(y, law.xhat, law.dhat)
+            assert xhat == model.step(x0, u0, h)
+            assert dhat == obs.step(y_prev, x0, d0, h)
+        assert dhat_dot == obs.rate(y, xhat, dhat)
         assert (law.controller.adapts[-1] == (h, u0, sat0)) if adapting and y_prev is not None \
             else len(law.controller.adapts) == n_adapts
         src = law.open_loop if k * dt < open_until else law.controller
         e, F, dd, u_raw = src.updates[-1]
         assert e == [yi - ri for yi, ri in zip(y, yr)]
-        assert F == model.F(law.xhat) and dd == law.dhat_dot and u_raw == law.u_raw
+        assert F == model.F(xhat) and dd == dhat_dot and u_raw == law.u_raw
         assert u == [min(max(v, lo), hi) for v, lo, hi in zip(u_raw, lim.u_min, lim.u_max)]
         assert law.saturated == [ui != vi for ui, vi in zip(u, u_raw)]
         y_prev = y

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from array import array
 
 import cython
 from cython.cimports.libc.math import tanh  # math's in Python, C's when compiled
@@ -62,14 +63,18 @@ class ABLSMC(CompiledLaw):
     """
     # its fields, the same in pure Python and compiled (ablsmc.pxd types them)
     __slots__ = ("g", "gains", "c", "w", "rho1", "rho2", "beta_max", "kappa_max", "dydu",
-                 "dydu_value", "groups", "beta", "kappa", "sigma", "phi", "_gid", "_S", "_u", "_s_all")
+                 "dydu_value", "groups", "beta", "kappa", "sigma", "phi", "_gid", "_S", "_u",
+                 "_s_all", "_sv", "_pv", "_gv")
 
     kind = "ablsmc"
 
     def __init__(self, g: tuple[float, ...], gains: AblsmcGains) -> None:
         self.g = g
-        self.sigma = [0.0] * len(g)
-        self.phi = [0.0] * len(g)
+        self._gv = array("d", g)
+        # sigma and phi: float arrays, refilled each tick, read and set as C through their
+        # views (in pure Python the arrays themselves)
+        self.sigma, self.phi = array("d", [0.0] * len(g)), array("d", [0.0] * len(g))
+        self._sv, self._pv = self.sigma, self.phi
         self._u = [0.0] * len(g)  # update()'s output, refilled each tick
         self.groups = []
         self.set_gains(gains)
@@ -92,10 +97,11 @@ class ABLSMC(CompiledLaw):
         else:
             self.beta = [min(b, self.beta_max) for b in self.beta]
             self.kappa = [min(k, self.kappa_max) for k in self.kappa]
-        self._gid = [0] * len(g)
+        gid = array("q", [0] * len(g))
         for j, grp in enumerate(self.groups):
             for i in grp:
-                self._gid[i] = j
+                gid[i] = j
+        self._gid = gid
 
     def reset(self) -> None:
         self.beta = [self.gains.beta0] * len(self.groups)
@@ -115,18 +121,20 @@ class ABLSMC(CompiledLaw):
         what it is; bending beta or kappa to meet the applied u would falsify (44)-(45)."""
         return None
 
-    def update(self, e: Sequence[float], F: Sequence[float], dhat_dot: Sequence[float],
-               yr_dot: Sequence[float], t_c: float) -> list[float]:
+    def update_c(self, e: cython.double[::1], F: cython.double[::1],
+                 dhat_dot: cython.double[::1], yr_dot: Sequence[float],
+                 t_c: float) -> list[float]:
         c: float; w: float; cabs: float; s: float; p: float; ui: float; gi: float; bj: float
         kj: float  # C doubles when compiled (accel.py): each item read into one before its
         i: cython.Py_ssize_t; j: cython.Py_ssize_t  # arithmetic, and C indices
-        c, g, w = self.c, self.g, self.w
+        g: cython.double[::1] = self._gv
+        sigma: cython.double[::1] = self._sv  # refilled, as phi and u: no list per tick
+        phis: cython.double[::1] = self._pv
+        gid: cython.longlong[::1] = self._gid
+        c, w = self.c, self.w
         beta = self.beta
         kappa = self.kappa
-        gid = self._gid
         cabs = abs(c)
-        sigma = self.sigma  # refilled, as phi and u: no list per tick
-        phis = self.phi
         u = self._u
         for i in range(len(sigma)):
             s = c * e[i]  # (27)
@@ -142,19 +150,19 @@ class ABLSMC(CompiledLaw):
         beta: float; rho1: float; rho2: float; s_all: float  # C doubles when compiled
         i: cython.Py_ssize_t; j: cython.Py_ssize_t; m: cython.Py_ssize_t  # and C indices
         one: cython.bint; held: cython.bint  # C flags when compiled (rigd/accel.py)
+        sigma: cython.double[::1] = self._sv
+        phis: cython.double[::1] = self._pv
         held = False
-        sigma = self.sigma
-        phis = self.phi
         S_c, rho1, rho2 = self._S, self.rho1, self.rho2
         s_all = self._s_all
         one = s_all == s_all
         if one and s_all == 0.0:  # "G_Ts": S = Ts I
             s_all = dt
-        groups = self.groups
+        groups: list = self.groups
         betas = self.beta
         kappas = self.kappa
         for j in range(len(groups)):
-            grp = groups[j]
+            grp: list = groups[j]
             if any_saturated(grp, saturated):  # anti-windup: frozen while a pump saturates
                 held = True
                 continue

@@ -9,6 +9,7 @@ cdef class ASMC(CompiledLaw):
     cdef public double c, w, delta, beta_max
     cdef list _norm, _u  # its own: items read and set as C
     # C calls from the law's step (CompiledLaw's, base.pxd); Python callers alike
-    cpdef list update(self, object e, object F, object dhat_dot, object yr_dot, double t_c)
+    cpdef list update_c(self, double[::1] e, double[::1] F, double[::1] dhat_dot, object yr_dot,
+                        double t_c)
     cpdef bint adapt(self, double dt, object u, object saturated) except? -1
     cpdef double peak_gain(self) except? -1.0

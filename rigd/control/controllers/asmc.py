@@ -72,8 +72,9 @@ class ASMC(CompiledLaw):
         """Not bumpless: (31) is a static map of sigma and beta (see ABLSMC.start)."""
         return None
 
-    def update(self, e: Sequence[float], F: Sequence[float], dhat_dot: Sequence[float],
-               yr_dot: Sequence[float], t_c: float) -> list[float]:
+    def update_c(self, e: cython.double[::1], F: cython.double[::1],
+                 dhat_dot: cython.double[::1], yr_dot: Sequence[float],
+                 t_c: float) -> list[float]:
         c: float; w: float; s: float; acc: float; norm: float; r: float; ui: float
         i: cython.Py_ssize_t; j: cython.Py_ssize_t; m: cython.Py_ssize_t  # C doubles and C
         # indices when compiled (accel.py): each list item read into a double first

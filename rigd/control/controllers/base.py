@@ -9,6 +9,7 @@ extra_i / (c g_i).
 from __future__ import annotations
 
 import math
+from array import array
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Protocol, Sequence
 
@@ -200,7 +201,7 @@ def checked_state(kind: str, current: dict[str, list[float]],
 
 @cython.cclass  # compiled: an extension type whose methods the law's step calls as C
 class CompiledLaw:
-    """The base of a built-in law whose update(), adapt() and peak_gain() the law's step
+    """The base of a built-in law whose update_c(), adapt() and peak_gain() the law's step
     calls as C (cpdef, base.pxd) instead of as Python methods; any other controller (a
     plugin's, a wrapper) is called as Python. No fields; a subclass overrides all three."""
 
@@ -208,6 +209,15 @@ class CompiledLaw:
 
     def update(self, e: Sequence[float], F: Sequence[float], dhat_dot: Sequence[float],
                yr_dot: Sequence[float], t_c: float) -> list[float]:
+        """The Controller protocol's update(), for any caller: e, F and dhat_dot copied into
+        the float arrays update_c() takes."""
+        return self.update_c(array("d", e), array("d", F), array("d", dhat_dot), yr_dot, t_c)
+
+    def update_c(self, e: cython.double[::1], F: cython.double[::1],
+                 dhat_dot: cython.double[::1], yr_dot: Sequence[float],
+                 t_c: float) -> list[float]:
+        """update() on the law's own float arrays (ControlLaw.step's, refilled each tick): a
+        C call when compiled, each item read as C."""
         raise NotImplementedError
 
     def adapt(self, dt: float, u: Sequence[float], saturated: Sequence[bool]) -> bool:
@@ -249,9 +259,12 @@ class NoAdaptation:
 def any_saturated(grp: Sequence[int], saturated: Sequence[bool]) -> cython.bint:
     """A channel of gain group grp saturates: the group's adaptation is frozen this tick
     (anti-windup). A C call from the adaptive laws when compiled (base.pxd)."""
-    m: cython.Py_ssize_t  # a C index when compiled
-    for m in range(len(grp)):
-        if saturated[grp[m]]:
+    m: cython.Py_ssize_t; i: cython.Py_ssize_t  # C indices when compiled
+    g: list = grp  # lists (groups_for's, the law's flags): their items read inline
+    sat: list = saturated
+    for m in range(len(g)):
+        i = g[m]
+        if sat[i]:
             return True
     return False
 

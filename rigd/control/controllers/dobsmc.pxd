@@ -14,14 +14,17 @@ cdef class _Switching(_FixedGain):
     cdef list _u  # update()'s output, refilled
 
 cdef class DOBSMC35(_Switching):
-    cpdef list update(self, object e, object F, object dhat_dot, object yr_dot, double t_c)
+    cpdef list update_c(self, double[::1] e, double[::1] F, double[::1] dhat_dot, object yr_dot,
+                        double t_c)
 
 cdef class DOBSMC36(_FixedGain):
     cdef public object g, gains
     cdef public list s0, sigma  # lists: their items read and set as C
     cdef public double c, omega1, omega2, lam
     cdef list _u  # update()'s output, refilled
-    cpdef list update(self, object e, object F, object dhat_dot, object yr_dot, double t_c)
+    cpdef list update_c(self, double[::1] e, double[::1] F, double[::1] dhat_dot, object yr_dot,
+                        double t_c)
 
 cdef class NDOSMC(_Switching):
-    cpdef list update(self, object e, object F, object dhat_dot, object yr_dot, double t_c)
+    cpdef list update_c(self, double[::1] e, double[::1] F, double[::1] dhat_dot, object yr_dot,
+                        double t_c)

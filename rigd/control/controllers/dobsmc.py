@@ -101,8 +101,9 @@ class DOBSMC35(_Switching):
 
     kind = "dobsmc35"
 
-    def update(self, e: Sequence[float], F: Sequence[float], dhat_dot: Sequence[float],
-               yr_dot: Sequence[float], t_c: float) -> list[float]:
+    def update_c(self, e: cython.double[::1], F: cython.double[::1],
+                 dhat_dot: cython.double[::1], yr_dot: Sequence[float],
+                 t_c: float) -> list[float]:
         c: float; s: float; ei: float; dd: float; gi: float  # C doubles when compiled: each
         i: cython.Py_ssize_t  # item read into one before its arithmetic; a C index
         c, g, sigma, u = self.c, self.g, self.sigma, self._u
@@ -149,8 +150,9 @@ class DOBSMC36(_FixedGain):
             ei, dd = e[i], dhat_dot[i]
             s0[i] = c * ei + c * dd
 
-    def update(self, e: Sequence[float], F: Sequence[float], dhat_dot: Sequence[float],
-               yr_dot: Sequence[float], t_c: float) -> list[float]:
+    def update_c(self, e: cython.double[::1], F: cython.double[::1],
+                 dhat_dot: cython.double[::1], yr_dot: Sequence[float],
+                 t_c: float) -> list[float]:
         c: float; lam: float; decay: float; s: float; s0i: float; ei: float; dd: float
         gi: float  # C doubles when compiled: each item read into one before its arithmetic
         i: cython.Py_ssize_t  # and a C index
@@ -173,8 +175,9 @@ class NDOSMC(_Switching):
 
     kind = "ndosmc"
 
-    def update(self, e: Sequence[float], F: Sequence[float], dhat_dot: Sequence[float],
-               yr_dot: Sequence[float], t_c: float) -> list[float]:
+    def update_c(self, e: cython.double[::1], F: cython.double[::1],
+                 dhat_dot: cython.double[::1], yr_dot: Sequence[float],
+                 t_c: float) -> list[float]:
         c: float; s: float; ei: float; gi: float  # C doubles when compiled: each item read
         i: cython.Py_ssize_t  # into one before its arithmetic; a C index
         c, g, sigma, u = self.c, self.g, self.sigma, self._u

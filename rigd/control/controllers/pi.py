@@ -131,8 +131,9 @@ class PI(CompiledLaw):
             self.integral[i] = u[i] - self.kp[i] * r
             self._r[i], self._d[i], self._v[i] = r, 0.0, u[i]
 
-    def update(self, e: Sequence[float], F: Sequence[float], dhat_dot: Sequence[float],
-               yr_dot: Sequence[float], t_c: float) -> list[float]:
+    def update_c(self, e: cython.double[::1], F: cython.double[::1],
+                 dhat_dot: cython.double[::1], yr_dot: Sequence[float],
+                 t_c: float) -> list[float]:
         r: float; d: float; kd: float; tf: float; dt: float  # C doubles when compiled
         i: cython.Py_ssize_t  # a C index when compiled (rigd/accel.py)
         tf, dt = self.tf, self._dt
