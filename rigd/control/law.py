@@ -166,7 +166,7 @@ class ControlLaw:
         of its own. The u it returns is one of two lists it refills in turn (valid until the
         step after next: a caller that keeps it longer copies it)."""
         g: float; a: float; yi: float; xi: float; di: float; v: float; m: float  # C doubles
-        ri: float; lo: float; hi: float
+        ri: float; lo: float; hi: float; t_c: float
         i: cython.Py_ssize_t; n: cython.Py_ssize_t  # and a C index when compiled (accel.py)
         obs: OutputDO; model: TankModel  # their fields read as C
         xhat: cython.double[::1] = self._xv
@@ -199,16 +199,16 @@ class ControlLaw:
             e[i] = yi - ri  # (25)
             F[i] = drift(k_odd[i], xi)  # F(xhat) of (74)
         if t < self.open_loop_until_s:
-            src = self.open_loop
-            u_raw = src.update(list(self._e), list(self._F), list(self.dhat_dot), yr_dot, t)
+            src, t_c = self.open_loop, t
         else:
             if not self.closed_loop:  # the law takes over from what the pumps have now
                 self.closed_loop, self._t0 = True, t
                 ctrl.start(list(self._e), list(self._F), list(self.dhat_dot), yr_dot, self.u)
-            src = ctrl
-            u_raw = (cl.update_c(e, F, dd, yr_dot, t - self._t0) if cl is not None
-                     else ctrl.update(list(self._e), list(self._F), list(self.dhat_dot), yr_dot,
-                                      t - self._t0))
+            src, t_c = ctrl, t - self._t0
+        if isinstance(src, CompiledLaw):  # a built-in law: as C, on the arrays
+            u_raw = cython.cast(CompiledLaw, src).update_c(e, F, dd, yr_dot, t_c)
+        else:
+            u_raw = src.update(list(self._e), list(self._F), list(self.dhat_dot), yr_dot, t_c)
         # the law's output is a boundary (a plugin's above all): n floats, else law_output
         if type(u_raw) is not list or len(u_raw) != n:
             u_raw = self._checked(src, u_raw)

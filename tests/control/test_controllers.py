@@ -59,11 +59,11 @@ def test_state_round_trips_and_bad_state_is_refused_by_name(kind):
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_every_feedback_law_is_a_compiled_law_and_a_stateless_one_never_adapts(kind):
-    """The law's step calls a CompiledLaw's update() and adapt(), and the supervisor its
-    peak_gain(), as C: every built-in law but the open loop (an open-loop source) is one."""
+def test_every_built_in_law_is_a_compiled_law_and_a_stateless_one_never_adapts(kind):
+    """The law's step calls a CompiledLaw's update_c() and adapt(), and the supervisor its
+    peak_gain(), as C: every built-in law is one, the open loop too (the open-loop source)."""
     law, c = make(kind)
-    assert isinstance(c, CompiledLaw) == law.feedback
+    assert isinstance(c, CompiledLaw)
     if not c.state():  # nothing adaptive: nothing held, no gain for the supervisor's bound
         c.start([-1.0, 1.0], ZERO, ZERO, ZERO, [1.0, 2.0])
         run_ticks(c)

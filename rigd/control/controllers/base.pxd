@@ -11,5 +11,9 @@ cdef class CompiledLaw:  # no fields: the law's step calls these as C (every bui
     cpdef bint adapt(self, double dt, object u, object saturated) except? -1
     cpdef double peak_gain(self) except? -1.0
 
-cdef class NoAdaptation:  # no fields: the fixed-gain laws, compiled or a plugin's, derive from it
+cdef class NoAdaptation:  # no fields: a plugin's fixed-gain law derives from it
     pass
+
+cdef class FixedGain(CompiledLaw):  # no fields: the built-in fixed-gain laws, called as C
+    cpdef bint adapt(self, double dt, object u, object saturated) except? -1
+    cpdef double peak_gain(self) except? -1.0

@@ -3,8 +3,7 @@ NDO-SMC [27] (C1)-(C5)."""
 
 from __future__ import annotations
 
-import math
-from typing import Mapping, Sequence
+from typing import Sequence
 
 import cython
 from cython.cimports.libc.math import exp  # math's in Python, C's when compiled (accel.py)
@@ -12,9 +11,7 @@ from pydantic import ConfigDict, Field
 
 from ..bounds import GAIN, GAIN_MIN
 from ..params import Params
-from .base import CompiledLaw, Law, checked_state, equivalent_one, sign
-
-NAN = cython.declare(cython.double, math.nan)  # a C double when compiled
+from .base import FixedGain, Law, equivalent_one, sign
 
 
 class Dobsmc35Gains(Params):
@@ -43,40 +40,8 @@ class NdosmcGains(Params):
     omega: float = Field(10.25, ge=GAIN_MIN, le=GAIN)
 
 
-@cython.cclass  # compiled (rigd/accel.py): an extension type the law's step calls as C
-class _FixedGain(CompiledLaw):
-    """The fixed-gain laws' stateless half of the protocol, base.NoAdaptation's: no adaptive
-    state, nothing recorded. Written again here because an extension type has one extension
-    base, and these laws' is CompiledLaw, so that the law's step calls their update() and
-    adapt(), and the supervisor their peak_gain(), as C (dobsmc.pxd)."""
-
-    __slots__ = ()
-
-    def start(self, e: list[float], F: list[float], dhat_dot: list[float],
-              yr_dot: list[float], u: list[float]) -> None:
-        return None
-
-    def adapt(self, dt: float, u: Sequence[float], saturated: Sequence[bool]) -> bool:
-        return False
-
-    def record(self) -> tuple[float, ...]:
-        return ()
-
-    def state(self) -> dict[str, list[float]]:
-        return {}
-
-    def restore(self, state: Mapping[str, Sequence[float]]) -> None:
-        checked_state(self.kind, {}, state, {})
-
-    def reset(self) -> None:
-        return None
-
-    def peak_gain(self) -> float:
-        return NAN
-
-
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its fields C (dobsmc.pxd)
-class _Switching(_FixedGain):
+class _Switching(FixedGain):
     """The constructor and gains of the one-omega switching laws, DOB-SMC [35], NDO-SMC [27].
     sigma and the output u are buffers of n values, refilled by every update()."""
 
@@ -117,7 +82,7 @@ class DOBSMC35(_Switching):
 
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its fields C (dobsmc.pxd)
-class DOBSMC36(_FixedGain):
+class DOBSMC36(FixedGain):
     """s = C e + C dhat_dot, s' = s - s(0) exp(-lambda t) (B1) with s(0) at the control start;
     u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + lambda s(0) exp(-lambda t) + omega1 s'
     + omega2 sign(s')] (B6). sigma logged is s'; it, s(0) and u are buffers of n values."""

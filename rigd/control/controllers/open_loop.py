@@ -5,7 +5,7 @@ closes ([open_loop]) is this law too."""
 from __future__ import annotations
 
 import math
-from typing import Annotated
+from typing import Annotated, Sequence
 
 import cython
 from pydantic import Field
@@ -14,7 +14,7 @@ from ..bounds import VOLTS
 from ..params import At, Params
 from ..signal_spec import SignalSpec, build
 from ..signals import value_at
-from .base import Law, NoAdaptation
+from .base import FixedGain, Law
 
 NAN = math.nan
 
@@ -38,7 +38,7 @@ def check_tanks(gains: OpenLoopGains, n: int) -> None:
 
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its fields C (open_loop.pxd)
-class OpenLoop(NoAdaptation):
+class OpenLoop(FixedGain):
     """u_i = signal_i(t_c): no feedback, no sliding variable (sigma is NaN), nothing adapted.
     Not bumpless: the signals say what the pumps get from the first tick on. u is a buffer of
     n values, refilled by every update()."""
@@ -59,8 +59,9 @@ class OpenLoop(NoAdaptation):
         self.gains = gains
         self.signals = [build(s) for s in gains.u[:self.n]]
 
-    def update(self, e: list[float], F: list[float], dhat_dot: list[float],
-               yr_dot: list[float], t_c: float) -> list[float]:
+    def update_c(self, e: cython.double[::1], F: cython.double[::1],
+                 dhat_dot: cython.double[::1], yr_dot: Sequence[float],
+                 t_c: float) -> list[float]:
         v: float; d: float  # C doubles when compiled
         i: cython.Py_ssize_t
         signals, u = self.signals, self._u
