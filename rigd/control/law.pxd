@@ -13,11 +13,13 @@ cdef class ControlLaw:
     cdef public TankModel model
     cdef public OutputDO observer
     cdef public Limits limits
-    cdef public object controller, open_loop, law_fields
+    cdef object _controller, _open_loop  # properties to Python: their setters set _cl, _ocl
+    cdef CompiledLaw _cl, _ocl  # the same, when called as C (else None)
+    cdef public object law_fields
     cdef public double open_loop_until_s
     # the results, read by the recorder, the supervisor and the loop
-    cdef public object xhat, dhat, dhat_dot  # array("d"): read and set as C through _xv...
-    cdef double[::1] _xv, _dv, _ddv
+    cdef object _xhat, _dhat, _dhat_dot  # array("d"), read-only properties to Python: read
+    cdef double[::1] _xv, _dv, _ddv  # and set as C through these views
     cdef public object u_raw, u, saturated, closed_loop, held
     cdef object _y  # the previous measurement
     cdef public double _t0

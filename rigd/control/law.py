@@ -28,6 +28,13 @@ from .observer import OutputDO, dhat_rate, zoh_step
 _NAN1 = (math.nan,)
 
 
+def _as_c(c: Controller) -> CompiledLaw | None:
+    """c, when the step calls it as C: a CompiledLaw whose update() is CompiledLaw's (a Python
+    subclass that overrides update() is called as Python, its override honoured; one that
+    overrides update_c() is called as C, its override dispatched as cpdef does)."""
+    return c if isinstance(c, CompiledLaw) and type(c).update is CompiledLaw.update else None
+
+
 def record_picker(controller: Controller, n: int) -> Callable[[], tuple]:
     """() -> the record's law fields this tick (the registry's union, rigd.runtime.record): the law's
     own values where it has the field, NaN elsewhere. Built once per law: a constant for a law
@@ -61,10 +68,10 @@ class ControlLaw:
     methods change its state: whoever changes what reaches the pumps (the supervisor's filter, a
     trip, the loop's ramp-down) says so through applied()."""
     # its fields, the same in pure Python and compiled (law.pxd types them)
-    __slots__ = ("model", "observer", "controller", "limits", "open_loop_until_s", "open_loop",
-                 "xhat", "dhat", "dhat_dot", "u_raw", "u", "saturated", "closed_loop", "held",
-                 "_y", "_t0", "law_fields", "_e", "_F", "_ua", "_ub", "_sat", "_xv", "_dv",
-                 "_ddv", "_ev", "_Fv")
+    __slots__ = ("model", "observer", "_controller", "limits", "open_loop_until_s", "_open_loop",
+                 "_cl", "_ocl", "_xhat", "_dhat", "_dhat_dot", "u_raw", "u", "saturated",
+                 "closed_loop", "held", "_y", "_t0", "law_fields", "_e", "_F", "_ua", "_ub",
+                 "_sat", "_xv", "_dv", "_ddv", "_ev", "_Fv")
 
     def __init__(self, model: TankModel, observer: OutputDO, controller: Controller,
                  limits: Limits, x0: list[float] | None = None,
@@ -72,7 +79,8 @@ class ControlLaw:
         """open_loop drives the pumps before open_loop_until_s (default: 0 V); the controller
         starts at the first tick at or after it (never, for an infinite until)."""
         n = model.n
-        self.model, self.observer, self.controller, self.limits = model, observer, controller, limits
+        self.model, self.observer, self.limits = model, observer, limits
+        self.controller = controller
         self.open_loop_until_s = open_loop_until_s
         self.open_loop = (open_loop if open_loop is not None
                           else OpenLoop(n, OpenLoopGains(u=[0.0] * n)))
@@ -80,10 +88,10 @@ class ControlLaw:
         self.law_fields = record_picker(controller, n)
         # the estimates and the law's inputs: float arrays, refilled in place each tick, read
         # and set as C through their views (_xv...; in pure Python the arrays themselves)
-        self.xhat = array("d", x0 if x0 is not None else [0.0] * n)
-        self.dhat, self.dhat_dot = array("d", [0.0] * n), array("d", [0.0] * n)
+        self._xhat = array("d", x0 if x0 is not None else [0.0] * n)
+        self._dhat, self._dhat_dot = array("d", [0.0] * n), array("d", [0.0] * n)
         self._e, self._F = array("d", [0.0] * n), array("d", [0.0] * n)
-        self._xv, self._dv, self._ddv = self.xhat, self.dhat, self.dhat_dot
+        self._xv, self._dv, self._ddv = self._xhat, self._dhat, self._dhat_dot
         self._ev, self._Fv = self._e, self._F
         # step()'s u, two lists in turn: the one refilled is never the last step's, which the
         # supervisor may still hold as its last command; and its saturation flags
@@ -97,7 +105,42 @@ class ControlLaw:
         self._t0 = 0.0
 
     @property
-    def sigma(self) -> list[float]:
+    def controller(self) -> Controller:
+        """The closed-loop law (the loop's, or a live switch's)."""
+        return self._controller
+
+    @controller.setter
+    def controller(self, controller: Controller) -> None:
+        self._controller, self._cl = controller, _as_c(controller)
+
+    @property
+    def open_loop(self) -> Controller:
+        """What drives the pumps before open_loop_until_s (the [open_loop] law, or drive()'s
+        source)."""
+        return self._open_loop
+
+    @open_loop.setter
+    def open_loop(self, source: Controller) -> None:
+        self._open_loop, self._ocl = source, _as_c(source)
+
+    @property
+    def xhat(self) -> array:
+        """The nominal model's state (74) per channel, a float array refilled by each step
+        (read-only: a state file's is copied in by resume())."""
+        return self._xhat
+
+    @property
+    def dhat(self) -> array:
+        """The DO's disturbance estimate per channel, refilled by each step."""
+        return self._dhat
+
+    @property
+    def dhat_dot(self) -> array:
+        """dhat_dot = alpha (y - xhat - dhat) per channel, refilled by each step."""
+        return self._dhat_dot
+
+    @property
+    def sigma(self) -> Sequence[float]:
         """The sliding variable C e (25)-(30) of the last step, per channel."""
         return self.controller.sigma
 
@@ -140,7 +183,7 @@ class ControlLaw:
             raise ValueError(f"xhat and dhat need {n} value(s) each, got {len(xhat)} and "
                              f"{len(dhat)}")
         for i in range(n):
-            self.xhat[i], self.dhat[i] = xhat[i], dhat[i]
+            self._xhat[i], self._dhat[i] = xhat[i], dhat[i]
         self.open_loop_until_s = -math.inf
         self.closed_loop = True
 
@@ -178,8 +221,9 @@ class ControlLaw:
         n = len(self.u)
         obs, model = self.observer, self.model
         k_odd: tuple = model.k_odd  # typed: items read inline
-        ctrl = self.controller
-        cl: CompiledLaw = ctrl if isinstance(ctrl, CompiledLaw) else None  # a built-in law: as C
+        ctrl = self._controller
+        cl: CompiledLaw = self._cl  # a built-in law: called as C (else None)
+        src_c: CompiledLaw
         if yp is not None and dt > 0.0:
             g = obs.gain(dt)
             k_even: tuple = model.k_even
@@ -199,16 +243,16 @@ class ControlLaw:
             e[i] = yi - ri  # (25)
             F[i] = drift(k_odd[i], xi)  # F(xhat) of (74)
         if t < self.open_loop_until_s:
-            src, t_c = self.open_loop, t
+            src, src_c, t_c = self._open_loop, self._ocl, t
         else:
             if not self.closed_loop:  # the law takes over from what the pumps have now
                 self.closed_loop, self._t0 = True, t
-                ctrl.start(list(self._e), list(self._F), list(self.dhat_dot), yr_dot, self.u)
-            src, t_c = ctrl, t - self._t0
-        if isinstance(src, CompiledLaw):  # a built-in law: as C, on the arrays
-            u_raw = cython.cast(CompiledLaw, src).update_c(e, F, dd, yr_dot, t_c)
+                ctrl.start(list(self._e), list(self._F), list(self._dhat_dot), yr_dot, self.u)
+            src, src_c, t_c = ctrl, cl, t - self._t0
+        if src_c is not None:  # a built-in law: as C, on the arrays
+            u_raw = src_c.update_c(e, F, dd, yr_dot, t_c)
         else:
-            u_raw = src.update(list(self._e), list(self._F), list(self.dhat_dot), yr_dot, t_c)
+            u_raw = src.update(list(self._e), list(self._F), list(self._dhat_dot), yr_dot, t_c)
         # the law's output is a boundary (a plugin's above all): n floats, else law_output
         if type(u_raw) is not list or len(u_raw) != n:
             u_raw = self._checked(src, u_raw)

@@ -152,3 +152,63 @@ def test_step_is_built_from_the_model_the_observer_and_the_law(kind, tanks, ys, 
         assert u == [min(max(v, lo), hi) for v, lo, hi in zip(u_raw, lim.u_min, lim.u_max)]
         assert law.saturated == [ui != vi for ui, vi in zip(u, u_raw)]
         y_prev = y
+
+
+SUBCLASSES = r"""
+import json
+from rigd.control.controllers.ablsmc import ABLSMC, AblsmcGains
+from rigd.control.law import ControlLaw, Limits
+from rigd.control.model import TankModel
+from rigd.control.observer import OutputDO
+
+
+class Halved(ABLSMC):  # a plugin's variant that overrides update(): the step calls it
+    def update(self, e, F, dhat_dot, yr_dot, t_c):
+        return [0.5 * v for v in super().update(e, F, dhat_dot, yr_dot, t_c)]
+
+
+class HalvedC(ABLSMC):  # one that overrides update_c(): the step calls it as C does its base's
+    def update_c(self, e, F, dhat_dot, yr_dot, t_c):
+        return [0.5 * v for v in super().update_c(e, F, dhat_dot, yr_dot, t_c)]
+
+
+out = {}
+for name, cls in (("plain", ABLSMC), ("update", Halved), ("update_c", HalvedC)):
+    law = ControlLaw(TankModel((-0.1795,), (0.1944,)), OutputDO(15.0),
+                     cls((0.1944,), AblsmcGains()), Limits((-1e3,), (1e3,)))
+    rows = [list(law.step(0.0, 0.0, [1.0], [10.0], [0.0]))]
+    law.controller = cls((0.1944,), AblsmcGains())  # a law set later is called alike
+    law.closed_loop = False
+    rows.append(list(law.step(0.01, 0.01, [1.1], [10.0], [0.0])))
+    out[name] = rows
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.parametrize("pure", [False, True], ids=["compiled", "pure"])
+def test_a_subclass_of_a_built_in_law_is_called_through_its_override(pure):
+    """A Python subclass of a built-in law: the step honours an override of update() (called
+    as Python, with lists) and one of update_c() (called as C calls its base's), in both
+    builds, for the law it was built with and one set later (the controller's setter)."""
+    from conftest import run_both_ways
+
+    got = run_both_ways(SUBCLASSES, pure)
+    for name in ("update", "update_c"):
+        assert got[name] == [[0.5 * v for v in row] for row in got["plain"]], (name, got)
+    assert all(v != 0.0 for row in got["plain"] for v in row), got  # halving shows
+
+
+def test_what_the_step_refills_in_place_cannot_be_assigned():
+    """xhat, dhat, dhat_dot and ABLSMC's sigma, phi and g are read through views the step and
+    the law refill as C: an assignment would leave them behind (the step on, the record and a
+    state file on the new object), so it is an AttributeError; a state file's estimates go in
+    through resume()."""
+    law = build.law(load(None, []))
+    for obj, name in ((law, "xhat"), (law, "dhat"), (law, "dhat_dot"),
+                      (law.controller, "sigma"), (law.controller, "phi"), (law.controller, "g")):
+        with pytest.raises(AttributeError):
+            setattr(obj, name, [0.0, 0.0])
+    law.resume([3.0, 4.0], [0.5, -0.5])
+    assert list(law.xhat) == [3.0, 4.0] and list(law.dhat) == [0.5, -0.5] and law.closed_loop
+    with pytest.raises(ValueError, match="need 2 value"):
+        law.resume([3.0], [0.5])

@@ -8,10 +8,10 @@ cpdef double phi(double kappa, double sigma) noexcept  # (47)
 cpdef double psi(double sigma, double p) noexcept  # (48)
 
 cdef class ABLSMC(CompiledLaw):
-    cdef public object g, gains, dydu
+    cdef public object gains, dydu
     cdef public list groups, beta, kappa  # lists: their items read and set as C
-    cdef public object sigma, phi  # array("d"), refilled: read and set as C through _sv, _pv
-    cdef double[::1] _sv, _pv, _gv  # and g's values
+    cdef object _g, _sigma, _phi  # read-only properties to Python; sigma and phi array("d"),
+    cdef double[::1] _sv, _pv, _gv  # refilled, read and set as C through views, and g's values
     cdef public double c, w, rho1, rho2, beta_max, kappa_max, dydu_value
     cdef long long[::1] _gid  # each channel's gain group (array("q"))
     cdef list _u  # its own: items read and set as C

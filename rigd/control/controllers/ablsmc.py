@@ -62,27 +62,44 @@ class ABLSMC(CompiledLaw):
     "G" gives S = I, "G_Ts" gives S = Ts I, "constant" gives S_i = dydu_value / g_i.
     """
     # its fields, the same in pure Python and compiled (ablsmc.pxd types them)
-    __slots__ = ("g", "gains", "c", "w", "rho1", "rho2", "beta_max", "kappa_max", "dydu",
-                 "dydu_value", "groups", "beta", "kappa", "sigma", "phi", "_gid", "_S", "_u",
+    __slots__ = ("_g", "gains", "c", "w", "rho1", "rho2", "beta_max", "kappa_max", "dydu",
+                 "dydu_value", "groups", "beta", "kappa", "_sigma", "_phi", "_gid", "_S", "_u",
                  "_s_all", "_sv", "_pv", "_gv")
 
     kind = "ablsmc"
 
     def __init__(self, g: tuple[float, ...], gains: AblsmcGains) -> None:
-        self.g = g
+        self._g = tuple(g)
         self._gv = array("d", g)
         # sigma and phi: float arrays, refilled each tick, read and set as C through their
-        # views (in pure Python the arrays themselves)
-        self.sigma, self.phi = array("d", [0.0] * len(g)), array("d", [0.0] * len(g))
-        self._sv, self._pv = self.sigma, self.phi
+        # views (in pure Python the arrays themselves); read-only properties to Python
+        self._sigma, self._phi = array("d", [0.0] * len(g)), array("d", [0.0] * len(g))
+        self._sv, self._pv = self._sigma, self._phi
         self._u = [0.0] * len(g)  # update()'s output, refilled each tick
         self.groups = []
         self.set_gains(gains)
 
+    @property
+    def g(self) -> tuple[float, ...]:
+        """G = diag(g) of (74): the model's k_even, fixed at construction."""
+        return self._g
+
+    @property
+    def sigma(self) -> array:
+        """sigma = C e (27) per channel, refilled by each update."""
+        return self._sigma
+
+    def _phis(self) -> array:
+        return self._phi
+
+    # phi(kappa, sigma) (47) per channel, refilled by each update (a property made by hand:
+    # Cython takes a method named phi for the module's phi)
+    phi = property(_phis, doc="phi(kappa, sigma) (47) per channel, refilled by each update")
+
     def set_gains(self, gains: AblsmcGains) -> None:
         """New gains; beta and kappa carry over (clamped to new bounds), or restart from beta0
         and kappa0 when per_tank changes the number of gain groups."""
-        g = self.g
+        g = self._g
         self.gains = gains
         self.c, self.w, self.rho1, self.rho2 = gains.C, gains.w, gains.rho1, gains.rho2
         self.beta_max, self.kappa_max = gains.beta_max, gains.kappa_max

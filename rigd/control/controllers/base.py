@@ -39,7 +39,7 @@ class Controller(Protocol):
     """
 
     kind: str
-    sigma: list[float]  # the sliding variable of the last update (NaN: the law has none)
+    sigma: Sequence[float]  # the sliding variable of the last update (NaN: the law has none)
     gains: Params  # the validated gains it runs with (its Law's params model)
 
     def start(self, e: list[float], F: list[float], dhat_dot: list[float],
@@ -294,11 +294,10 @@ def any_saturated(grp: Sequence[int], saturated: Sequence[bool]) -> cython.bint:
     """A channel of gain group grp saturates: the group's adaptation is frozen this tick
     (anti-windup). A C call from the adaptive laws when compiled (base.pxd)."""
     m: cython.Py_ssize_t; i: cython.Py_ssize_t  # C indices when compiled
-    g: list = grp  # lists (groups_for's, the law's flags): their items read inline
-    sat: list = saturated
+    g: list = grp  # groups_for's list: its items read inline (saturated: any sequence)
     for m in range(len(g)):
         i = g[m]
-        if sat[i]:
+        if saturated[i]:
             return True
     return False
 
