@@ -193,10 +193,8 @@ class ControlLaw:
 
     def peak_gain(self) -> float:
         """The active law's largest adaptive gain (NaN: none), for the safety supervisor."""
-        ctrl = self.controller
-        if isinstance(ctrl, CompiledLaw):
-            return cython.cast(CompiledLaw, ctrl).peak_gain()
-        return ctrl.peak_gain()
+        cl: CompiledLaw = self._cl
+        return cl.peak_gain() if cl is not None else self._controller.peak_gain()
 
     def step(self, t: float, dt: float, y: Sequence[float], yr: Sequence[float],
              yr_dot: Sequence[float]) -> list[float]:

@@ -11,9 +11,6 @@ cdef class CompiledLaw:  # no fields: the law's step calls these as C (every bui
     cpdef bint adapt(self, double dt, object u, object saturated) except? -1
     cpdef double peak_gain(self) except? -1.0
 
-cdef class NoAdaptation:  # no fields: a plugin's fixed-gain law derives from it
-    pass
-
-cdef class FixedGain(CompiledLaw):  # no fields: the built-in fixed-gain laws, called as C
+cdef class NoAdaptation(CompiledLaw):  # no fields: the fixed-gain laws, built-in or a plugin's
     cpdef bint adapt(self, double dt, object u, object saturated) except? -1
     cpdef double peak_gain(self) except? -1.0

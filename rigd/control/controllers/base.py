@@ -20,7 +20,7 @@ from ..params import Params
 from ...errors import RigdError
 
 NAN = math.nan
-_NAN_C = cython.declare(cython.double, math.nan)  # FixedGain's peak_gain: a C double
+_NAN_C = cython.declare(cython.double, math.nan)  # NoAdaptation's peak_gain: a C double
 
 
 def sign(v: float) -> float:
@@ -228,42 +228,12 @@ class CompiledLaw:
         raise NotImplementedError
 
 
-@cython.cclass  # compiled: an extension type (a Python class may derive from it)
-class NoAdaptation:
-    """Mixin for a plugin's fixed-gain law: no adaptive state, nothing recorded (the built-in
-    ones take the same half from FixedGain)."""
-
-    __slots__ = ()
-
-    def start(self, e: list[float], F: list[float], dhat_dot: list[float],
-              yr_dot: list[float], u: list[float]) -> None:
-        return None
-
-    def adapt(self, dt: float, u: list[float], saturated: list[bool]) -> bool:
-        return False
-
-    def record(self) -> tuple[float, ...]:
-        return ()
-
-    def state(self) -> dict[str, list[float]]:
-        return {}
-
-    def restore(self, state: Mapping[str, Sequence[float]]) -> None:
-        checked_state(self.kind, {}, state, {})
-
-    def reset(self) -> None:
-        return None
-
-    def peak_gain(self) -> float:
-        return NAN
-
-
 @cython.cclass  # compiled: an extension type the law's step calls as C (base.pxd)
-class FixedGain(CompiledLaw):
-    """The built-in fixed-gain laws' base (Appendices A-C, the open loop): NoAdaptation's
-    half of the protocol on a CompiledLaw, written again because an extension type has one
-    extension base; the law's step calls their update_c() and adapt(), and the supervisor
-    their peak_gain(), as C."""
+class NoAdaptation(CompiledLaw):
+    """The stateless half of the protocol for a fixed-gain law: no adaptive state, nothing
+    recorded. The built-in ones (Appendices A-C, the open loop) implement update_c(), which the
+    step calls as C, as it calls their adapt() and the supervisor their peak_gain(); a plugin's
+    law implements update() and is called as Python (ControlLaw's _as_c)."""
 
     __slots__ = ()
 

@@ -11,7 +11,7 @@ from pydantic import ConfigDict, Field
 
 from ..bounds import GAIN, GAIN_MIN
 from ..params import Params
-from .base import FixedGain, Law, equivalent_one, sign
+from .base import Law, NoAdaptation, equivalent_one, sign
 
 
 class Dobsmc35Gains(Params):
@@ -41,7 +41,7 @@ class NdosmcGains(Params):
 
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its fields C (dobsmc.pxd)
-class _Switching(FixedGain):
+class _Switching(NoAdaptation):
     """The constructor and gains of the one-omega switching laws, DOB-SMC [35], NDO-SMC [27].
     sigma and the output u are buffers of n values, refilled by every update()."""
 
@@ -82,7 +82,7 @@ class DOBSMC35(_Switching):
 
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its fields C (dobsmc.pxd)
-class DOBSMC36(FixedGain):
+class DOBSMC36(NoAdaptation):
     """s = C e + C dhat_dot, s' = s - s(0) exp(-lambda t) (B1) with s(0) at the control start;
     u = -(CG)^-1 [C F + C dhat_dot - C yr_dot + lambda s(0) exp(-lambda t) + omega1 s'
     + omega2 sign(s')] (B6). sigma logged is s'; it, s(0) and u are buffers of n values."""

@@ -14,7 +14,7 @@ from ..bounds import VOLTS
 from ..params import At, Params
 from ..signal_spec import SignalSpec, build
 from ..signals import value_at
-from .base import FixedGain, Law
+from .base import NoAdaptation, Law
 
 NAN = math.nan
 
@@ -38,7 +38,7 @@ def check_tanks(gains: OpenLoopGains, n: int) -> None:
 
 
 @cython.cclass  # compiled (rigd/accel.py): an extension type, its fields C (open_loop.pxd)
-class OpenLoop(FixedGain):
+class OpenLoop(NoAdaptation):
     """u_i = signal_i(t_c): no feedback, no sliding variable (sigma is NaN), nothing adapted.
     Not bumpless: the signals say what the pumps get from the first tick on. u is a buffer of
     n values, refilled by every update()."""
