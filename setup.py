@@ -48,9 +48,7 @@ class OptionalBuildExt(build_ext):
             c = translated[ext.name]
             ext.sources, ext.depends = c.sources, c.depends
             ext.extra_compile_args = c.extra_compile_args
-        # the largest C first (one compiler a core): the small ones fill the end (compile.py)
-        self.extensions.sort(key=lambda e: 1 if e.name in PREBUILT
-                             else -os.path.getsize(ROOT / e.sources[0]))
+        self.extensions = accel.largest_first(self.extensions)  # a PREBUILT one is its .py
         super().build_extensions()
 
     def run(self) -> None:

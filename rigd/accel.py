@@ -153,6 +153,13 @@ def extensions(names: tuple[str, ...] | list[str], build_dir: Path) -> list:
                      compiler_directives={"language_level": 3})
 
 
+def largest_first(exts: list) -> list:
+    """The extensions, the largest generated C first: build_ext hands the list out in order to
+    one compiler a core, so the small ones fill the end instead of a large one compiling last,
+    alone (setup.py and tools/compile.py alike)."""
+    return sorted(exts, key=lambda e: -os.path.getsize(ROOT / e.sources[0]))
+
+
 def flags() -> list[str]:
     """The C compiler's flags after Python's own (`-g -O3`): no debug information and -O2, which
     build the tick in 60% of the time and run it as fast (python -m benchmarks tick); an -O level

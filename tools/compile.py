@@ -51,10 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from setuptools import setup
 
-        # the largest C first: build_ext hands the list out in order to one compiler a core,
-        # so the small ones fill the end instead of one large one compiling last, alone
-        exts = sorted(accel.extensions(todo, build),
-                      key=lambda e: -os.path.getsize(ROOT / e.sources[0]))
+        exts = accel.largest_first(accel.extensions(todo, build))
     except ImportError as exc:
         print(f"compile: skipped ({exc.name} is not installed): rigd runs as plain Python",
               file=sys.stderr)
