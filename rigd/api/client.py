@@ -64,9 +64,21 @@ class Client:
             req["params"] = params
         try:
             self.sock.sendall(json.dumps(req).encode() + b"\n")
-        except BrokenPipeError:  # not ours to raise: that one means our stdout's reader left
-            raise ConnectionError("the daemon closed the connection") from None
+        except (BrokenPipeError, ConnectionResetError):  # not ours to raise as such: a broken
+            self._said_before_closing()  # pipe means our stdout's reader left
         return rid
+
+    def _said_before_closing(self) -> None:
+        """The daemon closed before our request: raise what it said first (busy, when it was
+        over api.max_clients and answered at once), or that it closed."""
+        try:
+            msg = self._line()
+        except (OSError, ValueError):
+            msg = None
+        if isinstance(msg, dict) and isinstance(msg.get("error"), dict):
+            e = msg["error"]
+            raise RpcFailed(e.get("code", 0), e.get("message", ""), e.get("data"))
+        raise ConnectionError("the daemon closed the connection")
 
     def call(self, method: str, params: dict | None = None) -> Any:
         rid = self.send(method, params)

@@ -260,6 +260,45 @@ def test_a_client_that_vanishes_mid_command_harms_nothing(daemon):
     raise AssertionError("the vanished clients were never let go")
 
 
+def test_a_client_turned_away_is_told_busy_whether_its_hello_went_first_or_not(daemon):
+    from rigd.api.server import OWNER_SLOTS
+
+    held = [_raw(daemon) for _ in range(8 + OWNER_SLOTS)]
+    try:
+        time.sleep(0.5)
+        for _ in range(10):  # the busy line and the close race the client's hello: either way
+            with pytest.raises(RpcFailed) as told:
+                Client(daemon.socket)
+            assert told.value.code == -32001 and "max_clients" in told.value.message
+        r = daemon.ctl("status")  # as `rigd ctl` says it
+        assert r.returncode == 1 and "try again later" in r.stderr, r.stderr
+    finally:
+        for s in held:
+            s.close()
+    time.sleep(0.5)
+    _alive(daemon)
+
+
+def test_what_the_daemon_said_before_closing_is_raised_when_the_request_cannot_go():
+    """The ordering the race above gives only sometimes, made certain on a socket pair: the
+    busy line was sent and the connection closed before the client's request."""
+    ours, theirs = socket.socketpair()
+    theirs.sendall(b'{"jsonrpc":"2.0","id":null,"error":{"code":-32001,"message":"busy"}}\n')
+    theirs.close()
+    c = Client.__new__(Client)
+    c.sock, c._buf, c._ids, c._notes = ours, b"", iter(range(1, 9)), []
+    with pytest.raises(RpcFailed) as told:
+        c.call("hello", {"client": "t"})
+    assert told.value.code == -32001
+    ours2, theirs2 = socket.socketpair()
+    theirs2.close()  # nothing said: that it closed
+    c.sock, c._buf = ours2, b""
+    with pytest.raises(ConnectionError, match="closed"):
+        c.call("hello", {"client": "t"})
+    ours.close()
+    ours2.close()
+
+
 def test_more_clients_than_allowed_are_told(daemon):
     from rigd.api.server import OWNER_SLOTS
 
