@@ -7,6 +7,7 @@ real serial firmware too (its faults of the wire: tests/drivers/test_firmware.py
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import re
@@ -43,6 +44,12 @@ def run_with_fault(name: str, tmp: Path, mode: str, after_s: float = 1.2, *extra
                   *extra)
     lines: list[str] = []
     emu = make(cfg.driver, cfg.rig.tanks, log=lines.append, emulator=cfg.emulator)
+    # the test process's heap (pytest's, every earlier test's) frozen out of collection, as a
+    # daemon's is rigd's alone: the run's start-up collection holds the GIL, and over ~100 k
+    # objects on a loaded machine it starved the in-process CAN node's frames past
+    # driver.timeout_s before tick 1 (a link fault at start, not the one injected)
+    gc.collect()
+    gc.freeze()
     emu.start()
     try:
         _, res = execute(cfg, progress=False, handle_signals=False)
