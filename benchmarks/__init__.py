@@ -21,6 +21,7 @@ CASES = {
     "drivers": "benchmarks.cases.drivers",
     "laws": "benchmarks.cases.laws",
     "rt": "benchmarks.cases.rt",
+    "runs": "benchmarks.cases.runs",
     "safety": "benchmarks.cases.safety",
     "sinks": "benchmarks.cases.sinks",
     "soak": "benchmarks.cases.soak",

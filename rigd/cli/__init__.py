@@ -197,7 +197,7 @@ def cmd_run(args) -> int:
     import gc
 
     gc.freeze()  # the process ends with this command: what is alive is not torn down at exit
-    # (loop.gc = "freeze" unfroze it, the config's models too: ~100 ms of a short run's CPU)
+    # (the run's objects; the config's models were frozen as they were imported)
     # after a run, a terminal may be gone (its window closed mid-run): rigd.console mutes it
     if args.json:
         say(to_json(summarise(cfg, res)), out=True)

@@ -8,9 +8,9 @@
   run goes on without it);
 - the interpreter's switch interval: a sink thread holding the GIL keeps the tick waiting up
   to this long (Python's default is 5 ms);
-- the garbage collector kept off the tick: after start-up everything alive is frozen out of
-  collection (gc.freeze) and automatic collection is off; young generations are collected at
-  chosen moments instead: in a tick's slack (the clock's idle hook), at most every `every_s`
+- the garbage collector kept off the tick: after start-up's collection everything alive is in
+  the oldest generation, which no collection of the run scans, and automatic collection is
+  off; young generations are collected at chosen moments instead: in a tick's slack (the clock's idle hook), at most every `every_s`
   and only when the slack is at least `budget_us`. A full collection runs after the run.
 
 Everything is applied only for wall and device clocks except the gc policy (the virtual clock
@@ -163,15 +163,20 @@ class Realtime:
         self._undo.append(libc.munlockall)
 
     def _gc_freeze(self) -> None:
+        """Start-up's garbage collected, then no automatic collection: what is alive is in the
+        oldest generation, which no collection of the run scans (GcPolicy collects the young
+        ones only), as good as frozen. Not gc.freeze(): its undo, gc.unfreeze(), cannot tell
+        the run's objects from what the process froze before the run (the config's models:
+        rigd.config.frozen_import), and each later run in the process would then scan those
+        as it starts, holding the GIL: 20-45 ms, 150-180 ms on a loaded machine, long enough
+        for an in-process device's frames to go stale."""
         was_enabled = gc.isenabled()
         gc.collect()
-        gc.freeze()  # everything alive after start-up is never scanned again
         gc.disable()
         self.gc_policy = GcPolicy(self.s.gc_every_s, self.s.gc_budget_us)
         self.applied["gc"] = "freeze"
 
         def undo() -> None:
-            gc.unfreeze()
             if was_enabled:
                 gc.enable()
             gc.collect()

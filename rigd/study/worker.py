@@ -3,13 +3,13 @@ on the virtual clock, reduced to one flat record of the summary. A pure function
 arguments (the base config's text and the row's overrides), so any process on any machine
 gives the same record, timing fields aside. The worker keeps its imports between rows.
 
-The collector: the daemon's default (loop.gc = "freeze") makes a full collection as each run
-starts and another as it ends, each a scan of the whole heap: 20 ms in a pool worker, 80 ms in
-a Dask worker (Dask's own objects), twice a row, 7 % and 25 % of a 0.6 s run. A worker instead
-freezes what is alive after its first row (its imports, a Dask worker's own state: long-lived,
-never scanned again) once, and runs every row with loop.gc = "normal": the young generations
-take each run's garbage. The collector's schedule changes no figure of a run (the rerun command,
-which runs with the default, gives the row's figures exactly).
+The collector: a worker freezes what is alive after its first row (its imports, a Dask
+worker's own state: long-lived, never scanned again) once; unfrozen, every full collection
+scans it (20 ms in a pool worker, 80 ms in a Dask worker). It runs every row with loop.gc =
+"normal": the young generations take each run's garbage, where the daemon's default makes two
+full collections a row (as the run starts and after it). The collector's schedule changes no
+figure of a run (the rerun command, which runs with the default, gives the row's figures
+exactly).
 """
 
 from __future__ import annotations

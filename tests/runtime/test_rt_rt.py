@@ -10,6 +10,7 @@ import sys
 import tempfile
 import threading
 import tomllib
+import weakref
 from pathlib import Path
 
 import pytest
@@ -51,11 +52,32 @@ def test_gc_freeze_is_applied_for_the_run_and_undone():
     rt = Realtime(RtSettings(gc="freeze"), wall=False)
     assert rt.apply() == []
     try:
-        assert not gc.isenabled() and gc.get_freeze_count() > 0
+        assert not gc.isenabled() and gc.get_count()[0] < 10  # start-up's garbage collected
         assert rt.gc_policy is not None
     finally:
         rt.restore()
-    assert gc.isenabled() and gc.get_freeze_count() == 0
+    assert gc.isenabled()
+
+
+def test_what_the_process_froze_before_a_run_stays_frozen_after_it():
+    """The config's models are frozen as they are imported (rigd.config.frozen_import): a
+    run's undo that unfroze them made every later run's start-up collection scan them."""
+    gc.collect()
+    gc.freeze()
+    before = gc.get_freeze_count()
+    rt = Realtime(RtSettings(gc="freeze"), wall=False)
+    rt.apply()
+
+    class Node:
+        pass
+
+    cycle = Node()
+    cycle.me = cycle  # garbage the run makes, in a cycle: the full collection after it frees it
+    gone = weakref.ref(cycle)
+    del cycle
+    assert gone() is not None  # no automatic collection in the run
+    rt.restore()
+    assert gc.get_freeze_count() == before and gone() is None
 
 
 def test_timer_slack_and_affinity_are_set_and_restored():
