@@ -47,13 +47,25 @@ def test_gc_policy_collects_only_in_enough_slack_and_not_too_often():
     assert p.report()["collections"] == 2 and p.report()["max_us"] == 1.0
 
 
+class _Node:
+    """An object a cycle can be made of, and a weak reference taken to."""
+
+
+def _cycle() -> weakref.ref:
+    """Garbage in a cycle (only a collection frees it), seen through a weak reference."""
+    node = _Node()
+    node.me = node
+    return weakref.ref(node)
+
+
 def test_gc_freeze_is_applied_for_the_run_and_undone():
     assert gc.isenabled()
+    before = _cycle()
     rt = Realtime(RtSettings(gc="freeze"), wall=False)
     assert rt.apply() == []
     try:
-        assert not gc.isenabled() and gc.get_count()[0] < 10  # start-up's garbage collected
-        assert rt.gc_policy is not None
+        assert before() is None  # start-up's garbage collected
+        assert not gc.isenabled() and rt.gc_policy is not None
     finally:
         rt.restore()
     assert gc.isenabled()
@@ -67,17 +79,10 @@ def test_what_the_process_froze_before_a_run_stays_frozen_after_it():
     before = gc.get_freeze_count()
     rt = Realtime(RtSettings(gc="freeze"), wall=False)
     rt.apply()
-
-    class Node:
-        pass
-
-    cycle = Node()
-    cycle.me = cycle  # garbage the run makes, in a cycle: the full collection after it frees it
-    gone = weakref.ref(cycle)
-    del cycle
-    assert gone() is not None  # no automatic collection in the run
+    during = _cycle()  # garbage the run makes: no automatic collection, the one after it
+    assert during() is not None
     rt.restore()
-    assert gc.get_freeze_count() == before and gone() is None
+    assert gc.get_freeze_count() == before and during() is None
 
 
 def test_timer_slack_and_affinity_are_set_and_restored():
