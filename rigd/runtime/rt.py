@@ -78,6 +78,18 @@ class GcPolicy:
         return {"collections": d.n, "p50_us": d.percentile(50), "max_us": d.max_us}
 
 
+def _locked_kb() -> int:
+    """The process's locked memory [kB] (VmLck in /proc/self/status; 0 where it is not said)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmLck:"):
+                    return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0
+
+
 def _libc():
     return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
 
@@ -157,10 +169,14 @@ class Realtime:
         self._undo.append(lambda: sys.setswitchinterval(old))
 
     def _mlock(self, _: bool) -> None:
+        """Undone by munlockall only where nothing was locked before the run: munlockall would
+        unlock what the process (a program running rigd's loop) had locked itself too."""
         libc = _libc()
+        locked_before = _locked_kb() > 0
         if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
             raise OSError(ctypes.get_errno(), "mlockall")
-        self._undo.append(libc.munlockall)
+        if not locked_before:
+            self._undo.append(libc.munlockall)
 
     def _gc_freeze(self) -> None:
         """Start-up's garbage collected, then no automatic collection: what is alive is in the
@@ -168,8 +184,9 @@ class Realtime:
         ones only), as good as frozen. Not gc.freeze(): its undo, gc.unfreeze(), cannot tell
         the run's objects from what the process froze before the run (the config's models:
         rigd.config.frozen_import), and each later run in the process would then scan those
-        as it starts, holding the GIL: 20-45 ms, 150-180 ms on a loaded machine, long enough
-        for an in-process device's frames to go stale."""
+        as it starts, holding the GIL (22 ms a run, 59 ms on a loaded machine: benchmarks
+        runs; more in a bigger process), long enough for an in-process device's frames to go
+        stale."""
         was_enabled = gc.isenabled()
         gc.collect()
         gc.disable()

@@ -1,6 +1,7 @@
 """rigd.runtime.rt: each real-time setting applied for real (this process), read back from the kernel,
 and undone; a setting the kernel refuses becomes a warning, not a failure."""
 
+import ctypes
 import gc
 import json
 import os
@@ -140,6 +141,23 @@ def test_mlockall_locks_memory_and_unlocks_it():
             assert _vmlck_kb() > 0
     finally:
         rt.restore()
+    assert _vmlck_kb() == 0
+
+
+def test_memory_the_process_locked_before_the_run_stays_locked_after_it():
+    """A program that runs rigd's loop and had locked memory of its own: munlockall after the
+    run would unlock that too."""
+    libc = _libc()
+    page = ctypes.create_string_buffer(4096)
+    assert libc.mlock(page, 4096) == 0, os.strerror(ctypes.get_errno())  # within RLIMIT_MEMLOCK
+    try:
+        assert _vmlck_kb() > 0
+        rt = Realtime(RtSettings(mlock=True, timer_slack_ns=0, gc="normal"), wall=True)
+        rt.apply()
+        rt.restore()
+        assert _vmlck_kb() > 0
+    finally:
+        libc.munlockall()
     assert _vmlck_kb() == 0
 
 
