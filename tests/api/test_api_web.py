@@ -130,6 +130,44 @@ def test_the_daemons_own_page_keeps_its_gate(tmp_path):
     assert len(marks) == 1 and "(operator page)" in marks[0][3]
 
 
+def test_the_page_says_busy_when_the_daemon_is_full_not_that_none_runs(tmp_path):
+    """Over api.max_clients the daemon answers the page's hello with busy and closes: the page
+    hands that on (its script says "no daemon running" only for -32099, unreachable)."""
+    import socket
+
+    with Daemon(tmp_path, "loop.progress_s=0", "api.web_port=0", "api.max_clients=2") as d:
+        d.wait_ready()
+        with d.client() as c:
+            url = c.call("status")["page"]
+        base = url.split("/?token=")[0]
+        web = urllib.request.build_opener(urllib.request.HTTPCookieProcessor(
+            http.cookiejar.CookieJar()))
+        assert web.open(url, timeout=30).status == 200  # the token, now a cookie
+        status = urllib.request.Request(base + "/rpc", json.dumps({"method": "status"}).encode(),
+                                        {"Content-Type": "application/json"})
+        held = []
+        for _ in range(2):  # the owner's connections fill api.max_clients; the page is not one
+            s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            s.settimeout(30.0)
+            s.connect(str(d.socket))
+            s.sendall(b'{"jsonrpc":"2.0","id":1,"method":"hello","params":{"client":"t"}}\n')
+            assert b'"result"' in s.recv(65536)  # admitted: it holds a slot
+            held.append(s)
+        try:
+            reply = json.loads(web.open(status, timeout=30).read())
+            assert reply["error"]["code"] == -32001, reply
+            assert "max_clients" in reply["error"]["message"], reply
+        finally:
+            for s in held:
+                s.close()
+        end = time.monotonic() + 30  # the daemon lets go of the slots as it finds them closed
+        while "result" not in (reply := json.loads(web.open(status, timeout=30).read())):
+            assert reply["error"]["code"] == -32001 and time.monotonic() < end, reply
+            time.sleep(0.2)
+        assert reply["result"]["loop"]["ticks"] > 0
+        assert d.stop() == 0, d.err[-6000:]
+
+
 def test_the_page_shows_history_the_phase_the_law_and_when_no_daemon_runs(tmp_path, browser):
     """Loaded a few seconds into a run: the plots start from the daemon's recent samples and the
     legends show the newest values; the header names the open-loop phase, then the closed loop
@@ -186,7 +224,6 @@ def test_the_page_shows_history_the_phase_the_law_and_when_no_daemon_runs(tmp_pa
 
 def test_the_page_shows_the_runs_metadata_as_text(tmp_path, browser):
     """[run] in the header, as text: HTML in a note is shown, never parsed or run."""
-    from selenium.webdriver.common.by import By
     from selenium.webdriver.support.ui import WebDriverWait
 
     cfg = tmp_path / "meta.toml"

@@ -37,6 +37,14 @@ FULL = (b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain\r\nConnec
         b"\r\nContent-Length: 46\r\n\r\nrigd: the page has all the connections it takes")
 
 
+class _Refused(Exception):
+    """The daemon answered hello with an error (busy: over api.max_clients), then closed."""
+
+    def __init__(self, reply: dict) -> None:
+        super().__init__(reply)
+        self.reply = reply
+
+
 class Daemon:
     """One JSON-RPC connection to the daemon's socket per user (calls in order)."""
 
@@ -50,7 +58,10 @@ class Daemon:
         r, w = await asyncio.wait_for(asyncio.open_unix_connection(
             str(self.path), limit=64 * MAX_LINE), CALL_TIMEOUT_S)
         w.write(self.header)
-        await self._roundtrip(r, w, "hello", {"client": self.name})
+        hello = await self._roundtrip(r, w, "hello", {"client": self.name})
+        if "error" in hello:
+            w.close()
+            raise _Refused(hello)
         return r, w
 
     async def _roundtrip(self, r, w, method: str, params: Any) -> dict:
@@ -65,13 +76,15 @@ class Daemon:
                 return msg
 
     async def call(self, method: str, params: Any) -> dict:
-        """The daemon's JSON-RPC reply object (result or error)."""
+        """The daemon's JSON-RPC reply object (result or error: a refused hello's, busy)."""
         async with self._lock:
             for attempt in (0, 1):  # one reconnect: the daemon's side may have cut an idle link
                 try:
                     if self._rw is None:
                         self._rw = await self._open()
                     return await self._roundtrip(*self._rw, method, params)
+                except _Refused as exc:
+                    return exc.reply
                 except (OSError, ConnectionError, asyncio.TimeoutError, ValueError):
                     self.close()
                     if attempt:
