@@ -162,7 +162,7 @@ class _Run:
             if parts.supervisor is not None:
                 parts.supervisor.watch(self.own)  # on_log_failure: a dead MCAP log stops or not
             rt = Realtime(RtSettings.from_loop(cfg.loop), wall=cfg.loop.clock != "virtual")
-            for code, message in rt.apply():  # after start-up, so gc.freeze covers it all
+            for code, message in rt.apply():  # after start-up, so its collection covers it all
                 parts.event(0.0, "warning", code, message)
             parts.clock.idle = rt.gc_policy.idle if rt.gc_policy is not None else None
             loop = Loop(parts, self.controls, self.service,

@@ -88,8 +88,8 @@ class LoopConfig(Params):
     mlock: bool = Field(False, description="mlockall: no page faults on the tick")
     gc: Literal["freeze", "normal"] = Field(
         "freeze", description="freeze: what is alive after start-up is never scanned in the run "
-        "(collected once, then no automatic collections); young generations collected in a "
-        "tick's slack")
+        "(collected once, then no automatic collections); the young generation collected in "
+        "a tick's slack")
     gc_every_s: float = Field(1.0, gt=0.0, le=3600.0, description="gc freeze: at most one "
                               "collection per this many seconds (at most an hour)")
     gc_budget_us: float = Field(300.0, ge=0.0, le=1e6, description="gc freeze: collect only in "

@@ -8,10 +8,11 @@
   run goes on without it);
 - the interpreter's switch interval: a sink thread holding the GIL keeps the tick waiting up
   to this long (Python's default is 5 ms);
-- the garbage collector kept off the tick: after start-up's collection everything alive is in
-  the oldest generation, which no collection of the run scans, and automatic collection is
-  off; young generations are collected at chosen moments instead: in a tick's slack (the clock's idle hook), at most every `every_s`
-  and only when the slack is at least `budget_us`. A full collection runs after the run.
+- the garbage collector kept off the tick: after start-up's full collection automatic
+  collection is off and the run collects only the young generation, so what was alive at
+  start-up is never scanned in the run. It does so at chosen moments: in a tick's slack (the
+  clock's idle hook), at most every `every_s` and only when the slack is at least
+  `budget_us`. A full collection runs after the run.
 
 Everything is applied only for wall and device clocks except the gc policy (the virtual clock
 gains from it too). Nothing here runs on the tick except GcPolicy.idle, which costs a compare
@@ -54,8 +55,10 @@ class RtSettings:
 
 
 class GcPolicy:
-    """Collections of the young generations at chosen moments: idle(now_ns, budget_ns) is the
-    clocks' slack hook."""
+    """Collections of the young generation at chosen moments: idle(now_ns, budget_ns) is the
+    clocks' slack hook. gc.collect(0), the young generation alone on every Python: on 3.14's
+    incremental collector gc.collect(1) also scans an increment of the old generation, which
+    holds everything alive at start-up."""
 
     def __init__(self, every_s: float, budget_us: float,
                  collect: Callable[[int], int] = gc.collect,
@@ -70,7 +73,7 @@ class GcPolicy:
             return
         self._next = now_ns + self.every_ns
         c0 = self._time_ns()
-        self._collect(1)  # generations 0 and 1; survivors go to generation 2
+        self._collect(0)  # the young generation; its survivors are not scanned again
         self.durations.add((self._time_ns() - c0) * 1e-3)
 
     def report(self) -> dict[str, float]:
@@ -117,7 +120,11 @@ class Realtime:
                 self._step(warnings, "cpus", list(s.cpus), self._affinity)
             if s.priority > 0:
                 self._step(warnings, "priority", s.priority, self._fifo)
-            if s.mlock:
+            if s.mlock and (own := _locked_kb()) > 0:  # see _mlock
+                warnings.append(("rt_mlock", f"loop.mlock = True not applied: the process has "
+                                 f"{own} kB of memory locked of its own (VmLck); its locking "
+                                 f"is left to it"))
+            elif s.mlock:
                 self._step(warnings, "mlock", True, self._mlock)
         if s.gc == "freeze":
             self._gc_freeze()
@@ -169,19 +176,18 @@ class Realtime:
         self._undo.append(lambda: sys.setswitchinterval(old))
 
     def _mlock(self, _: bool) -> None:
-        """Undone by munlockall only where nothing was locked before the run: munlockall would
-        unlock what the process (a program running rigd's loop) had locked itself too."""
+        """Never where the process has locked memory of its own (a program running rigd's
+        loop; apply() warns instead): munlockall after the run would unlock that too, and
+        leaving mlockall's MCL_FUTURE on would lock all it maps later."""
         libc = _libc()
-        locked_before = _locked_kb() > 0
         if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
             raise OSError(ctypes.get_errno(), "mlockall")
-        if not locked_before:
-            self._undo.append(libc.munlockall)
+        self._undo.append(libc.munlockall)
 
     def _gc_freeze(self) -> None:
-        """Start-up's garbage collected, then no automatic collection: what is alive is in the
-        oldest generation, which no collection of the run scans (GcPolicy collects the young
-        ones only), as good as frozen. Not gc.freeze(): its undo, gc.unfreeze(), cannot tell
+        """Start-up's garbage collected, then no automatic collection: what is alive is old,
+        and no collection of the run scans it (GcPolicy collects the young generation alone),
+        as good as frozen. Not gc.freeze(): its undo, gc.unfreeze(), cannot tell
         the run's objects from what the process froze before the run (the config's models:
         rigd.config.frozen_import), and each later run in the process would then scan those
         as it starts, holding the GIL (22 ms a run, 59 ms on a loaded machine: benchmarks

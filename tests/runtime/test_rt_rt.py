@@ -41,10 +41,10 @@ def test_gc_policy_collects_only_in_enough_slack_and_not_too_often():
     p.idle(0, 200_000)  # 200 us of slack: too little
     assert done == []
     p.idle(0, 500_000)
-    assert done == [1]  # the young generations
+    assert done == [0]  # the young generation alone
     p.idle(500_000_000, 10**9)  # 0.5 s later: not due yet
     p.idle(1_000_000_000, 10**9)
-    assert done == [1, 1]
+    assert done == [0, 0]
     assert p.report()["collections"] == 2 and p.report()["max_us"] == 1.0
 
 
@@ -80,9 +80,11 @@ def test_what_the_process_froze_before_a_run_stays_frozen_after_it():
     before = gc.get_freeze_count()
     rt = Realtime(RtSettings(gc="freeze"), wall=False)
     rt.apply()
-    during = _cycle()  # garbage the run makes: no automatic collection, the one after it
-    assert during() is not None
-    rt.restore()
+    try:
+        during = _cycle()  # garbage the run makes: no automatic collection, the one after it
+        assert during() is not None
+    finally:
+        rt.restore()
     assert gc.get_freeze_count() == before and during() is None
 
 
@@ -144,18 +146,21 @@ def test_mlockall_locks_memory_and_unlocks_it():
     assert _vmlck_kb() == 0
 
 
-def test_memory_the_process_locked_before_the_run_stays_locked_after_it():
+def test_memory_the_process_locked_before_the_run_is_left_to_it():
     """A program that runs rigd's loop and had locked memory of its own: munlockall after the
-    run would unlock that too."""
+    run would unlock that too, and mlockall's MCL_FUTURE left on would lock all it maps later.
+    rigd leaves its locking alone and says so."""
     libc = _libc()
     page = ctypes.create_string_buffer(4096)
     assert libc.mlock(page, 4096) == 0, os.strerror(ctypes.get_errno())  # within RLIMIT_MEMLOCK
     try:
         assert _vmlck_kb() > 0
         rt = Realtime(RtSettings(mlock=True, timer_slack_ns=0, gc="normal"), wall=True)
-        rt.apply()
+        warnings = rt.apply()
+        locked = _vmlck_kb()
         rt.restore()
-        assert _vmlck_kb() > 0
+        assert [c for c, _ in warnings] == ["rt_mlock"] and "of its own" in warnings[0][1]
+        assert "mlock" not in rt.applied and 0 < locked < 64 and _vmlck_kb() == locked
     finally:
         libc.munlockall()
     assert _vmlck_kb() == 0
