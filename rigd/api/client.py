@@ -55,7 +55,10 @@ class Client:
             if len(self._buf) > 64 * MAX_LINE:
                 raise ConnectionError("reply line too long")
         raw, self._buf = self._buf.split(b"\n", 1)
-        return json.loads(raw)
+        try:
+            return json.loads(raw)
+        except (ValueError, RecursionError):  # not JSON, or nested past the parser's depth
+            raise ConnectionError(f"the daemon's reply is not JSON: {raw[:80]!r}") from None
 
     def send(self, method: str, params: dict | None = None) -> int:
         rid = next(self._ids)
@@ -65,20 +68,24 @@ class Client:
         try:
             self.sock.sendall(json.dumps(req).encode() + b"\n")
         except (BrokenPipeError, ConnectionResetError):  # not ours to raise as such: a broken
-            self._said_before_closing()  # pipe means our stdout's reader left
+            self._said_before_closing(rid)  # pipe means our stdout's reader left
         return rid
 
-    def _said_before_closing(self) -> None:
-        """The daemon closed before our request: raise what it said first (busy, when it was
-        over api.max_clients and answered at once), or that it closed."""
-        try:
-            msg = self._line()
-        except (OSError, ValueError):
-            msg = None
-        if isinstance(msg, dict) and isinstance(msg.get("error"), dict):
-            e = msg["error"]
-            raise RpcFailed(e.get("code", 0), e.get("message", ""), e.get("data"))
-        raise ConnectionError("the daemon closed the connection")
+    def _said_before_closing(self, rid: int) -> None:
+        """The daemon closed before request rid: raise the error it said before closing, to
+        this request or to none (busy, when it was over api.max_clients and answered at
+        once), or that it closed. Notifications on the way are kept, as call() keeps them."""
+        while True:
+            try:
+                msg = self._line()
+            except OSError:  # its end: EOF, a reset, a timeout, not JSON
+                raise ConnectionError("the daemon closed the connection") from None
+            if isinstance(msg, dict) and "method" in msg and "id" not in msg:
+                self._notes.append(msg)
+            elif isinstance(msg, dict) and msg.get("id") in (rid, None) \
+                    and isinstance(msg.get("error"), dict):
+                e = msg["error"]
+                raise RpcFailed(e.get("code", 0), e.get("message", ""), e.get("data"))
 
     def call(self, method: str, params: dict | None = None) -> Any:
         rid = self.send(method, params)

@@ -29,6 +29,7 @@ from pathlib import Path
 
 from . import protocol as rpc
 from .faults import Faults
+from .handshake import Refused, connect
 from .refused import Hello, Invalid, validate
 
 HELLO_TIMEOUT_S = 5.0  # from connect, however the client spends it
@@ -157,16 +158,19 @@ class Gate:
     async def splice(self, reader, writer, hello: bytes, who: str) -> None:
         """The authenticated client and a connection of its own to the daemon, byte for byte
         both ways until either end closes."""
-        try:
-            dr, dw = await asyncio.wait_for(asyncio.open_unix_connection(
-                str(self.daemon), limit=CHUNK), HELLO_TIMEOUT_S)
+        try:  # the hello on the plain socket: a busy daemon's answer is forwarded (handshake)
+            dr, dw = await asyncio.wait_for(connect(self.daemon, header(who) + hello,
+                                                    reply=False, limit=CHUNK), HELLO_TIMEOUT_S)
+        except Refused as exc:
+            writer.write(exc.line)
+            writer.close()
+            return
         except (OSError, asyncio.TimeoutError) as exc:
             self._send(writer, rpc.error(None, rpc.BUSY, f"the daemon's socket is unreachable "
                                          f"from the gateway: {exc}"))
             writer.close()
             return
         self.counts["forwarded"] += 1
-        dw.write(header(who) + hello)
 
         async def pump(src: asyncio.StreamReader, dst: asyncio.StreamWriter) -> None:
             try:

@@ -263,13 +263,16 @@ def test_a_client_that_vanishes_mid_command_harms_nothing(daemon):
 def test_a_client_turned_away_is_told_busy_whether_its_hello_went_first_or_not(daemon):
     from rigd.api.server import OWNER_SLOTS
 
+    with daemon.client() as c:
+        tcp = ("127.0.0.1", c.call("status")["endpoint"]["tcp_port"])
     held = [_raw(daemon) for _ in range(8 + OWNER_SLOTS)]
     try:
         time.sleep(0.5)
-        for _ in range(10):  # the busy line and the close race the client's hello: either way
-            with pytest.raises(RpcFailed) as told:
-                Client(daemon.socket)
-            assert told.value.code == -32001 and "max_clients" in told.value.message
+        for _ in range(10):  # the busy line and the close race the client's hello: either way,
+            for kw in ({"path": daemon.socket}, {"tcp": tcp, "token": TOKEN}):  # through the
+                with pytest.raises(RpcFailed) as told:  # gateway's splice too
+                    Client(**kw)
+                assert told.value.code == -32001 and "max_clients" in told.value.message, kw
         r = daemon.ctl("status")  # as `rigd ctl` says it
         assert r.returncode == 1 and "try again later" in r.stderr, r.stderr
     finally:
@@ -279,24 +282,52 @@ def test_a_client_turned_away_is_told_busy_whether_its_hello_went_first_or_not(d
     _alive(daemon)
 
 
-def test_what_the_daemon_said_before_closing_is_raised_when_the_request_cannot_go():
-    """The ordering the race above gives only sometimes, made certain on a socket pair: the
-    busy line was sent and the connection closed before the client's request."""
+def _closed_peer(said: bytes) -> Client:
+    """A Client whose daemon wrote `said` and closed before the client's first request."""
     ours, theirs = socket.socketpair()
-    theirs.sendall(b'{"jsonrpc":"2.0","id":null,"error":{"code":-32001,"message":"busy"}}\n')
+    ours.settimeout(10.0)
+    theirs.sendall(said)
     theirs.close()
     c = Client.__new__(Client)
     c.sock, c._buf, c._ids, c._notes = ours, b"", iter(range(1, 9)), []
+    return c
+
+
+BUSY = b'{"jsonrpc":"2.0","id":null,"error":{"code":-32001,"message":"busy"}}\n'
+
+
+def test_what_the_daemon_said_before_closing_is_raised_when_the_request_cannot_go():
+    """The ordering the race above gives only sometimes, made certain on a socket pair: the
+    daemon's lines were sent and the connection closed before the client's request."""
+    c = _closed_peer(BUSY)
     with pytest.raises(RpcFailed) as told:
         c.call("hello", {"client": "t"})
     assert told.value.code == -32001
-    ours2, theirs2 = socket.socketpair()
-    theirs2.close()  # nothing said: that it closed
-    c.sock, c._buf = ours2, b""
-    with pytest.raises(ConnectionError, match="closed"):
+    note = b'{"jsonrpc":"2.0","method":"event","params":{"code":"x"}}\n'
+    c = _closed_peer(note + BUSY)  # a notification on the way: kept, the error still raised
+    with pytest.raises(RpcFailed):
         c.call("hello", {"client": "t"})
+    assert c._notes == [json.loads(note)]
+    for said in (b"",  # nothing: that it closed
+                 b'{"jsonrpc":"2.0","id":7,"error":{"code":-32602,"message":"stale"}}\n',
+                 b"[" * 100_000 + b"\n",  # nested past the parser's depth
+                 b"not json\n"):
+        with pytest.raises(ConnectionError, match="closed"):
+            _closed_peer(said).call("hello", {"client": "t"})
+
+
+def test_a_reply_that_is_not_json_is_said_as_such():
+    ours, theirs = socket.socketpair()
+    ours.settimeout(10.0)
+    c = Client.__new__(Client)
+    c.sock, c._buf, c._ids, c._notes = ours, b"", iter(range(1, 9)), []
+    for said in (b"[" * 100_000 + b"\n", b"\xff\xfe garbage\n"):
+        theirs.sendall(said)
+        with pytest.raises(ConnectionError, match="not JSON"):
+            c.call("status")
+        theirs.recv(65536)  # the request
     ours.close()
-    ours2.close()
+    theirs.close()
 
 
 def test_more_clients_than_allowed_are_told(daemon):

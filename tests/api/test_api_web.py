@@ -154,9 +154,10 @@ def test_the_page_says_busy_when_the_daemon_is_full_not_that_none_runs(tmp_path)
             assert b'"result"' in s.recv(65536)  # admitted: it holds a slot
             held.append(s)
         try:
-            reply = json.loads(web.open(status, timeout=30).read())
-            assert reply["error"]["code"] == -32001, reply
-            assert "max_clients" in reply["error"]["message"], reply
+            for _ in range(10):  # the busy line and the close race the page's hello: either way
+                reply = json.loads(web.open(status, timeout=30).read())
+                assert reply["error"]["code"] == -32001, reply
+                assert "max_clients" in reply["error"]["message"], reply
         finally:
             for s in held:
                 s.close()

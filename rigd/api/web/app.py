@@ -25,7 +25,7 @@ from typing import Any
 
 from aiohttp import WSMsgType, web
 
-from ..protocol import MAX_LINE
+from ..handshake import Refused, connect, parse
 
 STATIC = Path(__file__).with_name("static")
 COOKIE = "rigd_token"
@@ -35,14 +35,6 @@ LOCAL = ("127.0.0.1", "localhost")
 IDLE_S = 10.0  # a connection with no request under way is closed after this long
 FULL = (b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: text/plain\r\nConnection: close"
         b"\r\nContent-Length: 46\r\n\r\nrigd: the page has all the connections it takes")
-
-
-class _Refused(Exception):
-    """The daemon answered hello with an error (busy: over api.max_clients), then closed."""
-
-    def __init__(self, reply: dict) -> None:
-        super().__init__(reply)
-        self.reply = reply
 
 
 class Daemon:
@@ -55,21 +47,17 @@ class Daemon:
         self._ids = itertools.count(1)
 
     async def _open(self) -> tuple[asyncio.StreamReader, asyncio.StreamWriter]:
-        r, w = await asyncio.wait_for(asyncio.open_unix_connection(
-            str(self.path), limit=64 * MAX_LINE), CALL_TIMEOUT_S)
-        w.write(self.header)
-        hello = await self._roundtrip(r, w, "hello", {"client": self.name})
-        if "error" in hello:
-            w.close()
-            raise _Refused(hello)
-        return r, w
+        rid = next(self._ids)
+        hello = json.dumps({"jsonrpc": "2.0", "id": rid, "method": "hello",
+                            "params": {"client": self.name}}).encode() + b"\n"
+        return await asyncio.wait_for(connect(self.path, self.header + hello), CALL_TIMEOUT_S)
 
     async def _roundtrip(self, r, w, method: str, params: Any) -> dict:
         rid = next(self._ids)
         w.write(json.dumps({"jsonrpc": "2.0", "id": rid, "method": method,
                             "params": params or {}}).encode() + b"\n")
         while True:
-            msg = json.loads(await asyncio.wait_for(r.readline(), CALL_TIMEOUT_S) or b"null")
+            msg = parse(await asyncio.wait_for(r.readline(), CALL_TIMEOUT_S) or b"null")
             if msg is None:
                 raise ConnectionError("the daemon closed the connection")
             if isinstance(msg, dict) and msg.get("id") in (rid, None) and "method" not in msg:
@@ -83,7 +71,7 @@ class Daemon:
                     if self._rw is None:
                         self._rw = await self._open()
                     return await self._roundtrip(*self._rw, method, params)
-                except _Refused as exc:
+                except Refused as exc:
                     return exc.reply
                 except (OSError, ConnectionError, asyncio.TimeoutError, ValueError):
                     self.close()
@@ -160,14 +148,17 @@ def make_app(daemon_socket: Path, token: str, header: bytes = b"") -> web.Applic
         await ws.prepare(request)
         sockets.add(ws)
         try:
-            r, w = await asyncio.wait_for(asyncio.open_unix_connection(
-                str(daemon_socket), limit=64 * MAX_LINE), CALL_TIMEOUT_S)
+            r, w = await asyncio.wait_for(connect(daemon_socket, header + (
+                b'{"jsonrpc":"2.0","id":1,"method":"hello","params":{"client":'
+                b'"operator page (live)"}}\n{"jsonrpc":"2.0","id":2,"method":"subscribe",'
+                b'"params":' + json.dumps({"rate_hz": LIVE_HZ}).encode() + b"}\n")),
+                CALL_TIMEOUT_S)
+        except Refused as exc:  # busy: the page's status call says why
+            await ws.close(message=str(exc).encode()[:120])
+            return ws
         except (OSError, asyncio.TimeoutError) as exc:
             await ws.close(message=f"daemon unreachable: {exc}".encode()[:120])
             return ws
-        w.write(header + b'{"jsonrpc":"2.0","id":1,"method":"hello","params":{"client":'
-                b'"operator page (live)"}}\n{"jsonrpc":"2.0","id":2,"method":"subscribe","params":'
-                + json.dumps({"rate_hz": LIVE_HZ}).encode() + b"}\n")
 
         async def relay() -> None:
             while True:
