@@ -78,7 +78,9 @@ class Client:
         while True:
             try:
                 msg = self._line()
-            except OSError:  # its end: EOF, a reset, a timeout, not JSON
+            except ConnectionError:  # its end (EOF, a reset), or what it said is not JSON
+                raise
+            except OSError:  # a timeout
                 raise ConnectionError("the daemon closed the connection") from None
             if isinstance(msg, dict) and "method" in msg and "id" not in msg:
                 self._notes.append(msg)

@@ -59,7 +59,7 @@ async def connect(path: Path, first: bytes, reply: bool = True, limit: int = LIM
             closed = True  # what it said before closing is read below
         rest = b""
         if reply or closed:
-            line, rest = await _line(loop, sock)
+            line, rest = await _line(loop, sock, limit)
             msg = parse(line)
             if isinstance(msg, dict) and "error" in msg:
                 raise Refused(line + b"\n", msg)
@@ -77,9 +77,10 @@ async def connect(path: Path, first: bytes, reply: bool = True, limit: int = LIM
         raise
 
 
-async def _line(loop: asyncio.AbstractEventLoop, sock: socket.socket) -> tuple[bytes, bytes]:
+async def _line(loop: asyncio.AbstractEventLoop, sock: socket.socket, limit: int
+                ) -> tuple[bytes, bytes]:
     """The first line the daemon sends (without its newline), and what came after it."""
-    buf = b""
+    buf = bytearray()
     while b"\n" not in buf:
         try:
             chunk = await loop.sock_recv(sock, 1 << 16)
@@ -88,7 +89,7 @@ async def _line(loop: asyncio.AbstractEventLoop, sock: socket.socket) -> tuple[b
         if not chunk:
             raise ConnectionError("the daemon closed the connection")
         buf += chunk
-        if len(buf) > LIMIT:
+        if len(buf) > limit:
             raise ConnectionError("reply line too long")
-    line, rest = buf.split(b"\n", 1)
+    line, rest = bytes(buf).split(b"\n", 1)
     return line, rest

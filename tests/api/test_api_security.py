@@ -312,7 +312,7 @@ def test_what_the_daemon_said_before_closing_is_raised_when_the_request_cannot_g
                  b'{"jsonrpc":"2.0","id":7,"error":{"code":-32602,"message":"stale"}}\n',
                  b"[" * 100_000 + b"\n",  # nested past the parser's depth
                  b"not json\n"):
-        with pytest.raises(ConnectionError, match="closed"):
+        with pytest.raises(ConnectionError, match="closed|not JSON"):
             _closed_peer(said).call("hello", {"client": "t"})
 
 
