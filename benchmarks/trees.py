@@ -11,6 +11,7 @@ alternate which goes first from round to round, so a change in the machine's loa
 
 from __future__ import annotations
 
+import argparse
 import os
 import shutil
 import subprocess
@@ -19,6 +20,14 @@ import tempfile
 from pathlib import Path
 
 from benchmarks import ROOT
+
+
+def parser(doc: str) -> argparse.ArgumentParser:
+    """A comparing case's options: its description (doc's first paragraph) and --base."""
+    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0])
+    ap.add_argument("--base", metavar="REV", help="baseline revision (default: the merge base "
+                    "with main)")
+    return ap
 
 
 def git(*args: str) -> str:

@@ -14,7 +14,6 @@ i.e. the burst costs the loop no more than its share of each tick.
 
 from __future__ import annotations
 
-import argparse
 import os
 import statistics
 import subprocess
@@ -22,7 +21,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from benchmarks.trees import default_rev, env, git, order, this
+from benchmarks.trees import default_rev, env, git, order, parser, this
 from benchmarks.trees import trees as side_by_side
 
 RATE_HZ, DURATION_S, AT_S = 1000, 3.0, 1.0
@@ -49,9 +48,7 @@ def one(tree: Path, cfg: Path, log: Path) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--base", metavar="REV", help="baseline revision (default: the merge base "
-                    "with main)")
+    ap = parser(__doc__)
     ap.add_argument("--marks", type=int, default=10_000, help="marks due at once")
     ap.add_argument("--rounds", type=int, default=3, help="runs per tree")
     a = ap.parse_args(argv)

@@ -15,11 +15,10 @@ compared with this checkout's ABLSMC.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 
-from benchmarks.trees import default_rev, git, order, run, this
+from benchmarks.trees import default_rev, git, order, parser, run, this
 from benchmarks.trees import trees as side_by_side
 from rigd.control import controllers
 
@@ -64,9 +63,7 @@ print(json.dumps(best))
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--base", default=None, help="baseline revision (default: merge base "
-                    "with main)")
+    ap = parser(__doc__)
     ap.add_argument("--seconds", type=float, default=60.0, help="rig time per run (1 kHz)")
     ap.add_argument("--reps", type=int, default=3, help="runs of each law per interpreter")
     ap.add_argument("--rounds", type=int, default=3, help="interpreters per tree, alternating")

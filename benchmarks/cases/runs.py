@@ -15,13 +15,12 @@ alternate which goes first from round to round; each figure is the median over t
 
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 import subprocess
 import sys
 
-from benchmarks.trees import default_rev, order, run, this
+from benchmarks.trees import default_rev, order, parser, run, this
 from benchmarks.trees import trees as side_by_side
 
 JOB = r"""
@@ -52,9 +51,7 @@ print(json.dumps({"starts": starts, "walls": walls, "frozen": [frozen, gc.get_fr
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--base", metavar="REV", help="baseline revision (default: the merge base "
-                    "with main)")
+    ap = parser(__doc__)
     ap.add_argument("--runs", type=int, default=8, help="runs in each process (at least 2)")
     ap.add_argument("--rounds", type=int, default=3, help="processes per tree")
     ap.add_argument("--busy", type=int, default=0, help="processes spinning beside it")

@@ -16,7 +16,6 @@ trees (a command that fails fast would look cheap).
 
 from __future__ import annotations
 
-import argparse
 import os
 import statistics
 import subprocess
@@ -24,7 +23,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from benchmarks.trees import default_rev, env, git, order, this
+from benchmarks.trees import default_rev, env, git, order, parser, this
 from benchmarks.trees import trees as side_by_side
 
 # name -> (argv after the interpreter, the exit code it must give); {log} is the tree's log of
@@ -72,9 +71,7 @@ def cpu_s(argv: list[str], cwd: Path, environ: dict[str, str], want: int, name: 
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--base", metavar="REV", help="baseline revision (default: the merge base "
-                    "with main)")
+    ap = parser(__doc__)
     ap.add_argument("--rounds", type=int, default=7, help="timed runs of each command per tree")
     ap.add_argument("--only", nargs="+", metavar="NAME", choices=list(COMMANDS),
                     help="these commands alone (default: all)")

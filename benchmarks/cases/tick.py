@@ -25,7 +25,6 @@ a result (--rounds 0 for this check alone).
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import statistics
@@ -33,7 +32,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from benchmarks.trees import default_rev, env, git, order, run, this
+from benchmarks.trees import default_rev, env, git, order, parser, run, this
 from benchmarks.trees import trees as side_by_side
 from rigd.control import controllers
 
@@ -187,9 +186,7 @@ def instructions(tree: Path, kind: str) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--base", default=None, help="baseline revision (default: merge base "
-                    "with main)")
+    ap = parser(__doc__)
     ap.add_argument("--rounds", type=int, default=3, help="interpreters per tree and build, "
                     "alternating")
     ap.add_argument("--reps", type=int, default=3, help="runs of each law per compiled "
