@@ -8,7 +8,7 @@ import socket
 from pathlib import Path
 from typing import Any, Iterator
 
-from .protocol import MAX_LINE
+from .protocol import MAX_REPLY, reply
 from ..errors import RigdError
 
 
@@ -52,13 +52,10 @@ class Client:
             if not chunk:
                 raise ConnectionError("the daemon closed the connection")
             self._buf += chunk
-            if len(self._buf) > 64 * MAX_LINE:
+            if len(self._buf) > MAX_REPLY:
                 raise ConnectionError("reply line too long")
         raw, self._buf = self._buf.split(b"\n", 1)
-        try:
-            return json.loads(raw)
-        except (ValueError, RecursionError):  # not JSON, or nested past the parser's depth
-            raise ConnectionError(f"the daemon's reply is not JSON: {raw[:80]!r}") from None
+        return reply(raw)
 
     def send(self, method: str, params: dict | None = None) -> int:
         rid = next(self._ids)

@@ -11,15 +11,11 @@ the daemon said before closing, and raises it as Refused.
 from __future__ import annotations
 
 import asyncio
-import json
 import socket
 from pathlib import Path
-from typing import Any
 
 from ..errors import RigdError
-from .protocol import MAX_LINE
-
-LIMIT = 64 * MAX_LINE  # a reply line's bound, as rigd.api.client's
+from .protocol import MAX_REPLY, reply as reply_of
 
 
 class Refused(RigdError):
@@ -31,15 +27,7 @@ class Refused(RigdError):
         self.line, self.reply = line, reply
 
 
-def parse(line: bytes) -> Any:
-    """A line from the daemon, parsed; what is not JSON is a ConnectionError."""
-    try:
-        return json.loads(line)
-    except (ValueError, RecursionError):  # not JSON, or nested past the parser's depth
-        raise ConnectionError(f"the daemon's reply is not JSON: {line[:80]!r}") from None
-
-
-async def connect(path: Path, first: bytes, reply: bool = True, limit: int = LIMIT
+async def connect(path: Path, first: bytes, reply: bool = True, limit: int = MAX_REPLY
                   ) -> tuple[asyncio.StreamReader, asyncio.StreamWriter]:
     """A connection to the daemon's socket that has sent `first` (the gateway's header line,
     hello, whatever follows). reply: hello has an id, and its reply is read here (an error
@@ -60,7 +48,7 @@ async def connect(path: Path, first: bytes, reply: bool = True, limit: int = LIM
         rest = b""
         if reply or closed:
             line, rest = await _line(loop, sock, limit)
-            msg = parse(line)
+            msg = reply_of(line)
             if isinstance(msg, dict) and "error" in msg:
                 raise Refused(line + b"\n", msg)
             if closed or not isinstance(msg, dict):

@@ -13,6 +13,7 @@ from typing import Any
 from ..errors import RigdError
 
 MAX_LINE = 64 * 1024  # bytes of one request line, its newline excluded
+MAX_REPLY = 64 * MAX_LINE  # what a client of the daemon reads as one reply line, at most
 MAX_BATCH = 32
 
 PARSE_ERROR, INVALID_REQUEST, METHOD_NOT_FOUND, INVALID_PARAMS, INTERNAL_ERROR = (
@@ -41,6 +42,15 @@ def decode(line: bytes) -> Any:
         return json.loads(line.decode("utf-8"), parse_constant=_no_constant)
     except (ValueError, RecursionError) as exc:  # UnicodeDecodeError and JSONDecodeError too
         raise RpcError(PARSE_ERROR, f"parse error: {str(exc)[:200]}") from None
+
+
+def reply(line: bytes) -> Any:
+    """A line the daemon sent, as a client reads it: a JSON value, or a ConnectionError (the
+    peer is not speaking JSON-RPC), never the RpcError a request gets."""
+    try:
+        return decode(line)
+    except RpcError:
+        raise ConnectionError(f"the daemon's reply is not JSON: {line[:80]!r}") from None
 
 
 def request(obj: Any) -> tuple[Any, str, Any, bool]:

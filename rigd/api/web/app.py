@@ -25,7 +25,8 @@ from typing import Any
 
 from aiohttp import WSMsgType, web
 
-from ..handshake import Refused, connect, parse
+from ..handshake import Refused, connect
+from ..protocol import reply
 
 STATIC = Path(__file__).with_name("static")
 COOKIE = "rigd_token"
@@ -57,7 +58,7 @@ class Daemon:
         w.write(json.dumps({"jsonrpc": "2.0", "id": rid, "method": method,
                             "params": params or {}}).encode() + b"\n")
         while True:
-            msg = parse(await asyncio.wait_for(r.readline(), CALL_TIMEOUT_S) or b"null")
+            msg = reply(await asyncio.wait_for(r.readline(), CALL_TIMEOUT_S) or b"null")
             if msg is None:
                 raise ConnectionError("the daemon closed the connection")
             if isinstance(msg, dict) and msg.get("id") in (rid, None) and "method" not in msg:
