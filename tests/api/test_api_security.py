@@ -282,14 +282,21 @@ def test_a_client_turned_away_is_told_busy_whether_its_hello_went_first_or_not(d
     _alive(daemon)
 
 
-def _closed_peer(said: bytes) -> Client:
-    """A Client whose daemon wrote `said` and closed before the client's first request."""
+def _on_pair() -> tuple[Client, socket.socket]:
+    """A Client on one end of a socket pair (no hello said), and the end that plays the
+    daemon."""
     ours, theirs = socket.socketpair()
     ours.settimeout(10.0)
-    theirs.sendall(said)
-    theirs.close()
     c = Client.__new__(Client)
     c.sock, c._buf, c._ids, c._notes = ours, b"", iter(range(1, 9)), []
+    return c, theirs
+
+
+def _closed_peer(said: bytes) -> Client:
+    """A Client whose daemon wrote `said` and closed before the client's first request."""
+    c, theirs = _on_pair()
+    theirs.sendall(said)
+    theirs.close()
     return c
 
 
@@ -317,16 +324,13 @@ def test_what_the_daemon_said_before_closing_is_raised_when_the_request_cannot_g
 
 
 def test_a_reply_that_is_not_json_is_said_as_such():
-    ours, theirs = socket.socketpair()
-    ours.settimeout(10.0)
-    c = Client.__new__(Client)
-    c.sock, c._buf, c._ids, c._notes = ours, b"", iter(range(1, 9)), []
+    c, theirs = _on_pair()
     for said in (b"[" * 100_000 + b"\n", b"\xff\xfe garbage\n"):
         theirs.sendall(said)
         with pytest.raises(ConnectionError, match="not JSON"):
             c.call("status")
         theirs.recv(65536)  # the request
-    ours.close()
+    c.close()
     theirs.close()
 
 
